@@ -1,0 +1,371 @@
+//! Separable polynomial costs `f_i(x) = sum_j sum_t c_ijt x_ij^p_t` with `c >= 0`, real
+//! `p >= 1`, stored per resource as a few "power slots" shared by all agents.
+//!
+//! Layout: for resource `j` the distinct powers that appear anywhere in that resource are
+//! the slots; slot `s` stores one coefficient per agent, contiguous (`coef[s*n + i]`, zero
+//! where the agent has no such term). The gradient of a block is then one vectorisable
+//! loop per slot, with the exponent fixed for the whole loop.
+
+use super::powers::{Exponent, add_scaled_powers};
+use super::{Cost, Gradient, SeparableCost};
+use crate::columns::{Columns, ColumnsMut};
+use crate::error::{AimdError, Result};
+use std::ops::Range;
+
+/// Upper bound on distinct powers per resource (dense slots cost `n` coefficients each).
+pub const MAX_POWERS_PER_RESOURCE: usize = 32;
+
+/// One term `coef * x^power` of agent `agent`'s cost in resource `resource`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Term {
+    /// Agent index, from 0.
+    pub agent: usize,
+    /// Resource index, from 0.
+    pub resource: usize,
+    /// Coefficient `c >= 0`.
+    pub coef: f64,
+    /// Power `p >= 1` (real).
+    pub power: f64,
+}
+
+#[derive(Debug, Clone)]
+struct Slot {
+    power: f64,
+    cost_exp: Exponent,
+    grad_exp: Exponent,
+    hess_exp: Exponent,
+    /// `n` coefficients, one per agent.
+    coef: Vec<f64>,
+}
+
+#[derive(Debug, Clone)]
+struct ResourcePolys {
+    slots: Vec<Slot>,
+}
+
+/// Separable polynomial costs for `n` agents and `m` resources.
+#[derive(Debug, Clone)]
+pub struct SeparablePolynomial {
+    n: usize,
+    m: usize,
+    per_resource: Vec<ResourcePolys>,
+}
+
+impl SeparablePolynomial {
+    /// Builds the family from a list of terms. Terms of the same agent, resource and power
+    /// are added together.
+    ///
+    /// Errors: an index outside `n`/`m`, a coefficient that is negative or not finite, a
+    /// power below 1 or not finite, an (agent, resource) pair without a strictly convex term
+    /// (`c > 0` and `p > 1`, SPEC.md section 6), or more than
+    /// [`MAX_POWERS_PER_RESOURCE`] distinct powers in one resource.
+    ///
+    /// ```
+    /// # use aimd_core::{SeparablePolynomial, Term};
+    /// let t = |agent, resource, coef, power| Term { agent, resource, coef, power };
+    /// let f = SeparablePolynomial::from_terms(2, 1, &[t(0, 0, 1.0, 2.0), t(1, 0, 1.0, 1.0)]);
+    /// // Agent 1 has only a linear term: its optimum would not be unique.
+    /// assert!(f.unwrap_err().to_string().contains("agent 1"));
+    /// ```
+    pub fn from_terms(n: usize, m: usize, terms: &[Term]) -> Result<Self> {
+        const CTX: &str = "separable polynomial costs";
+        if n == 0 || m == 0 {
+            return Err(AimdError::input(
+                CTX,
+                format!("need at least one agent and one resource, got n = {n}, m = {m}"),
+            ));
+        }
+        let mut powers: Vec<Vec<f64>> = vec![Vec::new(); m];
+        for (k, t) in terms.iter().enumerate() {
+            let name = |f: &str| format!("terms[{k}].{f}");
+            if t.agent >= n {
+                return Err(AimdError::parameter(
+                    name("agent"),
+                    t.agent,
+                    format!("an agent index in 0..{n}"),
+                ));
+            }
+            if t.resource >= m {
+                return Err(AimdError::parameter(
+                    name("resource"),
+                    t.resource,
+                    format!("a resource index in 0..{m}"),
+                ));
+            }
+            if !(t.coef.is_finite() && t.coef >= 0.0) {
+                return Err(AimdError::parameter(name("coef"), t.coef, "a finite number >= 0"));
+            }
+            if !(t.power.is_finite() && t.power >= 1.0) {
+                return Err(AimdError::parameter(name("power"), t.power, "a finite number >= 1"));
+            }
+            let ps = &mut powers[t.resource];
+            if !ps.contains(&t.power) {
+                ps.push(t.power);
+            }
+        }
+        let mut per_resource = Vec::with_capacity(m);
+        for (j, mut ps) in powers.into_iter().enumerate() {
+            if ps.len() > MAX_POWERS_PER_RESOURCE {
+                return Err(AimdError::input(
+                    CTX,
+                    format!(
+                        "resource {j} uses {} distinct powers; at most {MAX_POWERS_PER_RESOURCE} are supported",
+                        ps.len()
+                    ),
+                ));
+            }
+            ps.sort_by(f64::total_cmp);
+            let slots = ps
+                .into_iter()
+                .map(|p| Slot {
+                    power: p,
+                    cost_exp: Exponent::of(p),
+                    grad_exp: Exponent::of(p - 1.0),
+                    hess_exp: Exponent::of(p - 2.0),
+                    coef: vec![0.0; n],
+                })
+                .collect();
+            per_resource.push(ResourcePolys { slots });
+        }
+        for t in terms {
+            let r = &mut per_resource[t.resource];
+            let s = r
+                .slots
+                .iter_mut()
+                .find(|s| s.power == t.power)
+                .expect("every power has a slot");
+            s.coef[t.agent] += t.coef;
+        }
+        let f = Self { n, m, per_resource };
+        f.check_strictly_convex()?;
+        Ok(f)
+    }
+
+    fn check_strictly_convex(&self) -> Result<()> {
+        for j in 0..self.m {
+            for i in 0..self.n {
+                let has_terms = self.per_resource[j].slots.iter().any(|s| s.coef[i] > 0.0);
+                let strict = self.per_resource[j]
+                    .slots
+                    .iter()
+                    .any(|s| s.power > 1.0 && s.coef[i] > 0.0);
+                if !strict {
+                    let why = if has_terms {
+                        "has no term with coef > 0 and power > 1, so its cost is not strictly convex and the optimum is not unique"
+                    } else {
+                        "has no terms at all (an agent numbering must not skip indices)"
+                    };
+                    return Err(AimdError::input(
+                        "separable polynomial costs",
+                        format!("agent {i}, resource {j} {why}"),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Number of agents.
+    pub fn n_agents(&self) -> usize {
+        self.n
+    }
+
+    /// Number of resources.
+    pub fn n_resources(&self) -> usize {
+        self.m
+    }
+
+    /// All non-zero terms, ordered by resource, power, agent.
+    pub fn terms(&self) -> Vec<Term> {
+        let mut out = Vec::new();
+        for (j, r) in self.per_resource.iter().enumerate() {
+            for s in &r.slots {
+                for (i, &c) in s.coef.iter().enumerate() {
+                    if c != 0.0 {
+                        out.push(Term {
+                            agent: i,
+                            resource: j,
+                            coef: c,
+                            power: s.power,
+                        });
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// The terms `(coef, power)` of one agent in one resource (zero coefficients skipped).
+    pub fn piece_terms(&self, agent: usize, resource: usize) -> impl Iterator<Item = (f64, f64)> + '_ {
+        self.per_resource[resource]
+            .slots
+            .iter()
+            .map(move |s| (s.coef[agent], s.power))
+            .filter(|&(c, _)| c != 0.0)
+    }
+
+    /// The distinct powers used in `resource` (its slots), ascending.
+    pub fn powers(&self, resource: usize) -> Vec<f64> {
+        self.per_resource[resource].slots.iter().map(|s| s.power).collect()
+    }
+
+    /// The per-agent coefficients of `power` in `resource` (`None` if no agent uses it).
+    pub fn coefficients(&self, resource: usize, power: f64) -> Option<&[f64]> {
+        self.per_resource[resource]
+            .slots
+            .iter()
+            .find(|s| s.power == power)
+            .map(|s| s.coef.as_slice())
+    }
+
+    /// Bytes of coefficient data read per agent when the gradient of `resource` is evaluated.
+    pub fn gradient_bytes_per_agent(&self, resource: usize) -> usize {
+        self.per_resource[resource].slots.len() * std::mem::size_of::<f64>()
+    }
+}
+
+impl SeparableCost for SeparablePolynomial {
+    fn partial_column(&self, resource: usize, agents: Range<usize>, x: &[f64], out: &mut [f64]) {
+        out.fill(0.0);
+        for s in &self.per_resource[resource].slots {
+            add_scaled_powers(s.grad_exp, s.power, &s.coef[agents.clone()], x, out);
+        }
+    }
+
+    fn piece_cost(&self, agent: usize, resource: usize, x: f64) -> f64 {
+        self.per_resource[resource]
+            .slots
+            .iter()
+            .map(|s| s.coef[agent] * s.cost_exp.pow(x))
+            .sum()
+    }
+
+    fn piece_derivative(&self, agent: usize, resource: usize, x: f64) -> f64 {
+        self.per_resource[resource]
+            .slots
+            .iter()
+            .map(|s| s.power * s.coef[agent] * s.grad_exp.pow(x))
+            .sum()
+    }
+
+    fn piece_second_derivative(&self, agent: usize, resource: usize, x: f64) -> f64 {
+        self.per_resource[resource]
+            .slots
+            .iter()
+            .filter(|s| s.power != 1.0)
+            .map(|s| s.power * (s.power - 1.0) * s.coef[agent] * s.hess_exp.pow(x))
+            .sum()
+    }
+
+    fn piece_ratio_at_zero(&self, agent: usize, resource: usize) -> Option<f64> {
+        // f'(x)/x = sum c p x^(p-2): finite at 0+ only if no term has p < 2;
+        // the p = 2 terms contribute 2c, the p > 2 terms vanish.
+        let mut limit = 0.0;
+        for s in &self.per_resource[resource].slots {
+            let c = s.coef[agent];
+            if c == 0.0 {
+                continue;
+            }
+            if s.power < 2.0 {
+                return None;
+            }
+            if s.power == 2.0 {
+                limit += 2.0 * c;
+            }
+        }
+        Some(limit)
+    }
+}
+
+impl Cost for SeparablePolynomial {
+    fn cost_block(&self, agents: Range<usize>, x: Columns<'_>, out: &mut [f64]) -> Result<()> {
+        out.fill(0.0);
+        for (j, r) in self.per_resource.iter().enumerate() {
+            let xj = x.column(j);
+            for s in &r.slots {
+                add_scaled_powers(s.cost_exp, 1.0, &s.coef[agents.clone()], xj, out);
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Gradient for SeparablePolynomial {
+    fn gradient_block(&self, agents: Range<usize>, x: Columns<'_>, mut out: ColumnsMut<'_>) -> Result<()> {
+        for j in 0..self.m {
+            self.partial_column(j, agents.clone(), x.column(j), out.column_mut(j));
+        }
+        Ok(())
+    }
+
+    fn gradient_ratio_at_zero(&self, agent: usize, resource: usize, _x: Columns<'_>) -> Option<f64> {
+        self.piece_ratio_at_zero(agent, resource)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn t(agent: usize, resource: usize, coef: f64, power: f64) -> Term {
+        Term {
+            agent,
+            resource,
+            coef,
+            power,
+        }
+    }
+
+    #[test]
+    fn merges_equal_powers_and_evaluates() {
+        let f = SeparablePolynomial::from_terms(
+            2,
+            2,
+            &[
+                t(0, 0, 1.0, 2.0),
+                t(0, 0, 2.0, 2.0),
+                t(0, 1, 1.0, 2.5),
+                t(1, 0, 4.0, 4.0),
+                t(1, 1, 1.0, 1.0),
+                t(1, 1, 1.0, 3.0),
+            ],
+        )
+        .unwrap();
+        assert_eq!(f.powers(0), vec![2.0, 4.0]);
+        assert_eq!(f.coefficients(0, 2.0).unwrap(), &[3.0, 0.0]);
+        let x = [2.0, 0.5, 4.0, 2.0]; // agent 0: (2, 4); agent 1: (0.5, 2)
+        let mut c = [0.0; 2];
+        f.cost_block(0..2, Columns::new(&x, 2), &mut c).unwrap();
+        assert!((c[0] - (3.0 * 4.0 + 4f64.powf(2.5))).abs() < 1e-12);
+        assert!((c[1] - (4.0 * 0.0625 + 2.0 + 8.0)).abs() < 1e-12);
+        let mut g = [0.0; 4];
+        f.gradient_block(0..2, Columns::new(&x, 2), ColumnsMut::new(&mut g, 2))
+            .unwrap();
+        assert_eq!(g[0], 12.0);
+        assert!((g[1] - 16.0 * 0.125).abs() < 1e-15);
+        assert!((g[2] - 2.5 * 4f64.powf(1.5)).abs() < 1e-12);
+        assert_eq!(g[3], 1.0 + 12.0);
+        assert_eq!(f.piece_derivative(1, 1, 2.0), 13.0);
+        assert_eq!(f.piece_second_derivative(1, 1, 2.0), 12.0);
+        assert_eq!(f.piece_ratio_at_zero(0, 0), Some(6.0));
+        assert_eq!(f.piece_ratio_at_zero(1, 0), Some(0.0));
+        assert_eq!(f.piece_ratio_at_zero(0, 1), Some(0.0)); // 2.5 x^1.5 / x -> 0
+        assert_eq!(f.piece_ratio_at_zero(1, 1), None); // the linear term: 1 / x -> inf
+    }
+
+    #[test]
+    fn rejects_bad_terms() {
+        let e = SeparablePolynomial::from_terms(1, 1, &[t(0, 0, -1.0, 2.0)]).unwrap_err();
+        assert!(e.to_string().contains("terms[0].coef = -1"), "{e}");
+        let e = SeparablePolynomial::from_terms(1, 1, &[t(0, 0, 1.0, 0.5)]).unwrap_err();
+        assert!(e.to_string().contains("terms[0].power = 0.5"), "{e}");
+        let e = SeparablePolynomial::from_terms(1, 1, &[t(0, 0, f64::NAN, 2.0)]).unwrap_err();
+        assert!(e.to_string().contains("coef = NaN"), "{e}");
+        let e = SeparablePolynomial::from_terms(1, 1, &[t(3, 0, 1.0, 2.0)]).unwrap_err();
+        assert!(e.to_string().contains("terms[0].agent = 3"), "{e}");
+        let e = SeparablePolynomial::from_terms(2, 1, &[t(0, 0, 1.0, 2.0)]).unwrap_err();
+        assert!(e.to_string().contains("agent 1, resource 0 has no terms"), "{e}");
+        let e = SeparablePolynomial::from_terms(1, 1, &[t(0, 0, 0.0, 2.0), t(0, 0, 1.0, 1.0)]).unwrap_err();
+        assert!(e.to_string().contains("not strictly convex"), "{e}");
+    }
+}

@@ -1,0 +1,119 @@
+//! Separable agents in long format: a CSV with header `agent,resource,coef,power`, one row
+//! per term, agents and resources numbered from 0.
+
+use super::polynomial::{SeparablePolynomial, Term};
+use crate::error::{AimdError, Result};
+use std::path::Path;
+
+const HEADER: [&str; 4] = ["agent", "resource", "coef", "power"];
+
+/// Reads a terms CSV into separable polynomial costs. The number of agents and resources is
+/// one more than the largest index; an agent or resource that is skipped is an error.
+///
+/// ```
+/// # use aimd_core::read_terms_csv;
+/// let dir = std::env::temp_dir().join(format!("aimd-doc-{}", std::process::id()));
+/// std::fs::create_dir_all(&dir).unwrap();
+/// let path = dir.join("agents.csv");
+/// std::fs::write(&path, "agent,resource,coef,power\n0,0,1.0,2\n1,0,2.5,1.5\n").unwrap();
+/// let f = read_terms_csv(&path)?;
+/// assert_eq!((f.n_agents(), f.n_resources()), (2, 1));
+/// std::fs::write(&path, "agent,resource,coef,power\n0,0,-1.0,2\n").unwrap();
+/// let err = read_terms_csv(&path).unwrap_err().to_string();
+/// assert!(err.contains(":2:") && err.contains("coef"), "{err}");
+/// # Ok::<(), aimd_core::AimdError>(())
+/// ```
+pub fn read_terms_csv(path: impl AsRef<Path>) -> Result<SeparablePolynomial> {
+    let path = path.as_ref();
+    let file = std::fs::File::open(path).map_err(|source| AimdError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(std::io::BufReader::new(file));
+    let parse_err = |line: u64, message: String| AimdError::Parse {
+        path: path.to_path_buf(),
+        line,
+        message,
+    };
+    let header = reader.headers().map_err(|e| parse_err(1, e.to_string()))?.clone();
+    if header.iter().collect::<Vec<_>>() != HEADER {
+        return Err(parse_err(
+            1,
+            format!(
+                "header is {:?}, expected \"agent,resource,coef,power\"",
+                header.iter().collect::<Vec<_>>().join(",")
+            ),
+        ));
+    }
+    let mut terms = Vec::new();
+    let (mut n, mut m) = (0usize, 0usize);
+    for rec in reader.records() {
+        let rec = rec.map_err(|e| parse_err(e.position().map_or(0, |p| p.line()), e.to_string()))?;
+        let line = rec.position().map_or(0, |p| p.line());
+        let field = |k: usize| rec.get(k).unwrap_or("");
+        let index = |k: usize| -> Result<usize> {
+            field(k).parse::<usize>().map_err(|_| {
+                parse_err(
+                    line,
+                    format!("{} = {:?} is not a non-negative integer", HEADER[k], field(k)),
+                )
+            })
+        };
+        let real = |k: usize| -> Result<f64> {
+            field(k)
+                .parse::<f64>()
+                .map_err(|_| parse_err(line, format!("{} = {:?} is not a number", HEADER[k], field(k))))
+        };
+        let t = Term {
+            agent: index(0)?,
+            resource: index(1)?,
+            coef: real(2)?,
+            power: real(3)?,
+        };
+        if !(t.coef.is_finite() && t.coef >= 0.0) {
+            return Err(parse_err(
+                line,
+                format!("coef = {} is out of range: expected a finite number >= 0", t.coef),
+            ));
+        }
+        if !(t.power.is_finite() && t.power >= 1.0) {
+            return Err(parse_err(
+                line,
+                format!("power = {} is out of range: expected a finite number >= 1", t.power),
+            ));
+        }
+        n = n.max(t.agent + 1);
+        m = m.max(t.resource + 1);
+        terms.push(t);
+    }
+    if terms.is_empty() {
+        return Err(parse_err(1, "no terms: the file has a header but no rows".into()));
+    }
+    SeparablePolynomial::from_terms(n, m, &terms).map_err(|e| match e {
+        AimdError::InvalidInput { message, .. } => AimdError::input(path.display().to_string(), message),
+        other => other,
+    })
+}
+
+/// Writes costs in the same long format (shortest round-trip number formatting).
+pub fn write_terms_csv(costs: &SeparablePolynomial, path: impl AsRef<Path>) -> Result<()> {
+    let path = path.as_ref();
+    let io = |e: std::io::Error| AimdError::Io {
+        path: path.to_path_buf(),
+        source: e,
+    };
+    let mut w = csv::Writer::from_path(path).map_err(|e| io(e.into()))?;
+    w.write_record(HEADER).map_err(|e| io(e.into()))?;
+    for t in costs.terms() {
+        w.write_record([
+            t.agent.to_string(),
+            t.resource.to_string(),
+            t.coef.to_string(),
+            t.power.to_string(),
+        ])
+        .map_err(|e| io(e.into()))?;
+    }
+    w.flush().map_err(io)
+}

@@ -1,0 +1,168 @@
+//! The paper's "tourist attraction" population (SPEC.md section 5).
+
+use super::polynomial::{SeparablePolynomial, Term};
+use crate::error::{AimdError, Result};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Which of the paper's three cost types an agent drew.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum TouristType {
+    /// `a (x1^2 + x1^4/2) + b (2 x2^4 + x2^6/2) + c (x3^2 + x3^4/4) + d x3^8/8`
+    One,
+    /// `a x1^2 + b (x2^2 + x2^4/2) + (3/2) c x3^4`
+    Two,
+    /// `a x1^6/3 + b x2^2 + c x3^2 + d (x2^6/6 + x3^4/8)`
+    Three,
+}
+
+/// A drawn tourist population: each agent's type and integer coefficients `a, b, c, d`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tourist {
+    /// Seed the population was drawn from.
+    pub seed: u64,
+    /// Cost type per agent.
+    pub types: Vec<TouristType>,
+    /// `[a, b, c, d]` per agent, `a ~ U{1..25}`, `b ~ U{1..20}`, `c ~ U{1..15}`, `d ~ U{1..10}`.
+    pub coefficients: Vec<[u32; 4]>,
+}
+
+impl Tourist {
+    /// Draws `n` agents from `seed` (ChaCha8; for each agent in order: `a, b, c, d`, then the
+    /// type with probability 1/3 each). The same `(n, seed)` always gives the same agents, and
+    /// the first `k` agents of a larger draw equal a draw of `k`.
+    ///
+    /// ```
+    /// # use aimd_core::Tourist;
+    /// let t = Tourist::generate(60, 1)?;
+    /// assert_eq!(t.types.len(), 60);
+    /// assert!(t.coefficients.iter().all(|c| (1..=25).contains(&c[0]) && (1..=10).contains(&c[3])));
+    /// assert_eq!(Tourist::generate(60, 1)?, t);
+    /// # Ok::<(), aimd_core::AimdError>(())
+    /// ```
+    pub fn generate(n: usize, seed: u64) -> Result<Self> {
+        if n == 0 {
+            return Err(AimdError::parameter("agents.count", n, "an integer >= 1"));
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut types = Vec::with_capacity(n);
+        let mut coefficients = Vec::with_capacity(n);
+        for _ in 0..n {
+            let a = rng.random_range(1..=25u32);
+            let b = rng.random_range(1..=20u32);
+            let c = rng.random_range(1..=15u32);
+            let d = rng.random_range(1..=10u32);
+            coefficients.push([a, b, c, d]);
+            types.push(match rng.random_range(0..3u32) {
+                0 => TouristType::One,
+                1 => TouristType::Two,
+                _ => TouristType::Three,
+            });
+        }
+        Ok(Self {
+            seed,
+            types,
+            coefficients,
+        })
+    }
+
+    /// Number of agents.
+    pub fn len(&self) -> usize {
+        self.types.len()
+    }
+
+    /// Whether the population is empty (never, for a generated one).
+    pub fn is_empty(&self) -> bool {
+        self.types.is_empty()
+    }
+
+    /// The terms of every agent's cost; resources are RAM (0), CPU (1), disk (2).
+    pub fn terms(&self) -> Vec<Term> {
+        let mut out = Vec::with_capacity(self.len() * 6);
+        for (i, (ty, k)) in self.types.iter().zip(&self.coefficients).enumerate() {
+            let [a, b, c, d] = k.map(f64::from);
+            let mut t = |resource, coef, power| {
+                out.push(Term {
+                    agent: i,
+                    resource,
+                    coef,
+                    power,
+                })
+            };
+            match ty {
+                TouristType::One => {
+                    t(0, a, 2.0);
+                    t(0, a / 2.0, 4.0);
+                    t(1, 2.0 * b, 4.0);
+                    t(1, b / 2.0, 6.0);
+                    t(2, c, 2.0);
+                    t(2, c / 4.0, 4.0);
+                    t(2, d / 8.0, 8.0);
+                }
+                TouristType::Two => {
+                    t(0, a, 2.0);
+                    t(1, b, 2.0);
+                    t(1, b / 2.0, 4.0);
+                    t(2, 1.5 * c, 4.0);
+                }
+                TouristType::Three => {
+                    t(0, a / 3.0, 6.0);
+                    t(1, b, 2.0);
+                    t(1, d / 6.0, 6.0);
+                    t(2, c, 2.0);
+                    t(2, d / 8.0, 4.0);
+                }
+            }
+        }
+        out
+    }
+
+    /// The population as separable polynomial costs over 3 resources.
+    pub fn costs(&self) -> Result<SeparablePolynomial> {
+        SeparablePolynomial::from_terms(self.len(), 3, &self.terms())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cost::SeparableCost;
+
+    #[test]
+    fn prefix_stable_and_types_mixed() {
+        let big = Tourist::generate(600, 7).unwrap();
+        let small = Tourist::generate(60, 7).unwrap();
+        assert_eq!(&big.types[..60], &small.types[..]);
+        assert_eq!(&big.coefficients[..60], &small.coefficients[..]);
+        for ty in [TouristType::One, TouristType::Two, TouristType::Three] {
+            let k = big.types.iter().filter(|&&t| t == ty).count();
+            assert!((150..250).contains(&k), "{ty:?}: {k} of 600");
+        }
+        assert_ne!(Tourist::generate(60, 8).unwrap(), small);
+    }
+
+    #[test]
+    fn costs_follow_the_paper() {
+        let t = Tourist::generate(30, 3).unwrap();
+        let f = t.costs().unwrap();
+        let x: [f64; 3] = [0.7, 1.3, 0.4];
+        for i in 0..t.len() {
+            let [a, b, c, d] = t.coefficients[i].map(f64::from);
+            let (x1, x2, x3) = (x[0], x[1], x[2]);
+            let want = match t.types[i] {
+                TouristType::One => {
+                    a * (x1.powi(2) + x1.powi(4) / 2.0)
+                        + b * (2.0 * x2.powi(4) + x2.powi(6) / 2.0)
+                        + c * (x3.powi(2) + x3.powi(4) / 4.0)
+                        + d * x3.powi(8) / 8.0
+                }
+                TouristType::Two => a * x1.powi(2) + b * (x2.powi(2) + x2.powi(4) / 2.0) + 1.5 * c * x3.powi(4),
+                TouristType::Three => {
+                    a * x1.powi(6) / 3.0 + b * x2.powi(2) + c * x3.powi(2) + d * (x2.powi(6) / 6.0 + x3.powi(4) / 8.0)
+                }
+            };
+            let got: f64 = (0..3).map(|j| f.piece_cost(i, j, x[j])).sum();
+            assert!((got - want).abs() < 1e-12 * want, "agent {i}: {got} vs {want}");
+        }
+    }
+}

@@ -1,0 +1,427 @@
+//! The simulation state and one step of it.
+
+use crate::columns::{Columns, ColumnsMut};
+use crate::config::{Algorithm, RunConfig};
+use crate::control::{ControlUnit, SignalPath};
+use crate::cost::{CostModel, Gradient, SeparableCost};
+use crate::draws::Draws;
+use crate::error::{AimdError, Result};
+use crate::kernel::{self, CHUNK, ChunkOut, first_non_finite, lane_sum};
+use crate::scenario::Scenario;
+use rayon::prelude::*;
+use std::sync::Arc;
+
+/// Below this many agents a column is processed on the calling thread: rayon's fork/join
+/// costs more than the work. The chunking is the same either way, so are the results.
+const PARALLEL_MIN_AGENTS: usize = 4 * CHUNK;
+
+/// The state of a run and the machinery that advances it.
+///
+/// State is struct-of-arrays: demands `x` and averages `xbar` are `n x m` column-major
+/// arrays (resource `j` at `[j*n .. (j+1)*n]`). One [`step`](Engine::step) is: the
+/// [`ControlUnit`] observes the total demand `sum_i x_ij(k)` and transmits its bits into the
+/// [`SignalPath`]; the agents act on the bits the path delivers, each using only its own
+/// state; every column is updated in one fused pass over fixed chunks of agents.
+///
+/// ```
+/// # use aimd_core::{Algorithm, Engine, RunConfig, Scenario};
+/// # use std::sync::Arc;
+/// let scenario = Arc::new(Scenario::paper(1)?);
+/// let mut engine = Engine::new(scenario, &RunConfig::new(Algorithm::Deterministic, 100))?;
+/// engine.step()?;
+/// assert_eq!(engine.current_step(), 1);
+/// assert_eq!(engine.demand()[0], 0.025); // one additive increase of alpha_RAM
+/// # Ok::<(), aimd_core::AimdError>(())
+/// ```
+pub struct Engine {
+    scenario: Arc<Scenario>,
+    algorithm: Algorithm,
+    n: usize,
+    m: usize,
+    k: u64,
+    demand: Vec<f64>,
+    average: Vec<f64>,
+    totals: Vec<f64>,
+    clamped: Vec<u64>,
+    control: ControlUnit,
+    signal: SignalPath,
+    acting: Vec<bool>,
+    partials: Vec<ChunkOut>,
+    /// Raw scaling factors for costs that are not separable, in blocks of `block` agents,
+    /// each block column-major (empty for separable costs).
+    lambda_buf: Vec<f64>,
+    block: usize,
+    draws: Draws,
+    pool: Option<Arc<rayon::ThreadPool>>,
+    failed: bool,
+}
+
+impl std::fmt::Debug for Engine {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Engine")
+            .field("algorithm", &self.algorithm)
+            .field("n", &self.n)
+            .field("m", &self.m)
+            .field("step", &self.k)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Everything a chunk needs to update one resource column; shared read-only by all chunks.
+struct ColumnJob<'a> {
+    algorithm: Algorithm,
+    event: bool,
+    j: usize,
+    step: u64,
+    kp1: f64,
+    kp2: f64,
+    alpha: f64,
+    beta: f64,
+    gamma_norm: f64,
+    alpha_col: Option<&'a [f64]>,
+    beta_col: Option<&'a [f64]>,
+    separable: Option<&'a crate::cost::SeparablePolynomial>,
+    lambda_col: Option<LambdaColumn<'a>>,
+    draws: &'a Draws,
+}
+
+/// Where the precomputed scaling factors of one resource are in `Engine::lambda_buf`.
+#[derive(Clone, Copy)]
+struct LambdaColumn<'a> {
+    buf: &'a [f64],
+    n: usize,
+    m: usize,
+    block: usize,
+    j: usize,
+}
+
+impl<'a> LambdaColumn<'a> {
+    fn chunk(&self, lo: usize, len: usize) -> &'a [f64] {
+        let b = lo / self.block;
+        let start = b * self.block;
+        let rows = self.block.min(self.n - start);
+        let at = start * self.m + self.j * rows + (lo - start);
+        &self.buf[at..at + len]
+    }
+}
+
+impl ColumnJob<'_> {
+    fn chunk(&self, c: usize, x: &mut [f64], xbar: &mut [f64]) -> ChunkOut {
+        let lo = c * CHUNK;
+        let len = x.len();
+        if !self.event {
+            return match self.alpha_col {
+                None => kernel::increase(x, xbar, self.alpha, self.kp1, self.kp2),
+                Some(a) => kernel::increase(x, xbar, &a[lo..lo + len], self.kp1, self.kp2),
+            };
+        }
+        if self.algorithm == Algorithm::Classic {
+            return match self.beta_col {
+                None => kernel::decrease_classic(x, xbar, self.beta, self.kp1, self.kp2),
+                Some(b) => kernel::decrease_classic(x, xbar, &b[lo..lo + len], self.kp1, self.kp2),
+            };
+        }
+        let mut local = [0.0f64; CHUNK];
+        let lambda: &[f64] = match (self.separable, self.lambda_col) {
+            (Some(sep), _) => {
+                let g = &mut local[..len];
+                sep.partial_column(self.j, lo..lo + len, xbar, g);
+                if !lane_sum(g).is_finite() {
+                    return ChunkOut {
+                        bad: first_non_finite(g, "gradient"),
+                        ..ChunkOut::default()
+                    };
+                }
+                kernel::scaling_factors(self.gamma_norm, xbar, g, |i| sep.piece_ratio_at_zero(lo + i, self.j));
+                g
+            }
+            (None, Some(col)) => col.chunk(lo, len),
+            (None, None) => unreachable!("scaling factors are precomputed for non-separable costs"),
+        };
+        match self.algorithm {
+            Algorithm::Deterministic => match self.beta_col {
+                None => kernel::decrease_deterministic(x, xbar, lambda, self.beta, self.kp1, self.kp2),
+                Some(b) => kernel::decrease_deterministic(x, xbar, lambda, &b[lo..lo + len], self.kp1, self.kp2),
+            },
+            _ => {
+                let mut u = [0.0f64; CHUNK];
+                let u = &mut u[..len];
+                self.draws.fill_uniform(self.step, self.j, lo, u);
+                match self.beta_col {
+                    None => kernel::decrease_stochastic(x, xbar, lambda, u, self.beta, self.kp1, self.kp2),
+                    Some(b) => kernel::decrease_stochastic(x, xbar, lambda, u, &b[lo..lo + len], self.kp1, self.kp2),
+                }
+            }
+        }
+    }
+}
+
+impl Engine {
+    /// A fresh run at step 0 (`x(0) = xbar(0) = 0`) of `scenario` under `config`
+    /// (validated here; `config.steps` is not used by the engine itself).
+    pub fn new(scenario: Arc<Scenario>, config: &RunConfig) -> Result<Self> {
+        let (n, m) = (scenario.n_agents(), scenario.n_resources());
+        config.validate(n)?;
+        let pool = match config.threads {
+            Some(t) => Some(Arc::new(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(t)
+                    .build()
+                    .map_err(|e| AimdError::input("threads", format!("cannot start {t} worker threads: {e}")))?,
+            )),
+            None => None,
+        };
+        let cost = scenario.agents().cost();
+        let block = match cost {
+            CostModel::Custom(_) => n.next_multiple_of(CHUNK),
+            _ => CHUNK,
+        };
+        let lambda_buf = if cost.as_separable().is_some() {
+            Vec::new()
+        } else {
+            vec![0.0; n * m]
+        };
+        Ok(Self {
+            control: ControlUnit::new(scenario.resources()),
+            signal: SignalPath::new(m, config.delay),
+            algorithm: config.algorithm,
+            n,
+            m,
+            k: 0,
+            demand: vec![0.0; n * m],
+            average: vec![0.0; n * m],
+            totals: vec![0.0; m],
+            clamped: vec![0; m],
+            acting: vec![false; m],
+            partials: vec![ChunkOut::default(); n.div_ceil(CHUNK)],
+            lambda_buf,
+            block,
+            draws: Draws::new(config.seed, m),
+            pool,
+            failed: false,
+            scenario,
+        })
+    }
+
+    /// Advances the state from `x(k)` to `x(k+1)`.
+    ///
+    /// On error (a non-finite value) the engine is left stopped: further steps fail.
+    pub fn step(&mut self) -> Result<()> {
+        if self.failed {
+            return Err(AimdError::input("engine", "a previous step failed; start a new run"));
+        }
+        let r = self.step_inner();
+        self.failed = r.is_err();
+        r
+    }
+
+    fn step_inner(&mut self) -> Result<()> {
+        let bits = self.control.observe(&self.totals);
+        self.signal.transmit(bits);
+        self.acting.copy_from_slice(self.signal.deliver());
+        let needs_lambda = self.algorithm != Algorithm::Classic && self.acting.iter().any(|&b| b);
+        if needs_lambda && !self.lambda_buf.is_empty() {
+            self.precompute_lambda()?;
+        }
+        for j in 0..self.m {
+            self.column_pass(j)?;
+        }
+        self.k += 1;
+        Ok(())
+    }
+
+    fn run_parallel<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+        match &self.pool {
+            Some(p) => p.install(f),
+            None => f(),
+        }
+    }
+
+    fn column_pass(&mut self, j: usize) -> Result<()> {
+        let n = self.n;
+        let scenario = &*self.scenario;
+        let res = &scenario.resources()[j];
+        let agents = scenario.agents();
+        let job = ColumnJob {
+            algorithm: self.algorithm,
+            event: self.acting[j],
+            j,
+            step: self.k,
+            kp1: (self.k + 1) as f64,
+            kp2: (self.k + 2) as f64,
+            alpha: res.alpha,
+            beta: res.beta,
+            gamma_norm: res.gamma_norm,
+            alpha_col: agents.alpha().map(|a| &a[j * n..(j + 1) * n]),
+            beta_col: agents.beta().map(|b| &b[j * n..(j + 1) * n]),
+            separable: agents.cost().as_separable(),
+            lambda_col: (!self.lambda_buf.is_empty()).then_some(LambdaColumn {
+                buf: &self.lambda_buf,
+                n,
+                m: self.m,
+                block: self.block,
+                j,
+            }),
+            draws: &self.draws,
+        };
+        let x = &mut self.demand[j * n..(j + 1) * n];
+        let xbar = &mut self.average[j * n..(j + 1) * n];
+        let parts = &mut self.partials;
+        if n >= PARALLEL_MIN_AGENTS {
+            let mut work = || {
+                x.par_chunks_mut(CHUNK)
+                    .zip(xbar.par_chunks_mut(CHUNK))
+                    .zip(parts.par_iter_mut())
+                    .enumerate()
+                    .for_each(|(c, ((x, a), out))| *out = job.chunk(c, x, a));
+            };
+            match &self.pool {
+                Some(p) => p.install(work),
+                None => work(),
+            }
+        } else {
+            for (c, ((x, a), out)) in x
+                .chunks_mut(CHUNK)
+                .zip(xbar.chunks_mut(CHUNK))
+                .zip(parts.iter_mut())
+                .enumerate()
+            {
+                *out = job.chunk(c, x, a);
+            }
+        }
+        let mut total = 0.0;
+        let mut clamped = 0;
+        for (c, p) in self.partials.iter().enumerate() {
+            if let Some((off, quantity, value)) = p.bad {
+                return Err(AimdError::NonFinite {
+                    quantity,
+                    value,
+                    step: self.k + 1,
+                    agent: c * CHUNK + off,
+                    resource: j,
+                });
+            }
+            total += p.sum_x;
+            clamped += p.clamped;
+        }
+        self.totals[j] = total;
+        self.clamped[j] += clamped;
+        Ok(())
+    }
+
+    /// Scaling factors for costs whose gradient couples resources: all gradients at
+    /// `xbar(k)` must be taken before any column moves on to `k+1`.
+    fn precompute_lambda(&mut self) -> Result<()> {
+        let (n, m, block) = (self.n, self.m, self.block);
+        let scenario = &*self.scenario;
+        let cost = scenario.agents().cost();
+        let avg = Columns::new(&self.average, n);
+        let acting = &self.acting;
+        let step = self.k;
+        let one = |b: usize, buf: &mut [f64]| -> Result<()> {
+            let lo = b * block;
+            let rows = buf.len() / m;
+            let x = avg.block(lo..lo + rows);
+            cost.gradient_block(lo..lo + rows, x, ColumnsMut::new(buf, rows))?;
+            if let Some(pos) = buf.iter().position(|g| !g.is_finite()) {
+                return Err(AimdError::NonFinite {
+                    quantity: "gradient",
+                    value: buf[pos],
+                    step: step + 1,
+                    agent: lo + pos % rows,
+                    resource: pos / rows,
+                });
+            }
+            for (j, r) in scenario.resources().iter().enumerate() {
+                if acting[j] {
+                    let col = &mut buf[j * rows..(j + 1) * rows];
+                    kernel::scaling_factors(r.gamma_norm, x.column(j), col, |i| {
+                        cost.gradient_ratio_at_zero(lo + i, j, x.block(i..i + 1))
+                    });
+                }
+            }
+            Ok(())
+        };
+        let buf = &mut self.lambda_buf;
+        if cost.is_thread_safe() && n >= PARALLEL_MIN_AGENTS {
+            let mut work = || {
+                buf.par_chunks_mut(block * m)
+                    .enumerate()
+                    .try_for_each(|(b, c)| one(b, c))
+            };
+            match &self.pool {
+                Some(p) => p.install(work),
+                None => work(),
+            }
+        } else {
+            buf.chunks_mut(block * m).enumerate().try_for_each(|(b, c)| one(b, c))
+        }
+    }
+
+    /// The current step `k` (the state is `x(k)`).
+    pub fn current_step(&self) -> u64 {
+        self.k
+    }
+
+    /// The scenario being simulated.
+    pub fn scenario(&self) -> &Arc<Scenario> {
+        &self.scenario
+    }
+
+    /// The algorithm.
+    pub fn algorithm(&self) -> Algorithm {
+        self.algorithm
+    }
+
+    /// Current demands `x(k)`, column-major `n x m`.
+    pub fn demand(&self) -> &[f64] {
+        &self.demand
+    }
+
+    /// Current running averages `xbar(k)`, column-major `n x m`.
+    pub fn average(&self) -> &[f64] {
+        &self.average
+    }
+
+    /// Total demand per resource, `sum_i x_ij(k)`.
+    pub fn total_demand(&self) -> &[f64] {
+        &self.totals
+    }
+
+    /// Capacity events (one-bits) the control unit has sent so far, per resource.
+    pub fn events(&self) -> &[u64] {
+        self.control.bits_sent()
+    }
+
+    /// Clamped `lambda` evaluations so far, per resource.
+    pub fn lambda_clamped(&self) -> &[u64] {
+        &self.clamped
+    }
+
+    /// The bits the agents acted on in the last step.
+    pub fn last_bits(&self) -> &[bool] {
+        &self.acting
+    }
+
+    /// Gradients at the current averages, `grad_j f_i(xbar_i(k))`, column-major `n x m`.
+    pub fn gradient_at_average(&self) -> Result<Vec<f64>> {
+        crate::metrics::gradient_matrix(self.scenario.agents().cost(), &self.average, self.n, self.block)
+    }
+
+    /// Gradient of agent `i` at its current average, into `out` (`m` values).
+    pub fn agent_gradient(&self, i: usize, out: &mut [f64]) -> Result<()> {
+        let x = Columns::new(&self.average, self.n).block(i..i + 1);
+        self.scenario
+            .agents()
+            .cost()
+            .gradient_block(i..i + 1, x, ColumnsMut::new(out, 1))
+    }
+
+    pub(crate) fn block_size(&self) -> usize {
+        self.block
+    }
+
+    pub(crate) fn in_pool<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
+        self.run_parallel(f)
+    }
+}

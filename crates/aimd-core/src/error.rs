@@ -1,0 +1,138 @@
+//! The one error type of the engine.
+
+use std::path::PathBuf;
+
+/// Result alias used throughout the engine.
+pub type Result<T, E = AimdError> = std::result::Result<T, E>;
+
+/// Everything that can go wrong, from a bad parameter to a solver failure.
+///
+/// Messages are written for the person who made the input: they name the parameter or
+/// file, the offending value and what was expected.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum AimdError {
+    /// A scalar parameter outside its allowed range.
+    #[error("{name} = {value} is out of range: expected {expected}")]
+    InvalidParameter {
+        /// Parameter path, e.g. `resources[1].beta`.
+        name: String,
+        /// The value as given.
+        value: String,
+        /// The allowed range, in words.
+        expected: String,
+    },
+    /// Input that is malformed as a whole (shapes, missing agents, inconsistent sizes).
+    #[error("{context}: {message}")]
+    InvalidInput {
+        /// What was being read or built.
+        context: String,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// A file could not be read or written.
+    #[error("cannot access {}: {source}", path.display())]
+    Io {
+        /// The path that was tried.
+        path: PathBuf,
+        /// The operating system's reason.
+        source: std::io::Error,
+    },
+    /// A line of an input file could not be parsed.
+    #[error("{}:{line}: {message}", path.display())]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line number.
+        line: u64,
+        /// What is wrong on that line.
+        message: String,
+    },
+    /// A demand, average, gradient or cost became NaN or infinite during a run.
+    #[error(
+        "non-finite {quantity} ({value}) at step {step}, agent {agent}, resource {resource}: \
+         the run was stopped (try a smaller alpha or Gamma, or check the cost functions)"
+    )]
+    NonFinite {
+        /// `demand`, `average`, `gradient` or `cost`.
+        quantity: &'static str,
+        /// The offending value.
+        value: f64,
+        /// Step at which it appeared.
+        step: u64,
+        /// Agent index (0-based).
+        agent: usize,
+        /// Resource index (0-based).
+        resource: usize,
+    },
+    /// The reference optimum could not be computed.
+    #[error("optimum ({method}) failed: {status}: {detail}")]
+    Solver {
+        /// `clarabel` or `separable`.
+        method: &'static str,
+        /// The solver's status (e.g. `PrimalInfeasible`, `MaxIterations`).
+        status: String,
+        /// Why it matters and what to try.
+        detail: String,
+    },
+    /// A user-supplied (custom) cost function failed.
+    #[error("custom cost function failed: {0}")]
+    Callback(String),
+}
+
+impl AimdError {
+    /// Shorthand for [`AimdError::InvalidParameter`].
+    pub fn parameter(name: impl Into<String>, value: impl std::fmt::Display, expected: impl Into<String>) -> Self {
+        Self::InvalidParameter {
+            name: name.into(),
+            value: value.to_string(),
+            expected: expected.into(),
+        }
+    }
+
+    /// Shorthand for [`AimdError::InvalidInput`].
+    pub fn input(context: impl Into<String>, message: impl Into<String>) -> Self {
+        Self::InvalidInput {
+            context: context.into(),
+            message: message.into(),
+        }
+    }
+
+    /// True for errors caused by the input (parameters, files), as opposed to failures
+    /// during a computation. Front ends map these to "bad input" exit codes / exceptions.
+    pub fn is_input_error(&self) -> bool {
+        matches!(
+            self,
+            Self::InvalidParameter { .. } | Self::InvalidInput { .. } | Self::Io { .. } | Self::Parse { .. }
+        )
+    }
+}
+
+/// Checks `lo < value < hi` style ranges and builds the error message in one place.
+pub(crate) mod check {
+    use super::{AimdError, Result};
+
+    pub fn positive(name: impl Into<String>, v: f64) -> Result<f64> {
+        if v.is_finite() && v > 0.0 {
+            Ok(v)
+        } else {
+            Err(AimdError::parameter(name, v, "a finite number > 0"))
+        }
+    }
+
+    pub fn beta(name: impl Into<String>, v: f64) -> Result<f64> {
+        if (0.0..1.0).contains(&v) {
+            Ok(v)
+        } else {
+            Err(AimdError::parameter(name, v, "a number in [0, 1)"))
+        }
+    }
+
+    pub fn threshold(name: impl Into<String>, v: f64) -> Result<f64> {
+        if v > 0.0 && v <= 1.0 {
+            Ok(v)
+        } else {
+            Err(AimdError::parameter(name, v, "a number in (0, 1]"))
+        }
+    }
+}

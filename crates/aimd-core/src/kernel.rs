@@ -1,0 +1,224 @@
+//! The per-chunk update loops: pure functions over slices, no allocation, no dispatch.
+//!
+//! One chunk is a fixed range of agents for one resource. The engine hands each chunk its
+//! demands `x`, averages `xbar` and, for a decrease, the raw scaling factors; the kernel
+//! updates both arrays in place and returns the chunk's partial sums. Partial sums are
+//! combined in chunk order, so results do not depend on how chunks are scheduled.
+
+/// Agents per chunk: a few tens of KB per array, so a chunk's working set stays in L1/L2.
+pub(crate) const CHUNK: usize = 2048;
+
+/// A per-agent or common parameter, resolved once per chunk.
+pub(crate) trait Param: Copy {
+    fn at(self, i: usize) -> f64;
+}
+
+impl Param for f64 {
+    #[inline(always)]
+    fn at(self, _i: usize) -> f64 {
+        self
+    }
+}
+
+impl Param for &[f64] {
+    #[inline(always)]
+    fn at(self, i: usize) -> f64 {
+        self[i]
+    }
+}
+
+/// What one chunk reports back.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct ChunkOut {
+    /// Sum of the new demands.
+    pub sum_x: f64,
+    /// Clamped `lambda` evaluations.
+    pub clamped: u64,
+    /// First non-finite value in the chunk: (offset, quantity, value).
+    pub bad: Option<(usize, &'static str, f64)>,
+}
+
+/// Sum with 8 independent lanes: vectorisable, and fixed-order so it is reproducible.
+#[inline]
+pub(crate) fn lane_sum(v: &[f64]) -> f64 {
+    let mut lanes = [0.0f64; 8];
+    let mut it = v.chunks_exact(8);
+    for c in &mut it {
+        for k in 0..8 {
+            lanes[k] += c[k];
+        }
+    }
+    let mut s = ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3])) + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]));
+    for &r in it.remainder() {
+        s += r;
+    }
+    s
+}
+
+/// The running average update of SPEC.md section 2, `((k+1) xbar + x) / (k+2)`.
+#[inline(always)]
+fn average(kp1: f64, kp2: f64, xbar: f64, x: f64) -> f64 {
+    (kp1 * xbar + x) / kp2
+}
+
+fn finish(x: &[f64], xbar: &[f64], clamped: u64) -> ChunkOut {
+    let sum_x = lane_sum(x);
+    // The sum of the averages is only a finiteness check: one add per element.
+    let sum_avg = lane_sum(xbar);
+    let mut out = ChunkOut {
+        sum_x,
+        clamped,
+        bad: None,
+    };
+    if !(sum_x.is_finite() && sum_avg.is_finite()) {
+        out.bad = first_non_finite(x, "demand").or_else(|| first_non_finite(xbar, "average"));
+    }
+    out
+}
+
+pub(crate) fn first_non_finite(v: &[f64], what: &'static str) -> Option<(usize, &'static str, f64)> {
+    v.iter().position(|a| !a.is_finite()).map(|i| (i, what, v[i]))
+}
+
+/// Additive increase, shared by every algorithm: `x += alpha`.
+#[inline]
+pub(crate) fn increase<A: Param>(x: &mut [f64], xbar: &mut [f64], alpha: A, kp1: f64, kp2: f64) -> ChunkOut {
+    let n = x.len();
+    let xbar = &mut xbar[..n];
+    for i in 0..n {
+        let xn = x[i] + alpha.at(i);
+        x[i] = xn;
+        xbar[i] = average(kp1, kp2, xbar[i], xn);
+    }
+    finish(x, xbar, 0)
+}
+
+/// Raw scaling factors `Gamma * grad / xbar` into `lambda` (in place over the gradients),
+/// with SPEC.md's rule where `xbar = 0`: `ratio_at_zero(i)` gives the finite limit of
+/// `grad / x` or `None` (then `lambda = 1`).
+#[inline]
+pub(crate) fn scaling_factors(
+    gamma_norm: f64,
+    xbar: &[f64],
+    grad_to_lambda: &mut [f64],
+    ratio_at_zero: impl Fn(usize) -> Option<f64>,
+) {
+    let n = grad_to_lambda.len();
+    let xbar = &xbar[..n];
+    let mut any_zero = false;
+    for i in 0..n {
+        grad_to_lambda[i] = gamma_norm * grad_to_lambda[i] / xbar[i];
+        any_zero |= xbar[i] == 0.0;
+    }
+    if any_zero {
+        for i in 0..n {
+            if xbar[i] == 0.0 {
+                grad_to_lambda[i] = ratio_at_zero(i).map_or(1.0, |r| gamma_norm * r);
+            }
+        }
+    }
+}
+
+#[inline(always)]
+fn clamp_lambda(raw: f64, clamped: &mut u64) -> f64 {
+    let lam = raw.clamp(0.0, 1.0);
+    // NaN compares unequal and is counted too; the finiteness check then stops the run.
+    *clamped += u64::from(lam != raw);
+    lam
+}
+
+/// D-AIMD decrease: `x *= lambda * beta + 1 - lambda`.
+#[inline]
+pub(crate) fn decrease_deterministic<B: Param>(
+    x: &mut [f64],
+    xbar: &mut [f64],
+    lambda_raw: &[f64],
+    beta: B,
+    kp1: f64,
+    kp2: f64,
+) -> ChunkOut {
+    let n = x.len();
+    let (xbar, lambda_raw) = (&mut xbar[..n], &lambda_raw[..n]);
+    let mut clamped = 0;
+    for i in 0..n {
+        let lam = clamp_lambda(lambda_raw[i], &mut clamped);
+        let xn = (lam * beta.at(i) + 1.0 - lam) * x[i];
+        x[i] = xn;
+        xbar[i] = average(kp1, kp2, xbar[i], xn);
+    }
+    finish(x, xbar, clamped)
+}
+
+/// S-AIMD decrease: with probability `lambda`, `x *= beta`; `uniform[i]` in `[0, 1)`.
+#[inline]
+pub(crate) fn decrease_stochastic<B: Param>(
+    x: &mut [f64],
+    xbar: &mut [f64],
+    lambda_raw: &[f64],
+    uniform: &[f64],
+    beta: B,
+    kp1: f64,
+    kp2: f64,
+) -> ChunkOut {
+    let n = x.len();
+    let (xbar, lambda_raw, uniform) = (&mut xbar[..n], &lambda_raw[..n], &uniform[..n]);
+    let mut clamped = 0;
+    for i in 0..n {
+        let lam = clamp_lambda(lambda_raw[i], &mut clamped);
+        let xn = if uniform[i] < lam { beta.at(i) * x[i] } else { x[i] };
+        x[i] = xn;
+        xbar[i] = average(kp1, kp2, xbar[i], xn);
+    }
+    finish(x, xbar, clamped)
+}
+
+/// Classic AIMD decrease: `lambda = 1`, `x *= beta`.
+#[inline]
+pub(crate) fn decrease_classic<B: Param>(x: &mut [f64], xbar: &mut [f64], beta: B, kp1: f64, kp2: f64) -> ChunkOut {
+    let n = x.len();
+    let xbar = &mut xbar[..n];
+    for i in 0..n {
+        let xn = beta.at(i) * x[i];
+        x[i] = xn;
+        xbar[i] = average(kp1, kp2, xbar[i], xn);
+    }
+    finish(x, xbar, 0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lane_sum_matches_plain_sum_on_exact_values() {
+        let v: Vec<f64> = (0..1037).map(f64::from).collect();
+        assert_eq!(lane_sum(&v), 1036.0 * 1037.0 / 2.0);
+        assert!(lane_sum(&[1.0, f64::NAN]).is_nan());
+    }
+
+    #[test]
+    fn zero_average_rule() {
+        let mut g = [4.0, 4.0, 4.0];
+        let xbar = [2.0, 0.0, 0.0];
+        scaling_factors(0.5, &xbar, &mut g, |i| if i == 1 { Some(6.0) } else { None });
+        assert_eq!(g, [1.0, 3.0, 1.0]);
+    }
+
+    #[test]
+    fn clamping_counts() {
+        let mut x = [1.0, 1.0, 1.0];
+        let mut xb = [1.0, 1.0, 1.0];
+        let out = decrease_deterministic(&mut x, &mut xb, &[-0.5, 0.5, 2.0], 0.5, 1.0, 2.0);
+        assert_eq!(out.clamped, 2);
+        assert_eq!(x, [1.0, 0.75, 0.5]);
+        assert!(out.bad.is_none());
+    }
+
+    #[test]
+    fn non_finite_is_located() {
+        let mut x = [1.0, f64::INFINITY];
+        let mut xb = [1.0, 1.0];
+        let out = increase(&mut x, &mut xb, 1.0, 1.0, 2.0);
+        assert_eq!(out.bad.map(|b| (b.0, b.1)), Some((1, "demand")));
+    }
+}

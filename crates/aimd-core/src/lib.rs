@@ -1,0 +1,57 @@
+//! # aimd-core
+//!
+//! The engine of **aimd**: distributed multi-resource allocation by additive increase,
+//! multiplicative decrease, following `SPEC.md` (Alam, Shorten, Wirth, Yu, Allerton 2018).
+//!
+//! `n` agents share `m` resources. Each agent has a private convex cost. Every step the
+//! [`ControlUnit`] compares the total demand of each resource with its capacity and
+//! broadcasts one bit per resource through the [`SignalPath`]; agents increase their demand
+//! by `alpha_j` or, on an event, back off deterministically (D-AIMD), randomly (S-AIMD) or
+//! always (classic AIMD). Their running averages approach the social optimum, which
+//! [`optimum::solve`] computes centrally as the yardstick.
+//!
+//! ```
+//! use aimd_core::{simulate, Algorithm, RunConfig, Scenario};
+//! use std::sync::Arc;
+//!
+//! let scenario = Arc::new(Scenario::paper(1)?); // 60 tourist agents, RAM/CPU/disk
+//! let mut config = RunConfig::new(Algorithm::Deterministic, 1_000);
+//! config.optimum = None;
+//! let result = simulate(&scenario, &config)?;
+//! assert_eq!(result.steps, 1_000);
+//! assert!(result.events.iter().all(|&e| e > 0));
+//! # Ok::<(), aimd_core::AimdError>(())
+//! ```
+
+mod columns;
+mod config;
+mod control;
+pub mod cost;
+mod draws;
+mod engine;
+mod error;
+mod kernel;
+mod metrics;
+pub mod optimum;
+mod resource;
+mod results;
+mod scenario;
+mod simulate;
+mod timeseries;
+
+pub use columns::{Columns, ColumnsMut};
+pub use config::{Algorithm, MAX_DELAY, OptimumMethod, RunConfig};
+pub use control::{ControlUnit, SignalPath};
+pub use cost::{
+    Cost, CostModel, CoupledQuadratic, CustomCost, Gradient, SeparableCost, SeparablePolynomial, Term, Tourist,
+    TouristType, read_terms_csv, write_terms_csv,
+};
+pub use engine::Engine;
+pub use error::{AimdError, Result};
+pub use metrics::{Distance, GradientStats, Record};
+pub use optimum::{Optimum, SolveOptions, SolvedBy};
+pub use resource::Resource;
+pub use results::{RunResult, Trace};
+pub use scenario::{Agents, Scenario};
+pub use simulate::{Observer, Simulation, record, simulate};
+pub use timeseries::{TIMESERIES_COLUMNS, Timeseries};

@@ -1,0 +1,310 @@
+//! What is measured at a recorded step: consensus of derivatives, social costs and the
+//! distance to the reference optimum. Reductions run over fixed blocks of agents and are
+//! combined in block order, so the numbers do not depend on the thread count.
+
+use crate::columns::{Columns, ColumnsMut};
+use crate::cost::{Cost, CostModel, Gradient};
+use crate::error::{AimdError, Result};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Summary of `grad_j f_i(xbar_i)` across agents for one resource.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GradientStats {
+    /// Smallest derivative.
+    pub min: f64,
+    /// Largest derivative.
+    pub max: f64,
+    /// Mean derivative.
+    pub mean: f64,
+    /// Population standard deviation.
+    pub std: f64,
+    /// Relative spread `(max - min) / |mean|` (0 when all are equal, including all 0).
+    pub spread: f64,
+}
+
+/// Distance of the averages to the reference optimum `x*`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Distance {
+    /// Per resource, `sum_i |xbar_ij - x*_ij| / sum_i x*_ij`.
+    pub mean_rel: Vec<f64>,
+    /// Per resource, `max_i |xbar_ij - x*_ij|`.
+    pub max_abs: Vec<f64>,
+    /// `sum_i f_i(xbar_i) / sum_i f_i(x*_i)`.
+    pub cost_ratio: f64,
+}
+
+/// The metrics of one recorded step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Record {
+    /// The step `k` (state `x(k)`).
+    pub step: u64,
+    /// Per resource, `sum_i x_ij(k)`.
+    pub total_demand: Vec<f64>,
+    /// Per resource, capacity events sent so far.
+    pub events: Vec<u64>,
+    /// Per resource, `sum_i xbar_ij(k)`.
+    pub sum_average: Vec<f64>,
+    /// Per resource, the consensus of derivatives at the averages.
+    pub gradient: Vec<GradientStats>,
+    /// Per resource, clamped `lambda` evaluations so far.
+    pub lambda_clamped: Vec<u64>,
+    /// Social cost of the averages, `sum_i f_i(xbar_i(k))`.
+    pub cost_average: f64,
+    /// Social cost of the current demands, `sum_i f_i(x_i(k))`.
+    pub cost_demand: f64,
+    /// Distance to the optimum, when one was computed.
+    pub distance: Option<Distance>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Moments {
+    count: f64,
+    mean: f64,
+    m2: f64,
+    min: f64,
+    max: f64,
+}
+
+impl Moments {
+    const EMPTY: Self = Self {
+        count: 0.0,
+        mean: 0.0,
+        m2: 0.0,
+        min: f64::INFINITY,
+        max: f64::NEG_INFINITY,
+    };
+
+    fn of(v: &[f64]) -> Self {
+        let mut s = Self::EMPTY;
+        for &x in v {
+            s.count += 1.0;
+            let d = x - s.mean;
+            s.mean += d / s.count;
+            s.m2 += d * (x - s.mean);
+            s.min = s.min.min(x);
+            s.max = s.max.max(x);
+        }
+        s
+    }
+
+    /// Chan et al.'s pairwise combination.
+    fn merge(self, o: Self) -> Self {
+        if o.count == 0.0 {
+            return self;
+        }
+        if self.count == 0.0 {
+            return o;
+        }
+        let count = self.count + o.count;
+        let d = o.mean - self.mean;
+        Self {
+            count,
+            mean: self.mean + d * o.count / count,
+            m2: self.m2 + o.m2 + d * d * self.count * o.count / count,
+            min: self.min.min(o.min),
+            max: self.max.max(o.max),
+        }
+    }
+
+    fn stats(self) -> GradientStats {
+        let std = (self.m2 / self.count).max(0.0).sqrt();
+        let range = self.max - self.min;
+        let spread = if range == 0.0 { 0.0 } else { range / self.mean.abs() };
+        GradientStats {
+            min: self.min,
+            max: self.max,
+            mean: self.mean,
+            std,
+            spread,
+        }
+    }
+}
+
+struct BlockMetrics {
+    grad: Vec<Moments>,
+    sum_avg: Vec<f64>,
+    cost_avg: f64,
+    cost_dem: f64,
+    abs_dist: Vec<f64>,
+    max_abs: Vec<f64>,
+    sum_opt: Vec<f64>,
+}
+
+/// Inputs of a record pass.
+pub(crate) struct RecordInput<'a> {
+    pub cost: &'a CostModel,
+    pub n: usize,
+    pub m: usize,
+    pub block: usize,
+    pub step: u64,
+    pub demand: &'a [f64],
+    pub average: &'a [f64],
+    pub optimum: Option<(&'a [f64], f64)>,
+}
+
+fn non_finite(quantity: &'static str, value: f64, step: u64, agent: usize, resource: usize) -> AimdError {
+    AimdError::NonFinite {
+        quantity,
+        value,
+        step,
+        agent,
+        resource,
+    }
+}
+
+fn block_metrics(inp: &RecordInput<'_>, b: usize) -> Result<BlockMetrics> {
+    let (n, m) = (inp.n, inp.m);
+    let lo = b * inp.block;
+    let hi = (lo + inp.block).min(n);
+    let rows = hi - lo;
+    let avg = Columns::new(inp.average, n).block(lo..hi);
+    let dem = Columns::new(inp.demand, n).block(lo..hi);
+    let mut g = vec![0.0; rows * m];
+    inp.cost.gradient_block(lo..hi, avg, ColumnsMut::new(&mut g, rows))?;
+    let mut c = vec![0.0; rows];
+    inp.cost.cost_block(lo..hi, avg, &mut c)?;
+    let cost_avg: f64 = c.iter().sum();
+    if !cost_avg.is_finite() {
+        let i = c.iter().position(|v| !v.is_finite()).unwrap_or(0);
+        return Err(non_finite("cost", c[i], inp.step, lo + i, 0));
+    }
+    inp.cost.cost_block(lo..hi, dem, &mut c)?;
+    let cost_dem: f64 = c.iter().sum();
+    let mut out = BlockMetrics {
+        grad: Vec::with_capacity(m),
+        sum_avg: Vec::with_capacity(m),
+        cost_avg,
+        cost_dem,
+        abs_dist: vec![0.0; m],
+        max_abs: vec![0.0; m],
+        sum_opt: vec![0.0; m],
+    };
+    for j in 0..m {
+        let gj = &g[j * rows..(j + 1) * rows];
+        if let Some(i) = gj.iter().position(|v| !v.is_finite()) {
+            return Err(non_finite("gradient", gj[i], inp.step, lo + i, j));
+        }
+        out.grad.push(Moments::of(gj));
+        out.sum_avg.push(avg.column(j).iter().sum());
+        if let Some((xs, _)) = inp.optimum {
+            let xs = Columns::new(xs, n).block(lo..hi).column(j);
+            for (a, s) in avg.column(j).iter().zip(xs) {
+                let d = (a - s).abs();
+                out.abs_dist[j] += d;
+                out.max_abs[j] = out.max_abs[j].max(d);
+                out.sum_opt[j] += s;
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Runs the record pass (the caller provides the thread pool context).
+pub(crate) fn record(inp: &RecordInput<'_>, total_demand: &[f64], events: &[u64], clamped: &[u64]) -> Result<Record> {
+    let blocks = inp.n.div_ceil(inp.block);
+    let parts: Vec<BlockMetrics> = if inp.cost.is_thread_safe() && blocks > 1 {
+        (0..blocks)
+            .into_par_iter()
+            .map(|b| block_metrics(inp, b))
+            .collect::<Result<_>>()?
+    } else {
+        (0..blocks).map(|b| block_metrics(inp, b)).collect::<Result<_>>()?
+    };
+    let m = inp.m;
+    let mut grad = vec![Moments::EMPTY; m];
+    let mut sum_avg = vec![0.0; m];
+    let (mut cost_avg, mut cost_dem) = (0.0, 0.0);
+    let mut abs = vec![0.0; m];
+    let mut max_abs = vec![0.0f64; m];
+    let mut sum_opt = vec![0.0; m];
+    for p in &parts {
+        for j in 0..m {
+            grad[j] = grad[j].merge(p.grad[j]);
+            sum_avg[j] += p.sum_avg[j];
+            abs[j] += p.abs_dist[j];
+            max_abs[j] = max_abs[j].max(p.max_abs[j]);
+            sum_opt[j] += p.sum_opt[j];
+        }
+        cost_avg += p.cost_avg;
+        cost_dem += p.cost_dem;
+    }
+    let distance = inp.optimum.map(|(_, opt_cost)| Distance {
+        mean_rel: abs.iter().zip(&sum_opt).map(|(a, s)| a / s).collect(),
+        max_abs,
+        cost_ratio: cost_avg / opt_cost,
+    });
+    Ok(Record {
+        step: inp.step,
+        total_demand: total_demand.to_vec(),
+        events: events.to_vec(),
+        sum_average: sum_avg,
+        gradient: grad.into_iter().map(Moments::stats).collect(),
+        lambda_clamped: clamped.to_vec(),
+        cost_average: cost_avg,
+        cost_demand: cost_dem,
+        distance,
+    })
+}
+
+/// `sum_i f_i(x_i)` with the fixed block reduction.
+pub(crate) fn social_cost(cost: &CostModel, x: &[f64], n: usize, block: usize) -> Result<f64> {
+    let blocks = n.div_ceil(block);
+    let one = |b: usize| -> Result<f64> {
+        let lo = b * block;
+        let hi = (lo + block).min(n);
+        let mut c = vec![0.0; hi - lo];
+        cost.cost_block(lo..hi, Columns::new(x, n).block(lo..hi), &mut c)?;
+        Ok(c.iter().sum())
+    };
+    let parts: Vec<f64> = if cost.is_thread_safe() && blocks > 1 {
+        (0..blocks).into_par_iter().map(one).collect::<Result<_>>()?
+    } else {
+        (0..blocks).map(one).collect::<Result<_>>()?
+    };
+    Ok(parts.iter().sum())
+}
+
+/// Gradients of all agents at `x`, column-major.
+pub(crate) fn gradient_matrix(cost: &CostModel, x: &[f64], n: usize, block: usize) -> Result<Vec<f64>> {
+    let m = cost.n_resources();
+    let mut out = vec![0.0; n * m];
+    let mut buf = vec![0.0; block.min(n) * m];
+    let mut lo = 0;
+    while lo < n {
+        let hi = (lo + block).min(n);
+        let rows = hi - lo;
+        let b = &mut buf[..rows * m];
+        cost.gradient_block(lo..hi, Columns::new(x, n).block(lo..hi), ColumnsMut::new(b, rows))?;
+        for j in 0..m {
+            out[j * n + lo..j * n + hi].copy_from_slice(&b[j * rows..(j + 1) * rows]);
+        }
+        lo = hi;
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn merged_moments_equal_direct() {
+        let v: Vec<f64> = (0..1000).map(|i| ((i * 37) % 101) as f64 * 0.1).collect();
+        let direct = Moments::of(&v).stats();
+        let merged = v
+            .chunks(64)
+            .map(Moments::of)
+            .fold(Moments::EMPTY, Moments::merge)
+            .stats();
+        let mean = v.iter().sum::<f64>() / 1000.0;
+        let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / 1000.0;
+        for s in [direct, merged] {
+            assert!((s.mean - mean).abs() < 1e-12);
+            assert!((s.std - var.sqrt()).abs() < 1e-12);
+            assert_eq!((s.min, s.max), (0.0, 10.0));
+            assert!((s.spread - 10.0 / mean).abs() < 1e-12);
+        }
+        assert_eq!(Moments::of(&[2.0, 2.0]).stats().spread, 0.0);
+    }
+}

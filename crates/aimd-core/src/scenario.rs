@@ -1,0 +1,197 @@
+//! What is simulated: the resources and the agents sharing them.
+
+use crate::cost::{CostModel, CoupledQuadratic, CustomCost, SeparablePolynomial, Tourist};
+use crate::error::{AimdError, Result, check};
+use crate::resource::Resource;
+use std::sync::Arc;
+
+/// The agents: their private costs and, optionally, their own AIMD parameters.
+#[derive(Debug, Clone)]
+pub struct Agents {
+    cost: CostModel,
+    alpha: Option<Arc<Vec<f64>>>,
+    beta: Option<Arc<Vec<f64>>>,
+}
+
+impl Agents {
+    /// Agents with the given costs, using the resources' common `alpha_j`, `beta_j`.
+    pub fn new(cost: CostModel) -> Self {
+        Self {
+            cost,
+            alpha: None,
+            beta: None,
+        }
+    }
+
+    /// The paper's tourist population of `n` agents drawn from `seed`.
+    ///
+    /// ```
+    /// # use aimd_core::Agents;
+    /// let agents = Agents::tourist(60, 1)?;
+    /// assert_eq!((agents.n_agents(), agents.n_resources()), (60, 3));
+    /// # Ok::<(), aimd_core::AimdError>(())
+    /// ```
+    pub fn tourist(n: usize, seed: u64) -> Result<Self> {
+        Ok(Self::separable(Tourist::generate(n, seed)?.costs()?))
+    }
+
+    /// Agents with separable polynomial costs.
+    pub fn separable(costs: SeparablePolynomial) -> Self {
+        Self::new(CostModel::Separable(Arc::new(costs)))
+    }
+
+    /// Agents with coupled quadratic costs.
+    pub fn quadratic(costs: CoupledQuadratic) -> Self {
+        Self::new(CostModel::Quadratic(Arc::new(costs)))
+    }
+
+    /// Agents with a user-supplied cost family.
+    pub fn custom(costs: Arc<dyn CustomCost>) -> Result<Self> {
+        if costs.n_agents() == 0 || costs.n_resources() == 0 {
+            return Err(AimdError::input(
+                "custom costs",
+                format!(
+                    "need n >= 1 and m >= 1, got n = {}, m = {}",
+                    costs.n_agents(),
+                    costs.n_resources()
+                ),
+            ));
+        }
+        Ok(Self::new(CostModel::Custom(costs)))
+    }
+
+    /// Gives every agent its own additive increase: `alpha[i*m + j]` for agent `i`,
+    /// resource `j` (all `> 0`).
+    pub fn with_alpha(mut self, alpha: Vec<f64>) -> Result<Self> {
+        self.alpha = Some(Arc::new(
+            self.per_agent("alpha", alpha, |name, v| check::positive(name, v))?,
+        ));
+        Ok(self)
+    }
+
+    /// Gives every agent its own multiplicative decrease: `beta[i*m + j]` in `[0, 1)`.
+    pub fn with_beta(mut self, beta: Vec<f64>) -> Result<Self> {
+        self.beta = Some(Arc::new(self.per_agent("beta", beta, |name, v| check::beta(name, v))?));
+        Ok(self)
+    }
+
+    /// Validates agent-major values and stores them column-major (`[j*n + i]`).
+    fn per_agent(&self, what: &str, v: Vec<f64>, ok: impl Fn(String, f64) -> Result<f64>) -> Result<Vec<f64>> {
+        let (n, m) = (self.n_agents(), self.n_resources());
+        if v.len() != n * m {
+            return Err(AimdError::input(
+                format!("per-agent {what}"),
+                format!("{} values given, expected n*m = {}", v.len(), n * m),
+            ));
+        }
+        let mut out = vec![0.0; n * m];
+        for i in 0..n {
+            for j in 0..m {
+                out[j * n + i] = ok(format!("agents[{i}].{what}[{j}]"), v[i * m + j])?;
+            }
+        }
+        Ok(out)
+    }
+
+    /// The cost model.
+    pub fn cost(&self) -> &CostModel {
+        &self.cost
+    }
+
+    /// Number of agents `n`.
+    pub fn n_agents(&self) -> usize {
+        self.cost.n_agents()
+    }
+
+    /// Number of resources `m` the costs are defined over.
+    pub fn n_resources(&self) -> usize {
+        self.cost.n_resources()
+    }
+
+    /// Per-agent additive increase, column-major, if set.
+    pub fn alpha(&self) -> Option<&[f64]> {
+        self.alpha.as_deref().map(Vec::as_slice)
+    }
+
+    /// Per-agent multiplicative decrease, column-major, if set.
+    pub fn beta(&self) -> Option<&[f64]> {
+        self.beta.as_deref().map(Vec::as_slice)
+    }
+}
+
+/// Resources plus the agents that share them: everything a run needs besides its
+/// [`RunConfig`](crate::RunConfig).
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    resources: Vec<Resource>,
+    agents: Agents,
+}
+
+impl Scenario {
+    /// Checks the resources and that the agents' costs cover exactly these resources.
+    ///
+    /// ```
+    /// # use aimd_core::{Agents, Resource, Scenario};
+    /// let s = Scenario::new(Resource::paper(), Agents::tourist(60, 1)?)?;
+    /// assert_eq!(s.n_resources(), 3);
+    /// let two = Resource::paper()[..2].to_vec();
+    /// assert!(Scenario::new(two, Agents::tourist(60, 1)?).is_err());
+    /// # Ok::<(), aimd_core::AimdError>(())
+    /// ```
+    pub fn new(resources: Vec<Resource>, agents: Agents) -> Result<Self> {
+        if resources.is_empty() {
+            return Err(AimdError::input("scenario", "no resources"));
+        }
+        for (j, r) in resources.iter().enumerate() {
+            r.validate(&format!("resources[{j}]"))?;
+            if resources[..j].iter().any(|o| o.name == r.name) {
+                return Err(AimdError::parameter(
+                    format!("resources[{j}].name"),
+                    format!("{:?}", r.name),
+                    "a name not used by another resource",
+                ));
+            }
+        }
+        if agents.n_resources() != resources.len() {
+            return Err(AimdError::input(
+                "scenario",
+                format!(
+                    "the agents' costs are defined over {} resources but {} resources are given",
+                    agents.n_resources(),
+                    resources.len()
+                ),
+            ));
+        }
+        Ok(Self { resources, agents })
+    }
+
+    /// The paper's experiment: 60 tourist agents from `seed` over RAM, CPU and disk.
+    pub fn paper(seed: u64) -> Result<Self> {
+        Self::new(Resource::paper(), Agents::tourist(60, seed)?)
+    }
+
+    /// The resources.
+    pub fn resources(&self) -> &[Resource] {
+        &self.resources
+    }
+
+    /// The agents.
+    pub fn agents(&self) -> &Agents {
+        &self.agents
+    }
+
+    /// Number of agents `n`.
+    pub fn n_agents(&self) -> usize {
+        self.agents.n_agents()
+    }
+
+    /// Number of resources `m`.
+    pub fn n_resources(&self) -> usize {
+        self.resources.len()
+    }
+
+    /// The capacities `C_j`.
+    pub fn capacities(&self) -> Vec<f64> {
+        self.resources.iter().map(|r| r.capacity).collect()
+    }
+}

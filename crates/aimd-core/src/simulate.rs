@@ -1,0 +1,171 @@
+//! Running a whole configuration: steps, records, traces, optimum, interruption.
+
+use crate::config::RunConfig;
+use crate::engine::Engine;
+use crate::error::Result;
+use crate::metrics::{self, Record, RecordInput};
+use crate::optimum::{self, Optimum};
+use crate::results::{RunResult, Trace};
+use crate::scenario::Scenario;
+use std::ops::ControlFlow;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Watches a run between steps: progress reporting, interruption (return `Break` to stop
+/// at this step boundary; the result is then marked incomplete).
+pub trait Observer {
+    /// Called after every step with the step just reached and the steps requested.
+    fn on_step(&mut self, step: u64, steps: u64) -> ControlFlow<()> {
+        let _ = (step, steps);
+        ControlFlow::Continue(())
+    }
+}
+
+/// An observer that never interrupts.
+impl Observer for () {}
+
+/// A configured run, ready to go; [`simulate`] is the one-call form.
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    scenario: Arc<Scenario>,
+    config: RunConfig,
+    optimum: Option<Arc<Optimum>>,
+}
+
+impl Simulation {
+    /// Validates `config` against `scenario`.
+    pub fn new(scenario: Arc<Scenario>, config: RunConfig) -> Result<Self> {
+        config.validate(scenario.n_agents())?;
+        Ok(Self {
+            scenario,
+            config,
+            optimum: None,
+        })
+    }
+
+    /// Uses an optimum computed earlier (several runs over the same agents share one),
+    /// instead of solving again when `config.optimum` is set.
+    pub fn with_optimum(mut self, optimum: Arc<Optimum>) -> Self {
+        self.optimum = Some(optimum);
+        self
+    }
+
+    /// Carries out the run.
+    pub fn run(&self, observer: &mut dyn Observer) -> Result<RunResult> {
+        let optimum = match (&self.optimum, self.config.optimum) {
+            (Some(o), _) => Some(o.clone()),
+            (None, Some(method)) => Some(Arc::new(optimum::solve(&self.scenario, method)?)),
+            (None, None) => None,
+        };
+        let mut engine = Engine::new(self.scenario.clone(), &self.config)?;
+        let (n, m) = (self.scenario.n_agents(), self.scenario.n_resources());
+        let cost = self.scenario.agents().cost();
+        let optimum_cost = match &optimum {
+            Some(o) => Some(engine.in_pool(|| metrics::social_cost(cost, &o.x, n, engine.block_size()))?),
+            None => None,
+        };
+        let steps = self.config.steps;
+        let every = self.config.record_every;
+        let start = Instant::now();
+        let mut traces: Vec<Trace> = self
+            .config
+            .trace
+            .iter()
+            .map(|&agent| {
+                let cap = (steps as usize + 1).saturating_mul(m);
+                Trace {
+                    agent,
+                    demand: Vec::with_capacity(cap),
+                    average: Vec::with_capacity(cap),
+                    gradient: Vec::with_capacity(cap),
+                }
+            })
+            .collect();
+        let mut records = Vec::with_capacity((steps / every) as usize + 2);
+        let mut grad = vec![0.0; m];
+        let take_traces = |engine: &Engine, traces: &mut [Trace], grad: &mut [f64]| -> Result<()> {
+            for t in traces.iter_mut() {
+                let i = t.agent;
+                engine.agent_gradient(i, grad)?;
+                for j in 0..m {
+                    t.demand.push(engine.demand()[j * n + i]);
+                    t.average.push(engine.average()[j * n + i]);
+                }
+                t.gradient.extend_from_slice(grad);
+            }
+            Ok(())
+        };
+        take_traces(&engine, &mut traces, &mut grad)?;
+        let mut complete = true;
+        while engine.current_step() < steps {
+            engine.step()?;
+            let k = engine.current_step();
+            take_traces(&engine, &mut traces, &mut grad)?;
+            if k % every == 0 || k == steps {
+                records.push(record(&engine, optimum.as_deref(), optimum_cost)?);
+            }
+            if k < steps && observer.on_step(k, steps).is_break() {
+                complete = false;
+                break;
+            }
+        }
+        let k = engine.current_step();
+        if records.last().map(|r| r.step) != Some(k) && k > 0 {
+            records.push(record(&engine, optimum.as_deref(), optimum_cost)?);
+        }
+        let gradient = engine.in_pool(|| engine.gradient_at_average())?;
+        let wall_seconds = start.elapsed().as_secs_f64();
+        Ok(RunResult {
+            algorithm: self.config.algorithm,
+            requested_steps: steps,
+            steps: k,
+            complete,
+            n_agents: n,
+            resources: self.scenario.resources().iter().map(|r| r.name.clone()).collect(),
+            events: engine.events().to_vec(),
+            lambda_clamped: engine.lambda_clamped().to_vec(),
+            records,
+            traces,
+            demand: engine.demand().to_vec(),
+            average: engine.average().to_vec(),
+            gradient,
+            optimum,
+            optimum_cost,
+            wall_seconds,
+        })
+    }
+}
+
+/// The metrics of the engine's current state.
+pub fn record(engine: &Engine, optimum: Option<&Optimum>, optimum_cost: Option<f64>) -> Result<Record> {
+    let scenario = engine.scenario();
+    let inp = RecordInput {
+        cost: scenario.agents().cost(),
+        n: scenario.n_agents(),
+        m: scenario.n_resources(),
+        block: engine.block_size(),
+        step: engine.current_step(),
+        demand: engine.demand(),
+        average: engine.average(),
+        optimum: optimum.zip(optimum_cost).map(|(o, c)| (o.x.as_slice(), c)),
+    };
+    engine.in_pool(|| metrics::record(&inp, engine.total_demand(), engine.events(), engine.lambda_clamped()))
+}
+
+/// Runs `config` on `scenario` to the end.
+///
+/// ```
+/// # use aimd_core::{simulate, Algorithm, RunConfig, Scenario};
+/// # use std::sync::Arc;
+/// let scenario = Arc::new(Scenario::paper(1)?);
+/// let mut config = RunConfig::new(Algorithm::Deterministic, 2_000);
+/// config.optimum = None;
+/// let result = simulate(&scenario, &config)?;
+/// let last = result.last_record().unwrap();
+/// assert_eq!(last.step, 2_000);
+/// assert!((last.sum_average[0] / 32.0 - 1.0).abs() < 0.1); // RAM averages near capacity
+/// # Ok::<(), aimd_core::AimdError>(())
+/// ```
+pub fn simulate(scenario: &Arc<Scenario>, config: &RunConfig) -> Result<RunResult> {
+    Simulation::new(scenario.clone(), config.clone())?.run(&mut ())
+}

@@ -1,0 +1,125 @@
+//! The recorded metrics in long format (one row per recorded step and resource): the
+//! layout of the CLI's `timeseries.csv` and of the Python `timeseries` dict.
+
+use crate::metrics::Record;
+
+/// Column names, in file order.
+pub const TIMESERIES_COLUMNS: [&str; 16] = [
+    "step",
+    "resource",
+    "total_demand",
+    "events",
+    "sum_average",
+    "grad_min",
+    "grad_max",
+    "grad_mean",
+    "grad_std",
+    "grad_spread",
+    "mean_rel_distance",
+    "max_abs_distance",
+    "cost_ratio",
+    "lambda_clamped",
+    "cost_average",
+    "cost_demand",
+];
+
+/// Long-format columns built from a run's records. `resource` is the resource index;
+/// the distance columns are `None` when the run had no optimum. `cost_ratio`,
+/// `cost_average` and `cost_demand` are per step and repeat on each resource's row.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Timeseries {
+    /// Step `k`.
+    pub step: Vec<u64>,
+    /// Resource index `j`.
+    pub resource: Vec<usize>,
+    /// `sum_i x_ij(k)`.
+    pub total_demand: Vec<f64>,
+    /// Capacity events sent so far.
+    pub events: Vec<u64>,
+    /// `sum_i xbar_ij(k)`.
+    pub sum_average: Vec<f64>,
+    /// Smallest derivative at the averages.
+    pub grad_min: Vec<f64>,
+    /// Largest derivative.
+    pub grad_max: Vec<f64>,
+    /// Mean derivative.
+    pub grad_mean: Vec<f64>,
+    /// Standard deviation of the derivatives.
+    pub grad_std: Vec<f64>,
+    /// `(max - min) / |mean|`.
+    pub grad_spread: Vec<f64>,
+    /// `sum_i |xbar_ij - x*_ij| / sum_i x*_ij`.
+    pub mean_rel_distance: Option<Vec<f64>>,
+    /// `max_i |xbar_ij - x*_ij|`.
+    pub max_abs_distance: Option<Vec<f64>>,
+    /// `sum_i f_i(xbar_i) / sum_i f_i(x*_i)`.
+    pub cost_ratio: Option<Vec<f64>>,
+    /// Clamped `lambda` evaluations so far.
+    pub lambda_clamped: Vec<u64>,
+    /// `sum_i f_i(xbar_i(k))`.
+    pub cost_average: Vec<f64>,
+    /// `sum_i f_i(x_i(k))`.
+    pub cost_demand: Vec<f64>,
+}
+
+impl Timeseries {
+    /// Flattens records (all with the same number of resources) into columns.
+    ///
+    /// ```
+    /// # use aimd_core::{simulate, Algorithm, RunConfig, Scenario, Timeseries};
+    /// # use std::sync::Arc;
+    /// let s = Arc::new(Scenario::paper(1)?);
+    /// let mut c = RunConfig::new(Algorithm::Deterministic, 100);
+    /// c.record_every = 10;
+    /// c.optimum = None;
+    /// let ts = Timeseries::from_records(&simulate(&s, &c)?.records);
+    /// assert_eq!(ts.step.len(), 10 * 3);
+    /// assert_eq!(&ts.step[..4], &[10, 10, 10, 20]);
+    /// assert!(ts.cost_ratio.is_none());
+    /// # Ok::<(), aimd_core::AimdError>(())
+    /// ```
+    pub fn from_records(records: &[Record]) -> Self {
+        let mut t = Timeseries::default();
+        let with_distance = records.first().is_some_and(|r| r.distance.is_some());
+        let (mut rel, mut max_abs, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
+        for r in records {
+            for j in 0..r.total_demand.len() {
+                t.step.push(r.step);
+                t.resource.push(j);
+                t.total_demand.push(r.total_demand[j]);
+                t.events.push(r.events[j]);
+                t.sum_average.push(r.sum_average[j]);
+                let g = &r.gradient[j];
+                t.grad_min.push(g.min);
+                t.grad_max.push(g.max);
+                t.grad_mean.push(g.mean);
+                t.grad_std.push(g.std);
+                t.grad_spread.push(g.spread);
+                if let (true, Some(d)) = (with_distance, &r.distance) {
+                    rel.push(d.mean_rel[j]);
+                    max_abs.push(d.max_abs[j]);
+                    ratio.push(d.cost_ratio);
+                }
+                t.lambda_clamped.push(r.lambda_clamped[j]);
+                t.cost_average.push(r.cost_average);
+                t.cost_demand.push(r.cost_demand);
+            }
+        }
+        if with_distance {
+            t.mean_rel_distance = Some(rel);
+            t.max_abs_distance = Some(max_abs);
+            t.cost_ratio = Some(ratio);
+        }
+        t
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.step.len()
+    }
+
+    /// Whether there are no rows.
+    pub fn is_empty(&self) -> bool {
+        self.step.is_empty()
+    }
+}

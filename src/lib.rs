@@ -1,0 +1,2 @@
+//! Facade over [`aimd_core`]: `use aimd::*` gives the whole engine.
+pub use aimd_core::*;
