@@ -36,6 +36,7 @@ pub mod optimum;
 mod resource;
 mod results;
 mod scenario;
+mod scenario_file;
 mod simulate;
 mod timeseries;
 
@@ -53,5 +54,6 @@ pub use optimum::{Optimum, SolveOptions, SolvedBy};
 pub use resource::Resource;
 pub use results::{RunResult, Trace};
 pub use scenario::{Agents, Scenario};
+pub use scenario_file::{AgentSource, NamedRun, ScenarioFile, example_scenario};
 pub use simulate::{Observer, Simulation, record, simulate};
 pub use timeseries::{TIMESERIES_COLUMNS, Timeseries};

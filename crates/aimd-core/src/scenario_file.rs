@@ -1,0 +1,641 @@
+//! The TOML scenario format, shared by the command-line tool and the Python bindings.
+//!
+//! A scenario file names the resources, the agents and one or several runs over them:
+//!
+//! ```toml
+//! [[resources]]
+//! name = "RAM"
+//! capacity = 32
+//! alpha = 0.025
+//! beta = 0.7
+//! gamma_norm = 0.011111111111111112   # the paper's Gamma = 1/90 ("Gamma" is accepted too)
+//! threshold = 1.0                     # optional, gamma_j in (0, 1], default 1
+//!
+//! [agents]
+//! tourist = { count = 60, seed = 1 }  # or: csv = "agents.csv" (relative to this file)
+//!
+//! [defaults]                          # optional: values every run inherits
+//! steps = 30000
+//!
+//! [[runs]]
+//! name = "d-aimd"
+//! algorithm = "deterministic"
+//! ```
+//!
+//! Every key, its type, default and range is documented in `docs/cli.md`. Unknown keys are
+//! errors, TOML syntax errors keep the parser's line and column, and values outside their
+//! range are reported with their key path (e.g. `resources[1].beta`).
+
+use crate::config::{Algorithm, OptimumMethod, RunConfig};
+use crate::cost::read_terms_csv;
+use crate::error::{AimdError, Result};
+use crate::resource::Resource;
+use crate::scenario::{Agents, Scenario};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// One named run of a scenario file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NamedRun {
+    /// The run's name: also the name of its output directory.
+    pub name: String,
+    /// The run's configuration (validated against the scenario).
+    pub config: RunConfig,
+}
+
+/// Where a scenario file's agents come from.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum AgentSource {
+    /// The paper's tourist generator.
+    Tourist {
+        /// Number of agents.
+        count: usize,
+        /// Seed of the draw.
+        seed: u64,
+    },
+    /// A terms CSV (`agent,resource,coef,power`); the path as resolved against the
+    /// scenario file's directory.
+    Csv(PathBuf),
+}
+
+/// A parsed and validated scenario file: the scenario and its runs.
+#[derive(Debug, Clone)]
+pub struct ScenarioFile {
+    /// Resources and agents, shared by every run.
+    pub scenario: Arc<Scenario>,
+    /// The runs, in file order (at least one; names are unique).
+    pub runs: Vec<NamedRun>,
+    /// Where the agents came from.
+    pub agents: AgentSource,
+}
+
+impl ScenarioFile {
+    /// Reads and validates the scenario file at `path`; an agents CSV is looked up relative
+    /// to the file's directory.
+    pub fn from_path(path: &Path) -> Result<ScenarioFile> {
+        let text = std::fs::read_to_string(path).map_err(|source| AimdError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let base = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+        Self::from_toml_str(&text, base, &path.display().to_string())
+    }
+
+    /// Parses and validates scenario text. `base_dir` resolves a relative agents CSV path;
+    /// `origin` (a file name, or e.g. `<string>`) prefixes TOML syntax errors.
+    ///
+    /// ```
+    /// # use aimd_core::ScenarioFile;
+    /// # use std::path::Path;
+    /// let file = ScenarioFile::from_toml_str(aimd_core::example_scenario(), Path::new("."), "example")?;
+    /// assert_eq!(file.scenario.n_agents(), 60);
+    /// assert_eq!(file.runs.len(), 2);
+    /// let err = ScenarioFile::from_toml_str("[[resources]]\nname = ", Path::new("."), "bad.toml").unwrap_err();
+    /// assert!(err.to_string().contains("line 2, column 8"), "{err}");
+    /// # Ok::<(), aimd_core::AimdError>(())
+    /// ```
+    pub fn from_toml_str(text: &str, base_dir: &Path, origin: &str) -> Result<ScenarioFile> {
+        let raw: RawFile = toml::from_str(text).map_err(|e| AimdError::input(origin, e.to_string().trim_end()))?;
+        let (agents, source) = raw.agents.load(base_dir)?;
+        let resources: Vec<Resource> = raw.resources.into_iter().map(RawResource::into_resource).collect();
+        let scenario = Arc::new(Scenario::new(resources, agents)?);
+        let n = scenario.n_agents();
+        let mut runs = Vec::new();
+        if raw.runs.is_empty() {
+            runs.push(resolve(&RawRun::default(), &raw.defaults, "defaults", n)?);
+        } else {
+            if raw.defaults.name.is_some() {
+                return Err(AimdError::parameter(
+                    "defaults.name",
+                    format!("{:?}", raw.defaults.name.unwrap_or_default()),
+                    "no name in [defaults]: give each [[runs]] table its own name",
+                ));
+            }
+            for (i, run) in raw.runs.iter().enumerate() {
+                runs.push(resolve(run, &raw.defaults, &format!("runs[{i}]"), n)?);
+            }
+        }
+        for (i, run) in runs.iter().enumerate() {
+            if let Some(first) = runs[..i].iter().position(|o| o.name.eq_ignore_ascii_case(&run.name)) {
+                return Err(AimdError::parameter(
+                    format!("runs[{i}].name"),
+                    format!("{:?}", run.name),
+                    format!(
+                        "a name not used by another run (runs[{first}] is {:?}; names are output directories, \
+                         compared ignoring case; an unnamed run is named after its algorithm)",
+                        runs[first].name
+                    ),
+                ));
+            }
+        }
+        Ok(ScenarioFile {
+            scenario,
+            runs,
+            agents: source,
+        })
+    }
+}
+
+/// A commented example scenario (the paper's experiment, shorter), for `aimd-cli init`.
+pub fn example_scenario() -> &'static str {
+    EXAMPLE
+}
+
+const EXAMPLE: &str = r#"# aimd scenario: resources, agents and the runs to carry out over them.
+# Run it with `aimd-cli run FILE`; check it with `aimd-cli validate FILE`.
+# Every key is documented in docs/cli.md. Unknown keys are errors.
+
+# One [[resources]] table per shared resource, in order (the agents' resource 0, 1, ...).
+[[resources]]
+name = "RAM"                        # used in the output files; unique, non-empty
+capacity = 32                       # C_j > 0
+alpha = 0.025                       # additive increase alpha_j > 0
+beta = 0.7                          # multiplicative decrease beta_j in [0, 1)
+gamma_norm = 0.011111111111111112   # Gamma_j > 0 (here 1/90); the key "Gamma" is accepted too
+threshold = 1.0                     # optional: events when demand > threshold * capacity, (0, 1]
+
+[[resources]]
+name = "CPU"
+capacity = 20
+alpha = 0.02
+beta = 0.85
+gamma_norm = 0.011111111111111112
+
+[[resources]]
+name = "disk"
+capacity = 25
+alpha = 0.0225
+beta = 0.75
+gamma_norm = 0.011111111111111112
+
+# The agents: either the paper's tourist costs (3 resources: RAM, CPU, disk) ...
+[agents]
+tourist = { count = 60, seed = 1 }
+# ... or separable polynomial costs from a CSV with header agent,resource,coef,power
+# (one row per term c * x^p; path relative to this file):
+# csv = "agents.csv"
+
+# Values every run inherits unless it sets its own (all optional).
+[defaults]
+steps = 5000          # K >= 1
+record_every = 10     # metrics every this many steps (default: max(1, steps / 1000))
+delay = 1             # feedback delay in steps; 1 is the paper's timing
+trace = [42]          # agents whose every step is written to traces.csv
+optimum = true        # true (= "auto"), false, "auto", "clarabel" or "separable"
+
+# One [[runs]] table per run; each writes its own output directory named after it.
+[[runs]]
+name = "d-aimd"
+algorithm = "deterministic"   # "deterministic" (D-AIMD), "stochastic" (S-AIMD) or "classic"
+
+[[runs]]
+name = "s-aimd"
+algorithm = "stochastic"
+seed = 7                      # seed of S-AIMD's random draws (default 0)
+"#;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFile {
+    resources: Vec<RawResource>,
+    agents: RawAgents,
+    #[serde(default)]
+    defaults: RawRun,
+    #[serde(default)]
+    runs: Vec<RawRun>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawResource {
+    name: String,
+    capacity: f64,
+    alpha: f64,
+    beta: f64,
+    #[serde(alias = "Gamma")]
+    gamma_norm: f64,
+    #[serde(default = "one")]
+    threshold: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+impl RawResource {
+    /// Unvalidated: [`Scenario::new`] checks every field under `resources[j]`.
+    fn into_resource(self) -> Resource {
+        Resource {
+            name: self.name,
+            capacity: self.capacity,
+            alpha: self.alpha,
+            beta: self.beta,
+            gamma_norm: self.gamma_norm,
+            threshold: self.threshold,
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawAgents {
+    tourist: Option<RawTourist>,
+    csv: Option<String>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTourist {
+    count: usize,
+    #[serde(default)]
+    seed: u64,
+}
+
+impl RawAgents {
+    fn load(&self, base_dir: &Path) -> Result<(Agents, AgentSource)> {
+        match (&self.tourist, &self.csv) {
+            (Some(t), None) => {
+                let agents = Agents::tourist(t.count, t.seed).map_err(|e| {
+                    rename(e, |name| match name {
+                        "agents.count" => "agents.tourist.count".into(),
+                        other => format!("agents.tourist.{other}"),
+                    })
+                })?;
+                Ok((
+                    agents,
+                    AgentSource::Tourist {
+                        count: t.count,
+                        seed: t.seed,
+                    },
+                ))
+            }
+            (None, Some(csv)) => {
+                if csv.trim().is_empty() {
+                    return Err(AimdError::parameter(
+                        "agents.csv",
+                        "\"\"",
+                        "the path of a terms CSV file",
+                    ));
+                }
+                let path = base_dir.join(csv);
+                let costs = read_terms_csv(&path)?;
+                Ok((Agents::separable(costs), AgentSource::Csv(path)))
+            }
+            _ => Err(AimdError::input(
+                "agents",
+                "give exactly one of `tourist = { count = N, seed = S }` or `csv = \"file.csv\"`",
+            )),
+        }
+    }
+}
+
+/// Whether the reference optimum is computed, and how.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct OptimumSetting(Option<OptimumMethod>);
+
+impl<'de> Deserialize<'de> for OptimumSetting {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = OptimumSetting;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("true, false, \"auto\", \"clarabel\" or \"separable\"")
+            }
+            fn visit_bool<E: serde::de::Error>(self, v: bool) -> std::result::Result<Self::Value, E> {
+                Ok(OptimumSetting(v.then_some(OptimumMethod::Auto)))
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> std::result::Result<Self::Value, E> {
+                OptimumMethod::parse(v)
+                    .map(|m| OptimumSetting(Some(m)))
+                    .map_err(|_| E::invalid_value(serde::de::Unexpected::Str(v), &self))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRun {
+    name: Option<String>,
+    algorithm: Option<String>,
+    steps: Option<u64>,
+    seed: Option<u64>,
+    delay: Option<usize>,
+    record_every: Option<u64>,
+    trace: Option<Vec<usize>>,
+    optimum: Option<OptimumSetting>,
+}
+
+/// Default number of steps of a run that sets none.
+const DEFAULT_STEPS: u64 = 10_000;
+
+/// Merges a run with the defaults and validates it; `prefix` is the run's key path.
+fn resolve(run: &RawRun, defaults: &RawRun, prefix: &str, n: usize) -> Result<NamedRun> {
+    // The key path a value came from: the run's own key, else the [defaults] key.
+    let path = |field: &str, in_run: bool, in_defaults: bool| {
+        if !in_run && in_defaults {
+            format!("defaults.{field}")
+        } else {
+            format!("{prefix}.{field}")
+        }
+    };
+    let algorithm_text = run.algorithm.as_ref().or(defaults.algorithm.as_ref());
+    let algorithm = match algorithm_text {
+        Some(s) => Algorithm::parse(s).map_err(|e| {
+            let p = path("algorithm", run.algorithm.is_some(), defaults.algorithm.is_some());
+            rename(e, |_| p.clone())
+        })?,
+        None => Algorithm::Deterministic,
+    };
+    let steps = run.steps.or(defaults.steps).unwrap_or(DEFAULT_STEPS);
+    let mut config = RunConfig::new(algorithm, steps);
+    if let Some(seed) = run.seed.or(defaults.seed) {
+        config.seed = seed;
+    }
+    if let Some(delay) = run.delay.or(defaults.delay) {
+        config.delay = delay;
+    }
+    if let Some(every) = run.record_every.or(defaults.record_every) {
+        config.record_every = every;
+    }
+    if let Some(trace) = run.trace.as_ref().or(defaults.trace.as_ref()) {
+        config.trace = trace.clone();
+    }
+    if let Some(OptimumSetting(o)) = run.optimum.or(defaults.optimum) {
+        config.optimum = o;
+    }
+    config.validate(n).map_err(|e| {
+        rename(e, |name| {
+            let field = name.split('[').next().unwrap_or(name);
+            let (in_run, in_defaults) = match field {
+                "steps" => (run.steps.is_some(), defaults.steps.is_some()),
+                "delay" => (run.delay.is_some(), defaults.delay.is_some()),
+                "record_every" => (run.record_every.is_some(), defaults.record_every.is_some()),
+                "trace" => (run.trace.is_some(), defaults.trace.is_some()),
+                _ => (true, false),
+            };
+            path(name, in_run, in_defaults)
+        })
+    })?;
+    let name = match &run.name {
+        Some(name) => {
+            check_name(name)
+                .map_err(|expected| AimdError::parameter(format!("{prefix}.name"), format!("{name:?}"), expected))?;
+            name.clone()
+        }
+        None => algorithm.name().to_string(),
+    };
+    Ok(NamedRun { name, config })
+}
+
+/// Run names become directory names: keep them portable.
+fn check_name(name: &str) -> std::result::Result<(), &'static str> {
+    let ok = !name.is_empty()
+        && name.len() <= 100
+        && !name.starts_with('.')
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'));
+    if ok {
+        Ok(())
+    } else {
+        Err("1 to 100 characters from A-Z a-z 0-9 - _ . (not starting with '.'), usable as a directory name")
+    }
+}
+
+/// Renames the parameter of an [`AimdError::InvalidParameter`] (other errors pass through).
+fn rename(e: AimdError, f: impl Fn(&str) -> String) -> AimdError {
+    match e {
+        AimdError::InvalidParameter { name, value, expected } => AimdError::InvalidParameter {
+            name: f(&name),
+            value,
+            expected,
+        },
+        other => other,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const RES: &str = r#"
+[[resources]]
+name = "RAM"
+capacity = 32
+alpha = 0.025
+beta = 0.7
+gamma_norm = 0.011111111111111112
+
+[[resources]]
+name = "CPU"
+capacity = 20.0
+alpha = 0.02
+beta = 0.85
+Gamma = 0.011111111111111112
+threshold = 0.9
+
+[[resources]]
+name = "disk"
+capacity = 25
+alpha = 0.0225
+beta = 0.75
+gamma_norm = 0.011111111111111112
+"#;
+
+    fn parse(text: &str) -> Result<ScenarioFile> {
+        ScenarioFile::from_toml_str(text, Path::new("."), "test.toml")
+    }
+
+    fn with_agents(extra: &str) -> String {
+        format!("{RES}\n[agents]\ntourist = {{ count = 60, seed = 1 }}\n{extra}")
+    }
+
+    fn err(text: &str) -> String {
+        parse(text).unwrap_err().to_string()
+    }
+
+    /// `line L, column` for the 1-based line of the last occurrence of `needle` in `text`.
+    fn at(text: &str, needle: &str) -> String {
+        let line = text[..text.rfind(needle).unwrap()].matches('\n').count() + 1;
+        format!("line {line}, column")
+    }
+
+    #[test]
+    fn example_parses_to_the_paper_setup() {
+        let f = parse(example_scenario()).unwrap();
+        assert_eq!(f.scenario.resources(), Resource::paper().as_slice());
+        assert_eq!(f.scenario.n_agents(), 60);
+        let names: Vec<_> = f.runs.iter().map(|r| r.name.as_str()).collect();
+        assert_eq!(names, ["d-aimd", "s-aimd"]);
+        assert_eq!(f.runs[0].config.algorithm, Algorithm::Deterministic);
+        assert_eq!(f.runs[1].config.algorithm, Algorithm::Stochastic);
+        assert_eq!((f.runs[1].config.seed, f.runs[0].config.seed), (7, 0));
+        for r in &f.runs {
+            assert_eq!(r.config.steps, 5000);
+            assert_eq!(r.config.record_every, 10);
+            assert_eq!(r.config.trace, vec![42]);
+            assert_eq!(r.config.optimum, Some(OptimumMethod::Auto));
+        }
+        assert_eq!(f.agents, AgentSource::Tourist { count: 60, seed: 1 });
+    }
+
+    #[test]
+    fn resources_accept_integers_the_gamma_alias_and_a_threshold() {
+        let f = parse(&with_agents("")).unwrap();
+        let r = f.scenario.resources();
+        assert_eq!(r[0].capacity, 32.0);
+        assert_eq!(r[1].gamma_norm, 1.0 / 90.0);
+        assert_eq!((r[0].threshold, r[1].threshold), (1.0, 0.9));
+    }
+
+    #[test]
+    fn no_runs_gives_one_run_from_the_defaults() {
+        let f = parse(&with_agents(
+            "[defaults]\nsteps = 2500\nalgorithm = \"s-aimd\"\noptimum = false\n",
+        ))
+        .unwrap();
+        assert_eq!(f.runs.len(), 1);
+        let r = &f.runs[0];
+        assert_eq!(r.name, "stochastic");
+        assert_eq!(r.config.steps, 2500);
+        assert_eq!(r.config.record_every, 2);
+        assert_eq!(r.config.delay, 1);
+        assert_eq!(r.config.optimum, None);
+        let f = parse(&with_agents("")).unwrap();
+        assert_eq!(
+            f.runs[0].config,
+            RunConfig::new(Algorithm::Deterministic, DEFAULT_STEPS)
+        );
+    }
+
+    #[test]
+    fn runs_override_defaults() {
+        let f = parse(&with_agents(
+            "[defaults]\nsteps = 100\ndelay = 2\noptimum = \"separable\"\n\
+             [[runs]]\nname = \"a\"\n[[runs]]\nname = \"b\"\nsteps = 50\ndelay = 0\noptimum = \"clarabel\"\n",
+        ))
+        .unwrap();
+        let (a, b) = (&f.runs[0].config, &f.runs[1].config);
+        assert_eq!((a.steps, a.delay, a.optimum), (100, 2, Some(OptimumMethod::Separable)));
+        assert_eq!((b.steps, b.delay, b.optimum), (50, 0, Some(OptimumMethod::Clarabel)));
+    }
+
+    #[test]
+    fn syntax_errors_keep_line_and_column() {
+        let text = format!("{RES}\n[agents\n");
+        let e = err(&text);
+        assert!(e.starts_with("test.toml: TOML parse error at "), "{e}");
+        assert!(e.contains(&at(&text, "[agents")), "{e}");
+    }
+
+    #[test]
+    fn bad_values_name_the_key_path_value_and_range() {
+        let text = with_agents("").replace("beta = 0.85", "beta = 1.5");
+        let e = err(&text);
+        assert_eq!(
+            e,
+            "resources[1].beta = 1.5 is out of range: expected a number in [0, 1)"
+        );
+        let e = err(&with_agents("").replace("capacity = 25", "capacity = -3"));
+        assert!(
+            e.starts_with("resources[2].capacity = -3 is out of range: expected"),
+            "{e}"
+        );
+        let e = err(&with_agents("").replace("threshold = 0.9", "threshold = 0"));
+        assert!(e.starts_with("resources[1].threshold = 0 is out of range"), "{e}");
+        let e = err(&with_agents("[[runs]]\nname = \"x\"\nsteps = 0\n"));
+        assert!(e.starts_with("runs[0].steps = 0 is out of range"), "{e}");
+        let e = err(&with_agents("[defaults]\nrecord_every = 0\n[[runs]]\nname = \"x\"\n"));
+        assert!(e.starts_with("defaults.record_every = 0 is out of range"), "{e}");
+        let e = err(&with_agents(
+            "[defaults]\ntrace = [3]\n[[runs]]\n[[runs]]\nalgorithm = \"stochastic\"\ntrace = [1, 60]\n",
+        ));
+        assert!(
+            e.starts_with("runs[1].trace[1] = 60 is out of range: expected an agent index in 0..60"),
+            "{e}"
+        );
+        let e = err(&with_agents("[[runs]]\nalgorithm = \"fast\"\n"));
+        assert!(e.starts_with("runs[0].algorithm = \"fast\""), "{e}");
+        let e = err(&with_agents("[[runs]]\nname = \"../up\"\n"));
+        assert!(e.starts_with("runs[0].name = \"../up\""), "{e}");
+        let e = err(&format!("{RES}\n[agents]\ntourist = {{ count = 0 }}\n"));
+        assert!(e.starts_with("agents.tourist.count = 0 is out of range"), "{e}");
+    }
+
+    #[test]
+    fn type_errors_and_unknown_keys_point_at_the_line() {
+        let text = with_agents("[[runs]]\nsteps = \"many\"\n");
+        let e = err(&text);
+        assert!(e.contains(&at(&text, "steps")) && e.contains("expected u64"), "{e}");
+        let text = with_agents("[[runs]]\nstesp = 10\n");
+        let e = err(&text);
+        assert!(
+            e.contains("unknown field `stesp`") && e.contains(&at(&text, "stesp")),
+            "{e}"
+        );
+        let text = with_agents("").replace("alpha = 0.02\n", "alpha = 0.02\nbeat = 1\n");
+        let e = err(&text);
+        assert!(
+            e.contains("unknown field `beat`") && e.contains(&at(&text, "beat")),
+            "{e}"
+        );
+        let e = err(&with_agents("[[runs]]\noptimum = \"maybe\"\n"));
+        assert!(e.contains("\"clarabel\""), "{e}");
+        let text = with_agents("[defaults]\nsteps = -5\n");
+        let e = err(&text);
+        assert!(e.contains(&at(&text, "steps")), "{e}");
+        let e = err("[agents]\ntourist = { count = 5 }\n");
+        assert!(e.contains("missing field `resources`"), "{e}");
+    }
+
+    #[test]
+    fn duplicate_and_defaulted_run_names() {
+        let f = parse(&with_agents("[[runs]]\n[[runs]]\nalgorithm = \"stochastic\"\n")).unwrap();
+        assert_eq!(f.runs[0].name, "deterministic");
+        assert_eq!(f.runs[1].name, "stochastic");
+        let e = err(&with_agents("[[runs]]\nname = \"A\"\n[[runs]]\nname = \"a\"\n"));
+        assert!(e.starts_with("runs[1].name = \"a\""), "{e}");
+        let e = err(&with_agents("[defaults]\nname = \"a\"\n[[runs]]\n"));
+        assert!(e.starts_with("defaults.name"), "{e}");
+    }
+
+    #[test]
+    fn agents_need_exactly_one_source_and_csv_paths_are_relative() {
+        let e = err(&format!("{RES}\n[agents]\n"));
+        assert!(e.contains("exactly one"), "{e}");
+        let dir = std::env::temp_dir().join(format!("aimd-scenario-file-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let text = format!("{RES}\n[agents]\ncsv = \"costs.csv\"\n");
+        let e = ScenarioFile::from_toml_str(&text, &dir, "x.toml").unwrap_err();
+        assert!(e.is_input_error());
+        assert!(
+            e.to_string().contains(&dir.join("costs.csv").display().to_string()),
+            "{e}"
+        );
+        let mut csv = String::from("agent,resource,coef,power\n");
+        for i in 0..4 {
+            for j in 0..3 {
+                csv.push_str(&format!("{i},{j},{},2\n", i + j + 1));
+            }
+        }
+        std::fs::write(dir.join("costs.csv"), csv).unwrap();
+        std::fs::write(dir.join("s.toml"), &text).unwrap();
+        let f = ScenarioFile::from_path(&dir.join("s.toml")).unwrap();
+        assert_eq!(f.scenario.n_agents(), 4);
+        assert_eq!(f.agents, AgentSource::Csv(dir.join("costs.csv")));
+        // Two resources for costs over three is an input error.
+        let two = format!(
+            "{}\n[agents]\ncsv = \"costs.csv\"\n",
+            &RES[..RES.rfind("[[resources]]").unwrap()]
+        );
+        let e = ScenarioFile::from_toml_str(&two, &dir, "x.toml").unwrap_err();
+        assert!(e.to_string().contains("3 resources but 2"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
