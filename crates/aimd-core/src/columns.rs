@@ -29,7 +29,7 @@ impl<'a> Columns<'a> {
     /// assert_eq!(x.get(2, 1), 30.0);
     /// ```
     pub fn new(data: &'a [f64], rows: usize) -> Self {
-        let m = if rows == 0 { 0 } else { data.len() / rows };
+        let m = data.len().checked_div(rows).unwrap_or(0);
         assert_eq!(m * rows, data.len(), "matrix data is not rows x m");
         Self {
             data,
@@ -98,7 +98,7 @@ impl<'a> ColumnsMut<'a> {
 
     /// Number of columns.
     pub fn n_columns(&self) -> usize {
-        if self.rows == 0 { 0 } else { self.data.len() / self.rows }
+        self.data.len().checked_div(self.rows).unwrap_or(0)
     }
 
     /// Writable column `j`.

@@ -64,14 +64,14 @@ impl Agents {
     /// resource `j` (all `> 0`).
     pub fn with_alpha(mut self, alpha: Vec<f64>) -> Result<Self> {
         self.alpha = Some(Arc::new(
-            self.per_agent("alpha", alpha, |name, v| check::positive(name, v))?,
+            self.per_agent("alpha", alpha, check::positive)?,
         ));
         Ok(self)
     }
 
     /// Gives every agent its own multiplicative decrease: `beta[i*m + j]` in `[0, 1)`.
     pub fn with_beta(mut self, beta: Vec<f64>) -> Result<Self> {
-        self.beta = Some(Arc::new(self.per_agent("beta", beta, |name, v| check::beta(name, v))?));
+        self.beta = Some(Arc::new(self.per_agent("beta", beta, check::beta)?));
         Ok(self)
     }
 

@@ -1,0 +1,305 @@
+//! The engine against a literal, naive transcription of SPEC.md sections 2 and 4: scalar
+//! loops, one agent and resource at a time, no chunks, no fusion. Every demand and average
+//! must be bit-identical, for every algorithm without randomness, every delay, with
+//! per-agent parameters, and through the non-separable (precomputed) path as well.
+
+use aimd_core::{
+    Agents, Algorithm, Columns, ColumnsMut, Cost, CostModel, CustomCost, Engine, Gradient, Resource, RunConfig,
+    Scenario, SeparableCost, SeparablePolynomial, Term,
+};
+use proptest::prelude::*;
+use std::ops::Range;
+use std::sync::Arc;
+
+/// History of one run: `x[k][i][j]`, `xbar[k][i][j]`, events per resource.
+type History = (Vec<Vec<Vec<f64>>>, Vec<Vec<Vec<f64>>>, Vec<u64>);
+
+/// A direct transcription of the spec. `alpha[i][j]`, `beta[i][j]`.
+struct Reference<'a> {
+    f: &'a SeparablePolynomial,
+    res: &'a [Resource],
+    alpha: Vec<Vec<f64>>,
+    beta: Vec<Vec<f64>>,
+    algorithm: Algorithm,
+    delay: usize,
+}
+
+impl Reference<'_> {
+    fn run(&self, steps: usize) -> History {
+        let n = self.f.n_agents();
+        let m = self.res.len();
+        let mut x = vec![vec![0.0; m]; n];
+        let mut xbar = vec![vec![0.0; m]; n];
+        let mut sent_bits: Vec<Vec<bool>> = Vec::new();
+        let mut events = vec![0u64; m];
+        let mut hx = vec![x.clone()];
+        let mut hxbar = vec![xbar.clone()];
+        for k in 0..steps {
+            // The control unit observes x(k) and sends S(k+1).
+            let bits: Vec<bool> = (0..m)
+                .map(|j| {
+                    let total: f64 = (0..n).map(|i| x[i][j]).sum();
+                    total > self.res[j].threshold * self.res[j].capacity
+                })
+                .collect();
+            for j in 0..m {
+                events[j] += u64::from(bits[j]);
+            }
+            sent_bits.push(bits);
+            // With delay d, the bit acting on k -> k+1 was computed from x(k - d).
+            let acting: Vec<bool> = if k >= self.delay {
+                sent_bits[k - self.delay].clone()
+            } else {
+                vec![false; m]
+            };
+            let old_xbar = xbar.clone();
+            for i in 0..n {
+                for j in 0..m {
+                    let xn = if !acting[j] {
+                        x[i][j] + self.alpha[i][j]
+                    } else {
+                        match self.algorithm {
+                            Algorithm::Classic => self.beta[i][j] * x[i][j],
+                            _ => {
+                                let g = self.f.piece_derivative(i, j, old_xbar[i][j]);
+                                let raw = if old_xbar[i][j] > 0.0 {
+                                    self.res[j].gamma_norm * g / old_xbar[i][j]
+                                } else {
+                                    self.f
+                                        .piece_ratio_at_zero(i, j)
+                                        .map_or(1.0, |r| self.res[j].gamma_norm * r)
+                                };
+                                let lam = raw.clamp(0.0, 1.0);
+                                (lam * self.beta[i][j] + 1.0 - lam) * x[i][j]
+                            }
+                        }
+                    };
+                    x[i][j] = xn;
+                    xbar[i][j] = ((k as f64 + 1.0) * old_xbar[i][j] + xn) / (k as f64 + 2.0);
+                }
+            }
+            hx.push(x.clone());
+            hxbar.push(xbar.clone());
+        }
+        (hx, hxbar, events)
+    }
+}
+
+/// The same separable costs, hidden behind the custom-cost slot so the engine takes its
+/// precomputed (non-separable) path.
+struct Hidden(Arc<SeparablePolynomial>);
+
+impl Cost for Hidden {
+    fn cost_block(&self, agents: Range<usize>, x: Columns<'_>, out: &mut [f64]) -> aimd_core::Result<()> {
+        self.0.cost_block(agents, x, out)
+    }
+}
+
+impl Gradient for Hidden {
+    fn gradient_block(&self, agents: Range<usize>, x: Columns<'_>, out: ColumnsMut<'_>) -> aimd_core::Result<()> {
+        self.0.gradient_block(agents, x, out)
+    }
+    fn gradient_ratio_at_zero(&self, agent: usize, resource: usize, x: Columns<'_>) -> Option<f64> {
+        self.0.gradient_ratio_at_zero(agent, resource, x)
+    }
+}
+
+impl CustomCost for Hidden {
+    fn n_agents(&self) -> usize {
+        self.0.n_agents()
+    }
+    fn n_resources(&self) -> usize {
+        self.0.n_resources()
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Case {
+    n: usize,
+    resources: Vec<Resource>,
+    terms: Vec<Term>,
+    alpha: Option<Vec<f64>>,
+    beta: Option<Vec<f64>>,
+    delay: usize,
+    algorithm: Algorithm,
+    steps: usize,
+}
+
+fn check(case: &Case, hidden: bool) {
+    let m = case.resources.len();
+    let n = case.n;
+    let f = SeparablePolynomial::from_terms(n, m, &case.terms).unwrap();
+    let per = |v: &Option<Vec<f64>>, common: &dyn Fn(usize) -> f64| -> Vec<Vec<f64>> {
+        (0..n)
+            .map(|i| (0..m).map(|j| v.as_ref().map_or(common(j), |v| v[i * m + j])).collect())
+            .collect()
+    };
+    let reference = Reference {
+        f: &f,
+        res: &case.resources,
+        alpha: per(&case.alpha, &|j| case.resources[j].alpha),
+        beta: per(&case.beta, &|j| case.resources[j].beta),
+        algorithm: case.algorithm,
+        delay: case.delay,
+    };
+    let (hx, hxbar, events) = reference.run(case.steps);
+    let f = Arc::new(f);
+    let mut agents = if hidden {
+        Agents::custom(Arc::new(Hidden(f.clone()))).unwrap()
+    } else {
+        Agents::new(CostModel::Separable(f))
+    };
+    if let Some(a) = &case.alpha {
+        agents = agents.with_alpha(a.clone()).unwrap();
+    }
+    if let Some(b) = &case.beta {
+        agents = agents.with_beta(b.clone()).unwrap();
+    }
+    let scenario = Arc::new(Scenario::new(case.resources.clone(), agents).unwrap());
+    let mut config = RunConfig::new(case.algorithm, case.steps as u64);
+    config.delay = case.delay;
+    config.optimum = None;
+    let mut engine = Engine::new(scenario, &config).unwrap();
+    for k in 1..=case.steps {
+        engine.step().unwrap();
+        for i in 0..n {
+            for j in 0..m {
+                assert_eq!(
+                    engine.demand()[j * n + i],
+                    hx[k][i][j],
+                    "x, step {k}, agent {i}, resource {j}"
+                );
+                assert_eq!(
+                    engine.average()[j * n + i],
+                    hxbar[k][i][j],
+                    "xbar, step {k}, agent {i}, resource {j}"
+                );
+            }
+        }
+    }
+    assert_eq!(engine.events(), &events[..]);
+}
+
+fn case_strategy() -> impl Strategy<Value = Case> {
+    (
+        1usize..12,
+        1usize..4,
+        0usize..4,
+        any::<bool>(),
+        any::<bool>(),
+        any::<bool>(),
+    )
+        .prop_flat_map(|(n, m, delay, classic, per_alpha, per_beta)| {
+            let resources = prop::collection::vec(
+                (0.5f64..20.0, 0.001f64..0.2, 0.0f64..0.95, 0.001f64..2.0, 0.5f64..=1.0),
+                m,
+            );
+            let powers = prop::sample::select(vec![1.5, 2.0, 2.5, 3.0, 4.0, 6.0, 7.0]);
+            let terms = prop::collection::vec((0.1f64..30.0, powers, 0.0f64..5.0), n * m);
+            let alpha = prop::collection::vec(0.001f64..0.2, n * m);
+            let beta = prop::collection::vec(0.0f64..0.95, n * m);
+            (resources, terms, alpha, beta, 20usize..200).prop_map(move |(res, terms, alpha, beta, steps)| {
+                let mut t = Vec::new();
+                for (k, &(c, p, lin)) in terms.iter().enumerate() {
+                    let (i, j) = (k / m, k % m);
+                    // One strictly convex term per pair, sometimes a linear one beside it.
+                    t.push(Term {
+                        agent: i,
+                        resource: j,
+                        coef: c,
+                        power: p,
+                    });
+                    if lin > 2.5 {
+                        t.push(Term {
+                            agent: i,
+                            resource: j,
+                            coef: lin,
+                            power: 1.0,
+                        });
+                    }
+                }
+                let resources = res
+                    .iter()
+                    .enumerate()
+                    .map(|(j, &(c, a, b, g, th))| {
+                        Resource::new(format!("r{j}"), c, a, b, g)
+                            .unwrap()
+                            .with_threshold(th)
+                            .unwrap()
+                    })
+                    .collect();
+                Case {
+                    n,
+                    resources,
+                    terms: t,
+                    alpha: per_alpha.then(|| alpha.clone()),
+                    beta: per_beta.then(|| beta.clone()),
+                    delay,
+                    algorithm: if classic {
+                        Algorithm::Classic
+                    } else {
+                        Algorithm::Deterministic
+                    },
+                    steps,
+                }
+            })
+        })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn engine_equals_reference(case in case_strategy()) {
+        check(&case, false);
+    }
+
+    #[test]
+    fn precomputed_path_equals_reference(case in case_strategy()) {
+        check(&case, true);
+    }
+}
+
+#[test]
+fn paper_population_equals_reference_for_each_delay() {
+    let t = aimd_core::Tourist::generate(60, 5).unwrap();
+    for delay in [0, 1, 2, 5] {
+        for algorithm in [Algorithm::Deterministic, Algorithm::Classic] {
+            let case = Case {
+                n: 60,
+                resources: Resource::paper(),
+                terms: t.terms(),
+                alpha: None,
+                beta: None,
+                delay,
+                algorithm,
+                steps: 600,
+            };
+            check(&case, false);
+        }
+    }
+}
+
+#[test]
+fn large_population_crosses_chunks_and_threads() {
+    // 9,000 agents: several chunks and the parallel path.
+    let t = aimd_core::Tourist::generate(9_000, 11).unwrap();
+    let resources = Resource::paper()
+        .into_iter()
+        .map(|mut r| {
+            r.capacity *= 150.0;
+            r
+        })
+        .collect();
+    let case = Case {
+        n: 9_000,
+        resources,
+        terms: t.terms(),
+        alpha: None,
+        beta: None,
+        delay: 1,
+        algorithm: Algorithm::Deterministic,
+        steps: 40,
+    };
+    check(&case, false);
+}
