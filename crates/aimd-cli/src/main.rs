@@ -1,1 +1,613 @@
-fn main() {}
+//! `aimd-cli`: TOML scenarios in, CSV and JSON out.
+//!
+//! Commands: `run`, `optimum`, `validate`, `init`. The scenario format and the output layout
+//! are documented in `docs/cli.md` and in `aimd-cli --help`.
+
+mod output;
+mod progress;
+
+use aimd_core::optimum::solve;
+use aimd_core::{AimdError, NamedRun, OptimumMethod, RunResult, ScenarioFile, Simulation, example_scenario};
+use clap::{Parser, Subcommand, ValueEnum};
+use progress::Progress;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Instant;
+
+const FORMAT_HELP: &str = "\
+SCENARIO FILE (TOML; unknown keys are errors; full reference in docs/cli.md)
+  [[resources]]            one table per resource, in the agents' resource order
+    name = \"RAM\"           unique, non-empty; names the resource in every output file
+    capacity = 32          C_j > 0
+    alpha = 0.025          additive increase > 0
+    beta = 0.7             multiplicative decrease in [0, 1)
+    gamma_norm = 0.0111..  Gamma_j > 0 (alias: Gamma); TOML has no expressions, write 1/90
+                           as 0.011111111111111112
+    threshold = 1.0        optional, gamma_j in (0, 1]: events when demand > threshold*capacity
+  [agents]                 exactly one of:
+    tourist = { count = 60, seed = 1 }   the paper's random costs (3 resources); seed default 0
+    csv = \"agents.csv\"     terms agent,resource,coef,power (c*x^p), relative to the scenario file
+  [defaults]               optional; any run key except name, inherited by every run
+  [[runs]]                 zero or more (none: one run from [defaults])
+    name = \"d-aimd\"        output directory; default: the algorithm's name; [A-Za-z0-9._-]
+    algorithm = \"deterministic\"  or \"stochastic\" (S-AIMD) or \"classic\"; default deterministic
+    steps = 30000          >= 1, default 10000
+    seed = 0               seed of S-AIMD's draws, default 0
+    delay = 1              feedback delay in steps, 0..=1000000, default 1 (the paper's)
+    record_every = 30      >= 1, default max(1, steps/1000); the last step is always recorded
+    trace = [42]           agents (0-based) whose every step goes to traces.csv, default []
+    optimum = true         true (= \"auto\"), false, \"auto\", \"clarabel\" or \"separable\"; default true
+
+OUTPUT, per run, in DIR/<run name>/ (DIR defaults to out/<scenario file stem>)
+  summary.json     run, algorithm, steps, requested_steps, complete, agents, resources, events,
+                   lambda_clamped, wall_seconds, config, optimum {objective, method, prices, ...}
+                   or null, final {step, mean_rel_distance[], max_abs_distance[], cost_ratio,
+                   derivative_spread[], sum_average[], total_demand[], cost_average}
+  timeseries.csv   one row per recorded step and resource: step,resource,total_demand,events,
+                   sum_average,grad_min,grad_max,grad_mean,grad_std,grad_spread,
+                   mean_rel_distance,max_abs_distance,cost_ratio,lambda_clamped,cost_average,
+                   cost_demand (distance columns empty without an optimum; costs repeat per resource)
+  agents.csv       agent,resource,demand,average,gradient,optimum at the last step
+  traces.csv       step,agent,resource,demand,average,gradient (only when agents are traced)
+  Numbers read back exactly (shortest round-trip); NaN/inf are never written (empty cell or
+  null). Files are written atomically. Resources are named by their scenario name.
+
+EXIT STATUS
+  0 success, 1 a failure during a run (solver, non-finite values, writing), 2 bad input
+  (arguments, scenario file, agents CSV), 130 interrupted by Ctrl-C (partial results written
+  with \"complete\": false).";
+
+/// Distributed multi-resource allocation by AIMD: TOML scenarios in, CSV and JSON out.
+#[derive(Parser, Debug)]
+#[command(
+    name = "aimd-cli",
+    version,
+    about,
+    long_about = "Distributed multi-resource allocation by additive increase, multiplicative decrease \
+                  (D-AIMD, S-AIMD, classic AIMD; Alam, Shorten, Wirth, Yu 2018).\n\n\
+                  Start with `aimd-cli init scenario.toml`, edit it, check it with `aimd-cli validate`, \
+                  then `aimd-cli run scenario.toml`.",
+    after_help = "See `aimd-cli --help` for the scenario format, the output layout and exit statuses.",
+    after_long_help = FORMAT_HELP
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run every run of a scenario, write the results and print a summary table.
+    #[command(after_long_help = FORMAT_HELP)]
+    Run {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+        /// Output directory [default: out/<scenario file stem>].
+        #[arg(long, short)]
+        out: Option<PathBuf>,
+        /// Override the number of steps of every run.
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+        steps: Option<u64>,
+        /// Override the seed of every run (S-AIMD's draws; the agents' seed is the file's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Worker threads per run [default: all cores].
+        #[arg(long, short = 'j', value_parser = clap::value_parser!(u64).range(1..=4096))]
+        threads: Option<u64>,
+        /// Do not compute the reference optimum (no distance metrics), whatever the file says.
+        #[arg(long)]
+        no_optimum: bool,
+        /// No progress bar and no table.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Compute the reference optimum alone and print its prices per resource.
+    Optimum {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+        /// Solution method.
+        #[arg(long, value_enum, default_value_t = Method::Auto)]
+        method: Method,
+        /// Write x* to this CSV (agent,resource,optimum).
+        #[arg(long, short)]
+        out: Option<PathBuf>,
+    },
+    /// Check everything `run` would check, run nothing.
+    Validate {
+        /// The scenario file (TOML).
+        scenario: PathBuf,
+    },
+    /// Write a commented example scenario (the paper's experiment) to start from.
+    Init {
+        /// Where to write it (`-` for standard output).
+        #[arg(default_value = "scenario.toml")]
+        file: PathBuf,
+        /// Overwrite an existing file.
+        #[arg(long)]
+        force: bool,
+    },
+}
+
+#[derive(Copy, Clone, Debug, ValueEnum)]
+enum Method {
+    /// Separable price search when every cost is separable, clarabel otherwise.
+    Auto,
+    /// Conic program solved by clarabel.
+    Clarabel,
+    /// Exact separable price search.
+    Separable,
+}
+
+impl From<Method> for OptimumMethod {
+    fn from(m: Method) -> Self {
+        match m {
+            Method::Auto => OptimumMethod::Auto,
+            Method::Clarabel => OptimumMethod::Clarabel,
+            Method::Separable => OptimumMethod::Separable,
+        }
+    }
+}
+
+/// How a command ended, other than success.
+#[derive(Debug)]
+enum Failure {
+    /// Bad input: exit status 2.
+    Input(String),
+    /// A failure during a run: exit status 1.
+    Run(String),
+    /// Ctrl-C: exit status 130.
+    Interrupted,
+}
+
+impl Failure {
+    fn from_core(e: AimdError) -> Self {
+        if e.is_input_error() {
+            Failure::Input(e.to_string())
+        } else {
+            Failure::Run(e.to_string())
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    std::panic::set_hook(Box::new(|info| {
+        eprintln!("aimd-cli: internal error: {info}\nThis is a bug; please report it with the scenario file.");
+    }));
+    let cli = Cli::parse();
+    let outcome = std::panic::catch_unwind(move || match cli.command {
+        Command::Run {
+            scenario,
+            out,
+            steps,
+            seed,
+            threads,
+            no_optimum,
+            quiet,
+        } => run(&RunArgs {
+            scenario,
+            out,
+            steps,
+            seed,
+            threads: threads.map(|t| t as usize),
+            no_optimum,
+            quiet,
+        }),
+        Command::Optimum { scenario, method, out } => optimum(&scenario, method.into(), out.as_deref()),
+        Command::Validate { scenario } => validate(&scenario),
+        Command::Init { file, force } => init(&file, force),
+    });
+    match outcome {
+        Ok(Ok(())) => ExitCode::SUCCESS,
+        Ok(Err(Failure::Input(msg))) => {
+            eprintln!("error: {msg}");
+            ExitCode::from(2)
+        }
+        Ok(Err(Failure::Run(msg))) => {
+            eprintln!("error: {msg}");
+            ExitCode::from(1)
+        }
+        Ok(Err(Failure::Interrupted)) => ExitCode::from(130),
+        Err(_) => ExitCode::from(1),
+    }
+}
+
+/// Loads a scenario file; errors name the file.
+fn load(path: &Path) -> Result<ScenarioFile, Failure> {
+    ScenarioFile::from_path(path).map_err(|e| {
+        let origin = path.display().to_string();
+        let msg = e.to_string();
+        let msg = if msg.contains(&origin) {
+            msg
+        } else {
+            format!("{origin}: {msg}")
+        };
+        if e.is_input_error() {
+            Failure::Input(msg)
+        } else {
+            Failure::Run(msg)
+        }
+    })
+}
+
+struct RunArgs {
+    scenario: PathBuf,
+    out: Option<PathBuf>,
+    steps: Option<u64>,
+    seed: Option<u64>,
+    threads: Option<usize>,
+    no_optimum: bool,
+    quiet: bool,
+}
+
+/// The runs of a file with the command line's overrides, each checked by the core.
+fn prepare(file: &ScenarioFile, args: &RunArgs) -> Result<Vec<(NamedRun, Simulation)>, Failure> {
+    file.runs
+        .iter()
+        .map(|run| {
+            let mut c = run.config.clone();
+            if let Some(s) = args.steps {
+                c.steps = s;
+            }
+            if let Some(s) = args.seed {
+                c.seed = s;
+            }
+            if args.threads.is_some() {
+                c.threads = args.threads;
+            }
+            if args.no_optimum {
+                c.optimum = None;
+            }
+            let sim = Simulation::new(file.scenario.clone(), c.clone()).map_err(|e| {
+                let e = match e {
+                    AimdError::InvalidParameter { name, value, expected } => {
+                        let name = match name.as_str() {
+                            "steps" | "threads" | "seed" => format!("--{name}"),
+                            other => format!("runs[{}].{other}", run.name),
+                        };
+                        AimdError::InvalidParameter { name, value, expected }
+                    }
+                    other => other,
+                };
+                Failure::from_core(e)
+            })?;
+            let run = NamedRun {
+                name: run.name.clone(),
+                config: c,
+            };
+            Ok((run, sim))
+        })
+        .collect()
+}
+
+fn run(args: &RunArgs) -> Result<(), Failure> {
+    progress::install_ctrlc();
+    let file = load(&args.scenario)?;
+    let (configs, sims): (Vec<NamedRun>, Vec<Simulation>) = prepare(&file, args)?.into_iter().unzip();
+    let out_dir = match &args.out {
+        Some(d) => d.clone(),
+        None => {
+            let stem = args
+                .scenario
+                .file_stem()
+                .map_or("scenario".into(), |s| s.to_string_lossy());
+            Path::new("out").join(stem.as_ref())
+        }
+    };
+    for run in &configs {
+        let dir = out_dir.join(&run.name);
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| Failure::Input(format!("cannot create output directory {}: {e}", dir.display())))?;
+    }
+    let show = Progress::allowed(args.quiet);
+    let say = |msg: &str| {
+        if !args.quiet {
+            eprintln!("{msg}");
+        }
+    };
+    say(&format!(
+        "{}: {} agents, {} resources ({}), {} run(s) -> {}",
+        args.scenario.display(),
+        file.scenario.n_agents(),
+        file.scenario.n_resources(),
+        file.scenario
+            .resources()
+            .iter()
+            .map(|r| r.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
+        configs.len(),
+        out_dir.display()
+    ));
+
+    // One optimum per method, shared by every run that asks for it.
+    let mut optima: HashMap<OptimumMethod, Arc<aimd_core::Optimum>> = HashMap::new();
+    for run in &configs {
+        if let Some(method) = run.config.optimum {
+            if optima.contains_key(&method) {
+                continue;
+            }
+            say(&format!(
+                "computing the reference optimum ({})...",
+                output::method_name(method)
+            ));
+            let o = solve(&file.scenario, method).map_err(|e| {
+                let hint = " (use --no-optimum to run without the distance metrics)";
+                match Failure::from_core(e) {
+                    Failure::Run(m) => Failure::Run(format!("{m}{hint}")),
+                    other => other,
+                }
+            })?;
+            if let Some(w) = &o.warning {
+                eprintln!("warning: optimum: {w}");
+            }
+            say(&format!(
+                "optimum: {} in {:.3} s, {} iterations, objective {}, prices {}",
+                o.method.name(),
+                o.seconds,
+                o.iterations,
+                o.objective,
+                prices_text(&file, &o.prices)
+            ));
+            optima.insert(method, Arc::new(o));
+            if progress::interrupted() {
+                return Err(Failure::Interrupted);
+            }
+        }
+    }
+
+    let mut table = Table::new(&file);
+    let mut failures = Vec::new();
+    for (run, sim) in configs.iter().zip(sims) {
+        if progress::interrupted() {
+            break;
+        }
+        let sim = match run.config.optimum.and_then(|m| optima.get(&m)) {
+            Some(o) => sim.with_optimum(o.clone()),
+            None => sim,
+        };
+        let started = Instant::now();
+        let mut observer = Progress::new(&run.name, show);
+        let result = sim.run(&mut observer);
+        observer.finish();
+        let result = match result {
+            Ok(r) => r,
+            Err(e) => {
+                eprintln!("error: run {:?} failed: {e}", run.name);
+                failures.push(run.name.clone());
+                continue;
+            }
+        };
+        let dir = out_dir.join(&run.name);
+        write_run(&dir, &args.scenario, &file, run, &result).map_err(|e| {
+            Failure::Run(format!(
+                "cannot write the results of run {:?} to {}: {e}",
+                run.name,
+                dir.display()
+            ))
+        })?;
+        let total = started.elapsed().as_secs_f64();
+        if !args.quiet {
+            table.row(run, &result, total);
+        }
+        if !result.complete {
+            eprintln!(
+                "run {:?} interrupted at step {} of {}: results written to {} with \"complete\": false",
+                run.name,
+                result.steps,
+                result.requested_steps,
+                dir.display()
+            );
+        }
+    }
+    if progress::interrupted() {
+        return Err(Failure::Interrupted);
+    }
+    if !failures.is_empty() {
+        return Err(Failure::Run(format!(
+            "{} of {} runs failed: {}",
+            failures.len(),
+            configs.len(),
+            failures.join(", ")
+        )));
+    }
+    Ok(())
+}
+
+fn write_run(
+    dir: &Path,
+    scenario_path: &Path,
+    file: &ScenarioFile,
+    run: &NamedRun,
+    r: &RunResult,
+) -> std::io::Result<()> {
+    let traces = dir.join("traces.csv");
+    if r.traces.is_empty() {
+        // A traces.csv from an earlier run of the same name would be stale.
+        match std::fs::remove_file(&traces) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(e),
+        }
+    } else {
+        output::write_atomic(&traces, |w| output::write_traces(w, r))?;
+    }
+    output::write_atomic(&dir.join("agents.csv"), |w| output::write_agents(w, r))?;
+    output::write_atomic(&dir.join("timeseries.csv"), |w| output::write_timeseries(w, r))?;
+    // The summary last: its presence means the other files are complete.
+    let summary = output::Summary::new(scenario_path, &file.agents, &file.scenario, run, r);
+    output::write_atomic(&dir.join("summary.json"), |w| {
+        serde_json::to_writer_pretty(&mut *w, &summary)?;
+        w.write_all(b"\n")
+    })
+}
+
+fn prices_text(file: &ScenarioFile, prices: &[f64]) -> String {
+    file.scenario
+        .resources()
+        .iter()
+        .zip(prices)
+        .map(|(r, p)| format!("{} {p}", r.name))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The per-run table printed by `run`.
+struct Table {
+    header_done: bool,
+    resources: String,
+}
+
+impl Table {
+    fn new(file: &ScenarioFile) -> Self {
+        Self {
+            header_done: false,
+            resources: file
+                .scenario
+                .resources()
+                .iter()
+                .map(|r| r.name.as_str())
+                .collect::<Vec<_>>()
+                .join("/"),
+        }
+    }
+
+    fn row(&mut self, run: &NamedRun, r: &RunResult, total_seconds: f64) {
+        let slash = |v: Vec<String>| v.join("/");
+        let events = slash(r.events.iter().map(u64::to_string).collect());
+        let distance = r.last_record().and_then(|l| l.distance.as_ref());
+        let rel = distance.map_or("-".into(), |d| {
+            slash(d.mean_rel.iter().map(|x| format!("{x:.2e}")).collect())
+        });
+        let ratio = distance.map_or("-".into(), |d| format!("{:.6}", d.cost_ratio));
+        let steps = if r.complete {
+            r.steps.to_string()
+        } else {
+            format!("{}/{}*", r.steps, r.requested_steps)
+        };
+        let widths = [14, 13, 10, 22, 30, 10, 9];
+        if !self.header_done {
+            self.header_done = true;
+            let header = [
+                "run".to_string(),
+                "algorithm".into(),
+                "steps".into(),
+                format!("events {}", self.resources),
+                format!("rel. distance {}", self.resources),
+                "cost ratio".into(),
+                "wall s".into(),
+            ];
+            print_row(&header, &widths);
+        }
+        print_row(
+            &[
+                run.name.clone(),
+                r.algorithm.name().into(),
+                steps,
+                events,
+                rel,
+                ratio,
+                format!("{:.3}", total_seconds),
+            ],
+            &widths,
+        );
+    }
+}
+
+fn print_row(cells: &[String], widths: &[usize]) {
+    let line: Vec<String> = cells.iter().zip(widths).map(|(c, &w)| format!("{c:<w$}")).collect();
+    println!("{}", line.join(" ").trim_end());
+}
+
+fn optimum(path: &Path, method: OptimumMethod, out: Option<&Path>) -> Result<(), Failure> {
+    let file = load(path)?;
+    let o = solve(&file.scenario, method).map_err(Failure::from_core)?;
+    println!(
+        "optimum of {} ({} agents): method {}, {} iterations, {:.3} s",
+        path.display(),
+        file.scenario.n_agents(),
+        o.method.name(),
+        o.iterations,
+        o.seconds
+    );
+    println!("objective {}", o.objective);
+    if let Some(w) = &o.warning {
+        println!("warning: {w}");
+    }
+    println!("{:<14} {:>14} {:>24} {:>24}", "resource", "capacity", "price", "sum x*");
+    let n = file.scenario.n_agents();
+    for (j, r) in file.scenario.resources().iter().enumerate() {
+        let sum: f64 = o.x[j * n..(j + 1) * n].iter().sum();
+        println!("{:<14} {:>14} {:>24} {:>24}", r.name, r.capacity, o.prices[j], sum);
+    }
+    if let Some(out) = out {
+        output::write_atomic(out, |w| output::write_optimum(w, &file.scenario, &o))
+            .map_err(|e| Failure::Run(format!("cannot write {}: {e}", out.display())))?;
+        println!("x* written to {}", out.display());
+    }
+    Ok(())
+}
+
+fn validate(path: &Path) -> Result<(), Failure> {
+    let file = load(path)?;
+    let args = RunArgs {
+        scenario: path.to_path_buf(),
+        out: None,
+        steps: None,
+        seed: None,
+        threads: None,
+        no_optimum: false,
+        quiet: true,
+    };
+    prepare(&file, &args)?;
+    let s = &file.scenario;
+    println!(
+        "{}: ok: {} agents ({} costs), {} resources ({})",
+        path.display(),
+        s.n_agents(),
+        s.agents().cost().kind(),
+        s.n_resources(),
+        s.resources()
+            .iter()
+            .map(|r| r.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    for run in &file.runs {
+        let c = &run.config;
+        println!(
+            "  run {:?}: {}, {} steps, seed {}, delay {}, record every {}, trace {:?}, optimum {}",
+            run.name,
+            c.algorithm,
+            c.steps,
+            c.seed,
+            c.delay,
+            c.record_every,
+            c.trace,
+            c.optimum
+                .map_or("off".to_string(), |m| format!("{m:?}").to_ascii_lowercase())
+        );
+    }
+    Ok(())
+}
+
+fn init(file: &Path, force: bool) -> Result<(), Failure> {
+    if file.as_os_str() == "-" {
+        print!("{}", example_scenario());
+        return Ok(());
+    }
+    if file.exists() && !force {
+        return Err(Failure::Input(format!(
+            "{} already exists (pass --force to overwrite)",
+            file.display()
+        )));
+    }
+    output::write_atomic(file, |w| w.write_all(example_scenario().as_bytes()))
+        .map_err(|e| Failure::Input(format!("cannot write {}: {e}", file.display())))?;
+    eprintln!(
+        "wrote {}: edit it, check it with `aimd-cli validate {0}`, run it with `aimd-cli run {0}`",
+        file.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,407 @@
+//! The output files of a run, written atomically, numbers in shortest round-trip form.
+
+use aimd_core::{AgentSource, NamedRun, Optimum, OptimumMethod, RunResult, Scenario, TIMESERIES_COLUMNS, Timeseries};
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::io::{self, BufWriter, Write};
+use std::path::Path;
+
+/// Formats a number so that it reads back to the same `f64`: the shortest digits that
+/// round-trip (Rust's `Display`/`LowerExp`), in exponent form for very small or very large
+/// magnitudes. Non-finite values become an empty cell, never `NaN` or `inf`.
+pub fn num(out: &mut String, v: f64) {
+    if !v.is_finite() {
+        return;
+    }
+    let a = v.abs();
+    if a == 0.0 || (1e-5..1e16).contains(&a) {
+        let _ = write!(out, "{v}");
+    } else {
+        let _ = write!(out, "{v:e}");
+    }
+}
+
+/// Writes `path` through a temporary file in the same directory, renamed into place only
+/// once complete: a crash or kill never leaves a truncated file under the final name.
+pub fn write_atomic(path: &Path, write: impl FnOnce(&mut dyn Write) -> io::Result<()>) -> io::Result<()> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(".aimd-").suffix(".tmp");
+    // tempfile creates 0600 files; results are ordinary files, readable like any other.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        builder.permissions(std::fs::Permissions::from_mode(0o644));
+    }
+    let mut tmp = builder.tempfile_in(dir)?;
+    {
+        let mut w = BufWriter::with_capacity(1 << 16, tmp.as_file_mut());
+        write(&mut w)?;
+        w.flush()?;
+    }
+    tmp.as_file().sync_all()?;
+    tmp.persist(path).map_err(|e| e.error)?;
+    Ok(())
+}
+
+/// A CSV row built field by field into one reused buffer.
+struct Row<W: Write> {
+    csv: csv::Writer<W>,
+    cell: String,
+}
+
+impl<W: Write> Row<W> {
+    fn new(w: W, header: &[&str]) -> io::Result<Self> {
+        let mut csv = csv::WriterBuilder::new().buffer_capacity(1 << 16).from_writer(w);
+        csv.write_record(header)?;
+        Ok(Self {
+            csv,
+            cell: String::with_capacity(32),
+        })
+    }
+
+    fn f(&mut self, v: f64) -> io::Result<()> {
+        self.cell.clear();
+        num(&mut self.cell, v);
+        self.csv.write_field(&self.cell)?;
+        Ok(())
+    }
+
+    fn opt(&mut self, v: Option<f64>) -> io::Result<()> {
+        match v {
+            Some(v) => self.f(v),
+            None => Ok(self.csv.write_field("")?),
+        }
+    }
+
+    fn int(&mut self, v: u64) -> io::Result<()> {
+        self.cell.clear();
+        let _ = write!(self.cell, "{v}");
+        self.csv.write_field(&self.cell)?;
+        Ok(())
+    }
+
+    fn s(&mut self, v: &str) -> io::Result<()> {
+        Ok(self.csv.write_field(v)?)
+    }
+
+    fn end(&mut self) -> io::Result<()> {
+        Ok(self.csv.write_record(None::<&[u8]>)?)
+    }
+
+    fn finish(mut self) -> io::Result<()> {
+        self.csv.flush()
+    }
+}
+
+/// `timeseries.csv`: [`TIMESERIES_COLUMNS`], one row per recorded step and resource.
+pub fn write_timeseries(w: &mut dyn Write, result: &RunResult) -> io::Result<()> {
+    let ts = Timeseries::from_records(&result.records);
+    let mut row = Row::new(w, &TIMESERIES_COLUMNS)?;
+    let pick = |c: &Option<Vec<f64>>, r: usize| c.as_ref().map(|v| v[r]);
+    for r in 0..ts.len() {
+        for col in TIMESERIES_COLUMNS {
+            match col {
+                "step" => row.int(ts.step[r])?,
+                "resource" => row.s(&result.resources[ts.resource[r]])?,
+                "total_demand" => row.f(ts.total_demand[r])?,
+                "events" => row.int(ts.events[r])?,
+                "sum_average" => row.f(ts.sum_average[r])?,
+                "grad_min" => row.f(ts.grad_min[r])?,
+                "grad_max" => row.f(ts.grad_max[r])?,
+                "grad_mean" => row.f(ts.grad_mean[r])?,
+                "grad_std" => row.f(ts.grad_std[r])?,
+                "grad_spread" => row.f(ts.grad_spread[r])?,
+                "mean_rel_distance" => row.opt(pick(&ts.mean_rel_distance, r))?,
+                "max_abs_distance" => row.opt(pick(&ts.max_abs_distance, r))?,
+                "cost_ratio" => row.opt(pick(&ts.cost_ratio, r))?,
+                "lambda_clamped" => row.int(ts.lambda_clamped[r])?,
+                "cost_average" => row.f(ts.cost_average[r])?,
+                "cost_demand" => row.f(ts.cost_demand[r])?,
+                // A column this version does not know: an empty cell keeps the table rectangular.
+                _ => row.s("")?,
+            }
+        }
+        row.end()?;
+    }
+    row.finish()
+}
+
+/// Columns of `agents.csv`.
+pub const AGENTS_COLUMNS: [&str; 6] = ["agent", "resource", "demand", "average", "gradient", "optimum"];
+
+/// `agents.csv`: one row per agent and resource (agent-major) with the final state.
+pub fn write_agents(w: &mut dyn Write, result: &RunResult) -> io::Result<()> {
+    let (n, m) = (result.n_agents, result.resources.len());
+    let mut row = Row::new(w, &AGENTS_COLUMNS)?;
+    let x = result.optimum.as_ref().map(|o| o.x.as_slice());
+    for i in 0..n {
+        for j in 0..m {
+            let k = j * n + i;
+            row.int(i as u64)?;
+            row.s(&result.resources[j])?;
+            row.f(result.demand[k])?;
+            row.f(result.average[k])?;
+            row.f(result.gradient[k])?;
+            row.opt(x.map(|x| x[k]))?;
+            row.end()?;
+        }
+    }
+    row.finish()
+}
+
+/// Columns of `traces.csv`.
+pub const TRACES_COLUMNS: [&str; 6] = ["step", "agent", "resource", "demand", "average", "gradient"];
+
+/// `traces.csv`: every step `0..=steps` of every traced agent, per resource.
+pub fn write_traces(w: &mut dyn Write, result: &RunResult) -> io::Result<()> {
+    let m = result.resources.len();
+    let mut row = Row::new(w, &TRACES_COLUMNS)?;
+    for t in &result.traces {
+        for k in 0..t.len(m) {
+            for j in 0..m {
+                let at = k * m + j;
+                row.int(k as u64)?;
+                row.int(t.agent as u64)?;
+                row.s(&result.resources[j])?;
+                row.f(t.demand[at])?;
+                row.f(t.average[at])?;
+                row.f(t.gradient[at])?;
+                row.end()?;
+            }
+        }
+    }
+    row.finish()
+}
+
+/// `optimum.csv` of the `optimum` command: `agent,resource,optimum`.
+pub fn write_optimum(w: &mut dyn Write, scenario: &Scenario, optimum: &Optimum) -> io::Result<()> {
+    let (n, m) = (scenario.n_agents(), scenario.n_resources());
+    let mut row = Row::new(w, &["agent", "resource", "optimum"])?;
+    for i in 0..n {
+        for j in 0..m {
+            row.int(i as u64)?;
+            row.s(&scenario.resources()[j].name)?;
+            row.f(optimum.x[j * n + i])?;
+            row.end()?;
+        }
+    }
+    row.finish()
+}
+
+/// A number for JSON: `None` (written `null`) unless finite.
+fn fin(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+fn fins(v: &[f64]) -> Vec<Option<f64>> {
+    v.iter().map(|&x| fin(x)).collect()
+}
+
+/// The optimum as it appears in `summary.json`.
+#[derive(Serialize)]
+pub struct OptimumSummary {
+    objective: Option<f64>,
+    cost: Option<f64>,
+    method: &'static str,
+    prices: Vec<Option<f64>>,
+    iterations: u64,
+    seconds: Option<f64>,
+    warning: Option<String>,
+}
+
+impl OptimumSummary {
+    /// `optimum_cost`: `sum_i f_i(x*_i)` by the engine's cost code, when known.
+    pub fn new(o: &Optimum, optimum_cost: Option<f64>) -> Self {
+        Self {
+            objective: fin(o.objective),
+            cost: optimum_cost.and_then(fin),
+            method: o.method.name(),
+            prices: fins(&o.prices),
+            iterations: o.iterations,
+            seconds: fin(o.seconds),
+            warning: o.warning.clone(),
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct ConfigSummary {
+    seed: u64,
+    delay: usize,
+    record_every: u64,
+    trace: Vec<usize>,
+    threads: Option<usize>,
+    optimum: Option<String>,
+}
+
+#[derive(Serialize)]
+#[serde(rename_all = "lowercase")]
+enum SourceSummary {
+    Tourist { count: usize, seed: u64 },
+    Csv(String),
+}
+
+#[derive(Serialize)]
+struct FinalSummary {
+    step: Option<u64>,
+    mean_rel_distance: Option<Vec<Option<f64>>>,
+    max_abs_distance: Option<Vec<Option<f64>>>,
+    cost_ratio: Option<f64>,
+    derivative_spread: Option<Vec<Option<f64>>>,
+    sum_average: Option<Vec<Option<f64>>>,
+    total_demand: Option<Vec<Option<f64>>>,
+    cost_average: Option<f64>,
+}
+
+/// `summary.json`, in file order.
+#[derive(Serialize)]
+pub struct Summary {
+    run: String,
+    algorithm: &'static str,
+    steps: u64,
+    requested_steps: u64,
+    complete: bool,
+    agents: usize,
+    resources: Vec<String>,
+    capacities: Vec<Option<f64>>,
+    events: Vec<u64>,
+    lambda_clamped: Vec<u64>,
+    wall_seconds: Option<f64>,
+    optimum: Option<OptimumSummary>,
+    #[serde(rename = "final")]
+    last: FinalSummary,
+    config: ConfigSummary,
+    agent_source: SourceSummary,
+    scenario: String,
+    aimd_version: &'static str,
+}
+
+impl Summary {
+    /// Gathers the summary of run `run` with result `r`.
+    pub fn new(scenario_path: &Path, source: &AgentSource, scenario: &Scenario, run: &NamedRun, r: &RunResult) -> Self {
+        let last = r.last_record();
+        let distance = last.and_then(|l| l.distance.as_ref());
+        let c = &run.config;
+        Self {
+            run: run.name.clone(),
+            algorithm: r.algorithm.name(),
+            steps: r.steps,
+            requested_steps: r.requested_steps,
+            complete: r.complete,
+            agents: r.n_agents,
+            resources: r.resources.clone(),
+            capacities: fins(&scenario.capacities()),
+            events: r.events.clone(),
+            lambda_clamped: r.lambda_clamped.clone(),
+            wall_seconds: fin(r.wall_seconds),
+            optimum: r.optimum.as_ref().map(|o| OptimumSummary::new(o, r.optimum_cost)),
+            last: FinalSummary {
+                step: last.map(|l| l.step),
+                mean_rel_distance: distance.map(|d| fins(&d.mean_rel)),
+                max_abs_distance: distance.map(|d| fins(&d.max_abs)),
+                cost_ratio: distance.and_then(|d| fin(d.cost_ratio)),
+                derivative_spread: last.map(|l| l.gradient.iter().map(|g| fin(g.spread)).collect()),
+                sum_average: last.map(|l| fins(&l.sum_average)),
+                total_demand: last.map(|l| fins(&l.total_demand)),
+                cost_average: last.and_then(|l| fin(l.cost_average)),
+            },
+            config: ConfigSummary {
+                seed: c.seed,
+                delay: c.delay,
+                record_every: c.record_every,
+                trace: c.trace.clone(),
+                threads: c.threads,
+                optimum: c.optimum.map(method_name),
+            },
+            agent_source: match source {
+                AgentSource::Tourist { count, seed } => SourceSummary::Tourist {
+                    count: *count,
+                    seed: *seed,
+                },
+                AgentSource::Csv(path) => SourceSummary::Csv(path.display().to_string()),
+            },
+            scenario: scenario_path.display().to_string(),
+            aimd_version: env!("CARGO_PKG_VERSION"),
+        }
+    }
+}
+
+/// `auto`, `clarabel` or `separable`.
+pub fn method_name(m: OptimumMethod) -> String {
+    match m {
+        OptimumMethod::Auto => "auto",
+        OptimumMethod::Clarabel => "clarabel",
+        OptimumMethod::Separable => "separable",
+    }
+    .to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_read_back_exactly_and_never_as_nan() {
+        let vals = [
+            0.0,
+            -0.0,
+            1.0,
+            0.1,
+            1.0 / 3.0,
+            1.0 / 90.0,
+            2.5e-7,
+            -1.234e-300,
+            f64::MIN_POSITIVE,
+            5e-324,
+            1e16,
+            1.7976931348623157e308,
+            123456789.125,
+            -42.0,
+        ];
+        for v in vals {
+            let mut s = String::new();
+            num(&mut s, v);
+            assert!(s.len() <= 24, "{s}");
+            assert_eq!(s.parse::<f64>().unwrap().to_bits(), v.to_bits(), "{v} -> {s}");
+        }
+        for v in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let mut s = String::new();
+            num(&mut s, v);
+            assert_eq!(s, "");
+        }
+        assert_eq!(fin(f64::NAN), None);
+    }
+
+    #[test]
+    fn atomic_write_leaves_no_partial_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.csv");
+        let err = write_atomic(&path, |w| {
+            w.write_all(b"half")?;
+            Err(io::Error::other("boom"))
+        });
+        assert!(err.is_err());
+        assert!(!path.exists());
+        assert_eq!(
+            std::fs::read_dir(dir.path()).unwrap().count(),
+            0,
+            "temporary file left behind"
+        );
+        write_atomic(&path, |w| w.write_all(b"whole")).unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "whole");
+    }
+
+    #[test]
+    fn every_timeseries_column_is_known() {
+        // The match in write_timeseries must cover the core's columns: a fresh column there
+        // would otherwise be written empty.
+        let src = include_str!("output.rs");
+        for col in TIMESERIES_COLUMNS {
+            assert!(src.contains(&format!("\"{col}\" => row.")), "column {col} not written");
+        }
+    }
+}
