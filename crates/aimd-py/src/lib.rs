@@ -1,1 +1,37 @@
+//! Python bindings of the aimd engine: the extension module `aimd._aimd`, re-exported by
+//! the pure-Python package `aimd` (see `docs/python.md`).
+//!
+//! One job per file: [`errors`] (exception hierarchy, panic guard), [`arrays`] (numpy in
+//! and out), [`scenario`] (resources, agents, scenarios, runs), [`custom`] (costs written
+//! in Python), [`simulate`] (whole runs and their results), [`engine`] (stepping by hand),
+//! [`optimum`] (the reference optimum).
 
+mod arrays;
+mod custom;
+mod engine;
+mod errors;
+mod optimum;
+mod scenario;
+mod simulate;
+
+use pyo3::prelude::*;
+
+/// The compiled core of the `aimd` package.
+#[pymodule]
+fn _aimd(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    errors::register(m)?;
+    m.add_class::<scenario::PyResource>()?;
+    m.add_class::<scenario::PyAgents>()?;
+    m.add_class::<scenario::PyScenario>()?;
+    m.add_class::<scenario::PyRun>()?;
+    m.add_class::<optimum::PyOptimum>()?;
+    m.add_class::<simulate::PyTrace>()?;
+    m.add_class::<simulate::PyResult_>()?;
+    m.add_class::<engine::PyEngine>()?;
+    m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(optimum::optimum, m)?)?;
+    m.add_function(wrap_pyfunction!(scenario::example_scenario, m)?)?;
+    m.add("TIMESERIES_COLUMNS", aimd_core::TIMESERIES_COLUMNS.to_vec())?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

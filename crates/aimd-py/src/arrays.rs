@@ -1,0 +1,176 @@
+//! numpy in and out: validated input arrays and read-only output arrays.
+
+use crate::errors::scenario_err;
+use numpy::npyffi::NPY_ORDER;
+use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+/// An input array converted to float64, row-major (C order), with its shape.
+pub struct FloatArray {
+    pub data: Vec<f64>,
+    pub shape: Vec<usize>,
+}
+
+fn index_text(flat: usize, shape: &[usize]) -> String {
+    let mut idx = vec![0; shape.len()];
+    let mut rest = flat;
+    for d in (0..shape.len()).rev() {
+        let s = shape[d].max(1);
+        idx[d] = rest % s;
+        rest /= s;
+    }
+    idx.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(", ")
+}
+
+fn shape_text(shape: &[usize]) -> String {
+    if shape.len() == 1 {
+        format!("({},)", shape[0])
+    } else {
+        format!("({})", shape.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "))
+    }
+}
+
+fn want_text(want: &[Option<usize>], names: &[&str]) -> String {
+    let parts: Vec<String> = want
+        .iter()
+        .zip(names)
+        .map(|(w, n)| w.map_or_else(|| n.to_string(), |v| v.to_string()))
+        .collect();
+    if parts.len() == 1 {
+        format!("({},)", parts[0])
+    } else {
+        format!("({})", parts.join(", "))
+    }
+}
+
+/// `numpy.asarray(obj)` with a dtype check: `kinds` are the accepted numpy dtype kinds.
+fn as_array<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str, kinds: &str) -> PyResult<Bound<'py, PyAny>> {
+    let np = py.import("numpy")?;
+    let arr = np
+        .call_method1("asarray", (obj,))
+        .map_err(|e| scenario_err(py, format!("{name}: cannot be read as a numeric array: {e}")))?;
+    let dtype = arr.getattr("dtype")?;
+    let kind: String = dtype.getattr("kind")?.extract()?;
+    let size: usize = arr.getattr("size")?.extract()?;
+    if !kinds.contains(kind.as_str()) && size > 0 {
+        let what = if kinds == "iu" { "integers" } else { "real numbers" };
+        return Err(scenario_err(
+            py,
+            format!("{name} has dtype {}: expected an array of {what}", dtype.str()?),
+        ));
+    }
+    Ok(arr)
+}
+
+/// Reads a real array of the expected shape (`None` = any length along that axis; `axes`
+/// names the axes for the message). With `finite`, NaN and infinities are rejected.
+pub fn float_array<'py>(
+    py: Python<'py>,
+    obj: &Bound<'py, PyAny>,
+    name: &str,
+    want: &[Option<usize>],
+    axes: &[&str],
+    finite: bool,
+) -> PyResult<FloatArray> {
+    let arr = as_array(py, obj, name, "iuf")?;
+    let np = py.import("numpy")?;
+    let kw = PyDict::new(py);
+    kw.set_item("dtype", np.getattr("float64")?)?;
+    let arr = np.call_method("ascontiguousarray", (arr,), Some(&kw))?;
+    let arr = arr.cast_into::<PyArrayDyn<f64>>()?;
+    let shape = arr.shape().to_vec();
+    let ok = shape.len() == want.len() && shape.iter().zip(want).all(|(s, w)| w.is_none_or(|w| *s == w));
+    if !ok {
+        return Err(scenario_err(
+            py,
+            format!(
+                "{name} has shape {}: expected shape {}",
+                shape_text(&shape),
+                want_text(want, axes)
+            ),
+        ));
+    }
+    let data = arr.readonly().as_slice()?.to_vec();
+    if finite {
+        if let Some(k) = data.iter().position(|v| !v.is_finite()) {
+            return Err(scenario_err(
+                py,
+                format!(
+                    "{name}[{}] = {} is out of range: expected a finite number",
+                    index_text(k, &shape),
+                    data[k]
+                ),
+            ));
+        }
+    }
+    Ok(FloatArray { data, shape })
+}
+
+/// Reads a 1-d array of non-negative integers (indices).
+pub fn index_array<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Vec<usize>> {
+    let arr = as_array(py, obj, name, "iu")?;
+    let ndim: usize = arr.getattr("ndim")?.extract()?;
+    if ndim != 1 {
+        let shape: Vec<usize> = arr.getattr("shape")?.extract()?;
+        return Err(scenario_err(
+            py,
+            format!("{name} has shape {}: expected a 1-d array", shape_text(&shape)),
+        ));
+    }
+    let v: Vec<i64> = arr.call_method1("astype", ("int64",))?.call_method0("tolist")?.extract()?;
+    v.iter()
+        .enumerate()
+        .map(|(k, &x)| {
+            usize::try_from(x).map_err(|_| {
+                scenario_err(
+                    py,
+                    format!("{name}[{k}] = {x} is out of range: expected an index >= 0"),
+                )
+            })
+        })
+        .collect()
+}
+
+/// Marks an array read-only.
+pub fn freeze<'py, T>(arr: Bound<'py, T>) -> PyResult<Bound<'py, T>> {
+    let kw = PyDict::new(arr.py());
+    kw.set_item("write", false)?;
+    arr.as_any().call_method("setflags", (), Some(&kw))?;
+    Ok(arr)
+}
+
+/// A read-only `(rows, cols)` float64 array that takes over `data` (column-major, the
+/// core's layout) without copying.
+pub fn column_major(py: Python<'_>, data: Vec<f64>, rows: usize, cols: usize) -> PyResult<Py<PyAny>> {
+    let a = PyArray1::from_vec(py, data).reshape_with_order([rows, cols], NPY_ORDER::NPY_FORTRANORDER)?;
+    Ok(freeze(a)?.into_any().unbind())
+}
+
+/// A read-only `(rows, cols)` float64 array from row-major `data`, without copying.
+pub fn row_major(py: Python<'_>, data: Vec<f64>, rows: usize, cols: usize) -> PyResult<Py<PyAny>> {
+    let a = PyArray1::from_vec(py, data).reshape_with_order([rows, cols], NPY_ORDER::NPY_CORDER)?;
+    Ok(freeze(a)?.into_any().unbind())
+}
+
+/// A read-only 1-d float64 array.
+pub fn vector(py: Python<'_>, data: Vec<f64>) -> PyResult<Py<PyAny>> {
+    Ok(freeze(PyArray1::from_vec(py, data))?.into_any().unbind())
+}
+
+/// A read-only 1-d int64 array.
+pub fn counts(py: Python<'_>, data: &[u64]) -> PyResult<Py<PyAny>> {
+    let v: Vec<i64> = data.iter().map(|&x| i64::try_from(x).unwrap_or(i64::MAX)).collect();
+    Ok(freeze(PyArray1::from_vec(py, v))?.into_any().unbind())
+}
+
+/// Column-major copy of a row-major `(rows, cols)` array.
+pub fn to_column_major(row_major: &[f64], rows: usize, cols: usize) -> Vec<f64> {
+    let mut out = vec![0.0; rows * cols];
+    for i in 0..rows {
+        for j in 0..cols {
+            out[j * rows + i] = row_major[i * cols + j];
+        }
+    }
+    out
+}

@@ -1,0 +1,106 @@
+//! The reference optimum `x*` (SPEC.md section 6).
+
+use crate::arrays;
+use crate::errors::{Failure, guard, to_py};
+use crate::scenario::PyScenario;
+use aimd_core::{Optimum, OptimumMethod};
+use pyo3::prelude::*;
+use std::sync::Arc;
+
+/// The centralized social optimum: ``x`` ``(n, m)``, the resource ``prices`` ``(m,)``, the
+/// ``objective`` ``sum_i f_i(x*_i)`` and the ``method`` that ran. Pass it to
+/// ``simulate(..., optimum=opt)`` to share one solve between runs.
+///
+/// Example:
+///     >>> opt = aimd.optimum(aimd.Scenario.paper(seed=1))
+///     >>> opt.x.shape, opt.method
+///     ((60, 3), 'separable')
+#[pyclass(name = "Optimum", module = "aimd", frozen)]
+pub struct PyOptimum {
+    pub inner: Arc<Optimum>,
+    /// Number of agents (rows of `x`).
+    pub n: usize,
+}
+
+#[pymethods]
+impl PyOptimum {
+    /// ``x*`` as a read-only ``(n, m)`` array.
+    #[getter]
+    fn x(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        let m = self.inner.prices.len();
+        arrays::column_major(py, self.inner.x.clone(), self.n, m)
+    }
+    /// The price ``mu_j`` of each resource, ``(m,)``.
+    #[getter]
+    fn prices(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        arrays::vector(py, self.inner.prices.clone())
+    }
+    /// ``sum_i f_i(x*_i)``.
+    #[getter]
+    fn objective(&self) -> f64 {
+        self.inner.objective
+    }
+    /// ``"clarabel"`` or ``"separable"``: the method that ran.
+    #[getter]
+    fn method(&self) -> &'static str {
+        self.inner.method.name()
+    }
+    /// Solver iterations.
+    #[getter]
+    fn iterations(&self) -> u64 {
+        self.inner.iterations
+    }
+    /// Wall time of the solve in seconds.
+    #[getter]
+    fn seconds(&self) -> f64 {
+        self.inner.seconds
+    }
+    /// A warning worth showing (e.g. clarabel's ``AlmostSolved``), or ``None``.
+    #[getter]
+    fn warning(&self) -> Option<String> {
+        self.inner.warning.clone()
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "Optimum(method={:?}, objective={}, prices={:?})",
+            self.inner.method.name(),
+            self.inner.objective,
+            self.inner.prices
+        )
+    }
+}
+
+/// Parses `"auto" | "clarabel" | "separable"`.
+pub fn parse_method(py: Python<'_>, method: &str) -> PyResult<OptimumMethod> {
+    OptimumMethod::parse(method).map_err(|e| to_py(py, e, None))
+}
+
+/// Computes the reference optimum of ``scenario`` centrally (the GIL is released meanwhile).
+///
+/// Args:
+///     scenario: the scenario.
+///     method: ``"auto"`` (the exact separable price search when every cost is separable,
+///         clarabel otherwise), ``"clarabel"`` (the conic program) or ``"separable"``.
+///
+/// Raises:
+///     SolverError: the solver failed (its status is in the message).
+///
+/// Example:
+///     >>> opt = aimd.optimum(aimd.Scenario.paper(seed=1), method="clarabel")
+///     >>> bool(abs(opt.x.sum(axis=0) - [32, 20, 25]).max() < 1e-6)
+///     True
+#[pyfunction]
+#[pyo3(signature = (scenario, method = "auto"))]
+pub fn optimum(py: Python<'_>, scenario: PyRef<'_, PyScenario>, method: &str) -> PyResult<PyOptimum> {
+    let method = parse_method(py, method)?;
+    let s = scenario.inner.clone();
+    let run = || guard(|| aimd_core::optimum::solve(&s, method).map_err(Failure::from));
+    let r = py.detach(run);
+    match r {
+        Ok(o) => Ok(PyOptimum {
+            inner: Arc::new(o),
+            n: scenario.inner.n_agents(),
+        }),
+        Err(f) => Err(f.into_py(py, scenario.pending())),
+    }
+}

@@ -1,0 +1,684 @@
+//! Resources, agents, scenarios and the named runs of a scenario file.
+
+use crate::arrays::{self, float_array, index_array};
+use crate::custom::PyCustomCost;
+use crate::errors::{PendingError, param_err, scenario_err, to_py};
+use aimd_core::{
+    Agents, Columns, ColumnsMut, Cost, CoupledQuadratic, Gradient, OptimumMethod, Resource,
+    RunConfig, Scenario, ScenarioFile, SeparablePolynomial, Term,
+};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// One shared resource and the AIMD parameters broadcast for it.
+///
+/// Args:
+///     name: display name (unique within a scenario).
+///     capacity: ``C_j > 0``.
+///     alpha: additive increase ``alpha_j > 0``.
+///     beta: multiplicative decrease ``beta_j`` in ``[0, 1)``.
+///     gamma_norm: the normalisation ``Gamma_j > 0`` of the scaling factor.
+///     threshold: ``gamma_j`` in ``(0, 1]``: events when total demand exceeds ``gamma_j * C_j``.
+///
+/// Example:
+///     >>> ram = aimd.Resource("RAM", 32.0, 0.025, 0.7, 1 / 90)
+///     >>> ram.capacity, ram.threshold
+///     (32.0, 1.0)
+#[pyclass(name = "Resource", module = "aimd", frozen, eq, from_py_object)]
+#[derive(Clone, PartialEq)]
+pub struct PyResource {
+    pub inner: Resource,
+}
+
+#[pymethods]
+impl PyResource {
+    #[new]
+    #[pyo3(signature = (name, capacity, alpha, beta, gamma_norm, threshold = 1.0))]
+    fn new(
+        py: Python<'_>,
+        name: String,
+        capacity: f64,
+        alpha: f64,
+        beta: f64,
+        gamma_norm: f64,
+        threshold: f64,
+    ) -> PyResult<Self> {
+        let inner = Resource {
+            name,
+            capacity,
+            alpha,
+            beta,
+            gamma_norm,
+            threshold,
+        };
+        // Plain argument names in the messages ("beta = 1.5 is out of range ...").
+        let strip = |e: aimd_core::AimdError| {
+            let err = to_py(py, e, None);
+            let msg = err.value(py).to_string().replacen("resource.", "", 1);
+            scenario_err(py, msg)
+        };
+        inner.validate("resource").map_err(strip)?;
+        Ok(Self { inner })
+    }
+
+    /// The name.
+    #[getter]
+    fn name(&self) -> &str {
+        &self.inner.name
+    }
+    /// Capacity ``C_j``.
+    #[getter]
+    fn capacity(&self) -> f64 {
+        self.inner.capacity
+    }
+    /// Additive increase ``alpha_j``.
+    #[getter]
+    fn alpha(&self) -> f64 {
+        self.inner.alpha
+    }
+    /// Multiplicative decrease ``beta_j``.
+    #[getter]
+    fn beta(&self) -> f64 {
+        self.inner.beta
+    }
+    /// Normalisation ``Gamma_j``.
+    #[getter]
+    fn gamma_norm(&self) -> f64 {
+        self.inner.gamma_norm
+    }
+    /// Threshold factor ``gamma_j``.
+    #[getter]
+    fn threshold(&self) -> f64 {
+        self.inner.threshold
+    }
+
+    /// The paper's three resources: RAM (32 GB), CPU (20 GHz), disk (25 x 10 GB).
+    ///
+    /// Example:
+    ///     >>> [r.name for r in aimd.Resource.paper()]
+    ///     ['RAM', 'CPU', 'disk']
+    #[staticmethod]
+    fn paper() -> Vec<PyResource> {
+        Resource::paper().into_iter().map(|inner| PyResource { inner }).collect()
+    }
+
+    fn __repr__(&self) -> String {
+        let r = &self.inner;
+        format!(
+            "Resource({:?}, capacity={}, alpha={}, beta={}, gamma_norm={}, threshold={})",
+            r.name, r.capacity, r.alpha, r.beta, r.gamma_norm, r.threshold
+        )
+    }
+}
+
+/// The agents sharing the resources: their private costs and, optionally, their own
+/// ``alpha``/``beta``. Build them with the static constructors.
+///
+/// Example:
+///     >>> agents = aimd.Agents.tourist(60, seed=1)
+///     >>> agents.n, agents.m, agents.kind
+///     (60, 3, 'separable')
+#[pyclass(name = "Agents", module = "aimd", frozen)]
+#[derive(Clone)]
+pub struct PyAgents {
+    pub inner: Agents,
+    pub custom: Option<Arc<PyCustomCost>>,
+}
+
+impl PyAgents {
+    fn plain(inner: Agents) -> Self {
+        Self { inner, custom: None }
+    }
+
+    fn pending(&self) -> Option<&dyn PendingError> {
+        self.custom.as_deref().map(|c| c as &dyn PendingError)
+    }
+
+    /// Reads an `(n, m)` point for every agent, column-major.
+    fn points(&self, py: Python<'_>, x: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
+        let (n, m) = (self.inner.n_agents(), self.inner.n_resources());
+        let a = float_array(py, x, "x", &[Some(n), Some(m)], &["n", "m"], true)?;
+        Ok(arrays::to_column_major(&a.data, n, m))
+    }
+}
+
+#[pymethods]
+impl PyAgents {
+    /// The paper's "tourist attraction" population (SPEC.md section 5): ``n`` agents with
+    /// random separable polynomial costs over RAM, CPU and disk, drawn from ``seed``.
+    ///
+    /// Example:
+    ///     >>> aimd.Agents.tourist(60, seed=1).n
+    ///     60
+    #[staticmethod]
+    #[pyo3(signature = (n, seed = 1))]
+    fn tourist(py: Python<'_>, n: usize, seed: u64) -> PyResult<Self> {
+        if n == 0 {
+            return Err(param_err(py, "n", n, "an integer >= 1"));
+        }
+        Agents::tourist(n, seed).map(Self::plain).map_err(|e| to_py(py, e, None))
+    }
+
+    /// Separable polynomial costs ``f_i(x) = sum c * x_ij**p`` in long format: term ``k``
+    /// adds ``coef[k] * x[agent[k], resource[k]] ** power[k]``. ``coef >= 0``, ``power >= 1``;
+    /// every (agent, resource) pair needs a strictly convex term (``coef > 0``, ``power > 1``).
+    /// ``n`` and ``m`` default to one more than the largest index.
+    ///
+    /// Example:
+    ///     >>> a = aimd.Agents.from_terms([0, 1], [0, 0], [1.0, 3.0], [2.0, 2.0])
+    ///     >>> a.n, a.m
+    ///     (2, 1)
+    #[staticmethod]
+    #[pyo3(signature = (agent, resource, coef, power, *, n = None, m = None))]
+    fn from_terms(
+        py: Python<'_>,
+        agent: &Bound<'_, PyAny>,
+        resource: &Bound<'_, PyAny>,
+        coef: &Bound<'_, PyAny>,
+        power: &Bound<'_, PyAny>,
+        n: Option<usize>,
+        m: Option<usize>,
+    ) -> PyResult<Self> {
+        let agent = index_array(py, agent, "agent")?;
+        let resource = index_array(py, resource, "resource")?;
+        let k = agent.len();
+        let coef = float_array(py, coef, "coef", &[Some(k)], &["len(agent)"], false)?.data;
+        let power = float_array(py, power, "power", &[Some(k)], &["len(agent)"], false)?.data;
+        if resource.len() != k {
+            return Err(scenario_err(
+                py,
+                format!(
+                    "resource has {} entries but agent has {k}: the four arrays must have the same length",
+                    resource.len()
+                ),
+            ));
+        }
+        for (i, c) in coef.iter().enumerate() {
+            if !(c.is_finite() && *c >= 0.0) {
+                return Err(param_err(py, &format!("coef[{i}]"), c, "a finite number >= 0"));
+            }
+        }
+        for (i, p) in power.iter().enumerate() {
+            if !(p.is_finite() && *p >= 1.0) {
+                return Err(param_err(py, &format!("power[{i}]"), p, "a finite number >= 1"));
+            }
+        }
+        let n = n.unwrap_or_else(|| agent.iter().max().map_or(0, |a| a + 1));
+        let m = m.unwrap_or_else(|| resource.iter().max().map_or(0, |r| r + 1));
+        let terms: Vec<Term> = (0..k)
+            .map(|i| Term {
+                agent: agent[i],
+                resource: resource[i],
+                coef: coef[i],
+                power: power[i],
+            })
+            .collect();
+        SeparablePolynomial::from_terms(n, m, &terms)
+            .map(|c| Self::plain(Agents::separable(c)))
+            .map_err(|e| to_py(py, e, None))
+    }
+
+    /// Separable polynomial costs from a terms CSV with header ``agent,resource,coef,power``
+    /// (the CLI's format).
+    ///
+    /// Example:
+    ///     >>> aimd.Agents.from_csv("agents.csv").kind  # doctest: +SKIP
+    ///     'separable'
+    #[staticmethod]
+    fn from_csv(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
+        aimd_core::read_terms_csv(&path)
+            .map(|c| Self::plain(Agents::separable(c)))
+            .map_err(|e| to_py(py, e, None))
+    }
+
+    /// Coupled quadratic costs ``f_i(x) = 0.5 x^T Q[i] x + q[i]^T x`` with ``Q`` of shape
+    /// ``(n, m, m)`` (each symmetric positive definite) and ``q`` of shape ``(n, m)``, ``q >= 0``.
+    ///
+    /// Example:
+    ///     >>> Q = np.array([[[2.0, 0.5], [0.5, 1.0]]] * 3)
+    ///     >>> aimd.Agents.quadratic(Q, np.zeros((3, 2))).kind
+    ///     'quadratic'
+    #[staticmethod]
+    #[allow(non_snake_case)]
+    #[pyo3(signature = (Q, q))]
+    fn quadratic(py: Python<'_>, Q: &Bound<'_, PyAny>, q: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let qm = float_array(py, Q, "Q", &[None, None, None], &["n", "m", "m"], true)?;
+        let (n, m) = (qm.shape[0], qm.shape[1]);
+        if qm.shape[2] != m {
+            return Err(scenario_err(
+                py,
+                format!("Q has shape ({n}, {m}, {}): expected shape (n, m, m)", qm.shape[2]),
+            ));
+        }
+        let ql = float_array(py, q, "q", &[Some(n), Some(m)], &["n", "m"], true)?;
+        CoupledQuadratic::new(n, m, qm.data, ql.data)
+            .map(|c| Self::plain(Agents::quadratic(c)))
+            .map_err(|e| to_py(py, e, None))
+    }
+
+    /// A cost family written in Python (slower than the native families: every block is a
+    /// Python call). ``gradient(x, agents)`` gets a ``(rows, m)`` float64 array of points
+    /// and the ``slice`` of agent indices they belong to, and returns the ``(rows, m)``
+    /// gradients; ``cost(x, agents)`` returns the ``(rows,)`` costs. Index per-agent
+    /// parameters with ``agents`` (``coef[agents]``). The engine calls them with the whole
+    /// population at once, one call at a time. For an agent whose average is 0 when an event
+    /// arrives the engine uses ``lambda = 1``.
+    ///
+    /// Example:
+    ///     >>> w = np.arange(1.0, 4.0)[:, None]               # agent i weighs i + 1
+    ///     >>> agents = aimd.Agents.custom(
+    ///     ...     3, 2,
+    ///     ...     gradient=lambda x, s: 2 * w[s] * x,
+    ///     ...     cost=lambda x, s: (w[s] * x**2).sum(axis=1))
+    ///     >>> agents.kind
+    ///     'custom'
+    #[staticmethod]
+    #[pyo3(signature = (n, m, *, gradient, cost))]
+    fn custom(py: Python<'_>, n: usize, m: usize, gradient: Py<PyAny>, cost: Py<PyAny>) -> PyResult<Self> {
+        if n == 0 {
+            return Err(param_err(py, "n", n, "an integer >= 1"));
+        }
+        if m == 0 {
+            return Err(param_err(py, "m", m, "an integer >= 1"));
+        }
+        for (name, f) in [("gradient", &gradient), ("cost", &cost)] {
+            if !f.bind(py).is_callable() {
+                return Err(scenario_err(
+                    py,
+                    format!("{name} must be a callable f(x, agents), got {}", f.bind(py).get_type().name()?),
+                ));
+            }
+        }
+        let c = Arc::new(PyCustomCost::new(n, m, gradient, cost));
+        let inner = Agents::custom(c.clone()).map_err(|e| to_py(py, e, None))?;
+        Ok(Self { inner, custom: Some(c) })
+    }
+
+    /// The same agents with their own additive increase: ``alpha`` of shape ``(n, m)``, all ``> 0``.
+    ///
+    /// Example:
+    ///     >>> a = aimd.Agents.tourist(4).with_alpha(np.full((4, 3), 0.01))
+    #[pyo3(signature = (alpha))]
+    fn with_alpha(&self, py: Python<'_>, alpha: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let (n, m) = (self.inner.n_agents(), self.inner.n_resources());
+        let a = float_array(py, alpha, "alpha", &[Some(n), Some(m)], &["n", "m"], true)?;
+        for (k, v) in a.data.iter().enumerate() {
+            if *v <= 0.0 {
+                return Err(param_err(py, &format!("alpha[{}, {}]", k / m, k % m), v, "a finite number > 0"));
+            }
+        }
+        let inner = self.inner.clone().with_alpha(a.data).map_err(|e| to_py(py, e, None))?;
+        Ok(Self {
+            inner,
+            custom: self.custom.clone(),
+        })
+    }
+
+    /// The same agents with their own multiplicative decrease: ``beta`` of shape ``(n, m)`` in ``[0, 1)``.
+    ///
+    /// Example:
+    ///     >>> a = aimd.Agents.tourist(4).with_beta(np.full((4, 3), 0.5))
+    #[pyo3(signature = (beta))]
+    fn with_beta(&self, py: Python<'_>, beta: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let (n, m) = (self.inner.n_agents(), self.inner.n_resources());
+        let b = float_array(py, beta, "beta", &[Some(n), Some(m)], &["n", "m"], true)?;
+        for (k, v) in b.data.iter().enumerate() {
+            if !(0.0..1.0).contains(v) {
+                return Err(param_err(py, &format!("beta[{}, {}]", k / m, k % m), v, "a number in [0, 1)"));
+            }
+        }
+        let inner = self.inner.clone().with_beta(b.data).map_err(|e| to_py(py, e, None))?;
+        Ok(Self {
+            inner,
+            custom: self.custom.clone(),
+        })
+    }
+
+    /// Number of agents ``n``.
+    #[getter]
+    fn n(&self) -> usize {
+        self.inner.n_agents()
+    }
+
+    /// Number of resources ``m`` the costs are defined over.
+    #[getter]
+    fn m(&self) -> usize {
+        self.inner.n_resources()
+    }
+
+    /// ``"separable"``, ``"quadratic"`` or ``"custom"``.
+    #[getter]
+    fn kind(&self) -> &'static str {
+        self.inner.cost().kind()
+    }
+
+    /// Per-agent ``alpha`` as an ``(n, m)`` array, or ``None`` when the resources' values apply.
+    #[getter]
+    fn alpha(&self, py: Python<'_>) -> PyResult<Option<Py<PyAny>>> {
+        let (n, m) = (self.inner.n_agents(), self.inner.n_resources());
+        self.inner
+            .alpha()
+            .map(|a| arrays::column_major(py, a.to_vec(), n, m))
+            .transpose()
+    }
+
+    /// Per-agent ``beta`` as an ``(n, m)`` array, or ``None``.
+    #[getter]
+    fn beta(&self, py: Python<'_>) -> PyResult<Option<Py<PyAny>>> {
+        let (n, m) = (self.inner.n_agents(), self.inner.n_resources());
+        self.inner
+            .beta()
+            .map(|a| arrays::column_major(py, a.to_vec(), n, m))
+            .transpose()
+    }
+
+    /// The terms of separable costs as a dict of arrays ``agent, resource, coef, power``
+    /// (the ``from_terms`` format). Raises ``ScenarioError`` for other cost families.
+    ///
+    /// Example:
+    ///     >>> t = aimd.Agents.tourist(2).terms()
+    ///     >>> sorted(t)
+    ///     ['agent', 'coef', 'power', 'resource']
+    fn terms<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let Some(sep) = self.inner.cost().as_separable() else {
+            return Err(scenario_err(
+                py,
+                format!("terms(): the agents' costs are {}, not separable polynomials", self.kind()),
+            ));
+        };
+        let terms = sep.terms();
+        let d = PyDict::new(py);
+        let ints = |f: fn(&Term) -> usize| -> Vec<u64> { terms.iter().map(|t| f(t) as u64).collect() };
+        d.set_item("agent", arrays::counts(py, &ints(|t| t.agent))?)?;
+        d.set_item("resource", arrays::counts(py, &ints(|t| t.resource))?)?;
+        d.set_item("coef", arrays::vector(py, terms.iter().map(|t| t.coef).collect())?)?;
+        d.set_item("power", arrays::vector(py, terms.iter().map(|t| t.power).collect())?)?;
+        Ok(d)
+    }
+
+    /// The costs ``f_i(x_i)`` at an ``(n, m)`` point, shape ``(n,)``.
+    ///
+    /// Example:
+    ///     >>> aimd.Agents.from_terms([0], [0], [3.0], [2.0]).cost([[2.0]])
+    ///     array([12.])
+    fn cost(&self, py: Python<'_>, x: &Bound<'_, PyAny>) -> PyResult<Py<PyAny>> {
+        let n = self.inner.n_agents();
+        let xs = self.points(py, x)?;
+        let mut out = vec![0.0; n];
+        self.inner
+            .cost()
+            .cost_block(0..n, Columns::new(&xs, n), &mut out)
+            .map_err(|e| to_py(py, e, self.pending()))?;
+        arrays::vector(py, out)
+    }
+
+    /// The gradients ``grad f_i(x_i)`` at an ``(n, m)`` point, shape ``(n, m)``.
+    ///
+    /// Example:
+    ///     >>> aimd.Agents.from_terms([0], [0], [3.0], [2.0]).gradient([[2.0]])
+    ///     array([[12.]])
+    fn gradient(&self, py: Python<'_>, x: &Bound<'_, PyAny>) -> PyResult<Py<PyAny>> {
+        let (n, m) = (self.inner.n_agents(), self.inner.n_resources());
+        let xs = self.points(py, x)?;
+        let mut out = vec![0.0; n * m];
+        self.inner
+            .cost()
+            .gradient_block(0..n, Columns::new(&xs, n), ColumnsMut::new(&mut out, n))
+            .map_err(|e| to_py(py, e, self.pending()))?;
+        arrays::column_major(py, out, n, m)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Agents(n={}, m={}, kind={:?})",
+            self.inner.n_agents(),
+            self.inner.n_resources(),
+            self.inner.cost().kind()
+        )
+    }
+}
+
+/// One named run of a scenario file: the settings ``simulate(scenario, run=name)`` uses.
+///
+/// Example:
+///     >>> s = aimd.Scenario.from_toml("paper.toml")  # doctest: +SKIP
+///     >>> s.runs["d-aimd"].algorithm                 # doctest: +SKIP
+///     'deterministic'
+#[pyclass(name = "Run", module = "aimd", frozen)]
+#[derive(Clone)]
+pub struct PyRun {
+    pub name: String,
+    pub config: RunConfig,
+}
+
+#[pymethods]
+impl PyRun {
+    /// The run's name (its output directory in the CLI).
+    #[getter]
+    fn name(&self) -> &str {
+        &self.name
+    }
+    /// ``"deterministic"``, ``"stochastic"`` or ``"classic"``.
+    #[getter]
+    fn algorithm(&self) -> &'static str {
+        self.config.algorithm.name()
+    }
+    /// Number of steps.
+    #[getter]
+    fn steps(&self) -> u64 {
+        self.config.steps
+    }
+    /// Seed of S-AIMD's draws.
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.config.seed
+    }
+    /// Feedback delay.
+    #[getter]
+    fn delay(&self) -> usize {
+        self.config.delay
+    }
+    /// Record interval.
+    #[getter]
+    fn record_every(&self) -> u64 {
+        self.config.record_every
+    }
+    /// Traced agents.
+    #[getter]
+    fn trace(&self) -> Vec<usize> {
+        self.config.trace.clone()
+    }
+    /// Worker threads, or ``None``.
+    #[getter]
+    fn threads(&self) -> Option<usize> {
+        self.config.threads
+    }
+    /// The optimum method (``"auto"``, ``"clarabel"``, ``"separable"``) or ``None`` (off).
+    #[getter]
+    fn optimum(&self) -> Option<&'static str> {
+        self.config.optimum.map(method_name)
+    }
+    fn __repr__(&self) -> String {
+        format!(
+            "Run({:?}, algorithm={:?}, steps={}, seed={}, delay={}, record_every={})",
+            self.name,
+            self.config.algorithm.name(),
+            self.config.steps,
+            self.config.seed,
+            self.config.delay,
+            self.config.record_every
+        )
+    }
+}
+
+/// The name of an optimum method.
+pub fn method_name(m: OptimumMethod) -> &'static str {
+    match m {
+        OptimumMethod::Auto => "auto",
+        OptimumMethod::Clarabel => "clarabel",
+        OptimumMethod::Separable => "separable",
+    }
+}
+
+/// Resources plus the agents sharing them.
+///
+/// Example:
+///     >>> s = aimd.Scenario(aimd.Resource.paper(), aimd.Agents.tourist(60, seed=1))
+///     >>> s.n_agents, s.n_resources
+///     (60, 3)
+#[pyclass(name = "Scenario", module = "aimd", frozen)]
+pub struct PyScenario {
+    pub inner: Arc<Scenario>,
+    pub custom: Option<Arc<PyCustomCost>>,
+    pub runs: Vec<PyRun>,
+}
+
+impl PyScenario {
+    /// Where a failing custom cost left its exception.
+    pub fn pending(&self) -> Option<&dyn PendingError> {
+        self.custom.as_deref().map(|c| c as &dyn PendingError)
+    }
+}
+
+#[pymethods]
+impl PyScenario {
+    #[new]
+    fn new(py: Python<'_>, resources: Vec<PyResource>, agents: PyRef<'_, PyAgents>) -> PyResult<Self> {
+        let res = resources.into_iter().map(|r| r.inner).collect();
+        let inner = Scenario::new(res, agents.inner.clone()).map_err(|e| to_py(py, e, None))?;
+        Ok(Self {
+            inner: Arc::new(inner),
+            custom: agents.custom.clone(),
+            runs: Vec::new(),
+        })
+    }
+
+    /// The paper's experiment: 60 tourist agents drawn from ``seed`` over RAM, CPU, disk.
+    ///
+    /// Example:
+    ///     >>> aimd.Scenario.paper(seed=1).n_agents
+    ///     60
+    #[staticmethod]
+    #[pyo3(signature = (seed = 1))]
+    fn paper(py: Python<'_>, seed: u64) -> PyResult<Self> {
+        let inner = Scenario::paper(seed).map_err(|e| to_py(py, e, None))?;
+        Ok(Self {
+            inner: Arc::new(inner),
+            custom: None,
+            runs: Vec::new(),
+        })
+    }
+
+    /// Reads a TOML scenario file (the CLI's format, see docs/cli.md): resources, agents and
+    /// the named runs, available as ``runs``.
+    ///
+    /// Example:
+    ///     >>> s = aimd.Scenario.from_toml("scenarios/paper.toml")  # doctest: +SKIP
+    ///     >>> list(s.runs)                                         # doctest: +SKIP
+    ///     ['d-aimd', 's-aimd']
+    #[staticmethod]
+    fn from_toml(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
+        let file = ScenarioFile::from_path(&path).map_err(|e| to_py(py, e, None))?;
+        Ok(Self::from_file(file))
+    }
+
+    /// Parses TOML scenario text; a relative agents CSV path is resolved against ``base_dir``.
+    ///
+    /// Example:
+    ///     >>> s = aimd.Scenario.from_toml_str(aimd.example_scenario())
+    ///     >>> s.n_agents
+    ///     60
+    #[staticmethod]
+    #[pyo3(signature = (text, base_dir = None))]
+    fn from_toml_str(py: Python<'_>, text: &str, base_dir: Option<PathBuf>) -> PyResult<Self> {
+        let base = base_dir.unwrap_or_else(|| PathBuf::from("."));
+        let file = ScenarioFile::from_toml_str(text, &base, "<string>").map_err(|e| to_py(py, e, None))?;
+        Ok(Self::from_file(file))
+    }
+
+    /// The resources.
+    #[getter]
+    fn resources(&self) -> Vec<PyResource> {
+        self.inner
+            .resources()
+            .iter()
+            .map(|r| PyResource { inner: r.clone() })
+            .collect()
+    }
+
+    /// The agents.
+    #[getter]
+    fn agents(&self) -> PyAgents {
+        PyAgents {
+            inner: self.inner.agents().clone(),
+            custom: self.custom.clone(),
+        }
+    }
+
+    /// Number of agents ``n``.
+    #[getter]
+    fn n_agents(&self) -> usize {
+        self.inner.n_agents()
+    }
+
+    /// Number of resources ``m``.
+    #[getter]
+    fn n_resources(&self) -> usize {
+        self.inner.n_resources()
+    }
+
+    /// The capacities ``C_j`` as an ``(m,)`` array.
+    #[getter]
+    fn capacities(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        arrays::vector(py, self.inner.capacities())
+    }
+
+    /// The runs of the scenario file, by name, in file order (empty for scenarios built in code).
+    #[getter]
+    fn runs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        for r in &self.runs {
+            d.set_item(&r.name, Py::new(py, r.clone())?)?;
+        }
+        Ok(d)
+    }
+
+    fn __repr__(&self) -> String {
+        let names: Vec<&str> = self.inner.resources().iter().map(|r| r.name.as_str()).collect();
+        format!(
+            "Scenario(n_agents={}, resources={:?}, costs={:?})",
+            self.inner.n_agents(),
+            names,
+            self.inner.agents().cost().kind()
+        )
+    }
+}
+
+impl PyScenario {
+    fn from_file(file: ScenarioFile) -> Self {
+        Self {
+            inner: file.scenario,
+            custom: None,
+            runs: file
+                .runs
+                .into_iter()
+                .map(|r| PyRun {
+                    name: r.name,
+                    config: r.config,
+                })
+                .collect(),
+        }
+    }
+}
+
+/// The example scenario file (the CLI's `aimd-cli example`), as text.
+///
+/// Example:
+///     >>> "[[resources]]" in aimd.example_scenario()
+///     True
+#[pyfunction]
+pub fn example_scenario() -> &'static str {
+    aimd_core::example_scenario()
+}

@@ -1,0 +1,494 @@
+//! `aimd.simulate`: one whole run with the GIL released, interruptible by Ctrl-C, and its
+//! result as numpy arrays.
+
+use crate::arrays;
+use crate::errors::{Failure, guard, param_err, scenario_err, to_py};
+use crate::optimum::{PyOptimum, parse_method};
+use crate::scenario::{PyRun, PyScenario};
+use aimd_core::{Algorithm, Observer, OptimumMethod, RunConfig, RunResult, Simulation, TIMESERIES_COLUMNS, Timeseries};
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyString};
+use std::ops::ControlFlow;
+use std::time::{Duration, Instant};
+
+/// How often a run looks for pending signals (Ctrl-C).
+const SIGNAL_INTERVAL: Duration = Duration::from_millis(50);
+
+/// Checks Python's signal handlers between steps, at most every [`SIGNAL_INTERVAL`]; a
+/// handler that raises (`KeyboardInterrupt`) stops the run at the step boundary.
+pub struct SignalCheck {
+    last: Instant,
+    /// The exception a signal handler raised.
+    pub err: Option<PyErr>,
+}
+
+impl SignalCheck {
+    /// Starts the clock.
+    pub fn new() -> Self {
+        Self {
+            last: Instant::now(),
+            err: None,
+        }
+    }
+
+    /// Checks now if the interval has passed; `Break` when a handler raised.
+    pub fn poll(&mut self) -> ControlFlow<()> {
+        if self.last.elapsed() < SIGNAL_INTERVAL {
+            return ControlFlow::Continue(());
+        }
+        self.last = Instant::now();
+        match Python::attach(|py| py.check_signals()) {
+            Ok(()) => ControlFlow::Continue(()),
+            Err(e) => {
+                self.err = Some(e);
+                ControlFlow::Break(())
+            }
+        }
+    }
+}
+
+impl Observer for SignalCheck {
+    fn on_step(&mut self, _step: u64, _steps: u64) -> ControlFlow<()> {
+        self.poll()
+    }
+}
+
+/// A non-negative integer argument, with the core's wording when out of range.
+fn uint(py: Python<'_>, v: &Bound<'_, PyAny>, name: &str, min: u64) -> PyResult<u64> {
+    let expected = format!("an integer >= {min}");
+    if v.is_instance_of::<PyBool>() || v.extract::<i128>().is_err() {
+        return Err(scenario_err(
+            py,
+            format!("{name} must be an integer, got {}", v.get_type().name()?),
+        ));
+    }
+    match v.extract::<u64>() {
+        Ok(x) if x >= min => Ok(x),
+        _ => Err(param_err(py, name, v.str()?, &expected)),
+    }
+}
+
+/// The keyword arguments of `simulate` (and of `Engine`) that make a `RunConfig`.
+pub struct ConfigArgs<'a, 'py> {
+    pub algorithm: Option<&'a Bound<'py, PyAny>>,
+    pub steps: Option<&'a Bound<'py, PyAny>>,
+    pub seed: Option<&'a Bound<'py, PyAny>>,
+    pub delay: Option<&'a Bound<'py, PyAny>>,
+    pub record_every: Option<&'a Bound<'py, PyAny>>,
+    pub trace: Option<&'a Bound<'py, PyAny>>,
+    pub threads: Option<&'a Bound<'py, PyAny>>,
+}
+
+impl ConfigArgs<'_, '_> {
+    /// Starts from `base` (a scenario file's run) or the defaults and applies every argument given.
+    pub fn build(&self, py: Python<'_>, base: Option<RunConfig>, n: usize) -> PyResult<RunConfig> {
+        let from_run = base.is_some();
+        let mut c = base.unwrap_or_else(|| RunConfig::new(Algorithm::Deterministic, 10_000));
+        if let Some(a) = self.algorithm {
+            let s: String = a.extract().map_err(|_| {
+                scenario_err(
+                    py,
+                    "algorithm must be a string: one of \"deterministic\", \"stochastic\", \"classic\"",
+                )
+            })?;
+            c.algorithm = Algorithm::parse(&s).map_err(|e| to_py(py, e, None))?;
+        }
+        if let Some(s) = self.steps {
+            c.steps = uint(py, s, "steps", 1)?;
+            if !from_run && self.record_every.is_none() {
+                c.record_every = (c.steps / 1000).max(1);
+            }
+        }
+        if let Some(s) = self.seed {
+            c.seed = uint(py, s, "seed", 0)?;
+        }
+        if let Some(d) = self.delay {
+            c.delay = usize::try_from(uint(py, d, "delay", 0)?).unwrap_or(usize::MAX);
+        }
+        if let Some(r) = self.record_every {
+            c.record_every = uint(py, r, "record_every", 1)?;
+        }
+        if let Some(t) = self.trace {
+            c.trace = if t.is_instance_of::<PyString>() {
+                return Err(scenario_err(py, "trace must be a sequence of agent indices, got str"));
+            } else {
+                arrays::index_array(py, t, "trace")?
+            };
+        }
+        if let Some(t) = self.threads {
+            c.threads = if t.is_none() {
+                None
+            } else {
+                Some(usize::try_from(uint(py, t, "threads", 1)?).unwrap_or(usize::MAX))
+            };
+        }
+        c.validate(n).map_err(|e| to_py(py, e, None))?;
+        Ok(c)
+    }
+}
+
+/// The full trajectory of one traced agent: ``demand``, ``average`` and ``gradient`` as
+/// ``(steps + 1, m)`` arrays, row ``k`` the values at step ``k``.
+///
+/// Example:
+///     >>> r = aimd.simulate(aimd.Scenario.paper(1), steps=100, trace=[42], optimum=False)
+///     >>> r.traces[42].average.shape
+///     (101, 3)
+#[pyclass(name = "Trace", module = "aimd", frozen)]
+pub struct PyTrace {
+    /// The agent.
+    #[pyo3(get)]
+    agent: usize,
+    /// ``x_ij(k)``, shape ``(steps + 1, m)``.
+    #[pyo3(get)]
+    demand: Py<PyAny>,
+    /// ``xbar_ij(k)``, shape ``(steps + 1, m)``.
+    #[pyo3(get)]
+    average: Py<PyAny>,
+    /// ``grad_j f_i(xbar_i(k))``, shape ``(steps + 1, m)``.
+    #[pyo3(get)]
+    gradient: Py<PyAny>,
+}
+
+#[pymethods]
+impl PyTrace {
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        let shape = self.demand.bind(py).getattr("shape")?.repr()?.to_string();
+        Ok(format!("Trace(agent={}, shape={shape})", self.agent))
+    }
+}
+
+/// What ``simulate`` returns. Every array is read-only float64 (counts are int64);
+/// ``(n, m)`` arrays are indexed ``[agent, resource]``.
+///
+/// Example:
+///     >>> r = aimd.simulate(aimd.Scenario.paper(1), steps=2000)
+///     >>> r.average.shape, r.events.shape, r.complete
+///     ((60, 3), (3,), True)
+#[pyclass(name = "SimulationResult", module = "aimd", frozen)]
+pub struct PyResult_ {
+    /// ``"deterministic"``, ``"stochastic"`` or ``"classic"``.
+    #[pyo3(get)]
+    algorithm: &'static str,
+    /// Steps carried out.
+    #[pyo3(get)]
+    steps: u64,
+    /// Steps requested.
+    #[pyo3(get)]
+    requested_steps: u64,
+    /// Whether every requested step was carried out.
+    #[pyo3(get)]
+    complete: bool,
+    /// Number of agents ``n``.
+    #[pyo3(get)]
+    n_agents: usize,
+    /// Resource names, in order.
+    #[pyo3(get)]
+    resources: Vec<String>,
+    /// Capacity events sent per resource, ``(m,)`` int64: the communication cost.
+    #[pyo3(get)]
+    events: Py<PyAny>,
+    /// Clamped ``lambda`` evaluations per resource, ``(m,)`` int64.
+    #[pyo3(get)]
+    lambda_clamped: Py<PyAny>,
+    /// Final demands ``x(K)``, ``(n, m)``.
+    #[pyo3(get)]
+    demand: Py<PyAny>,
+    /// Final running averages ``xbar(K)``, ``(n, m)``.
+    #[pyo3(get)]
+    average: Py<PyAny>,
+    /// Derivatives at the final averages, ``grad_j f_i(xbar_i(K))``, ``(n, m)``.
+    #[pyo3(get)]
+    gradient: Py<PyAny>,
+    /// The reference optimum ``x*``, ``(n, m)``, or ``None`` when the run had none.
+    #[pyo3(get)]
+    optimum: Option<Py<PyAny>>,
+    /// The optimum's resource prices ``mu_j``, ``(m,)``, or ``None``.
+    #[pyo3(get)]
+    prices: Option<Py<PyAny>>,
+    /// ``sum_i f_i(x*_i)`` evaluated by the engine, or ``None``.
+    #[pyo3(get)]
+    optimum_cost: Option<f64>,
+    /// The full ``aimd.Optimum`` (pass it to another run's ``optimum=``), or ``None``.
+    #[pyo3(get)]
+    reference: Option<Py<PyOptimum>>,
+    /// The recorded metrics in long format, the CLI's ``timeseries.csv`` columns, as a dict
+    /// of 1-d arrays (one row per recorded step and resource). ``resource`` holds the
+    /// resource names (as in the CSV), ``resource_index`` their indices; the distance
+    /// columns are NaN when the run had no optimum.
+    #[pyo3(get)]
+    timeseries: Py<PyDict>,
+    /// Traced agents' trajectories, ``{agent: Trace}``.
+    #[pyo3(get)]
+    traces: Py<PyDict>,
+    /// Wall time of the steps and records in seconds (not of the optimum).
+    #[pyo3(get)]
+    wall_seconds: f64,
+}
+
+#[pymethods]
+impl PyResult_ {
+    /// The timeseries as a ``pandas.DataFrame`` (needs pandas).
+    ///
+    /// Example:
+    ///     >>> df = aimd.simulate(aimd.Scenario.paper(1), steps=1000).to_pandas()
+    ///     >>> df.columns[:3].tolist()
+    ///     ['step', 'resource', 'total_demand']
+    fn to_pandas<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let pd = py.import("pandas").map_err(|e| {
+            pyo3::exceptions::PyImportError::new_err(format!(
+                "to_pandas() needs pandas (pip install pandas): {e}"
+            ))
+        })?;
+        pd.call_method1("DataFrame", (self.timeseries.bind(py),))
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "SimulationResult(algorithm={:?}, steps={}, n_agents={}, resources={:?}, complete={})",
+            self.algorithm, self.steps, self.n_agents, self.resources, self.complete
+        )
+    }
+}
+
+fn timeseries<'py>(py: Python<'py>, r: &RunResult) -> PyResult<Bound<'py, PyDict>> {
+    let ts = Timeseries::from_records(&r.records);
+    let rows = ts.len();
+    let np = py.import("numpy")?;
+    let d = PyDict::new(py);
+    let nan = || vec![f64::NAN; rows];
+    for col in TIMESERIES_COLUMNS {
+        let v: Py<PyAny> = match col {
+            "step" => arrays::counts(py, &ts.step)?,
+            "resource" => {
+                let names: Vec<&str> = ts.resource.iter().map(|&j| r.resources[j].as_str()).collect();
+                arrays::freeze(np.call_method1("array", (names,))?)?.unbind()
+            }
+            "total_demand" => arrays::vector(py, ts.total_demand.clone())?,
+            "events" => arrays::counts(py, &ts.events)?,
+            "sum_average" => arrays::vector(py, ts.sum_average.clone())?,
+            "grad_min" => arrays::vector(py, ts.grad_min.clone())?,
+            "grad_max" => arrays::vector(py, ts.grad_max.clone())?,
+            "grad_mean" => arrays::vector(py, ts.grad_mean.clone())?,
+            "grad_std" => arrays::vector(py, ts.grad_std.clone())?,
+            "grad_spread" => arrays::vector(py, ts.grad_spread.clone())?,
+            "mean_rel_distance" => arrays::vector(py, ts.mean_rel_distance.clone().unwrap_or_else(nan))?,
+            "max_abs_distance" => arrays::vector(py, ts.max_abs_distance.clone().unwrap_or_else(nan))?,
+            "cost_ratio" => arrays::vector(py, ts.cost_ratio.clone().unwrap_or_else(nan))?,
+            "lambda_clamped" => arrays::counts(py, &ts.lambda_clamped)?,
+            "cost_average" => arrays::vector(py, ts.cost_average.clone())?,
+            "cost_demand" => arrays::vector(py, ts.cost_demand.clone())?,
+            other => {
+                return Err(pyo3::exceptions::PyRuntimeError::new_err(format!(
+                    "internal error: unknown timeseries column {other:?}"
+                )));
+            }
+        };
+        d.set_item(col, v)?;
+    }
+    let idx: Vec<u64> = ts.resource.iter().map(|&j| j as u64).collect();
+    d.set_item("resource_index", arrays::counts(py, &idx)?)?;
+    Ok(d)
+}
+
+/// Turns a core result into its Python object (arrays take over the vectors, no copies).
+pub fn convert(py: Python<'_>, r: RunResult, reference: Option<Py<PyOptimum>>) -> PyResult<PyResult_> {
+    let (n, m) = (r.n_agents, r.resources.len());
+    let ts = timeseries(py, &r)?.unbind();
+    let traces = PyDict::new(py);
+    for t in &r.traces {
+        let k = t.len(m);
+        let tr = PyTrace {
+            agent: t.agent,
+            demand: arrays::row_major(py, t.demand.clone(), k, m)?,
+            average: arrays::row_major(py, t.average.clone(), k, m)?,
+            gradient: arrays::row_major(py, t.gradient.clone(), k, m)?,
+        };
+        traces.set_item(t.agent, Py::new(py, tr)?)?;
+    }
+    let reference = match (reference, &r.optimum) {
+        (Some(p), _) => Some(p),
+        (None, Some(o)) => Some(Py::new(
+            py,
+            PyOptimum {
+                inner: o.clone(),
+                n,
+            },
+        )?),
+        (None, None) => None,
+    };
+    let optimum = r
+        .optimum
+        .as_ref()
+        .map(|o| arrays::column_major(py, o.x.clone(), n, m))
+        .transpose()?;
+    let prices = r
+        .optimum
+        .as_ref()
+        .map(|o| arrays::vector(py, o.prices.clone()))
+        .transpose()?;
+    Ok(PyResult_ {
+        algorithm: r.algorithm.name(),
+        steps: r.steps,
+        requested_steps: r.requested_steps,
+        complete: r.complete,
+        n_agents: n,
+        events: arrays::counts(py, &r.events)?,
+        lambda_clamped: arrays::counts(py, &r.lambda_clamped)?,
+        demand: arrays::column_major(py, r.demand, n, m)?,
+        average: arrays::column_major(py, r.average, n, m)?,
+        gradient: arrays::column_major(py, r.gradient, n, m)?,
+        optimum,
+        prices,
+        optimum_cost: r.optimum_cost,
+        reference,
+        timeseries: ts,
+        traces: traces.unbind(),
+        wall_seconds: r.wall_seconds,
+        resources: r.resources,
+    })
+}
+
+/// Runs AIMD on ``scenario`` to the end and returns a ``SimulationResult``.
+///
+/// The GIL is released while the engine runs; Ctrl-C stops it between steps and raises
+/// ``KeyboardInterrupt``. Arguments left out take the named ``run``'s value when ``run`` is
+/// given, otherwise the defaults below.
+///
+/// Args:
+///     scenario: the ``aimd.Scenario``.
+///     algorithm: ``"deterministic"`` (D-AIMD, default), ``"stochastic"`` (S-AIMD) or ``"classic"``.
+///     steps: number of steps ``K >= 1`` (default 10000).
+///     seed: seed of S-AIMD's draws (default 0).
+///     delay: feedback delay ``d >= 0`` (default 1, the paper's timing).
+///     record_every: record the metrics every this many steps and at the last step
+///         (default ``max(1, steps // 1000)``).
+///     trace: agents whose every step is kept (default none).
+///     threads: worker threads (default ``None``: all cores).
+///     optimum: ``True`` (default: ``"auto"``), ``False``, ``"auto"``, ``"clarabel"``,
+///         ``"separable"``, or an ``aimd.Optimum`` computed earlier for this scenario.
+///     run: the name of one of ``scenario.runs`` (or an ``aimd.Run``) to start from.
+///
+/// Raises:
+///     ScenarioError: a bad argument (the message names it).
+///     NumericalError: a value became NaN or infinite.
+///     SolverError: the reference optimum failed.
+///     CustomCostError: a Python cost function failed.
+///
+/// Example:
+///     >>> s = aimd.Scenario.paper(seed=1)
+///     >>> d = aimd.simulate(s, "deterministic", steps=5000)
+///     >>> st = aimd.simulate(s, "stochastic", steps=5000, optimum=d.reference)
+///     >>> bool(d.timeseries["cost_ratio"][-1] < st.timeseries["cost_ratio"][-1])
+///     True
+#[pyfunction]
+#[pyo3(signature = (scenario, algorithm = None, *, steps = None, seed = None, delay = None,
+    record_every = None, trace = None, threads = None, optimum = None, run = None))]
+#[allow(clippy::too_many_arguments)]
+pub fn simulate(
+    py: Python<'_>,
+    scenario: PyRef<'_, PyScenario>,
+    algorithm: Option<Bound<'_, PyAny>>,
+    steps: Option<Bound<'_, PyAny>>,
+    seed: Option<Bound<'_, PyAny>>,
+    delay: Option<Bound<'_, PyAny>>,
+    record_every: Option<Bound<'_, PyAny>>,
+    trace: Option<Bound<'_, PyAny>>,
+    threads: Option<Bound<'_, PyAny>>,
+    optimum: Option<Bound<'_, PyAny>>,
+    run: Option<Bound<'_, PyAny>>,
+) -> PyResult<PyResult_> {
+    let n = scenario.inner.n_agents();
+    let m = scenario.inner.n_resources();
+    let base = match &run {
+        None => None,
+        Some(r) if r.is_none() => None,
+        Some(r) => Some(find_run(py, &scenario, r)?.config),
+    };
+    let from_run = base.is_some();
+    let args = ConfigArgs {
+        algorithm: algorithm.as_ref(),
+        steps: steps.as_ref(),
+        seed: seed.as_ref(),
+        delay: delay.as_ref(),
+        record_every: record_every.as_ref(),
+        trace: trace.as_ref(),
+        threads: threads.as_ref(),
+    };
+    let mut config = args.build(py, base, n)?;
+    let mut given: Option<Py<PyOptimum>> = None;
+    match &optimum {
+        None => {
+            if !from_run {
+                config.optimum = Some(OptimumMethod::Auto);
+            }
+        }
+        Some(o) if o.is_none() => config.optimum = None,
+        Some(o) if o.is_instance_of::<PyBool>() => {
+            config.optimum = o.extract::<bool>()?.then_some(OptimumMethod::Auto);
+        }
+        Some(o) if o.is_instance_of::<PyString>() => {
+            config.optimum = Some(parse_method(py, &o.extract::<String>()?)?);
+        }
+        Some(o) => match o.cast::<PyOptimum>() {
+            Ok(p) => {
+                let x_len = p.get().inner.x.len();
+                if x_len != n * m || p.get().inner.prices.len() != m {
+                    return Err(scenario_err(
+                        py,
+                        format!(
+                            "optimum was computed for {} agents and {} resources, but the scenario has n = {n}, m = {m}",
+                            p.get().n,
+                            p.get().inner.prices.len()
+                        ),
+                    ));
+                }
+                given = Some(p.clone().unbind());
+            }
+            Err(_) => {
+                return Err(scenario_err(
+                    py,
+                    format!(
+                        "optimum must be True, False, \"auto\", \"clarabel\", \"separable\" or an aimd.Optimum, got {}",
+                        o.get_type().name()?
+                    ),
+                ));
+            }
+        },
+    }
+    let mut sim = Simulation::new(scenario.inner.clone(), config).map_err(|e| to_py(py, e, None))?;
+    if let Some(p) = &given {
+        sim = sim.with_optimum(p.get().inner.clone());
+    }
+    let result = py.detach(|| {
+        guard(|| {
+            let mut check = SignalCheck::new();
+            let r = sim.run(&mut check);
+            if let Some(e) = check.err {
+                return Err(Failure::Python(e));
+            }
+            r.map_err(Failure::from)
+        })
+    });
+    match result {
+        Ok(r) => convert(py, r, given),
+        Err(f) => Err(f.into_py(py, scenario.pending())),
+    }
+}
+
+/// The run named `r` (a string) of the scenario, or `r` itself (an `aimd.Run`).
+pub fn find_run(py: Python<'_>, scenario: &PyScenario, r: &Bound<'_, PyAny>) -> PyResult<PyRun> {
+    if let Ok(run) = r.cast::<PyRun>() {
+        return Ok(run.get().clone());
+    }
+    let name: String = r
+        .extract()
+        .map_err(|_| scenario_err(py, "run must be the name of one of scenario.runs or an aimd.Run"))?;
+    scenario.runs.iter().find(|x| x.name == name).cloned().ok_or_else(|| {
+        let names: Vec<&str> = scenario.runs.iter().map(|x| x.name.as_str()).collect();
+        scenario_err(
+            py,
+            format!("run = {name:?} is not a run of this scenario: expected one of {names:?}"),
+        )
+    })
+}
