@@ -259,6 +259,7 @@ fn prepare(file: &ScenarioFile, args: &RunArgs) -> Result<Vec<(NamedRun, Simulat
             if args.no_optimum {
                 c.optimum = None;
             }
+            check_memory(&run.name, &c, file.scenario.n_resources())?;
             let sim = Simulation::new(file.scenario.clone(), c.clone()).map_err(|e| {
                 let e = match e {
                     AimdError::InvalidParameter { name, value, expected } => {
@@ -279,6 +280,29 @@ fn prepare(file: &ScenarioFile, args: &RunArgs) -> Result<Vec<(NamedRun, Simulat
             Ok((run, sim))
         })
         .collect()
+}
+
+/// Memory a run keeps beyond the engine's state: traces and records. A run over a billion
+/// steps with `trace = [42]` would otherwise abort on allocation instead of saying why.
+const MAX_KEPT_BYTES: f64 = 4.0 * (1u64 << 30) as f64;
+
+fn check_memory(name: &str, c: &aimd_core::RunConfig, m: usize) -> Result<(), Failure> {
+    let steps = c.steps as f64;
+    let traces = c.trace.len() as f64 * (steps + 1.0) * m as f64 * 3.0 * 8.0;
+    let records = (steps / c.record_every as f64 + 2.0) * (m as f64 * 14.0 * 8.0 + 150.0);
+    let total = traces + records;
+    if total > MAX_KEPT_BYTES {
+        return Err(Failure::Input(format!(
+            "run {name:?}: {} steps with {} traced agent(s) and a record every {} steps would keep {:.1} GiB \
+             of traces and records in memory (limit 4 GiB): trace fewer agents, raise record_every or run \
+             fewer steps",
+            c.steps,
+            c.trace.len(),
+            c.record_every,
+            total / (1u64 << 30) as f64
+        )));
+    }
+    Ok(())
 }
 
 fn run(args: &RunArgs) -> Result<(), Failure> {
