@@ -71,11 +71,11 @@ fn check_run(dir: &Path, file: &ScenarioFile, run: usize, r: &RunResult) {
     );
     assert_eq!(a.rows.len(), n * m);
     for i in 0..n {
-        for j in 0..m {
+        for (j, name) in names.iter().enumerate() {
             let row = i * m + j;
             let k = j * n + i;
             assert_eq!(a.s(row, "agent"), i.to_string());
-            assert_eq!(a.s(row, "resource"), names[j]);
+            assert_eq!(a.s(row, "resource"), name);
             same(a.f(row, "demand"), r.demand[k], "demand");
             same(a.f(row, "average"), r.average[k], "average");
             same(a.f(row, "gradient"), r.gradient[k], "gradient");
@@ -142,11 +142,11 @@ fn check_run(dir: &Path, file: &ScenarioFile, run: usize, r: &RunResult) {
         for (a, trace) in r.traces.iter().enumerate() {
             assert_eq!(trace.agent, traced[a]);
             for k in 0..len {
-                for j in 0..m {
+                for (j, name) in names.iter().enumerate() {
                     let row = (a * len + k) * m + j;
                     assert_eq!(tr.s(row, "step"), k.to_string());
                     assert_eq!(tr.s(row, "agent"), trace.agent.to_string());
-                    assert_eq!(tr.s(row, "resource"), names[j]);
+                    assert_eq!(tr.s(row, "resource"), name);
                     same(tr.f(row, "demand"), trace.demand[k * m + j], "trace demand");
                     same(tr.f(row, "average"), trace.average[k * m + j], "trace average");
                     same(tr.f(row, "gradient"), trace.gradient[k * m + j], "trace gradient");
@@ -463,7 +463,7 @@ fn ctrl_c_writes_partial_results_and_exits_130() {
     let s = summary(&dir);
     assert_eq!(s["complete"], false);
     let steps = s["steps"].as_u64().unwrap();
-    assert!(steps >= 1 && steps < 1_000_000_000, "{steps}");
+    assert!((1..1_000_000_000).contains(&steps), "{steps}");
     assert_eq!(s["requested_steps"], 1_000_000_000u64);
     // The last record is the step reached.
     let t = Csv::read(&dir.join("timeseries.csv"));
