@@ -27,7 +27,10 @@ fn shape_text(shape: &[usize]) -> String {
     if shape.len() == 1 {
         format!("({},)", shape[0])
     } else {
-        format!("({})", shape.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "))
+        format!(
+            "({})",
+            shape.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")
+        )
     }
 }
 
@@ -118,16 +121,15 @@ pub fn index_array<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) ->
             format!("{name} has shape {}: expected a 1-d array", shape_text(&shape)),
         ));
     }
-    let v: Vec<i64> = arr.call_method1("astype", ("int64",))?.call_method0("tolist")?.extract()?;
+    let v: Vec<i64> = arr
+        .call_method1("astype", ("int64",))?
+        .call_method0("tolist")?
+        .extract()?;
     v.iter()
         .enumerate()
         .map(|(k, &x)| {
-            usize::try_from(x).map_err(|_| {
-                scenario_err(
-                    py,
-                    format!("{name}[{k}] = {x} is out of range: expected an index >= 0"),
-                )
-            })
+            usize::try_from(x)
+                .map_err(|_| scenario_err(py, format!("{name}[{k}] = {x} is out of range: expected an index >= 0")))
         })
         .collect()
 }
@@ -173,4 +175,14 @@ pub fn to_column_major(row_major: &[f64], rows: usize, cols: usize) -> Vec<f64> 
         }
     }
     out
+}
+
+/// A Python-style string literal (single quotes).
+pub fn py_str(s: &str) -> String {
+    format!("'{}'", s.replace('\\', "\\\\").replace('\'', "\\'"))
+}
+
+/// A Python-style list of strings.
+pub fn py_list(v: &[String]) -> String {
+    format!("[{}]", v.iter().map(|s| py_str(s)).collect::<Vec<_>>().join(", "))
 }

@@ -45,7 +45,14 @@ impl PyCustomCost {
 
     /// Calls `f(x, slice(lo, hi))` with the block as a `(rows, m)` array and returns the
     /// answer as float64, checked against `want` (its shape).
-    fn call(&self, which: &str, f: &Py<PyAny>, agents: &Range<usize>, x: Columns<'_>, want: &[usize]) -> Result<Vec<f64>> {
+    fn call(
+        &self,
+        which: &str,
+        f: &Py<PyAny>,
+        agents: &Range<usize>,
+        x: Columns<'_>,
+        want: &[usize],
+    ) -> Result<Vec<f64>> {
         let rows = x.rows();
         let mut block = Vec::with_capacity(rows * self.m);
         for j in 0..self.m {
@@ -53,7 +60,8 @@ impl PyCustomCost {
         }
         Python::attach(|py| -> Result<Vec<f64>> {
             let run = || -> PyResult<Bound<'_, PyAny>> {
-                let arr = PyArray1::from_vec(py, block).reshape_with_order([rows, self.m], NPY_ORDER::NPY_FORTRANORDER)?;
+                let arr =
+                    PyArray1::from_vec(py, block).reshape_with_order([rows, self.m], NPY_ORDER::NPY_FORTRANORDER)?;
                 let sl = PySlice::new(py, agents.start as isize, agents.end as isize, 1);
                 f.bind(py).call1((arr, sl))
             };
@@ -62,10 +70,15 @@ impl PyCustomCost {
                 let np = py.import("numpy")?;
                 let kw = PyDict::new(py);
                 kw.set_item("dtype", np.getattr("float64")?)?;
-                Ok(np.call_method("asarray", (&out,), Some(&kw))?.cast_into::<PyArrayDyn<f64>>()?)
+                Ok(np
+                    .call_method("asarray", (&out,), Some(&kw))?
+                    .cast_into::<PyArrayDyn<f64>>()?)
             };
             let arr = convert().map_err(|e| {
-                let msg = format!("{which} returned {}, which is not an array of real numbers ({e})", out.repr().map(|r| r.to_string()).unwrap_or_default());
+                let msg = format!(
+                    "{which} returned {}, which is not an array of real numbers ({e})",
+                    out.repr().map(|r| r.to_string()).unwrap_or_default()
+                );
                 *self.pending.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
                 AimdError::Callback(msg)
             })?;
@@ -80,7 +93,8 @@ impl PyCustomCost {
             }
             // Column-major for the gradient (`ColumnsMut` layout), plain for the costs.
             let t = if want.len() == 2 {
-                arr.call_method1("flatten", ("F",)).map_err(|e| self.fail(which, agents, e))?
+                arr.call_method1("flatten", ("F",))
+                    .map_err(|e| self.fail(which, agents, e))?
             } else {
                 arr.call_method0("flatten").map_err(|e| self.fail(which, agents, e))?
             };

@@ -2,7 +2,7 @@
 
 use crate::arrays;
 use crate::custom::PyCustomCost;
-use crate::errors::{Failure, PendingError, guard, scenario_err, types, new_err};
+use crate::errors::{Failure, PendingError, guard, new_err, scenario_err, types};
 use crate::scenario::PyScenario;
 use crate::simulate::{ConfigArgs, SignalCheck};
 use aimd_core::Engine;
@@ -105,7 +105,10 @@ impl PyEngine {
     #[pyo3(signature = (k = 1))]
     fn step(&mut self, py: Python<'_>, k: i64) -> PyResult<u64> {
         if k < 1 {
-            return Err(scenario_err(py, format!("k = {k} is out of range: expected an integer >= 1")));
+            return Err(scenario_err(
+                py,
+                format!("k = {k} is out of range: expected an integer >= 1"),
+            ));
         }
         if self.poisoned {
             let t = types(py)?;
@@ -210,7 +213,7 @@ impl PyEngine {
 
     fn __repr__(&self) -> String {
         format!(
-            "Engine(algorithm={:?}, n={}, m={}, step={})",
+            "Engine(algorithm='{}', n={}, m={}, step={})",
             self.engine.algorithm().name(),
             self.engine.scenario().n_agents(),
             self.engine.scenario().n_resources(),

@@ -211,3 +211,10 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("InternalError", t.internal.bind(py))?;
     Ok(())
 }
+
+/// Panics inside the guard: lets the tests check that a Rust panic becomes `InternalError`.
+#[pyfunction]
+pub fn _panic_for_tests(py: Python<'_>, message: String) -> PyResult<()> {
+    py.detach(|| guard(|| -> Result<(), Failure> { panic!("{message}") }))
+        .map_err(|f| f.into_py(py, None))
+}

@@ -3,7 +3,7 @@
 use crate::arrays;
 use crate::errors::{Failure, guard, to_py};
 use crate::scenario::PyScenario;
-use aimd_core::{Optimum, OptimumMethod};
+use aimd_core::{Optimum, OptimumMethod, SolveOptions};
 use pyo3::prelude::*;
 use std::sync::Arc;
 
@@ -62,7 +62,7 @@ impl PyOptimum {
     }
     fn __repr__(&self) -> String {
         format!(
-            "Optimum(method={:?}, objective={}, prices={:?})",
+            "Optimum(method='{}', objective={:?}, prices={:?})",
             self.inner.method.name(),
             self.inner.objective,
             self.inner.prices
@@ -81,6 +81,9 @@ pub fn parse_method(py: Python<'_>, method: &str) -> PyResult<OptimumMethod> {
 ///     scenario: the scenario.
 ///     method: ``"auto"`` (the exact separable price search when every cost is separable,
 ///         clarabel otherwise), ``"clarabel"`` (the conic program) or ``"separable"``.
+///     tolerance: clarabel's gap and feasibility tolerance in ``[1e-14, 1e-3]`` (default 1e-12).
+///     max_iter: clarabel's iteration limit ``>= 1`` (default 500).
+///     verbose: print clarabel's iteration log.
 ///
 /// Raises:
 ///     SolverError: the solver failed (its status is in the message).
@@ -90,11 +93,27 @@ pub fn parse_method(py: Python<'_>, method: &str) -> PyResult<OptimumMethod> {
 ///     >>> bool(abs(opt.x.sum(axis=0) - [32, 20, 25]).max() < 1e-6)
 ///     True
 #[pyfunction]
-#[pyo3(signature = (scenario, method = "auto"))]
-pub fn optimum(py: Python<'_>, scenario: PyRef<'_, PyScenario>, method: &str) -> PyResult<PyOptimum> {
+#[pyo3(signature = (scenario, method = "auto", *, tolerance = 1e-12, max_iter = 500, verbose = false))]
+pub fn optimum(
+    py: Python<'_>,
+    scenario: PyRef<'_, PyScenario>,
+    method: &str,
+    tolerance: f64,
+    max_iter: i64,
+    verbose: bool,
+) -> PyResult<PyOptimum> {
     let method = parse_method(py, method)?;
+    let max_iter = u32::try_from(max_iter)
+        .ok()
+        .filter(|&v| v >= 1)
+        .ok_or_else(|| crate::errors::param_err(py, "max_iter", max_iter, "an integer >= 1"))?;
+    let options = SolveOptions {
+        verbose,
+        tolerance,
+        max_iter,
+    };
     let s = scenario.inner.clone();
-    let run = || guard(|| aimd_core::optimum::solve(&s, method).map_err(Failure::from));
+    let run = || guard(|| aimd_core::optimum::solve_with(&s, method, &options).map_err(Failure::from));
     let r = py.detach(run);
     match r {
         Ok(o) => Ok(PyOptimum {

@@ -4,8 +4,8 @@ use crate::arrays::{self, float_array, index_array};
 use crate::custom::PyCustomCost;
 use crate::errors::{PendingError, param_err, scenario_err, to_py};
 use aimd_core::{
-    Agents, Columns, ColumnsMut, Cost, CoupledQuadratic, Gradient, OptimumMethod, Resource,
-    RunConfig, Scenario, ScenarioFile, SeparablePolynomial, Term,
+    Agents, Columns, ColumnsMut, Cost, CoupledQuadratic, Gradient, OptimumMethod, Resource, RunConfig, Scenario,
+    ScenarioFile, SeparablePolynomial, Term,
 };
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -101,14 +101,22 @@ impl PyResource {
     ///     ['RAM', 'CPU', 'disk']
     #[staticmethod]
     fn paper() -> Vec<PyResource> {
-        Resource::paper().into_iter().map(|inner| PyResource { inner }).collect()
+        Resource::paper()
+            .into_iter()
+            .map(|inner| PyResource { inner })
+            .collect()
     }
 
     fn __repr__(&self) -> String {
         let r = &self.inner;
         format!(
-            "Resource({:?}, capacity={}, alpha={}, beta={}, gamma_norm={}, threshold={})",
-            r.name, r.capacity, r.alpha, r.beta, r.gamma_norm, r.threshold
+            "Resource({}, capacity={:?}, alpha={:?}, beta={:?}, gamma_norm={:?}, threshold={:?})",
+            crate::arrays::py_str(&r.name),
+            r.capacity,
+            r.alpha,
+            r.beta,
+            r.gamma_norm,
+            r.threshold
         )
     }
 }
@@ -158,7 +166,9 @@ impl PyAgents {
         if n == 0 {
             return Err(param_err(py, "n", n, "an integer >= 1"));
         }
-        Agents::tourist(n, seed).map(Self::plain).map_err(|e| to_py(py, e, None))
+        Agents::tourist(n, seed)
+            .map(Self::plain)
+            .map_err(|e| to_py(py, e, None))
     }
 
     /// Separable polynomial costs ``f_i(x) = sum c * x_ij**p`` in long format: term ``k``
@@ -287,7 +297,10 @@ impl PyAgents {
             if !f.bind(py).is_callable() {
                 return Err(scenario_err(
                     py,
-                    format!("{name} must be a callable f(x, agents), got {}", f.bind(py).get_type().name()?),
+                    format!(
+                        "{name} must be a callable f(x, agents), got {}",
+                        f.bind(py).get_type().name()?
+                    ),
                 ));
             }
         }
@@ -306,7 +319,12 @@ impl PyAgents {
         let a = float_array(py, alpha, "alpha", &[Some(n), Some(m)], &["n", "m"], true)?;
         for (k, v) in a.data.iter().enumerate() {
             if *v <= 0.0 {
-                return Err(param_err(py, &format!("alpha[{}, {}]", k / m, k % m), v, "a finite number > 0"));
+                return Err(param_err(
+                    py,
+                    &format!("alpha[{}, {}]", k / m, k % m),
+                    v,
+                    "a finite number > 0",
+                ));
             }
         }
         let inner = self.inner.clone().with_alpha(a.data).map_err(|e| to_py(py, e, None))?;
@@ -326,7 +344,12 @@ impl PyAgents {
         let b = float_array(py, beta, "beta", &[Some(n), Some(m)], &["n", "m"], true)?;
         for (k, v) in b.data.iter().enumerate() {
             if !(0.0..1.0).contains(v) {
-                return Err(param_err(py, &format!("beta[{}, {}]", k / m, k % m), v, "a number in [0, 1)"));
+                return Err(param_err(
+                    py,
+                    &format!("beta[{}, {}]", k / m, k % m),
+                    v,
+                    "a number in [0, 1)",
+                ));
             }
         }
         let inner = self.inner.clone().with_beta(b.data).map_err(|e| to_py(py, e, None))?;
@@ -385,7 +408,10 @@ impl PyAgents {
         let Some(sep) = self.inner.cost().as_separable() else {
             return Err(scenario_err(
                 py,
-                format!("terms(): the agents' costs are {}, not separable polynomials", self.kind()),
+                format!(
+                    "terms(): the agents' costs are {}, not separable polynomials",
+                    self.kind()
+                ),
             ));
         };
         let terms = sep.terms();
@@ -432,7 +458,7 @@ impl PyAgents {
 
     fn __repr__(&self) -> String {
         format!(
-            "Agents(n={}, m={}, kind={:?})",
+            "Agents(n={}, m={}, kind='{}')",
             self.inner.n_agents(),
             self.inner.n_resources(),
             self.inner.cost().kind()
@@ -502,8 +528,8 @@ impl PyRun {
     }
     fn __repr__(&self) -> String {
         format!(
-            "Run({:?}, algorithm={:?}, steps={}, seed={}, delay={}, record_every={})",
-            self.name,
+            "Run({}, algorithm='{}', steps={}, seed={}, delay={}, record_every={})",
+            crate::arrays::py_str(&self.name),
             self.config.algorithm.name(),
             self.config.steps,
             self.config.seed,
@@ -646,11 +672,11 @@ impl PyScenario {
     }
 
     fn __repr__(&self) -> String {
-        let names: Vec<&str> = self.inner.resources().iter().map(|r| r.name.as_str()).collect();
+        let names: Vec<String> = self.inner.resources().iter().map(|r| r.name.clone()).collect();
         format!(
-            "Scenario(n_agents={}, resources={:?}, costs={:?})",
+            "Scenario(n_agents={}, resources={}, costs='{}')",
             self.inner.n_agents(),
-            names,
+            crate::arrays::py_list(&names),
             self.inner.agents().cost().kind()
         )
     }

@@ -236,17 +236,19 @@ impl PyResult_ {
     ///     ['step', 'resource', 'total_demand']
     fn to_pandas<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let pd = py.import("pandas").map_err(|e| {
-            pyo3::exceptions::PyImportError::new_err(format!(
-                "to_pandas() needs pandas (pip install pandas): {e}"
-            ))
+            pyo3::exceptions::PyImportError::new_err(format!("to_pandas() needs pandas (pip install pandas): {e}"))
         })?;
         pd.call_method1("DataFrame", (self.timeseries.bind(py),))
     }
 
     fn __repr__(&self) -> String {
         format!(
-            "SimulationResult(algorithm={:?}, steps={}, n_agents={}, resources={:?}, complete={})",
-            self.algorithm, self.steps, self.n_agents, self.resources, self.complete
+            "SimulationResult(algorithm='{}', steps={}, n_agents={}, resources={}, complete={})",
+            self.algorithm,
+            self.steps,
+            self.n_agents,
+            arrays::py_list(&self.resources),
+            if self.complete { "True" } else { "False" }
         )
     }
 }
@@ -308,13 +310,7 @@ pub fn convert(py: Python<'_>, r: RunResult, reference: Option<Py<PyOptimum>>) -
     }
     let reference = match (reference, &r.optimum) {
         (Some(p), _) => Some(p),
-        (None, Some(o)) => Some(Py::new(
-            py,
-            PyOptimum {
-                inner: o.clone(),
-                n,
-            },
-        )?),
+        (None, Some(o)) => Some(Py::new(py, PyOptimum { inner: o.clone(), n })?),
         (None, None) => None,
     };
     let optimum = r
@@ -365,7 +361,8 @@ pub fn convert(py: Python<'_>, r: RunResult, reference: Option<Py<PyOptimum>>) -
 ///         (default ``max(1, steps // 1000)``).
 ///     trace: agents whose every step is kept (default none).
 ///     threads: worker threads (default ``None``: all cores).
-///     optimum: ``True`` (default: ``"auto"``), ``False``, ``"auto"``, ``"clarabel"``,
+///     optimum: ``True`` (``"auto"``; the default, except for custom costs, which have no
+///         reference optimum and default to ``False``), ``False``, ``"auto"``, ``"clarabel"``,
 ///         ``"separable"``, or an ``aimd.Optimum`` computed earlier for this scenario.
 ///     run: the name of one of ``scenario.runs`` (or an ``aimd.Run``) to start from.
 ///
@@ -420,7 +417,9 @@ pub fn simulate(
     match &optimum {
         None => {
             if !from_run {
-                config.optimum = Some(OptimumMethod::Auto);
+                // Custom costs have no reference optimum: off unless asked for.
+                let custom = scenario.custom.is_some();
+                config.optimum = (!custom).then_some(OptimumMethod::Auto);
             }
         }
         Some(o) if o.is_none() => config.optimum = None,
