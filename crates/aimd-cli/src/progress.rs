@@ -1,7 +1,7 @@
 //! Progress bar and Ctrl-C handling, as an [`Observer`] of the run.
 
 use aimd_core::Observer;
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::{HumanCount, ProgressBar, ProgressDrawTarget, ProgressState, ProgressStyle};
 use std::io::IsTerminal;
 use std::ops::ControlFlow;
 use std::sync::Arc;
@@ -39,21 +39,24 @@ pub fn interrupted() -> bool {
 
 /// Watches one run: checks the interrupt flag every step and, when enabled, shows a
 /// progress bar on stderr once the run looks like it will take more than about a second.
+/// The bar exists (hidden) from the first step so that its rate and ETA cover the whole run.
 pub struct Progress {
     flag: Arc<AtomicBool>,
     label: String,
     enabled: bool,
+    shown: bool,
     start: Instant,
     bar: Option<ProgressBar>,
 }
 
 impl Progress {
-    /// `show`: whether a bar may be drawn at all (not `--quiet`, stderr a terminal).
+    /// `show`: whether a bar may be drawn at all (see [`Progress::allowed`]).
     pub fn new(label: &str, show: bool) -> Self {
         Self {
             flag: interrupt_flag(),
             label: label.to_string(),
             enabled: show,
+            shown: false,
             start: Instant::now(),
             bar: None,
         }
@@ -65,10 +68,15 @@ impl Progress {
     }
 
     fn make_bar(&self, steps: u64) -> ProgressBar {
-        let bar = ProgressBar::with_draw_target(Some(steps), ProgressDrawTarget::stderr());
+        let bar = ProgressBar::with_draw_target(Some(steps), ProgressDrawTarget::hidden());
         let style = ProgressStyle::with_template(
-            "{prefix:>12} [{elapsed_precise}] {wide_bar} {human_pos}/{human_len} steps  {per_sec}  ETA {eta}",
+            "{prefix:>12} [{elapsed_precise}] {wide_bar} {human_pos}/{human_len} steps  {rate}  ETA {eta}",
         )
+        .map(|s| {
+            s.with_key("rate", |state: &ProgressState, w: &mut dyn std::fmt::Write| {
+                let _ = write!(w, "{} steps/s", HumanCount(state.per_sec() as u64));
+            })
+        })
         .unwrap_or_else(|_| ProgressStyle::default_bar());
         bar.set_style(style);
         bar.set_prefix(self.label.clone());
@@ -89,17 +97,19 @@ impl Observer for Progress {
             return ControlFlow::Break(());
         }
         if self.enabled && step % 16 == 0 {
-            match &self.bar {
-                Some(bar) => bar.set_position(step),
-                None => {
-                    // Show a bar once half a second has passed and at least as much remains.
+            if self.bar.is_none() {
+                self.bar = Some(self.make_bar(steps));
+            }
+            if let Some(bar) = &self.bar {
+                bar.set_position(step);
+                if !self.shown {
+                    // Draw once half a second has passed and at least as much remains.
                     let elapsed = self.start.elapsed();
                     if elapsed > Duration::from_millis(500) {
                         let remaining = elapsed.as_secs_f64() * (steps - step) as f64 / step.max(1) as f64;
                         if remaining > 0.5 {
-                            let bar = self.make_bar(steps);
-                            bar.set_position(step);
-                            self.bar = Some(bar);
+                            bar.set_draw_target(ProgressDrawTarget::stderr());
+                            self.shown = true;
                         } else {
                             self.enabled = false;
                         }
