@@ -5,8 +5,13 @@
 //! therefore produce its own draws, on any thread, and get exactly the numbers the
 //! sequential engine would.
 
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use std::cell::RefCell;
+
+thread_local! {
+    static BITS: RefCell<Vec<u64>> = const { RefCell::new(Vec::new()) };
+}
 
 /// The keyed source of uniform draws for one run.
 #[derive(Debug, Clone)]
@@ -30,9 +35,18 @@ impl Draws {
         let mut rng = self.base.clone();
         rng.set_stream(step.wrapping_mul(self.m).wrapping_add(resource as u64));
         rng.set_word_pos(2 * first as u128);
-        for u in out {
-            *u = (rng.next_u64() >> 11) as f64 * SCALE;
-        }
+        BITS.with_borrow_mut(|bits| {
+            if bits.len() < out.len() {
+                bits.resize(out.len(), 0); // once per thread and chunk size
+            }
+            let bits = &mut bits[..out.len()];
+            // Whole ChaCha blocks straight into the buffer: several times faster than
+            // one `next_u64` call per agent.
+            rng.fill(bits);
+            for (u, &b) in out.iter_mut().zip(bits.iter()) {
+                *u = (b >> 11) as f64 * SCALE;
+            }
+        });
     }
 }
 

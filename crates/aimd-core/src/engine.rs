@@ -13,7 +13,14 @@ use std::sync::Arc;
 
 /// Below this many agents a column is processed on the calling thread: rayon's fork/join
 /// costs more than the work. The chunking is the same either way, so are the results.
-const PARALLEL_MIN_AGENTS: usize = 4 * CHUNK;
+const PARALLEL_MIN_AGENTS: usize = 16 * CHUNK;
+
+thread_local! {
+    /// Per-thread chunk scratch (scaling factors, uniform draws): allocated on a thread's
+    /// first decrease and reused for every chunk after, so steps never allocate and the
+    /// scratch stays hot in L1/L2.
+    static SCRATCH: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
+}
 
 /// The state of a run and the machinery that advances it.
 ///
@@ -121,38 +128,44 @@ impl ColumnJob<'_> {
                 Some(b) => kernel::decrease_classic(x, xbar, &b[lo..lo + len], self.kp1, self.kp2),
             };
         }
-        let mut local = [0.0f64; CHUNK];
-        let lambda: &[f64] = match (self.separable, self.lambda_col) {
-            (Some(sep), _) => {
-                let g = &mut local[..len];
-                sep.partial_column(self.j, lo..lo + len, xbar, g);
-                if !lane_sum(g).is_finite() {
-                    return ChunkOut {
-                        bad: first_non_finite(g, "gradient"),
-                        ..ChunkOut::default()
-                    };
-                }
-                kernel::scaling_factors(self.gamma_norm, xbar, g, |i| sep.piece_ratio_at_zero(lo + i, self.j));
-                g
+        SCRATCH.with_borrow_mut(|scratch| {
+            if scratch.len() < 2 * CHUNK {
+                scratch.resize(2 * CHUNK, 0.0); // once per thread, never again
             }
-            (None, Some(col)) => col.chunk(lo, len),
-            (None, None) => unreachable!("scaling factors are precomputed for non-separable costs"),
-        };
-        match self.algorithm {
-            Algorithm::Deterministic => match self.beta_col {
-                None => kernel::decrease_deterministic(x, xbar, lambda, self.beta, self.kp1, self.kp2),
-                Some(b) => kernel::decrease_deterministic(x, xbar, lambda, &b[lo..lo + len], self.kp1, self.kp2),
-            },
-            _ => {
-                let mut u = [0.0f64; CHUNK];
-                let u = &mut u[..len];
-                self.draws.fill_uniform(self.step, self.j, lo, u);
-                match self.beta_col {
-                    None => kernel::decrease_stochastic(x, xbar, lambda, u, self.beta, self.kp1, self.kp2),
-                    Some(b) => kernel::decrease_stochastic(x, xbar, lambda, u, &b[lo..lo + len], self.kp1, self.kp2),
+            let (lambda_local, u) = scratch.split_at_mut(CHUNK);
+            let lambda: &[f64] = match (self.separable, self.lambda_col) {
+                (Some(sep), _) => {
+                    let g = &mut lambda_local[..len];
+                    sep.partial_column(self.j, lo..lo + len, xbar, g);
+                    if !lane_sum(g).is_finite() {
+                        return ChunkOut {
+                            bad: first_non_finite(g, "gradient"),
+                            ..ChunkOut::default()
+                        };
+                    }
+                    kernel::scaling_factors(self.gamma_norm, xbar, g, |i| sep.piece_ratio_at_zero(lo + i, self.j));
+                    g
+                }
+                (None, Some(col)) => col.chunk(lo, len),
+                (None, None) => unreachable!("scaling factors are precomputed for non-separable costs"),
+            };
+            match self.algorithm {
+                Algorithm::Deterministic => match self.beta_col {
+                    None => kernel::decrease_deterministic(x, xbar, lambda, self.beta, self.kp1, self.kp2),
+                    Some(b) => kernel::decrease_deterministic(x, xbar, lambda, &b[lo..lo + len], self.kp1, self.kp2),
+                },
+                _ => {
+                    let u = &mut u[..len];
+                    self.draws.fill_uniform(self.step, self.j, lo, u);
+                    match self.beta_col {
+                        None => kernel::decrease_stochastic(x, xbar, lambda, u, self.beta, self.kp1, self.kp2),
+                        Some(b) => {
+                            kernel::decrease_stochastic(x, xbar, lambda, u, &b[lo..lo + len], self.kp1, self.kp2)
+                        }
+                    }
                 }
             }
-        }
+        })
     }
 }
 

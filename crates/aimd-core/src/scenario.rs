@@ -63,9 +63,7 @@ impl Agents {
     /// Gives every agent its own additive increase: `alpha[i*m + j]` for agent `i`,
     /// resource `j` (all `> 0`).
     pub fn with_alpha(mut self, alpha: Vec<f64>) -> Result<Self> {
-        self.alpha = Some(Arc::new(
-            self.per_agent("alpha", alpha, check::positive)?,
-        ));
+        self.alpha = Some(Arc::new(self.per_agent("alpha", alpha, check::positive)?));
         Ok(self)
     }
 
@@ -168,6 +166,27 @@ impl Scenario {
     /// The paper's experiment: 60 tourist agents from `seed` over RAM, CPU and disk.
     pub fn paper(seed: u64) -> Result<Self> {
         Self::new(Resource::paper(), Agents::tourist(60, seed)?)
+    }
+
+    /// The paper's resources and tourist population at any size: `n` agents from `seed`,
+    /// capacities scaled by `n / 60` so that each agent's share matches the paper's.
+    ///
+    /// ```
+    /// # use aimd_core::Scenario;
+    /// let s = Scenario::paper_scaled(6_000, 1)?;
+    /// assert_eq!(s.capacities(), vec![3200.0, 2000.0, 2500.0]);
+    /// # Ok::<(), aimd_core::AimdError>(())
+    /// ```
+    pub fn paper_scaled(n: usize, seed: u64) -> Result<Self> {
+        let scale = n as f64 / 60.0;
+        let resources = Resource::paper()
+            .into_iter()
+            .map(|mut r| {
+                r.capacity *= scale;
+                r
+            })
+            .collect();
+        Self::new(resources, Agents::tourist(n, seed)?)
     }
 
     /// The resources.
