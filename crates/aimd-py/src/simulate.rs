@@ -185,6 +185,12 @@ pub struct PyResult_ {
     /// Resource names, in order.
     #[pyo3(get)]
     resources: Vec<String>,
+    /// The capacities ``C_j``, ``(m,)``.
+    #[pyo3(get)]
+    capacities: Py<PyAny>,
+    /// The threshold factors ``gamma_j``, ``(m,)``: events when demand exceeds ``gamma_j * C_j``.
+    #[pyo3(get)]
+    thresholds: Py<PyAny>,
     /// Capacity events sent per resource, ``(m,)`` int64: the communication cost.
     #[pyo3(get)]
     events: Py<PyAny>,
@@ -294,7 +300,15 @@ fn timeseries<'py>(py: Python<'py>, r: &RunResult) -> PyResult<Bound<'py, PyDict
 }
 
 /// Turns a core result into its Python object (arrays take over the vectors, no copies).
-pub fn convert(py: Python<'_>, r: RunResult, reference: Option<Py<PyOptimum>>) -> PyResult<PyResult_> {
+pub fn convert(
+    py: Python<'_>,
+    scenario: &PyScenario,
+    r: RunResult,
+    reference: Option<Py<PyOptimum>>,
+) -> PyResult<PyResult_> {
+    let res = scenario.inner.resources();
+    let capacities = arrays::vector(py, res.iter().map(|x| x.capacity).collect())?;
+    let thresholds = arrays::vector(py, res.iter().map(|x| x.threshold).collect())?;
     let (n, m) = (r.n_agents, r.resources.len());
     let ts = timeseries(py, &r)?.unbind();
     let traces = PyDict::new(py);
@@ -329,6 +343,8 @@ pub fn convert(py: Python<'_>, r: RunResult, reference: Option<Py<PyOptimum>>) -
         requested_steps: r.requested_steps,
         complete: r.complete,
         n_agents: n,
+        capacities,
+        thresholds,
         events: arrays::counts(py, &r.events)?,
         lambda_clamped: arrays::counts(py, &r.lambda_clamped)?,
         demand: arrays::column_major(py, r.demand, n, m)?,
@@ -470,7 +486,7 @@ pub fn simulate(
         })
     });
     match result {
-        Ok(r) => convert(py, r, given),
+        Ok(r) => convert(py, &scenario, r, given),
         Err(f) => Err(f.into_py(py, scenario.pending())),
     }
 }

@@ -1,0 +1,106 @@
+"""aimd.plot: every figure type draws the expected axes and lines (Agg backend)."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import aimd  # noqa: E402
+import aimd.plot  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def pair():
+    s = aimd.Scenario.paper(seed=1)
+    d = aimd.simulate(s, "deterministic", steps=1200, record_every=1, trace=[42, 7])
+    st = aimd.simulate(s, "stochastic", steps=1200, record_every=1, trace=[42, 7], optimum=d.reference)
+    return d, st
+
+
+def lines(ax):
+    return ax.get_lines()
+
+
+def check_saves(fig, tmp_path):
+    path = tmp_path / "fig.png"
+    fig.savefig(path)
+    assert path.stat().st_size > 1000
+
+
+def test_derivative_profiles(pair, tmp_path):
+    d, _ = pair
+    fig = aimd.plot.derivative_profiles(d)
+    assert len(fig.axes) == 3
+    for j, ax in enumerate(fig.axes):
+        assert ax.get_title().startswith(d.resources[j])
+        ls = lines(ax)
+        assert len(ls) == 4  # mean, two traced agents, price
+        np.testing.assert_array_equal(ls[1].get_ydata(), d.traces[42].gradient[:, j])
+        assert ls[-1].get_ydata()[0] == d.prices[j]
+        assert len(ax.collections) == 1  # the min-max band
+    check_saves(fig, tmp_path)
+
+
+def test_average_allocations(pair):
+    d, _ = pair
+    fig = aimd.plot.average_allocations(d)
+    assert len(fig.axes) == 3
+    ls = lines(fig.axes[1])
+    assert len(ls) == 4  # two agents + two x* levels
+    np.testing.assert_array_equal(ls[0].get_ydata(), d.traces[42].average[:, 1])
+    untraced = aimd.simulate(aimd.Scenario.paper(1), steps=200)
+    fig = aimd.plot.average_allocations(untraced)
+    assert [len(lines(ax)) for ax in fig.axes] == [2, 2, 2]
+    assert len(lines(fig.axes[0])[0].get_xdata()) == 60
+
+
+def test_distance_and_cost_ratio(pair):
+    d, st = pair
+    fig = aimd.plot.distance_to_optimum(d)
+    assert len(fig.axes) == 2 and all(len(lines(ax)) == 3 for ax in fig.axes)
+    assert fig.axes[0].get_yscale() == "log"
+    fig = aimd.plot.cost_ratio(d, st)
+    (ax,) = fig.axes
+    labels = [line.get_label() for line in lines(ax)]
+    assert labels == ["D-AIMD", "S-AIMD", "optimum"]
+    np.testing.assert_array_equal(lines(ax)[0].get_ydata(), d.timeseries["cost_ratio"][::3])
+    with pytest.raises(ValueError, match="needs a run with the reference optimum"):
+        aimd.plot.cost_ratio(aimd.simulate(aimd.Scenario.paper(1), steps=100, optimum=False))
+
+
+def test_total_demand_and_sum_of_averages(pair):
+    d, _ = pair
+    fig = aimd.plot.total_demand(d, last=50)
+    assert len(fig.axes) == 3
+    demand, cap = lines(fig.axes[0])
+    assert len(demand.get_xdata()) == 50 and demand.get_xdata()[-1] == 1200
+    assert cap.get_ydata()[0] == 32.0
+    fig = aimd.plot.sum_of_averages(d)
+    assert [len(lines(ax)) for ax in fig.axes] == [2, 2, 2]
+    assert lines(fig.axes[2])[1].get_ydata()[0] == 25.0
+    with pytest.raises(ValueError, match="last = 0"):
+        aimd.plot.total_demand(d, last=0)
+
+
+def test_comparisons(pair):
+    d, st = pair
+    fig = aimd.plot.compare_resources(d, st)
+    assert len(fig.axes) == 3 and all(len(lines(ax)) == 2 for ax in fig.axes)
+    fig = aimd.plot.compare_agent(d, st, agent=42)
+    assert len(fig.axes) == 3 and all(len(lines(ax)) == 3 for ax in fig.axes)
+    np.testing.assert_array_equal(lines(fig.axes[0])[1].get_ydata(), st.traces[42].average[:, 0])
+    with pytest.raises(ValueError, match="agent 5 was not traced"):
+        aimd.plot.compare_agent(d, st, agent=5)
+    fig = aimd.plot.average_difference(d, st)
+    left, right = fig.axes
+    assert len(lines(left)) == 2 * 3 and len(lines(right)) == 3
+    np.testing.assert_array_equal(lines(right)[0].get_ydata(), np.abs(d.average - st.average)[:, 0])
+    fig = aimd.plot.social_cost(d, st)
+    assert [line.get_label() for line in lines(fig.axes[0])][:2] == ["D-AIMD", "S-AIMD"]
+    other = aimd.simulate(aimd.Scenario(aimd.Resource.paper(), aimd.Agents.tourist(5)), steps=10)
+    with pytest.raises(ValueError, match="different scenarios"):
+        aimd.plot.compare_resources(d, other)
