@@ -1,0 +1,307 @@
+"""Type stubs of the compiled core (re-exported by ``aimd``)."""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Callable, Dict, List, Literal, Optional, Sequence, Union, final
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+TIMESERIES_COLUMNS: List[str]
+
+_FloatArray = npt.NDArray[np.float64]
+_IntArray = npt.NDArray[np.int64]
+_ArrayLike = npt.ArrayLike
+_PathLike = Union[str, "os.PathLike[str]"]
+_AlgorithmName = Literal["deterministic", "stochastic", "classic", "d-aimd", "s-aimd", "daimd", "saimd", "aimd"]
+_MethodName = Literal["auto", "clarabel", "separable"]
+_GradientFn = Callable[[_FloatArray, slice], _ArrayLike]
+_CostFn = Callable[[_FloatArray, slice], _ArrayLike]
+
+class AimdError(Exception):
+    """Base class of every error raised by aimd."""
+
+class ScenarioError(AimdError, ValueError):
+    """A bad scenario, parameter, array or file."""
+
+class SolverError(AimdError):
+    """The reference optimum could not be computed."""
+
+class NumericalError(AimdError):
+    """A value became NaN or infinite during a run."""
+
+class CustomCostError(AimdError):
+    """A custom cost written in Python failed (``__cause__`` is its exception)."""
+
+class InternalError(AimdError):
+    """A bug in aimd (a Rust panic caught at the boundary)."""
+
+@final
+class Resource:
+    """One shared resource and its AIMD parameters."""
+
+    def __new__(
+        cls, name: str, capacity: float, alpha: float, beta: float, gamma_norm: float, threshold: float = 1.0
+    ) -> Resource: ...
+    @property
+    def name(self) -> str: ...
+    @property
+    def capacity(self) -> float: ...
+    @property
+    def alpha(self) -> float: ...
+    @property
+    def beta(self) -> float: ...
+    @property
+    def gamma_norm(self) -> float: ...
+    @property
+    def threshold(self) -> float: ...
+    @staticmethod
+    def paper() -> List[Resource]: ...
+    def __eq__(self, other: object, /) -> bool: ...
+
+@final
+class Agents:
+    """The agents' private costs and optional per-agent alpha/beta."""
+
+    @staticmethod
+    def tourist(n: int, seed: int = 1) -> Agents: ...
+    @staticmethod
+    def from_terms(
+        agent: _ArrayLike,
+        resource: _ArrayLike,
+        coef: _ArrayLike,
+        power: _ArrayLike,
+        *,
+        n: Optional[int] = None,
+        m: Optional[int] = None,
+    ) -> Agents: ...
+    @staticmethod
+    def from_csv(path: _PathLike) -> Agents: ...
+    @staticmethod
+    def quadratic(Q: _ArrayLike, q: _ArrayLike) -> Agents: ...
+    @staticmethod
+    def custom(n: int, m: int, *, gradient: _GradientFn, cost: _CostFn) -> Agents: ...
+    def with_alpha(self, alpha: _ArrayLike) -> Agents: ...
+    def with_beta(self, beta: _ArrayLike) -> Agents: ...
+    @property
+    def n(self) -> int: ...
+    @property
+    def m(self) -> int: ...
+    @property
+    def kind(self) -> Literal["separable", "quadratic", "custom"]: ...
+    @property
+    def alpha(self) -> Optional[_FloatArray]: ...
+    @property
+    def beta(self) -> Optional[_FloatArray]: ...
+    def terms(self) -> Dict[str, npt.NDArray[Any]]: ...
+    def cost(self, x: _ArrayLike) -> _FloatArray: ...
+    def gradient(self, x: _ArrayLike) -> _FloatArray: ...
+
+@final
+class Run:
+    """One named run of a scenario file."""
+
+    @property
+    def name(self) -> str: ...
+    @property
+    def algorithm(self) -> Literal["deterministic", "stochastic", "classic"]: ...
+    @property
+    def steps(self) -> int: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def delay(self) -> int: ...
+    @property
+    def record_every(self) -> int: ...
+    @property
+    def trace(self) -> List[int]: ...
+    @property
+    def threads(self) -> Optional[int]: ...
+    @property
+    def optimum(self) -> Optional[_MethodName]: ...
+
+@final
+class Scenario:
+    """Resources plus the agents sharing them."""
+
+    def __new__(cls, resources: Sequence[Resource], agents: Agents) -> Scenario: ...
+    @staticmethod
+    def paper(seed: int = 1) -> Scenario: ...
+    @staticmethod
+    def from_toml(path: _PathLike) -> Scenario: ...
+    @staticmethod
+    def from_toml_str(text: str, base_dir: Optional[_PathLike] = None) -> Scenario: ...
+    @property
+    def resources(self) -> List[Resource]: ...
+    @property
+    def agents(self) -> Agents: ...
+    @property
+    def n_agents(self) -> int: ...
+    @property
+    def n_resources(self) -> int: ...
+    @property
+    def capacities(self) -> _FloatArray: ...
+    @property
+    def runs(self) -> Dict[str, Run]: ...
+
+@final
+class Optimum:
+    """The centralized social optimum."""
+
+    @property
+    def x(self) -> _FloatArray: ...
+    @property
+    def prices(self) -> _FloatArray: ...
+    @property
+    def objective(self) -> float: ...
+    @property
+    def method(self) -> Literal["clarabel", "separable"]: ...
+    @property
+    def iterations(self) -> int: ...
+    @property
+    def seconds(self) -> float: ...
+    @property
+    def warning(self) -> Optional[str]: ...
+
+@final
+class Trace:
+    """The full trajectory of one traced agent, arrays of shape (steps + 1, m)."""
+
+    @property
+    def agent(self) -> int: ...
+    @property
+    def demand(self) -> _FloatArray: ...
+    @property
+    def average(self) -> _FloatArray: ...
+    @property
+    def gradient(self) -> _FloatArray: ...
+
+@final
+class SimulationResult:
+    """What ``simulate`` returns."""
+
+    @property
+    def algorithm(self) -> Literal["deterministic", "stochastic", "classic"]: ...
+    @property
+    def steps(self) -> int: ...
+    @property
+    def requested_steps(self) -> int: ...
+    @property
+    def complete(self) -> bool: ...
+    @property
+    def n_agents(self) -> int: ...
+    @property
+    def resources(self) -> List[str]: ...
+    @property
+    def capacities(self) -> _FloatArray: ...
+    @property
+    def thresholds(self) -> _FloatArray: ...
+    @property
+    def events(self) -> _IntArray: ...
+    @property
+    def lambda_clamped(self) -> _IntArray: ...
+    @property
+    def demand(self) -> _FloatArray: ...
+    @property
+    def average(self) -> _FloatArray: ...
+    @property
+    def gradient(self) -> _FloatArray: ...
+    @property
+    def optimum(self) -> Optional[_FloatArray]: ...
+    @property
+    def prices(self) -> Optional[_FloatArray]: ...
+    @property
+    def optimum_cost(self) -> Optional[float]: ...
+    @property
+    def reference(self) -> Optional[Optimum]: ...
+    @property
+    def timeseries(self) -> Dict[str, npt.NDArray[Any]]: ...
+    @property
+    def traces(self) -> Dict[int, Trace]: ...
+    @property
+    def wall_seconds(self) -> float: ...
+    def to_pandas(self) -> Any: ...
+
+@final
+class Engine:
+    """The state of a run, advanced by hand with ``step``."""
+
+    def __new__(
+        cls,
+        scenario: Scenario,
+        algorithm: Optional[_AlgorithmName] = None,
+        *,
+        seed: Optional[int] = None,
+        delay: Optional[int] = None,
+        threads: Optional[int] = None,
+    ) -> Engine: ...
+    def step(self, k: int = 1) -> int: ...
+    @property
+    def step_count(self) -> int: ...
+    @property
+    def demand(self) -> _FloatArray: ...
+    @property
+    def average(self) -> _FloatArray: ...
+    @property
+    def events(self) -> _IntArray: ...
+    @property
+    def lambda_clamped(self) -> _IntArray: ...
+    @property
+    def total_demand(self) -> _FloatArray: ...
+    @property
+    def last_bits(self) -> List[bool]: ...
+    @property
+    def algorithm(self) -> Literal["deterministic", "stochastic", "classic"]: ...
+    @property
+    def scenario(self) -> Scenario: ...
+    def gradient(self) -> _FloatArray: ...
+
+def simulate(
+    scenario: Scenario,
+    algorithm: Optional[_AlgorithmName] = None,
+    *,
+    steps: Optional[int] = None,
+    seed: Optional[int] = None,
+    delay: Optional[int] = None,
+    record_every: Optional[int] = None,
+    trace: Optional[Sequence[int]] = None,
+    threads: Optional[int] = None,
+    optimum: Union[None, bool, _MethodName, Optimum] = None,
+    run: Union[None, str, Run] = None,
+) -> SimulationResult: ...
+def optimum(
+    scenario: Scenario,
+    method: _MethodName = "auto",
+    *,
+    tolerance: float = 1e-12,
+    max_iter: int = 500,
+    verbose: bool = False,
+) -> Optimum: ...
+def example_scenario() -> str: ...
+def _panic_for_tests(message: str) -> None: ...
+
+
+__all__ = [
+    "AimdError",
+    "ScenarioError",
+    "SolverError",
+    "NumericalError",
+    "CustomCostError",
+    "InternalError",
+    "Resource",
+    "Agents",
+    "Scenario",
+    "Run",
+    "Optimum",
+    "Trace",
+    "SimulationResult",
+    "Engine",
+    "simulate",
+    "optimum",
+    "example_scenario",
+    "_panic_for_tests",
+    "TIMESERIES_COLUMNS",
+    "__version__",
+]
