@@ -17,7 +17,7 @@
 //! The passes over agents run on rayon in fixed chunks whose partial sums are added in
 //! chunk order, so the answer does not depend on the number of threads.
 
-use crate::cost::SeparablePolynomial;
+use crate::cost::{SeparablePolynomial, Term};
 use crate::error::{AimdError, Result};
 use rayon::prelude::*;
 
@@ -25,9 +25,19 @@ use rayon::prelude::*;
 const CHUNK: usize = 2048;
 /// The price search stops when `|D(mu) - C| <= DEMAND_TOL * C`.
 const DEMAND_TOL: f64 = 1e-13;
-/// Per-agent Newton stops once the step is below this fraction of `x`: the quadratic
-/// convergence then leaves an error of order `STEP_TOL^2`.
+/// Per-agent Newton stops once the step is below a fraction `tau` of `x`: the quadratic
+/// convergence then leaves a relative error of order `tau^2`. While the price is still off
+/// (relative demand residual `rho` at the previous price) `tau = STEP_TOL_FACTOR * rho` is
+/// enough (its error is far below the residual of the next price); never below `STEP_TOL`.
 const STEP_TOL: f64 = 1e-9;
+const STEP_TOL_FACTOR: f64 = 1e-3;
+/// Once the relative demand residual is below this, the last price step moves every
+/// demand to first order, `x + dmu / f''`, instead of solving again: the error left is of
+/// order `(dmu / mu)^2`, far below the rounding of the sum.
+const LINEAR_BELOW: f64 = 1e-8;
+/// Above this many agents the first price guess comes from solving a stride sample of
+/// `SAMPLE` agents (with the capacity scaled to the sample), which saves full passes.
+const SAMPLE: usize = 8192;
 /// Iteration limits (never reached on valid input; they turn a bug into an error).
 const MAX_INNER: u32 = 200;
 const MAX_OUTER: u32 = 200;
@@ -132,11 +142,11 @@ impl<'a> Piece<'a> {
         let (mut g, mut h) = (0.0, 0.0);
         for s in &self.slots {
             let c = s.coef[i];
-            if c == 0.0 {
-                continue;
-            }
+            // Integer powers are cheaper to compute than a mispredicted branch on `c == 0`
+            // (agents of different types use different slots).
             let xe = match s.curv {
                 Curv::Int(k) => powi(x, k),
+                Curv::Real(_) if c == 0.0 => continue,
                 Curv::Real(e) => x.powf(e),
             };
             // c p x^(p-1) and c p (p-1) x^(p-2)
@@ -149,7 +159,7 @@ impl<'a> Piece<'a> {
     /// The demand `x_ij(mu)` of agent `i` and `1 / f_ij''` there (`0` when inactive), from
     /// the starting point `x0 > 0`.
     #[inline]
-    fn demand(&self, i: usize, mu: f64, x0: f64) -> Result<(f64, f64), AgentFailure> {
+    fn demand(&self, i: usize, mu: f64, x0: f64, step_tol: f64) -> Result<(f64, f64), AgentFailure> {
         let target = mu - self.g0(i);
         if target <= 0.0 {
             return Ok((0.0, 0.0));
@@ -168,7 +178,12 @@ impl<'a> Piece<'a> {
             }
             let newton = r.abs() <= FAR * target;
             let mut xn = if newton {
-                x - r / h
+                let step = r / h;
+                if step.abs() <= step_tol * x {
+                    // Converged: the error left is of order step^2.
+                    return Ok(((x - step).max(lo), 1.0 / h));
+                }
+                x - step
             } else {
                 // g behaves like a power with elasticity x h / g near x.
                 x * (target / g).powf(g / (x * h))
@@ -179,30 +194,45 @@ impl<'a> Piece<'a> {
             if !xn.is_finite() || xn <= 0.0 {
                 return Err(AgentFailure { agent: i, x: xn, mu });
             }
-            let step = (xn - x).abs();
             x = xn;
-            if (newton && step <= STEP_TOL * x) || (hi.is_finite() && hi - lo <= 4.0 * f64::EPSILON * hi) {
+            if hi.is_finite() && hi - lo <= 4.0 * f64::EPSILON * hi {
                 return Ok((x, 1.0 / h));
             }
         }
         Err(AgentFailure { agent: i, x, mu })
     }
 
-    /// `(D(mu), D'(mu))`, updating the demands in `x` in place (their previous values are
-    /// the warm starts; `start` replaces a previous `0`).
-    fn total_demand(&self, mu: f64, x: &mut [f64], start: f64) -> Result<(f64, f64), AgentFailure> {
+    /// `(D(mu), D'(mu))`, updating the demands `x` and their `1 / f''` in `ih` in place.
+    /// The warm start of an agent is its demand at the previous price `mu - dmu` moved to
+    /// first order, `x + dmu / f''`; `start` replaces a previous `0`.
+    fn total_demand(
+        &self,
+        mu: f64,
+        dmu: f64,
+        x: &mut [f64],
+        ih: &mut [f64],
+        start: f64,
+        step_tol: f64,
+    ) -> Result<(f64, f64), AgentFailure> {
         let parts: Vec<Result<(f64, f64), AgentFailure>> = x
             .par_chunks_mut(CHUNK)
+            .zip(ih.par_chunks_mut(CHUNK))
             .enumerate()
-            .map(|(c, xs)| {
+            .map(|(c, (xs, ihs))| {
                 let base = c * CHUNK;
                 let (mut d, mut dd) = (0.0, 0.0);
-                for (k, xi) in xs.iter_mut().enumerate() {
-                    let x0 = if *xi > 0.0 { *xi } else { start };
-                    let (v, ih) = self.demand(base + k, mu, x0)?;
+                for (k, (xi, hi)) in xs.iter_mut().zip(ihs.iter_mut()).enumerate() {
+                    let x0 = if *xi > 0.0 {
+                        let p = *xi + dmu * *hi;
+                        if p > 0.0 { p } else { 0.5 * *xi }
+                    } else {
+                        start
+                    };
+                    let (v, h) = self.demand(base + k, mu, x0, step_tol)?;
                     *xi = v;
+                    *hi = h;
                     d += v;
-                    dd += ih;
+                    dd += h;
                 }
                 Ok((d, dd))
             })
@@ -214,6 +244,34 @@ impl<'a> Piece<'a> {
             dd += b;
         }
         Ok((d, dd))
+    }
+
+    /// Moves every active demand to first order in the price change, `x += dmu / f''`, and
+    /// returns the new total, or `None` if an agent would enter or leave the active set
+    /// (then a full pass is needed; `x` is still a good warm start).
+    fn linear_update(&self, mu: f64, dmu: f64, x: &mut [f64], ih: &[f64]) -> Option<f64> {
+        let parts: Vec<Option<f64>> = x
+            .par_chunks_mut(CHUNK)
+            .zip(ih.par_chunks(CHUNK))
+            .enumerate()
+            .map(|(c, (xs, ihs))| {
+                let base = c * CHUNK;
+                let mut d = 0.0;
+                let mut ok = true;
+                for (k, (xi, &h)) in xs.iter_mut().zip(ihs).enumerate() {
+                    if *xi > 0.0 {
+                        let v = *xi + dmu * h;
+                        ok &= v > 0.0;
+                        *xi = v.max(0.0);
+                        d += *xi;
+                    } else {
+                        ok &= self.g0(base + k) >= mu;
+                    }
+                }
+                ok.then_some(d)
+            })
+            .collect();
+        parts.into_iter().sum()
     }
 
     /// `(min_i f_ij'(0), max_i f_ij'(s), mean_i f_ij'(s))`: a price at which nobody
@@ -271,18 +329,35 @@ pub(crate) fn solve_resource(
     let n = costs.n_agents();
     let piece = Piece::new(costs, j);
     let share = capacity / n as f64;
-    // D(mu_lo) = 0 < C <= D(mu_hi).
-    let (mut mu_lo, mut mu_hi, guess) = piece.price_bracket(n, share);
+    // The bracket D(mu_lo) = 0 < C <= D(mu_hi), mu_lo = min_i f_ij'(0), mu_hi = max_i
+    // f_ij'(C / n); the upper end costs a pass over the agents, so with a sample price to
+    // start from it is only computed if a bisection step needs it.
+    let mut mu_lo = piece
+        .lin
+        .map_or(0.0, |l| l.iter().copied().fold(f64::INFINITY, f64::min));
     let base = mu_lo;
-    if !(mu_hi.is_finite() && mu_hi > mu_lo) {
-        return Err(failure(
-            j,
-            format!("no valid price bracket ([{mu_lo:e}, {mu_hi:e}]) at the capacity share {share:e}"),
-        ));
-    }
+    let sample = sample_price(costs, j, capacity).filter(|&p| p > mu_lo && p.is_finite());
+    let upper = |mu_lo: f64| -> Result<(f64, f64)> {
+        let (_, hi, mean) = piece.price_bracket(n, share);
+        if !(hi.is_finite() && hi > mu_lo) {
+            return Err(failure(
+                j,
+                format!("no valid price bracket ([{mu_lo:e}, {hi:e}]) at the capacity share {share:e}"),
+            ));
+        }
+        Ok((hi, mean))
+    };
+    let (mut mu_hi, mut mu) = match sample {
+        Some(p) => (f64::INFINITY, p),
+        None => {
+            // Start at the average agent's derivative at its share of the capacity.
+            let (hi, mean) = upper(mu_lo)?;
+            (hi, if mean > mu_lo && mean <= hi { mean } else { hi })
+        }
+    };
     x.fill(share);
-    // Start at the average agent's derivative at its share of the capacity.
-    let mut mu = if guess > mu_lo && guess <= mu_hi { guess } else { mu_hi };
+    let mut ih = vec![0.0; n];
+    let (mut rho, mut prev_mu) = (1.0f64, mu);
     let agent_failure = |e: AgentFailure| {
         failure(
             j,
@@ -293,8 +368,13 @@ pub(crate) fn solve_resource(
         )
     };
     for it in 1..=MAX_OUTER {
-        let (d, dd) = piece.total_demand(mu, x, share).map_err(agent_failure)?;
+        let step_tol = (STEP_TOL_FACTOR * rho).clamp(STEP_TOL, STEP_TOL_FACTOR);
+        let (d, dd) = piece
+            .total_demand(mu, mu - prev_mu, x, &mut ih, share, step_tol)
+            .map_err(agent_failure)?;
+        prev_mu = mu;
         let r = d - capacity;
+        rho = r.abs() / capacity;
         if r.abs() <= DEMAND_TOL * capacity {
             return Ok(ResourceSolution {
                 price: mu,
@@ -306,7 +386,7 @@ pub(crate) fn solve_resource(
         } else {
             mu_lo = mu;
         }
-        if mu_hi - mu_lo <= 4.0 * f64::EPSILON * mu_hi.abs() {
+        if mu_hi.is_finite() && mu_hi - mu_lo <= 4.0 * f64::EPSILON * mu_hi {
             // The price is determined to rounding; the residual is summation error.
             return Ok(ResourceSolution {
                 price: mu,
@@ -324,7 +404,20 @@ pub(crate) fn solve_resource(
             f64::NAN
         };
         if !(mn > mu_lo && mn < mu_hi) {
+            if !mu_hi.is_finite() {
+                mu_hi = upper(mu_lo)?.0.max(mu);
+            }
             mn = 0.5 * (mu_lo + mu_hi);
+        } else if rho <= LINEAR_BELOW {
+            // The end game: one first-order move instead of a full pass.
+            let d = piece.linear_update(mn, mn - mu, x, &ih);
+            prev_mu = mn;
+            if d.is_some_and(|d| (d - capacity).abs() <= DEMAND_TOL * capacity) {
+                return Ok(ResourceSolution {
+                    price: mn,
+                    iterations: it,
+                });
+            }
         }
         mu = mn;
     }
@@ -332,6 +425,30 @@ pub(crate) fn solve_resource(
         j,
         format!("{MAX_OUTER} price iterations, bracket [{mu_lo:e}, {mu_hi:e}]"),
     ))
+}
+
+/// The price of resource `j` for a stride sample of `SAMPLE` agents sharing the same
+/// fraction of the capacity (`None` for small populations or if the sample fails).
+fn sample_price(costs: &SeparablePolynomial, j: usize, capacity: f64) -> Option<f64> {
+    let n = costs.n_agents();
+    if n < 8 * SAMPLE {
+        return None;
+    }
+    let stride = n / SAMPLE;
+    let mut terms = Vec::with_capacity(3 * SAMPLE);
+    for k in 0..SAMPLE {
+        let i = k * stride + stride / 2;
+        terms.extend(costs.piece_terms(i, j).map(|(coef, power)| Term {
+            agent: k,
+            resource: 0,
+            coef,
+            power,
+        }));
+    }
+    let sub = SeparablePolynomial::from_terms(SAMPLE, 1, &terms).ok()?;
+    let mut xs = vec![0.0; SAMPLE];
+    let cap = capacity * SAMPLE as f64 / n as f64;
+    solve_resource(&sub, 0, cap, &mut xs).ok().map(|r| r.price)
 }
 
 /// Solves every resource: `x*` column-major, the prices and the total iterations.
