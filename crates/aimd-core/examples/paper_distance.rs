@@ -6,7 +6,7 @@
 //! `cargo run --release -p aimd-core --example paper_distance [-- seeds...]`
 
 use aimd_core::optimum::{self, kkt_report};
-use aimd_core::{Algorithm, OptimumMethod, RunConfig, Scenario, Simulation};
+use aimd_core::{Algorithm, OptimumMethod, Resource, RunConfig, Scenario, Simulation};
 use std::sync::Arc;
 
 const STEPS: [u64; 4] = [1_000, 5_000, 10_000, 30_000];
@@ -36,6 +36,35 @@ fn main() -> Result<(), aimd_core::AimdError> {
             let result = Simulation::new(scenario.clone(), config)?
                 .with_optimum(opt.clone())
                 .run(&mut ())?;
+            // How much of the distance is the averages' overshoot of the capacities: the
+            // optimum for capacities equal to the final sums of the averages, against them.
+            let final_sums = result.last_record().expect("records").sum_average.clone();
+            let resources = scenario
+                .resources()
+                .iter()
+                .zip(&final_sums)
+                .map(|(r, &c)| Resource {
+                    capacity: c,
+                    ..r.clone()
+                })
+                .collect();
+            let scaled = Scenario::new(resources, scenario.agents().clone())?;
+            let opt_scaled = optimum::solve(&scaled, OptimumMethod::Auto)?;
+            let n = scenario.n_agents();
+            let shape: Vec<f64> = (0..3)
+                .map(|j| {
+                    let (a, b) = (&result.average[j * n..(j + 1) * n], &opt_scaled.x[j * n..(j + 1) * n]);
+                    a.iter().zip(b).map(|(p, q)| (p - q).abs()).sum::<f64>() / final_sums[j]
+                })
+                .collect();
+            eprintln!(
+                "seed {seed} {}: at {} steps, distance to the optimum for capacities = sum of averages: {:.3e} {:.3e} {:.3e}",
+                algorithm.name(),
+                result.steps,
+                shape[0],
+                shape[1],
+                shape[2]
+            );
             for &k in &STEPS {
                 let r = result.records.iter().find(|r| r.step == k).expect("step recorded");
                 let d = r.distance.as_ref().expect("optimum given");

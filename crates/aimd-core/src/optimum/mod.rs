@@ -114,7 +114,8 @@ pub struct Optimum {
     pub objective: f64,
     /// Which method ran.
     pub method: SolvedBy,
-    /// Iterations of the solver (clarabel's, or the price search's outer iterations).
+    /// Iterations of the solver: clarabel's interior-point iterations, or the price
+    /// search's price iterations summed over resources.
     pub iterations: u64,
     /// Wall time of the solve.
     pub seconds: f64,

@@ -14,8 +14,18 @@
 //! step for sums, where plain Newton would crawl down from an overshoot. Near the answer
 //! plain Newton (quadratic convergence) takes over; a bracket guards both.
 //!
-//! The passes over agents run on rayon in fixed chunks whose partial sums are added in
-//! chunk order, so the answer does not depend on the number of threads.
+//! Each price costs one parallel pass over the agents, so the number of passes is what
+//! counts at a million agents. Three things keep it at about four per resource:
+//! - for large populations the first price comes from solving a stride sample of the
+//!   agents (with the capacity scaled to the sample), typically within 1 % of the answer;
+//! - each agent's warm start is its previous demand moved to first order in the price
+//!   change, `x + dmu / f''`, and its Newton tolerance follows the demand residual (a loose
+//!   answer is enough while the price is still off);
+//! - once the demand residual is below `1e-8`, the last price step moves every demand to
+//!   first order instead of solving again (the error left is of order `(dmu / mu)^2`).
+//!
+//! The passes run on rayon in fixed chunks whose partial sums are added in chunk order,
+//! so the answer does not depend on the number of threads.
 
 use crate::cost::{SeparablePolynomial, Term};
 use crate::error::{AimdError, Result};
