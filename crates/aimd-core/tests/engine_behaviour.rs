@@ -92,8 +92,8 @@ fn classic_aimd_with_per_agent_beta_is_near_the_closed_form() {
     let weights: Vec<f64> = beta.iter().map(|b| (1.0 + b) / (1.0 - b)).collect();
     let wsum: f64 = weights.iter().sum();
     let asum: f64 = r.average.iter().sum();
-    for i in 0..n {
-        let (share, want) = (r.average[i] / asum, weights[i] / wsum);
+    for (i, w) in weights.iter().enumerate() {
+        let (share, want) = (r.average[i] / asum, w / wsum);
         assert!(
             (share / want - 1.0).abs() < 0.15,
             "agent {i}: share {share}, closed form {want}"
