@@ -1,6 +1,8 @@
 //! How a run is carried out: algorithm, length, seed, timing and what to record.
 
+use crate::controller::ControlPolicy;
 use crate::error::{AimdError, Result};
+use crate::population::PopulationSchedule;
 use serde::{Deserialize, Serialize};
 
 /// The agents' response to a capacity event.
@@ -98,6 +100,12 @@ pub struct RunConfig {
     pub threads: Option<usize>,
     /// Compute the reference optimum and the distance metrics (`None`: off).
     pub optimum: Option<OptimumMethod>,
+    /// Agents that come and go (default: a fixed population).
+    #[serde(default)]
+    pub population: PopulationSchedule,
+    /// How the control unit sets its event levels (default: fixed `gamma_j * C_j`).
+    #[serde(default)]
+    pub control: ControlPolicy,
 }
 
 impl RunConfig {
@@ -119,6 +127,8 @@ impl RunConfig {
             trace: Vec::new(),
             threads: None,
             optimum: Some(OptimumMethod::Auto),
+            population: PopulationSchedule::default(),
+            control: ControlPolicy::default(),
         }
     }
 
@@ -157,6 +167,8 @@ impl RunConfig {
                 ));
             }
         }
+        self.population.validate(n)?;
+        self.control.validate()?;
         if let Some(t) = self.threads {
             if t == 0 || t > 4096 {
                 return Err(AimdError::parameter("threads", t, "an integer in 1..=4096"));

@@ -26,6 +26,7 @@
 mod columns;
 mod config;
 mod control;
+mod controller;
 pub mod cost;
 mod draws;
 mod engine;
@@ -33,6 +34,7 @@ mod error;
 mod kernel;
 mod metrics;
 pub mod optimum;
+mod population;
 mod resource;
 mod results;
 mod scenario;
@@ -43,6 +45,7 @@ mod timeseries;
 pub use columns::{Columns, ColumnsMut};
 pub use config::{Algorithm, MAX_DELAY, OptimumMethod, RunConfig};
 pub use control::{ControlUnit, SignalPath};
+pub use controller::ControlPolicy;
 pub use cost::{
     Cost, CostModel, CoupledQuadratic, CustomCost, Gradient, SeparableCost, SeparablePolynomial, Term, Tourist,
     TouristType, read_terms_csv, write_terms_csv,
@@ -51,6 +54,7 @@ pub use engine::Engine;
 pub use error::{AimdError, Result};
 pub use metrics::{Distance, GradientStats, Record};
 pub use optimum::{Optimum, SolveOptions, SolvedBy};
+pub use population::{ChangeKind, PopulationChange, PopulationSchedule};
 pub use resource::Resource;
 pub use results::{RunResult, Trace};
 pub use scenario::{Agents, Scenario};
