@@ -6,7 +6,8 @@ use crate::control::{ControlUnit, SignalPath};
 use crate::cost::{CostModel, Gradient, SeparableCost};
 use crate::draws::Draws;
 use crate::error::{AimdError, Result};
-use crate::kernel::{self, CHUNK, ChunkOut, first_non_finite, lane_sum};
+use crate::kernel::{self, CHUNK, ChunkOut, Clock, PerAgent, Shared, first_non_finite, lane_sum};
+use crate::population::{ChangeKind, PopulationChange};
 use crate::scenario::Scenario;
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -60,6 +61,7 @@ pub struct Engine {
     block: usize,
     draws: Draws,
     pool: Option<Arc<rayon::ThreadPool>>,
+    churn: Option<Churn>,
     failed: bool,
 }
 
@@ -74,6 +76,20 @@ impl std::fmt::Debug for Engine {
     }
 }
 
+/// Who participates and since when, for a run whose population changes.
+#[derive(Debug, Clone)]
+pub(crate) struct Churn {
+    /// Whether each agent participates now.
+    pub active: Vec<bool>,
+    /// Step at which each agent (last) joined, as f64 (exact below 2^53).
+    pub born: Vec<f64>,
+    /// Changes in application order; `next` is the first not yet applied.
+    changes: Vec<PopulationChange>,
+    next: usize,
+    /// Bumped whenever the population changes, so metrics know when to re-solve.
+    pub version: u64,
+}
+
 /// Everything a chunk needs to update one resource column; shared read-only by all chunks.
 struct ColumnJob<'a> {
     algorithm: Algorithm,
@@ -82,6 +98,7 @@ struct ColumnJob<'a> {
     step: u64,
     kp1: f64,
     kp2: f64,
+    churn: Option<&'a Churn>,
     alpha: f64,
     beta: f64,
     gamma_norm: f64,
@@ -114,18 +131,41 @@ impl<'a> LambdaColumn<'a> {
 
 impl ColumnJob<'_> {
     fn chunk(&self, c: usize, x: &mut [f64], xbar: &mut [f64]) -> ChunkOut {
+        match self.churn {
+            None => self.chunk_with(
+                c,
+                x,
+                xbar,
+                Shared {
+                    kp1: self.kp1,
+                    kp2: self.kp2,
+                },
+            ),
+            Some(ch) => {
+                let (lo, len) = (c * CHUNK, x.len());
+                let clock = PerAgent {
+                    k: self.step as f64,
+                    born: &ch.born[lo..lo + len],
+                    active: &ch.active[lo..lo + len],
+                };
+                self.chunk_with(c, x, xbar, clock)
+            }
+        }
+    }
+
+    fn chunk_with<C: Clock>(&self, c: usize, x: &mut [f64], xbar: &mut [f64], clock: C) -> ChunkOut {
         let lo = c * CHUNK;
         let len = x.len();
         if !self.event {
             return match self.alpha_col {
-                None => kernel::increase(x, xbar, self.alpha, self.kp1, self.kp2),
-                Some(a) => kernel::increase(x, xbar, &a[lo..lo + len], self.kp1, self.kp2),
+                None => kernel::increase(x, xbar, self.alpha, clock),
+                Some(a) => kernel::increase(x, xbar, &a[lo..lo + len], clock),
             };
         }
         if self.algorithm == Algorithm::Classic {
             return match self.beta_col {
-                None => kernel::decrease_classic(x, xbar, self.beta, self.kp1, self.kp2),
-                Some(b) => kernel::decrease_classic(x, xbar, &b[lo..lo + len], self.kp1, self.kp2),
+                None => kernel::decrease_classic(x, xbar, self.beta, clock),
+                Some(b) => kernel::decrease_classic(x, xbar, &b[lo..lo + len], clock),
             };
         }
         SCRATCH.with_borrow_mut(|scratch| {
@@ -151,17 +191,15 @@ impl ColumnJob<'_> {
             };
             match self.algorithm {
                 Algorithm::Deterministic => match self.beta_col {
-                    None => kernel::decrease_deterministic(x, xbar, lambda, self.beta, self.kp1, self.kp2),
-                    Some(b) => kernel::decrease_deterministic(x, xbar, lambda, &b[lo..lo + len], self.kp1, self.kp2),
+                    None => kernel::decrease_deterministic(x, xbar, lambda, self.beta, clock),
+                    Some(b) => kernel::decrease_deterministic(x, xbar, lambda, &b[lo..lo + len], clock),
                 },
                 _ => {
                     let u = &mut u[..len];
                     self.draws.fill_uniform(self.step, self.j, lo, u);
                     match self.beta_col {
-                        None => kernel::decrease_stochastic(x, xbar, lambda, u, self.beta, self.kp1, self.kp2),
-                        Some(b) => {
-                            kernel::decrease_stochastic(x, xbar, lambda, u, &b[lo..lo + len], self.kp1, self.kp2)
-                        }
+                        None => kernel::decrease_stochastic(x, xbar, lambda, u, self.beta, clock),
+                        Some(b) => kernel::decrease_stochastic(x, xbar, lambda, u, &b[lo..lo + len], clock),
                     }
                 }
             }
@@ -211,6 +249,19 @@ impl Engine {
             block,
             draws: Draws::new(config.seed, m),
             pool,
+            churn: (!config.population.is_fixed()).then(|| {
+                let mut active = vec![true; n];
+                for &a in &config.population.absent_at_start {
+                    active[a] = false;
+                }
+                Churn {
+                    active,
+                    born: vec![0.0; n],
+                    changes: config.population.ordered().into_iter().map(|(_, c)| c).collect(),
+                    next: 0,
+                    version: 0,
+                }
+            }),
             failed: false,
             scenario,
         })
@@ -229,6 +280,7 @@ impl Engine {
     }
 
     fn step_inner(&mut self) -> Result<()> {
+        self.apply_population_changes();
         let bits = self.control.observe(&self.totals);
         self.signal.transmit(bits);
         self.acting.copy_from_slice(self.signal.deliver());
@@ -262,6 +314,7 @@ impl Engine {
             step: self.k,
             kp1: (self.k + 1) as f64,
             kp2: (self.k + 2) as f64,
+            churn: self.churn.as_ref(),
             alpha: res.alpha,
             beta: res.beta,
             gamma_norm: res.gamma_norm,
@@ -320,6 +373,50 @@ impl Engine {
         self.totals[j] = total;
         self.clamped[j] += clamped;
         Ok(())
+    }
+
+    /// Joins and leaves scheduled for the current step, before the control unit looks: a
+    /// leaving agent's demand is released (so the totals drop at once), a joining agent
+    /// starts from zero with a fresh average.
+    fn apply_population_changes(&mut self) {
+        let (n, k) = (self.n, self.k);
+        let Some(ch) = self.churn.as_mut() else { return };
+        let mut changed = false;
+        while let Some(c) = ch.changes.get(ch.next).copied().filter(|c| c.step == k) {
+            ch.next += 1;
+            let i = c.agent;
+            match c.kind {
+                ChangeKind::Leave => ch.active[i] = false,
+                ChangeKind::Join => {
+                    ch.active[i] = true;
+                    ch.born[i] = k as f64;
+                    for j in 0..self.m {
+                        self.average[j * n + i] = 0.0;
+                    }
+                }
+            }
+            for j in 0..self.m {
+                self.demand[j * n + i] = 0.0;
+            }
+            changed = true;
+        }
+        if changed {
+            ch.version += 1;
+            // The same chunked sums the kernels produce, so totals stay bit-reproducible.
+            for j in 0..self.m {
+                self.totals[j] = self.demand[j * n..(j + 1) * n].chunks(CHUNK).map(lane_sum).sum();
+            }
+        }
+    }
+
+    /// Whether each agent participates now (`None`: the population is fixed, all do).
+    pub fn active(&self) -> Option<&[bool]> {
+        self.churn.as_ref().map(|c| c.active.as_slice())
+    }
+
+    /// A counter that changes whenever agents join or leave (0 for a fixed population).
+    pub fn population_version(&self) -> u64 {
+        self.churn.as_ref().map_or(0, |c| c.version)
     }
 
     /// Scaling factors for costs whose gradient couples resources: all gradients at

@@ -27,6 +27,69 @@ impl Param for &[f64] {
     }
 }
 
+/// The age factors of the running average and who participates, resolved once per chunk.
+///
+/// With a fixed population every agent has the same age and all participate ([`Shared`]),
+/// which compiles to exactly the loops without churn; with agents coming and going each
+/// agent's average runs over its own life and absent agents hold still ([`PerAgent`]).
+pub(crate) trait Clock: Copy {
+    /// `(age + 1, age + 2)` of agent `i`, for `((age+1) xbar + x) / (age+2)`.
+    fn factors(self, i: usize) -> (f64, f64);
+    /// Whether agent `i` participates.
+    fn active(self, i: usize) -> bool;
+}
+
+/// Every agent is present and of age `k`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Shared {
+    pub kp1: f64,
+    pub kp2: f64,
+}
+
+impl Clock for Shared {
+    #[inline(always)]
+    fn factors(self, _i: usize) -> (f64, f64) {
+        (self.kp1, self.kp2)
+    }
+    #[inline(always)]
+    fn active(self, _i: usize) -> bool {
+        true
+    }
+}
+
+/// Agents with their own start step; absent agents keep `x = 0` and a frozen average.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PerAgent<'a> {
+    /// The current step `k`.
+    pub k: f64,
+    /// Step at which each agent (of the chunk) joined.
+    pub born: &'a [f64],
+    /// Whether each agent (of the chunk) participates.
+    pub active: &'a [bool],
+}
+
+impl Clock for PerAgent<'_> {
+    #[inline(always)]
+    fn factors(self, i: usize) -> (f64, f64) {
+        let age = self.k - self.born[i];
+        (age + 1.0, age + 2.0)
+    }
+    #[inline(always)]
+    fn active(self, i: usize) -> bool {
+        self.active[i]
+    }
+}
+
+/// One agent's update: the new demand and average, or no change for an absent agent.
+#[inline(always)]
+fn settle<C: Clock>(clock: C, i: usize, x: &mut f64, xbar: &mut f64, xn: f64) {
+    if clock.active(i) {
+        let (kp1, kp2) = clock.factors(i);
+        *x = xn;
+        *xbar = average(kp1, kp2, *xbar, xn);
+    }
+}
+
 /// What one chunk reports back.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct ChunkOut {
@@ -82,13 +145,12 @@ pub(crate) fn first_non_finite(v: &[f64], what: &'static str) -> Option<(usize, 
 
 /// Additive increase, shared by every algorithm: `x += alpha`.
 #[inline]
-pub(crate) fn increase<A: Param>(x: &mut [f64], xbar: &mut [f64], alpha: A, kp1: f64, kp2: f64) -> ChunkOut {
+pub(crate) fn increase<A: Param, C: Clock>(x: &mut [f64], xbar: &mut [f64], alpha: A, clock: C) -> ChunkOut {
     let n = x.len();
     let xbar = &mut xbar[..n];
     for i in 0..n {
         let xn = x[i] + alpha.at(i);
-        x[i] = xn;
-        xbar[i] = average(kp1, kp2, xbar[i], xn);
+        settle(clock, i, &mut x[i], &mut xbar[i], xn);
     }
     finish(x, xbar, 0)
 }
@@ -129,58 +191,59 @@ fn clamp_lambda(raw: f64, clamped: &mut u64) -> f64 {
 
 /// D-AIMD decrease: `x *= lambda * beta + 1 - lambda`.
 #[inline]
-pub(crate) fn decrease_deterministic<B: Param>(
+pub(crate) fn decrease_deterministic<B: Param, C: Clock>(
     x: &mut [f64],
     xbar: &mut [f64],
     lambda_raw: &[f64],
     beta: B,
-    kp1: f64,
-    kp2: f64,
+    clock: C,
 ) -> ChunkOut {
     let n = x.len();
     let (xbar, lambda_raw) = (&mut xbar[..n], &lambda_raw[..n]);
     let mut clamped = 0;
     for i in 0..n {
+        if !clock.active(i) {
+            continue;
+        }
         let lam = clamp_lambda(lambda_raw[i], &mut clamped);
         let xn = (lam * beta.at(i) + 1.0 - lam) * x[i];
-        x[i] = xn;
-        xbar[i] = average(kp1, kp2, xbar[i], xn);
+        settle(clock, i, &mut x[i], &mut xbar[i], xn);
     }
     finish(x, xbar, clamped)
 }
 
 /// S-AIMD decrease: with probability `lambda`, `x *= beta`; `uniform[i]` in `[0, 1)`.
 #[inline]
-pub(crate) fn decrease_stochastic<B: Param>(
+pub(crate) fn decrease_stochastic<B: Param, C: Clock>(
     x: &mut [f64],
     xbar: &mut [f64],
     lambda_raw: &[f64],
     uniform: &[f64],
     beta: B,
-    kp1: f64,
-    kp2: f64,
+    clock: C,
 ) -> ChunkOut {
     let n = x.len();
     let (xbar, lambda_raw, uniform) = (&mut xbar[..n], &lambda_raw[..n], &uniform[..n]);
     let mut clamped = 0;
     for i in 0..n {
+        if !clock.active(i) {
+            continue;
+        }
         let lam = clamp_lambda(lambda_raw[i], &mut clamped);
         let xn = if uniform[i] < lam { beta.at(i) * x[i] } else { x[i] };
-        x[i] = xn;
-        xbar[i] = average(kp1, kp2, xbar[i], xn);
+        settle(clock, i, &mut x[i], &mut xbar[i], xn);
     }
     finish(x, xbar, clamped)
 }
 
 /// Classic AIMD decrease: `lambda = 1`, `x *= beta`.
 #[inline]
-pub(crate) fn decrease_classic<B: Param>(x: &mut [f64], xbar: &mut [f64], beta: B, kp1: f64, kp2: f64) -> ChunkOut {
+pub(crate) fn decrease_classic<B: Param, C: Clock>(x: &mut [f64], xbar: &mut [f64], beta: B, clock: C) -> ChunkOut {
     let n = x.len();
     let xbar = &mut xbar[..n];
     for i in 0..n {
         let xn = beta.at(i) * x[i];
-        x[i] = xn;
-        xbar[i] = average(kp1, kp2, xbar[i], xn);
+        settle(clock, i, &mut x[i], &mut xbar[i], xn);
     }
     finish(x, xbar, 0)
 }
@@ -208,17 +271,34 @@ mod tests {
     fn clamping_counts() {
         let mut x = [1.0, 1.0, 1.0];
         let mut xb = [1.0, 1.0, 1.0];
-        let out = decrease_deterministic(&mut x, &mut xb, &[-0.5, 0.5, 2.0], 0.5, 1.0, 2.0);
+        let out = decrease_deterministic(&mut x, &mut xb, &[-0.5, 0.5, 2.0], 0.5, Shared { kp1: 1.0, kp2: 2.0 });
         assert_eq!(out.clamped, 2);
         assert_eq!(x, [1.0, 0.75, 0.5]);
         assert!(out.bad.is_none());
     }
 
     #[test]
+    fn absent_agents_hold_still_and_ages_are_per_agent() {
+        let mut x = [1.0, 0.0, 2.0];
+        let mut xb = [1.0, 0.5, 2.0];
+        let clock = PerAgent {
+            k: 10.0,
+            born: &[0.0, 0.0, 8.0],
+            active: &[true, false, true],
+        };
+        increase(&mut x, &mut xb, 0.5, clock);
+        assert_eq!(x, [1.5, 0.0, 2.5]);
+        assert_eq!(xb, [(11.0 * 1.0 + 1.5) / 12.0, 0.5, (3.0 * 2.0 + 2.5) / 4.0]);
+        let out = decrease_deterministic(&mut x, &mut xb, &[0.5, f64::NAN, 2.0], 0.5, clock);
+        assert_eq!(out.clamped, 1); // the absent agent's lambda is never evaluated
+        assert_eq!(x[1], 0.0);
+    }
+
+    #[test]
     fn non_finite_is_located() {
         let mut x = [1.0, f64::INFINITY];
         let mut xb = [1.0, 1.0];
-        let out = increase(&mut x, &mut xb, 1.0, 1.0, 2.0);
+        let out = increase(&mut x, &mut xb, 1.0, Shared { kp1: 1.0, kp2: 2.0 });
         assert_eq!(out.bad.map(|b| (b.0, b.1)), Some((1, "demand")));
     }
 }

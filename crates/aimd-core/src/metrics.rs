@@ -75,9 +75,17 @@ impl Moments {
         max: f64::NEG_INFINITY,
     };
 
+    #[cfg(test)]
     fn of(v: &[f64]) -> Self {
+        Self::of_masked(v, None)
+    }
+
+    fn of_masked(v: &[f64], active: Option<&[bool]>) -> Self {
         let mut s = Self::EMPTY;
-        for &x in v {
+        for (i, &x) in v.iter().enumerate() {
+            if active.is_some_and(|a| !a[i]) {
+                continue;
+            }
             s.count += 1.0;
             let d = x - s.mean;
             s.mean += d / s.count;
@@ -108,6 +116,16 @@ impl Moments {
     }
 
     fn stats(self) -> GradientStats {
+        if self.count == 0.0 {
+            // Nobody participates: report zeros rather than NaN.
+            return GradientStats {
+                min: 0.0,
+                max: 0.0,
+                mean: 0.0,
+                std: 0.0,
+                spread: 0.0,
+            };
+        }
         let std = (self.m2 / self.count).max(0.0).sqrt();
         let range = self.max - self.min;
         let spread = if range == 0.0 { 0.0 } else { range / self.mean.abs() };
@@ -141,6 +159,8 @@ pub(crate) struct RecordInput<'a> {
     pub demand: &'a [f64],
     pub average: &'a [f64],
     pub optimum: Option<(&'a [f64], f64)>,
+    /// Who participates (`None`: everyone); absent agents are left out of every metric.
+    pub active: Option<&'a [bool]>,
 }
 
 fn non_finite(quantity: &'static str, value: f64, step: u64, agent: usize, resource: usize) -> AimdError {
@@ -162,15 +182,17 @@ fn block_metrics(inp: &RecordInput<'_>, b: usize) -> Result<BlockMetrics> {
     let dem = Columns::new(inp.demand, n).block(lo..hi);
     let mut g = vec![0.0; rows * m];
     inp.cost.gradient_block(lo..hi, avg, ColumnsMut::new(&mut g, rows))?;
+    let active = inp.active.map(|a| &a[lo..hi]);
+    let on = |i: usize| active.is_none_or(|a| a[i]);
     let mut c = vec![0.0; rows];
     inp.cost.cost_block(lo..hi, avg, &mut c)?;
-    let cost_avg: f64 = c.iter().sum();
+    let cost_avg: f64 = c.iter().enumerate().filter(|&(i, _)| on(i)).map(|(_, v)| v).sum();
     if !cost_avg.is_finite() {
         let i = c.iter().position(|v| !v.is_finite()).unwrap_or(0);
         return Err(non_finite("cost", c[i], inp.step, lo + i, 0));
     }
     inp.cost.cost_block(lo..hi, dem, &mut c)?;
-    let cost_dem: f64 = c.iter().sum();
+    let cost_dem: f64 = c.iter().enumerate().filter(|&(i, _)| on(i)).map(|(_, v)| v).sum();
     let mut out = BlockMetrics {
         grad: Vec::with_capacity(m),
         sum_avg: Vec::with_capacity(m),
@@ -185,11 +207,21 @@ fn block_metrics(inp: &RecordInput<'_>, b: usize) -> Result<BlockMetrics> {
         if let Some(i) = gj.iter().position(|v| !v.is_finite()) {
             return Err(non_finite("gradient", gj[i], inp.step, lo + i, j));
         }
-        out.grad.push(Moments::of(gj));
-        out.sum_avg.push(avg.column(j).iter().sum());
+        out.grad.push(Moments::of_masked(gj, active));
+        out.sum_avg.push(
+            avg.column(j)
+                .iter()
+                .enumerate()
+                .filter(|&(i, _)| on(i))
+                .map(|(_, v)| v)
+                .sum(),
+        );
         if let Some((xs, _)) = inp.optimum {
             let xs = Columns::new(xs, n).block(lo..hi).column(j);
-            for (a, s) in avg.column(j).iter().zip(xs) {
+            for (i, (a, s)) in avg.column(j).iter().zip(xs).enumerate() {
+                if !on(i) {
+                    continue;
+                }
                 let d = (a - s).abs();
                 out.abs_dist[j] += d;
                 out.max_abs[j] = out.max_abs[j].max(d);

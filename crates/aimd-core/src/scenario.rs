@@ -189,6 +189,26 @@ impl Scenario {
         Self::new(resources, Agents::tourist(n, seed)?)
     }
 
+    /// The same resources shared by the given agents only (renumbered in the order given):
+    /// the problem whose optimum the participating agents should approach. Custom costs
+    /// cannot be restricted (the engine does not know their structure).
+    pub fn subset(&self, agents: &[usize]) -> Result<Self> {
+        if agents.is_empty() {
+            return Err(AimdError::input("scenario subset", "no agents participate"));
+        }
+        let costs = match self.agents.cost() {
+            CostModel::Separable(c) => Agents::separable(c.subset(agents)?),
+            CostModel::Quadratic(c) => Agents::quadratic(c.subset(agents)?),
+            CostModel::Custom(_) => {
+                return Err(AimdError::input(
+                    "scenario subset",
+                    "custom costs cannot be restricted to the participating agents; switch the optimum off",
+                ));
+            }
+        };
+        Self::new(self.resources.clone(), costs)
+    }
+
     /// The resources.
     pub fn resources(&self) -> &[Resource] {
         &self.resources

@@ -1,6 +1,6 @@
 //! Running a whole configuration: steps, records, traces, optimum, interruption.
 
-use crate::config::RunConfig;
+use crate::config::{OptimumMethod, RunConfig};
 use crate::engine::Engine;
 use crate::error::Result;
 use crate::metrics::{self, Record, RecordInput};
@@ -52,17 +52,19 @@ impl Simulation {
 
     /// Carries out the run.
     pub fn run(&self, observer: &mut dyn Observer) -> Result<RunResult> {
-        let optimum = match (&self.optimum, self.config.optimum) {
-            (Some(o), _) => Some(o.clone()),
-            (None, Some(method)) => Some(Arc::new(optimum::solve(&self.scenario, method)?)),
-            (None, None) => None,
-        };
         let mut engine = Engine::new(self.scenario.clone(), &self.config)?;
         let (n, m) = (self.scenario.n_agents(), self.scenario.n_resources());
-        let cost = self.scenario.agents().cost();
-        let optimum_cost = match &optimum {
-            Some(o) => Some(engine.in_pool(|| metrics::social_cost(cost, &o.x, n, engine.block_size()))?),
-            None => None,
+        let method = self
+            .config
+            .optimum
+            .or(self.optimum.as_ref().map(|_| OptimumMethod::Auto));
+        let mut tracker = match (method, &self.optimum) {
+            (None, _) => None,
+            // A shared optimum is for the whole population: usable while everyone is present.
+            (Some(_), Some(o)) if self.config.population.absent_at_start.is_empty() => {
+                Some(OptimumTracker::new(&engine, o.clone())?)
+            }
+            (Some(method), _) => Some(OptimumTracker::new(&engine, solve_for_active(&engine, method)?)?),
         };
         let steps = self.config.steps;
         let every = self.config.record_every;
@@ -102,7 +104,7 @@ impl Simulation {
             let k = engine.current_step();
             take_traces(&engine, &mut traces, &mut grad)?;
             if k % every == 0 || k == steps {
-                records.push(record(&engine, optimum.as_deref(), optimum_cost)?);
+                records.push(record_tracked(&engine, tracker.as_mut(), method)?);
             }
             if k < steps && observer.on_step(k, steps).is_break() {
                 complete = false;
@@ -111,8 +113,12 @@ impl Simulation {
         }
         let k = engine.current_step();
         if records.last().map(|r| r.step) != Some(k) && k > 0 {
-            records.push(record(&engine, optimum.as_deref(), optimum_cost)?);
+            records.push(record_tracked(&engine, tracker.as_mut(), method)?);
         }
+        let (optimum, optimum_cost) = match tracker {
+            Some(t) => (Some(t.optimum), Some(t.cost)),
+            None => (None, None),
+        };
         let gradient = engine.in_pool(|| engine.gradient_at_average())?;
         let wall_seconds = start.elapsed().as_secs_f64();
         Ok(RunResult {
@@ -136,6 +142,58 @@ impl Simulation {
     }
 }
 
+/// The optimum the current participants should approach, re-solved when they change.
+struct OptimumTracker {
+    optimum: Arc<Optimum>,
+    cost: f64,
+    version: u64,
+}
+
+impl OptimumTracker {
+    fn new(engine: &Engine, optimum: Arc<Optimum>) -> Result<Self> {
+        let s = engine.scenario();
+        let cost = engine
+            .in_pool(|| metrics::social_cost(s.agents().cost(), &optimum.x, s.n_agents(), engine.block_size()))?;
+        Ok(Self {
+            optimum,
+            cost,
+            version: engine.population_version(),
+        })
+    }
+}
+
+/// The optimum for the agents participating now, as an `n x m` matrix (0 for absent agents).
+fn solve_for_active(engine: &Engine, method: OptimumMethod) -> Result<Arc<Optimum>> {
+    let scenario = engine.scenario();
+    let Some(active) = engine.active() else {
+        return Ok(Arc::new(optimum::solve(scenario, method)?));
+    };
+    let who: Vec<usize> = (0..active.len()).filter(|&i| active[i]).collect();
+    let sub = optimum::solve(&scenario.subset(&who)?, method)?;
+    let (n, k) = (scenario.n_agents(), who.len());
+    let mut x = vec![0.0; n * scenario.n_resources()];
+    for j in 0..scenario.n_resources() {
+        for (r, &i) in who.iter().enumerate() {
+            x[j * n + i] = sub.x[j * k + r];
+        }
+    }
+    Ok(Arc::new(Optimum { x, ..sub }))
+}
+
+fn record_tracked(
+    engine: &Engine,
+    tracker: Option<&mut OptimumTracker>,
+    method: Option<OptimumMethod>,
+) -> Result<Record> {
+    let Some(t) = tracker else {
+        return record(engine, None, None);
+    };
+    if t.version != engine.population_version() {
+        *t = OptimumTracker::new(engine, solve_for_active(engine, method.unwrap_or_default())?)?;
+    }
+    record(engine, Some(&t.optimum), Some(t.cost))
+}
+
 /// The metrics of the engine's current state.
 pub fn record(engine: &Engine, optimum: Option<&Optimum>, optimum_cost: Option<f64>) -> Result<Record> {
     let scenario = engine.scenario();
@@ -148,6 +206,7 @@ pub fn record(engine: &Engine, optimum: Option<&Optimum>, optimum_cost: Option<f
         demand: engine.demand(),
         average: engine.average(),
         optimum: optimum.zip(optimum_cost).map(|(o, c)| (o.x.as_slice(), c)),
+        active: engine.active(),
     };
     engine.in_pool(|| metrics::record(&inp, engine.total_demand(), engine.events(), engine.lambda_clamped()))
 }

@@ -4,8 +4,8 @@
 //! per-agent parameters, and through the non-separable (precomputed) path as well.
 
 use aimd_core::{
-    Agents, Algorithm, Columns, ColumnsMut, Cost, CostModel, CustomCost, Engine, Gradient, Resource, RunConfig,
-    Scenario, SeparableCost, SeparablePolynomial, Term,
+    Agents, Algorithm, ChangeKind, Columns, ColumnsMut, Cost, CostModel, CustomCost, Engine, Gradient,
+    PopulationChange, PopulationSchedule, Resource, RunConfig, Scenario, SeparableCost, SeparablePolynomial, Term,
 };
 use proptest::prelude::*;
 use std::ops::Range;
@@ -22,6 +22,7 @@ struct Reference<'a> {
     beta: Vec<Vec<f64>>,
     algorithm: Algorithm,
     delay: usize,
+    population: PopulationSchedule,
 }
 
 impl Reference<'_> {
@@ -34,7 +35,24 @@ impl Reference<'_> {
         let mut events = vec![0u64; m];
         let mut hx = vec![x.clone()];
         let mut hxbar = vec![xbar.clone()];
+        let mut active = vec![true; n];
+        for &a in &self.population.absent_at_start {
+            active[a] = false;
+        }
+        let mut born = vec![0usize; n];
+        let mut changes = self.population.changes.clone();
+        changes.sort_by_key(|c| c.step); // stable: same-step changes keep their order
         for k in 0..steps {
+            // Joins and leaves of step k, before the control unit looks.
+            for c in changes.iter().filter(|c| c.step == k as u64) {
+                let i = c.agent;
+                active[i] = c.kind == ChangeKind::Join;
+                x[i] = vec![0.0; m];
+                if c.kind == ChangeKind::Join {
+                    born[i] = k;
+                    xbar[i] = vec![0.0; m];
+                }
+            }
             // The control unit observes x(k) and sends S(k+1).
             let bits: Vec<bool> = (0..m)
                 .map(|j| {
@@ -53,7 +71,8 @@ impl Reference<'_> {
                 vec![false; m]
             };
             let old_xbar = xbar.clone();
-            for i in 0..n {
+            for i in (0..n).filter(|&i| active[i]) {
+                let age = (k - born[i]) as f64;
                 for j in 0..m {
                     let xn = if !acting[j] {
                         x[i][j] + self.alpha[i][j]
@@ -75,7 +94,7 @@ impl Reference<'_> {
                         }
                     };
                     x[i][j] = xn;
-                    xbar[i][j] = ((k as f64 + 1.0) * old_xbar[i][j] + xn) / (k as f64 + 2.0);
+                    xbar[i][j] = ((age + 1.0) * old_xbar[i][j] + xn) / (age + 2.0);
                 }
             }
             hx.push(x.clone());
@@ -123,6 +142,7 @@ struct Case {
     delay: usize,
     algorithm: Algorithm,
     steps: usize,
+    population: PopulationSchedule,
 }
 
 fn check(case: &Case, hidden: bool) {
@@ -141,6 +161,7 @@ fn check(case: &Case, hidden: bool) {
         beta: per(&case.beta, &|j| case.resources[j].beta),
         algorithm: case.algorithm,
         delay: case.delay,
+        population: case.population.clone(),
     };
     let (hx, hxbar, events) = reference.run(case.steps);
     let f = Arc::new(f);
@@ -159,6 +180,7 @@ fn check(case: &Case, hidden: bool) {
     let mut config = RunConfig::new(case.algorithm, case.steps as u64);
     config.delay = case.delay;
     config.optimum = None;
+    config.population = case.population.clone();
     let mut engine = Engine::new(scenario, &config).unwrap();
     for k in 1..=case.steps {
         engine.step().unwrap();
@@ -180,6 +202,29 @@ fn check(case: &Case, hidden: bool) {
     assert_eq!(engine.events(), &events[..]);
 }
 
+/// A consistent schedule from random (agent, step, starts-absent) triples: each named agent
+/// either starts absent and joins at its step, or leaves at it; some rejoin later.
+fn schedule(n: usize, churn: &[(usize, u64, bool)]) -> PopulationSchedule {
+    let mut s = PopulationSchedule::default();
+    let mut seen = vec![false; n];
+    for &(agent, step, absent) in churn {
+        if std::mem::replace(&mut seen[agent], true) {
+            continue;
+        }
+        if absent {
+            s = s.join_at(step, [agent]);
+        } else {
+            s = s.leave_at(step, [agent]);
+            s.changes.push(PopulationChange {
+                step: step + 7,
+                agent,
+                kind: ChangeKind::Join,
+            });
+        }
+    }
+    s
+}
+
 fn case_strategy() -> impl Strategy<Value = Case> {
     (
         1usize..12,
@@ -198,51 +243,55 @@ fn case_strategy() -> impl Strategy<Value = Case> {
             let terms = prop::collection::vec((0.1f64..30.0, powers, 0.0f64..5.0), n * m);
             let alpha = prop::collection::vec(0.001f64..0.2, n * m);
             let beta = prop::collection::vec(0.0f64..0.95, n * m);
-            (resources, terms, alpha, beta, 20usize..200).prop_map(move |(res, terms, alpha, beta, steps)| {
-                let mut t = Vec::new();
-                for (k, &(c, p, lin)) in terms.iter().enumerate() {
-                    let (i, j) = (k / m, k % m);
-                    // One strictly convex term per pair, sometimes a linear one beside it.
-                    t.push(Term {
-                        agent: i,
-                        resource: j,
-                        coef: c,
-                        power: p,
-                    });
-                    if lin > 2.5 {
+            let churn = prop::collection::vec((0usize..n, 1u64..200, any::<bool>()), 0..4);
+            (resources, terms, alpha, beta, 20usize..200, churn).prop_map(
+                move |(res, terms, alpha, beta, steps, churn)| {
+                    let mut t = Vec::new();
+                    for (k, &(c, p, lin)) in terms.iter().enumerate() {
+                        let (i, j) = (k / m, k % m);
+                        // One strictly convex term per pair, sometimes a linear one beside it.
                         t.push(Term {
                             agent: i,
                             resource: j,
-                            coef: lin,
-                            power: 1.0,
+                            coef: c,
+                            power: p,
                         });
+                        if lin > 2.5 {
+                            t.push(Term {
+                                agent: i,
+                                resource: j,
+                                coef: lin,
+                                power: 1.0,
+                            });
+                        }
                     }
-                }
-                let resources = res
-                    .iter()
-                    .enumerate()
-                    .map(|(j, &(c, a, b, g, th))| {
-                        Resource::new(format!("r{j}"), c, a, b, g)
-                            .unwrap()
-                            .with_threshold(th)
-                            .unwrap()
-                    })
-                    .collect();
-                Case {
-                    n,
-                    resources,
-                    terms: t,
-                    alpha: per_alpha.then(|| alpha.clone()),
-                    beta: per_beta.then(|| beta.clone()),
-                    delay,
-                    algorithm: if classic {
-                        Algorithm::Classic
-                    } else {
-                        Algorithm::Deterministic
-                    },
-                    steps,
-                }
-            })
+                    let resources = res
+                        .iter()
+                        .enumerate()
+                        .map(|(j, &(c, a, b, g, th))| {
+                            Resource::new(format!("r{j}"), c, a, b, g)
+                                .unwrap()
+                                .with_threshold(th)
+                                .unwrap()
+                        })
+                        .collect();
+                    Case {
+                        n,
+                        resources,
+                        terms: t,
+                        alpha: per_alpha.then(|| alpha.clone()),
+                        beta: per_beta.then(|| beta.clone()),
+                        delay,
+                        algorithm: if classic {
+                            Algorithm::Classic
+                        } else {
+                            Algorithm::Deterministic
+                        },
+                        steps,
+                        population: schedule(n, &churn),
+                    }
+                },
+            )
         })
 }
 
@@ -274,6 +323,7 @@ fn paper_population_equals_reference_for_each_delay() {
                 delay,
                 algorithm,
                 steps: 600,
+                population: PopulationSchedule::default(),
             };
             check(&case, false);
         }
@@ -300,6 +350,15 @@ fn large_population_crosses_chunks_and_threads() {
         delay: 1,
         algorithm: Algorithm::Deterministic,
         steps: 40,
+        population: PopulationSchedule::default(),
     };
     check(&case, false);
+    // Agents leaving and joining across chunk boundaries, on the parallel path.
+    let churned = Case {
+        population: PopulationSchedule::default()
+            .leave_at(12, (0..9_000).step_by(7))
+            .join_at(20, [2047, 2048, 8999]),
+        ..case
+    };
+    check(&churned, false);
 }

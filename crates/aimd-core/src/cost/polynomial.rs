@@ -175,6 +175,29 @@ impl SeparablePolynomial {
         self.m
     }
 
+    /// The costs of the given agents only, renumbered `0..agents.len()` in the order given.
+    pub fn subset(&self, agents: &[usize]) -> Result<Self> {
+        let mut terms = Vec::new();
+        for (new, &i) in agents.iter().enumerate() {
+            if i >= self.n {
+                return Err(AimdError::parameter(
+                    "agents",
+                    i,
+                    format!("an agent index in 0..{}", self.n),
+                ));
+            }
+            for j in 0..self.m {
+                terms.extend(self.piece_terms(i, j).map(|(coef, power)| Term {
+                    agent: new,
+                    resource: j,
+                    coef,
+                    power,
+                }));
+            }
+        }
+        Self::from_terms(agents.len(), self.m, &terms)
+    }
+
     /// All non-zero terms, ordered by resource, power, agent.
     pub fn terms(&self) -> Vec<Term> {
         let mut out = Vec::new();

@@ -110,6 +110,21 @@ impl CoupledQuadratic {
         self.m
     }
 
+    /// The costs of the given agents only, renumbered `0..agents.len()` in the order given.
+    pub fn subset(&self, agents: &[usize]) -> Result<Self> {
+        let (n, m) = (self.n, self.m);
+        let mut q = Vec::with_capacity(agents.len() * m * m);
+        let mut lin = Vec::with_capacity(agents.len() * m);
+        for &i in agents {
+            if i >= n {
+                return Err(AimdError::parameter("agents", i, format!("an agent index in 0..{n}")));
+            }
+            q.extend_from_slice(self.q_matrix(i));
+            lin.extend((0..m).map(|j| self.q_linear(i, j)));
+        }
+        Self::new(agents.len(), m, q, lin)
+    }
+
     /// Agent `i`'s `Q_i`, row-major `m x m`.
     pub fn q_matrix(&self, i: usize) -> &[f64] {
         &self.q_mat[i * self.m * self.m..(i + 1) * self.m * self.m]
