@@ -233,7 +233,7 @@ impl Engine {
             vec![0.0; n * m]
         };
         Ok(Self {
-            control: ControlUnit::new(scenario.resources()),
+            control: ControlUnit::with_policy(scenario.resources(), &config.control),
             signal: SignalPath::new(m, config.delay),
             algorithm: config.algorithm,
             n,
@@ -280,7 +280,6 @@ impl Engine {
     }
 
     fn step_inner(&mut self) -> Result<()> {
-        self.apply_population_changes();
         let bits = self.control.observe(&self.totals);
         self.signal.transmit(bits);
         self.acting.copy_from_slice(self.signal.deliver());
@@ -292,6 +291,7 @@ impl Engine {
             self.column_pass(j)?;
         }
         self.k += 1;
+        self.apply_population_changes();
         Ok(())
     }
 
@@ -375,9 +375,10 @@ impl Engine {
         Ok(())
     }
 
-    /// Joins and leaves scheduled for the current step, before the control unit looks: a
-    /// leaving agent's demand is released (so the totals drop at once), a joining agent
-    /// starts from zero with a fresh average.
+    /// Joins and leaves scheduled for the step just reached, so that the state `x(k)` the
+    /// control unit observes next (and any record of step `k`) already has them: a leaving
+    /// agent's demand is released (the totals drop at once), a joining agent starts from
+    /// zero with a fresh average.
     fn apply_population_changes(&mut self) {
         let (n, k) = (self.n, self.k);
         let Some(ch) = self.churn.as_mut() else { return };
@@ -501,6 +502,12 @@ impl Engine {
     /// Capacity events (one-bits) the control unit has sent so far, per resource.
     pub fn events(&self) -> &[u64] {
         self.control.bits_sent()
+    }
+
+    /// The control unit's current threshold factors `gamma_j` per resource: fixed, or as
+    /// moved by the integral controller ([`ControlPolicy::Integral`](crate::ControlPolicy)).
+    pub fn thresholds(&self) -> &[f64] {
+        self.control.thresholds()
     }
 
     /// Clamped `lambda` evaluations so far, per resource.

@@ -18,8 +18,9 @@ pub enum ChangeKind {
     Leave,
 }
 
-/// One scheduled change: at the start of step `step` (state `x(step)`), `agent` joins or
-/// leaves.
+/// One scheduled change: `agent` joins or leaves at step `step`, i.e. the state `x(step)`
+/// (what records and traces of that step show, and what the control unit observes next)
+/// already has the change.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PopulationChange {
     /// The step at whose start the change applies (`>= 1`).

@@ -43,16 +43,6 @@ impl Reference<'_> {
         let mut changes = self.population.changes.clone();
         changes.sort_by_key(|c| c.step); // stable: same-step changes keep their order
         for k in 0..steps {
-            // Joins and leaves of step k, before the control unit looks.
-            for c in changes.iter().filter(|c| c.step == k as u64) {
-                let i = c.agent;
-                active[i] = c.kind == ChangeKind::Join;
-                x[i] = vec![0.0; m];
-                if c.kind == ChangeKind::Join {
-                    born[i] = k;
-                    xbar[i] = vec![0.0; m];
-                }
-            }
             // The control unit observes x(k) and sends S(k+1).
             let bits: Vec<bool> = (0..m)
                 .map(|j| {
@@ -95,6 +85,16 @@ impl Reference<'_> {
                     };
                     x[i][j] = xn;
                     xbar[i][j] = ((age + 1.0) * old_xbar[i][j] + xn) / (age + 2.0);
+                }
+            }
+            // Joins and leaves of step k+1 act on x(k+1), before anyone sees it.
+            for c in changes.iter().filter(|c| c.step == k as u64 + 1) {
+                let i = c.agent;
+                active[i] = c.kind == ChangeKind::Join;
+                x[i] = vec![0.0; m];
+                if c.kind == ChangeKind::Join {
+                    born[i] = k + 1;
+                    xbar[i] = vec![0.0; m];
                 }
             }
             hx.push(x.clone());

@@ -1,0 +1,148 @@
+//! Agents that come and go: released demand, own-life averages, metrics over the
+//! participants only, the optimum re-solved for them, and reproducibility.
+
+use aimd_core::{Algorithm, OptimumMethod, PopulationSchedule, RunConfig, RunResult, Scenario, optimum, simulate};
+use std::sync::Arc;
+
+fn run(s: &Arc<Scenario>, algorithm: Algorithm, steps: u64, population: PopulationSchedule) -> RunResult {
+    let mut c = RunConfig::new(algorithm, steps);
+    c.record_every = 100;
+    c.population = population;
+    c.trace = vec![0, 5, 59];
+    simulate(s, &c).unwrap()
+}
+
+#[test]
+fn leaving_agents_release_their_demand_and_leave_the_metrics() {
+    let s = Arc::new(Scenario::paper(3).unwrap());
+    let leavers: Vec<usize> = (0..60).step_by(4).collect(); // 15 agents, agent 0 among them
+    let r = run(
+        &s,
+        Algorithm::Deterministic,
+        6_000,
+        PopulationSchedule::default().leave_at(3_000, leavers.clone()),
+    );
+    let n = 60;
+    for &i in &leavers {
+        for j in 0..3 {
+            assert_eq!(r.demand[j * n + i], 0.0, "agent {i} left: its demand is released");
+            assert_eq!(r.optimum.as_ref().unwrap().x[j * n + i], 0.0);
+        }
+    }
+    // The traced leaver holds still after step 3000: zero demand, frozen average.
+    let t = &r.traces[0];
+    assert_eq!(t.agent, 0);
+    assert!(t.demand[2_999 * 3] > 0.0);
+    assert_eq!(t.demand[3_000 * 3], 0.0);
+    assert_eq!(t.average[3_001 * 3], t.average[6_000 * 3]);
+    // Metrics after the change are over the 45 participants against their own optimum.
+    let stayers: Vec<usize> = (0..60).filter(|i| i % 4 != 0).collect();
+    let sub = optimum::solve(&s.subset(&stayers).unwrap(), OptimumMethod::Auto).unwrap();
+    let last = r.last_record().unwrap();
+    for j in 0..3 {
+        let sum_avg: f64 = stayers.iter().map(|&i| r.average[j * n + i]).sum();
+        assert!((last.sum_average[j] - sum_avg).abs() <= 1e-9 * sum_avg);
+        let dist: f64 = stayers
+            .iter()
+            .enumerate()
+            .map(|(k, &i)| (r.average[j * n + i] - sub.x[j * 45 + k]).abs())
+            .sum();
+        let total: f64 = sub.x[j * 45..(j + 1) * 45].iter().sum();
+        let rel = last.distance.as_ref().unwrap().mean_rel[j];
+        assert!(
+            (rel - dist / total).abs() <= 1e-9,
+            "resource {j}: {rel} vs {}",
+            dist / total
+        );
+        // The 45 participants fill the capacity after the change.
+        let c = s.resources()[j].capacity;
+        assert!(
+            (last.total_demand[j] / c - 1.0).abs() < 0.25,
+            "resource {j}: total {}",
+            last.total_demand[j]
+        );
+    }
+    assert_eq!(r.optimum.as_ref().unwrap().prices, sub.prices);
+}
+
+#[test]
+fn joining_agents_start_at_zero_and_average_over_their_own_life() {
+    let s = Arc::new(Scenario::paper(1).unwrap());
+    let r = run(
+        &s,
+        Algorithm::Stochastic,
+        4_000,
+        PopulationSchedule::default().join_at(1_500, [5, 6, 7]),
+    );
+    let t = r.traces.iter().find(|t| t.agent == 5).unwrap();
+    for k in 0..=1_500usize {
+        assert_eq!(t.demand[k * 3], 0.0, "absent until step 1500");
+    }
+    for j in 0..3 {
+        let mut sum = 0.0;
+        for k in 1_500..=4_000usize {
+            sum += t.demand[k * 3 + j];
+            let mean = sum / (k - 1_500 + 1) as f64;
+            assert!(
+                (t.average[k * 3 + j] - mean).abs() <= 1e-12 * mean.max(1e-300),
+                "step {k}"
+            );
+        }
+    }
+    // Before the join the optimum is for 57 agents, after it for all 60: it was re-solved.
+    let full = optimum::solve(&s, OptimumMethod::Auto).unwrap();
+    assert_eq!(r.optimum.as_ref().unwrap().x, full.x);
+    let early = &r.records[0];
+    assert_eq!(early.step, 100);
+    assert!(early.distance.is_some());
+}
+
+#[test]
+fn churn_is_bit_identical_on_one_and_two_threads() {
+    let s = Arc::new(Scenario::paper_scaled(20_000, 2).unwrap());
+    let schedule = PopulationSchedule::default()
+        .leave_at(50, (0..20_000).step_by(3))
+        .join_at(120, [1, 4096, 19_999]);
+    for algorithm in [Algorithm::Deterministic, Algorithm::Stochastic] {
+        let go = |threads| {
+            let mut c = RunConfig::new(algorithm, 200);
+            c.population = schedule.clone();
+            c.threads = Some(threads);
+            c.seed = 3;
+            c.record_every = 50;
+            simulate(&s, &c).unwrap()
+        };
+        let (a, b) = (go(1), go(2));
+        assert_eq!(a.demand, b.demand);
+        assert_eq!(a.average, b.average);
+        assert_eq!(a.records, b.records);
+    }
+}
+
+#[test]
+fn a_fixed_schedule_changes_nothing() {
+    let s = Arc::new(Scenario::paper(2).unwrap());
+    let a = run(&s, Algorithm::Deterministic, 2_000, PopulationSchedule::default());
+    // Leaving after the last step: the churn path, but no change inside the run.
+    let b = run(
+        &s,
+        Algorithm::Deterministic,
+        2_000,
+        PopulationSchedule::default().leave_at(5_000, [3]),
+    );
+    assert_eq!(a.demand, b.demand);
+    assert_eq!(a.average, b.average);
+    assert_eq!(a.records, b.records);
+}
+
+#[test]
+fn bad_schedules_are_named() {
+    let s = Arc::new(Scenario::paper(1).unwrap());
+    let mut c = RunConfig::new(Algorithm::Deterministic, 100);
+    c.population = PopulationSchedule::default().leave_at(10, [60]);
+    let e = simulate(&s, &c).unwrap_err().to_string();
+    assert_eq!(
+        e,
+        "population.changes[0].agent = 60 is out of range: expected an agent index in 0..60"
+    );
+}
