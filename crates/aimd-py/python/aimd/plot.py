@@ -28,7 +28,11 @@ function                         figure
 ``compare_agent(d, s, agent)``   D-AIMD against S-AIMD for one agent's averages
 ``average_difference(d, s)``     ``|xbar_D - xbar_S|`` over time (traced agents) and at the end
 ``social_cost(r, ...)``          social cost of the averages over time
+``compare_derivatives(d, s)``    D-AIMD against S-AIMD: derivative bands per resource (Fig. 3)
+``difference_histogram(d, s)``   distribution of ``|xbar_D - xbar_S|`` at the last step
 ===============================  ==============================================================
+
+Each algorithm has one colour in every figure (D-AIMD blue, S-AIMD orange, classic green).
 """
 
 from __future__ import annotations
@@ -54,9 +58,12 @@ __all__ = [
     "compare_agent",
     "average_difference",
     "social_cost",
+    "compare_derivatives",
+    "difference_histogram",
 ]
 
 _LABELS = {"deterministic": "D-AIMD", "stochastic": "S-AIMD", "classic": "classic AIMD"}
+_COLORS = {"deterministic": "C0", "stochastic": "C1", "classic": "C2"}
 
 
 def _figure(ncols: int = 1, nrows: int = 1, width: float = 4.2, height: float = 3.2) -> tuple[Figure, list[Axes]]:
@@ -71,6 +78,10 @@ def _figure(ncols: int = 1, nrows: int = 1, width: float = 4.2, height: float = 
 
 def _label(r: SimulationResult) -> str:
     return _LABELS.get(r.algorithm, r.algorithm)
+
+
+def _color(r: SimulationResult) -> str:
+    return _COLORS.get(r.algorithm, "C3")
 
 
 def _column(r: SimulationResult, name: str, j: int | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -105,10 +116,10 @@ def derivative_profiles(result: SimulationResult) -> Figure:
         k, lo = _column(result, "grad_min", j)
         _, hi = _column(result, "grad_max", j)
         _, mean = _column(result, "grad_mean", j)
-        ax.fill_between(k, lo, hi, alpha=0.25, label="all agents (min-max)")
-        ax.plot(k, mean, label="mean")
+        ax.fill_between(k, lo, hi, color=_color(result), alpha=0.25, label=f"{_label(result)}: all agents (min-max)")
+        ax.plot(k, mean, color=_color(result), label="mean")
         for a, t in result.traces.items():
-            ax.plot(np.arange(t.gradient.shape[0]), t.gradient[:, j], lw=0.8, label=f"agent {a}")
+            ax.plot(np.arange(t.gradient.shape[0]), t.gradient[:, j], color="C4", lw=0.8, label=f"agent {a}")
         if result.prices is not None:
             ax.axhline(result.prices[j], color="k", ls="--", lw=0.8, label="price $\\mu_j$")
         ax.set_title(f"{result.resources[j]}: derivatives at the averages")
@@ -183,7 +194,7 @@ def cost_ratio(*results: SimulationResult) -> Figure:
     for r in results:
         _need_optimum(r, "cost_ratio")
         k, v = _column(r, "cost_ratio")
-        ax.plot(k, v, label=_label(r))
+        ax.plot(k, v, color=_color(r), label=_label(r))
     ax.axhline(1.0, color="k", ls="--", lw=0.8, label="optimum")
     ax.set_title("cost ratio")
     ax.set_xlabel("step k")
@@ -208,7 +219,7 @@ def total_demand(result: SimulationResult, last: int = 50) -> Figure:
     for j, ax in enumerate(axes):
         k, v = _column(result, "total_demand", j)
         keep = k > result.steps - last
-        ax.plot(k[keep], v[keep], marker=".", label="total demand")
+        ax.plot(k[keep], v[keep], marker=".", color=_color(result), label=f"{_label(result)}: total demand")
         ax.axhline(result.capacities[j], color="k", ls="--", lw=0.8, label="capacity $C_j$")
         if result.thresholds[j] < 1.0:
             ax.axhline(result.capacities[j] * result.thresholds[j], color="r", ls=":", lw=0.8, label=r"$\gamma_j C_j$")
@@ -229,10 +240,11 @@ def sum_of_averages(result: SimulationResult) -> Figure:
     fig, axes = _figure(m)
     for j, ax in enumerate(axes):
         k, v = _column(result, "sum_average", j)
-        ax.plot(k, v, label=r"$\sum_i \bar x_{ij}(k)$")
+        ax.plot(k, v, color=_color(result), label=f"{_label(result)}: " + r"$\sum_i \bar x_{ij}(k)$")
         ax.axhline(result.capacities[j], color="k", ls="--", lw=0.8, label="capacity $C_j$")
         ax.set_title(result.resources[j])
         ax.set_xlabel("step k")
+        ax.set_ylabel(r"$\sum_i \bar x_{ij}(k)$")
         ax.legend(fontsize="small")
     return fig
 
@@ -251,7 +263,7 @@ def compare_resources(first: SimulationResult, second: SimulationResult) -> Figu
         for r in (first, second):
             _need_optimum(r, "compare_resources")
             k, v = _column(r, "mean_rel_distance", j)
-            ax.plot(k, v, label=_label(r))
+            ax.plot(k, v, color=_color(r), label=_label(r))
         ax.set_yscale("log")
         ax.set_title(f"{first.resources[j]}: distance to $x^*$")
         ax.set_xlabel("step k")
@@ -276,7 +288,7 @@ def compare_agent(first: SimulationResult, second: SimulationResult, agent: int 
     for j, ax in enumerate(axes):
         for r in (first, second):
             t = r.traces[agent]
-            ax.plot(np.arange(t.average.shape[0]), t.average[:, j], label=_label(r))
+            ax.plot(np.arange(t.average.shape[0]), t.average[:, j], color=_color(r), label=_label(r))
         if first.optimum is not None:
             ax.axhline(first.optimum[agent, j], color="k", ls="--", lw=0.8, label=r"$x^*$")
         ax.set_title(f"agent {agent}, {first.resources[j]}")
@@ -329,7 +341,7 @@ def social_cost(*results: SimulationResult) -> Figure:
     fig, (ax,) = _figure(1, width=6)
     for r in results:
         k, v = _column(r, "cost_average")
-        ax.plot(k, v, label=_label(r))
+        ax.plot(k, v, color=_color(r), label=_label(r))
     known = [r.optimum_cost for r in results if r.optimum_cost is not None]
     if known:
         ax.axhline(known[0], color="k", ls="--", lw=0.8, label=r"$\sum_i f_i(x^*_i)$")
@@ -337,6 +349,58 @@ def social_cost(*results: SimulationResult) -> Figure:
     ax.set_title("social cost of the averages")
     ax.set_xlabel("step k")
     ax.set_ylabel(r"$\sum_i f_i(\bar x_i(k))$")
+    ax.legend(fontsize="small")
+    return fig
+
+
+def compare_derivatives(first: SimulationResult, second: SimulationResult) -> Figure:
+    """Two algorithms' derivatives ``grad_j f_i(xbar_i(k))`` per resource: each one's
+    min-max band over all agents in its colour, with the optimum's price ``mu_j`` dashed
+    (the paper's Figure 3: which band narrows faster). One axes per resource.
+
+    Example:
+        >>> fig = aimd.plot.compare_derivatives(d_result, s_result)  # doctest: +SKIP
+    """
+    _check_pair(first, second)
+    m = len(first.resources)
+    fig, axes = _figure(m)
+    for j, ax in enumerate(axes):
+        for r in (second, first):  # the first drawn on top
+            k, lo = _column(r, "grad_min", j)
+            _, hi = _column(r, "grad_max", j)
+            ax.fill_between(k, lo, hi, color=_color(r), alpha=0.35, lw=0, label=f"{_label(r)} (min-max over agents)")
+        if first.prices is not None:
+            ax.axhline(first.prices[j], color="k", ls="--", lw=0.8, label="price $\\mu_j$")
+        ax.set_title(f"{first.resources[j]}: derivatives at the averages")
+        ax.set_xlabel("step k")
+        ax.set_ylabel(r"$\partial f_i / \partial x_{ij}(\bar x_i(k))$")
+        ax.legend(fontsize="small")
+    return fig
+
+
+def difference_histogram(first: SimulationResult, second: SimulationResult, bins: int = 30) -> Figure:
+    """The distribution over agents and resources of ``|xbar^(1)_ij - xbar^(2)_ij|`` at the
+    last step: a histogram on logarithmic bins, one colour per resource, with the median
+    marked.
+
+    Example:
+        >>> fig = aimd.plot.difference_histogram(d_result, s_result)  # doctest: +SKIP
+    """
+    _check_pair(first, second)
+    if bins < 1:
+        raise ValueError(f"bins = {bins} is out of range: expected an integer >= 1")
+    diff = np.abs(first.average - second.average)
+    positive = diff[diff > 0]
+    fig, (ax,) = _figure(1, width=6)
+    if positive.size:
+        lo, hi = positive.min(), positive.max()
+        edges = np.geomspace(lo, hi * (1 + 1e-9), bins + 1) if hi > lo else np.array([lo * 0.9, lo * 1.1])
+        ax.hist([diff[:, j] for j in range(diff.shape[1])], bins=edges, stacked=True, label=list(first.resources))
+        ax.set_xscale("log")
+        ax.axvline(float(np.median(diff)), color="k", ls="--", lw=0.8, label=f"median {np.median(diff):.2g}")
+    ax.set_title(f"{_label(first)} (1) vs {_label(second)} (2) at step {first.steps}")
+    ax.set_xlabel(r"$|\bar x^{(1)}_{ij} - \bar x^{(2)}_{ij}|$ (resource units)")
+    ax.set_ylabel("agent-resource pairs")
     ax.legend(fontsize="small")
     return fig
 
