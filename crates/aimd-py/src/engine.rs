@@ -80,6 +80,7 @@ impl PyEngine {
             record_every: None,
             trace: None,
             threads: threads.as_ref(),
+            population: None,
         };
         let mut config = args.build(py, None, s.inner.n_agents())?;
         config.optimum = None;

@@ -77,6 +77,53 @@ pub struct ConfigArgs<'a, 'py> {
     pub record_every: Option<&'a Bound<'py, PyAny>>,
     pub trace: Option<&'a Bound<'py, PyAny>>,
     pub threads: Option<&'a Bound<'py, PyAny>>,
+    pub population: Option<&'a Bound<'py, PyAny>>,
+}
+
+/// `population=[(step, agent, "join" | "leave"), ...]`: an agent whose first change is a
+/// join is absent from step 0 until then.
+fn population_schedule(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<aimd_core::PopulationSchedule> {
+    use aimd_core::{ChangeKind, PopulationChange, PopulationSchedule};
+    let mut schedule = PopulationSchedule::default();
+    if v.is_none() {
+        return Ok(schedule);
+    }
+    if v.is_instance_of::<PyString>() {
+        return Err(scenario_err(
+            py,
+            "population must be a sequence of (step, agent, \"join\" | \"leave\") tuples, got str",
+        ));
+    }
+    let mut seen = std::collections::HashSet::new();
+    for (k, item) in v.try_iter()?.enumerate() {
+        let item = item?;
+        let (step, agent, kind): (u64, usize, String) = item.extract().map_err(|_| {
+            scenario_err(
+                py,
+                format!(
+                    "population[{k}] must be a (step, agent, \"join\" | \"leave\") tuple with step, agent >= 0, got {}",
+                    item.repr().map(|r| r.to_string()).unwrap_or_default()
+                ),
+            )
+        })?;
+        let kind = match kind.as_str() {
+            "join" => ChangeKind::Join,
+            "leave" => ChangeKind::Leave,
+            other => {
+                return Err(param_err(
+                    py,
+                    &format!("population[{k}].kind"),
+                    other,
+                    "\"join\" or \"leave\"",
+                ));
+            }
+        };
+        if seen.insert(agent) && kind == ChangeKind::Join {
+            schedule.absent_at_start.push(agent);
+        }
+        schedule.changes.push(PopulationChange { step, agent, kind });
+    }
+    Ok(schedule)
 }
 
 impl ConfigArgs<'_, '_> {
@@ -121,6 +168,9 @@ impl ConfigArgs<'_, '_> {
             } else {
                 Some(usize::try_from(uint(py, t, "threads", 1)?).unwrap_or(usize::MAX))
             };
+        }
+        if let Some(p) = self.population {
+            c.population = population_schedule(py, p)?;
         }
         c.validate(n).map_err(|e| to_py(py, e, None))?;
         Ok(c)
@@ -381,6 +431,12 @@ pub fn convert(
 ///         reference optimum and default to ``False``), ``False``, ``"auto"``, ``"clarabel"``,
 ///         ``"separable"``, or an ``aimd.Optimum`` computed earlier for this scenario.
 ///     run: the name of one of ``scenario.runs`` (or an ``aimd.Run``) to start from.
+///     population: agents that come and go, as ``(step, agent, "join" | "leave")`` tuples;
+///         an agent whose first change is a join is absent from step 0 until it joins. A
+///         leaving agent's demand is released at once and it drops out of every metric; a
+///         joining agent starts from zero and averages over its own life; the distance
+///         metrics use the optimum of the agents participating at each recorded step.
+///         Example: ``population=[(15_000, i, "leave") for i in range(0, 60, 4)]``.
 ///
 /// Raises:
 ///     ScenarioError: a bad argument (the message names it).
@@ -396,7 +452,7 @@ pub fn convert(
 ///     True
 #[pyfunction]
 #[pyo3(signature = (scenario, algorithm = None, *, steps = None, seed = None, delay = None,
-    record_every = None, trace = None, threads = None, optimum = None, run = None))]
+    record_every = None, trace = None, threads = None, optimum = None, run = None, population = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate(
     py: Python<'_>,
@@ -410,6 +466,7 @@ pub fn simulate(
     threads: Option<Bound<'_, PyAny>>,
     optimum: Option<Bound<'_, PyAny>>,
     run: Option<Bound<'_, PyAny>>,
+    population: Option<Bound<'_, PyAny>>,
 ) -> PyResult<PyResult_> {
     let n = scenario.inner.n_agents();
     let m = scenario.inner.n_resources();
@@ -427,6 +484,7 @@ pub fn simulate(
         record_every: record_every.as_ref(),
         trace: trace.as_ref(),
         threads: threads.as_ref(),
+        population: population.as_ref(),
     };
     let mut config = args.build(py, base, n)?;
     let mut given: Option<Py<PyOptimum>> = None;

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from typing import Any, Callable, Dict, List, Literal, Optional, Sequence, Union, final
+from typing import Any, Callable, Dict, List, Literal, Optional, Sequence, Tuple, Union, final
 
 import numpy as np
 import numpy.typing as npt
@@ -270,6 +270,7 @@ def simulate(
     threads: Optional[int] = None,
     optimum: Union[None, bool, _MethodName, Optimum] = None,
     run: Union[None, str, Run] = None,
+    population: Optional[Sequence[Tuple[int, int, Literal["join", "leave"]]]] = None,
 ) -> SimulationResult: ...
 def optimum(
     scenario: Scenario,
