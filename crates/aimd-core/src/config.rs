@@ -1,5 +1,6 @@
 //! How a run is carried out: algorithm, length, seed, timing and what to record.
 
+use crate::channel::Channel;
 use crate::controller::ControlPolicy;
 use crate::error::{AimdError, Result};
 use crate::population::PopulationSchedule;
@@ -106,6 +107,9 @@ pub struct RunConfig {
     /// How the control unit sets its event levels (default: fixed `gamma_j * C_j`).
     #[serde(default)]
     pub control: ControlPolicy,
+    /// Faults between the control unit and the agents (default: a perfect channel).
+    #[serde(default)]
+    pub channel: Channel,
 }
 
 impl RunConfig {
@@ -129,6 +133,7 @@ impl RunConfig {
             optimum: Some(OptimumMethod::Auto),
             population: PopulationSchedule::default(),
             control: ControlPolicy::default(),
+            channel: Channel::default(),
         }
     }
 
@@ -169,6 +174,7 @@ impl RunConfig {
         }
         self.population.validate(n)?;
         self.control.validate()?;
+        self.channel.validate(n)?;
         if let Some(t) = self.threads {
             if t == 0 || t > 4096 {
                 return Err(AimdError::parameter("threads", t, "an integer in 1..=4096"));

@@ -28,6 +28,11 @@ impl Draws {
         }
     }
 
+    /// Number of streams per step (resources, plus any extra stream a user keyed).
+    pub(crate) fn streams(&self) -> usize {
+        self.m as usize
+    }
+
     /// Uniform draws in `[0, 1)` (53 random bits each) for agents `first..first+out.len()`,
     /// resource `resource`, step `step`.
     pub(crate) fn fill_uniform(&self, step: u64, resource: usize, first: usize, out: &mut [f64]) {

@@ -1,12 +1,13 @@
 //! The simulation state and one step of it.
 
+use crate::channel::{Channel, ExtraDelay, Loss};
 use crate::columns::{Columns, ColumnsMut};
 use crate::config::{Algorithm, RunConfig};
 use crate::control::{ControlUnit, SignalPath};
 use crate::cost::{CostModel, Gradient, SeparableCost};
 use crate::draws::Draws;
 use crate::error::{AimdError, Result};
-use crate::kernel::{self, CHUNK, ChunkOut, Clock, PerAgent, Shared, first_non_finite, lane_sum};
+use crate::kernel::{self, CHUNK, ChunkOut, Clock, Column, PerAgent, Shared, first_non_finite, lane_sum};
 use crate::population::{ChangeKind, PopulationChange};
 use crate::scenario::Scenario;
 use rayon::prelude::*;
@@ -17,6 +18,8 @@ use std::sync::Arc;
 const PARALLEL_MIN_AGENTS: usize = 16 * CHUNK;
 
 thread_local! {
+    /// Which agents of a chunk heard an event (faulty channel only).
+    static EVENTS: std::cell::RefCell<Vec<bool>> = const { std::cell::RefCell::new(Vec::new()) };
     /// Per-thread chunk scratch (scaling factors, uniform draws): allocated on a thread's
     /// first decrease and reused for every chunk after, so steps never allocate and the
     /// scratch stays hot in L1/L2.
@@ -54,6 +57,7 @@ pub struct Engine {
     control: ControlUnit,
     signal: SignalPath,
     acting: Vec<bool>,
+    heard: Vec<bool>,
     partials: Vec<ChunkOut>,
     /// Raw scaling factors for costs that are not separable, in blocks of `block` agents,
     /// each block column-major (empty for separable costs).
@@ -62,6 +66,8 @@ pub struct Engine {
     draws: Draws,
     pool: Option<Arc<rayon::ThreadPool>>,
     churn: Option<Churn>,
+    channel: Option<ChannelState>,
+    bits_lost: Vec<u64>,
     failed: bool,
 }
 
@@ -107,6 +113,31 @@ struct ColumnJob<'a> {
     separable: Option<&'a crate::cost::SeparablePolynomial>,
     lambda_col: Option<LambdaColumn<'a>>,
     draws: &'a Draws,
+    /// Set when the channel is not perfect: agents may hear different bits.
+    channel: Option<ChannelView<'a>>,
+}
+
+/// What a chunk needs to know of a faulty channel.
+#[derive(Clone, Copy)]
+struct ChannelView<'a> {
+    signal: &'a SignalPath,
+    extra: Option<&'a [usize]>,
+    loss: &'a Loss,
+    bad: &'a [bool],
+    draws: &'a Draws,
+}
+
+/// Per-agent state of a faulty channel.
+#[derive(Debug, Clone)]
+struct ChannelState {
+    loss: Loss,
+    /// Extra delay per agent (empty: none).
+    extra: Vec<usize>,
+    max_extra: usize,
+    /// Gilbert-Elliott link state per agent (`true`: bad).
+    bad: Vec<bool>,
+    /// Loss and link-state draws, independent of S-AIMD's (stream `m` drives the links).
+    draws: Draws,
 }
 
 /// Where the precomputed scaling factors of one resource are in `Engine::lambda_buf`.
@@ -126,6 +157,56 @@ impl<'a> LambdaColumn<'a> {
         let rows = self.block.min(self.n - start);
         let at = start * self.m + self.j * rows + (lo - start);
         &self.buf[at..at + len]
+    }
+}
+
+impl ChannelState {
+    fn new(channel: &Channel, n: usize, m: usize, seed: u64) -> Option<Self> {
+        if channel.is_ideal() {
+            return None;
+        }
+        // Independent of S-AIMD's draws: a different key.
+        let draws = Draws::new(seed ^ 0x6A09_E667_F3BC_C908, m + 1);
+        let extra = match &channel.extra_delay {
+            ExtraDelay::None => Vec::new(),
+            ExtraDelay::PerAgent { steps } => steps.clone(),
+            ExtraDelay::Uniform { max } => {
+                let mut u = vec![0.0; n];
+                draws.fill_uniform(u64::MAX, m, 0, &mut u);
+                u.iter()
+                    .map(|u| ((u * (*max as f64 + 1.0)) as usize).min(*max))
+                    .collect()
+            }
+        };
+        Some(Self {
+            loss: channel.loss.clone(),
+            max_extra: extra.iter().copied().max().unwrap_or(0),
+            extra,
+            bad: vec![false; n],
+            draws,
+        })
+    }
+
+    /// Moves every Gilbert-Elliott link one step along its Markov chain (stream `m` of the
+    /// channel's draws, keyed by step and agent).
+    fn advance_links(&mut self, step: u64) {
+        let Loss::GilbertElliott {
+            good_to_bad,
+            bad_to_good,
+            ..
+        } = self.loss
+        else {
+            return;
+        };
+        let m = self.draws.streams() - 1;
+        let mut u = [0.0f64; CHUNK];
+        for (c, bad) in self.bad.chunks_mut(CHUNK).enumerate() {
+            let u = &mut u[..bad.len()];
+            self.draws.fill_uniform(step, m, c * CHUNK, u);
+            for (b, &u) in bad.iter_mut().zip(u.iter()) {
+                *b = if *b { u >= bad_to_good } else { u < good_to_bad };
+            }
+        }
     }
 }
 
@@ -153,9 +234,126 @@ impl ColumnJob<'_> {
         }
     }
 
+    /// The additive increases of a chunk's agents, common or per agent.
+    fn alpha_chunk(&self, lo: usize, len: usize) -> Column<'_> {
+        self.alpha_col
+            .map_or(Column::Common(self.alpha), |a| Column::PerAgent(&a[lo..lo + len]))
+    }
+
+    /// The raw scaling factors of the chunk's agents at their current averages: computed into
+    /// `buf` for separable costs, read from the precomputed buffer otherwise.
+    fn lambdas<'s>(&'s self, lo: usize, xbar: &[f64], buf: &'s mut [f64]) -> Result<&'s [f64], ChunkOut> {
+        let len = buf.len();
+        match (self.separable, self.lambda_col) {
+            (Some(sep), _) => {
+                sep.partial_column(self.j, lo..lo + len, xbar, buf);
+                if !lane_sum(buf).is_finite() {
+                    return Err(ChunkOut {
+                        bad: first_non_finite(buf, "gradient"),
+                        ..ChunkOut::default()
+                    });
+                }
+                kernel::scaling_factors(self.gamma_norm, xbar, buf, |i| sep.piece_ratio_at_zero(lo + i, self.j));
+                Ok(buf)
+            }
+            (None, Some(col)) => Ok(col.chunk(lo, len)),
+            (None, None) => unreachable!("scaling factors are precomputed for non-separable costs"),
+        }
+    }
+
+    /// A chunk behind a faulty channel: each agent's own bit (its extra delay, its losses),
+    /// then one mixed pass.
+    fn chunk_channel<C: Clock>(
+        &self,
+        lo: usize,
+        x: &mut [f64],
+        xbar: &mut [f64],
+        clock: C,
+        ch: ChannelView<'_>,
+    ) -> ChunkOut {
+        let len = x.len();
+        let j = self.j;
+        EVENTS.with_borrow_mut(|events| {
+            if events.len() < CHUNK {
+                events.resize(CHUNK, false); // once per thread
+            }
+            let events = &mut events[..len];
+            for (i, e) in events.iter_mut().enumerate() {
+                let extra = ch.extra.map_or(0, |d| d[lo + i]);
+                *e = ch.signal.deliver_late(extra)[j] && clock.active(i);
+            }
+            SCRATCH.with_borrow_mut(|scratch| {
+                if scratch.len() < 2 * CHUNK {
+                    scratch.resize(2 * CHUNK, 0.0);
+                }
+                let (lambda_local, u) = scratch.split_at_mut(CHUNK);
+                let u = &mut u[..len];
+                let mut lost = 0;
+                if *ch.loss != Loss::None && events.iter().any(|&e| e) {
+                    ch.draws.fill_uniform(self.step, j, lo, u);
+                    for i in 0..len {
+                        let p = match *ch.loss {
+                            Loss::None => 0.0,
+                            Loss::Independent { p } => p,
+                            Loss::GilbertElliott {
+                                loss_good, loss_bad, ..
+                            } => {
+                                if ch.bad[lo + i] {
+                                    loss_bad
+                                } else {
+                                    loss_good
+                                }
+                            }
+                        };
+                        if events[i] && u[i] < p {
+                            events[i] = false;
+                            lost += 1;
+                        }
+                    }
+                }
+                let beta_at = |i: usize| self.beta_col.map_or(self.beta, |b| b[lo + i]);
+                let mut out = if !events.iter().any(|&e| e) {
+                    match self.alpha_col {
+                        None => kernel::increase(x, xbar, self.alpha, clock),
+                        Some(a) => kernel::increase(x, xbar, &a[lo..lo + len], clock),
+                    }
+                } else if self.algorithm == Algorithm::Classic {
+                    kernel::mixed(x, xbar, events, self.alpha_chunk(lo, len), clock, |i, xi| {
+                        beta_at(i) * xi
+                    })
+                } else {
+                    let lambda = match self.lambdas(lo, xbar, &mut lambda_local[..len]) {
+                        Ok(l) => l,
+                        Err(bad) => return bad,
+                    };
+                    let mut clamped = 0;
+                    let mut out = if self.algorithm == Algorithm::Deterministic {
+                        kernel::mixed(x, xbar, events, self.alpha_chunk(lo, len), clock, |i, xi| {
+                            let lam = kernel::clamp_counted(lambda[i], &mut clamped);
+                            (lam * beta_at(i) + 1.0 - lam) * xi
+                        })
+                    } else {
+                        self.draws.fill_uniform(self.step, j, lo, u);
+                        kernel::mixed(x, xbar, events, self.alpha_chunk(lo, len), clock, |i, xi| {
+                            let lam = kernel::clamp_counted(lambda[i], &mut clamped);
+                            if u[i] < lam { beta_at(i) * xi } else { xi }
+                        })
+                    };
+                    out.clamped = clamped;
+                    out
+                };
+                out.lost = lost;
+                out
+            })
+        })
+    }
+
     fn chunk_with<C: Clock>(&self, c: usize, x: &mut [f64], xbar: &mut [f64], clock: C) -> ChunkOut {
         let lo = c * CHUNK;
         let len = x.len();
+        if let Some(ch) = self.channel {
+            return self.chunk_channel(lo, x, xbar, clock, ch);
+        }
         if !self.event {
             return match self.alpha_col {
                 None => kernel::increase(x, xbar, self.alpha, clock),
@@ -173,21 +371,9 @@ impl ColumnJob<'_> {
                 scratch.resize(2 * CHUNK, 0.0); // once per thread, never again
             }
             let (lambda_local, u) = scratch.split_at_mut(CHUNK);
-            let lambda: &[f64] = match (self.separable, self.lambda_col) {
-                (Some(sep), _) => {
-                    let g = &mut lambda_local[..len];
-                    sep.partial_column(self.j, lo..lo + len, xbar, g);
-                    if !lane_sum(g).is_finite() {
-                        return ChunkOut {
-                            bad: first_non_finite(g, "gradient"),
-                            ..ChunkOut::default()
-                        };
-                    }
-                    kernel::scaling_factors(self.gamma_norm, xbar, g, |i| sep.piece_ratio_at_zero(lo + i, self.j));
-                    g
-                }
-                (None, Some(col)) => col.chunk(lo, len),
-                (None, None) => unreachable!("scaling factors are precomputed for non-separable costs"),
+            let lambda = match self.lambdas(lo, xbar, &mut lambda_local[..len]) {
+                Ok(l) => l,
+                Err(bad) => return bad,
             };
             match self.algorithm {
                 Algorithm::Deterministic => match self.beta_col {
@@ -234,7 +420,7 @@ impl Engine {
         };
         Ok(Self {
             control: ControlUnit::with_policy(scenario.resources(), &config.control),
-            signal: SignalPath::new(m, config.delay),
+            signal: SignalPath::with_extra_delay(m, config.delay, config.channel.max_extra_delay()),
             algorithm: config.algorithm,
             n,
             m,
@@ -244,6 +430,7 @@ impl Engine {
             totals: vec![0.0; m],
             clamped: vec![0; m],
             acting: vec![false; m],
+            heard: vec![false; m],
             partials: vec![ChunkOut::default(); n.div_ceil(CHUNK)],
             lambda_buf,
             block,
@@ -262,6 +449,8 @@ impl Engine {
                     version: 0,
                 }
             }),
+            channel: ChannelState::new(&config.channel, n, m, config.seed),
+            bits_lost: vec![0; m],
             failed: false,
             scenario,
         })
@@ -283,7 +472,18 @@ impl Engine {
         let bits = self.control.observe(&self.totals);
         self.signal.transmit(bits);
         self.acting.copy_from_slice(self.signal.deliver());
-        let needs_lambda = self.algorithm != Algorithm::Classic && self.acting.iter().any(|&b| b);
+        // Which resources' events some agent may hear this step (all of them hear `acting`
+        // on a perfect channel; late agents hear older bits).
+        self.heard.copy_from_slice(&self.acting);
+        if let Some(ch) = &mut self.channel {
+            ch.advance_links(self.k);
+            for e in 1..=ch.max_extra {
+                for (h, &b) in self.heard.iter_mut().zip(self.signal.deliver_late(e)) {
+                    *h |= b;
+                }
+            }
+        }
+        let needs_lambda = self.algorithm != Algorithm::Classic && self.heard.iter().any(|&b| b);
         if needs_lambda && !self.lambda_buf.is_empty() {
             self.precompute_lambda()?;
         }
@@ -329,6 +529,13 @@ impl Engine {
                 j,
             }),
             draws: &self.draws,
+            channel: self.channel.as_ref().map(|ch| ChannelView {
+                signal: &self.signal,
+                extra: (!ch.extra.is_empty()).then_some(ch.extra.as_slice()),
+                loss: &ch.loss,
+                bad: &ch.bad,
+                draws: &ch.draws,
+            }),
         };
         let x = &mut self.demand[j * n..(j + 1) * n];
         let xbar = &mut self.average[j * n..(j + 1) * n];
@@ -357,6 +564,7 @@ impl Engine {
         }
         let mut total = 0.0;
         let mut clamped = 0;
+        let mut lost = 0;
         for (c, p) in self.partials.iter().enumerate() {
             if let Some((off, quantity, value)) = p.bad {
                 return Err(AimdError::NonFinite {
@@ -369,7 +577,9 @@ impl Engine {
             }
             total += p.sum_x;
             clamped += p.clamped;
+            lost += p.lost;
         }
+        self.bits_lost[j] += lost;
         self.totals[j] = total;
         self.clamped[j] += clamped;
         Ok(())
@@ -427,7 +637,7 @@ impl Engine {
         let scenario = &*self.scenario;
         let cost = scenario.agents().cost();
         let avg = Columns::new(&self.average, n);
-        let acting = &self.acting;
+        let heard = &self.heard;
         let step = self.k;
         let one = |b: usize, buf: &mut [f64]| -> Result<()> {
             let lo = b * block;
@@ -444,7 +654,7 @@ impl Engine {
                 });
             }
             for (j, r) in scenario.resources().iter().enumerate() {
-                if acting[j] {
+                if heard[j] {
                     let col = &mut buf[j * rows..(j + 1) * rows];
                     kernel::scaling_factors(r.gamma_norm, x.column(j), col, |i| {
                         cost.gradient_ratio_at_zero(lo + i, j, x.block(i..i + 1))
@@ -508,6 +718,12 @@ impl Engine {
     /// moved by the integral controller ([`ControlPolicy::Integral`](crate::ControlPolicy)).
     pub fn thresholds(&self) -> &[f64] {
         self.control.thresholds()
+    }
+
+    /// Event bits the agents missed so far (lossy channel), per resource: agent-steps at
+    /// which a sent 1-bit did not arrive.
+    pub fn bits_lost(&self) -> &[u64] {
+        &self.bits_lost
     }
 
     /// Clamped `lambda` evaluations so far, per resource.

@@ -90,6 +90,24 @@ fn settle<C: Clock>(clock: C, i: usize, x: &mut f64, xbar: &mut f64, xn: f64) {
     }
 }
 
+/// A parameter that is common or per agent, decided at run time (the faulty-channel path,
+/// where a per-element branch is cheap next to the per-agent bits).
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Column<'a> {
+    Common(f64),
+    PerAgent(&'a [f64]),
+}
+
+impl Param for Column<'_> {
+    #[inline(always)]
+    fn at(self, i: usize) -> f64 {
+        match self {
+            Column::Common(v) => v,
+            Column::PerAgent(s) => s[i],
+        }
+    }
+}
+
 /// What one chunk reports back.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct ChunkOut {
@@ -99,6 +117,8 @@ pub(crate) struct ChunkOut {
     pub clamped: u64,
     /// First non-finite value in the chunk: (offset, quantity, value).
     pub bad: Option<(usize, &'static str, f64)>,
+    /// Event bits the chunk's agents missed (lossy channel).
+    pub lost: u64,
 }
 
 /// Sum with 8 independent lanes: vectorisable, and fixed-order so it is reproducible.
@@ -132,6 +152,7 @@ fn finish(x: &[f64], xbar: &[f64], clamped: u64) -> ChunkOut {
         sum_x,
         clamped,
         bad: None,
+        lost: 0,
     };
     if !(sum_x.is_finite() && sum_avg.is_finite()) {
         out.bad = first_non_finite(x, "demand").or_else(|| first_non_finite(xbar, "average"));
@@ -234,6 +255,38 @@ pub(crate) fn decrease_stochastic<B: Param, C: Clock>(
         settle(clock, i, &mut x[i], &mut xbar[i], xn);
     }
     finish(x, xbar, clamped)
+}
+
+/// A chunk whose agents did not all hear the same bit (lossy or late channel): agents with
+/// `events[i]` back off through `decrease(i, x_i)`, the others increase by `alpha`.
+#[inline]
+pub(crate) fn mixed<A: Param, C: Clock>(
+    x: &mut [f64],
+    xbar: &mut [f64],
+    events: &[bool],
+    alpha: A,
+    clock: C,
+    mut decrease: impl FnMut(usize, f64) -> f64,
+) -> ChunkOut {
+    let n = x.len();
+    let (xbar, events) = (&mut xbar[..n], &events[..n]);
+    for i in 0..n {
+        if !clock.active(i) {
+            continue;
+        }
+        let xn = if events[i] {
+            decrease(i, x[i])
+        } else {
+            x[i] + alpha.at(i)
+        };
+        settle(clock, i, &mut x[i], &mut xbar[i], xn);
+    }
+    finish(x, xbar, 0)
+}
+
+#[inline(always)]
+pub(crate) fn clamp_counted(raw: f64, clamped: &mut u64) -> f64 {
+    clamp_lambda(raw, clamped)
 }
 
 /// Classic AIMD decrease: `lambda = 1`, `x *= beta`.

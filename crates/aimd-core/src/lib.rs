@@ -23,6 +23,7 @@
 //! # Ok::<(), aimd_core::AimdError>(())
 //! ```
 
+mod channel;
 mod columns;
 mod config;
 mod control;
@@ -42,10 +43,11 @@ mod scenario_file;
 mod simulate;
 mod timeseries;
 
+pub use channel::{Channel, ExtraDelay, Loss, MAX_EXTRA_DELAY};
 pub use columns::{Columns, ColumnsMut};
 pub use config::{Algorithm, MAX_DELAY, OptimumMethod, RunConfig};
 pub use control::{ControlUnit, SignalPath};
-pub use controller::ControlPolicy;
+pub use controller::{ControlPolicy, MAX_ADAPTIVE_THRESHOLD};
 pub use cost::{
     Cost, CostModel, CoupledQuadratic, CustomCost, Gradient, SeparableCost, SeparablePolynomial, Term, Tourist,
     TouristType, read_terms_csv, write_terms_csv,

@@ -4,8 +4,9 @@
 //! per-agent parameters, and through the non-separable (precomputed) path as well.
 
 use aimd_core::{
-    Agents, Algorithm, ChangeKind, Columns, ColumnsMut, Cost, CostModel, CustomCost, Engine, Gradient,
-    PopulationChange, PopulationSchedule, Resource, RunConfig, Scenario, SeparableCost, SeparablePolynomial, Term,
+    Agents, Algorithm, ChangeKind, Channel, Columns, ColumnsMut, Cost, CostModel, CustomCost, Engine, ExtraDelay,
+    Gradient, Loss, PopulationChange, PopulationSchedule, Resource, RunConfig, Scenario, SeparableCost,
+    SeparablePolynomial, Term,
 };
 use proptest::prelude::*;
 use std::ops::Range;
@@ -23,6 +24,8 @@ struct Reference<'a> {
     algorithm: Algorithm,
     delay: usize,
     population: PopulationSchedule,
+    /// Extra feedback delay per agent (empty: none).
+    extra: Vec<usize>,
 }
 
 impl Reference<'_> {
@@ -54,15 +57,17 @@ impl Reference<'_> {
                 events[j] += u64::from(bits[j]);
             }
             sent_bits.push(bits);
-            // With delay d, the bit acting on k -> k+1 was computed from x(k - d).
-            let acting: Vec<bool> = if k >= self.delay {
-                sent_bits[k - self.delay].clone()
-            } else {
-                vec![false; m]
-            };
             let old_xbar = xbar.clone();
             for i in (0..n).filter(|&i| active[i]) {
                 let age = (k - born[i]) as f64;
+                // With delay d (plus the agent's extra delay e), the bit acting on k -> k+1
+                // was computed from x(k - d - e).
+                let lag = self.delay + self.extra.get(i).copied().unwrap_or(0);
+                let acting: Vec<bool> = if k >= lag {
+                    sent_bits[k - lag].clone()
+                } else {
+                    vec![false; m]
+                };
                 for j in 0..m {
                     let xn = if !acting[j] {
                         x[i][j] + self.alpha[i][j]
@@ -143,6 +148,7 @@ struct Case {
     algorithm: Algorithm,
     steps: usize,
     population: PopulationSchedule,
+    channel: Channel,
 }
 
 fn check(case: &Case, hidden: bool) {
@@ -162,6 +168,10 @@ fn check(case: &Case, hidden: bool) {
         algorithm: case.algorithm,
         delay: case.delay,
         population: case.population.clone(),
+        extra: match &case.channel.extra_delay {
+            ExtraDelay::PerAgent { steps } => steps.clone(),
+            _ => Vec::new(),
+        },
     };
     let (hx, hxbar, events) = reference.run(case.steps);
     let f = Arc::new(f);
@@ -181,6 +191,7 @@ fn check(case: &Case, hidden: bool) {
     config.delay = case.delay;
     config.optimum = None;
     config.population = case.population.clone();
+    config.channel = case.channel.clone();
     let mut engine = Engine::new(scenario, &config).unwrap();
     for k in 1..=case.steps {
         engine.step().unwrap();
@@ -200,6 +211,21 @@ fn check(case: &Case, hidden: bool) {
         }
     }
     assert_eq!(engine.events(), &events[..]);
+}
+
+/// A channel the reference can follow: per-agent extra delays, and a loss model that loses
+/// nothing (which still takes the engine's faulty-channel path).
+fn channel(late: &Option<Vec<usize>>, lossless: bool) -> Channel {
+    Channel {
+        loss: if lossless {
+            Loss::Independent { p: 0.0 }
+        } else {
+            Loss::None
+        },
+        extra_delay: late
+            .clone()
+            .map_or(ExtraDelay::None, |steps| ExtraDelay::PerAgent { steps }),
+    }
 }
 
 /// A consistent schedule from random (agent, step, starts-absent) triples: each named agent
@@ -244,8 +270,9 @@ fn case_strategy() -> impl Strategy<Value = Case> {
             let alpha = prop::collection::vec(0.001f64..0.2, n * m);
             let beta = prop::collection::vec(0.0f64..0.95, n * m);
             let churn = prop::collection::vec((0usize..n, 1u64..200, any::<bool>()), 0..4);
-            (resources, terms, alpha, beta, 20usize..200, churn).prop_map(
-                move |(res, terms, alpha, beta, steps, churn)| {
+            let late = prop::option::of(prop::collection::vec(0usize..4, n));
+            (resources, terms, alpha, beta, 20usize..200, churn, late, any::<bool>()).prop_map(
+                move |(res, terms, alpha, beta, steps, churn, late, lossless)| {
                     let mut t = Vec::new();
                     for (k, &(c, p, lin)) in terms.iter().enumerate() {
                         let (i, j) = (k / m, k % m);
@@ -289,6 +316,7 @@ fn case_strategy() -> impl Strategy<Value = Case> {
                         },
                         steps,
                         population: schedule(n, &churn),
+                        channel: channel(&late, lossless),
                     }
                 },
             )
@@ -324,6 +352,7 @@ fn paper_population_equals_reference_for_each_delay() {
                 algorithm,
                 steps: 600,
                 population: PopulationSchedule::default(),
+                channel: Channel::default(),
             };
             check(&case, false);
         }
@@ -351,6 +380,7 @@ fn large_population_crosses_chunks_and_threads() {
         algorithm: Algorithm::Deterministic,
         steps: 40,
         population: PopulationSchedule::default(),
+        channel: Channel::default(),
     };
     check(&case, false);
     // Agents leaving and joining across chunk boundaries, on the parallel path.
@@ -358,7 +388,14 @@ fn large_population_crosses_chunks_and_threads() {
         population: PopulationSchedule::default()
             .leave_at(12, (0..9_000).step_by(7))
             .join_at(20, [2047, 2048, 8999]),
-        ..case
+        ..case.clone()
     };
     check(&churned, false);
+    // Late agents across chunks, on the parallel path, through the non-separable path too.
+    let late = Case {
+        channel: channel(&Some((0..9_000).map(|i| i % 5).collect()), true),
+        ..case
+    };
+    check(&late, false);
+    check(&late, true);
 }
