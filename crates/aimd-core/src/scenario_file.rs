@@ -27,6 +27,7 @@
 //! range are reported with their key path (e.g. `resources[1].beta`).
 
 use crate::config::{Algorithm, OptimumMethod, RunConfig};
+use crate::controller::ControlPolicy;
 use crate::cost::read_terms_csv;
 use crate::error::{AimdError, Result};
 use crate::resource::Resource;
@@ -329,6 +330,7 @@ struct RawRun {
     record_every: Option<u64>,
     trace: Option<Vec<usize>>,
     optimum: Option<OptimumSetting>,
+    control: Option<ControlPolicy>,
 }
 
 /// Default number of steps of a run that sets none.
@@ -369,14 +371,18 @@ fn resolve(run: &RawRun, defaults: &RawRun, prefix: &str, n: usize) -> Result<Na
     if let Some(OptimumSetting(o)) = run.optimum.or(defaults.optimum) {
         config.optimum = o;
     }
+    if let Some(control) = run.control.as_ref().or(defaults.control.as_ref()) {
+        config.control = control.clone();
+    }
     config.validate(n).map_err(|e| {
         rename(e, |name| {
-            let field = name.split('[').next().unwrap_or(name);
+            let field = name.split(['[', '.']).next().unwrap_or(name);
             let (in_run, in_defaults) = match field {
                 "steps" => (run.steps.is_some(), defaults.steps.is_some()),
                 "delay" => (run.delay.is_some(), defaults.delay.is_some()),
                 "record_every" => (run.record_every.is_some(), defaults.record_every.is_some()),
                 "trace" => (run.trace.is_some(), defaults.trace.is_some()),
+                "control" => (run.control.is_some(), defaults.control.is_some()),
                 _ => (true, false),
             };
             path(name, in_run, in_defaults)
@@ -637,5 +643,63 @@ gamma_norm = 0.011111111111111112
         let e = ScenarioFile::from_toml_str(&two, &dir, "x.toml").unwrap_err();
         assert!(e.to_string().contains("3 resources but 2"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn control_policy_per_run_or_from_defaults_with_key_paths() {
+        use crate::controller::ControlPolicy;
+        let file = parse(&with_agents(
+            "[defaults]\ncontrol = { policy = \"integral\", gain = 0.01 }\n\
+             [[runs]]\nname = \"a\"\n\
+             [[runs]]\nname = \"b\"\ncontrol = { policy = \"integral\", gain = 0.1, min_threshold = 0.9, max_threshold = 1.2 }\n\
+             [[runs]]\nname = \"c\"\ncontrol = { policy = \"fixed\" }\n",
+        ))
+        .unwrap();
+        let c: Vec<&ControlPolicy> = file.runs.iter().map(|r| &r.config.control).collect();
+        assert_eq!(c[0], &ControlPolicy::integral(0.01));
+        assert_eq!(
+            c[1],
+            &ControlPolicy::Integral {
+                gain: 0.1,
+                min_threshold: 0.9,
+                max_threshold: 1.2
+            }
+        );
+        assert_eq!(c[2], &ControlPolicy::Fixed);
+        let plain = parse(&with_agents("")).unwrap();
+        assert_eq!(plain.runs[0].config.control, ControlPolicy::Fixed);
+
+        let e = err(&with_agents(
+            "[defaults]\ncontrol = { policy = \"integral\", gain = -1 }\n",
+        ));
+        assert_eq!(
+            e,
+            "defaults.control.gain = -1 is out of range: expected a finite number in (0, 1]"
+        );
+        let e = err(&with_agents(
+            "[[runs]]\ncontrol = { policy = \"integral\", gain = 0.01, min_threshold = 0.9, max_threshold = 0.8 }\n",
+        ));
+        assert!(
+            e.starts_with("runs[0].control.max_threshold = 0.8 is out of range"),
+            "{e}"
+        );
+        let e = err(&with_agents(
+            "[defaults]\ncontrol = { policy = \"integral\", gain = 0.01 }\n\
+             [[runs]]\ncontrol = { policy = \"integral\", gain = 0.01, min_threshold = 0 }\n",
+        ));
+        assert!(
+            e.starts_with("runs[0].control.min_threshold = 0 is out of range"),
+            "{e}"
+        );
+        for bad in [
+            "control = { policy = \"integral\", gain = 0.01, gian = 2 }",
+            "control = { policy = \"pid\" }",
+            "control = { policy = \"integral\" }",
+            "control = { gain = 0.01 }",
+        ] {
+            let text = with_agents(&format!("[[runs]]\n{bad}\n"));
+            let e = err(&text);
+            assert!(e.contains(&at(&text, "control")), "{bad}: {e}");
+        }
     }
 }
