@@ -46,6 +46,9 @@ pub struct RunResult {
     pub events: Vec<u64>,
     /// Clamped `lambda` evaluations per resource.
     pub lambda_clamped: Vec<u64>,
+    /// Event bits the agents missed per resource (agent-steps; 0 on a perfect channel).
+    #[serde(default)]
+    pub bits_lost: Vec<u64>,
     /// Metrics every `record_every` steps and at the last step.
     pub records: Vec<Record>,
     /// Trajectories of the traced agents.

@@ -130,6 +130,7 @@ impl Simulation {
             resources: self.scenario.resources().iter().map(|r| r.name.clone()).collect(),
             events: engine.events().to_vec(),
             lambda_clamped: engine.lambda_clamped().to_vec(),
+            bits_lost: engine.bits_lost().to_vec(),
             records,
             traces,
             demand: engine.demand().to_vec(),
