@@ -1,5 +1,6 @@
 //! How a run is carried out: algorithm, length, seed, timing and what to record.
 
+use crate::averaging::Averaging;
 use crate::channel::Channel;
 use crate::controller::ControlPolicy;
 use crate::error::{AimdError, Result};
@@ -110,6 +111,9 @@ pub struct RunConfig {
     /// Faults between the control unit and the agents (default: a perfect channel).
     #[serde(default)]
     pub channel: Channel,
+    /// The agents' running average (default: the paper's full-history mean).
+    #[serde(default)]
+    pub averaging: Averaging,
 }
 
 impl RunConfig {
@@ -134,6 +138,7 @@ impl RunConfig {
             population: PopulationSchedule::default(),
             control: ControlPolicy::default(),
             channel: Channel::default(),
+            averaging: Averaging::default(),
         }
     }
 
@@ -175,6 +180,7 @@ impl RunConfig {
         self.population.validate(n)?;
         self.control.validate()?;
         self.channel.validate(n)?;
+        self.averaging.validate(n)?;
         if let Some(t) = self.threads {
             if t == 0 || t > 4096 {
                 return Err(AimdError::parameter("threads", t, "an integer in 1..=4096"));

@@ -223,7 +223,7 @@ mod tests {
         for (k, &b) in sent.iter().enumerate() {
             p.transmit(&[b]);
             for extra in 0..=3usize {
-                let want = if k >= 1 + extra { sent[k - 1 - extra] } else { false };
+                let want = k > extra && sent[k - 1 - extra];
                 assert_eq!(p.deliver_late(extra), &[want], "step {k}, extra {extra}");
             }
         }

@@ -1,5 +1,6 @@
 //! The simulation state and one step of it.
 
+use crate::averaging::Averaging;
 use crate::channel::{Channel, ExtraDelay, Loss};
 use crate::columns::{Columns, ColumnsMut};
 use crate::config::{Algorithm, RunConfig};
@@ -7,7 +8,7 @@ use crate::control::{ControlUnit, SignalPath};
 use crate::cost::{CostModel, Gradient, SeparableCost};
 use crate::draws::Draws;
 use crate::error::{AimdError, Result};
-use crate::kernel::{self, CHUNK, ChunkOut, Clock, Column, PerAgent, Shared, first_non_finite, lane_sum};
+use crate::kernel::{self, CHUNK, ChunkOut, Clock, Column, Ewma, Held, PerAgent, Shared, first_non_finite, lane_sum};
 use crate::population::{ChangeKind, PopulationChange};
 use crate::scenario::Scenario;
 use rayon::prelude::*;
@@ -68,7 +69,18 @@ pub struct Engine {
     churn: Option<Churn>,
     channel: Option<ChannelState>,
     bits_lost: Vec<u64>,
+    averaging: Averaging,
+    window: Option<WindowState>,
     failed: bool,
+}
+
+/// The sliding-window averages' memory: the last `w` demands of every agent and resource
+/// (`hist[(j*w + slot)*n + i]`) and their running sums (column-major).
+#[derive(Debug, Clone)]
+struct WindowState {
+    w: usize,
+    hist: Vec<f64>,
+    sum: Vec<f64>,
 }
 
 impl std::fmt::Debug for Engine {
@@ -115,6 +127,7 @@ struct ColumnJob<'a> {
     draws: &'a Draws,
     /// Set when the channel is not perfect: agents may hear different bits.
     channel: Option<ChannelView<'a>>,
+    averaging: Averaging,
 }
 
 /// What a chunk needs to know of a faulty channel.
@@ -213,7 +226,7 @@ impl ChannelState {
 impl ColumnJob<'_> {
     fn chunk(&self, c: usize, x: &mut [f64], xbar: &mut [f64]) -> ChunkOut {
         match self.churn {
-            None => self.chunk_with(
+            None => self.chunk_averaged(
                 c,
                 x,
                 xbar,
@@ -229,8 +242,17 @@ impl ColumnJob<'_> {
                     born: &ch.born[lo..lo + len],
                     active: &ch.active[lo..lo + len],
                 };
-                self.chunk_with(c, x, xbar, clock)
+                self.chunk_averaged(c, x, xbar, clock)
             }
+        }
+    }
+
+    fn chunk_averaged<C: Clock>(&self, c: usize, x: &mut [f64], xbar: &mut [f64], clock: C) -> ChunkOut {
+        match self.averaging {
+            Averaging::Full => self.chunk_with(c, x, xbar, clock),
+            Averaging::Exponential { weight } => self.chunk_with(c, x, xbar, Ewma { inner: clock, weight }),
+            // The window pass sets the averages once the demands have moved.
+            Averaging::Window { .. } => self.chunk_with(c, x, xbar, Held { inner: clock }),
         }
     }
 
@@ -399,6 +421,7 @@ impl Engine {
     pub fn new(scenario: Arc<Scenario>, config: &RunConfig) -> Result<Self> {
         let (n, m) = (scenario.n_agents(), scenario.n_resources());
         config.validate(n)?;
+        config.averaging.validate(n * m)?;
         let pool = match config.threads {
             Some(t) => Some(Arc::new(
                 rayon::ThreadPoolBuilder::new()
@@ -451,6 +474,15 @@ impl Engine {
             }),
             channel: ChannelState::new(&config.channel, n, m, config.seed),
             bits_lost: vec![0; m],
+            averaging: config.averaging,
+            window: match config.averaging {
+                Averaging::Window { steps } => Some(WindowState {
+                    w: steps,
+                    hist: vec![0.0; m * steps * n],
+                    sum: vec![0.0; n * m],
+                }),
+                _ => None,
+            },
             failed: false,
             scenario,
         })
@@ -489,6 +521,9 @@ impl Engine {
         }
         for j in 0..self.m {
             self.column_pass(j)?;
+            if self.window.is_some() {
+                self.window_pass(j);
+            }
         }
         self.k += 1;
         self.apply_population_changes();
@@ -536,6 +571,7 @@ impl Engine {
                 bad: &ch.bad,
                 draws: &ch.draws,
             }),
+            averaging: self.averaging,
         };
         let x = &mut self.demand[j * n..(j + 1) * n];
         let xbar = &mut self.average[j * n..(j + 1) * n];
@@ -585,6 +621,55 @@ impl Engine {
         Ok(())
     }
 
+    /// Sets the sliding-window averages of resource `j` from the demands just computed.
+    fn window_pass(&mut self, j: usize) {
+        let (n, k) = (self.n, self.k);
+        let Some(win) = self.window.as_mut() else { return };
+        let slot_index = ((k + 1) % win.w as u64) as usize;
+        let slot = &mut win.hist[(j * win.w + slot_index) * n..(j * win.w + slot_index + 1) * n];
+        let sum = &mut win.sum[j * n..(j + 1) * n];
+        let x = &self.demand[j * n..(j + 1) * n];
+        let xbar = &mut self.average[j * n..(j + 1) * n];
+        let (w, churn, kp1, kp2) = (win.w, self.churn.as_ref(), (k + 1) as f64, (k + 2) as f64);
+        let one = |c: usize, x: &[f64], xbar: &mut [f64], slot: &mut [f64], sum: &mut [f64]| match churn {
+            None => kernel::window_update(x, xbar, slot, sum, w, Shared { kp1, kp2 }),
+            Some(ch) => {
+                let lo = c * CHUNK;
+                let len = x.len();
+                let clock = PerAgent {
+                    k: k as f64,
+                    born: &ch.born[lo..lo + len],
+                    active: &ch.active[lo..lo + len],
+                };
+                kernel::window_update(x, xbar, slot, sum, w, clock)
+            }
+        };
+        let mut work = || {
+            x.par_chunks(CHUNK)
+                .zip(xbar.par_chunks_mut(CHUNK))
+                .zip(slot.par_chunks_mut(CHUNK))
+                .zip(sum.par_chunks_mut(CHUNK))
+                .enumerate()
+                .for_each(|(c, (((x, a), s), t))| one(c, x, a, s, t));
+        };
+        if n >= PARALLEL_MIN_AGENTS {
+            match &self.pool {
+                Some(p) => p.install(work),
+                None => work(),
+            }
+        } else {
+            for (c, (((x, a), s), t)) in x
+                .chunks(CHUNK)
+                .zip(xbar.chunks_mut(CHUNK))
+                .zip(slot.chunks_mut(CHUNK))
+                .zip(sum.chunks_mut(CHUNK))
+                .enumerate()
+            {
+                one(c, x, a, s, t);
+            }
+        }
+    }
+
     /// Joins and leaves scheduled for the step just reached, so that the state `x(k)` the
     /// control unit observes next (and any record of step `k`) already has them: a leaving
     /// agent's demand is released (the totals drop at once), a joining agent starts from
@@ -603,6 +688,12 @@ impl Engine {
                     ch.born[i] = k as f64;
                     for j in 0..self.m {
                         self.average[j * n + i] = 0.0;
+                        if let Some(win) = self.window.as_mut() {
+                            // A fresh window whose first sample is x(k) = 0.
+                            win.sum[j * n + i] = 0.0;
+                            let slot = (k % win.w as u64) as usize;
+                            win.hist[(j * win.w + slot) * n + i] = 0.0;
+                        }
                     }
                 }
             }

@@ -37,6 +37,13 @@ pub(crate) trait Clock: Copy {
     fn factors(self, i: usize) -> (f64, f64);
     /// Whether agent `i` participates.
     fn active(self, i: usize) -> bool;
+    /// The new average from the old one and the new demand: the spec's full-history mean
+    /// `((age+1) xbar + x) / (age+2)` unless a forgetting average wraps the clock.
+    #[inline(always)]
+    fn update(self, i: usize, xbar: f64, x: f64) -> f64 {
+        let (kp1, kp2) = self.factors(i);
+        average(kp1, kp2, xbar, x)
+    }
 }
 
 /// Every agent is present and of age `k`.
@@ -84,9 +91,79 @@ impl Clock for PerAgent<'_> {
 #[inline(always)]
 fn settle<C: Clock>(clock: C, i: usize, x: &mut f64, xbar: &mut f64, xn: f64) {
     if clock.active(i) {
-        let (kp1, kp2) = clock.factors(i);
         *x = xn;
-        *xbar = average(kp1, kp2, *xbar, xn);
+        *xbar = clock.update(i, *xbar, xn);
+    }
+}
+
+/// Exponential forgetting over any clock: weight `max(w, 1/(age+2))` on the newest demand.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Ewma<C> {
+    pub inner: C,
+    pub weight: f64,
+}
+
+impl<C: Clock> Clock for Ewma<C> {
+    #[inline(always)]
+    fn factors(self, i: usize) -> (f64, f64) {
+        self.inner.factors(i)
+    }
+    #[inline(always)]
+    fn active(self, i: usize) -> bool {
+        self.inner.active(i)
+    }
+    #[inline(always)]
+    fn update(self, i: usize, xbar: f64, x: f64) -> f64 {
+        let (_, kp2) = self.inner.factors(i);
+        let w = self.weight.max(1.0 / kp2);
+        xbar + w * (x - xbar)
+    }
+}
+
+/// Leaves the average alone: the sliding-window pass sets it after the kernel.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Held<C> {
+    pub inner: C,
+}
+
+impl<C: Clock> Clock for Held<C> {
+    #[inline(always)]
+    fn factors(self, i: usize) -> (f64, f64) {
+        self.inner.factors(i)
+    }
+    #[inline(always)]
+    fn active(self, i: usize) -> bool {
+        self.inner.active(i)
+    }
+    #[inline(always)]
+    fn update(self, _i: usize, xbar: f64, _x: f64) -> f64 {
+        xbar
+    }
+}
+
+/// The sliding-window average of one chunk of one resource after its demands moved to
+/// `x(k+1)`: `slot` holds the values of `W` steps ago (overwritten with the new ones),
+/// `sum` the running window sums. `count(i)` is how many demands agent `i` has had.
+#[inline]
+pub(crate) fn window_update<C: Clock>(
+    x: &[f64],
+    xbar: &mut [f64],
+    slot: &mut [f64],
+    sum: &mut [f64],
+    window: usize,
+    clock: C,
+) {
+    let w = window as f64;
+    for i in 0..x.len() {
+        if !clock.active(i) {
+            continue;
+        }
+        // Samples x(born..=k+1): age + 2 of them, where factors() gives (age+1, age+2).
+        let (_, samples) = clock.factors(i);
+        let old = if samples > w { slot[i] } else { 0.0 };
+        sum[i] += x[i] - old;
+        slot[i] = x[i];
+        xbar[i] = sum[i] / samples.min(w);
     }
 }
 

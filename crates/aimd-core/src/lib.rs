@@ -23,6 +23,7 @@
 //! # Ok::<(), aimd_core::AimdError>(())
 //! ```
 
+mod averaging;
 mod channel;
 mod columns;
 mod config;
@@ -43,6 +44,7 @@ mod scenario_file;
 mod simulate;
 mod timeseries;
 
+pub use averaging::{Averaging, MAX_WINDOW};
 pub use channel::{Channel, ExtraDelay, Loss, MAX_EXTRA_DELAY};
 pub use columns::{Columns, ColumnsMut};
 pub use config::{Algorithm, MAX_DELAY, OptimumMethod, RunConfig};

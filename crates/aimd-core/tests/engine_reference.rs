@@ -4,8 +4,8 @@
 //! per-agent parameters, and through the non-separable (precomputed) path as well.
 
 use aimd_core::{
-    Agents, Algorithm, ChangeKind, Channel, Columns, ColumnsMut, Cost, CostModel, CustomCost, Engine, ExtraDelay,
-    Gradient, Loss, PopulationChange, PopulationSchedule, Resource, RunConfig, Scenario, SeparableCost,
+    Agents, Algorithm, Averaging, ChangeKind, Channel, Columns, ColumnsMut, Cost, CostModel, CustomCost, Engine,
+    ExtraDelay, Gradient, Loss, PopulationChange, PopulationSchedule, Resource, RunConfig, Scenario, SeparableCost,
     SeparablePolynomial, Term,
 };
 use proptest::prelude::*;
@@ -26,6 +26,7 @@ struct Reference<'a> {
     population: PopulationSchedule,
     /// Extra feedback delay per agent (empty: none).
     extra: Vec<usize>,
+    averaging: Averaging,
 }
 
 impl Reference<'_> {
@@ -43,6 +44,9 @@ impl Reference<'_> {
             active[a] = false;
         }
         let mut born = vec![0usize; n];
+        // Own-life demand history and window sums, for the sliding window.
+        let mut life: Vec<Vec<Vec<f64>>> = vec![vec![vec![0.0]; m]; n];
+        let mut wsum = vec![vec![0.0; m]; n];
         let mut changes = self.population.changes.clone();
         changes.sort_by_key(|c| c.step); // stable: same-step changes keep their order
         for k in 0..steps {
@@ -89,7 +93,21 @@ impl Reference<'_> {
                         }
                     };
                     x[i][j] = xn;
-                    xbar[i][j] = ((age + 1.0) * old_xbar[i][j] + xn) / (age + 2.0);
+                    xbar[i][j] = match self.averaging {
+                        Averaging::Full => ((age + 1.0) * old_xbar[i][j] + xn) / (age + 2.0),
+                        Averaging::Exponential { weight } => {
+                            let w = weight.max(1.0 / (age + 2.0));
+                            old_xbar[i][j] + w * (xn - old_xbar[i][j])
+                        }
+                        Averaging::Window { steps } => {
+                            let h = &mut life[i][j];
+                            let old = if h.len() >= steps { h[h.len() - steps] } else { 0.0 };
+                            wsum[i][j] += xn - old;
+                            h.push(xn);
+                            wsum[i][j] / (h.len().min(steps) as f64)
+                        }
+                        _ => unreachable!(),
+                    };
                 }
             }
             // Joins and leaves of step k+1 act on x(k+1), before anyone sees it.
@@ -100,6 +118,8 @@ impl Reference<'_> {
                 if c.kind == ChangeKind::Join {
                     born[i] = k + 1;
                     xbar[i] = vec![0.0; m];
+                    life[i] = vec![vec![0.0]; m];
+                    wsum[i] = vec![0.0; m];
                 }
             }
             hx.push(x.clone());
@@ -149,6 +169,7 @@ struct Case {
     steps: usize,
     population: PopulationSchedule,
     channel: Channel,
+    averaging: Averaging,
 }
 
 fn check(case: &Case, hidden: bool) {
@@ -172,6 +193,7 @@ fn check(case: &Case, hidden: bool) {
             ExtraDelay::PerAgent { steps } => steps.clone(),
             _ => Vec::new(),
         },
+        averaging: case.averaging,
     };
     let (hx, hxbar, events) = reference.run(case.steps);
     let f = Arc::new(f);
@@ -192,6 +214,7 @@ fn check(case: &Case, hidden: bool) {
     config.optimum = None;
     config.population = case.population.clone();
     config.channel = case.channel.clone();
+    config.averaging = case.averaging;
     let mut engine = Engine::new(scenario, &config).unwrap();
     for k in 1..=case.steps {
         engine.step().unwrap();
@@ -317,6 +340,11 @@ fn case_strategy() -> impl Strategy<Value = Case> {
                         steps,
                         population: schedule(n, &churn),
                         channel: channel(&late, lossless),
+                        averaging: [
+                            Averaging::Full,
+                            Averaging::Window { steps: 1 + steps % 30 },
+                            Averaging::Exponential { weight: 0.05 },
+                        ][(n + steps) % 3],
                     }
                 },
             )
@@ -353,6 +381,7 @@ fn paper_population_equals_reference_for_each_delay() {
                 steps: 600,
                 population: PopulationSchedule::default(),
                 channel: Channel::default(),
+                averaging: Averaging::Full,
             };
             check(&case, false);
         }
@@ -381,6 +410,7 @@ fn large_population_crosses_chunks_and_threads() {
         steps: 40,
         population: PopulationSchedule::default(),
         channel: Channel::default(),
+        averaging: Averaging::Full,
     };
     check(&case, false);
     // Agents leaving and joining across chunk boundaries, on the parallel path.
@@ -396,6 +426,18 @@ fn large_population_crosses_chunks_and_threads() {
         channel: channel(&Some((0..9_000).map(|i| i % 5).collect()), true),
         ..case
     };
+    let late = Case { steps: 60, ..late };
     check(&late, false);
     check(&late, true);
+    // Forgetting averages across chunks, with agents leaving and rejoining.
+    for averaging in [Averaging::Window { steps: 9 }, Averaging::Exponential { weight: 0.1 }] {
+        let forgetting = Case {
+            averaging,
+            population: PopulationSchedule::default()
+                .leave_at(12, [5, 2048, 4100])
+                .join_at(30, [7, 8000]),
+            ..late.clone()
+        };
+        check(&forgetting, false);
+    }
 }
