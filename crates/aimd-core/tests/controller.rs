@@ -140,7 +140,7 @@ fn thresholds_follow_the_rule_from_total_demand_only() {
     c.optimum = None;
     let mut engine = Engine::new(s.clone(), &c).unwrap();
     let caps: Vec<f64> = s.resources().iter().map(|r| r.capacity).collect();
-    let mut gamma = vec![1.0; 3];
+    let mut gamma = [1.0; 3];
     let (mut at_lo, mut at_hi) = (0, 0);
     for _ in 0..3_000 {
         let totals = engine.total_demand().to_vec();

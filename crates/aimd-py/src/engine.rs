@@ -21,7 +21,7 @@ use std::sync::Arc;
 /// Args:
 ///     scenario: the ``aimd.Scenario``.
 ///     algorithm: ``"deterministic"`` (default), ``"stochastic"`` or ``"classic"``.
-///     seed, delay, threads: as in ``simulate``.
+///     seed, delay, threads, control: as in ``simulate``.
 ///
 /// Example:
 ///     >>> e = aimd.Engine(aimd.Scenario.paper(seed=1), "deterministic")
@@ -62,7 +62,8 @@ impl PyEngine {
 #[pymethods]
 impl PyEngine {
     #[new]
-    #[pyo3(signature = (scenario, algorithm = None, *, seed = None, delay = None, threads = None))]
+    #[pyo3(signature = (scenario, algorithm = None, *, seed = None, delay = None, threads = None, control = None))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         scenario: Bound<'_, PyScenario>,
@@ -70,6 +71,7 @@ impl PyEngine {
         seed: Option<Bound<'_, PyAny>>,
         delay: Option<Bound<'_, PyAny>>,
         threads: Option<Bound<'_, PyAny>>,
+        control: Option<Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let s = scenario.get();
         let args = ConfigArgs {
@@ -81,6 +83,7 @@ impl PyEngine {
             trace: None,
             threads: threads.as_ref(),
             population: None,
+            control: control.as_ref(),
         };
         let mut config = args.build(py, None, s.inner.n_agents())?;
         config.optimum = None;
@@ -171,6 +174,13 @@ impl PyEngine {
     #[getter]
     fn lambda_clamped(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
         arrays::counts(py, self.engine.lambda_clamped())
+    }
+
+    /// The control unit's current threshold factors ``gamma_j``, ``(m,)``: the resources'
+    /// thresholds, or as last moved by the integral controller (``control=``).
+    #[getter]
+    fn thresholds(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        arrays::vector(py, self.engine.thresholds().to_vec())
     }
 
     /// Total demand per resource ``sum_i x_ij(k)``, ``(m,)``.

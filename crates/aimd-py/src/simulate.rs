@@ -78,6 +78,100 @@ pub struct ConfigArgs<'a, 'py> {
     pub trace: Option<&'a Bound<'py, PyAny>>,
     pub threads: Option<&'a Bound<'py, PyAny>>,
     pub population: Option<&'a Bound<'py, PyAny>>,
+    pub control: Option<&'a Bound<'py, PyAny>>,
+}
+
+/// `control=None | "fixed" | {"policy": "integral", "gain": g, "min_threshold": lo,
+/// "max_threshold": hi}` (the bounds optional, as in the TOML form).
+pub fn control_policy(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<aimd_core::ControlPolicy> {
+    use aimd_core::ControlPolicy;
+    let shape = "control must be None, \"fixed\" or a dict {\"policy\": \"integral\", \"gain\": g, \
+                 \"min_threshold\": lo, \"max_threshold\": hi} (bounds optional)";
+    if v.is_none() {
+        return Ok(ControlPolicy::Fixed);
+    }
+    if v.is_instance_of::<PyString>() {
+        let s: String = v.extract()?;
+        return match s.as_str() {
+            "fixed" => Ok(ControlPolicy::Fixed),
+            _ => Err(scenario_err(py, format!("{shape}, got {s:?}"))),
+        };
+    }
+    let d = v.cast::<PyDict>().map_err(|_| {
+        scenario_err(
+            py,
+            format!(
+                "{shape}, got {}",
+                v.get_type().name().map(|n| n.to_string()).unwrap_or_default()
+            ),
+        )
+    })?;
+    let mut policy = None;
+    let (mut gain, mut lo, mut hi) = (None, None, None);
+    for (k, val) in d.iter() {
+        let key: String = k
+            .extract()
+            .map_err(|_| scenario_err(py, format!("{shape}: keys must be strings")))?;
+        let number = |name: &str| -> PyResult<f64> {
+            if val.is_instance_of::<PyBool>() {
+                return Err(param_err(py, &format!("control.{name}"), val.repr()?, "a number"));
+            }
+            val.extract::<f64>().map_err(|_| {
+                param_err(
+                    py,
+                    &format!("control.{name}"),
+                    val.repr().map(|r| r.to_string()).unwrap_or_default(),
+                    "a number",
+                )
+            })
+        };
+        match key.as_str() {
+            "policy" => {
+                policy = Some(
+                    val.extract::<String>()
+                        .map_err(|_| scenario_err(py, format!("{shape}: policy must be a string")))?,
+                )
+            }
+            "gain" => gain = Some(number("gain")?),
+            "min_threshold" => lo = Some(number("min_threshold")?),
+            "max_threshold" => hi = Some(number("max_threshold")?),
+            other => {
+                return Err(scenario_err(
+                    py,
+                    format!(
+                        "control: unknown key {other:?}, expected \"policy\", \"gain\", \"min_threshold\", \"max_threshold\""
+                    ),
+                ));
+            }
+        }
+    }
+    match policy.as_deref() {
+        Some("fixed") if gain.is_none() && lo.is_none() && hi.is_none() => Ok(ControlPolicy::Fixed),
+        Some("fixed") => Err(scenario_err(py, "control: the \"fixed\" policy takes no parameters")),
+        Some("integral") => {
+            let gain = gain.ok_or_else(|| scenario_err(py, "control: the \"integral\" policy needs \"gain\""))?;
+            let ControlPolicy::Integral {
+                min_threshold,
+                max_threshold,
+                ..
+            } = ControlPolicy::integral(gain)
+            else {
+                unreachable!("integral() is the integral policy")
+            };
+            Ok(ControlPolicy::Integral {
+                gain,
+                min_threshold: lo.unwrap_or(min_threshold),
+                max_threshold: hi.unwrap_or(max_threshold),
+            })
+        }
+        Some(other) => Err(param_err(
+            py,
+            "control.policy",
+            format!("{other:?}"),
+            "\"fixed\" or \"integral\"",
+        )),
+        None => Err(scenario_err(py, format!("{shape}: \"policy\" is missing"))),
+    }
 }
 
 /// `population=[(step, agent, "join" | "leave"), ...]`: an agent whose first change is a
@@ -171,6 +265,9 @@ impl ConfigArgs<'_, '_> {
         }
         if let Some(p) = self.population {
             c.population = population_schedule(py, p)?;
+        }
+        if let Some(p) = self.control {
+            c.control = control_policy(py, p)?;
         }
         c.validate(n).map_err(|e| to_py(py, e, None))?;
         Ok(c)
@@ -437,6 +534,12 @@ pub fn convert(
 ///         joining agent starts from zero and averages over its own life; the distance
 ///         metrics use the optimum of the agents participating at each recorded step.
 ///         Example: ``population=[(15_000, i, "leave") for i in range(0, 60, 4)]``.
+///     control: how the control unit sets its thresholds: ``None`` or ``"fixed"`` (the
+///         resources' ``gamma_j``, the paper), or the integral controller that holds the
+///         long-run average total demand at capacity, ``{"policy": "integral", "gain": 0.01,
+///         "min_threshold": 0.5, "max_threshold": 1.0}`` (bounds optional, defaults shown):
+///         each step ``gamma_j -= gain * (total_j - C_j) / C_j``, clamped into the bounds,
+///         still one bit per resource per step. See ``docs/python.md``.
 ///
 /// Raises:
 ///     ScenarioError: a bad argument (the message names it).
@@ -452,7 +555,7 @@ pub fn convert(
 ///     True
 #[pyfunction]
 #[pyo3(signature = (scenario, algorithm = None, *, steps = None, seed = None, delay = None,
-    record_every = None, trace = None, threads = None, optimum = None, run = None, population = None))]
+    record_every = None, trace = None, threads = None, optimum = None, run = None, population = None, control = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate(
     py: Python<'_>,
@@ -467,6 +570,7 @@ pub fn simulate(
     optimum: Option<Bound<'_, PyAny>>,
     run: Option<Bound<'_, PyAny>>,
     population: Option<Bound<'_, PyAny>>,
+    control: Option<Bound<'_, PyAny>>,
 ) -> PyResult<PyResult_> {
     let n = scenario.inner.n_agents();
     let m = scenario.inner.n_resources();
@@ -485,6 +589,7 @@ pub fn simulate(
         trace: trace.as_ref(),
         threads: threads.as_ref(),
         population: population.as_ref(),
+        control: control.as_ref(),
     };
     let mut config = args.build(py, base, n)?;
     let mut given: Option<Py<PyOptimum>> = None;

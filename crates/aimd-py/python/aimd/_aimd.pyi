@@ -19,6 +19,7 @@ _AlgorithmName = Literal["deterministic", "stochastic", "classic", "d-aimd", "s-
 _MethodName = Literal["auto", "clarabel", "separable"]
 _GradientFn = Callable[[_FloatArray, slice], _ArrayLike]
 _CostFn = Callable[[_FloatArray, slice], _ArrayLike]
+_Control = Union[None, Literal["fixed"], Dict[str, Union[str, float]]]
 
 class AimdError(Exception):
     """Base class of every error raised by aimd."""
@@ -236,6 +237,7 @@ class Engine:
         seed: Optional[int] = None,
         delay: Optional[int] = None,
         threads: Optional[int] = None,
+        control: _Control = None,
     ) -> Engine: ...
     def step(self, k: int = 1) -> int: ...
     @property
@@ -248,6 +250,8 @@ class Engine:
     def events(self) -> _IntArray: ...
     @property
     def lambda_clamped(self) -> _IntArray: ...
+    @property
+    def thresholds(self) -> _FloatArray: ...
     @property
     def total_demand(self) -> _FloatArray: ...
     @property
@@ -271,6 +275,7 @@ def simulate(
     optimum: Union[None, bool, _MethodName, Optimum] = None,
     run: Union[None, str, Run] = None,
     population: Optional[Sequence[Tuple[int, int, Literal["join", "leave"]]]] = None,
+    control: _Control = None,
 ) -> SimulationResult: ...
 def optimum(
     scenario: Scenario,

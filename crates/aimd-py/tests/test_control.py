@@ -1,0 +1,84 @@
+"""The control unit that holds capacity, from Python: ``simulate(..., control=...)``."""
+
+import numpy as np
+import pytest
+
+import aimd
+
+INTEGRAL = {"policy": "integral", "gain": 0.01}
+
+
+def _worst_excess(r):
+    ts = r.timeseries
+    last = ts["step"] == ts["step"].max()
+    return float(np.max(np.abs(ts["sum_average"][last] / r.capacities - 1.0)))
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_integral_controller_holds_capacity(seed):
+    s = aimd.Scenario.paper(seed=seed)
+    fixed = aimd.simulate(s, "deterministic", steps=10_000, record_every=100)
+    held = aimd.simulate(s, "deterministic", steps=10_000, record_every=100, control=INTEGRAL,
+                         optimum=fixed.reference)
+    assert _worst_excess(fixed) > 0.005
+    assert _worst_excess(held) < 0.003
+    gap = lambda r: abs(r.timeseries["cost_ratio"][-1] - 1.0)  # noqa: E731
+    assert gap(held) < 0.25 * gap(fixed)
+
+
+def test_fixed_is_the_default_and_the_engine_exposes_thresholds():
+    s = aimd.Scenario.paper(seed=1)
+    a = aimd.simulate(s, "stochastic", steps=2000, seed=4, optimum=False)
+    for control in (None, "fixed", {"policy": "fixed"}):
+        b = aimd.simulate(s, "stochastic", steps=2000, seed=4, optimum=False, control=control)
+        assert np.array_equal(a.demand, b.demand) and np.array_equal(a.events, b.events)
+    e = aimd.Engine(s, control={"policy": "integral", "gain": 0.05, "min_threshold": 0.9})
+    assert np.array_equal(e.thresholds, [1.0, 1.0, 1.0])
+    e.step(3000)
+    g = e.thresholds
+    assert np.all((g >= 0.9) & (g <= 1.0)) and np.all(g < 1.0)
+    assert np.array_equal(aimd.Engine(s).thresholds, [1.0, 1.0, 1.0])
+
+
+def test_integral_runs_are_reproducible_across_threads():
+    s = aimd.Scenario.paper(seed=2)
+    runs = [aimd.simulate(s, "stochastic", steps=3000, seed=9, threads=t, control=INTEGRAL, optimum=False)
+            for t in (1, 2)]
+    assert np.array_equal(runs[0].demand, runs[1].demand)
+    assert np.array_equal(runs[0].average, runs[1].average)
+
+
+def test_control_from_toml(repo):
+    text = (repo / "scenarios" / "paper.toml").read_text()
+    text = text.replace("[defaults]", '[defaults]\ncontrol = { policy = "integral", gain = 0.01 }', 1)
+    s = aimd.Scenario.from_toml_str(text, base_dir=str(repo / "scenarios"))
+    name = next(iter(s.runs))
+    r = aimd.simulate(s, run=name, steps=5000, optimum=False)
+    plain = aimd.simulate(s, run=name, steps=5000, optimum=False, control="fixed")
+    assert _worst_excess(r) < _worst_excess(plain)
+
+
+@pytest.mark.parametrize(
+    "control, message",
+    [
+        ({"policy": "integral", "gain": 0.0}, "control.gain = 0 is out of range"),
+        ({"policy": "integral", "gain": float("nan")}, "control.gain = NaN is out of range"),
+        ({"policy": "integral", "gain": 0.01, "min_threshold": 0.0}, "control.min_threshold = 0 is out of range"),
+        ({"policy": "integral", "gain": 0.01, "max_threshold": 3.0}, "control.max_threshold = 3 is out of range"),
+        ({"policy": "integral", "gain": "big"}, "control.gain = 'big' is out of range"),
+        ({"policy": "integral"}, "needs \"gain\""),
+        ({"policy": "pid", "gain": 0.1}, "control.policy = \"pid\""),
+        ({"policy": "integral", "gain": 0.1, "gian": 1}, "unknown key \"gian\""),
+        ({"gain": 0.1}, "\"policy\" is missing"),
+        ({"policy": "fixed", "gain": 0.1}, "takes no parameters"),
+        ("integral", "control must be None"),
+        (0.01, "control must be None"),
+    ],
+)
+def test_bad_control_is_a_scenario_error(control, message):
+    s = aimd.Scenario.paper(seed=1)
+    with pytest.raises(aimd.ScenarioError) as info:
+        aimd.simulate(s, steps=10, control=control)
+    assert message in str(info.value), str(info.value)
+    with pytest.raises(aimd.ScenarioError):
+        aimd.Engine(s, control=control)
