@@ -58,7 +58,7 @@ pub use engine::Engine;
 pub use error::{AimdError, Result};
 pub use metrics::{Distance, GradientStats, Record};
 pub use optimum::{Optimum, SolveOptions, SolvedBy};
-pub use population::{ChangeKind, PopulationChange, PopulationSchedule};
+pub use population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChurn, recovery_steps};
 pub use resource::Resource;
 pub use results::{RunResult, Trace};
 pub use scenario::{Agents, Scenario};

@@ -133,9 +133,200 @@ impl PopulationSchedule {
     }
 }
 
+/// Agents arriving at random and staying for random lifetimes, drawn into a schedule
+/// from a seed (so a run with it is as reproducible as any other).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RandomChurn {
+    /// Agents present at step 0 (agents `0..initial`).
+    pub initial: usize,
+    /// Mean arrivals per step (Poisson), `>= 0`.
+    pub arrival_rate: f64,
+    /// Mean lifetime in steps (exponential, rounded up to whole steps), `> 0`; also applies
+    /// to the initial agents.
+    pub mean_lifetime: f64,
+    /// Most agents present at once (`<= n`); arrivals beyond it are turned away.
+    pub cap: usize,
+    /// Seed of the draws.
+    #[serde(default)]
+    pub seed: u64,
+}
+
+impl RandomChurn {
+    /// Checks the parameters for a pool of `n` agents.
+    pub fn validate(&self, n: usize) -> Result<()> {
+        if self.cap == 0 || self.cap > n {
+            return Err(AimdError::parameter(
+                "population.random.cap",
+                self.cap,
+                format!("an integer in 1..={n} (the agents available)"),
+            ));
+        }
+        if self.initial > self.cap {
+            return Err(AimdError::parameter(
+                "population.random.initial",
+                self.initial,
+                format!("an integer in 0..={} (the cap)", self.cap),
+            ));
+        }
+        if !(self.arrival_rate.is_finite() && self.arrival_rate >= 0.0 && self.arrival_rate <= 1e6) {
+            return Err(AimdError::parameter(
+                "population.random.arrival_rate",
+                self.arrival_rate,
+                "a number in [0, 1e6]",
+            ));
+        }
+        if !(self.mean_lifetime.is_finite() && self.mean_lifetime > 0.0) {
+            return Err(AimdError::parameter(
+                "population.random.mean_lifetime",
+                self.mean_lifetime,
+                "a finite number > 0",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The schedule over `steps` steps for a pool of `n` agents. Arrivals take the
+    /// lowest-numbered agent that has never been present, then the one gone longest; each
+    /// agent present gets a lifetime when it arrives.
+    ///
+    /// ```
+    /// # use aimd_core::RandomChurn;
+    /// let churn = RandomChurn { initial: 40, arrival_rate: 0.05, mean_lifetime: 2_000.0, cap: 60, seed: 1 };
+    /// let s = churn.schedule(60, 10_000)?;
+    /// assert_eq!(s.absent_at_start, (40..60).collect::<Vec<_>>());
+    /// assert!(s.validate(60).is_ok());
+    /// assert_eq!(churn.schedule(60, 10_000)?, s); // reproducible
+    /// # Ok::<(), aimd_core::AimdError>(())
+    /// ```
+    pub fn schedule(&self, n: usize, steps: u64) -> Result<PopulationSchedule> {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Exp, Poisson};
+        self.validate(n)?;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(self.seed);
+        let life =
+            Exp::new(1.0 / self.mean_lifetime).map_err(|e| AimdError::input("population.random", e.to_string()))?;
+        let arrivals = (self.arrival_rate > 0.0)
+            .then(|| Poisson::new(self.arrival_rate))
+            .transpose()
+            .map_err(|e| AimdError::input("population.random", e.to_string()))?;
+        let lifetime = |rng: &mut rand_chacha::ChaCha8Rng| -> u64 { (life.sample(rng).ceil() as u64).max(1) };
+        let mut s = PopulationSchedule {
+            absent_at_start: (self.initial..n).collect(),
+            changes: Vec::new(),
+        };
+        // (departure step, agent) of everyone present; free agents in arrival-preference order.
+        let mut present: std::collections::BTreeSet<(u64, usize)> = std::collections::BTreeSet::new();
+        for agent in 0..self.initial {
+            present.insert((lifetime(&mut rng), agent));
+        }
+        let mut fresh: std::collections::VecDeque<usize> = (self.initial..n).collect();
+        let mut gone: std::collections::VecDeque<usize> = std::collections::VecDeque::new();
+        for step in 1..=steps {
+            while let Some(&(t, agent)) = present.first() {
+                if t > step {
+                    break;
+                }
+                present.pop_first();
+                s.changes.push(PopulationChange {
+                    step,
+                    agent,
+                    kind: ChangeKind::Leave,
+                });
+                gone.push_back(agent);
+            }
+            let k = arrivals.as_ref().map_or(0, |p| p.sample(&mut rng) as u64);
+            for _ in 0..k {
+                if present.len() >= self.cap {
+                    break;
+                }
+                let Some(agent) = fresh.pop_front().or_else(|| gone.pop_front()) else {
+                    break;
+                };
+                s.changes.push(PopulationChange {
+                    step,
+                    agent,
+                    kind: ChangeKind::Join,
+                });
+                present.insert((step + lifetime(&mut rng), agent));
+            }
+        }
+        Ok(s)
+    }
+}
+
+/// Steps each change needed to come back within `threshold` of the optimum: for every step
+/// in `changes`, the first recorded step at or after it whose largest mean relative
+/// distance (over resources) is at most `threshold`, minus the change step; `None` if it
+/// never did (or the run had no optimum).
+pub fn recovery_steps(records: &[crate::Record], changes: &[u64], threshold: f64) -> Vec<Option<u64>> {
+    changes
+        .iter()
+        .map(|&s| {
+            records
+                .iter()
+                .filter(|r| r.step >= s)
+                .find(|r| {
+                    r.distance
+                        .as_ref()
+                        .is_some_and(|d| d.mean_rel.iter().all(|&x| x <= threshold))
+                })
+                .map(|r| r.step - s)
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn random_churn_respects_cap_and_rates() {
+        let churn = RandomChurn {
+            initial: 100,
+            arrival_rate: 0.5,
+            mean_lifetime: 300.0,
+            cap: 180,
+            seed: 4,
+        };
+        let n = 400;
+        let steps = 40_000;
+        let s = churn.schedule(n, steps).unwrap();
+        s.validate(n).unwrap();
+        let mut present = 100usize;
+        let mut peak = 0;
+        let mut area = 0u64;
+        let mut last = 0;
+        for c in &s.changes {
+            area += present as u64 * (c.step - last);
+            last = c.step;
+            match c.kind {
+                ChangeKind::Join => present += 1,
+                ChangeKind::Leave => present -= 1,
+            }
+            peak = peak.max(present);
+        }
+        assert!(peak <= 180);
+        // Little's law: mean population = arrival rate x mean lifetime = 150 (below the cap).
+        let mean = area as f64 / last as f64;
+        assert!((mean / 150.0 - 1.0).abs() < 0.1, "mean population {mean}");
+        let joins = s.changes.iter().filter(|c| c.kind == ChangeKind::Join).count() as f64;
+        assert!(
+            (joins / steps as f64 / 0.5 - 1.0).abs() < 0.1,
+            "arrival rate {}",
+            joins / steps as f64
+        );
+        let bad = RandomChurn {
+            cap: 500,
+            ..churn.clone()
+        };
+        assert!(
+            bad.schedule(n, 10)
+                .unwrap_err()
+                .to_string()
+                .starts_with("population.random.cap = 500")
+        );
+    }
 
     #[test]
     fn validation_names_the_change() {
