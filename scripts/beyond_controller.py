@@ -1,0 +1,274 @@
+"""The control unit that holds capacity (issue 8): integral controller against fixed thresholds.
+
+Regenerates ``docs/beyond/controller.md`` and its figure ``docs/beyond/controller.png`` on the
+paper's scenario (60 tourist agents, 30,000 steps), from the repository root:
+
+    python3 -m venv .venv-beyond && .venv-beyond/bin/pip install "./crates/aimd-py[plot]"
+    .venv-beyond/bin/python scripts/beyond_controller.py
+
+(about a minute). Policies compared, for D-AIMD (figure and table) and S-AIMD (table):
+
+* ``gamma = 1``: the paper's control unit;
+* the best fixed ``gamma``: a common threshold for all resources, swept over ``SWEEP``, the
+  one with the smallest final distance to the optimum (chosen per agent draw, with hindsight);
+* the integral controller ``{"policy": "integral", "gain": 0.01}`` (bounds [0.5, 1]) and the
+  same with ``max_threshold = 1.05``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+
+import numpy as np
+
+import aimd
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+STEPS = 30_000
+EVERY = 30
+SWEEP = [0.95, 0.96, 0.97, 0.975, 0.98, 0.985, 0.99, 1.0]
+GAIN = 0.01
+INTEGRAL = {"policy": "integral", "gain": GAIN}
+INTEGRAL_HEADROOM = {"policy": "integral", "gain": GAIN, "max_threshold": 1.05}
+SEEDS = [1, 2, 3, 4, 5]
+
+
+def with_threshold(base: aimd.Scenario, gamma: float) -> aimd.Scenario:
+    res = [aimd.Resource(r.name, r.capacity, r.alpha, r.beta, r.gamma_norm, threshold=gamma) for r in base.resources]
+    return aimd.Scenario(res, base.agents)
+
+
+def series(r: aimd.SimulationResult) -> dict:
+    """Per recorded step: excess of the sums of averages over capacity (per resource),
+    mean distance to the optimum (averaged over resources) and the cost ratio."""
+    ts = r.timeseries
+    m = len(r.capacities)
+    steps = ts["step"].reshape(-1, m)[:, 0]
+    excess = ts["sum_average"].reshape(-1, m) / r.capacities - 1.0
+    dist = ts["mean_rel_distance"].reshape(-1, m)
+    ratio = ts["cost_ratio"].reshape(-1, m)[:, 0]
+    return {"step": steps, "excess": excess, "distance": dist.mean(axis=1), "ratio": ratio}
+
+
+def run_all(seed: int, algorithm: str) -> dict:
+    base = aimd.Scenario.paper(seed=seed)
+    ref = aimd.optimum(base)
+    kw = dict(steps=STEPS, seed=seed, record_every=EVERY, optimum=ref)
+    fixed = {g: series(aimd.simulate(with_threshold(base, g), algorithm, **kw)) for g in SWEEP}
+    best = min((g for g in SWEEP if g != 1.0), key=lambda g: fixed[g]["distance"][-1])
+    return {
+        "gamma = 1": fixed[1.0],
+        f"best fixed gamma = {best}": fixed[best],
+        "integral, bounds [0.5, 1]": series(aimd.simulate(base, algorithm, control=INTEGRAL, **kw)),
+        "integral, bounds [0.5, 1.05]": series(aimd.simulate(base, algorithm, control=INTEGRAL_HEADROOM, **kw)),
+        "_best": best,
+    }
+
+
+def thresholds_over_time(seed: int, control: dict) -> tuple[np.ndarray, np.ndarray]:
+    e = aimd.Engine(aimd.Scenario.paper(seed=seed), "deterministic", control=control)
+    steps, gammas = [0], [e.thresholds.copy()]
+    while e.step_count < STEPS:
+        e.step(EVERY)
+        steps.append(e.step_count)
+        gammas.append(e.thresholds.copy())
+    return np.array(steps), np.array(gammas)
+
+
+def figure(runs: dict, path: pathlib.Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [k for k in runs if not k.startswith("_")]
+    colours = dict(zip(names, ["tab:red", "tab:orange", "tab:blue", "tab:green"]))
+    fig, ax = plt.subplots(2, 2, figsize=(12, 8), constrained_layout=True)
+    resources = ["RAM", "CPU", "disk"]
+    styles = ["-", "--", ":"]
+    a = ax[0, 0]
+    for name in names:
+        s = runs[name]
+        for j, (res, ls) in enumerate(zip(resources, styles)):
+            a.plot(s["step"], 100 * s["excess"][:, j], ls, color=colours[name], lw=1,
+                   label=name if j == 0 else None)
+    a.axhline(0, color="k", lw=0.5)
+    a.set_ylim(-4, 5)
+    a.set_title("sum of averages against capacity (RAM solid, CPU dashed, disk dotted)")
+    a.set_ylabel("sum_i xbar_ij / C_j - 1  [%]")
+    a.legend(fontsize=8)
+    a = ax[0, 1]
+    for name in names:
+        a.semilogy(runs[name]["step"], runs[name]["distance"], color=colours[name], lw=1, label=name)
+    a.set_title("distance to the optimum (mean over resources)")
+    a.set_ylabel("sum_i |xbar_ij - x*_ij| / sum_i x*_ij")
+    a.set_ylim(1e-3, 0.3)
+    a.legend(fontsize=8)
+    a = ax[1, 0]
+    for name in names:
+        a.plot(runs[name]["step"], runs[name]["ratio"], color=colours[name], lw=1, label=name)
+    a.axhline(1, color="k", lw=0.5)
+    a.set_ylim(0.95, 1.1)
+    a.set_title("cost ratio sum f_i(xbar_i) / sum f_i(x*_i)")
+    a.set_xlabel("step")
+    a.legend(fontsize=8)
+    a = ax[1, 1]
+    for control, ls, name in [(INTEGRAL, "-", "bounds [0.5, 1]"), (INTEGRAL_HEADROOM, "--", "bounds [0.5, 1.05]")]:
+        steps, g = thresholds_over_time(1, control)
+        for j, (res, c) in enumerate(zip(resources, ["tab:purple", "tab:brown", "tab:gray"])):
+            a.plot(steps, g[:, j], ls, color=c, lw=1, label=f"{res}, {name}")
+    a.axhline(runs["_best"], color="tab:orange", lw=1, label=f"best fixed gamma = {runs['_best']}")
+    a.set_ylim(0.95, 1.06)
+    a.set_title("thresholds gamma_j(k) of the integral controller (gain 0.01)")
+    a.set_xlabel("step")
+    a.legend(fontsize=7, ncol=2)
+    fig.suptitle("D-AIMD, paper's scenario (60 tourists, agent draw 1): fixed thresholds against the integral controller")
+    fig.savefig(path, dpi=110)
+
+
+def rng(v: np.ndarray, fmt: str) -> str:
+    """``lo-hi`` of ``v`` formatted, or one number when both print the same."""
+    lo, hi = format(v.min(), fmt), format(v.max(), fmt)
+    return lo if lo == hi else f"{lo}-{hi}"
+
+
+def final(s: dict) -> tuple[float, float, float]:
+    return float(np.abs(s["excess"][-1]).max()), float(s["distance"][-1]), float(s["ratio"][-1])
+
+
+def table(all_runs: dict) -> str:
+    lines = [
+        "| algorithm | policy | worst \\|sum of averages / C - 1\\| | distance to optimum | cost ratio |",
+        "|---|---|---|---|---|",
+    ]
+    for algorithm, per_seed in all_runs.items():
+        keys = ["gamma = 1", "best fixed", "integral, bounds [0.5, 1]", "integral, bounds [0.5, 1.05]"]
+        for key in keys:
+            vals = []
+            for runs in per_seed:
+                name = next(k for k in runs if k.startswith(key))
+                vals.append(final(runs[name]))
+            v = np.array(vals)
+            label = key
+            if key == "best fixed":
+                label = "best fixed gamma (" + ", ".join(str(r["_best"]) for r in per_seed) + ")"
+            lines.append(
+                f"| {algorithm} | {label} | {rng(100 * v[:, 0], '.2f')}% "
+                f"| {rng(v[:, 1], '.4f')} | {rng(v[:, 2], '.4f')} |"
+            )
+    return "\n".join(lines)
+
+
+DOC = """# A control unit that holds capacity
+
+![D-AIMD on the paper's scenario: gamma = 1, the best fixed gamma and the integral controller](controller.png)
+
+**Takeaway.** {takeaway}
+
+With fixed thresholds the paper's control unit lets the averages overshoot: it signals only
+once the total demand has exceeded `gamma_j C_j`, the agents act on the bit one step later,
+and D-AIMD's decrease is mild, so the time average of `sum_i x_ij` settles 0.5-3.5% above
+`C_j` and the cost ratio above 1. A lower fixed threshold helps only as far as one number fits
+all resources and all agent draws: the resources need different thresholds (the controller
+finds about 0.99 for RAM, 0.97 for CPU and 0.98 for disk on draw 1), and the best common one
+changes from one agent draw to the next.
+
+## The controller
+
+`control = {{ policy = "integral", gain = 0.01 }}` (TOML, per run or in `[defaults]`),
+`aimd.simulate(..., control={{"policy": "integral", "gain": 0.01}})` (Python) or
+`ControlPolicy::integral(0.01)` (Rust). Each step the control unit, from its own observation
+of the total demand only, computes the relative excess `e_j(k) = (sum_i x_ij(k) - C_j) / C_j`,
+sends the bit `sum_i x_ij(k) > gamma_j(k) C_j` exactly as before, and moves the threshold:
+
+    gamma_j(k+1) = clamp(gamma_j(k) - gain * e_j(k), min_threshold, max_threshold)
+
+starting from the resource's `threshold` (clamped into the bounds). It is still one bit per
+resource per step; nothing is learned about any agent; runs stay bit-reproducible (the
+controller is serial and deterministic).
+
+* **Why it holds capacity.** While no bound is active, `gamma_j(K) = gamma_j(0) - gain *
+  sum_{{k<K}} e_j(k)`, so the average relative excess over `K` steps is
+  `(gamma_j(0) - gamma_j(K)) / (gain K)`: it goes to 0 like `1 / (gain K)`, and the long-run
+  average total demand equals `C_j`.
+* **Gain** in `(0, 1]`. `0.01` settles within a few hundred steps on the paper's scenario; the
+  threshold then moves by about `0.01 * |e_j|`, a few 1e-4, per step. Gains from 0.001 to 0.05
+  all hold capacity there (0.001 leaves about +0.1% after 30,000 steps, the `1 / (gain K)`
+  term); larger gains make the threshold follow the demand's sawtooth.
+* **Bounds.** `min_threshold` in `(0, 1]` (default 0.5) limits how early the unit may signal;
+  `max_threshold` in `[min_threshold, 2]` (default 1: never later than the paper's unit) is also
+  the anti-windup clamp: during the start-up ramp, when demand is far below capacity, the
+  threshold rests at the bound instead of accumulating credit. With the default bound 1 the
+  start-up deficit stays in the full-history averages (about -0.03% after 30,000 steps,
+  decaying like 1/K), and where an algorithm's averages already sit at or below capacity
+  with `gamma = 1` (S-AIMD's RAM on some draws) the clamp leaves them there. A little headroom,
+  `max_threshold = 1.05`, removes both: the threshold rises to 1.05 during the ramp and the
+  later overshoot repays the deficit. A bound above 1 is also what lets the controller hold
+  capacity for classic AIMD, whose averages undershoot (by 7-20% on the paper's scenario with
+  `gamma = 1`).
+* **Cost.** With the fixed policy (the default) the control unit is the paper's, bit for bit
+  (`fixed_policy_is_bit_identical_to_before` in `crates/aimd-core/tests/controller.rs`), and
+  the step benchmark does not change (see below).
+
+## On the paper's scenario
+
+After {steps:,} steps, over agent draws {seeds} (S-AIMD with the same seeds for its draws),
+ranges over the draws:
+
+{table}
+
+The best fixed `gamma` is chosen per draw, with hindsight, as the common threshold from
+{sweep} with the smallest final distance; the controller needs no such choice. The distance
+that remains under the controller is that of the averages' shares, not of their sums: the
+overshoot no longer adds to it. For S-AIMD the distance is dominated by its random draws, so
+holding capacity improves it less; the sums and the cost ratio improve as much as for D-AIMD.
+
+The finding is asserted on 10,000-step runs in `crates/aimd-core/tests/controller.rs`
+(`integral_controller_holds_capacity_on_the_paper_scenario`: D-AIMD on 4 draws and S-AIMD on 4
+more, worst excess above 0.5% with `gamma = 1` and below 0.3% with the controller, cost-ratio
+gap at least 4 times smaller, D-AIMD distance at least 20% smaller;
+`controller_beats_the_best_common_fixed_threshold`) and from Python in
+`crates/aimd-py/tests/test_control.py`.
+
+Regenerate this page and its figure with
+
+    python3 -m venv .venv-beyond && .venv-beyond/bin/pip install "./crates/aimd-py[plot]"
+    .venv-beyond/bin/python scripts/beyond_controller.py
+"""
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", default=str(REPO / "docs" / "beyond"), help="output directory")
+    args = p.parse_args()
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    all_runs = {alg: [run_all(seed, alg) for seed in SEEDS] for alg in ("D-AIMD", "S-AIMD")}
+    figure(all_runs["D-AIMD"][0], out / "controller.png")
+    d = all_runs["D-AIMD"]
+    fixed = np.array([final(r["gamma = 1"]) for r in d])
+    held = np.array([final(r["integral, bounds [0.5, 1]"]) for r in d])
+    best = np.array([final(next(v for k, v in r.items() if k.startswith("best"))) for r in d])
+    takeaway = (
+        f"On the paper's scenario (D-AIMD, {STEPS:,} steps, {len(SEEDS)} agent draws) the integral "
+        f"controller (gain {GAIN}) brings the sums of averages to within {100 * held[:, 0].max():.2f}% of "
+        f"capacity (against {rng(100 * fixed[:, 0], '.1f')}% over with gamma = 1 "
+        f"and up to {100 * best[:, 0].max():.1f}% off with the best common fixed gamma), cutting the distance "
+        f"to the optimum from {rng(fixed[:, 1], '.3f')} to {rng(held[:, 1], '.3f')} and the cost ratio "
+        f"from {rng(fixed[:, 2], '.3f')} to {rng(held[:, 2], '.4f')}."
+    )
+    doc = DOC.format(
+        takeaway=takeaway,
+        steps=STEPS,
+        seeds=", ".join(map(str, SEEDS)),
+        table=table(all_runs),
+        sweep=", ".join(str(g) for g in SWEEP if g != 1.0),
+    )
+    (out / "controller.md").write_text(doc)
+    print(takeaway)
+    print(table(all_runs))
+
+
+if __name__ == "__main__":
+    main()
