@@ -187,6 +187,7 @@ record_every = 10     # metrics every this many steps (default: max(1, steps / 1
 delay = 1             # feedback delay in steps; 1 is the paper's timing
 trace = [42]          # agents whose every step is written to traces.csv
 optimum = true        # true (= "auto"), false, "auto", "clarabel" or "separable"
+# control = { policy = "integral", gain = 0.01 }  # thresholds that hold capacity (default: fixed)
 
 # One [[runs]] table per run; each writes its own output directory named after it.
 [[runs]]
