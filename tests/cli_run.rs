@@ -473,3 +473,25 @@ fn ctrl_c_writes_partial_results_and_exits_130() {
     assert!(!work.path().join("o/sto/summary.json").exists());
     assert_clean_outputs(work.path().join("o").as_path());
 }
+
+#[test]
+fn beyond_the_paper_options_run_from_toml_and_match_the_core() {
+    let out = tempfile::tempdir().unwrap();
+    let path = repo("tests/data/beyond.toml");
+    cli().arg("run").arg(&path).arg("--out").arg(out.path()).arg("--quiet").assert().success();
+    let file = ScenarioFile::from_path(&path).unwrap();
+    for (k, run) in file.runs.iter().enumerate() {
+        let r = in_process(&file, k, None);
+        let dir = out.path().join(&run.name);
+        check_run(&dir, &file, k, &r);
+        let s = summary(&dir);
+        assert_eq!(json_u64s(&s["bits_lost"]), r.bits_lost, "{}", run.name);
+    }
+    let lossy = summary(&out.path().join("lossy-late"));
+    assert!(json_u64s(&lossy["bits_lost"]).iter().all(|&b| b > 0));
+    assert_eq!(lossy["config"]["channel"]["loss"]["model"], "gilbert_elliott");
+    let churn = summary(&out.path().join("churn-window"));
+    assert_eq!(churn["config"]["population_changes"], 5);
+    assert_eq!(churn["config"]["averaging"]["kind"], "window");
+    assert_clean_outputs(out.path());
+}

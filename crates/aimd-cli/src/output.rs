@@ -236,6 +236,13 @@ struct ConfigSummary {
     trace: Vec<usize>,
     threads: Option<usize>,
     optimum: Option<String>,
+    control: aimd_core::ControlPolicy,
+    channel: aimd_core::Channel,
+    averaging: aimd_core::Averaging,
+    /// Number of scheduled joins and leaves.
+    population_changes: usize,
+    /// Agents absent at step 0.
+    absent_at_start: usize,
 }
 
 #[derive(Serialize)]
@@ -270,6 +277,7 @@ pub struct Summary {
     capacities: Vec<Option<f64>>,
     events: Vec<u64>,
     lambda_clamped: Vec<u64>,
+    bits_lost: Vec<u64>,
     wall_seconds: Option<f64>,
     optimum: Option<OptimumSummary>,
     #[serde(rename = "final")]
@@ -297,6 +305,7 @@ impl Summary {
             capacities: fins(&scenario.capacities()),
             events: r.events.clone(),
             lambda_clamped: r.lambda_clamped.clone(),
+            bits_lost: r.bits_lost.clone(),
             wall_seconds: fin(r.wall_seconds),
             optimum: r.optimum.as_ref().map(|o| OptimumSummary::new(o, r.optimum_cost)),
             last: FinalSummary {
@@ -316,6 +325,11 @@ impl Summary {
                 trace: c.trace.clone(),
                 threads: c.threads,
                 optimum: c.optimum.map(method_name),
+                control: c.control.clone(),
+                channel: c.channel.clone(),
+                averaging: c.averaging,
+                population_changes: c.population.changes.len(),
+                absent_at_start: c.population.absent_at_start.len(),
             },
             agent_source: match source {
                 AgentSource::Tourist { count, seed } => SourceSummary::Tourist {

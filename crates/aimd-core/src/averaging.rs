@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 /// The agents' running average of their own demand.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case")]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 #[non_exhaustive]
 pub enum Averaging {
     /// `xbar(k) = (1/(k+1)) sum_{l<=k} x(l)` (SPEC.md section 2; over the agent's own life

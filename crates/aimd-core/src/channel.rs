@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 /// How bits get lost on their way to the agents.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "model", rename_all = "snake_case")]
+#[serde(tag = "model", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Loss {
     /// Every bit arrives (the paper's channel).
     #[default]
@@ -39,7 +39,7 @@ pub enum Loss {
 
 /// Extra feedback delay per agent, on top of the run's common `delay`.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "model", rename_all = "snake_case")]
+#[serde(tag = "model", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ExtraDelay {
     /// Every agent hears the bits with the common delay.
     #[default]
@@ -58,6 +58,7 @@ pub enum ExtraDelay {
 
 /// The channel from the control unit to the agents.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Channel {
     /// Bit loss.
     #[serde(default)]

@@ -109,6 +109,31 @@ impl PopulationSchedule {
         v
     }
 
+    /// A schedule from changes alone: an agent whose first change (in step order) is a join
+    /// is absent from step 0 until it joins.
+    ///
+    /// ```
+    /// # use aimd_core::{ChangeKind, PopulationChange, PopulationSchedule};
+    /// let s = PopulationSchedule::from_changes(vec![
+    ///     PopulationChange { step: 50, agent: 3, kind: ChangeKind::Join },
+    ///     PopulationChange { step: 10, agent: 1, kind: ChangeKind::Leave },
+    /// ]);
+    /// assert_eq!(s.absent_at_start, vec![3]);
+    /// ```
+    pub fn from_changes(changes: Vec<PopulationChange>) -> Self {
+        let mut s = Self {
+            absent_at_start: Vec::new(),
+            changes,
+        };
+        let mut seen = std::collections::HashSet::new();
+        for (_, c) in s.ordered() {
+            if seen.insert(c.agent) && c.kind == ChangeKind::Join {
+                s.absent_at_start.push(c.agent);
+            }
+        }
+        s
+    }
+
     /// Convenience: `agents` leave at `step`.
     pub fn leave_at(mut self, step: u64, agents: impl IntoIterator<Item = usize>) -> Self {
         self.changes.extend(agents.into_iter().map(|agent| PopulationChange {

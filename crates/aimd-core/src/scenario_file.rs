@@ -26,10 +26,13 @@
 //! errors, TOML syntax errors keep the parser's line and column, and values outside their
 //! range are reported with their key path (e.g. `resources[1].beta`).
 
+use crate::averaging::Averaging;
+use crate::channel::Channel;
 use crate::config::{Algorithm, OptimumMethod, RunConfig};
 use crate::controller::ControlPolicy;
 use crate::cost::read_terms_csv;
 use crate::error::{AimdError, Result};
+use crate::population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChurn};
 use crate::resource::Resource;
 use crate::scenario::{Agents, Scenario};
 use serde::Deserialize;
@@ -188,6 +191,12 @@ delay = 1             # feedback delay in steps; 1 is the paper's timing
 trace = [42]          # agents whose every step is written to traces.csv
 optimum = true        # true (= "auto"), false, "auto", "clarabel" or "separable"
 # control = { policy = "integral", gain = 0.01 }  # thresholds that hold capacity (default: fixed)
+# population = { leave = [{ step = 2500, agents = [0, 4, 8] }], join = [{ step = 4000, agents = [59] }] }
+#                       # agents that come and go (an agent whose first change is a join starts absent),
+#                       # or { random = { initial, arrival_rate, mean_lifetime, cap, seed } }
+# channel = { loss = { model = "independent", p = 0.1 }, extra_delay = { model = "uniform", max = 3 } }
+#                       # a lossy, late channel (loss models: independent, gilbert_elliott)
+# averaging = { kind = "exponential", weight = 0.001 }  # or { kind = "window", steps = 500 }; default full
 
 # One [[runs]] table per run; each writes its own output directory named after it.
 [[runs]]
@@ -332,6 +341,54 @@ struct RawRun {
     trace: Option<Vec<usize>>,
     optimum: Option<OptimumSetting>,
     control: Option<ControlPolicy>,
+    population: Option<RawPopulation>,
+    channel: Option<Channel>,
+    averaging: Option<Averaging>,
+}
+
+/// `population = { leave = [{ step, agents }], join = [{ step, agents }] }` or
+/// `population = { random = { initial, arrival_rate, mean_lifetime, cap, seed } }`.
+#[derive(Debug, Default, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPopulation {
+    #[serde(default)]
+    leave: Vec<RawChange>,
+    #[serde(default)]
+    join: Vec<RawChange>,
+    random: Option<RandomChurn>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawChange {
+    step: u64,
+    agents: Vec<usize>,
+}
+
+impl RawPopulation {
+    fn schedule(&self, n: usize, steps: u64) -> Result<PopulationSchedule> {
+        if let Some(random) = &self.random {
+            if !(self.leave.is_empty() && self.join.is_empty()) {
+                return Err(AimdError::parameter(
+                    "population.random",
+                    "given with leave/join lists",
+                    "either explicit leave/join lists or random, not both",
+                ));
+            }
+            return random.schedule(n, steps);
+        }
+        let mut changes = Vec::new();
+        for (list, kind) in [(&self.leave, ChangeKind::Leave), (&self.join, ChangeKind::Join)] {
+            for c in list {
+                changes.extend(c.agents.iter().map(|&agent| PopulationChange {
+                    step: c.step,
+                    agent,
+                    kind,
+                }));
+            }
+        }
+        Ok(PopulationSchedule::from_changes(changes))
+    }
 }
 
 /// Default number of steps of a run that sets none.
@@ -375,6 +432,20 @@ fn resolve(run: &RawRun, defaults: &RawRun, prefix: &str, n: usize) -> Result<Na
     if let Some(control) = run.control.as_ref().or(defaults.control.as_ref()) {
         config.control = control.clone();
     }
+    if let Some(channel) = run.channel.as_ref().or(defaults.channel.as_ref()) {
+        config.channel = channel.clone();
+    }
+    if let Some(averaging) = run.averaging.or(defaults.averaging) {
+        config.averaging = averaging;
+    }
+    if let Some(population) = run.population.as_ref().or(defaults.population.as_ref()) {
+        let p = path("population", run.population.is_some(), defaults.population.is_some());
+        config.population = population.schedule(n, steps).map_err(|e| {
+            rename(e, |name| {
+                format!("{}.{}", p, name.strip_prefix("population.").unwrap_or(name))
+            })
+        })?;
+    }
     config.validate(n).map_err(|e| {
         rename(e, |name| {
             let field = name.split(['[', '.']).next().unwrap_or(name);
@@ -384,6 +455,9 @@ fn resolve(run: &RawRun, defaults: &RawRun, prefix: &str, n: usize) -> Result<Na
                 "record_every" => (run.record_every.is_some(), defaults.record_every.is_some()),
                 "trace" => (run.trace.is_some(), defaults.trace.is_some()),
                 "control" => (run.control.is_some(), defaults.control.is_some()),
+                "population" => (run.population.is_some(), defaults.population.is_some()),
+                "channel" => (run.channel.is_some(), defaults.channel.is_some()),
+                "averaging" => (run.averaging.is_some(), defaults.averaging.is_some()),
                 _ => (true, false),
             };
             path(name, in_run, in_defaults)
@@ -648,7 +722,10 @@ gamma_norm = 0.011111111111111112
 
     #[test]
     fn control_policy_per_run_or_from_defaults_with_key_paths() {
+        use crate::averaging::Averaging;
+        use crate::channel::Channel;
         use crate::controller::ControlPolicy;
+        use crate::population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChurn};
         let file = parse(&with_agents(
             "[defaults]\ncontrol = { policy = \"integral\", gain = 0.01 }\n\
              [[runs]]\nname = \"a\"\n\
@@ -701,6 +778,75 @@ gamma_norm = 0.011111111111111112
             let text = with_agents(&format!("[[runs]]\n{bad}\n"));
             let e = err(&text);
             assert!(e.contains(&at(&text, "control")), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn population_channel_and_averaging_per_run() {
+        use crate::{ChangeKind, Channel, ExtraDelay, Loss};
+        let file = parse(&with_agents(
+            "[defaults]\nsteps = 1000\nchannel = { loss = { model = \"independent\", p = 0.1 } }\n\
+             [[runs]]\nname = \"churn\"\npopulation = { leave = [{ step = 500, agents = [1, 2] }], join = [{ step = 700, agents = [3] }] }\n\
+             averaging = { kind = \"window\", steps = 200 }\n\
+             [[runs]]\nname = \"random\"\npopulation = { random = { initial = 40, arrival_rate = 0.05, mean_lifetime = 300.0, cap = 60, seed = 2 } }\n\
+             channel = { loss = { model = \"gilbert_elliott\", good_to_bad = 0.1, bad_to_good = 0.3, loss_good = 0.0, loss_bad = 0.5 }, extra_delay = { model = \"uniform\", max = 3 } }\n\
+             averaging = { kind = \"exponential\", weight = 0.01 }\n",
+        ))
+        .unwrap();
+        let churn = &file.runs[0].config;
+        assert_eq!(churn.population.absent_at_start, vec![3]);
+        assert_eq!(churn.population.changes.len(), 3);
+        assert!(
+            churn
+                .population
+                .changes
+                .iter()
+                .any(|c| c.agent == 3 && c.kind == ChangeKind::Join && c.step == 700)
+        );
+        assert_eq!(churn.channel.loss, Loss::Independent { p: 0.1 });
+        assert_eq!(churn.averaging, Averaging::Window { steps: 200 });
+        let random = &file.runs[1].config;
+        assert_eq!(random.population.absent_at_start, (40..60).collect::<Vec<_>>());
+        assert!(!random.population.changes.is_empty());
+        assert_eq!(random.channel.extra_delay, ExtraDelay::Uniform { max: 3 });
+        assert_eq!(random.averaging, Averaging::Exponential { weight: 0.01 });
+        let plain = parse(&with_agents("")).unwrap();
+        assert_eq!(plain.runs[0].config.channel, Channel::default());
+        assert_eq!(plain.runs[0].config.averaging, Averaging::Full);
+
+        let e = err(&with_agents(
+            "[[runs]]\npopulation = { leave = [{ step = 5, agents = [60] }] }\n",
+        ));
+        assert_eq!(
+            e,
+            "runs[0].population.changes[0].agent = 60 is out of range: expected an agent index in 0..60"
+        );
+        let e = err(&with_agents(
+            "[defaults]\nchannel = { loss = { model = \"independent\", p = 2 } }\n",
+        ));
+        assert_eq!(
+            e,
+            "defaults.channel.loss.p = 2 is out of range: expected a probability in [0, 1]"
+        );
+        let e = err(&with_agents("[[runs]]\naveraging = { kind = \"window\", steps = 0 }\n"));
+        assert!(e.starts_with("runs[0].averaging.steps = 0 is out of range"), "{e}");
+        let e = err(&with_agents(
+            "[[runs]]\npopulation = { random = { initial = 10, arrival_rate = 0.1, mean_lifetime = 5.0, cap = 70 } }\n",
+        ));
+        assert!(
+            e.starts_with("runs[0].population.random.cap = 70 is out of range"),
+            "{e}"
+        );
+        for bad in [
+            "population = { leave = [{ step = 5, agent = [1] }] }",
+            "channel = { loss = { model = \"burst\" } }",
+            "channel = { lose = { model = \"independent\", p = 0.1 } }",
+            "averaging = { kind = \"window\", step = 5 }",
+        ] {
+            let text = with_agents(&format!("[[runs]]\n{bad}\n"));
+            let e = err(&text);
+            let key = bad.split(' ').next().unwrap();
+            assert!(e.contains(&at(&text, key)), "{bad}: {e}");
         }
     }
 }
