@@ -478,7 +478,14 @@ fn ctrl_c_writes_partial_results_and_exits_130() {
 fn beyond_the_paper_options_run_from_toml_and_match_the_core() {
     let out = tempfile::tempdir().unwrap();
     let path = repo("tests/data/beyond.toml");
-    cli().arg("run").arg(&path).arg("--out").arg(out.path()).arg("--quiet").assert().success();
+    cli()
+        .arg("run")
+        .arg(&path)
+        .arg("--out")
+        .arg(out.path())
+        .arg("--quiet")
+        .assert()
+        .success();
     let file = ScenarioFile::from_path(&path).unwrap();
     for (k, run) in file.runs.iter().enumerate() {
         let r = in_process(&file, k, None);
