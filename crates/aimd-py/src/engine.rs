@@ -62,7 +62,7 @@ impl PyEngine {
 #[pymethods]
 impl PyEngine {
     #[new]
-    #[pyo3(signature = (scenario, algorithm = None, *, seed = None, delay = None, threads = None, control = None))]
+    #[pyo3(signature = (scenario, algorithm = None, *, seed = None, delay = None, threads = None, control = None, population = None, channel = None, averaging = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -72,6 +72,9 @@ impl PyEngine {
         delay: Option<Bound<'_, PyAny>>,
         threads: Option<Bound<'_, PyAny>>,
         control: Option<Bound<'_, PyAny>>,
+        population: Option<Bound<'_, PyAny>>,
+        channel: Option<Bound<'_, PyAny>>,
+        averaging: Option<Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let s = scenario.get();
         let args = ConfigArgs {
@@ -82,8 +85,10 @@ impl PyEngine {
             record_every: None,
             trace: None,
             threads: threads.as_ref(),
-            population: None,
+            population: population.as_ref(),
             control: control.as_ref(),
+            channel: channel.as_ref(),
+            averaging: averaging.as_ref(),
         };
         let mut config = args.build(py, None, s.inner.n_agents())?;
         config.optimum = None;

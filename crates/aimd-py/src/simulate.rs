@@ -79,6 +79,40 @@ pub struct ConfigArgs<'a, 'py> {
     pub threads: Option<&'a Bound<'py, PyAny>>,
     pub population: Option<&'a Bound<'py, PyAny>>,
     pub control: Option<&'a Bound<'py, PyAny>>,
+    pub channel: Option<&'a Bound<'py, PyAny>>,
+    pub averaging: Option<&'a Bound<'py, PyAny>>,
+}
+
+/// Reads a dict (or a string naming a unit variant) into a core option through its serde
+/// form, the same shape as the TOML keys: `channel={"loss": {"model": "independent", "p": 0.1}}`,
+/// `averaging={"kind": "window", "steps": 500}` or `averaging="full"`.
+fn from_dict<T: serde::de::DeserializeOwned>(
+    py: Python<'_>,
+    v: &Bound<'_, PyAny>,
+    what: &str,
+    tag: &str,
+) -> PyResult<T> {
+    let v = if v.is_instance_of::<PyString>() {
+        let d = pyo3::types::PyDict::new(py);
+        d.set_item(tag, v)?;
+        d.into_any()
+    } else {
+        v.clone()
+    };
+    let text: String = py
+        .import("json")?
+        .call_method1("dumps", (&v,))
+        .map_err(|_| {
+            scenario_err(
+                py,
+                format!(
+                    "{what} must be a dict of numbers and strings, got {}",
+                    v.repr().map(|r| r.to_string()).unwrap_or_default()
+                ),
+            )
+        })?
+        .extract()?;
+    serde_json::from_str(&text).map_err(|e| scenario_err(py, format!("{what}: {e}")))
 }
 
 /// `control=None | "fixed" | {"policy": "integral", "gain": g, "min_threshold": lo,
@@ -266,6 +300,20 @@ impl ConfigArgs<'_, '_> {
         if let Some(p) = self.population {
             c.population = population_schedule(py, p)?;
         }
+        if let Some(v) = self.channel {
+            c.channel = if v.is_none() {
+                aimd_core::Channel::default()
+            } else {
+                from_dict(py, v, "channel", "loss")?
+            };
+        }
+        if let Some(v) = self.averaging {
+            c.averaging = if v.is_none() {
+                aimd_core::Averaging::default()
+            } else {
+                from_dict(py, v, "averaging", "kind")?
+            };
+        }
         if let Some(p) = self.control {
             c.control = control_policy(py, p)?;
         }
@@ -344,6 +392,10 @@ pub struct PyResult_ {
     /// Clamped ``lambda`` evaluations per resource, ``(m,)`` int64.
     #[pyo3(get)]
     lambda_clamped: Py<PyAny>,
+    /// Event bits the agents missed per resource, ``(m,)`` int64 (agent-steps; 0 on a
+    /// perfect channel).
+    #[pyo3(get)]
+    bits_lost: Py<PyAny>,
     /// Final demands ``x(K)``, ``(n, m)``.
     #[pyo3(get)]
     demand: Py<PyAny>,
@@ -494,6 +546,7 @@ pub fn convert(
         thresholds,
         events: arrays::counts(py, &r.events)?,
         lambda_clamped: arrays::counts(py, &r.lambda_clamped)?,
+        bits_lost: arrays::counts(py, &r.bits_lost)?,
         demand: arrays::column_major(py, r.demand, n, m)?,
         average: arrays::column_major(py, r.average, n, m)?,
         gradient: arrays::column_major(py, r.gradient, n, m)?,
@@ -540,6 +593,14 @@ pub fn convert(
 ///         "min_threshold": 0.5, "max_threshold": 1.0}`` (bounds optional, defaults shown):
 ///         each step ``gamma_j -= gain * (total_j - C_j) / C_j``, clamped into the bounds,
 ///         still one bit per resource per step. See ``docs/python.md``.
+///     channel: a lossy, late channel, as a dict like the TOML key: ``{"loss": {"model":
+///         "independent", "p": 0.1}}``, ``{"loss": {"model": "gilbert_elliott", "good_to_bad":
+///         0.05, "bad_to_good": 0.2, "loss_good": 0.01, "loss_bad": 0.5}}``, ``{"extra_delay":
+///         {"model": "uniform", "max": 3}}`` or ``{"extra_delay": {"model": "per_agent",
+///         "steps": [...]}}`` (both keys optional; default: a perfect channel). Only event bits
+///         can be missed; ``result.bits_lost`` counts them.
+///     averaging: the agents' running average: ``"full"`` (default, the paper's),
+///         ``{"kind": "window", "steps": W}`` or ``{"kind": "exponential", "weight": w}``.
 ///
 /// Raises:
 ///     ScenarioError: a bad argument (the message names it).
@@ -555,7 +616,7 @@ pub fn convert(
 ///     True
 #[pyfunction]
 #[pyo3(signature = (scenario, algorithm = None, *, steps = None, seed = None, delay = None,
-    record_every = None, trace = None, threads = None, optimum = None, run = None, population = None, control = None))]
+    record_every = None, trace = None, threads = None, optimum = None, run = None, population = None, control = None, channel = None, averaging = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate(
     py: Python<'_>,
@@ -571,6 +632,8 @@ pub fn simulate(
     run: Option<Bound<'_, PyAny>>,
     population: Option<Bound<'_, PyAny>>,
     control: Option<Bound<'_, PyAny>>,
+    channel: Option<Bound<'_, PyAny>>,
+    averaging: Option<Bound<'_, PyAny>>,
 ) -> PyResult<PyResult_> {
     let n = scenario.inner.n_agents();
     let m = scenario.inner.n_resources();
@@ -590,6 +653,8 @@ pub fn simulate(
         threads: threads.as_ref(),
         population: population.as_ref(),
         control: control.as_ref(),
+        channel: channel.as_ref(),
+        averaging: averaging.as_ref(),
     };
     let mut config = args.build(py, base, n)?;
     let mut given: Option<Py<PyOptimum>> = None;

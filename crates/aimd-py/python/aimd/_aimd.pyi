@@ -204,6 +204,8 @@ class SimulationResult:
     @property
     def lambda_clamped(self) -> _IntArray: ...
     @property
+    def bits_lost(self) -> _IntArray: ...
+    @property
     def demand(self) -> _FloatArray: ...
     @property
     def average(self) -> _FloatArray: ...
@@ -238,6 +240,9 @@ class Engine:
         delay: Optional[int] = None,
         threads: Optional[int] = None,
         control: _Control = None,
+        population: Optional[Sequence[Tuple[int, int, Literal["join", "leave"]]]] = None,
+        channel: Optional[Dict[str, Any]] = None,
+        averaging: Union[None, Literal["full"], Dict[str, Any]] = None,
     ) -> Engine: ...
     def step(self, k: int = 1) -> int: ...
     @property
@@ -276,6 +281,8 @@ def simulate(
     run: Union[None, str, Run] = None,
     population: Optional[Sequence[Tuple[int, int, Literal["join", "leave"]]]] = None,
     control: _Control = None,
+    channel: Optional[Dict[str, Any]] = None,
+    averaging: Union[None, Literal["full"], Dict[str, Any]] = None,
 ) -> SimulationResult: ...
 def optimum(
     scenario: Scenario,
