@@ -298,7 +298,23 @@ impl ConfigArgs<'_, '_> {
             };
         }
         if let Some(p) = self.population {
-            c.population = population_schedule(py, p)?;
+            c.population = if let Ok(d) = p.cast::<pyo3::types::PyDict>() {
+                // {"random": {"initial", "arrival_rate", "mean_lifetime", "cap", "seed"}}
+                let keys: Vec<String> = d.keys().extract()?;
+                let random = match (keys.as_slice(), d.get_item("random")?) {
+                    ([only], Some(r)) if only == "random" => r,
+                    _ => {
+                        return Err(scenario_err(
+                            py,
+                            format!("population as a dict must be {{\"random\": {{...}}}}, got keys {keys:?}"),
+                        ));
+                    }
+                };
+                let churn: aimd_core::RandomChurn = from_dict(py, &random, "population.random", "initial")?;
+                churn.schedule(n, c.steps).map_err(|e| to_py(py, e, None))?
+            } else {
+                population_schedule(py, p)?
+            };
         }
         if let Some(v) = self.channel {
             c.channel = if v.is_none() {
@@ -586,7 +602,10 @@ pub fn convert(
 ///         leaving agent's demand is released at once and it drops out of every metric; a
 ///         joining agent starts from zero and averages over its own life; the distance
 ///         metrics use the optimum of the agents participating at each recorded step.
-///         Example: ``population=[(15_000, i, "leave") for i in range(0, 60, 4)]``.
+///         Example: ``population=[(15_000, i, "leave") for i in range(0, 60, 4)]``. Or
+///         random churn drawn from its own seed: ``population={"random": {"initial": 40,
+///         "arrival_rate": 0.05, "mean_lifetime": 2000.0, "cap": 60, "seed": 1}}`` (Poisson
+///         arrivals, exponential lifetimes, at most ``cap`` present).
 ///     control: how the control unit sets its thresholds: ``None`` or ``"fixed"`` (the
 ///         resources' ``gamma_j``, the paper), or the integral controller that holds the
 ///         long-run average total demand at capacity, ``{"policy": "integral", "gain": 0.01,

@@ -44,3 +44,15 @@ def test_bad_population_names_the_entry(paper):
         aimd.simulate(paper, steps=10, population=[(5, 60, "leave")])
     with pytest.raises(aimd.ScenarioError, match=r"population\[0\] must be"):
         aimd.simulate(paper, steps=10, population=[(5, "x")])
+
+
+def test_random_churn_from_a_dict(paper):
+    churn = {"random": {"initial": 40, "arrival_rate": 0.05, "mean_lifetime": 800.0, "cap": 60, "seed": 3}}
+    a = aimd.simulate(paper, "deterministic", steps=3000, record_every=100, population=churn)
+    b = aimd.simulate(paper, "deterministic", steps=3000, record_every=100, population=churn)
+    assert np.array_equal(a.average, b.average)
+    assert np.any(a.demand[40:].sum(axis=1) > 0)  # some of the 20 absent agents arrived
+    with pytest.raises(aimd.ScenarioError, match=r"population\.random\.cap = 70"):
+        aimd.simulate(paper, steps=10, population={"random": {**churn["random"], "cap": 70}})
+    with pytest.raises(aimd.ScenarioError, match=r"must be \{\"random\""):
+        aimd.simulate(paper, steps=10, population={"leave": []})

@@ -240,7 +240,7 @@ class Engine:
         delay: Optional[int] = None,
         threads: Optional[int] = None,
         control: _Control = None,
-        population: Optional[Sequence[Tuple[int, int, Literal["join", "leave"]]]] = None,
+        population: Union[None, Sequence[Tuple[int, int, Literal["join", "leave"]]], Dict[str, Any]] = None,
         channel: Optional[Dict[str, Any]] = None,
         averaging: Union[None, Literal["full"], Dict[str, Any]] = None,
     ) -> Engine: ...
@@ -279,7 +279,7 @@ def simulate(
     threads: Optional[int] = None,
     optimum: Union[None, bool, _MethodName, Optimum] = None,
     run: Union[None, str, Run] = None,
-    population: Optional[Sequence[Tuple[int, int, Literal["join", "leave"]]]] = None,
+    population: Union[None, Sequence[Tuple[int, int, Literal["join", "leave"]]], Dict[str, Any]] = None,
     control: _Control = None,
     channel: Optional[Dict[str, Any]] = None,
     averaging: Union[None, Literal["full"], Dict[str, Any]] = None,
