@@ -247,6 +247,7 @@ impl ColumnJob<'_> {
         }
     }
 
+    #[inline(always)]
     fn chunk_averaged<C: Clock>(&self, c: usize, x: &mut [f64], xbar: &mut [f64], clock: C) -> ChunkOut {
         match self.averaging {
             Averaging::Full => self.chunk_with(c, x, xbar, clock),
@@ -264,6 +265,7 @@ impl ColumnJob<'_> {
 
     /// The raw scaling factors of the chunk's agents at their current averages: computed into
     /// `buf` for separable costs, read from the precomputed buffer otherwise.
+    #[inline(always)]
     fn lambdas<'s>(&'s self, lo: usize, xbar: &[f64], buf: &'s mut [f64]) -> Result<&'s [f64], ChunkOut> {
         let len = buf.len();
         match (self.separable, self.lambda_col) {
@@ -504,20 +506,24 @@ impl Engine {
         let bits = self.control.observe(&self.totals);
         self.signal.transmit(bits);
         self.acting.copy_from_slice(self.signal.deliver());
-        // Which resources' events some agent may hear this step (all of them hear `acting`
-        // on a perfect channel; late agents hear older bits).
-        self.heard.copy_from_slice(&self.acting);
         if let Some(ch) = &mut self.channel {
             ch.advance_links(self.k);
-            for e in 1..=ch.max_extra {
-                for (h, &b) in self.heard.iter_mut().zip(self.signal.deliver_late(e)) {
-                    *h |= b;
+        }
+        // Costs that couple resources need their scaling factors before any column moves:
+        // for every resource whose events some agent may hear this step (all agents hear
+        // `acting` on a perfect channel; late agents hear older bits).
+        if !self.lambda_buf.is_empty() && self.algorithm != Algorithm::Classic {
+            self.heard.copy_from_slice(&self.acting);
+            if let Some(ch) = &self.channel {
+                for e in 1..=ch.max_extra {
+                    for (h, &b) in self.heard.iter_mut().zip(self.signal.deliver_late(e)) {
+                        *h |= b;
+                    }
                 }
             }
-        }
-        let needs_lambda = self.algorithm != Algorithm::Classic && self.heard.iter().any(|&b| b);
-        if needs_lambda && !self.lambda_buf.is_empty() {
-            self.precompute_lambda()?;
+            if self.heard.iter().any(|&b| b) {
+                self.precompute_lambda()?;
+            }
         }
         for j in 0..self.m {
             self.column_pass(j)?;
@@ -674,6 +680,7 @@ impl Engine {
     /// control unit observes next (and any record of step `k`) already has them: a leaving
     /// agent's demand is released (the totals drop at once), a joining agent starts from
     /// zero with a fresh average.
+    #[inline]
     fn apply_population_changes(&mut self) {
         let (n, k) = (self.n, self.k);
         let Some(ch) = self.churn.as_mut() else { return };
