@@ -48,7 +48,8 @@ def series(r: aimd.SimulationResult) -> dict:
     excess = ts["sum_average"].reshape(-1, m) / r.capacities - 1.0
     dist = ts["mean_rel_distance"].reshape(-1, m)
     ratio = ts["cost_ratio"].reshape(-1, m)[:, 0]
-    return {"step": steps, "excess": excess, "distance": dist.mean(axis=1), "ratio": ratio}
+    bits = float(r.events.sum()) / (m * r.steps)
+    return {"step": steps, "excess": excess, "distance": dist.mean(axis=1), "ratio": ratio, "bits": bits}
 
 
 def run_all(seed: int, algorithm: str) -> dict:
@@ -133,14 +134,15 @@ def rng(v: np.ndarray, fmt: str) -> str:
     return lo if lo == hi else f"{lo}-{hi}"
 
 
-def final(s: dict) -> tuple[float, float, float]:
-    return float(np.abs(s["excess"][-1]).max()), float(s["distance"][-1]), float(s["ratio"][-1])
+def final(s: dict) -> tuple[float, float, float, float]:
+    return float(np.abs(s["excess"][-1]).max()), float(s["distance"][-1]), float(s["ratio"][-1]), s["bits"]
 
 
 def table(all_runs: dict) -> str:
     lines = [
-        "| algorithm | policy | worst \\|sum of averages / C - 1\\| | distance to optimum | cost ratio |",
-        "|---|---|---|---|---|",
+        "| algorithm | policy | worst \\|sum of averages / C - 1\\| | distance to optimum | cost ratio "
+        "| one-bits per resource per step |",
+        "|---|---|---|---|---|---|",
     ]
     for algorithm, per_seed in all_runs.items():
         keys = ["gamma = 1", "best fixed", "integral, bounds [0.5, 1]", "integral, bounds [0.5, 1.05]"]
@@ -155,7 +157,7 @@ def table(all_runs: dict) -> str:
                 label = "best fixed gamma (" + ", ".join(str(r["_best"]) for r in per_seed) + ")"
             lines.append(
                 f"| {algorithm} | {label} | {rng(100 * v[:, 0], '.2f')}% "
-                f"| {rng(v[:, 1], '.4f')} | {rng(v[:, 2], '.4f')} |"
+                f"| {rng(v[:, 1], '.4f')} | {rng(v[:, 2], '.4f')} | {rng(v[:, 3], '.3f')} |"
             )
     return "\n".join(lines)
 
@@ -214,7 +216,9 @@ controller is serial and deterministic).
 ## On the paper's scenario
 
 After {steps:,} steps, over agent draws {seeds} (S-AIMD with the same seeds for its draws),
-ranges over the draws:
+ranges over the draws ("distance" is the mean over resources of
+`sum_i |xbar_ij - x*_ij| / sum_i x*_ij`; the last column is the communication cost, the
+bits the control unit sent divided by `m K`):
 
 {table}
 
@@ -223,6 +227,8 @@ The best fixed `gamma` is chosen per draw, with hindsight, as the common thresho
 that remains under the controller is that of the averages' shares, not of their sums: the
 overshoot no longer adds to it. For S-AIMD the distance is dominated by its random draws, so
 holding capacity improves it less; the sums and the cost ratio improve as much as for D-AIMD.
+The communication cost barely moves (last column: about 1% more one-bits than with
+`gamma = 1`, as many as with the best fixed `gamma`).
 
 The finding is asserted on 10,000-step runs in `crates/aimd-core/tests/controller.rs`
 (`integral_controller_holds_capacity_on_the_paper_scenario`: D-AIMD on 4 draws and S-AIMD on 4
