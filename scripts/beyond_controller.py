@@ -231,8 +231,8 @@ The communication cost barely moves (last column: about 1% more one-bits than wi
 `gamma = 1`, as many as with the best fixed `gamma`).
 
 The finding is asserted on 10,000-step runs in `crates/aimd-core/tests/controller.rs`
-(`integral_controller_holds_capacity_on_the_paper_scenario`: D-AIMD on 4 draws and S-AIMD on 4
-more, worst excess above 0.5% with `gamma = 1` and below 0.3% with the controller, cost-ratio
+(`integral_controller_holds_capacity_on_the_paper_scenario`: D-AIMD on 4 draws with the
+default bounds and S-AIMD on 4 more with `max_threshold = 1.05`, worst excess above 0.5% with `gamma = 1` and below 0.3% with the controller, cost-ratio
 gap at least 4 times smaller, D-AIMD distance at least 20% smaller;
 `controller_beats_the_best_common_fixed_threshold`) and from Python in
 `crates/aimd-py/tests/test_control.py`.
