@@ -7,7 +7,7 @@ installs the module from this checkout), or with any environment that has ``aimd
 
     python scripts/beyond.py [--out docs/beyond] [--seeds 1,2,3,4,5,6,7,8]
 
-It takes well under a minute. The controller study (``docs/beyond/controller.md``) is made by
+It takes about 25 s. The controller study (``docs/beyond/controller.md``) is made by
 ``scripts/beyond_controller.py``; this page links to it and quotes its takeaway.
 
 What is measured (every number on the page is computed here):
@@ -290,7 +290,9 @@ def write_page(out: pathlib.Path, seeds: list[int], c: dict[str, Any], p: dict[s
         "[controller.md](controller.md). The statements marked **Finding** are asserted, on shorter runs",
         "and several seeds, in `crates/aimd-py/tests/test_beyond_findings.py`.",
         "",
-        "Regenerate this page and its figures (well under a minute after the build) with",
+        "Regenerate this page, its figures and `numbers.json` (every number, per seed), and the",
+        "controller page, with one command (it makes its own `.venv-beyond`; about 25 s for this page",
+        "after the build, plus about a minute for the controller page; `--no-controller` skips that):",
         "",
         "    bash scripts/beyond.sh",
         "",

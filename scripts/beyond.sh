@@ -2,7 +2,7 @@
 # Beyond the paper (issue 8): regenerate docs/beyond/ (README.md, its figures, numbers.json and
 # the controller study controller.md + controller.png) from this checkout.
 # Needs only Rust (cargo) and Python 3 (>= 3.9) with venv; everything else is installed into
-# .venv-beyond (kept between runs; delete it to start afresh).
+# .venv-beyond (kept between runs; delete it to start afresh; AIMD_BEYOND_VENV=DIR picks another).
 #
 #   bash scripts/beyond.sh [--no-controller] [--out DIR] [--seeds 1,2,3,4,5,6,7,8]
 #
@@ -23,16 +23,17 @@ while [ $# -gt 0 ]; do
     shift
 done
 
-if [ ! -x .venv-beyond/bin/python ]; then
-    python3 -m venv .venv-beyond
-    .venv-beyond/bin/python -m pip install --quiet --upgrade pip
-    .venv-beyond/bin/python -m pip install --quiet "./crates/aimd-py[plot]"
+venv="${AIMD_BEYOND_VENV:-.venv-beyond}"
+if [ ! -x "$venv/bin/python" ]; then
+    python3 -m venv "$venv"
+    "$venv/bin/python" -m pip install --quiet --upgrade pip
+    "$venv/bin/python" -m pip install --quiet "./crates/aimd-py[plot]"
 else
     # Rebuild the module from this checkout, so the figures are always of the code in it.
-    .venv-beyond/bin/python -m pip install --quiet --force-reinstall --no-deps "./crates/aimd-py"
+    "$venv/bin/python" -m pip install --quiet --force-reinstall --no-deps "./crates/aimd-py"
 fi
 if [ "$controller" = 1 ]; then
     # The controller page first: beyond.py quotes its takeaway.
-    MPLBACKEND=Agg .venv-beyond/bin/python scripts/beyond_controller.py ${ctl_args[@]+"${ctl_args[@]}"}
+    MPLBACKEND=Agg "$venv/bin/python" scripts/beyond_controller.py ${ctl_args[@]+"${ctl_args[@]}"}
 fi
-MPLBACKEND=Agg .venv-beyond/bin/python scripts/beyond.py ${args[@]+"${args[@]}"}
+MPLBACKEND=Agg "$venv/bin/python" scripts/beyond.py ${args[@]+"${args[@]}"}
