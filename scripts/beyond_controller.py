@@ -6,7 +6,7 @@ paper's scenario (60 tourist agents, 30,000 steps), from the repository root:
     python3 -m venv .venv-beyond && .venv-beyond/bin/pip install "./crates/aimd-py[plot]"
     .venv-beyond/bin/python scripts/beyond_controller.py
 
-(about a minute). Policies compared, for D-AIMD (figure and table) and S-AIMD (table):
+(about 5 s here). Policies compared, for D-AIMD (figure and table) and S-AIMD (table):
 
 * ``gamma = 1``: the paper's control unit;
 * the best fixed ``gamma``: a common threshold for all resources, swept over ``SWEEP``, the
