@@ -18,7 +18,6 @@ import inspect
 import json
 import os
 import platform
-import statistics
 import sys
 from pathlib import Path
 from typing import Any, Callable
@@ -324,7 +323,8 @@ def table1(s: Any, repeats: int) -> list[dict[str, Any]]:
                 r = aimd.simulate(s, run=run, steps=k, record_every=k, trace=[], optimum=False)
                 times.append(r.wall_seconds)
             row[f"events_{tag}"] = r.events
-            row[f"seconds_{tag}"] = statistics.median(times)
+            # The fastest repetition: on a shared machine, load only ever adds time.
+            row[f"seconds_{tag}"] = min(times)
         out.append(row)
     return out
 
@@ -337,7 +337,7 @@ def table1_md(rows: list[dict[str, Any]], repeats: int) -> str:
         "`scenarios/paper.toml` (60 tourist agents, cost seed 1, S-AIMD seed 1, feedback delay 1).",
         "Each row is a separate run of that many steps from `x(0) = 0`; events are the 1-bits the",
         "control unit sent per resource (RAM, CPU, disk), `S_j(1) + ... + S_j(K)` (SPEC.md section 2).",
-        f"Our seconds are the engine's `wall_seconds` (steps only; no optimum, one record), median of {repeats}",
+        f"Our seconds are the engine's `wall_seconds` (steps only; no optimum, one record), fastest of {repeats}",
         "runs, on " + machine() + " (a machine shared with other jobs).",
         "The paper's: MATLAB-era code on an Intel Core i5-6500, 3.2 GHz, 8 GB. The paper has no D-AIMD",
         "row at 30,000 steps.",
@@ -786,7 +786,7 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default=str(ROOT / "docs" / "paper"), help="output directory (default docs/paper)")
     p.add_argument("--seeds", default="1,2,3,4,5", help="cost draws for the claims (default 1,2,3,4,5)")
-    p.add_argument("--repeats", type=int, default=5, help="timing repetitions per Table 1 cell (median)")
+    p.add_argument("--repeats", type=int, default=5, help="timing repetitions per Table 1 cell (the fastest is reported)")
     args = p.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
