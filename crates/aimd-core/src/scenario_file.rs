@@ -722,10 +722,7 @@ gamma_norm = 0.011111111111111112
 
     #[test]
     fn control_policy_per_run_or_from_defaults_with_key_paths() {
-        use crate::averaging::Averaging;
-        use crate::channel::Channel;
         use crate::controller::ControlPolicy;
-        use crate::population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChurn};
         let file = parse(&with_agents(
             "[defaults]\ncontrol = { policy = \"integral\", gain = 0.01 }\n\
              [[runs]]\nname = \"a\"\n\
