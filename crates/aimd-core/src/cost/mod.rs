@@ -8,7 +8,7 @@
 
 mod custom;
 mod polynomial;
-mod powers;
+pub(crate) mod powers;
 mod quadratic;
 mod terms_csv;
 mod tourist;

@@ -29,8 +29,9 @@ impl Exponent {
     }
 }
 
+/// `x^k` for an integer `k`, with the small powers as straight multiplications.
 #[inline(always)]
-fn powi(x: f64, k: u32) -> f64 {
+pub(crate) fn powi(x: f64, k: u32) -> f64 {
     match k {
         0 => 1.0,
         1 => x,

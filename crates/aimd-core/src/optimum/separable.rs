@@ -27,6 +27,7 @@
 //! The passes run on rayon in fixed chunks whose partial sums are added in chunk order,
 //! so the answer does not depend on the number of threads.
 
+use crate::cost::powers::powi;
 use crate::cost::{SeparablePolynomial, Term};
 use crate::error::{AimdError, Result};
 use rayon::prelude::*;
@@ -53,30 +54,6 @@ const MAX_INNER: u32 = 200;
 const MAX_OUTER: u32 = 200;
 /// Switch from power steps to Newton steps once `|g - mu| <= FAR * |mu - g(0)|`.
 const FAR: f64 = 0.2;
-
-/// `x^k` for small integer `k` without `powf`.
-#[inline(always)]
-fn powi(x: f64, k: u32) -> f64 {
-    match k {
-        0 => 1.0,
-        1 => x,
-        2 => x * x,
-        3 => x * x * x,
-        4 => {
-            let x2 = x * x;
-            x2 * x2
-        }
-        5 => {
-            let x2 = x * x;
-            x2 * x2 * x
-        }
-        6 => {
-            let x3 = x * x * x;
-            x3 * x3
-        }
-        _ => x.powi(k as i32),
-    }
-}
 
 /// The exponent `p - 2` of a term's second derivative, classified once.
 #[derive(Debug, Clone, Copy)]
