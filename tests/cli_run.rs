@@ -112,6 +112,7 @@ fn check_run(dir: &Path, file: &ScenarioFile, run: usize, r: &RunResult) {
             ("grad_spread", &ts.grad_spread),
             ("cost_average", &ts.cost_average),
             ("cost_demand", &ts.cost_demand),
+            ("threshold", &ts.threshold),
         ] {
             same(t.f(row, col), v[row], col);
         }

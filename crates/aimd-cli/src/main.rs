@@ -42,13 +42,14 @@ SCENARIO FILE (TOML; unknown keys are errors; full reference in docs/cli.md)
 
 OUTPUT, per run, in DIR/<run name>/ (DIR defaults to out/<scenario file stem>)
   summary.json     run, algorithm, steps, requested_steps, complete, agents, resources, events,
-                   lambda_clamped, wall_seconds, config, optimum {objective, method, prices, ...}
+                   lambda_clamped, bits_lost, wall_seconds, config, optimum {objective, method, prices, ...}
                    or null, final {step, mean_rel_distance[], max_abs_distance[], cost_ratio,
                    derivative_spread[], sum_average[], total_demand[], cost_average}
   timeseries.csv   one row per recorded step and resource: step,resource,total_demand,events,
                    sum_average,grad_min,grad_max,grad_mean,grad_std,grad_spread,
                    mean_rel_distance,max_abs_distance,cost_ratio,lambda_clamped,cost_average,
-                   cost_demand (distance columns empty without an optimum; costs repeat per resource)
+                   cost_demand,threshold (distance columns empty without an optimum; costs repeat
+                   per resource; threshold is gamma_j(k), moving under the integral controller)
   agents.csv       agent,resource,demand,average,gradient,optimum at the last step
   traces.csv       step,agent,resource,demand,average,gradient (only when agents are traced)
   Numbers read back exactly (shortest round-trip); NaN/inf are never written (empty cell or

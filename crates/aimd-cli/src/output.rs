@@ -121,6 +121,7 @@ pub fn write_timeseries(w: &mut dyn Write, result: &RunResult) -> io::Result<()>
                 "lambda_clamped" => row.int(ts.lambda_clamped[r])?,
                 "cost_average" => row.f(ts.cost_average[r])?,
                 "cost_demand" => row.f(ts.cost_demand[r])?,
+                "threshold" => row.f(ts.threshold[r])?,
                 // A column this version does not know: an empty cell keeps the table rectangular.
                 _ => row.s("")?,
             }

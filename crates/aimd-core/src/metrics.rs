@@ -49,6 +49,10 @@ pub struct Record {
     pub gradient: Vec<GradientStats>,
     /// Per resource, clamped `lambda` evaluations so far.
     pub lambda_clamped: Vec<u64>,
+    /// Per resource, the control unit's threshold factor `gamma_j` at this step (fixed, or
+    /// as the adaptive controller has moved it).
+    #[serde(default)]
+    pub threshold: Vec<f64>,
     /// Social cost of the averages, `sum_i f_i(xbar_i(k))`.
     pub cost_average: f64,
     /// Social cost of the current demands, `sum_i f_i(x_i(k))`.
@@ -233,7 +237,13 @@ fn block_metrics(inp: &RecordInput<'_>, b: usize) -> Result<BlockMetrics> {
 }
 
 /// Runs the record pass (the caller provides the thread pool context).
-pub(crate) fn record(inp: &RecordInput<'_>, total_demand: &[f64], events: &[u64], clamped: &[u64]) -> Result<Record> {
+pub(crate) fn record(
+    inp: &RecordInput<'_>,
+    total_demand: &[f64],
+    events: &[u64],
+    clamped: &[u64],
+    threshold: &[f64],
+) -> Result<Record> {
     let blocks = inp.n.div_ceil(inp.block);
     let parts: Vec<BlockMetrics> = if inp.cost.is_thread_safe() && blocks > 1 {
         (0..blocks)
@@ -273,6 +283,7 @@ pub(crate) fn record(inp: &RecordInput<'_>, total_demand: &[f64], events: &[u64]
         sum_average: sum_avg,
         gradient: grad.into_iter().map(Moments::stats).collect(),
         lambda_clamped: clamped.to_vec(),
+        threshold: threshold.to_vec(),
         cost_average: cost_avg,
         cost_demand: cost_dem,
         distance,

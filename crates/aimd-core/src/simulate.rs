@@ -209,7 +209,15 @@ pub fn record(engine: &Engine, optimum: Option<&Optimum>, optimum_cost: Option<f
         optimum: optimum.zip(optimum_cost).map(|(o, c)| (o.x.as_slice(), c)),
         active: engine.active(),
     };
-    engine.in_pool(|| metrics::record(&inp, engine.total_demand(), engine.events(), engine.lambda_clamped()))
+    engine.in_pool(|| {
+        metrics::record(
+            &inp,
+            engine.total_demand(),
+            engine.events(),
+            engine.lambda_clamped(),
+            engine.thresholds(),
+        )
+    })
 }
 
 /// Runs `config` on `scenario` to the end.

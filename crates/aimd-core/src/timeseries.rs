@@ -4,7 +4,7 @@
 use crate::metrics::Record;
 
 /// Column names, in file order.
-pub const TIMESERIES_COLUMNS: [&str; 16] = [
+pub const TIMESERIES_COLUMNS: [&str; 17] = [
     "step",
     "resource",
     "total_demand",
@@ -21,6 +21,7 @@ pub const TIMESERIES_COLUMNS: [&str; 16] = [
     "lambda_clamped",
     "cost_average",
     "cost_demand",
+    "threshold",
 ];
 
 /// Long-format columns built from a run's records. `resource` is the resource index;
@@ -60,6 +61,8 @@ pub struct Timeseries {
     pub cost_average: Vec<f64>,
     /// `sum_i f_i(x_i(k))`.
     pub cost_demand: Vec<f64>,
+    /// The control unit's threshold factor `gamma_j(k)`.
+    pub threshold: Vec<f64>,
 }
 
 impl Timeseries {
@@ -103,6 +106,7 @@ impl Timeseries {
                 t.lambda_clamped.push(r.lambda_clamped[j]);
                 t.cost_average.push(r.cost_average);
                 t.cost_demand.push(r.cost_demand);
+                t.threshold.push(r.threshold[j]);
             }
         }
         if with_distance {

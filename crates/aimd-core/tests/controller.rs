@@ -304,3 +304,27 @@ fn a_bound_above_one_holds_capacity_for_classic_aimd() {
         "classic: worst |excess| {ef} fixed, {eh} with the controller"
     );
 }
+
+#[test]
+fn records_carry_the_thresholds_the_control_unit_used() {
+    let s = Arc::new(Scenario::paper(2).unwrap());
+    let mut c = config(Algorithm::Deterministic, 3_000, 0, ControlPolicy::integral(GAIN));
+    c.record_every = 1_000;
+    c.optimum = None;
+    let r = simulate(&s, &c).unwrap();
+    let mut e = Engine::new(s.clone(), &c).unwrap();
+    for rec in &r.records {
+        while e.current_step() < rec.step {
+            e.step().unwrap();
+        }
+        assert_eq!(rec.threshold, e.thresholds(), "step {}", rec.step);
+    }
+    assert!(
+        r.last_record().unwrap().threshold.iter().all(|&g| g < 1.0),
+        "the controller lowered every gamma"
+    );
+    // With the fixed policy the column is the resources' threshold.
+    c.control = ControlPolicy::Fixed;
+    let fixed = simulate(&paper_with_threshold(2, 0.97), &c).unwrap();
+    assert!(fixed.records.iter().all(|rec| rec.threshold == vec![0.97; 3]));
+}

@@ -501,6 +501,7 @@ fn timeseries<'py>(py: Python<'py>, r: &RunResult) -> PyResult<Bound<'py, PyDict
             "lambda_clamped" => arrays::counts(py, &ts.lambda_clamped)?,
             "cost_average" => arrays::vector(py, ts.cost_average.clone())?,
             "cost_demand" => arrays::vector(py, ts.cost_demand.clone())?,
+            "threshold" => arrays::vector(py, ts.threshold.clone())?,
             other => {
                 return Err(pyo3::exceptions::PyRuntimeError::new_err(format!(
                     "internal error: unknown timeseries column {other:?}"
