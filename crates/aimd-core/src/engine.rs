@@ -18,6 +18,15 @@ use std::sync::Arc;
 /// costs more than the work. The chunking is the same either way, so are the results.
 const PARALLEL_MIN_AGENTS: usize = 16 * CHUNK;
 
+/// Runs `f` in the run's own thread pool when it has one (`threads` set), else in rayon's
+/// global pool.
+fn install<R: Send>(pool: Option<&rayon::ThreadPool>, f: impl FnOnce() -> R + Send) -> R {
+    match pool {
+        Some(p) => p.install(f),
+        None => f(),
+    }
+}
+
 thread_local! {
     /// Which agents of a chunk heard an event (faulty channel only).
     static EVENTS: std::cell::RefCell<Vec<bool>> = const { std::cell::RefCell::new(Vec::new()) };
@@ -353,13 +362,13 @@ impl ColumnJob<'_> {
                     let mut clamped = 0;
                     let mut out = if self.algorithm == Algorithm::Deterministic {
                         kernel::mixed(x, xbar, events, self.alpha_chunk(lo, len), clock, |i, xi| {
-                            let lam = kernel::clamp_counted(lambda[i], &mut clamped);
+                            let lam = kernel::clamp_lambda(lambda[i], &mut clamped);
                             (lam * beta_at(i) + 1.0 - lam) * xi
                         })
                     } else {
                         self.draws.fill_uniform(self.step, j, lo, u);
                         kernel::mixed(x, xbar, events, self.alpha_chunk(lo, len), clock, |i, xi| {
-                            let lam = kernel::clamp_counted(lambda[i], &mut clamped);
+                            let lam = kernel::clamp_lambda(lambda[i], &mut clamped);
                             if u[i] < lam { beta_at(i) * xi } else { xi }
                         })
                     };
@@ -536,13 +545,6 @@ impl Engine {
         Ok(())
     }
 
-    fn run_parallel<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
-        match &self.pool {
-            Some(p) => p.install(f),
-            None => f(),
-        }
-    }
-
     fn column_pass(&mut self, j: usize) -> Result<()> {
         let n = self.n;
         let scenario = &*self.scenario;
@@ -583,17 +585,14 @@ impl Engine {
         let xbar = &mut self.average[j * n..(j + 1) * n];
         let parts = &mut self.partials;
         if n >= PARALLEL_MIN_AGENTS {
-            let mut work = || {
+            let work = || {
                 x.par_chunks_mut(CHUNK)
                     .zip(xbar.par_chunks_mut(CHUNK))
                     .zip(parts.par_iter_mut())
                     .enumerate()
                     .for_each(|(c, ((x, a), out))| *out = job.chunk(c, x, a));
             };
-            match &self.pool {
-                Some(p) => p.install(work),
-                None => work(),
-            }
+            install(self.pool.as_deref(), work)
         } else {
             for (c, ((x, a), out)) in x
                 .chunks_mut(CHUNK)
@@ -650,7 +649,7 @@ impl Engine {
                 kernel::window_update(x, xbar, slot, sum, w, clock)
             }
         };
-        let mut work = || {
+        let work = || {
             x.par_chunks(CHUNK)
                 .zip(xbar.par_chunks_mut(CHUNK))
                 .zip(slot.par_chunks_mut(CHUNK))
@@ -659,10 +658,7 @@ impl Engine {
                 .for_each(|(c, (((x, a), s), t))| one(c, x, a, s, t));
         };
         if n >= PARALLEL_MIN_AGENTS {
-            match &self.pool {
-                Some(p) => p.install(work),
-                None => work(),
-            }
+            install(self.pool.as_deref(), work)
         } else {
             for (c, (((x, a), s), t)) in x
                 .chunks(CHUNK)
@@ -763,15 +759,12 @@ impl Engine {
         };
         let buf = &mut self.lambda_buf;
         if cost.is_thread_safe() && n >= PARALLEL_MIN_AGENTS {
-            let mut work = || {
+            let work = || {
                 buf.par_chunks_mut(block * m)
                     .enumerate()
                     .try_for_each(|(b, c)| one(b, c))
             };
-            match &self.pool {
-                Some(p) => p.install(work),
-                None => work(),
-            }
+            install(self.pool.as_deref(), work)
         } else {
             buf.chunks_mut(block * m).enumerate().try_for_each(|(b, c)| one(b, c))
         }
@@ -853,6 +846,6 @@ impl Engine {
     }
 
     pub(crate) fn in_pool<R: Send>(&self, f: impl FnOnce() -> R + Send) -> R {
-        self.run_parallel(f)
+        install(self.pool.as_deref(), f)
     }
 }

@@ -279,8 +279,9 @@ pub(crate) fn scaling_factors(
     }
 }
 
+/// `lambda` clamped into `[0, 1]`, counting every evaluation the clamp changed.
 #[inline(always)]
-fn clamp_lambda(raw: f64, clamped: &mut u64) -> f64 {
+pub(crate) fn clamp_lambda(raw: f64, clamped: &mut u64) -> f64 {
     let lam = raw.clamp(0.0, 1.0);
     // NaN compares unequal and is counted too; the finiteness check then stops the run.
     *clamped += u64::from(lam != raw);
@@ -359,11 +360,6 @@ pub(crate) fn mixed<A: Param, C: Clock>(
         settle(clock, i, &mut x[i], &mut xbar[i], xn);
     }
     finish(x, xbar, 0)
-}
-
-#[inline(always)]
-pub(crate) fn clamp_counted(raw: f64, clamped: &mut u64) -> f64 {
-    clamp_lambda(raw, clamped)
 }
 
 /// Classic AIMD decrease: `lambda = 1`, `x *= beta`.
