@@ -208,13 +208,12 @@ pub fn control_policy(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<aimd_cor
     }
 }
 
-/// `population=[(step, agent, "join" | "leave"), ...]`: an agent whose first change is a
-/// join is absent from step 0 until then.
+/// `population=[(step, agent, "join" | "leave"), ...]`: an agent whose first change (in step
+/// order) is a join is absent from step 0 until then.
 fn population_schedule(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<aimd_core::PopulationSchedule> {
     use aimd_core::{ChangeKind, PopulationChange, PopulationSchedule};
-    let mut schedule = PopulationSchedule::default();
     if v.is_none() {
-        return Ok(schedule);
+        return Ok(PopulationSchedule::default());
     }
     if v.is_instance_of::<PyString>() {
         return Err(scenario_err(
@@ -222,7 +221,7 @@ fn population_schedule(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<aimd_co
             "population must be a sequence of (step, agent, \"join\" | \"leave\") tuples, got str",
         ));
     }
-    let mut seen = std::collections::HashSet::new();
+    let mut changes = Vec::new();
     for (k, item) in v.try_iter()?.enumerate() {
         let item = item?;
         let (step, agent, kind): (u64, usize, String) = item.extract().map_err(|_| {
@@ -246,12 +245,10 @@ fn population_schedule(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<aimd_co
                 ));
             }
         };
-        if seen.insert(agent) && kind == ChangeKind::Join {
-            schedule.absent_at_start.push(agent);
-        }
-        schedule.changes.push(PopulationChange { step, agent, kind });
+        changes.push(PopulationChange { step, agent, kind });
     }
-    Ok(schedule)
+    // The same rule as the scenario file's lists: absent until a first (in step order) join.
+    Ok(PopulationSchedule::from_changes(changes))
 }
 
 impl ConfigArgs<'_, '_> {

@@ -56,3 +56,11 @@ def test_random_churn_from_a_dict(paper):
         aimd.simulate(paper, steps=10, population={"random": {**churn["random"], "cap": 70}})
     with pytest.raises(aimd.ScenarioError, match=r"must be \{\"random\""):
         aimd.simulate(paper, steps=10, population={"leave": []})
+
+
+def test_changes_may_be_given_in_any_order(paper):
+    ordered = [(500, 3, "join"), (1500, 3, "leave")]
+    a = aimd.simulate(paper, steps=2000, optimum=False, population=ordered)
+    b = aimd.simulate(paper, steps=2000, optimum=False, population=ordered[::-1])
+    assert np.array_equal(a.average, b.average)
+    assert a.demand[3].sum() == 0.0
