@@ -42,6 +42,7 @@ mod results;
 mod scenario;
 mod scenario_file;
 mod simulate;
+mod sweep;
 mod timeseries;
 
 pub use averaging::{Averaging, MAX_WINDOW};
@@ -62,6 +63,10 @@ pub use population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChu
 pub use resource::Resource;
 pub use results::{RunResult, Trace};
 pub use scenario::{Agents, Scenario};
-pub use scenario_file::{AgentSource, NamedRun, ScenarioFile, example_scenario};
+pub use scenario_file::{AgentSource, NamedRun, ScenarioFile, SweepSpec, example_scenario};
 pub use simulate::{Observer, Simulation, record, simulate};
+pub use sweep::{
+    ColumnKind, MAX_RUNS, SWEEP_SETTINGS, Sweep, SweepColumn, SweepMonitor, SweepResult, SweepRun, SweepTable,
+    SweepValue,
+};
 pub use timeseries::{TIMESERIES_COLUMNS, Timeseries};

@@ -35,6 +35,7 @@ use crate::error::{AimdError, Result};
 use crate::population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChurn};
 use crate::resource::Resource;
 use crate::scenario::{Agents, Scenario};
+use crate::sweep::{Sweep, SweepValue};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -72,6 +73,42 @@ pub struct ScenarioFile {
     pub runs: Vec<NamedRun>,
     /// Where the agents came from.
     pub agents: AgentSource,
+    /// The `[sweep]` table: when present, `runs` holds the one base run (from `[defaults]`)
+    /// the sweep varies.
+    pub sweep: Option<SweepSpec>,
+}
+
+/// A scenario file's `[sweep]` table: a grid (every combination, first key slowest) or a
+/// list of points, and optionally seeds (innermost).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SweepSpec {
+    /// The swept settings and their values, in file order (`grid = { threshold = [..] }`),
+    /// or the settings of the points.
+    pub columns: Vec<String>,
+    /// Grid: `values[c]` is column `c`'s list. Points: `values[p]` is point `p`'s row.
+    pub values: Vec<Vec<SweepValue>>,
+    /// Whether `values` are points rather than a grid.
+    pub is_points: bool,
+    /// `seeds = N` (seeds 0..N) or `seeds = [..]`.
+    pub seeds: Option<Vec<u64>>,
+}
+
+impl SweepSpec {
+    /// The sweep over `scenario` whose runs start from `base`.
+    pub fn build(&self, scenario: Arc<Scenario>, base: RunConfig) -> Result<Sweep> {
+        if self.is_points {
+            Sweep::points(
+                scenario,
+                base,
+                self.columns.clone(),
+                self.values.clone(),
+                self.seeds.clone(),
+            )
+        } else {
+            let grid = self.columns.iter().cloned().zip(self.values.iter().cloned()).collect();
+            Sweep::grid(scenario, base, grid, self.seeds.clone())
+        }
+    }
 }
 
 impl ScenarioFile {
@@ -136,10 +173,28 @@ impl ScenarioFile {
                 ));
             }
         }
+        let sweep = match raw.sweep {
+            None => None,
+            Some(sw) => {
+                if !raw.runs.is_empty() {
+                    return Err(AimdError::input(
+                        "sweep",
+                        "a file with [sweep] has no [[runs]]: its base run is [defaults], and the sweep varies \
+                         it (sweep `algorithm` to compare algorithms)",
+                    ));
+                }
+                let spec = sw.into_spec()?;
+                // Every run is checked now, so that `validate` reports what `run` would.
+                spec.build(scenario.clone(), runs[0].config.clone())?;
+                runs[0].name = "sweep".into();
+                Some(spec)
+            }
+        };
         Ok(ScenarioFile {
             scenario,
             runs,
             agents: source,
+            sweep,
         })
     }
 }
@@ -218,6 +273,116 @@ struct RawFile {
     defaults: RawRun,
     #[serde(default)]
     runs: Vec<RawRun>,
+    sweep: Option<RawSweep>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSweep {
+    grid: Option<Ordered<Vec<SweepValue>>>,
+    points: Option<Vec<Ordered<SweepValue>>>,
+    seeds: Option<RawSeeds>,
+}
+
+/// `seeds = 1000` (seeds 0 to 999) or `seeds = [1, 2, 3]`.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum RawSeeds {
+    Count(u64),
+    List(Vec<u64>),
+}
+
+/// A TOML table's entries in file order (toml's `preserve_order` keeps it): the grid's order is the
+/// order of the runs.
+#[derive(Debug)]
+struct Ordered<V>(Vec<(String, V)>);
+
+impl<'de, V: Deserialize<'de>> Deserialize<'de> for Ordered<V> {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        struct Visit<V>(std::marker::PhantomData<V>);
+        impl<'de, V: Deserialize<'de>> serde::de::Visitor<'de> for Visit<V> {
+            type Value = Ordered<V>;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("a table of settings")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> std::result::Result<Self::Value, A::Error> {
+                let mut out = Vec::new();
+                while let Some((k, v)) = map.next_entry::<String, V>()? {
+                    out.push((k, v));
+                }
+                Ok(Ordered(out))
+            }
+        }
+        d.deserialize_map(Visit(std::marker::PhantomData))
+    }
+}
+
+impl RawSweep {
+    fn into_spec(self) -> Result<SweepSpec> {
+        let seeds = self.seeds.map(|s| match s {
+            RawSeeds::Count(n) => (0..n).collect(),
+            RawSeeds::List(v) => v,
+        });
+        if seeds.as_ref().is_some_and(Vec::is_empty) {
+            return Err(AimdError::parameter("sweep.seeds", "0 seeds", "at least one seed"));
+        }
+        match (self.grid, self.points) {
+            (Some(_), Some(_)) => Err(AimdError::input("sweep", "give either `grid` or `points`, not both")),
+            (None, Some(points)) => {
+                let columns: Vec<String> = points
+                    .first()
+                    .map_or(Vec::new(), |p| p.0.iter().map(|(k, _)| k.clone()).collect());
+                let mut rows = Vec::with_capacity(points.len());
+                for (p, point) in points.into_iter().enumerate() {
+                    let mut row = Vec::with_capacity(columns.len());
+                    for c in &columns {
+                        let v = point.0.iter().find(|(k, _)| k == c).map(|(_, v)| v.clone());
+                        row.push(v.ok_or_else(|| {
+                            AimdError::input(
+                                format!("sweep.points[{p}]"),
+                                format!(
+                                    "sets no {c}: every point sets the same settings as the first ({})",
+                                    columns.join(", ")
+                                ),
+                            )
+                        })?);
+                    }
+                    if let Some((k, _)) = point.0.iter().find(|(k, _)| !columns.contains(k)) {
+                        return Err(AimdError::input(
+                            format!("sweep.points[{p}]"),
+                            format!(
+                                "sets {k}, which the first point does not ({}): every point sets the same settings",
+                                columns.join(", ")
+                            ),
+                        ));
+                    }
+                    rows.push(row);
+                }
+                Ok(SweepSpec {
+                    columns,
+                    values: rows,
+                    is_points: true,
+                    seeds,
+                })
+            }
+            (grid, None) => {
+                let grid = grid.map_or(Vec::new(), |g| g.0);
+                if grid.is_empty() && seeds.is_none() {
+                    return Err(AimdError::input(
+                        "sweep",
+                        "give `grid`, `points` or `seeds`: nothing to sweep",
+                    ));
+                }
+                let (columns, values) = grid.into_iter().unzip();
+                Ok(SweepSpec {
+                    columns,
+                    values,
+                    is_points: false,
+                    seeds,
+                })
+            }
+        }
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -845,5 +1010,56 @@ gamma_norm = 0.011111111111111112
             let key = bad.split(' ').next().unwrap();
             assert!(e.contains(&at(&text, key)), "{bad}: {e}");
         }
+    }
+
+    #[test]
+    fn a_sweep_table_keeps_the_grid_in_file_order() {
+        let f = parse(&with_agents(
+            "[defaults]\nsteps = 100\nalgorithm = \"stochastic\"\n\
+             [sweep]\nseeds = 3\ngrid = { threshold = [1.0, 0.98], delay = [1, 2], algorithm = [\"d-aimd\", \"s-aimd\"] }\n",
+        ))
+        .unwrap();
+        let spec = f.sweep.as_ref().unwrap();
+        assert_eq!(spec.columns, ["threshold", "delay", "algorithm"]);
+        assert_eq!(spec.seeds, Some(vec![0, 1, 2]));
+        assert_eq!(f.runs.len(), 1);
+        assert_eq!(f.runs[0].name, "sweep");
+        let sweep = spec.build(f.scenario.clone(), f.runs[0].config.clone()).unwrap();
+        assert_eq!(sweep.len(), 2 * 2 * 2 * 3);
+        assert_eq!(sweep.config(0).algorithm, Algorithm::Deterministic);
+        assert_eq!(sweep.config(3).algorithm, Algorithm::Stochastic);
+        assert_eq!((sweep.config(6).delay, sweep.config(6).steps), (2, 100));
+
+        let f = parse(&with_agents(
+            "[sweep]\nseeds = [4, 9]\npoints = [{ loss_rate = 0.1, delay = 2 }, { delay = 3, loss_rate = 0 }]\n",
+        ))
+        .unwrap();
+        let spec = f.sweep.unwrap();
+        assert!(spec.is_points);
+        assert_eq!(spec.columns, ["loss_rate", "delay"]);
+        assert_eq!(spec.values[1], [SweepValue::Int(0), SweepValue::Int(3)]);
+    }
+
+    #[test]
+    fn sweep_tables_are_checked_like_runs() {
+        let e = err(&with_agents("[[runs]]\n[sweep]\nseeds = 2\n"));
+        assert!(e.starts_with("sweep: a file with [sweep] has no [[runs]]"), "{e}");
+        let e = err(&with_agents("[sweep]\n"));
+        assert!(e.contains("nothing to sweep"), "{e}");
+        let e = err(&with_agents("[sweep]\ngrid = { threshold = [1.0, 2.0] }\n"));
+        assert!(
+            e.starts_with("sweep run 1 (threshold = 2): resources[0].threshold = 2 is out of range"),
+            "{e}"
+        );
+        let e = err(&with_agents("[sweep]\npoints = [{ delay = 1 }, { seed = 2 }]\n"));
+        assert!(e.starts_with("sweep.points[1]: sets no delay"), "{e}");
+        let text = with_agents("[sweep]\ngird = { delay = [1] }\n");
+        let e = err(&text);
+        assert!(
+            e.contains("unknown field `gird`") && e.contains(&at(&text, "gird")),
+            "{e}"
+        );
+        let e = err(&with_agents("[sweep]\nseeds = []\n"));
+        assert!(e.starts_with("sweep.seeds = 0 seeds is out of range"), "{e}");
     }
 }

@@ -117,6 +117,34 @@ impl Timeseries {
         t
     }
 
+    /// Appends `other`'s rows. The distance columns stay only when both have them (a
+    /// table without an optimum has none; appending to an empty table takes `other`'s).
+    pub fn append(&mut self, other: Timeseries) {
+        let was_empty = self.is_empty();
+        let keep = |mine: &mut Option<Vec<f64>>, theirs: Option<Vec<f64>>| match (was_empty, mine.as_mut(), theirs) {
+            (true, _, t) => *mine = t,
+            (false, Some(a), Some(b)) => a.extend(b),
+            (false, _, _) => *mine = None,
+        };
+        keep(&mut self.mean_rel_distance, other.mean_rel_distance);
+        keep(&mut self.max_abs_distance, other.max_abs_distance);
+        keep(&mut self.cost_ratio, other.cost_ratio);
+        self.step.extend(other.step);
+        self.resource.extend(other.resource);
+        self.total_demand.extend(other.total_demand);
+        self.events.extend(other.events);
+        self.sum_average.extend(other.sum_average);
+        self.grad_min.extend(other.grad_min);
+        self.grad_max.extend(other.grad_max);
+        self.grad_mean.extend(other.grad_mean);
+        self.grad_std.extend(other.grad_std);
+        self.grad_spread.extend(other.grad_spread);
+        self.lambda_clamped.extend(other.lambda_clamped);
+        self.cost_average.extend(other.cost_average);
+        self.cost_demand.extend(other.cost_demand);
+        self.threshold.extend(other.threshold);
+    }
+
     /// Number of rows.
     pub fn len(&self) -> usize {
         self.step.len()
