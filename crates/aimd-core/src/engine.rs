@@ -11,6 +11,7 @@ use crate::error::{AimdError, Result};
 use crate::kernel::{self, CHUNK, ChunkOut, Clock, Column, Ewma, Held, PerAgent, Shared, first_non_finite, lane_sum};
 use crate::population::{ChangeKind, PopulationChange};
 use crate::scenario::Scenario;
+use crate::window::{self, WindowState};
 use rayon::prelude::*;
 use std::sync::Arc;
 
@@ -81,15 +82,6 @@ pub struct Engine {
     averaging: Averaging,
     window: Option<WindowState>,
     failed: bool,
-}
-
-/// The sliding-window averages' memory: the last `w` demands of every agent and resource
-/// (`hist[(j*w + slot)*n + i]`) and their running sums (column-major).
-#[derive(Debug, Clone)]
-struct WindowState {
-    w: usize,
-    hist: Vec<f64>,
-    sum: Vec<f64>,
 }
 
 impl std::fmt::Debug for Engine {
@@ -487,11 +479,7 @@ impl Engine {
             bits_lost: vec![0; m],
             averaging: config.averaging,
             window: match config.averaging {
-                Averaging::Window { steps } => Some(WindowState {
-                    w: steps,
-                    hist: vec![0.0; m * steps * n],
-                    sum: vec![0.0; n * m],
-                }),
+                Averaging::Window { steps } => Some(WindowState::new(n, m, steps)),
                 _ => None,
             },
             failed: false,
@@ -630,14 +618,14 @@ impl Engine {
     fn window_pass(&mut self, j: usize) {
         let (n, k) = (self.n, self.k);
         let Some(win) = self.window.as_mut() else { return };
-        let slot_index = ((k + 1) % win.w as u64) as usize;
-        let slot = &mut win.hist[(j * win.w + slot_index) * n..(j * win.w + slot_index + 1) * n];
-        let sum = &mut win.sum[j * n..(j + 1) * n];
+        let w = win.len();
+        let slot = ((k + 1) % w as u64) as usize;
+        let (hist, back) = win.column(j);
         let x = &self.demand[j * n..(j + 1) * n];
         let xbar = &mut self.average[j * n..(j + 1) * n];
-        let (w, churn, kp1, kp2) = (win.w, self.churn.as_ref(), (k + 1) as f64, (k + 2) as f64);
-        let one = |c: usize, x: &[f64], xbar: &mut [f64], slot: &mut [f64], sum: &mut [f64]| match churn {
-            None => kernel::window_update(x, xbar, slot, sum, w, Shared { kp1, kp2 }),
+        let (churn, kp1, kp2) = (self.churn.as_ref(), (k + 1) as f64, (k + 2) as f64);
+        let one = |c: usize, x: &[f64], xbar: &mut [f64], back: &mut [f64], hist: &mut [f64]| match churn {
+            None => window::update(x, xbar, back, hist, w, slot, Shared { kp1, kp2 }),
             Some(ch) => {
                 let lo = c * CHUNK;
                 let len = x.len();
@@ -646,28 +634,30 @@ impl Engine {
                     born: &ch.born[lo..lo + len],
                     active: &ch.active[lo..lo + len],
                 };
-                kernel::window_update(x, xbar, slot, sum, w, clock)
+                window::update(x, xbar, back, hist, w, slot, clock)
             }
         };
+        // A chunk's whole window is one contiguous block of its history.
+        let block = CHUNK * w;
         let work = || {
             x.par_chunks(CHUNK)
                 .zip(xbar.par_chunks_mut(CHUNK))
-                .zip(slot.par_chunks_mut(CHUNK))
-                .zip(sum.par_chunks_mut(CHUNK))
+                .zip(back.par_chunks_mut(CHUNK))
+                .zip(hist.par_chunks_mut(block))
                 .enumerate()
-                .for_each(|(c, (((x, a), s), t))| one(c, x, a, s, t));
+                .for_each(|(c, (((x, a), b), h))| one(c, x, a, b, h));
         };
         if n >= PARALLEL_MIN_AGENTS {
             install(self.pool.as_deref(), work)
         } else {
-            for (c, (((x, a), s), t)) in x
+            for (c, (((x, a), b), h)) in x
                 .chunks(CHUNK)
                 .zip(xbar.chunks_mut(CHUNK))
-                .zip(slot.chunks_mut(CHUNK))
-                .zip(sum.chunks_mut(CHUNK))
+                .zip(back.chunks_mut(CHUNK))
+                .zip(hist.chunks_mut(block))
                 .enumerate()
             {
-                one(c, x, a, s, t);
+                one(c, x, a, b, h);
             }
         }
     }
@@ -693,9 +683,7 @@ impl Engine {
                         self.average[j * n + i] = 0.0;
                         if let Some(win) = self.window.as_mut() {
                             // A fresh window whose first sample is x(k) = 0.
-                            win.sum[j * n + i] = 0.0;
-                            let slot = (k % win.w as u64) as usize;
-                            win.hist[(j * win.w + slot) * n + i] = 0.0;
+                            win.restart(i, j, k);
                         }
                     }
                 }

@@ -141,32 +141,6 @@ impl<C: Clock> Clock for Held<C> {
     }
 }
 
-/// The sliding-window average of one chunk of one resource after its demands moved to
-/// `x(k+1)`: `slot` holds the values of `W` steps ago (overwritten with the new ones),
-/// `sum` the running window sums. `count(i)` is how many demands agent `i` has had.
-#[inline]
-pub(crate) fn window_update<C: Clock>(
-    x: &[f64],
-    xbar: &mut [f64],
-    slot: &mut [f64],
-    sum: &mut [f64],
-    window: usize,
-    clock: C,
-) {
-    let w = window as f64;
-    for i in 0..x.len() {
-        if !clock.active(i) {
-            continue;
-        }
-        // Samples x(born..=k+1): age + 2 of them, where factors() gives (age+1, age+2).
-        let (_, samples) = clock.factors(i);
-        let old = if samples > w { slot[i] } else { 0.0 };
-        sum[i] += x[i] - old;
-        slot[i] = x[i];
-        xbar[i] = sum[i] / samples.min(w);
-    }
-}
-
 /// A parameter that is common or per agent, decided at run time (the faulty-channel path,
 /// where a per-element branch is cheap next to the per-agent bits).
 #[derive(Debug, Clone, Copy)]

@@ -44,6 +44,7 @@ mod scenario_file;
 mod simulate;
 mod sweep;
 mod timeseries;
+mod window;
 
 pub use averaging::{Averaging, MAX_WINDOW};
 pub use channel::{Channel, ExtraDelay, Loss, MAX_EXTRA_DELAY};

@@ -3,6 +3,8 @@
 //! must be bit-identical, for every algorithm without randomness, every delay, with
 //! per-agent parameters, and through the non-separable (precomputed) path as well.
 
+mod common;
+
 use aimd_core::{
     Agents, Algorithm, Averaging, ChangeKind, Channel, Columns, ColumnsMut, Cost, CostModel, CustomCost, Engine,
     ExtraDelay, Gradient, Loss, PopulationChange, PopulationSchedule, Resource, RunConfig, Scenario, SeparableCost,
@@ -44,9 +46,8 @@ impl Reference<'_> {
             active[a] = false;
         }
         let mut born = vec![0usize; n];
-        // Own-life demand history and window sums, for the sliding window.
+        // Own-life demand history, for the sliding window.
         let mut life: Vec<Vec<Vec<f64>>> = vec![vec![vec![0.0]; m]; n];
-        let mut wsum = vec![vec![0.0; m]; n];
         let mut changes = self.population.changes.clone();
         changes.sort_by_key(|c| c.step); // stable: same-step changes keep their order
         for k in 0..steps {
@@ -100,11 +101,8 @@ impl Reference<'_> {
                             old_xbar[i][j] + w * (xn - old_xbar[i][j])
                         }
                         Averaging::Window { steps } => {
-                            let h = &mut life[i][j];
-                            let old = if h.len() >= steps { h[h.len() - steps] } else { 0.0 };
-                            wsum[i][j] += xn - old;
-                            h.push(xn);
-                            wsum[i][j] / (h.len().min(steps) as f64)
+                            life[i][j].push(xn);
+                            window_mean(&life[i][j], steps, (k + 1) % steps)
                         }
                         _ => unreachable!(),
                     };
@@ -119,7 +117,6 @@ impl Reference<'_> {
                     born[i] = k + 1;
                     xbar[i] = vec![0.0; m];
                     life[i] = vec![vec![0.0]; m];
-                    wsum[i] = vec![0.0; m];
                 }
             }
             hx.push(x.clone());
@@ -127,6 +124,44 @@ impl Reference<'_> {
         }
         (hx, hxbar, events)
     }
+}
+
+/// The mean of two groups of samples from their means and sizes, kept between the two.
+fn merge(ma: f64, na: f64, mb: f64, nb: f64) -> f64 {
+    if na <= 0.0 {
+        return mb;
+    }
+    if nb <= 0.0 {
+        return ma;
+    }
+    let m = ma + (mb - ma) * (nb / (na + nb));
+    m.max(ma.min(mb)).min(ma.max(mb))
+}
+
+/// The sliding-window mean of the last `w` samples of an agent's life `h` (newest last)
+/// at a step whose sample went to ring slot `slot = t mod w`, in the engine's order of
+/// operations (the window is never a running sum, which drifted: issue 11). Every `w`
+/// steps, at the anchor (`slot = w - 1`), the window's samples are merged from the newest
+/// backwards; between anchors, the samples since the anchor are merged in arrival order
+/// and then with those older ones still in the window (merged newest-first at the anchor).
+fn window_mean(h: &[f64], w: usize, slot: usize) -> f64 {
+    let backwards = |old: &[f64]| {
+        let mut suffix = 0.0;
+        for (q, &x) in old.iter().enumerate().rev() {
+            suffix = merge(x, 1.0, suffix, (old.len() - 1 - q) as f64);
+        }
+        suffix
+    };
+    let in_window = &h[h.len() - h.len().min(w)..];
+    if slot + 1 == w {
+        return backwards(in_window);
+    }
+    let (old, new) = in_window.split_at(in_window.len() - h.len().min(slot + 1));
+    let mut since_anchor = 0.0;
+    for (q, &x) in new.iter().enumerate() {
+        since_anchor = merge(since_anchor, q as f64, x, 1.0);
+    }
+    merge(backwards(old), old.len() as f64, since_anchor, new.len() as f64)
 }
 
 /// The same separable costs, hidden behind the custom-cost slot so the engine takes its
@@ -352,7 +387,10 @@ fn case_strategy() -> impl Strategy<Value = Case> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
+    #![proptest_config(common::proptest_config(
+        concat!(env!("CARGO_MANIFEST_DIR"), "/proptest-regressions/engine_reference.txt"),
+        64,
+    ))]
 
     #[test]
     fn engine_equals_reference(case in case_strategy()) {
