@@ -223,13 +223,24 @@ fn csv_agents_scenario_with_three_algorithms_matches_the_core() {
     for (k, run) in file.runs.iter().enumerate() {
         let r = in_process(&file, k, None);
         check_run(&out.path().join(&run.name), &file, k, &r);
-        // The table names each run with its events.
-        let line = stdout
+        // The table names each run on its first line, then one line per resource with
+        // the resource's events.
+        let at = stdout
             .lines()
-            .find(|l| l.starts_with(&run.name))
+            .position(|l| l.starts_with(&format!("{} ", run.name)))
             .unwrap_or_else(|| panic!("{stdout}"));
-        let events: Vec<String> = r.events.iter().map(u64::to_string).collect();
-        assert!(line.contains(&events.join("/")), "{line}");
+        let lines: Vec<&str> = stdout.lines().skip(at).take(r.events.len()).collect();
+        for ((line, e), name) in lines.iter().zip(&r.events).zip(file.scenario.resources()) {
+            let cells: Vec<&str> = line.split_whitespace().collect();
+            let short: String = name.name.chars().take(7).collect();
+            assert!(
+                line.contains(&short) && cells.contains(&e.to_string().as_str()),
+                "{line}"
+            );
+        }
+    }
+    for line in stdout.lines() {
+        assert!(line.chars().count() < 80, "wider than a terminal: {line}");
     }
     assert_clean_outputs(out.path());
 }

@@ -4,12 +4,15 @@
 //! are documented in `docs/cli.md` and in `aimd-cli --help`.
 
 mod output;
+mod parquet_out;
 mod progress;
+mod sweep_cmd;
+mod table;
 
 use aimd_core::optimum::solve;
 use aimd_core::{AimdError, NamedRun, OptimumMethod, RunResult, ScenarioFile, Simulation, example_scenario};
 use clap::{Parser, Subcommand, ValueEnum};
-use progress::Progress;
+use progress::{Mode, Progress};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -40,7 +43,15 @@ SCENARIO FILE (TOML; unknown keys are errors; full reference in docs/cli.md)
     trace = [42]           agents (0-based) whose every step goes to traces.csv, default []
     optimum = true         true (= \"auto\"), false, \"auto\", \"clarabel\" or \"separable\"; default true
 
-OUTPUT, per run, in DIR/<run name>/ (DIR defaults to out/<scenario file stem>)
+  [sweep]                  optional, instead of [[runs]]: many runs of [defaults], in parallel
+    grid = { threshold = [1.0, 0.99, 0.98], delay = [1, 2] }   every combination, first key
+                           slowest; or points = [{ threshold = 1.0, delay = 2 }, ...]
+    seeds = 1000           seeds 0..1000 (or a list [1, 2, 3]), innermost
+    settings: seed steps delay record_every algorithm loss_rate threshold alpha beta
+    gamma_norm (the last four on every resource, or one: threshold.RAM)
+
+OUTPUT, per run, in DIR/<run name>/ (DIR defaults to out/<scenario file stem>); with
+--format parquet the tables are .parquet files with the same columns
   summary.json     run, algorithm, steps, requested_steps, complete, agents, resources, events,
                    lambda_clamped, bits_lost, wall_seconds, config, optimum {objective, method, prices, ...}
                    or null, final {step, mean_rel_distance[], max_abs_distance[], cost_ratio,
@@ -52,8 +63,14 @@ OUTPUT, per run, in DIR/<run name>/ (DIR defaults to out/<scenario file stem>)
                    per resource; threshold is gamma_j(k), moving under the integral controller)
   agents.csv       agent,resource,demand,average,gradient,optimum at the last step
   traces.csv       step,agent,resource,demand,average,gradient (only when agents are traced)
+  A sweep writes DIR/sweep.csv (run, the swept settings, then the timeseries columns; one row
+  per run, recorded step and resource) and DIR/sweep.json (settings, runs, complete, optimum).
   Numbers read back exactly (shortest round-trip); NaN/inf are never written (empty cell or
   null). Files are written atomically. Resources are named by their scenario name.
+
+PROGRESS
+  On a terminal a bar; otherwise (a log, a pipe) a plain line every 5 seconds
+  (AIMD_PROGRESS_INTERVAL=SECONDS to change it); nothing with --quiet.
 
 EXIT STATUS
   0 success, 1 a failure during a run (solver, non-finite values, writing), 2 bad input
@@ -100,7 +117,13 @@ enum Command {
         /// Do not compute the reference optimum (no distance metrics), whatever the file says.
         #[arg(long)]
         no_optimum: bool,
-        /// No progress bar and no table.
+        /// Format of the tables (agents, timeseries, traces, sweep).
+        #[arg(long, value_enum, default_value_t = Format::Csv)]
+        format: Format,
+        /// Print the summary as JSON on standard output instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// No progress and no table (`--json` still prints its document).
         #[arg(long, short)]
         quiet: bool,
     },
@@ -114,10 +137,13 @@ enum Command {
         /// Write x* to this CSV (agent,resource,optimum).
         #[arg(long, short)]
         out: Option<PathBuf>,
+        /// Print the optimum as JSON (every field of the solver's result but x*) instead of text.
+        #[arg(long)]
+        json: bool,
     },
     /// Check everything `run` would check, run nothing.
     Validate {
-        /// The scenario file (TOML).
+        /// The scenario file (TOML), or `-` for standard input (as `init -` writes it).
         scenario: PathBuf,
     },
     /// Write a commented example scenario (the paper's experiment) to start from.
@@ -129,6 +155,25 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
+}
+
+/// Format of the output tables.
+#[derive(Copy, Clone, Debug, PartialEq, ValueEnum)]
+pub enum Format {
+    /// Comma-separated values.
+    Csv,
+    /// Apache Parquet (typed columns, snappy-compressed), read by pandas, polars, pyarrow.
+    Parquet,
+}
+
+impl Format {
+    /// The file extension.
+    pub fn ext(self) -> &'static str {
+        match self {
+            Format::Csv => "csv",
+            Format::Parquet => "parquet",
+        }
+    }
 }
 
 #[derive(Copy, Clone, Debug, ValueEnum)]
@@ -185,6 +230,8 @@ fn main() -> ExitCode {
             seed,
             threads,
             no_optimum,
+            format,
+            json,
             quiet,
         } => run(&RunArgs {
             scenario,
@@ -193,9 +240,16 @@ fn main() -> ExitCode {
             seed,
             threads: threads.map(|t| t as usize),
             no_optimum,
+            format,
+            json,
             quiet,
         }),
-        Command::Optimum { scenario, method, out } => optimum(&scenario, method.into(), out.as_deref()),
+        Command::Optimum {
+            scenario,
+            method,
+            out,
+            json,
+        } => optimum(&scenario, method.into(), out.as_deref(), json),
         Command::Validate { scenario } => validate(&scenario),
         Command::Init { file, force } => init(&file, force),
     });
@@ -214,10 +268,19 @@ fn main() -> ExitCode {
     }
 }
 
-/// Loads a scenario file; errors name the file.
+/// Loads a scenario file (`-`: standard input, an agents CSV then relative to the current
+/// directory); errors name the file.
 fn load(path: &Path) -> Result<ScenarioFile, Failure> {
-    ScenarioFile::from_path(path).map_err(|e| {
-        let origin = path.display().to_string();
+    let parsed = if path.as_os_str() == "-" {
+        let mut text = String::new();
+        std::io::Read::read_to_string(&mut std::io::stdin(), &mut text)
+            .map_err(|e| Failure::Input(format!("cannot read the scenario from standard input: {e}")))?;
+        ScenarioFile::from_toml_str(&text, Path::new("."), "<stdin>")
+    } else {
+        ScenarioFile::from_path(path)
+    };
+    parsed.map_err(|e| {
+        let origin = shown(path);
         let msg = e.to_string();
         let msg = if msg.contains(&origin) {
             msg
@@ -239,6 +302,8 @@ struct RunArgs {
     seed: Option<u64>,
     threads: Option<usize>,
     no_optimum: bool,
+    format: Format,
+    json: bool,
     quiet: bool,
 }
 
@@ -312,6 +377,7 @@ fn run(args: &RunArgs) -> Result<(), Failure> {
     let (configs, sims): (Vec<NamedRun>, Vec<Simulation>) = prepare(&file, args)?.into_iter().unzip();
     let out_dir = match &args.out {
         Some(d) => d.clone(),
+        None if args.scenario.as_os_str() == "-" => Path::new("out").join("stdin"),
         None => {
             let stem = args
                 .scenario
@@ -320,12 +386,15 @@ fn run(args: &RunArgs) -> Result<(), Failure> {
             Path::new("out").join(stem.as_ref())
         }
     };
+    if let Some(spec) = &file.sweep {
+        return sweep_cmd::run_sweep(args, &file, spec, configs[0].config.clone(), &out_dir);
+    }
     for run in &configs {
         let dir = out_dir.join(&run.name);
         std::fs::create_dir_all(&dir)
             .map_err(|e| Failure::Input(format!("cannot create output directory {}: {e}", dir.display())))?;
     }
-    let show = Progress::allowed(args.quiet);
+    let mode = Mode::pick(args.quiet);
     let say = |msg: &str| {
         if !args.quiet {
             eprintln!("{msg}");
@@ -333,7 +402,7 @@ fn run(args: &RunArgs) -> Result<(), Failure> {
     };
     say(&format!(
         "{}: {} agents, {} resources ({}), {} run(s) -> {}",
-        args.scenario.display(),
+        shown(&args.scenario),
         file.scenario.n_agents(),
         file.scenario.n_resources(),
         file.scenario
@@ -382,7 +451,7 @@ fn run(args: &RunArgs) -> Result<(), Failure> {
         }
     }
 
-    let mut table = Table::new(&file);
+    let mut table = table::Table::new(args.json);
     let mut failures = Vec::new();
     for (run, sim) in configs.iter().zip(sims) {
         if progress::interrupted() {
@@ -393,7 +462,7 @@ fn run(args: &RunArgs) -> Result<(), Failure> {
             None => sim,
         };
         let started = Instant::now();
-        let mut observer = Progress::new(&run.name, show);
+        let mut observer = Progress::new(&run.name, mode);
         let result = sim.run(&mut observer);
         observer.finish();
         let result = match result {
@@ -405,7 +474,7 @@ fn run(args: &RunArgs) -> Result<(), Failure> {
             }
         };
         let dir = out_dir.join(&run.name);
-        write_run(&dir, &args.scenario, &file, run, &result).map_err(|e| {
+        write_run(&dir, &args.scenario, &file, run, &result, args.format).map_err(|e| {
             Failure::Run(format!(
                 "cannot write the results of run {:?} to {}: {e}",
                 run.name,
@@ -413,8 +482,8 @@ fn run(args: &RunArgs) -> Result<(), Failure> {
             ))
         })?;
         let total = started.elapsed().as_secs_f64();
-        if !args.quiet {
-            table.row(run, &result, total);
+        if !args.quiet || args.json {
+            table.row(run, &result, total, &dir);
         }
         if !result.complete {
             eprintln!(
@@ -426,6 +495,7 @@ fn run(args: &RunArgs) -> Result<(), Failure> {
             );
         }
     }
+    table.finish();
     if progress::interrupted() {
         return Err(Failure::Interrupted);
     }
@@ -446,20 +516,46 @@ fn write_run(
     file: &ScenarioFile,
     run: &NamedRun,
     r: &RunResult,
+    format: Format,
 ) -> std::io::Result<()> {
-    let traces = dir.join("traces.csv");
-    if r.traces.is_empty() {
-        // A traces.csv from an earlier run of the same name would be stale.
-        match std::fs::remove_file(&traces) {
+    // Tables of the other format from an earlier run of the same name would be stale, as
+    // would a traces file when nothing is traced now.
+    for stale in ["traces.csv", "traces.parquet", "agents", "timeseries"]
+        .iter()
+        .flat_map(|name| {
+            let other = if format == Format::Csv { "parquet" } else { "csv" };
+            match name.split_once('.') {
+                Some(_) => vec![name.to_string()],
+                None => vec![format!("{name}.{other}")],
+            }
+        })
+    {
+        if stale == format!("traces.{}", format.ext()) && !r.traces.is_empty() {
+            continue;
+        }
+        match std::fs::remove_file(dir.join(&stale)) {
             Ok(()) => {}
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
             Err(e) => return Err(e),
         }
-    } else {
-        output::write_atomic(&traces, |w| output::write_traces(w, r))?;
     }
-    output::write_atomic(&dir.join("agents.csv"), |w| output::write_agents(w, r))?;
-    output::write_atomic(&dir.join("timeseries.csv"), |w| output::write_timeseries(w, r))?;
+    let file_of = |name: &str| dir.join(format!("{name}.{}", format.ext()));
+    match format {
+        Format::Csv => {
+            if !r.traces.is_empty() {
+                output::write_atomic(&file_of("traces"), |w| output::write_traces(w, r))?;
+            }
+            output::write_atomic(&file_of("agents"), |w| output::write_agents(w, r))?;
+            output::write_atomic(&file_of("timeseries"), |w| output::write_timeseries(w, r))?;
+        }
+        Format::Parquet => {
+            if !r.traces.is_empty() {
+                output::write_atomic(&file_of("traces"), |w| parquet_out::write_traces(w, r))?;
+            }
+            output::write_atomic(&file_of("agents"), |w| parquet_out::write_agents(w, r))?;
+            output::write_atomic(&file_of("timeseries"), |w| parquet_out::write_timeseries(w, r))?;
+        }
+    }
     // The summary last: its presence means the other files are complete.
     let summary = output::Summary::new(scenario_path, &file.agents, &file.scenario, run, r);
     output::write_atomic(&dir.join("summary.json"), |w| {
@@ -478,79 +574,19 @@ fn prices_text(file: &ScenarioFile, prices: &[f64]) -> String {
         .join(", ")
 }
 
-/// The per-run table printed by `run`.
-struct Table {
-    header_done: bool,
-    resources: String,
-}
-
-impl Table {
-    fn new(file: &ScenarioFile) -> Self {
-        Self {
-            header_done: false,
-            resources: file
-                .scenario
-                .resources()
-                .iter()
-                .map(|r| r.name.as_str())
-                .collect::<Vec<_>>()
-                .join("/"),
-        }
-    }
-
-    fn row(&mut self, run: &NamedRun, r: &RunResult, total_seconds: f64) {
-        let slash = |v: Vec<String>| v.join("/");
-        let events = slash(r.events.iter().map(u64::to_string).collect());
-        let distance = r.last_record().and_then(|l| l.distance.as_ref());
-        let rel = distance.map_or("-".into(), |d| {
-            slash(d.mean_rel.iter().map(|x| format!("{x:.2e}")).collect())
-        });
-        let ratio = distance.map_or("-".into(), |d| format!("{:.6}", d.cost_ratio));
-        let steps = if r.complete {
-            r.steps.to_string()
-        } else {
-            format!("{}/{}*", r.steps, r.requested_steps)
-        };
-        let widths = [14, 13, 10, 22, 30, 10, 9];
-        if !self.header_done {
-            self.header_done = true;
-            let header = [
-                "run".to_string(),
-                "algorithm".into(),
-                "steps".into(),
-                format!("events {}", self.resources),
-                format!("rel. distance {}", self.resources),
-                "cost ratio".into(),
-                "wall s".into(),
-            ];
-            print_row(&header, &widths);
-        }
-        print_row(
-            &[
-                run.name.clone(),
-                r.algorithm.name().into(),
-                steps,
-                events,
-                rel,
-                ratio,
-                format!("{:.3}", total_seconds),
-            ],
-            &widths,
-        );
-    }
-}
-
-fn print_row(cells: &[String], widths: &[usize]) {
-    let line: Vec<String> = cells.iter().zip(widths).map(|(c, &w)| format!("{c:<w$}")).collect();
-    println!("{}", line.join(" ").trim_end());
-}
-
-fn optimum(path: &Path, method: OptimumMethod, out: Option<&Path>) -> Result<(), Failure> {
+fn optimum(path: &Path, method: OptimumMethod, out: Option<&Path>, json: bool) -> Result<(), Failure> {
     let file = load(path)?;
     let o = solve(&file.scenario, method).map_err(Failure::from_core)?;
+    if let Some(out) = out {
+        output::write_atomic(out, |w| output::write_optimum(w, &file.scenario, &o))
+            .map_err(|e| Failure::Run(format!("cannot write {}: {e}", out.display())))?;
+    }
+    if json {
+        return optimum_json(path, &file, &o, out);
+    }
     println!(
         "optimum of {} ({} agents): method {}, {} iterations, {:.3} s",
-        path.display(),
+        shown(path),
         file.scenario.n_agents(),
         o.method.name(),
         o.iterations,
@@ -567,11 +603,54 @@ fn optimum(path: &Path, method: OptimumMethod, out: Option<&Path>) -> Result<(),
         println!("{:<14} {:>14} {:>24} {:>24}", r.name, r.capacity, o.prices[j], sum);
     }
     if let Some(out) = out {
-        output::write_atomic(out, |w| output::write_optimum(w, &file.scenario, &o))
-            .map_err(|e| Failure::Run(format!("cannot write {}: {e}", out.display())))?;
         println!("x* written to {}", out.display());
     }
     Ok(())
+}
+
+/// `optimum --json`: the core's optimum as serde writes it (so every field it gains shows
+/// up here), less `x` (n*m numbers: use `--out`), with the scenario's resources beside it.
+fn optimum_json(path: &Path, file: &ScenarioFile, o: &aimd_core::Optimum, out: Option<&Path>) -> Result<(), Failure> {
+    let mut optimum = serde_json::to_value(o).map_err(|e| Failure::Run(format!("cannot encode the optimum: {e}")))?;
+    if let Some(map) = optimum.as_object_mut() {
+        map.remove("x");
+    }
+    let n = file.scenario.n_agents();
+    let resources: Vec<serde_json::Value> = file
+        .scenario
+        .resources()
+        .iter()
+        .enumerate()
+        .map(|(j, r)| {
+            let sum: f64 = o.x[j * n..(j + 1) * n].iter().sum();
+            serde_json::json!({
+                "name": r.name,
+                "capacity": r.capacity,
+                "price": o.prices[j].is_finite().then_some(o.prices[j]),
+                "sum_x": sum.is_finite().then_some(sum),
+            })
+        })
+        .collect();
+    let doc = serde_json::json!({
+        "scenario": shown(path),
+        "agents": n,
+        "resources": resources,
+        "optimum": optimum,
+        "x_file": out.map(|p| p.display().to_string()),
+    });
+    let text =
+        serde_json::to_string_pretty(&doc).map_err(|e| Failure::Run(format!("cannot encode the optimum: {e}")))?;
+    println!("{text}");
+    Ok(())
+}
+
+/// How a scenario path is shown: `<stdin>` for `-`.
+fn shown(path: &Path) -> String {
+    if path.as_os_str() == "-" {
+        "<stdin>".to_string()
+    } else {
+        path.display().to_string()
+    }
 }
 
 fn validate(path: &Path) -> Result<(), Failure> {
@@ -583,13 +662,15 @@ fn validate(path: &Path) -> Result<(), Failure> {
         seed: None,
         threads: None,
         no_optimum: false,
+        format: Format::Csv,
+        json: false,
         quiet: true,
     };
     prepare(&file, &args)?;
     let s = &file.scenario;
     println!(
         "{}: ok: {} agents ({} costs), {} resources ({})",
-        path.display(),
+        shown(path),
         s.n_agents(),
         s.agents().cost().kind(),
         s.n_resources(),
@@ -599,6 +680,21 @@ fn validate(path: &Path) -> Result<(), Failure> {
             .collect::<Vec<_>>()
             .join(", ")
     );
+    if let Some(spec) = &file.sweep {
+        let sweep = spec
+            .build(file.scenario.clone(), file.runs[0].config.clone())
+            .map_err(Failure::from_core)?;
+        println!(
+            "  sweep: {} runs over {} of [defaults]",
+            sweep.len(),
+            sweep
+                .columns()
+                .iter()
+                .map(|(n, _)| n.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
     for run in &file.runs {
         let c = &run.config;
         println!(

@@ -1,6 +1,9 @@
 //! The output files of a run, written atomically, numbers in shortest round-trip form.
 
-use aimd_core::{AgentSource, NamedRun, Optimum, OptimumMethod, RunResult, Scenario, TIMESERIES_COLUMNS, Timeseries};
+use aimd_core::{
+    AgentSource, NamedRun, Optimum, OptimumMethod, RunResult, Scenario, SweepColumn, SweepTable, TIMESERIES_COLUMNS,
+    Timeseries,
+};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::io::{self, BufWriter, Write};
@@ -101,31 +104,59 @@ impl<W: Write> Row<W> {
 pub fn write_timeseries(w: &mut dyn Write, result: &RunResult) -> io::Result<()> {
     let ts = Timeseries::from_records(&result.records);
     let mut row = Row::new(w, &TIMESERIES_COLUMNS)?;
-    let pick = |c: &Option<Vec<f64>>, r: usize| c.as_ref().map(|v| v[r]);
     for r in 0..ts.len() {
-        for col in TIMESERIES_COLUMNS {
+        timeseries_cells(&mut row, &ts, &result.resources, r)?;
+        row.end()?;
+    }
+    row.finish()
+}
+
+/// The [`TIMESERIES_COLUMNS`] cells of row `r`.
+fn timeseries_cells<W: Write>(row: &mut Row<W>, ts: &Timeseries, resources: &[String], r: usize) -> io::Result<()> {
+    let pick = |c: &Option<Vec<f64>>, r: usize| c.as_ref().map(|v| v[r]);
+    for col in TIMESERIES_COLUMNS {
+        match col {
+            "step" => row.int(ts.step[r])?,
+            "resource" => row.s(&resources[ts.resource[r]])?,
+            "total_demand" => row.f(ts.total_demand[r])?,
+            "events" => row.int(ts.events[r])?,
+            "sum_average" => row.f(ts.sum_average[r])?,
+            "grad_min" => row.f(ts.grad_min[r])?,
+            "grad_max" => row.f(ts.grad_max[r])?,
+            "grad_mean" => row.f(ts.grad_mean[r])?,
+            "grad_std" => row.f(ts.grad_std[r])?,
+            "grad_spread" => row.f(ts.grad_spread[r])?,
+            "mean_rel_distance" => row.opt(pick(&ts.mean_rel_distance, r))?,
+            "max_abs_distance" => row.opt(pick(&ts.max_abs_distance, r))?,
+            "cost_ratio" => row.opt(pick(&ts.cost_ratio, r))?,
+            "lambda_clamped" => row.int(ts.lambda_clamped[r])?,
+            "cost_average" => row.f(ts.cost_average[r])?,
+            "cost_demand" => row.f(ts.cost_demand[r])?,
+            "threshold" => row.f(ts.threshold[r])?,
+            // A column this version does not know: an empty cell keeps the table rectangular.
+            _ => row.s("")?,
+        }
+    }
+    Ok(())
+}
+
+/// `sweep.csv`: `run`, the swept settings, then [`TIMESERIES_COLUMNS`]; one row per run,
+/// recorded step and resource.
+pub fn write_sweep(w: &mut dyn Write, t: &SweepTable, resources: &[String]) -> io::Result<()> {
+    let mut header = vec!["run"];
+    header.extend(t.columns.iter().map(|(n, _)| n.as_str()));
+    header.extend(TIMESERIES_COLUMNS);
+    let mut row = Row::new(w, &header)?;
+    for r in 0..t.run.len() {
+        row.int(t.run[r])?;
+        for (_, col) in &t.columns {
             match col {
-                "step" => row.int(ts.step[r])?,
-                "resource" => row.s(&result.resources[ts.resource[r]])?,
-                "total_demand" => row.f(ts.total_demand[r])?,
-                "events" => row.int(ts.events[r])?,
-                "sum_average" => row.f(ts.sum_average[r])?,
-                "grad_min" => row.f(ts.grad_min[r])?,
-                "grad_max" => row.f(ts.grad_max[r])?,
-                "grad_mean" => row.f(ts.grad_mean[r])?,
-                "grad_std" => row.f(ts.grad_std[r])?,
-                "grad_spread" => row.f(ts.grad_spread[r])?,
-                "mean_rel_distance" => row.opt(pick(&ts.mean_rel_distance, r))?,
-                "max_abs_distance" => row.opt(pick(&ts.max_abs_distance, r))?,
-                "cost_ratio" => row.opt(pick(&ts.cost_ratio, r))?,
-                "lambda_clamped" => row.int(ts.lambda_clamped[r])?,
-                "cost_average" => row.f(ts.cost_average[r])?,
-                "cost_demand" => row.f(ts.cost_demand[r])?,
-                "threshold" => row.f(ts.threshold[r])?,
-                // A column this version does not know: an empty cell keeps the table rectangular.
-                _ => row.s("")?,
+                SweepColumn::Int(v) => row.int(v[r])?,
+                SweepColumn::Float(v) => row.f(v[r])?,
+                SweepColumn::Text(v) => row.s(&v[r])?,
             }
         }
+        timeseries_cells(&mut row, &t.series, resources, r)?;
         row.end()?;
     }
     row.finish()

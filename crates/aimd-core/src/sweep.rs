@@ -20,7 +20,7 @@
 //! let result = sweep.run(&())?;
 //! let table = result.table();
 //! assert_eq!(table.series.len(), 8 * 3); // one row per run, recorded step and resource
-//! assert_eq!(table.columns[0].0, "threshold");
+//! assert_eq!(table.columns[0].0, "threshold_set"); // beside the recorded `threshold`
 //! # Ok::<(), aimd_core::AimdError>(())
 //! ```
 
@@ -31,7 +31,7 @@ use crate::metrics::Record;
 use crate::optimum::{self, Optimum};
 use crate::scenario::Scenario;
 use crate::simulate::{Observer, Simulation};
-use crate::timeseries::Timeseries;
+use crate::timeseries::{TIMESERIES_COLUMNS, Timeseries};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::ops::ControlFlow;
@@ -636,7 +636,8 @@ pub enum SweepColumn {
 }
 
 /// A sweep in long format: one row per run, recorded step and resource; `run` and the
-/// swept settings beside the [`Timeseries`] columns.
+/// swept settings beside the [`Timeseries`] columns. A setting named like a timeseries
+/// column is suffixed `_set` (`threshold_set` beside the recorded `threshold`).
 #[derive(Debug, Clone)]
 pub struct SweepTable {
     /// The run's position in the sweep.
@@ -657,12 +658,19 @@ impl SweepResult {
             .columns
             .iter()
             .map(|(n, k)| {
+                // A setting named like a metric column gets a suffix: the table's
+                // `threshold` is the control unit's gamma_j(k), `threshold_set` the swept one.
+                let name = if TIMESERIES_COLUMNS.contains(&n.as_str()) {
+                    format!("{n}_set")
+                } else {
+                    n.clone()
+                };
                 let c = match k {
                     ColumnKind::Int => SweepColumn::Int(Vec::new()),
                     ColumnKind::Float => SweepColumn::Float(Vec::new()),
                     ColumnKind::Text => SweepColumn::Text(Vec::new()),
                 };
-                (n.clone(), c)
+                (name, c)
             })
             .collect();
         let with_distance = self.optimum.is_some()

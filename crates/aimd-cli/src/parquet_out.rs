@@ -1,0 +1,282 @@
+//! The output tables as Parquet (`--format parquet`): the same columns as the CSV files,
+//! typed (integers as `uint64`, numbers as `double`, names as `string`), snappy-compressed,
+//! written in batches so that a table of millions of rows is never held twice. Non-finite
+//! numbers are written as nulls, as the CSV files leave them empty.
+
+use aimd_core::{RunResult, SweepColumn, SweepTable, TIMESERIES_COLUMNS, Timeseries};
+use arrow_array::{ArrayRef, Float64Array, RecordBatch, StringArray, UInt64Array};
+use arrow_schema::{DataType, Field, Schema};
+use parquet::arrow::ArrowWriter;
+use parquet::basic::Compression;
+use parquet::file::properties::WriterProperties;
+use std::io::{self, Write};
+use std::ops::Range;
+use std::sync::Arc;
+
+use crate::output::{AGENTS_COLUMNS, TRACES_COLUMNS};
+
+/// Rows per batch handed to the Parquet writer.
+const BATCH_ROWS: usize = 1 << 16;
+
+/// The type of a column.
+#[derive(Clone, Copy)]
+enum Kind {
+    U64,
+    F64,
+    Str,
+}
+
+/// Builds one column's values for a range of rows.
+enum Values {
+    U64(Vec<u64>),
+    F64(Vec<Option<f64>>),
+    Str(Vec<String>),
+}
+
+fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+fn to_io(e: impl std::fmt::Display) -> io::Error {
+    io::Error::other(format!("parquet: {e}"))
+}
+
+/// Writes `rows` rows of the columns `fields` to `w`; `column(c, rows)` gives column `c`'s
+/// values for a range of rows.
+fn write_table(
+    w: &mut dyn Write,
+    fields: &[(String, Kind)],
+    rows: usize,
+    column: impl Fn(usize, Range<usize>) -> Values,
+) -> io::Result<()> {
+    let schema = Arc::new(Schema::new(
+        fields
+            .iter()
+            .map(|(name, kind)| match kind {
+                Kind::U64 => Field::new(name, DataType::UInt64, false),
+                Kind::F64 => Field::new(name, DataType::Float64, true),
+                Kind::Str => Field::new(name, DataType::Utf8, false),
+            })
+            .collect::<Vec<_>>(),
+    ));
+    let props = WriterProperties::builder()
+        .set_compression(Compression::SNAPPY)
+        .set_created_by(format!("aimd-cli {}", env!("CARGO_PKG_VERSION")))
+        .build();
+    // The writer needs a `Send` sink: it writes into a buffer that is drained into `w`
+    // after every batch (it counts offsets itself, so draining does not disturb it).
+    let mut writer = ArrowWriter::try_new(Vec::with_capacity(1 << 20), schema.clone(), Some(props)).map_err(to_io)?;
+    let mut start = 0;
+    loop {
+        let end = (start + BATCH_ROWS).min(rows);
+        let arrays: Vec<ArrayRef> = (0..fields.len())
+            .map(|c| -> ArrayRef {
+                match column(c, start..end) {
+                    Values::U64(v) => Arc::new(UInt64Array::from(v)),
+                    Values::F64(v) => Arc::new(Float64Array::from(v)),
+                    Values::Str(v) => Arc::new(StringArray::from(v)),
+                }
+            })
+            .collect();
+        let batch = RecordBatch::try_new(schema.clone(), arrays).map_err(to_io)?;
+        writer.write(&batch).map_err(to_io)?;
+        let buf = writer.inner_mut();
+        w.write_all(buf)?;
+        buf.clear();
+        start = end;
+        if start >= rows {
+            break;
+        }
+    }
+    let buf = writer.into_inner().map_err(to_io)?;
+    w.write_all(&buf)
+}
+
+fn fields(names: &[&str], kind: impl Fn(&str) -> Kind) -> Vec<(String, Kind)> {
+    names.iter().map(|n| (n.to_string(), kind(n))).collect()
+}
+
+/// `agents.parquet`: the columns of `agents.csv`.
+pub fn write_agents(w: &mut dyn Write, r: &RunResult) -> io::Result<()> {
+    let (n, m) = (r.n_agents, r.resources.len());
+    let f = fields(&AGENTS_COLUMNS, |c| match c {
+        "agent" => Kind::U64,
+        "resource" => Kind::Str,
+        _ => Kind::F64,
+    });
+    let x = r.optimum.as_ref().map(|o| o.x.as_slice());
+    let at = |row: usize| (row % m) * n + row / m;
+    write_table(w, &f, n * m, |c, rows| match AGENTS_COLUMNS[c] {
+        "agent" => Values::U64(rows.map(|row| (row / m) as u64).collect()),
+        "resource" => Values::Str(rows.map(|row| r.resources[row % m].clone()).collect()),
+        "demand" => Values::F64(rows.map(|row| finite(r.demand[at(row)])).collect()),
+        "average" => Values::F64(rows.map(|row| finite(r.average[at(row)])).collect()),
+        "gradient" => Values::F64(rows.map(|row| finite(r.gradient[at(row)])).collect()),
+        _ => Values::F64(rows.map(|row| x.and_then(|x| finite(x[at(row)]))).collect()),
+    })
+}
+
+/// `traces.parquet`: the columns of `traces.csv`.
+pub fn write_traces(w: &mut dyn Write, r: &RunResult) -> io::Result<()> {
+    let m = r.resources.len();
+    // Row `row` belongs to the trace whose [first, next first) range holds it.
+    let mut first = Vec::with_capacity(r.traces.len() + 1);
+    first.push(0usize);
+    for t in &r.traces {
+        first.push(first.last().copied().unwrap_or(0) + t.len(m) * m);
+    }
+    let rows = first.last().copied().unwrap_or(0);
+    let locate = |row: usize| {
+        let t = first.partition_point(|&f| f <= row) - 1;
+        (t, row - first[t])
+    };
+    let f = fields(&TRACES_COLUMNS, |c| match c {
+        "step" | "agent" => Kind::U64,
+        "resource" => Kind::Str,
+        _ => Kind::F64,
+    });
+    let value = |row: usize, pick: fn(&aimd_core::Trace) -> &[f64]| {
+        let (t, at) = locate(row);
+        finite(pick(&r.traces[t])[at])
+    };
+    write_table(w, &f, rows, |c, range| match TRACES_COLUMNS[c] {
+        "step" => Values::U64(range.map(|row| (locate(row).1 / m) as u64).collect()),
+        "agent" => Values::U64(range.map(|row| r.traces[locate(row).0].agent as u64).collect()),
+        "resource" => Values::Str(range.map(|row| r.resources[locate(row).1 % m].clone()).collect()),
+        "demand" => Values::F64(range.map(|row| value(row, |t| &t.demand)).collect()),
+        "average" => Values::F64(range.map(|row| value(row, |t| &t.average)).collect()),
+        _ => Values::F64(range.map(|row| value(row, |t| &t.gradient)).collect()),
+    })
+}
+
+fn timeseries_kind(c: &str) -> Kind {
+    match c {
+        "step" | "events" | "lambda_clamped" => Kind::U64,
+        "resource" => Kind::Str,
+        _ => Kind::F64,
+    }
+}
+
+/// Column `name` of a timeseries for a range of rows.
+fn timeseries_values(ts: &Timeseries, resources: &[String], name: &str, rows: Range<usize>) -> Values {
+    let f = |v: &[f64]| Values::F64(v[rows.clone()].iter().map(|&x| finite(x)).collect());
+    let opt = |v: &Option<Vec<f64>>| match v {
+        Some(v) => f(v),
+        None => Values::F64(vec![None; rows.len()]),
+    };
+    match name {
+        "step" => Values::U64(ts.step[rows.clone()].to_vec()),
+        "resource" => Values::Str(
+            ts.resource[rows.clone()]
+                .iter()
+                .map(|&j| resources[j].clone())
+                .collect(),
+        ),
+        "total_demand" => f(&ts.total_demand),
+        "events" => Values::U64(ts.events[rows.clone()].to_vec()),
+        "sum_average" => f(&ts.sum_average),
+        "grad_min" => f(&ts.grad_min),
+        "grad_max" => f(&ts.grad_max),
+        "grad_mean" => f(&ts.grad_mean),
+        "grad_std" => f(&ts.grad_std),
+        "grad_spread" => f(&ts.grad_spread),
+        "mean_rel_distance" => opt(&ts.mean_rel_distance),
+        "max_abs_distance" => opt(&ts.max_abs_distance),
+        "cost_ratio" => opt(&ts.cost_ratio),
+        "lambda_clamped" => Values::U64(ts.lambda_clamped[rows.clone()].to_vec()),
+        "cost_average" => f(&ts.cost_average),
+        "cost_demand" => f(&ts.cost_demand),
+        "threshold" => f(&ts.threshold),
+        // A column this version does not know: nulls keep the table rectangular.
+        _ => Values::F64(vec![None; rows.len()]),
+    }
+}
+
+/// `timeseries.parquet`: the columns of `timeseries.csv`.
+pub fn write_timeseries(w: &mut dyn Write, r: &RunResult) -> io::Result<()> {
+    let ts = Timeseries::from_records(&r.records);
+    let f = fields(&TIMESERIES_COLUMNS, timeseries_kind);
+    write_table(w, &f, ts.len(), |c, rows| {
+        timeseries_values(&ts, &r.resources, TIMESERIES_COLUMNS[c], rows)
+    })
+}
+
+/// `sweep.parquet`: `run`, the swept settings, then the timeseries columns.
+pub fn write_sweep(w: &mut dyn Write, t: &SweepTable, resources: &[String]) -> io::Result<()> {
+    let mut f = vec![("run".to_string(), Kind::U64)];
+    for (name, col) in &t.columns {
+        let kind = match col {
+            SweepColumn::Int(_) => Kind::U64,
+            SweepColumn::Float(_) => Kind::F64,
+            SweepColumn::Text(_) => Kind::Str,
+        };
+        f.push((name.clone(), kind));
+    }
+    let grid = t.columns.len();
+    f.extend(fields(&TIMESERIES_COLUMNS, timeseries_kind));
+    write_table(w, &f, t.run.len(), |c, rows| match c {
+        0 => Values::U64(t.run[rows].to_vec()),
+        c if c <= grid => match &t.columns[c - 1].1 {
+            SweepColumn::Int(v) => Values::U64(v[rows].to_vec()),
+            SweepColumn::Float(v) => Values::F64(v[rows].iter().map(|&x| finite(x)).collect()),
+            SweepColumn::Text(v) => Values::Str(v[rows].to_vec()),
+        },
+        c => timeseries_values(&t.series, resources, TIMESERIES_COLUMNS[c - 1 - grid], rows),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use arrow_array::Array;
+    use arrow_array::cast::AsArray;
+    use arrow_array::types::{Float64Type, UInt64Type};
+    use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+
+    fn read(bytes: Vec<u8>) -> Vec<RecordBatch> {
+        let mut file = tempfile::tempfile().unwrap();
+        file.write_all(&bytes).unwrap();
+        let reader = ParquetRecordBatchReaderBuilder::try_new(file).unwrap().build().unwrap();
+        reader.map(|b| b.unwrap()).collect()
+    }
+
+    #[test]
+    fn a_table_reads_back_with_its_types_nulls_and_every_batch() {
+        let rows = BATCH_ROWS * 2 + 7;
+        let f = vec![
+            ("i".to_string(), Kind::U64),
+            ("x".to_string(), Kind::F64),
+            ("s".to_string(), Kind::Str),
+        ];
+        let mut out = Vec::new();
+        write_table(&mut out, &f, rows, |c, r| match c {
+            0 => Values::U64(r.map(|i| i as u64).collect()),
+            1 => Values::F64(
+                r.map(|i| finite(if i % 5 == 0 { f64::NAN } else { i as f64 / 3.0 }))
+                    .collect(),
+            ),
+            _ => Values::Str(r.map(|i| format!("r{}", i % 3)).collect()),
+        })
+        .unwrap();
+        let batches = read(out);
+        let total: usize = batches.iter().map(|b| b.num_rows()).sum();
+        assert_eq!(total, rows);
+        let mut i = 0u64;
+        for b in &batches {
+            assert_eq!(b.schema().field(0).data_type(), &DataType::UInt64);
+            let ids = b.column(0).as_primitive::<UInt64Type>();
+            let xs = b.column(1).as_primitive::<Float64Type>();
+            let ss = b.column(2).as_string::<i32>();
+            for r in 0..b.num_rows() {
+                assert_eq!(ids.value(r), i);
+                if i % 5 == 0 {
+                    assert!(xs.is_null(r));
+                } else {
+                    assert_eq!(xs.value(r).to_bits(), (i as f64 / 3.0).to_bits());
+                }
+                assert_eq!(ss.value(r), format!("r{}", i % 3));
+                i += 1;
+            }
+        }
+    }
+}

@@ -1,0 +1,223 @@
+//! `aimd-cli run` on a file with a `[sweep]` table: every run of the sweep in parallel, one
+//! table (`sweep.csv` or `sweep.parquet`) and a `sweep.json` summary in the output directory.
+
+use crate::output::{self, OptimumSummary};
+use crate::progress::{self, Mode, SweepProgress};
+use crate::{Failure, Format, RunArgs, parquet_out, prices_text, shown};
+use aimd_core::optimum::solve;
+use aimd_core::{ColumnKind, RunConfig, ScenarioFile, SweepResult, SweepSpec};
+use serde::Serialize;
+use std::path::Path;
+use std::sync::Arc;
+
+/// Memory the sweep's records may take (they are all kept until the table is written).
+const MAX_RECORD_BYTES: f64 = 4.0 * (1u64 << 30) as f64;
+
+/// `sweep.json`.
+#[derive(Serialize)]
+struct SweepSummary<'a> {
+    scenario: String,
+    /// Runs the sweep has.
+    runs: usize,
+    /// Runs carried out (fewer when interrupted).
+    runs_done: usize,
+    complete: bool,
+    /// The swept settings and their types, in table order.
+    settings: Vec<SettingSummary<'a>>,
+    /// The table's file name.
+    table: String,
+    rows: usize,
+    agents: usize,
+    resources: &'a [String],
+    optimum: Option<OptimumSummary>,
+    wall_seconds: f64,
+    /// Wall seconds per run: the sweep's time over its runs.
+    seconds_per_run: f64,
+    threads: usize,
+    aimd_version: &'static str,
+}
+
+#[derive(Serialize)]
+struct SettingSummary<'a> {
+    name: &'a str,
+    /// The table's column (`threshold_set` for `threshold`, which the table also records).
+    column: &'a str,
+    kind: ColumnKind,
+}
+
+/// Applies the command line's overrides to the base run and carries out the sweep.
+pub fn run_sweep(
+    args: &RunArgs,
+    file: &ScenarioFile,
+    spec: &SweepSpec,
+    base: RunConfig,
+    out_dir: &Path,
+) -> Result<(), Failure> {
+    let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Failure::Run(format!("cannot start {threads} worker threads: {e}")))?;
+    let sweep = spec.build(file.scenario.clone(), base).map_err(Failure::from_core)?;
+    let m = file.scenario.n_resources();
+    let bytes: f64 = (0..sweep.len())
+        .map(|r| {
+            let c = sweep.config(r);
+            (c.steps as f64 / c.record_every as f64 + 2.0) * (m as f64 * 14.0 * 8.0 + 150.0)
+        })
+        .sum();
+    if bytes > MAX_RECORD_BYTES {
+        return Err(Failure::Input(format!(
+            "sweep: {} runs would keep {:.1} GiB of records in memory (limit 4 GiB): raise record_every \
+             (record_every = steps keeps one record per run) or sweep fewer runs",
+            sweep.len(),
+            bytes / (1u64 << 30) as f64
+        )));
+    }
+    std::fs::create_dir_all(out_dir)
+        .map_err(|e| Failure::Input(format!("cannot create output directory {}: {e}", out_dir.display())))?;
+    let say = |msg: &str| {
+        if !args.quiet {
+            eprintln!("{msg}");
+        }
+    };
+    say(&format!(
+        "{}: {} agents, {} resources, sweep of {} runs over {} on {} threads -> {}",
+        shown(&args.scenario),
+        file.scenario.n_agents(),
+        m,
+        sweep.len(),
+        sweep
+            .columns()
+            .iter()
+            .map(|(n, _)| n.as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
+        threads,
+        out_dir.display()
+    ));
+    let method = (0..sweep.len()).find_map(|r| sweep.config(r).optimum);
+    let sweep = match method {
+        Some(method) => {
+            say(&format!(
+                "computing the reference optimum once for every run ({})...",
+                output::method_name(method)
+            ));
+            let o = solve(&file.scenario, method).map_err(|e| match Failure::from_core(e) {
+                Failure::Run(m) => Failure::Run(format!("{m} (use --no-optimum to run without the distance metrics)")),
+                other => other,
+            })?;
+            if let Some(w) = &o.warning {
+                eprintln!("warning: optimum: {w}");
+            }
+            say(&format!(
+                "optimum: {} in {:.3} s, objective {}, prices {}",
+                o.method.name(),
+                o.seconds,
+                o.objective,
+                prices_text(file, &o.prices)
+            ));
+            sweep.with_optimum(Arc::new(o))
+        }
+        None => sweep,
+    };
+    if progress::interrupted() {
+        return Err(Failure::Interrupted);
+    }
+    let monitor = SweepProgress::new(sweep.len(), Mode::pick(args.quiet));
+    let result = pool.install(|| sweep.run(&monitor));
+    monitor.finish();
+    let result = result.map_err(Failure::from_core)?;
+    let table_name = format!("sweep.{}", args.format.ext());
+    let rows = write_sweep(out_dir, &table_name, args, file, &result, threads)?;
+    let per_run = result.wall_seconds / result.runs.len().max(1) as f64;
+    if args.json {
+        let doc = serde_json::json!({
+            "sweep": {
+                "runs": result.total_runs,
+                "runs_done": result.runs.len(),
+                "complete": result.complete,
+                "rows": rows,
+                "table": out_dir.join(&table_name).display().to_string(),
+                "summary": out_dir.join("sweep.json").display().to_string(),
+                "wall_seconds": result.wall_seconds,
+                "seconds_per_run": per_run,
+            }
+        });
+        println!("{}", serde_json::to_string_pretty(&doc).unwrap_or_default());
+    } else if !args.quiet {
+        println!(
+            "sweep: {} of {} runs in {:.3} s ({:.3} ms per run, {} threads), {} rows -> {}",
+            result.runs.len(),
+            result.total_runs,
+            result.wall_seconds,
+            per_run * 1e3,
+            threads,
+            rows,
+            out_dir.join(&table_name).display()
+        );
+    }
+    if !result.complete {
+        eprintln!(
+            "sweep interrupted after {} of {} runs: the table holds them, sweep.json says \"complete\": false",
+            result.runs.len(),
+            result.total_runs
+        );
+        return Err(Failure::Interrupted);
+    }
+    Ok(())
+}
+
+/// Writes the table then `sweep.json` (last: its presence means the table is complete);
+/// returns the table's number of rows.
+fn write_sweep(
+    dir: &Path,
+    table_name: &str,
+    args: &RunArgs,
+    file: &ScenarioFile,
+    result: &SweepResult,
+    threads: usize,
+) -> Result<usize, Failure> {
+    let table = result.table();
+    let path = dir.join(table_name);
+    let fail = |e: std::io::Error| Failure::Run(format!("cannot write the sweep to {}: {e}", path.display()));
+    match args.format {
+        Format::Csv => output::write_atomic(&path, |w| output::write_sweep(w, &table, &result.resources)),
+        Format::Parquet => output::write_atomic(&path, |w| parquet_out::write_sweep(w, &table, &result.resources)),
+    }
+    .map_err(fail)?;
+    let summary = SweepSummary {
+        scenario: shown(&args.scenario),
+        runs: result.total_runs,
+        runs_done: result.runs.len(),
+        complete: result.complete,
+        settings: result
+            .columns
+            .iter()
+            .zip(&table.columns)
+            .map(|((name, kind), (column, _))| SettingSummary {
+                name,
+                column,
+                kind: *kind,
+            })
+            .collect(),
+        table: table_name.to_string(),
+        rows: table.run.len(),
+        agents: file.scenario.n_agents(),
+        resources: &result.resources,
+        optimum: result
+            .optimum
+            .as_ref()
+            .map(|o| OptimumSummary::new(o, result.runs.first().and_then(|r| r.optimum_cost))),
+        wall_seconds: result.wall_seconds,
+        seconds_per_run: result.wall_seconds / result.runs.len().max(1) as f64,
+        threads,
+        aimd_version: env!("CARGO_PKG_VERSION"),
+    };
+    output::write_atomic(&dir.join("sweep.json"), |w| {
+        serde_json::to_writer_pretty(&mut *w, &summary)?;
+        w.write_all(b"\n")
+    })
+    .map_err(fail)?;
+    Ok(table.run.len())
+}

@@ -1,0 +1,267 @@
+//! End-to-end tests of the command line's output for scripts and logs: `--format parquet`,
+//! `--json` (run table and `optimum`), `validate -`, and progress lines when stderr is not
+//! a terminal.
+
+mod cli_common;
+
+use arrow_array::cast::AsArray;
+use arrow_array::types::{Float64Type, UInt64Type};
+use arrow_array::{Array, RecordBatch};
+use cli_common::*;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use std::path::Path;
+
+fn read_parquet(path: &Path) -> Vec<RecordBatch> {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    ParquetRecordBatchReaderBuilder::try_new(file)
+        .unwrap()
+        .build()
+        .unwrap()
+        .map(|b| b.unwrap())
+        .collect()
+}
+
+/// A Parquet table must hold exactly the CSV table: same header, same rows, integers and
+/// names as written, numbers to the bit, nulls where the CSV cell is empty.
+fn assert_same_table(parquet: &Path, csv: &Path) {
+    let batches = read_parquet(parquet);
+    let csv = Csv::read(csv);
+    let schema = batches[0].schema();
+    let header: Vec<String> = schema.fields().iter().map(|f| f.name().clone()).collect();
+    assert_eq!(header, csv.header, "{}", parquet.display());
+    let mut row = 0;
+    for b in &batches {
+        for r in 0..b.num_rows() {
+            for (c, cell) in csv.rows[row].iter().enumerate() {
+                let col = b.column(c);
+                let what = format!("{} row {row} column {}", parquet.display(), header[c]);
+                if cell.is_empty() {
+                    assert!(col.is_null(r), "{what}: null expected");
+                } else if let Some(a) = col.as_primitive_opt::<UInt64Type>() {
+                    assert_eq!(a.value(r).to_string(), *cell, "{what}");
+                } else if let Some(a) = col.as_primitive_opt::<Float64Type>() {
+                    same(a.value(r), cell.parse().unwrap(), &what);
+                } else {
+                    assert_eq!(col.as_string::<i32>().value(r), cell, "{what}");
+                }
+            }
+            row += 1;
+        }
+    }
+    assert_eq!(row, csv.rows.len(), "{}: rows", parquet.display());
+}
+
+#[test]
+fn parquet_tables_hold_what_the_csv_tables_hold() {
+    let (csv_out, pq_out) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let path = repo("tests/data/small.toml");
+    cli()
+        .arg("run")
+        .arg(&path)
+        .arg("-o")
+        .arg(csv_out.path())
+        .arg("-q")
+        .assert()
+        .success();
+    cli()
+        .arg("run")
+        .arg(&path)
+        .arg("-o")
+        .arg(pq_out.path())
+        .args(["-q", "--format", "parquet"])
+        .assert()
+        .success();
+    for run in ["det", "sto", "classic"] {
+        for table in ["agents", "timeseries", "traces"] {
+            let pq = pq_out.path().join(run).join(format!("{table}.parquet"));
+            let csv = csv_out.path().join(run).join(format!("{table}.csv"));
+            if table == "traces" && run == "classic" {
+                assert!(!pq.exists() && !csv.exists(), "nothing traced in classic");
+                continue;
+            }
+            assert!(!pq_out.path().join(run).join(format!("{table}.csv")).exists());
+            assert_same_table(&pq, &csv);
+        }
+        assert!(pq_out.path().join(run).join("summary.json").exists());
+    }
+    // Writing CSV over a Parquet directory leaves no stale Parquet table behind.
+    cli()
+        .arg("run")
+        .arg(&path)
+        .arg("-o")
+        .arg(pq_out.path())
+        .arg("-q")
+        .assert()
+        .success();
+    assert!(!pq_out.path().join("det/agents.parquet").exists());
+    assert!(pq_out.path().join("det/agents.csv").exists());
+
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let sweep = repo("tests/data/sweep.toml");
+    cli()
+        .arg("run")
+        .arg(&sweep)
+        .arg("-o")
+        .arg(a.path())
+        .arg("-q")
+        .assert()
+        .success();
+    cli()
+        .arg("run")
+        .arg(&sweep)
+        .arg("-o")
+        .arg(b.path())
+        .args(["-q", "--format", "parquet"])
+        .assert()
+        .success();
+    assert_same_table(&b.path().join("sweep.parquet"), &a.path().join("sweep.csv"));
+}
+
+#[test]
+fn run_json_is_one_document_with_every_run() {
+    let out = tempfile::tempdir().unwrap();
+    let assert = cli()
+        .arg("run")
+        .arg(repo("tests/data/small.toml"))
+        .arg("-o")
+        .arg(out.path())
+        .arg("--json")
+        .assert()
+        .success();
+    let doc: serde_json::Value = serde_json::from_slice(&assert.get_output().stdout).unwrap();
+    let runs = doc["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 3);
+    for r in runs {
+        let dir = Path::new(r["dir"].as_str().unwrap());
+        let s = summary(dir);
+        assert_eq!(r["run"], s["run"]);
+        assert_eq!(r["events"], s["events"]);
+        assert_eq!(r["steps"], s["steps"]);
+        assert_eq!(r["resources"], s["resources"]);
+        assert_eq!(r["mean_rel_distance"], s["final"]["mean_rel_distance"]);
+        assert_eq!(r["cost_ratio"], s["final"]["cost_ratio"]);
+    }
+    assert!(runs[2]["cost_ratio"].is_null(), "classic runs without the optimum");
+    // --quiet keeps the document (scripts asked for it) but drops the chatter.
+    let quiet = cli()
+        .arg("run")
+        .arg(repo("tests/data/small.toml"))
+        .arg("-o")
+        .arg(out.path())
+        .args(["--json", "--quiet"])
+        .assert()
+        .success();
+    let doc: serde_json::Value = serde_json::from_slice(&quiet.get_output().stdout).unwrap();
+    assert_eq!(doc["runs"].as_array().unwrap().len(), 3);
+    assert!(quiet.get_output().stderr.is_empty());
+}
+
+#[test]
+fn optimum_json_carries_the_core_struct_without_x() {
+    let path = repo("tests/data/small.toml");
+    let out = cli()
+        .args(["optimum", "--json", "--method", "separable"])
+        .arg(&path)
+        .assert()
+        .success()
+        .get_output()
+        .stdout
+        .clone();
+    let doc: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    let file = aimd::ScenarioFile::from_path(&path).unwrap();
+    let o = aimd::optimum::solve(&file.scenario, aimd::OptimumMethod::Separable).unwrap();
+    let mut expected = serde_json::to_value(&o).unwrap();
+    expected.as_object_mut().unwrap().remove("x");
+    let mut got = doc["optimum"].clone();
+    // Wall time differs from one solve to the next.
+    for v in [&mut expected, &mut got] {
+        v.as_object_mut().unwrap().remove("seconds");
+    }
+    assert_eq!(got, expected);
+    assert!(doc["optimum"]["seconds"].as_f64().is_some());
+    assert_eq!(doc["agents"], 5);
+    assert_eq!(doc["resources"][1]["name"], "cpu, shared");
+    same(doc["resources"][0]["price"].as_f64().unwrap(), o.prices[0], "price");
+    let n = file.scenario.n_agents();
+    same(
+        doc["resources"][1]["sum_x"].as_f64().unwrap(),
+        o.x[n..2 * n].iter().sum(),
+        "sum_x",
+    );
+}
+
+#[test]
+fn validate_reads_standard_input_as_init_writes_it() {
+    let example = cli().args(["init", "-"]).assert().success().get_output().stdout.clone();
+    let out = cli()
+        .args(["validate", "-"])
+        .write_stdin(example)
+        .assert()
+        .success()
+        .get_output()
+        .stdout
+        .clone();
+    let out = String::from_utf8(out).unwrap();
+    assert!(out.starts_with("<stdin>: ok: 60 agents"), "{out}");
+    assert!(out.contains("run \"s-aimd\""), "{out}");
+    let err = cli()
+        .args(["validate", "-"])
+        .write_stdin("[[resources]]\nname = ")
+        .assert()
+        .code(2)
+        .get_output()
+        .stderr
+        .clone();
+    let err = String::from_utf8(err).unwrap();
+    assert!(
+        err.starts_with("error: <stdin>: TOML parse error at line 2, column 8"),
+        "{err}"
+    );
+}
+
+#[test]
+fn without_a_terminal_progress_is_plain_lines_unless_quiet() {
+    let out = tempfile::tempdir().unwrap();
+    let path = repo("tests/data/small.toml");
+    let run = |quiet: bool| {
+        let mut cmd = cli();
+        cmd.arg("run")
+            .arg(&path)
+            .arg("-o")
+            .arg(out.path())
+            .args(["--steps", "20000"])
+            .env("AIMD_PROGRESS_INTERVAL", "0");
+        if quiet {
+            cmd.arg("--quiet");
+        }
+        String::from_utf8(cmd.assert().success().get_output().stderr.clone()).unwrap()
+    };
+    let err = run(false);
+    let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("run det: ")).collect();
+    assert!(lines.len() >= 2, "{err}");
+    for l in &lines {
+        assert!(l.contains("/20000 steps (") && l.contains("elapsed, ETA"), "{l}");
+        assert!(
+            !l.contains('\r') && !l.contains('\u{1b}'),
+            "no terminal control codes: {l:?}"
+        );
+    }
+    assert!(!run(true).contains("steps ("));
+
+    // A sweep counts runs.
+    let err = String::from_utf8(
+        cli()
+            .arg("run")
+            .arg(repo("tests/data/sweep.toml"))
+            .arg("-o")
+            .arg(out.path())
+            .env("AIMD_PROGRESS_INTERVAL", "0")
+            .assert()
+            .success()
+            .get_output()
+            .stderr
+            .clone(),
+    )
+    .unwrap();
+    assert!(err.contains("sweep: 12/12 runs (100%)"), "{err}");
+}
