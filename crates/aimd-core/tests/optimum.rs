@@ -1,6 +1,8 @@
 //! The reference optimum (SPEC.md section 6): the conic solve and the separable price search
 //! must agree with each other and with the KKT conditions.
 
+mod common;
+
 use aimd_core::optimum::{self, KktReport, Optimum, SolveOptions, kkt_report};
 use aimd_core::{
     Agents, AimdError, Algorithm, Columns, ColumnsMut, Cost, CoupledQuadratic, CustomCost, Gradient, OptimumMethod,
@@ -102,8 +104,9 @@ fn assert_kkt(what: &str, s: &Scenario, o: &Optimum, tol: f64) -> KktReport {
 
 #[test]
 fn random_separable_instances_agree_and_satisfy_kkt() {
-    for seed in 0..12 {
-        let (n, m) = (5 + 7 * seed as usize, 1 + seed as usize % 3);
+    for seed in common::seeds(12) {
+        let shape = (seed % 12) as usize;
+        let (n, m) = (5 + 7 * shape, 1 + shape % 3);
         let s = random_separable(n, m, seed);
         let (fast, conic) = both(&s);
         let what = format!("seed {seed} (n = {n}, m = {m})");
@@ -268,8 +271,9 @@ fn random_quadratic(n: usize, m: usize, seed: u64) -> Scenario {
 
 #[test]
 fn coupled_quadratics_satisfy_kkt() {
-    for seed in 0..8 {
-        let (n, m) = (10 + 11 * seed as usize, 1 + seed as usize % 4);
+    for seed in common::seeds(8) {
+        let shape = (seed % 8) as usize;
+        let (n, m) = (10 + 11 * shape, 1 + shape % 4);
         let s = random_quadratic(n, m, seed);
         let o = optimum::solve(&s, OptimumMethod::Auto).unwrap();
         assert_eq!(o.method, SolvedBy::Clarabel);

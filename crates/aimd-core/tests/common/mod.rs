@@ -1,4 +1,6 @@
-//! Shared by the randomized test files: one proptest configuration for the whole crate.
+//! Shared by the randomized test files: one proptest configuration and one list of
+//! scenario seeds for the whole crate. Each test file uses part of it (hence the
+//! `dead_code` allowances).
 
 use proptest::test_runner::{Config, FileFailurePersistence, RngAlgorithm, RngSeed};
 
@@ -9,6 +11,7 @@ const CI_SEED: u64 = 0x00A1_4D5E_ED11;
 const EXPLORE_FACTOR: u32 = 20;
 
 /// Whether `AIMD_EXPLORE=1` asks for the long exploratory mode (more cases, fresh seeds).
+#[allow(dead_code)]
 pub fn explore() -> bool {
     std::env::var("AIMD_EXPLORE").is_ok_and(|v| v == "1")
 }
@@ -17,6 +20,7 @@ pub fn explore() -> bool {
 /// `proptest-regressions/`): `cases` cases from a fixed seed, the committed regressions file
 /// replayed first; with `AIMD_EXPLORE=1`, twenty times more cases from a fresh seed (new
 /// failures are appended to the same file, to be committed with their fix).
+#[allow(dead_code)]
 pub fn proptest_config(file: &'static str, cases: u32) -> Config {
     let explore = explore();
     Config {
@@ -29,5 +33,20 @@ pub fn proptest_config(file: &'static str, cases: u32) -> Config {
         },
         failure_persistence: Some(Box::new(FileFailurePersistence::Direct(file))),
         ..Config::default()
+    }
+}
+
+/// Seeds of random scenarios: `0..count` in CI; with `AIMD_EXPLORE=1`, twenty times as
+/// many fresh ones (tests name the seed in their messages, so a failure can be replayed).
+#[allow(dead_code)]
+pub fn seeds(count: u64) -> Vec<u64> {
+    if explore() {
+        use std::hash::BuildHasher;
+        let fresh = std::collections::hash_map::RandomState::new();
+        (0..count * u64::from(EXPLORE_FACTOR))
+            .map(|i| fresh.hash_one(i))
+            .collect()
+    } else {
+        (0..count).collect()
     }
 }
