@@ -16,6 +16,7 @@ pub enum Averaging {
     /// `xbar(k) = (1/(k+1)) sum_{l<=k} x(l)` (SPEC.md section 2; over the agent's own life
     /// when it joined late).
     #[default]
+    #[serde(deserialize_with = "crate::error::no_parameters")] // no stray keys
     Full,
     /// The mean of the last `steps` demands (of all of them while fewer exist).
     Window {

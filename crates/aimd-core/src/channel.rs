@@ -16,6 +16,7 @@ use serde::{Deserialize, Serialize};
 pub enum Loss {
     /// Every bit arrives (the paper's channel).
     #[default]
+    #[serde(deserialize_with = "crate::error::no_parameters")] // no stray keys
     None,
     /// Each agent misses each event bit with probability `p`, independently.
     Independent {
@@ -43,6 +44,7 @@ pub enum Loss {
 pub enum ExtraDelay {
     /// Every agent hears the bits with the common delay.
     #[default]
+    #[serde(deserialize_with = "crate::error::no_parameters")] // no stray keys
     None,
     /// Agent `i` hears them `steps[i]` steps later than the common delay.
     PerAgent {

@@ -50,6 +50,7 @@ pub const MAX_ADAPTIVE_THRESHOLD: f64 = 2.0;
 pub enum ControlPolicy {
     /// Fixed levels `gamma_j * C_j` from the resources (the paper's control unit).
     #[default]
+    #[serde(deserialize_with = "crate::error::no_parameters")] // no stray keys
     Fixed,
     /// The integral controller of the [module documentation](self): each step
     /// `gamma_j <- clamp(gamma_j - gain * (total_j - C_j) / C_j, min_threshold, max_threshold)`.

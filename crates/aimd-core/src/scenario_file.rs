@@ -944,6 +944,33 @@ gamma_norm = 0.011111111111111112
     }
 
     #[test]
+    fn variants_without_parameters_reject_stray_keys() {
+        for (bad, key, stray) in [
+            ("control = { policy = \"fixed\", gian = 0.01 }", "control", "gian"),
+            ("channel = { loss = { model = \"none\", p = 0.5 } }", "loss", "p"),
+            (
+                "channel = { extra_delay = { model = \"none\", steps = [1, 2] } }",
+                "extra_delay",
+                "steps",
+            ),
+            ("averaging = { kind = \"full\", weight = 0.5 }", "averaging", "weight"),
+        ] {
+            let text = with_agents(&format!("[[runs]]\n{bad}\n"));
+            let e = err(&text);
+            assert!(
+                e.contains(&format!("unknown field `{stray}`")) && e.contains(&at(&text, key)),
+                "{bad}: {e}"
+            );
+            // Without the stray key the same variant is accepted.
+            let fine = bad.replace(&format!(", {stray} = 0.01"), "");
+            let fine = fine
+                .replace(&format!(", {stray} = 0.5"), "")
+                .replace(", steps = [1, 2]", "");
+            parse(&with_agents(&format!("[[runs]]\n{fine}\n"))).unwrap();
+        }
+    }
+
+    #[test]
     fn population_channel_and_averaging_per_run() {
         use crate::{ChangeKind, Channel, ExtraDelay, Loss};
         let file = parse(&with_agents(
