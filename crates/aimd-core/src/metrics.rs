@@ -34,7 +34,11 @@ pub struct Distance {
     pub cost_ratio: f64,
 }
 
-/// The metrics of one recorded step.
+/// The metrics of one recorded step, over the agents participating at that step.
+///
+/// A step at which nobody participates (every agent has left) is legal: its sums and
+/// costs are 0, its gradient statistics are all 0 (not NaN), and it has no `distance`
+/// (there is no optimum for an empty population).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Record {
     /// The step `k` (state `x(k)`).
@@ -57,7 +61,7 @@ pub struct Record {
     pub cost_average: f64,
     /// Social cost of the current demands, `sum_i f_i(x_i(k))`.
     pub cost_demand: f64,
-    /// Distance to the optimum, when one was computed.
+    /// Distance to the optimum, when one was computed (`None` at a step without participants).
     pub distance: Option<Distance>,
 }
 

@@ -59,7 +59,8 @@ pub struct RunResult {
     pub average: Vec<f64>,
     /// Final derivatives `grad_j f_i(xbar_i(K))`, column-major.
     pub gradient: Vec<f64>,
-    /// The reference optimum, when computed.
+    /// The reference optimum, when computed: for the agents participating at the end
+    /// (`None` if nobody does).
     pub optimum: Option<Arc<Optimum>>,
     /// `sum_i f_i(x*_i)` evaluated by the engine's own cost code.
     pub optimum_cost: Option<f64>,

@@ -62,7 +62,7 @@ impl Simulation {
             (None, _) => None,
             // A shared optimum is for the whole population: usable while everyone is present.
             (Some(_), Some(o)) if self.config.population.absent_at_start.is_empty() => {
-                Some(OptimumTracker::new(&engine, o.clone())?)
+                Some(OptimumTracker::new(&engine, Some(o.clone()))?)
             }
             (Some(method), _) => Some(OptimumTracker::new(&engine, solve_for_active(&engine, method)?)?),
         };
@@ -116,7 +116,10 @@ impl Simulation {
             records.push(record_tracked(&engine, tracker.as_mut(), method)?);
         }
         let (optimum, optimum_cost) = match tracker {
-            Some(t) => (Some(t.optimum), Some(t.cost)),
+            Some(OptimumTracker {
+                optimum: Some(o), cost, ..
+            }) => (Some(o), Some(cost)),
+            Some(_) => (None, None),
             None => (None, None),
         };
         let gradient = engine.in_pool(|| engine.gradient_at_average())?;
@@ -145,16 +148,22 @@ impl Simulation {
 
 /// The optimum the current participants should approach, re-solved when they change.
 struct OptimumTracker {
-    optimum: Arc<Optimum>,
+    /// `None` while nobody participates: there is no optimum to approach, and the records
+    /// of those steps carry no distance.
+    optimum: Option<Arc<Optimum>>,
     cost: f64,
     version: u64,
 }
 
 impl OptimumTracker {
-    fn new(engine: &Engine, optimum: Arc<Optimum>) -> Result<Self> {
+    fn new(engine: &Engine, optimum: Option<Arc<Optimum>>) -> Result<Self> {
         let s = engine.scenario();
-        let cost = engine
-            .in_pool(|| metrics::social_cost(s.agents().cost(), &optimum.x, s.n_agents(), engine.block_size()))?;
+        let cost = match &optimum {
+            Some(o) => {
+                engine.in_pool(|| metrics::social_cost(s.agents().cost(), &o.x, s.n_agents(), engine.block_size()))?
+            }
+            None => 0.0,
+        };
         Ok(Self {
             optimum,
             cost,
@@ -163,13 +172,17 @@ impl OptimumTracker {
     }
 }
 
-/// The optimum for the agents participating now, as an `n x m` matrix (0 for absent agents).
-fn solve_for_active(engine: &Engine, method: OptimumMethod) -> Result<Arc<Optimum>> {
+/// The optimum for the agents participating now, as an `n x m` matrix (0 for absent
+/// agents); `None` when nobody participates.
+fn solve_for_active(engine: &Engine, method: OptimumMethod) -> Result<Option<Arc<Optimum>>> {
     let scenario = engine.scenario();
     let Some(active) = engine.active() else {
-        return Ok(Arc::new(optimum::solve(scenario, method)?));
+        return Ok(Some(Arc::new(optimum::solve(scenario, method)?)));
     };
     let who: Vec<usize> = (0..active.len()).filter(|&i| active[i]).collect();
+    if who.is_empty() {
+        return Ok(None);
+    }
     let sub = optimum::solve(&scenario.subset(&who)?, method)?;
     let (n, k) = (scenario.n_agents(), who.len());
     let mut x = vec![0.0; n * scenario.n_resources()];
@@ -178,7 +191,7 @@ fn solve_for_active(engine: &Engine, method: OptimumMethod) -> Result<Arc<Optimu
             x[j * n + i] = sub.x[j * k + r];
         }
     }
-    Ok(Arc::new(Optimum { x, ..sub }))
+    Ok(Some(Arc::new(Optimum { x, ..sub })))
 }
 
 fn record_tracked(
@@ -192,7 +205,10 @@ fn record_tracked(
     if t.version != engine.population_version() {
         *t = OptimumTracker::new(engine, solve_for_active(engine, method.unwrap_or_default())?)?;
     }
-    record(engine, Some(&t.optimum), Some(t.cost))
+    match &t.optimum {
+        Some(o) => record(engine, Some(o), Some(t.cost)),
+        None => record(engine, None, None),
+    }
 }
 
 /// The metrics of the engine's current state.

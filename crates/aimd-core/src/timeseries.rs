@@ -25,7 +25,9 @@ pub const TIMESERIES_COLUMNS: [&str; 17] = [
 ];
 
 /// Long-format columns built from a run's records. `resource` is the resource index;
-/// the distance columns are `None` when the run had no optimum. `cost_ratio`,
+/// the distance columns are `None` when the run had no optimum, and NaN on the rows of
+/// steps at which nobody participated (there is no optimum for an empty population; the
+/// CLI writes an empty cell). `cost_ratio`,
 /// `cost_average` and `cost_demand` are per step and repeat on each resource's row.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Timeseries {
@@ -83,7 +85,7 @@ impl Timeseries {
     /// ```
     pub fn from_records(records: &[Record]) -> Self {
         let mut t = Timeseries::default();
-        let with_distance = records.first().is_some_and(|r| r.distance.is_some());
+        let with_distance = records.iter().any(|r| r.distance.is_some());
         let (mut rel, mut max_abs, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
         for r in records {
             for j in 0..r.total_demand.len() {
@@ -98,10 +100,11 @@ impl Timeseries {
                 t.grad_mean.push(g.mean);
                 t.grad_std.push(g.std);
                 t.grad_spread.push(g.spread);
-                if let (true, Some(d)) = (with_distance, &r.distance) {
-                    rel.push(d.mean_rel[j]);
-                    max_abs.push(d.max_abs[j]);
-                    ratio.push(d.cost_ratio);
+                if with_distance {
+                    let d = r.distance.as_ref();
+                    rel.push(d.map_or(f64::NAN, |d| d.mean_rel[j]));
+                    max_abs.push(d.map_or(f64::NAN, |d| d.max_abs[j]));
+                    ratio.push(d.map_or(f64::NAN, |d| d.cost_ratio));
                 }
                 t.lambda_clamped.push(r.lambda_clamped[j]);
                 t.cost_average.push(r.cost_average);

@@ -1,7 +1,10 @@
 //! Agents that come and go: released demand, own-life averages, metrics over the
 //! participants only, the optimum re-solved for them, and reproducibility.
 
-use aimd_core::{Algorithm, OptimumMethod, PopulationSchedule, RunConfig, RunResult, Scenario, optimum, simulate};
+use aimd_core::{
+    Algorithm, ChangeKind, OptimumMethod, PopulationChange, PopulationSchedule, RunConfig, RunResult, Scenario,
+    Timeseries, optimum, simulate,
+};
 use std::sync::Arc;
 
 fn run(s: &Arc<Scenario>, algorithm: Algorithm, steps: u64, population: PopulationSchedule) -> RunResult {
@@ -145,4 +148,61 @@ fn bad_schedules_are_named() {
         e,
         "population.changes[0].agent = 60 is out of range: expected an agent index in 0..60"
     );
+}
+
+#[test]
+fn a_step_without_participants_is_legal_and_its_metrics_are_empty() {
+    // Everyone leaves at step 300, half come back at 600: the run completes, the records
+    // of the empty steps have zero sums and costs, zero gradient statistics and no
+    // distance (there is no optimum for nobody), and the optimum is solved again for the
+    // returning agents.
+    let s = Arc::new(Scenario::paper(2).unwrap());
+    let back: Vec<usize> = (0..60).step_by(2).collect();
+    let mut changes = PopulationSchedule::default().leave_at(300, 0..60).changes;
+    changes.extend(back.iter().map(|&agent| PopulationChange {
+        step: 600,
+        agent,
+        kind: ChangeKind::Join,
+    }));
+    let schedule = PopulationSchedule::from_changes(changes);
+    let r = run(&s, Algorithm::Deterministic, 900, schedule);
+    assert!(r.complete);
+    let empty: Vec<_> = r.records.iter().filter(|x| (300..600).contains(&x.step)).collect();
+    assert_eq!(empty.len(), 3);
+    for rec in &empty {
+        assert!(rec.distance.is_none(), "step {}", rec.step);
+        assert_eq!((rec.cost_average, rec.cost_demand), (0.0, 0.0));
+        assert!(rec.total_demand.iter().chain(&rec.sum_average).all(|&v| v == 0.0));
+        for g in &rec.gradient {
+            assert_eq!([g.min, g.max, g.mean, g.std, g.spread], [0.0; 5]);
+        }
+    }
+    let before = r.records.iter().find(|x| x.step == 200).unwrap();
+    assert!(before.distance.is_some());
+    let last = r.last_record().unwrap();
+    let d = last.distance.as_ref().expect("the returning agents have an optimum");
+    assert!(d.mean_rel.iter().chain([&d.cost_ratio]).all(|v| v.is_finite()));
+    let o = r.optimum.as_ref().unwrap();
+    let sub = optimum::solve(&s.subset(&back).unwrap(), OptimumMethod::Auto).unwrap();
+    assert_eq!(o.x[0], sub.x[0]);
+    assert_eq!(o.x[1], 0.0, "agent 1 did not come back");
+
+    // The long table keeps its distance columns, with no value (NaN) on the empty steps.
+    let ts = Timeseries::from_records(&r.records);
+    let rel = ts.mean_rel_distance.as_ref().unwrap();
+    assert_eq!(rel.len(), ts.len());
+    for (row, &step) in ts.step.iter().enumerate() {
+        assert_eq!(rel[row].is_nan(), (300..600).contains(&step), "step {step}");
+    }
+
+    // Nobody at the end: the run still completes, with no optimum to report.
+    let gone = run(
+        &s,
+        Algorithm::Stochastic,
+        500,
+        PopulationSchedule::default().leave_at(250, 0..60),
+    );
+    assert!(gone.complete && gone.optimum.is_none());
+    assert!(gone.last_record().unwrap().distance.is_none());
+    assert!(gone.demand.iter().all(|&x| x == 0.0));
 }
