@@ -3,8 +3,10 @@
 use crate::averaging::Averaging;
 use crate::channel::Channel;
 use crate::controller::ControlPolicy;
+use crate::cost::CostModel;
 use crate::error::{AimdError, Result};
 use crate::population::PopulationSchedule;
+use crate::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 
 /// The agents' response to a capacity event.
@@ -142,8 +144,11 @@ impl RunConfig {
         }
     }
 
-    /// Checks every field; `n` is the number of agents (for `trace`).
-    pub fn validate(&self, n: usize) -> Result<()> {
+    /// Every check a run of this configuration on `scenario` makes before its first step
+    /// (the engine, [`Simulation`](crate::Simulation) and `aimd-cli validate` all call
+    /// this one function, so a configuration that validates also starts).
+    pub fn validate(&self, scenario: &Scenario) -> Result<()> {
+        let (n, m) = (scenario.n_agents(), scenario.n_resources());
         if self.steps == 0 {
             return Err(AimdError::parameter("steps", self.steps, "an integer >= 1"));
         }
@@ -161,6 +166,7 @@ impl RunConfig {
                 "an integer >= 1",
             ));
         }
+        let mut traced = std::collections::HashSet::with_capacity(self.trace.len());
         for (k, &a) in self.trace.iter().enumerate() {
             if a >= n {
                 return Err(AimdError::parameter(
@@ -169,7 +175,7 @@ impl RunConfig {
                     format!("an agent index in 0..{n}"),
                 ));
             }
-            if self.trace[..k].contains(&a) {
+            if !traced.insert(a) {
                 return Err(AimdError::parameter(
                     format!("trace[{k}]"),
                     a,
@@ -180,12 +186,115 @@ impl RunConfig {
         self.population.validate(n)?;
         self.control.validate()?;
         self.channel.validate(n)?;
-        self.averaging.validate(n)?;
+        // The window keeps W values per agent and resource.
+        self.averaging.validate(n * m)?;
+        if self.optimum.is_some()
+            && !self.population.is_fixed()
+            && matches!(scenario.agents().cost(), CostModel::Custom(_))
+        {
+            // The optimum of the participants is re-solved whenever they change, and a
+            // custom cost cannot be restricted to a subset of its agents.
+            return Err(AimdError::parameter(
+                "optimum",
+                "on",
+                "off for custom costs when agents come and go (the optimum of the participants cannot be solved)",
+            ));
+        }
         if let Some(t) = self.threads {
             if t == 0 || t > 4096 {
                 return Err(AimdError::parameter("threads", t, "an integer in 1..=4096"));
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Agents;
+    use std::sync::Arc;
+
+    fn config() -> RunConfig {
+        RunConfig::new(Algorithm::Deterministic, 100)
+    }
+
+    #[test]
+    fn the_window_memory_counts_agent_resource_cells() {
+        // 500 agents x 3 resources x 10^6 steps x 8 bytes = 11.2 GiB; per agent only it
+        // would have been 3.7 GiB, under the 4 GiB limit.
+        let s = Scenario::paper_scaled(500, 1).unwrap();
+        let mut c = config();
+        c.averaging = Averaging::Window { steps: 1_000_000 };
+        let e = c.validate(&s).unwrap_err().to_string();
+        assert!(
+            e.starts_with("averaging.steps = 1000000") && e.contains("11 GiB"),
+            "{e}"
+        );
+        c.averaging = Averaging::Window { steps: 300_000 };
+        c.validate(&s).unwrap();
+    }
+
+    #[test]
+    fn a_duplicate_trace_names_its_second_position() {
+        let s = Scenario::paper(1).unwrap();
+        let mut c = config();
+        c.trace = vec![3, 7, 9, 7];
+        let e = c.validate(&s).unwrap_err().to_string();
+        assert!(e.starts_with("trace[3] = 7 is out of range"), "{e}");
+        c.trace = vec![3, 60];
+        let e = c.validate(&s).unwrap_err().to_string();
+        assert!(e.starts_with("trace[1] = 60") && e.contains("0..60"), "{e}");
+        c.trace = (0..60).collect();
+        c.validate(&s).unwrap();
+    }
+
+    #[test]
+    fn the_optimum_of_custom_costs_cannot_follow_a_changing_population() {
+        let separable = match Scenario::paper(1).unwrap().agents().cost() {
+            crate::CostModel::Separable(f) => f.clone(),
+            _ => unreachable!("the paper's costs are separable"),
+        };
+        struct Wrapped(Arc<crate::SeparablePolynomial>);
+        impl crate::Cost for Wrapped {
+            fn cost_block(&self, a: std::ops::Range<usize>, x: crate::Columns<'_>, out: &mut [f64]) -> Result<()> {
+                crate::Cost::cost_block(&*self.0, a, x, out)
+            }
+        }
+        impl crate::Gradient for Wrapped {
+            fn gradient_block(
+                &self,
+                a: std::ops::Range<usize>,
+                x: crate::Columns<'_>,
+                out: crate::ColumnsMut<'_>,
+            ) -> Result<()> {
+                crate::Gradient::gradient_block(&*self.0, a, x, out)
+            }
+            fn gradient_ratio_at_zero(&self, i: usize, j: usize, x: crate::Columns<'_>) -> Option<f64> {
+                crate::Gradient::gradient_ratio_at_zero(&*self.0, i, j, x)
+            }
+        }
+        impl crate::CustomCost for Wrapped {
+            fn n_agents(&self) -> usize {
+                60
+            }
+            fn n_resources(&self) -> usize {
+                3
+            }
+        }
+        let agents = Agents::custom(Arc::new(Wrapped(separable))).unwrap();
+        let s = Scenario::new(crate::Resource::paper(), agents).unwrap();
+        let mut c = config();
+        c.population = PopulationSchedule::default().leave_at(50, [1]);
+        let e = c.validate(&s).unwrap_err().to_string();
+        assert!(
+            e.starts_with("optimum = on is out of range: expected off for custom costs"),
+            "{e}"
+        );
+        c.optimum = None;
+        c.validate(&s).unwrap();
+        c.population = PopulationSchedule::default();
+        c.optimum = Some(OptimumMethod::Auto);
+        c.validate(&s).unwrap();
     }
 }

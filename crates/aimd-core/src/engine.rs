@@ -423,8 +423,7 @@ impl Engine {
     /// (validated here; `config.steps` is not used by the engine itself).
     pub fn new(scenario: Arc<Scenario>, config: &RunConfig) -> Result<Self> {
         let (n, m) = (scenario.n_agents(), scenario.n_resources());
-        config.validate(n)?;
-        config.averaging.validate(n * m)?;
+        config.validate(&scenario)?;
         let pool = match config.threads {
             Some(t) => Some(Arc::new(
                 rayon::ThreadPoolBuilder::new()

@@ -144,10 +144,9 @@ impl ScenarioFile {
         let (agents, source) = raw.agents.load(base_dir)?;
         let resources: Vec<Resource> = raw.resources.into_iter().map(RawResource::into_resource).collect();
         let scenario = Arc::new(Scenario::new(resources, agents)?);
-        let n = scenario.n_agents();
         let mut runs = Vec::new();
         if raw.runs.is_empty() {
-            runs.push(resolve(&RawRun::default(), &raw.defaults, "defaults", n)?);
+            runs.push(resolve(&RawRun::default(), &raw.defaults, "defaults", &scenario)?);
         } else {
             if raw.defaults.name.is_some() {
                 return Err(AimdError::parameter(
@@ -157,7 +156,7 @@ impl ScenarioFile {
                 ));
             }
             for (i, run) in raw.runs.iter().enumerate() {
-                runs.push(resolve(run, &raw.defaults, &format!("runs[{i}]"), n)?);
+                runs.push(resolve(run, &raw.defaults, &format!("runs[{i}]"), &scenario)?);
             }
         }
         for (i, run) in runs.iter().enumerate() {
@@ -560,7 +559,8 @@ impl RawPopulation {
 const DEFAULT_STEPS: u64 = 10_000;
 
 /// Merges a run with the defaults and validates it; `prefix` is the run's key path.
-fn resolve(run: &RawRun, defaults: &RawRun, prefix: &str, n: usize) -> Result<NamedRun> {
+fn resolve(run: &RawRun, defaults: &RawRun, prefix: &str, scenario: &Scenario) -> Result<NamedRun> {
+    let n = scenario.n_agents();
     // The key path a value came from: the run's own key, else the [defaults] key.
     let path = |field: &str, in_run: bool, in_defaults: bool| {
         if !in_run && in_defaults {
@@ -611,7 +611,7 @@ fn resolve(run: &RawRun, defaults: &RawRun, prefix: &str, n: usize) -> Result<Na
             })
         })?;
     }
-    config.validate(n).map_err(|e| {
+    config.validate(scenario).map_err(|e| {
         rename(e, |name| {
             let field = name.split(['[', '.']).next().unwrap_or(name);
             let (in_run, in_defaults) = match field {
@@ -623,6 +623,7 @@ fn resolve(run: &RawRun, defaults: &RawRun, prefix: &str, n: usize) -> Result<Na
                 "population" => (run.population.is_some(), defaults.population.is_some()),
                 "channel" => (run.channel.is_some(), defaults.channel.is_some()),
                 "averaging" => (run.averaging.is_some(), defaults.averaging.is_some()),
+                "optimum" => (run.optimum.is_some(), defaults.optimum.is_some()),
                 _ => (true, false),
             };
             path(name, in_run, in_defaults)

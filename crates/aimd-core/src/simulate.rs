@@ -35,7 +35,7 @@ pub struct Simulation {
 impl Simulation {
     /// Validates `config` against `scenario`.
     pub fn new(scenario: Arc<Scenario>, config: RunConfig) -> Result<Self> {
-        config.validate(scenario.n_agents())?;
+        config.validate(&scenario)?;
         Ok(Self {
             scenario,
             config,

@@ -401,7 +401,7 @@ impl Sweep {
             } else {
                 scenario.clone()
             };
-            config.validate(run_scenario.n_agents()).map_err(context)?;
+            config.validate(&run_scenario).map_err(context)?;
             points.push(Point {
                 scenario: run_scenario,
                 config,
