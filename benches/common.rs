@@ -1,8 +1,10 @@
-//! Shared set-up of the benchmarks: engines at a steady state, the memory-floor triad.
+//! Shared set-up of the benchmarks: engines at a steady state, the memory floor (an
+//! in-place read-modify-write of two arrays, all threads) and the STREAM triad.
 
 #![allow(dead_code)]
 
 use aimd::{Algorithm, Engine, RunConfig, Scenario};
+use rayon::prelude::*;
 use std::sync::Arc;
 
 /// Steps run before timing, so every resource oscillates around its capacity.
@@ -41,3 +43,42 @@ pub fn triad(a: &mut [f64], b: &[f64], c: &[f64], s: f64) {
 
 /// Elements of the triad arrays: 3 x 64 MiB, far larger than any cache here.
 pub const TRIAD_LEN: usize = 1 << 23;
+
+/// Bytes the floor moves per element: `x` and `xbar` each read once and written once, in
+/// place (no write-allocate traffic, as in the engine's step).
+pub const FLOOR_BYTES: usize = 32;
+
+/// Elements per parallel piece of the floor: large enough that rayon's scheduling is
+/// negligible, small enough that both threads get work at 10^4 agents x 3.
+const FLOOR_PIECE: usize = 1 << 14;
+
+/// What a step must at least do: read and write `x` and `xbar` in place, with all threads
+/// of the current rayon pool (`x = x/2 + 1`, `xbar = xbar/2 + x`: two flops per array, so the
+/// loop is bound by memory at any size beyond the caches; values settle at 2 and 4, never
+/// denormal). Below `2 * FLOOR_PIECE` elements it runs on the calling thread, as the engine
+/// does for small columns.
+pub fn floor_rmw(x: &mut [f64], xbar: &mut [f64]) {
+    fn piece(x: &mut [f64], xbar: &mut [f64]) {
+        for (x, xb) in x.iter_mut().zip(xbar.iter_mut()) {
+            let xn = *x * 0.5 + 1.0;
+            *x = xn;
+            *xb = *xb * 0.5 + xn;
+        }
+    }
+    if x.len() < 2 * FLOOR_PIECE {
+        piece(x, xbar);
+    } else {
+        x.par_chunks_mut(FLOOR_PIECE)
+            .zip(xbar.par_chunks_mut(FLOOR_PIECE))
+            .for_each(|(x, xb)| piece(x, xb));
+    }
+}
+
+/// The STREAM triad with all threads of the current pool (STREAM's convention: 24 bytes per
+/// element, write-allocate not counted), a second reference beside [`floor_rmw`].
+pub fn triad_parallel(a: &mut [f64], b: &[f64], c: &[f64], s: f64) {
+    a.par_chunks_mut(FLOOR_PIECE)
+        .zip(b.par_chunks(FLOOR_PIECE))
+        .zip(c.par_chunks(FLOOR_PIECE))
+        .for_each(|((a, b), c)| triad(a, b, c, s));
+}

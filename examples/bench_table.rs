@@ -1,11 +1,21 @@
 //! Engine side of the performance table (`benches/compare.sh` runs this and the numpy
 //! baseline): nanoseconds per agent-resource-step of D-AIMD and S-AIMD at a steady state,
-//! the bytes each step must move (from the layout and the events that occurred), the
-//! measured triad bandwidth, and the 1 -> 2 thread speed-up at 10^6 agents.
+//! the bytes each step must move (from the layout and the events that occurred), and beside
+//! every engine number the memory floor measured in the same process on the same number of
+//! threads and the same array size: an in-place read-modify-write of `x` and `xbar`
+//! (`3n` elements each, 32 bytes per element; `benches/common.rs`). `engine_over_floor` is
+//! the engine's time per update over the floor's time per element (1 would be a step that
+//! only moves its state); `fraction_of_floor` compares bandwidths, counting the bytes the
+//! step must move (`bytes_per_update / ns_per_update` over `32 / floor_ns`). The STREAM
+//! triad (all threads, 24 bytes per element) is printed as a second reference.
 //!
 //! `cargo run --release --example bench_table [-- n1 n2 ...]` prints CSV on stdout.
 
+#[path = "../benches/common.rs"]
+mod common;
+
 use aimd::{Algorithm, Engine, RunConfig, Scenario};
+use common::{FLOOR_BYTES, TRIAD_LEN, floor_rmw, triad_parallel};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -43,10 +53,15 @@ fn bytes_per_step(e: &Engine, events_during: &[u64], steps: u64) -> f64 {
         .sum()
 }
 
+/// Repetitions per timing so that one timing covers about 3x10^7 updates.
+fn reps_for(n: usize) -> u64 {
+    ((3e7 / (3.0 * n as f64)) as u64).clamp(5, 20_000)
+}
+
 /// Median seconds per step over `REPS` repetitions of `k` steps, and bytes per step.
 fn time_steps(e: &mut Engine) -> (f64, f64) {
     let n = e.scenario().n_agents();
-    let k = ((3e7 / (3.0 * n as f64)) as u64).clamp(5, 20_000);
+    let k = reps_for(n);
     let before = e.events().to_vec();
     let mut secs = Vec::new();
     for _ in 0..REPS {
@@ -60,20 +75,62 @@ fn time_steps(e: &mut Engine) -> (f64, f64) {
     (median(secs), bytes_per_step(e, &during, k * REPS as u64))
 }
 
+/// Median seconds per element of the floor over `3n`-element arrays, in `pool` (or the
+/// global pool), timed like [`time_steps`].
+fn floor_seconds(n: usize, pool: Option<&rayon::ThreadPool>) -> f64 {
+    let len = 3 * n;
+    let (mut x, mut xbar) = (vec![0.0f64; len], vec![0.0f64; len]);
+    let k = reps_for(n);
+    let mut run = || {
+        let mut secs = Vec::new();
+        for _ in 0..10 {
+            floor_rmw(&mut x, &mut xbar); // warm-up: pages touched, caches filled
+        }
+        for _ in 0..REPS {
+            let t = Instant::now();
+            for _ in 0..k {
+                floor_rmw(std::hint::black_box(&mut x), std::hint::black_box(&mut xbar));
+            }
+            secs.push(t.elapsed().as_secs_f64() / (k as f64 * len as f64));
+        }
+        median(secs)
+    };
+    match pool {
+        Some(p) => p.install(run),
+        None => run(),
+    }
+}
+
+/// STREAM triad bandwidth (bytes per second, 24 per element), all threads.
 fn triad_bandwidth() -> f64 {
-    const LEN: usize = 1 << 23;
-    let (mut a, b, c) = (vec![0.0f64; LEN], vec![1.0f64; LEN], vec![2.0f64; LEN]);
+    let (mut a, b, c) = (
+        vec![0.0f64; TRIAD_LEN],
+        vec![1.0f64; TRIAD_LEN],
+        vec![2.0f64; TRIAD_LEN],
+    );
     let mut secs = Vec::new();
     for r in 0..REPS {
         let s = 0.5 + r as f64;
         let t = Instant::now();
-        for ((a, b), c) in a.iter_mut().zip(&b).zip(&c) {
-            *a = b + s * c;
-        }
+        triad_parallel(&mut a, &b, &c, s);
         secs.push(t.elapsed().as_secs_f64());
         std::hint::black_box(&a);
     }
-    24.0 * LEN as f64 / median(secs)
+    24.0 * TRIAD_LEN as f64 / median(secs)
+}
+
+/// One CSV row: the engine's time and bytes per update against the floor's time per element.
+fn row(kind: &str, algorithm: Algorithm, n: usize, threads: usize, sec: f64, bytes: f64, floor: f64) {
+    let updates = 3.0 * n as f64;
+    let ns = sec / updates * 1e9;
+    let per_update = bytes / updates;
+    let floor_ns = floor * 1e9;
+    println!(
+        "{kind},{algorithm},{n},{threads},{ns:.3},{per_update:.1},{:.3},{floor_ns:.3},{:.2},{:.2}",
+        bytes / sec / 1e9,
+        ns / floor_ns,
+        (per_update / ns) / (FLOOR_BYTES as f64 / floor_ns),
+    );
 }
 
 fn main() {
@@ -84,36 +141,25 @@ fn main() {
         sizes
     };
     let bw = triad_bandwidth();
-    println!("kind,algorithm,n,threads,ns_per_update,bytes_per_update,gbytes_per_s,fraction_of_triad");
-    println!("triad,-,-,1,-,24,{:.3},1", bw / 1e9);
+    println!(
+        "kind,algorithm,n,threads,ns_per_update,bytes_per_update,gbytes_per_s,floor_ns_per_update,engine_over_floor,fraction_of_floor"
+    );
+    let all = rayon::current_num_threads();
+    println!("triad,-,-,{all},-,24,{:.3},-,-,-", bw / 1e9);
     for algorithm in [Algorithm::Deterministic, Algorithm::Stochastic] {
         for &n in &sizes {
+            let floor = floor_seconds(n, None);
             let mut e = engine(n, algorithm, None);
             let (sec, bytes) = time_steps(&mut e);
-            let updates = 3.0 * n as f64;
-            let rate = bytes / sec;
-            println!(
-                "step,{},{n},{},{:.3},{:.1},{:.3},{:.3}",
-                algorithm,
-                rayon::current_num_threads(),
-                sec / updates * 1e9,
-                bytes / updates,
-                rate / 1e9,
-                rate / bw
-            );
+            row("step", algorithm, n, all, sec, bytes, floor);
         }
     }
     for t in [1usize, 2] {
         let n = 1_000_000;
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(t).build().expect("pool");
+        let floor = floor_seconds(n, Some(&pool));
         let mut e = engine(n, Algorithm::Deterministic, Some(t));
         let (sec, bytes) = time_steps(&mut e);
-        let updates = 3.0 * n as f64;
-        println!(
-            "threads,deterministic,{n},{t},{:.3},{:.1},{:.3},{:.3}",
-            sec / updates * 1e9,
-            bytes / updates,
-            bytes / sec / 1e9,
-            bytes / sec / bw
-        );
+        row("threads", Algorithm::Deterministic, n, t, sec, bytes, floor);
     }
 }

@@ -1,4 +1,9 @@
-"""Joins the engine's and numpy's CSV (given as two strings) into the README's table."""
+"""Joins the engine's and numpy's CSV (given as two strings) into the README's table.
+
+The floor beside every engine number is an in-place read-modify-write of `x` and `xbar` of
+the run's size (3n elements each, 32 bytes per element) on the same threads, measured in the
+same process as the engine (`examples/bench_table.rs`).
+"""
 
 import csv
 import io
@@ -10,15 +15,28 @@ def rows(text):
     return list(csv.DictReader(io.StringIO(text)))
 
 
+def cpu_name():
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def main():
     engine, baseline = rows(sys.argv[1]), rows(sys.argv[2])
     numpy_ns = {r["n"]: float(r["ns_per_update"]) for r in baseline}
     triad = next(r for r in engine if r["kind"] == "triad")
-    threads = {r["threads"]: float(r["ns_per_update"]) for r in engine if r["kind"] == "threads"}
-    print(f"machine: {platform.machine()}, {platform.processor() or 'cpu'}; triad {triad['gbytes_per_s']} GB/s")
+    threads = {r["threads"]: r for r in engine if r["kind"] == "threads"}
+    print(f"machine: {cpu_name()}, {triad['threads']} threads; STREAM triad (all threads) "
+          f"{triad['gbytes_per_s']} GB/s")
     print()
-    print("| algorithm | n | engine ns/update | numpy ns/update | speed-up vs numpy | bytes/update | GB/s | fraction of triad |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| algorithm | n | engine ns/update | floor ns/update | engine/floor | bytes/update | GB/s "
+          "| fraction of floor | numpy ns/update | speed-up vs numpy |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in engine:
         if r["kind"] != "step":
             continue
@@ -26,12 +44,16 @@ def main():
         base = numpy_ns.get(r["n"]) if r["algorithm"] == "deterministic" else None
         ratio = f"{base / ns:.0f}x" if base else "-"
         base_s = f"{base:.2f}" if base else "-"
-        print(f"| {r['algorithm']} | {r['n']} | {ns:.3f} | {base_s} | {ratio} | {r['bytes_per_update']} | "
-              f"{r['gbytes_per_s']} | {float(r['fraction_of_triad']):.2f} |")
+        print(f"| {r['algorithm']} | {r['n']} | {ns:.3f} | {r['floor_ns_per_update']} | {r['engine_over_floor']} | "
+              f"{r['bytes_per_update']} | {r['gbytes_per_s']} | {r['fraction_of_floor']} | {base_s} | {ratio} |")
     if "1" in threads and "2" in threads:
+        one, two = threads["1"], threads["2"]
         print()
-        print(f"threads at n = 10^6 (D-AIMD): 1 thread {threads['1']:.3f} ns/update, 2 threads {threads['2']:.3f} "
-              f"ns/update, speed-up {threads['1'] / threads['2']:.2f}x")
+        print(f"threads at n = 10^6 (D-AIMD): 1 thread {one['ns_per_update']} ns/update (floor "
+              f"{one['floor_ns_per_update']}, engine/floor {one['engine_over_floor']}), 2 threads "
+              f"{two['ns_per_update']} ns/update (floor {two['floor_ns_per_update']}, engine/floor "
+              f"{two['engine_over_floor']}), speed-up "
+              f"{float(one['ns_per_update']) / float(two['ns_per_update']):.2f}x")
 
 
 if __name__ == "__main__":

@@ -782,6 +782,12 @@ impl Engine {
         &self.average
     }
 
+    /// Ends the run and hands over its demands and averages (`x(k)`, `xbar(k)`) without
+    /// copying them: a finished run's results need no second copy of the state.
+    pub fn into_state(self) -> (Vec<f64>, Vec<f64>) {
+        (self.demand, self.average)
+    }
+
     /// Total demand per resource, `sum_i x_ij(k)`.
     pub fn total_demand(&self) -> &[f64] {
         &self.totals

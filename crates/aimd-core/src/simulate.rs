@@ -124,6 +124,13 @@ impl Simulation {
         };
         let gradient = engine.in_pool(|| engine.gradient_at_average())?;
         let wall_seconds = start.elapsed().as_secs_f64();
+        let (events, lambda_clamped, bits_lost) = (
+            engine.events().to_vec(),
+            engine.lambda_clamped().to_vec(),
+            engine.bits_lost().to_vec(),
+        );
+        // The final state moves into the result: no copy of the n x m arrays.
+        let (demand, average) = engine.into_state();
         Ok(RunResult {
             algorithm: self.config.algorithm,
             requested_steps: steps,
@@ -131,13 +138,13 @@ impl Simulation {
             complete,
             n_agents: n,
             resources: self.scenario.resources().iter().map(|r| r.name.clone()).collect(),
-            events: engine.events().to_vec(),
-            lambda_clamped: engine.lambda_clamped().to_vec(),
-            bits_lost: engine.bits_lost().to_vec(),
+            events,
+            lambda_clamped,
+            bits_lost,
             records,
             traces,
-            demand: engine.demand().to_vec(),
-            average: engine.average().to_vec(),
+            demand,
+            average,
             gradient,
             optimum,
             optimum_cost,

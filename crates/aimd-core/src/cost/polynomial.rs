@@ -141,6 +141,79 @@ impl SeparablePolynomial {
         Ok(f)
     }
 
+    /// Builds the family from dense power slots: `slots[j]` lists the `(power, coefficients)`
+    /// of resource `j`, one coefficient per agent (zero where the agent has no such term).
+    /// The same family as [`from_terms`](Self::from_terms) with one term per non-zero
+    /// coefficient, without a list of terms: a large population needs no more memory than
+    /// its coefficients. Slots of equal power are added together.
+    ///
+    /// Errors: as for `from_terms`, and a coefficient vector whose length is not `n`.
+    ///
+    /// ```
+    /// # use aimd_core::{SeparablePolynomial, Term};
+    /// let f = SeparablePolynomial::from_slots(2, vec![vec![(4.0, vec![0.0, 1.0]), (2.0, vec![3.0, 1.0])]])?;
+    /// assert_eq!(f.powers(0), vec![2.0, 4.0]);
+    /// assert_eq!(f.terms()[0], Term { agent: 0, resource: 0, coef: 3.0, power: 2.0 });
+    /// # Ok::<(), aimd_core::AimdError>(())
+    /// ```
+    pub fn from_slots(n: usize, slots: Vec<Vec<(f64, Vec<f64>)>>) -> Result<Self> {
+        let m = slots.len();
+        if n == 0 || m == 0 {
+            return Err(AimdError::input(
+                "separable polynomial costs",
+                format!("need at least one agent and one resource, got n = {n}, m = {m}"),
+            ));
+        }
+        let mut per_resource = Vec::with_capacity(m);
+        for (j, list) in slots.into_iter().enumerate() {
+            let mut merged: Vec<Slot> = Vec::with_capacity(list.len());
+            for (s, (power, coef)) in list.into_iter().enumerate() {
+                let name = |f: &str| format!("slots[{j}][{s}].{f}");
+                if !(power.is_finite() && power >= 1.0) {
+                    return Err(AimdError::parameter(name("power"), power, "a finite number >= 1"));
+                }
+                if coef.len() != n {
+                    return Err(AimdError::parameter(
+                        name("coefficients"),
+                        format!("{} values", coef.len()),
+                        format!("one per agent ({n})"),
+                    ));
+                }
+                if let Some(i) = coef.iter().position(|c| !(c.is_finite() && *c >= 0.0)) {
+                    return Err(AimdError::parameter(
+                        format!("slots[{j}][{s}].coefficients[{i}]"),
+                        coef[i],
+                        "a finite number >= 0",
+                    ));
+                }
+                match merged.iter_mut().find(|t| t.power == power) {
+                    Some(t) => t.coef.iter_mut().zip(&coef).for_each(|(a, b)| *a += b),
+                    None => merged.push(Slot {
+                        power,
+                        cost_exp: Exponent::of(power),
+                        grad_exp: Exponent::of(power - 1.0),
+                        hess_exp: Exponent::of(power - 2.0),
+                        coef,
+                    }),
+                }
+            }
+            if merged.len() > MAX_POWERS_PER_RESOURCE {
+                return Err(AimdError::input(
+                    "separable polynomial costs",
+                    format!(
+                        "resource {j} uses {} distinct powers; at most {MAX_POWERS_PER_RESOURCE} are supported",
+                        merged.len()
+                    ),
+                ));
+            }
+            merged.sort_by(|a, b| a.power.total_cmp(&b.power));
+            per_resource.push(ResourcePolys { slots: merged });
+        }
+        let f = Self { n, m, per_resource };
+        f.check_strictly_convex()?;
+        Ok(f)
+    }
+
     fn check_strictly_convex(&self) -> Result<()> {
         for j in 0..self.m {
             for i in 0..self.n {
@@ -374,6 +447,38 @@ mod tests {
         assert_eq!(f.piece_ratio_at_zero(1, 0), Some(0.0));
         assert_eq!(f.piece_ratio_at_zero(0, 1), Some(0.0)); // 2.5 x^1.5 / x -> 0
         assert_eq!(f.piece_ratio_at_zero(1, 1), None); // the linear term: 1 / x -> inf
+    }
+
+    #[test]
+    fn slots_build_the_same_family_as_terms() {
+        let terms = [
+            t(0, 0, 3.0, 2.0),
+            t(1, 0, 4.0, 4.0),
+            t(0, 1, 1.0, 2.5),
+            t(1, 1, 1.0, 3.0),
+            t(1, 1, 2.0, 3.0),
+        ];
+        let a = SeparablePolynomial::from_terms(2, 2, &terms).unwrap();
+        let b = SeparablePolynomial::from_slots(
+            2,
+            vec![
+                vec![(4.0, vec![0.0, 4.0]), (2.0, vec![3.0, 0.0])],
+                vec![(3.0, vec![0.0, 1.0]), (2.5, vec![1.0, 0.0]), (3.0, vec![0.0, 2.0])],
+            ],
+        )
+        .unwrap();
+        assert_eq!(a.terms(), b.terms());
+        for j in 0..2 {
+            assert_eq!(a.powers(j), b.powers(j));
+        }
+        let e = SeparablePolynomial::from_slots(2, vec![vec![(2.0, vec![1.0])]]).unwrap_err();
+        assert!(e.to_string().contains("slots[0][0].coefficients = 1 values"), "{e}");
+        let e = SeparablePolynomial::from_slots(1, vec![vec![(2.0, vec![-1.0])]]).unwrap_err();
+        assert!(e.to_string().contains("slots[0][0].coefficients[0] = -1"), "{e}");
+        let e = SeparablePolynomial::from_slots(1, vec![vec![(0.5, vec![1.0])]]).unwrap_err();
+        assert!(e.to_string().contains("slots[0][0].power = 0.5"), "{e}");
+        let e = SeparablePolynomial::from_slots(1, vec![vec![(1.0, vec![1.0])]]).unwrap_err();
+        assert!(e.to_string().contains("not strictly convex"), "{e}");
     }
 
     #[test]

@@ -76,19 +76,12 @@ impl Tourist {
         self.types.is_empty()
     }
 
-    /// The terms of every agent's cost; resources are RAM (0), CPU (1), disk (2).
-    pub fn terms(&self) -> Vec<Term> {
-        let mut out = Vec::with_capacity(self.len() * 6);
+    /// Every term of every agent's cost, in agent order: `term(agent, resource, coef, power)`;
+    /// resources are RAM (0), CPU (1), disk (2).
+    fn for_each_term(&self, mut term: impl FnMut(usize, usize, f64, f64)) {
         for (i, (ty, k)) in self.types.iter().zip(&self.coefficients).enumerate() {
             let [a, b, c, d] = k.map(f64::from);
-            let mut t = |resource, coef, power| {
-                out.push(Term {
-                    agent: i,
-                    resource,
-                    coef,
-                    power,
-                })
-            };
+            let mut t = |resource, coef, power| term(i, resource, coef, power);
             match ty {
                 TouristType::One => {
                     t(0, a, 2.0);
@@ -114,12 +107,49 @@ impl Tourist {
                 }
             }
         }
+    }
+
+    /// The terms of every agent's cost; resources are RAM (0), CPU (1), disk (2).
+    pub fn terms(&self) -> Vec<Term> {
+        let mut out = Vec::with_capacity(self.len() * 6);
+        self.for_each_term(|agent, resource, coef, power| {
+            out.push(Term {
+                agent,
+                resource,
+                coef,
+                power,
+            })
+        });
         out
     }
 
-    /// The population as separable polynomial costs over 3 resources.
+    /// The population as separable polynomial costs over 3 resources, built straight into
+    /// the cost's coefficient slots (no list of terms: 72 bytes per agent, not ~260).
     pub fn costs(&self) -> Result<SeparablePolynomial> {
-        SeparablePolynomial::from_terms(self.len(), 3, &self.terms())
+        const POWERS: [[f64; 3]; 3] = [[2.0, 4.0, 6.0], [2.0, 4.0, 6.0], [2.0, 4.0, 8.0]];
+        let n = self.len();
+        let mut slots: Vec<Vec<(f64, Vec<f64>)>> = POWERS
+            .iter()
+            .map(|ps| ps.iter().map(|&p| (p, vec![0.0; n])).collect())
+            .collect();
+        let mut used = [[false; 3]; 3];
+        self.for_each_term(|agent, resource, coef, power| {
+            let s = POWERS[resource]
+                .iter()
+                .position(|&p| p == power)
+                .expect("every tourist power has a slot");
+            slots[resource][s].1[agent] += coef;
+            used[resource][s] = true;
+        });
+        // A power no agent drew has no slot, exactly as `from_terms` would build it.
+        for (list, used) in slots.iter_mut().zip(used) {
+            let mut s = 0;
+            list.retain(|_| {
+                s += 1;
+                used[s - 1]
+            });
+        }
+        SeparablePolynomial::from_slots(n, slots)
     }
 }
 
@@ -139,6 +169,19 @@ mod tests {
             assert!((150..250).contains(&k), "{ty:?}: {k} of 600");
         }
         assert_ne!(Tourist::generate(60, 8).unwrap(), small);
+    }
+
+    #[test]
+    fn costs_equal_the_costs_from_terms() {
+        for n in [1, 2, 5, 300] {
+            let t = Tourist::generate(n, 11).unwrap();
+            let direct = t.costs().unwrap();
+            let from_terms = SeparablePolynomial::from_terms(n, 3, &t.terms()).unwrap();
+            assert_eq!(direct.terms(), from_terms.terms(), "n = {n}");
+            for j in 0..3 {
+                assert_eq!(direct.powers(j), from_terms.powers(j), "n = {n}, resource {j}");
+            }
+        }
     }
 
     #[test]
