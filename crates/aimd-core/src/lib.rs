@@ -64,7 +64,7 @@ pub use population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChu
 pub use resource::Resource;
 pub use results::{RunResult, Trace};
 pub use scenario::{Agents, Scenario};
-pub use scenario_file::{AgentSource, NamedRun, ScenarioFile, SweepSpec, example_scenario};
+pub use scenario_file::{AgentSource, NamedRun, RawPopulation, ScenarioFile, SweepSpec, example_scenario};
 pub use simulate::{Observer, Simulation, record, simulate};
 pub use sweep::{
     ColumnKind, MAX_RUNS, SWEEP_SETTINGS, Sweep, SweepColumn, SweepMonitor, SweepResult, SweepRun, SweepTable,

@@ -510,11 +510,14 @@ struct RawRun {
     averaging: Option<Averaging>,
 }
 
+/// The `population` key as written, before it is drawn into a schedule:
 /// `population = { leave = [{ step, agents }], join = [{ step, agents }] }` or
 /// `population = { random = { initial, arrival_rate, mean_lifetime, cap, seed } }`.
+/// The Python bindings read their `population={...}` dicts into this same type, so both
+/// front ends accept exactly the same keys.
 #[derive(Debug, Default, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct RawPopulation {
+pub struct RawPopulation {
     #[serde(default)]
     leave: Vec<RawChange>,
     #[serde(default)]
@@ -530,7 +533,9 @@ struct RawChange {
 }
 
 impl RawPopulation {
-    fn schedule(&self, n: usize, steps: u64) -> Result<PopulationSchedule> {
+    /// The schedule for `n` agents over `steps` steps (random churn is drawn here); errors
+    /// name their keys under `population.`.
+    pub fn schedule(&self, n: usize, steps: u64) -> Result<PopulationSchedule> {
         if let Some(random) = &self.random {
             if !(self.leave.is_empty() && self.join.is_empty()) {
                 return Err(AimdError::parameter(

@@ -110,9 +110,47 @@ pub fn float_array<'py>(
     Ok(FloatArray { data, shape })
 }
 
-/// Reads a 1-d array of non-negative integers (indices).
+/// Reads a real array broadcast to `shape` by numpy's rules (a scalar, a per-resource
+/// `(m,)` array for an `(n, m)` shape, or the full shape), named `axes` in messages.
+pub fn broadcast_float_array<'py>(
+    py: Python<'py>,
+    obj: &Bound<'py, PyAny>,
+    name: &str,
+    shape: &[usize],
+    axes: &[&str],
+    finite: bool,
+) -> PyResult<FloatArray> {
+    let arr = as_array(py, obj, name, "iuf")?;
+    let np = py.import("numpy")?;
+    let wide = np.call_method1("broadcast_to", (&arr, shape.to_vec())).map_err(|_| {
+        let given: Vec<usize> = arr.getattr("shape").and_then(|s| s.extract()).unwrap_or_default();
+        let want: Vec<Option<usize>> = shape.iter().map(|&s| Some(s)).collect();
+        scenario_err(
+            py,
+            format!(
+                "{name} has shape {}: expected a scalar or an array that broadcasts to shape {} = {}",
+                shape_text(&given),
+                want_text(&vec![None; axes.len()], axes),
+                want_text(&want, axes)
+            ),
+        )
+    })?;
+    let want: Vec<Option<usize>> = shape.iter().map(|&s| Some(s)).collect();
+    float_array(py, &wide, name, &want, axes, finite)
+}
+
+/// Reads a 1-d array of non-negative integers (indices). Signed and unsigned numpy
+/// integers keep their values (a `uint64` index `2**63` is reported as itself); a list of
+/// Python integers too large for numpy's integer types is read element by element, so the
+/// message names the element and quotes it.
 pub fn index_array<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) -> PyResult<Vec<usize>> {
-    let arr = as_array(py, obj, name, "iu")?;
+    if obj.is_instance_of::<pyo3::types::PyString>() {
+        return Err(crate::args::wrong_type(py, name, obj, "a 1-d array of indices"));
+    }
+    let arr = py
+        .import("numpy")?
+        .call_method1("asarray", (obj,))
+        .map_err(|e| scenario_err(py, format!("{name}: cannot be read as an array of indices: {e}")))?;
     let ndim: usize = arr.getattr("ndim")?.extract()?;
     if ndim != 1 {
         let shape: Vec<usize> = arr.getattr("shape")?.extract()?;
@@ -121,25 +159,91 @@ pub fn index_array<'py>(py: Python<'py>, obj: &Bound<'py, PyAny>, name: &str) ->
             format!("{name} has shape {}: expected a 1-d array", shape_text(&shape)),
         ));
     }
-    let v: Vec<i64> = arr
-        .call_method1("astype", ("int64",))?
-        .call_method0("tolist")?
-        .extract()?;
-    v.iter()
-        .enumerate()
-        .map(|(k, &x)| {
-            usize::try_from(x)
-                .map_err(|_| scenario_err(py, format!("{name}[{k}] = {x} is out of range: expected an index >= 0")))
-        })
-        .collect()
+    let kind: String = arr.getattr("dtype")?.getattr("kind")?.extract()?;
+    let size: usize = arr.getattr("size")?.extract()?;
+    let index_max = i128::try_from(usize::MAX).unwrap_or(i128::MAX);
+    let out_of_range = |k: usize, x: &dyn std::fmt::Display| {
+        scenario_err(py, format!("{name}[{k}] = {x} is out of range: expected an index >= 0"))
+    };
+    match kind.as_str() {
+        _ if size == 0 => Ok(Vec::new()),
+        "u" => {
+            let v: Vec<u64> = arr
+                .call_method1("astype", ("uint64",))?
+                .call_method0("tolist")?
+                .extract()?;
+            v.iter()
+                .enumerate()
+                .map(|(k, &x)| usize::try_from(x).map_err(|_| out_of_range(k, &x)))
+                .collect()
+        }
+        "i" => {
+            let v: Vec<i64> = arr
+                .call_method1("astype", ("int64",))?
+                .call_method0("tolist")?
+                .extract()?;
+            v.iter()
+                .enumerate()
+                .map(|(k, &x)| usize::try_from(x).map_err(|_| out_of_range(k, &x)))
+                .collect()
+        }
+        // Python integers beyond int64/uint64, or a mix of types: element by element.
+        "O" => {
+            let items: Vec<Bound<'py, PyAny>> = arr.call_method0("tolist")?.extract()?;
+            items
+                .iter()
+                .enumerate()
+                .map(|(k, x)| {
+                    crate::args::int_in(py, x, &format!("{name}[{k}]"), 0, index_max)
+                        .map(|v| usize::try_from(v).expect("checked against the usize range"))
+                })
+                .collect()
+        }
+        _ => Err(scenario_err(
+            py,
+            format!(
+                "{name} has dtype {}: expected an array of integers",
+                arr.getattr("dtype")?.str()?
+            ),
+        )),
+    }
 }
 
-/// Marks an array read-only.
+/// Makes `arr` read-only for good: clears `WRITEABLE` on it and on every array it is a
+/// view of. numpy lets `setflags(write=True)` turn `WRITEABLE` back on when the array owns
+/// its memory or when any base array in its chain is still writeable; the arrays handed
+/// out here own nothing (their final base is the Rust vector's holder, which exposes no
+/// writable buffer), so once no base is writeable the flag can never be set again.
 pub fn freeze<'py, T>(arr: Bound<'py, T>) -> PyResult<Bound<'py, T>> {
+    let np = arr.py().import("numpy")?;
+    let ndarray = np.getattr("ndarray")?;
     let kw = PyDict::new(arr.py());
     kw.set_item("write", false)?;
-    arr.as_any().call_method("setflags", (), Some(&kw))?;
+    let mut cur = arr.as_any().clone();
+    while cur.is_instance(&ndarray)? {
+        cur.call_method("setflags", (), Some(&kw))?;
+        cur = cur.getattr("base")?;
+    }
     Ok(arr)
+}
+
+/// A read-only copy of any numpy array whose `WRITEABLE` flag can never be set again: the
+/// copy's memory belongs to an immutable `bytes` object. For arrays numpy made itself
+/// (string columns, arrays restored by pickle), which own their memory.
+pub fn sealed<'py>(arr: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+    let py = arr.py();
+    let np = py.import("numpy")?;
+    let arr = np.call_method1("asarray", (arr,))?;
+    let fortran: bool = arr.getattr("flags")?.getattr("f_contiguous")?.extract::<bool>()?
+        && !arr.getattr("flags")?.getattr("c_contiguous")?.extract::<bool>()?;
+    let order = if fortran { "F" } else { "C" };
+    let bytes = arr.call_method1("tobytes", (order,))?;
+    let kw = PyDict::new(py);
+    kw.set_item("dtype", arr.getattr("dtype")?)?;
+    let flat = np.call_method("frombuffer", (bytes,), Some(&kw))?;
+    let kw = PyDict::new(py);
+    kw.set_item("order", order)?;
+    flat.call_method("reshape", (arr.getattr("shape")?,), Some(&kw))
 }
 
 /// A read-only `(rows, cols)` float64 array that takes over `data` (column-major, the

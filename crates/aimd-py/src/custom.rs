@@ -37,6 +37,16 @@ impl PyCustomCost {
         }
     }
 
+    /// The gradient function.
+    pub fn gradient(&self) -> &Py<PyAny> {
+        &self.gradient
+    }
+
+    /// The cost function.
+    pub fn cost(&self) -> &Py<PyAny> {
+        &self.cost
+    }
+
     fn fail(&self, what: &str, agents: &Range<usize>, e: PyErr) -> AimdError {
         let msg = format!("{what}(x, agents=slice({}, {})) raised {e}", agents.start, agents.end);
         *self.pending.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);

@@ -1,8 +1,9 @@
 //! `aimd.Engine`: stepping a run by hand.
 
+use crate::args;
 use crate::arrays;
 use crate::custom::PyCustomCost;
-use crate::errors::{Failure, PendingError, guard, new_err, scenario_err, types};
+use crate::errors::{Failure, PendingError, guard, new_err, types};
 use crate::scenario::PyScenario;
 use crate::simulate::{ConfigArgs, SignalCheck};
 use aimd_core::Engine;
@@ -66,7 +67,7 @@ impl PyEngine {
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
-        scenario: Bound<'_, PyScenario>,
+        scenario: &Bound<'_, PyAny>,
         algorithm: Option<Bound<'_, PyAny>>,
         seed: Option<Bound<'_, PyAny>>,
         delay: Option<Bound<'_, PyAny>>,
@@ -76,6 +77,7 @@ impl PyEngine {
         channel: Option<Bound<'_, PyAny>>,
         averaging: Option<Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
+        let scenario = args::instance::<PyScenario>(py, scenario, "scenario", "aimd.Scenario")?;
         let s = scenario.get();
         let args = ConfigArgs {
             algorithm: algorithm.as_ref(),
@@ -97,7 +99,7 @@ impl PyEngine {
         Ok(Self {
             engine,
             custom: s.custom.clone(),
-            scenario: scenario.unbind(),
+            scenario: scenario.clone().unbind(),
             cache: None,
             poisoned: false,
         })
@@ -111,14 +113,9 @@ impl PyEngine {
     ///     >>> e = aimd.Engine(aimd.Scenario.paper(seed=1))
     ///     >>> e.step(), e.step(9)
     ///     (1, 10)
-    #[pyo3(signature = (k = 1))]
-    fn step(&mut self, py: Python<'_>, k: i64) -> PyResult<u64> {
-        if k < 1 {
-            return Err(scenario_err(
-                py,
-                format!("k = {k} is out of range: expected an integer >= 1"),
-            ));
-        }
+    #[pyo3(signature = (k = None), text_signature = "($self, k=1)")]
+    fn step(&mut self, py: Python<'_>, k: Option<&Bound<'_, PyAny>>) -> PyResult<u64> {
+        let k = k.map_or(Ok(1), |k| args::u64_arg(py, k, "k", 1))?;
         if self.poisoned {
             let t = types(py)?;
             return Err(new_err(

@@ -4,6 +4,7 @@
 //! ```text
 //! AimdError(Exception)
 //! ├── ScenarioError(AimdError, ValueError)   bad parameters, shapes, files
+//! │   └── ScenarioTypeError(ScenarioError, TypeError)   an argument of the wrong type
 //! ├── SolverError(AimdError)                 the reference optimum failed
 //! ├── NumericalError(AimdError)              a value became NaN/inf during a run
 //! ├── CustomCostError(AimdError)             a Python cost/gradient failed (__cause__ = its exception)
@@ -20,6 +21,7 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 pub struct Types {
     pub base: Py<PyType>,
     pub scenario: Py<PyType>,
+    pub scenario_type: Py<PyType>,
     pub solver: Py<PyType>,
     pub numerical: Py<PyType>,
     pub custom: Py<PyType>,
@@ -59,8 +61,19 @@ pub fn types(py: Python<'_>) -> PyResult<&Types> {
              >>> aimd.Resource(\"RAM\", 32.0, 0.025, 1.5, 1 / 90)\nTraceback (most recent call last):\n\
              ...\naimd.ScenarioError: beta = 1.5 is out of range: expected a number in [0, 1)",
         )?;
+        let type_error = py.get_type::<pyo3::exceptions::PyTypeError>();
+        let scenario_type = make(
+            py,
+            "ScenarioTypeError",
+            PyTuple::new(py, [scenario.bind(py).clone(), type_error])?,
+            "An argument of the wrong type (a ScenarioError that is also a TypeError). The message \
+             names the argument, quotes the value and says what was expected.\n\n\
+             >>> aimd.Resource(\"RAM\", \"32\", 0.025, 0.7, 1 / 90)\nTraceback (most recent call last):\n\
+             ...\naimd.ScenarioTypeError: capacity = '32' (str) has the wrong type: expected a real number",
+        )?;
         Ok(Types {
             scenario,
+            scenario_type,
             solver: sub(
                 "SolverError",
                 "The reference optimum could not be computed (solver status and advice in the message).\n\n\
@@ -99,6 +112,14 @@ pub fn new_err(py: Python<'_>, ty: &Py<PyType>, msg: impl Into<String>) -> PyErr
 pub fn scenario_err(py: Python<'_>, msg: impl Into<String>) -> PyErr {
     match types(py) {
         Ok(t) => new_err(py, &t.scenario, msg),
+        Err(e) => e,
+    }
+}
+
+/// A `ScenarioTypeError` with `msg`.
+pub fn type_err(py: Python<'_>, msg: impl Into<String>) -> PyErr {
+    match types(py) {
+        Ok(t) => new_err(py, &t.scenario_type, msg),
         Err(e) => e,
     }
 }
@@ -205,6 +226,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let t = types(py)?;
     m.add("AimdError", t.base.bind(py))?;
     m.add("ScenarioError", t.scenario.bind(py))?;
+    m.add("ScenarioTypeError", t.scenario_type.bind(py))?;
     m.add("SolverError", t.solver.bind(py))?;
     m.add("NumericalError", t.numerical.bind(py))?;
     m.add("CustomCostError", t.custom.bind(py))?;

@@ -1,16 +1,22 @@
 //! Python bindings of the aimd engine: the extension module `aimd._aimd`, re-exported by
 //! the pure-Python package `aimd` (see `docs/python.md`).
 //!
-//! One job per file: [`errors`] (exception hierarchy, panic guard), [`arrays`] (numpy in
-//! and out), [`scenario`] (resources, agents, scenarios, runs), [`custom`] (costs written
+//! One job per file: [`errors`] (exception hierarchy, panic guard), [`args`] (scalar
+//! arguments with messages that name them), [`arrays`] (numpy in and out), [`scenario`] (resources, agents, scenarios, runs), [`custom`] (costs written
 //! in Python), [`simulate`] (whole runs and their results), [`engine`] (stepping by hand),
-//! [`optimum`] (the reference optimum).
+//! [`optimum`] (the reference optimum), [`options`] (the dict options, read through the
+//! core's serde types), [`pickle`] (pickling), [`progress`] (progress bars
+//! and callbacks during a run).
 
+mod args;
 mod arrays;
 mod custom;
 mod engine;
 mod errors;
 mod optimum;
+mod options;
+mod pickle;
+mod progress;
 mod scenario;
 mod simulate;
 
@@ -32,6 +38,7 @@ fn _aimd(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(optimum::optimum, m)?)?;
     m.add_function(wrap_pyfunction!(scenario::example_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(errors::_panic_for_tests, m)?)?;
+    m.add_function(wrap_pyfunction!(pickle::_unpickle, m)?)?;
     m.add("TIMESERIES_COLUMNS", aimd_core::TIMESERIES_COLUMNS.to_vec())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

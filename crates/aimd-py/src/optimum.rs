@@ -1,10 +1,12 @@
 //! The reference optimum `x*` (SPEC.md section 6).
 
+use crate::args;
 use crate::arrays;
-use crate::errors::{Failure, guard, to_py};
+use crate::errors::{Failure, guard};
 use crate::scenario::PyScenario;
 use aimd_core::{Optimum, OptimumMethod, SolveOptions};
 use pyo3::prelude::*;
+use pyo3::types::PyTuple;
 use std::sync::Arc;
 
 /// The centralized social optimum: ``x`` ``(n, m)``, the resource ``prices`` ``(m,)``, the
@@ -60,6 +62,10 @@ impl PyOptimum {
     fn warning(&self) -> Option<String> {
         self.inner.warning.clone()
     }
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        crate::pickle::reduce_optimum(self, py)
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "Optimum(method='{}', objective={:?}, prices={:?})",
@@ -70,9 +76,16 @@ impl PyOptimum {
     }
 }
 
-/// Parses `"auto" | "clarabel" | "separable"`.
-pub fn parse_method(py: Python<'_>, method: &str) -> PyResult<OptimumMethod> {
-    OptimumMethod::parse(method).map_err(|e| to_py(py, e, None))
+/// Parses `"auto" | "clarabel" | "separable"`, the value of the argument `name`.
+pub fn parse_method(py: Python<'_>, method: &str, name: &str) -> PyResult<OptimumMethod> {
+    OptimumMethod::parse(method).map_err(|_| {
+        crate::errors::param_err(
+            py,
+            name,
+            format!("{:?}", args::cut(method)),
+            "\"auto\", \"clarabel\" or \"separable\"",
+        )
+    })
 }
 
 /// Computes the reference optimum of ``scenario`` centrally (the GIL is released meanwhile).
@@ -93,20 +106,32 @@ pub fn parse_method(py: Python<'_>, method: &str) -> PyResult<OptimumMethod> {
 ///     >>> bool(abs(opt.x.sum(axis=0) - [32, 20, 25]).max() < 1e-6)
 ///     True
 #[pyfunction]
-#[pyo3(signature = (scenario, method = "auto", *, tolerance = 1e-12, max_iter = 500, verbose = false))]
+#[pyo3(
+    signature = (scenario, method = None, *, tolerance = None, max_iter = None, verbose = None),
+    text_signature = "(scenario, method='auto', *, tolerance=1e-12, max_iter=500, verbose=False)"
+)]
 pub fn optimum(
     py: Python<'_>,
-    scenario: PyRef<'_, PyScenario>,
-    method: &str,
-    tolerance: f64,
-    max_iter: i64,
-    verbose: bool,
+    scenario: &Bound<'_, PyAny>,
+    method: Option<&Bound<'_, PyAny>>,
+    tolerance: Option<&Bound<'_, PyAny>>,
+    max_iter: Option<&Bound<'_, PyAny>>,
+    verbose: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<PyOptimum> {
-    let method = parse_method(py, method)?;
-    let max_iter = u32::try_from(max_iter)
-        .ok()
-        .filter(|&v| v >= 1)
-        .ok_or_else(|| crate::errors::param_err(py, "max_iter", max_iter, "an integer >= 1"))?;
+    let scenario = args::instance::<PyScenario>(py, scenario, "scenario", "aimd.Scenario")?.get();
+    let defaults = SolveOptions::default();
+    let method = match method {
+        Some(m) if !m.is_none() => {
+            let text = args::string(py, m, "method", "\"auto\", \"clarabel\" or \"separable\"")?;
+            parse_method(py, &text, "method")?
+        }
+        _ => OptimumMethod::Auto,
+    };
+    let tolerance = tolerance.map_or(Ok(defaults.tolerance), |t| args::real(py, t, "tolerance"))?;
+    let max_iter = max_iter.map_or(Ok(defaults.max_iter), |v| {
+        args::int_in(py, v, "max_iter", 1, i128::from(u32::MAX)).map(|x| u32::try_from(x).expect("checked"))
+    })?;
+    let verbose = verbose.map_or(Ok(false), |v| args::flag(py, v, "verbose"))?;
     let options = SolveOptions {
         verbose,
         tolerance,

@@ -1,6 +1,7 @@
 //! Resources, agents, scenarios and the named runs of a scenario file.
 
-use crate::arrays::{self, float_array, index_array};
+use crate::args;
+use crate::arrays::{self, broadcast_float_array, float_array, index_array};
 use crate::custom::PyCustomCost;
 use crate::errors::{PendingError, param_err, scenario_err, to_py};
 use aimd_core::{
@@ -8,9 +9,13 @@ use aimd_core::{
     ScenarioFile, SeparablePolynomial, Term,
 };
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyTuple};
 use std::path::PathBuf;
 use std::sync::Arc;
+
+/// The seed of the random draws when none is given: the same in Python as in a scenario
+/// file (`tourist = { count = 60 }`, a run's `seed`, random churn's `seed`).
+pub const DEFAULT_SEED: u64 = 0;
 
 /// One shared resource and the AIMD parameters broadcast for it.
 ///
@@ -35,23 +40,26 @@ pub struct PyResource {
 #[pymethods]
 impl PyResource {
     #[new]
-    #[pyo3(signature = (name, capacity, alpha, beta, gamma_norm, threshold = 1.0))]
+    #[pyo3(
+        signature = (name, capacity, alpha, beta, gamma_norm, threshold = None),
+        text_signature = "(name, capacity, alpha, beta, gamma_norm, threshold=1.0)"
+    )]
     fn new(
         py: Python<'_>,
-        name: String,
-        capacity: f64,
-        alpha: f64,
-        beta: f64,
-        gamma_norm: f64,
-        threshold: f64,
+        name: &Bound<'_, PyAny>,
+        capacity: &Bound<'_, PyAny>,
+        alpha: &Bound<'_, PyAny>,
+        beta: &Bound<'_, PyAny>,
+        gamma_norm: &Bound<'_, PyAny>,
+        threshold: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let inner = Resource {
-            name,
-            capacity,
-            alpha,
-            beta,
-            gamma_norm,
-            threshold,
+            name: args::string(py, name, "name", "a str")?,
+            capacity: args::real(py, capacity, "capacity")?,
+            alpha: args::real(py, alpha, "alpha")?,
+            beta: args::real(py, beta, "beta")?,
+            gamma_norm: args::real(py, gamma_norm, "gamma_norm")?,
+            threshold: threshold.map_or(Ok(1.0), |t| args::real(py, t, "threshold"))?,
         };
         // Plain argument names in the messages ("beta = 1.5 is out of range ...").
         let strip = |e: aimd_core::AimdError| {
@@ -107,6 +115,10 @@ impl PyResource {
             .collect()
     }
 
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        crate::pickle::reduce_resource(self, py)
+    }
+
     fn __repr__(&self) -> String {
         let r = &self.inner;
         format!(
@@ -147,7 +159,7 @@ impl PyAgents {
     /// Reads an `(n, m)` point for every agent, column-major.
     fn points(&self, py: Python<'_>, x: &Bound<'_, PyAny>) -> PyResult<Vec<f64>> {
         let (n, m) = (self.inner.n_agents(), self.inner.n_resources());
-        let a = float_array(py, x, "x", &[Some(n), Some(m)], &["n", "m"], true)?;
+        let a = broadcast_float_array(py, x, "x", &[n, m], &["n", "m"], true)?;
         Ok(arrays::to_column_major(&a.data, n, m))
     }
 }
@@ -155,17 +167,17 @@ impl PyAgents {
 #[pymethods]
 impl PyAgents {
     /// The paper's "tourist attraction" population (SPEC.md section 5): ``n`` agents with
-    /// random separable polynomial costs over RAM, CPU and disk, drawn from ``seed``.
+    /// random separable polynomial costs over RAM, CPU and disk, drawn from ``seed``
+    /// (default 0, as ``tourist = { count = n }`` in a scenario file).
     ///
     /// Example:
     ///     >>> aimd.Agents.tourist(60, seed=1).n
     ///     60
     #[staticmethod]
-    #[pyo3(signature = (n, seed = 1))]
-    fn tourist(py: Python<'_>, n: usize, seed: u64) -> PyResult<Self> {
-        if n == 0 {
-            return Err(param_err(py, "n", n, "an integer >= 1"));
-        }
+    #[pyo3(signature = (n, seed = None), text_signature = "(n, seed=0)")]
+    fn tourist(py: Python<'_>, n: &Bound<'_, PyAny>, seed: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+        let n = args::usize_arg(py, n, "n", 1)?;
+        let seed = seed.map_or(Ok(DEFAULT_SEED), |s| args::u64_arg(py, s, "seed", 0))?;
         Agents::tourist(n, seed)
             .map(Self::plain)
             .map_err(|e| to_py(py, e, None))
@@ -174,7 +186,8 @@ impl PyAgents {
     /// Separable polynomial costs ``f_i(x) = sum c * x_ij**p`` in long format: term ``k``
     /// adds ``coef[k] * x[agent[k], resource[k]] ** power[k]``. ``coef >= 0``, ``power >= 1``;
     /// every (agent, resource) pair needs a strictly convex term (``coef > 0``, ``power > 1``).
-    /// ``n`` and ``m`` default to one more than the largest index.
+    /// ``n`` and ``m`` default to one more than the largest index. ``coef`` and ``power``
+    /// may be scalars (one value for every term).
     ///
     /// Example:
     ///     >>> a = aimd.Agents.from_terms([0, 1], [0, 0], [1.0, 3.0], [2.0, 2.0])
@@ -188,14 +201,16 @@ impl PyAgents {
         resource: &Bound<'_, PyAny>,
         coef: &Bound<'_, PyAny>,
         power: &Bound<'_, PyAny>,
-        n: Option<usize>,
-        m: Option<usize>,
+        n: Option<&Bound<'_, PyAny>>,
+        m: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
+        let n = args::opt_usize_arg(py, n, "n", 0)?;
+        let m = args::opt_usize_arg(py, m, "m", 0)?;
         let agent = index_array(py, agent, "agent")?;
         let resource = index_array(py, resource, "resource")?;
         let k = agent.len();
-        let coef = float_array(py, coef, "coef", &[Some(k)], &["len(agent)"], false)?.data;
-        let power = float_array(py, power, "power", &[Some(k)], &["len(agent)"], false)?.data;
+        let coef = broadcast_float_array(py, coef, "coef", &[k], &["len(agent)"], false)?.data;
+        let power = broadcast_float_array(py, power, "power", &[k], &["len(agent)"], false)?.data;
         if resource.len() != k {
             return Err(scenario_err(
                 py,
@@ -237,14 +252,16 @@ impl PyAgents {
     ///     >>> aimd.Agents.from_csv("agents.csv").kind  # doctest: +SKIP
     ///     'separable'
     #[staticmethod]
-    fn from_csv(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
+    fn from_csv(py: Python<'_>, path: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let path = args::path(py, path, "path")?;
         aimd_core::read_terms_csv(&path)
             .map(|c| Self::plain(Agents::separable(c)))
             .map_err(|e| to_py(py, e, None))
     }
 
     /// Coupled quadratic costs ``f_i(x) = 0.5 x^T Q[i] x + q[i]^T x`` with ``Q`` of shape
-    /// ``(n, m, m)`` (each symmetric positive definite) and ``q`` of shape ``(n, m)``, ``q >= 0``.
+    /// ``(n, m, m)`` (each symmetric positive definite) and ``q`` of shape ``(n, m)``, ``q >= 0``
+    /// (or anything that broadcasts to it: a scalar, ``(m,)``).
     ///
     /// Example:
     ///     >>> Q = np.array([[[2.0, 0.5], [0.5, 1.0]]] * 3)
@@ -262,7 +279,7 @@ impl PyAgents {
                 format!("Q has shape ({n}, {m}, {}): expected shape (n, m, m)", qm.shape[2]),
             ));
         }
-        let ql = float_array(py, q, "q", &[Some(n), Some(m)], &["n", "m"], true)?;
+        let ql = broadcast_float_array(py, q, "q", &[n, m], &["n", "m"], true)?;
         CoupledQuadratic::new(n, m, qm.data, ql.data)
             .map(|c| Self::plain(Agents::quadratic(c)))
             .map_err(|e| to_py(py, e, None))
@@ -286,22 +303,18 @@ impl PyAgents {
     ///     'custom'
     #[staticmethod]
     #[pyo3(signature = (n, m, *, gradient, cost))]
-    fn custom(py: Python<'_>, n: usize, m: usize, gradient: Py<PyAny>, cost: Py<PyAny>) -> PyResult<Self> {
-        if n == 0 {
-            return Err(param_err(py, "n", n, "an integer >= 1"));
-        }
-        if m == 0 {
-            return Err(param_err(py, "m", m, "an integer >= 1"));
-        }
+    fn custom(
+        py: Python<'_>,
+        n: &Bound<'_, PyAny>,
+        m: &Bound<'_, PyAny>,
+        gradient: Py<PyAny>,
+        cost: Py<PyAny>,
+    ) -> PyResult<Self> {
+        let n = args::usize_arg(py, n, "n", 1)?;
+        let m = args::usize_arg(py, m, "m", 1)?;
         for (name, f) in [("gradient", &gradient), ("cost", &cost)] {
             if !f.bind(py).is_callable() {
-                return Err(scenario_err(
-                    py,
-                    format!(
-                        "{name} must be a callable f(x, agents), got {}",
-                        f.bind(py).get_type().name()?
-                    ),
-                ));
+                return Err(args::wrong_type(py, name, f.bind(py), "a callable f(x, agents)"));
             }
         }
         let c = Arc::new(PyCustomCost::new(n, m, gradient, cost));
@@ -309,14 +322,19 @@ impl PyAgents {
         Ok(Self { inner, custom: Some(c) })
     }
 
-    /// The same agents with their own additive increase: ``alpha`` of shape ``(n, m)``, all ``> 0``.
+    /// The same agents with their own additive increase: ``alpha`` of shape ``(n, m)``, all
+    /// ``> 0``, or anything that broadcasts to it (numpy's rules): a scalar for every agent
+    /// and resource, an ``(m,)`` array of per-resource values, an ``(n, 1)`` column of
+    /// per-agent values.
     ///
     /// Example:
     ///     >>> a = aimd.Agents.tourist(4).with_alpha(np.full((4, 3), 0.01))
+    ///     >>> aimd.Agents.tourist(4).with_alpha(0.01).alpha.shape
+    ///     (4, 3)
     #[pyo3(signature = (alpha))]
     fn with_alpha(&self, py: Python<'_>, alpha: &Bound<'_, PyAny>) -> PyResult<Self> {
         let (n, m) = (self.inner.n_agents(), self.inner.n_resources());
-        let a = float_array(py, alpha, "alpha", &[Some(n), Some(m)], &["n", "m"], true)?;
+        let a = broadcast_float_array(py, alpha, "alpha", &[n, m], &["n", "m"], true)?;
         for (k, v) in a.data.iter().enumerate() {
             if *v <= 0.0 {
                 return Err(param_err(
@@ -334,14 +352,17 @@ impl PyAgents {
         })
     }
 
-    /// The same agents with their own multiplicative decrease: ``beta`` of shape ``(n, m)`` in ``[0, 1)``.
+    /// The same agents with their own multiplicative decrease: ``beta`` of shape ``(n, m)`` in
+    /// ``[0, 1)``, or anything that broadcasts to it (a scalar, ``(m,)``, ``(n, 1)``).
     ///
     /// Example:
     ///     >>> a = aimd.Agents.tourist(4).with_beta(np.full((4, 3), 0.5))
+    ///     >>> aimd.Agents.tourist(4).with_beta([0.5, 0.6, 0.7]).beta[2].tolist()
+    ///     [0.5, 0.6, 0.7]
     #[pyo3(signature = (beta))]
     fn with_beta(&self, py: Python<'_>, beta: &Bound<'_, PyAny>) -> PyResult<Self> {
         let (n, m) = (self.inner.n_agents(), self.inner.n_resources());
-        let b = float_array(py, beta, "beta", &[Some(n), Some(m)], &["n", "m"], true)?;
+        let b = broadcast_float_array(py, beta, "beta", &[n, m], &["n", "m"], true)?;
         for (k, v) in b.data.iter().enumerate() {
             if !(0.0..1.0).contains(v) {
                 return Err(param_err(
@@ -424,7 +445,8 @@ impl PyAgents {
         Ok(d)
     }
 
-    /// The costs ``f_i(x_i)`` at an ``(n, m)`` point, shape ``(n,)``.
+    /// The costs ``f_i(x_i)`` at an ``(n, m)`` point (or an ``(m,)`` point for every agent),
+    /// shape ``(n,)``.
     ///
     /// Example:
     ///     >>> aimd.Agents.from_terms([0], [0], [3.0], [2.0]).cost([[2.0]])
@@ -440,7 +462,8 @@ impl PyAgents {
         arrays::vector(py, out)
     }
 
-    /// The gradients ``grad f_i(x_i)`` at an ``(n, m)`` point, shape ``(n, m)``.
+    /// The gradients ``grad f_i(x_i)`` at an ``(n, m)`` point (or an ``(m,)`` point for
+    /// every agent), shape ``(n, m)``.
     ///
     /// Example:
     ///     >>> aimd.Agents.from_terms([0], [0], [3.0], [2.0]).gradient([[2.0]])
@@ -454,6 +477,10 @@ impl PyAgents {
             .gradient_block(0..n, Columns::new(&xs, n), ColumnsMut::new(&mut out, n))
             .map_err(|e| to_py(py, e, self.pending()))?;
         arrays::column_major(py, out, n, m)
+    }
+
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        crate::pickle::reduce_agents(self, py)
     }
 
     fn __repr__(&self) -> String {
@@ -526,6 +553,10 @@ impl PyRun {
     fn optimum(&self) -> Option<&'static str> {
         self.config.optimum.map(method_name)
     }
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        crate::pickle::reduce_run(self, py)
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "Run({}, algorithm='{}', steps={}, seed={}, delay={}, record_every={})",
@@ -571,8 +602,22 @@ impl PyScenario {
 #[pymethods]
 impl PyScenario {
     #[new]
-    fn new(py: Python<'_>, resources: Vec<PyResource>, agents: PyRef<'_, PyAgents>) -> PyResult<Self> {
-        let res = resources.into_iter().map(|r| r.inner).collect();
+    fn new(py: Python<'_>, resources: &Bound<'_, PyAny>, agents: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let agents = args::instance::<PyAgents>(py, agents, "agents", "aimd.Agents")?.get();
+        if resources.is_instance_of::<pyo3::types::PyString>() || resources.try_iter().is_err() {
+            return Err(args::wrong_type(
+                py,
+                "resources",
+                resources,
+                "a sequence of aimd.Resource",
+            ));
+        }
+        let mut res = Vec::new();
+        for (j, r) in resources.try_iter()?.enumerate() {
+            let r = r?;
+            let r = args::instance::<PyResource>(py, &r, &format!("resources[{j}]"), "aimd.Resource")?;
+            res.push(r.get().inner.clone());
+        }
         let inner = Scenario::new(res, agents.inner.clone()).map_err(|e| to_py(py, e, None))?;
         Ok(Self {
             inner: Arc::new(inner),
@@ -581,14 +626,16 @@ impl PyScenario {
         })
     }
 
-    /// The paper's experiment: 60 tourist agents drawn from ``seed`` over RAM, CPU, disk.
+    /// The paper's experiment: 60 tourist agents drawn from ``seed`` (default 0, as in a
+    /// scenario file) over RAM, CPU, disk.
     ///
     /// Example:
     ///     >>> aimd.Scenario.paper(seed=1).n_agents
     ///     60
     #[staticmethod]
-    #[pyo3(signature = (seed = 1))]
-    fn paper(py: Python<'_>, seed: u64) -> PyResult<Self> {
+    #[pyo3(signature = (seed = None), text_signature = "(seed=0)")]
+    fn paper(py: Python<'_>, seed: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+        let seed = seed.map_or(Ok(DEFAULT_SEED), |s| args::u64_arg(py, s, "seed", 0))?;
         let inner = Scenario::paper(seed).map_err(|e| to_py(py, e, None))?;
         Ok(Self {
             inner: Arc::new(inner),
@@ -605,7 +652,8 @@ impl PyScenario {
     ///     >>> list(s.runs)                                         # doctest: +SKIP
     ///     ['d-aimd', 's-aimd']
     #[staticmethod]
-    fn from_toml(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
+    fn from_toml(py: Python<'_>, path: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let path = args::path(py, path, "path")?;
         let file = ScenarioFile::from_path(&path).map_err(|e| to_py(py, e, None))?;
         Ok(Self::from_file(file))
     }
@@ -618,9 +666,13 @@ impl PyScenario {
     ///     60
     #[staticmethod]
     #[pyo3(signature = (text, base_dir = None))]
-    fn from_toml_str(py: Python<'_>, text: &str, base_dir: Option<PathBuf>) -> PyResult<Self> {
-        let base = base_dir.unwrap_or_else(|| PathBuf::from("."));
-        let file = ScenarioFile::from_toml_str(text, &base, "<string>").map_err(|e| to_py(py, e, None))?;
+    fn from_toml_str(py: Python<'_>, text: &Bound<'_, PyAny>, base_dir: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+        let text = args::string(py, text, "text", "the TOML text as a str")?;
+        let base = match base_dir {
+            Some(b) if !b.is_none() => args::path(py, b, "base_dir")?,
+            _ => PathBuf::from("."),
+        };
+        let file = ScenarioFile::from_toml_str(&text, &base, "<string>").map_err(|e| to_py(py, e, None))?;
         Ok(Self::from_file(file))
     }
 
@@ -669,6 +721,10 @@ impl PyScenario {
             d.set_item(&r.name, Py::new(py, r.clone())?)?;
         }
         Ok(d)
+    }
+
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        crate::pickle::reduce_scenario(self, py)
     }
 
     fn __repr__(&self) -> String {

@@ -1,13 +1,16 @@
 //! `aimd.simulate`: one whole run with the GIL released, interruptible by Ctrl-C, and its
 //! result as numpy arrays.
 
+use crate::args;
 use crate::arrays;
-use crate::errors::{Failure, guard, param_err, scenario_err, to_py};
+use crate::errors::{Failure, guard, scenario_err, to_py};
 use crate::optimum::{PyOptimum, parse_method};
+use crate::options;
+use crate::progress::RunObserver;
 use crate::scenario::{PyRun, PyScenario};
 use aimd_core::{Algorithm, Observer, OptimumMethod, RunConfig, RunResult, Simulation, TIMESERIES_COLUMNS, Timeseries};
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict, PyString};
+use pyo3::types::{PyBool, PyDict, PyString, PyTuple};
 use std::ops::ControlFlow;
 use std::time::{Duration, Instant};
 
@@ -33,10 +36,24 @@ impl SignalCheck {
 
     /// Checks now if the interval has passed; `Break` when a handler raised.
     pub fn poll(&mut self) -> ControlFlow<()> {
+        if self.due() {
+            self.check()
+        } else {
+            ControlFlow::Continue(())
+        }
+    }
+
+    /// Whether the interval has passed since the last check (and starts the next one).
+    pub fn due(&mut self) -> bool {
         if self.last.elapsed() < SIGNAL_INTERVAL {
-            return ControlFlow::Continue(());
+            return false;
         }
         self.last = Instant::now();
+        true
+    }
+
+    /// Runs Python's signal handlers now; `Break` when one raised.
+    pub fn check(&mut self) -> ControlFlow<()> {
         match Python::attach(|py| py.check_signals()) {
             Ok(()) => ControlFlow::Continue(()),
             Err(e) => {
@@ -50,21 +67,6 @@ impl SignalCheck {
 impl Observer for SignalCheck {
     fn on_step(&mut self, _step: u64, _steps: u64) -> ControlFlow<()> {
         self.poll()
-    }
-}
-
-/// A non-negative integer argument, with the core's wording when out of range.
-fn uint(py: Python<'_>, v: &Bound<'_, PyAny>, name: &str, min: u64) -> PyResult<u64> {
-    let expected = format!("an integer >= {min}");
-    if v.is_instance_of::<PyBool>() || v.extract::<i128>().is_err() {
-        return Err(scenario_err(
-            py,
-            format!("{name} must be an integer, got {}", v.get_type().name()?),
-        ));
-    }
-    match v.extract::<u64>() {
-        Ok(x) if x >= min => Ok(x),
-        _ => Err(param_err(py, name, v.str()?, &expected)),
     }
 }
 
@@ -83,252 +85,52 @@ pub struct ConfigArgs<'a, 'py> {
     pub averaging: Option<&'a Bound<'py, PyAny>>,
 }
 
-/// Reads a dict (or a string naming a unit variant) into a core option through its serde
-/// form, the same shape as the TOML keys: `channel={"loss": {"model": "independent", "p": 0.1}}`,
-/// `averaging={"kind": "window", "steps": 500}` or `averaging="full"`.
-fn from_dict<T: serde::de::DeserializeOwned>(
-    py: Python<'_>,
-    v: &Bound<'_, PyAny>,
-    what: &str,
-    tag: &str,
-) -> PyResult<T> {
-    let v = if v.is_instance_of::<PyString>() {
-        let d = pyo3::types::PyDict::new(py);
-        d.set_item(tag, v)?;
-        d.into_any()
-    } else {
-        v.clone()
-    };
-    let text: String = py
-        .import("json")?
-        .call_method1("dumps", (&v,))
-        .map_err(|_| {
-            scenario_err(
-                py,
-                format!(
-                    "{what} must be a dict of numbers and strings, got {}",
-                    v.repr().map(|r| r.to_string()).unwrap_or_default()
-                ),
-            )
-        })?
-        .extract()?;
-    serde_json::from_str(&text).map_err(|e| scenario_err(py, format!("{what}: {e}")))
-}
-
-/// `control=None | "fixed" | {"policy": "integral", "gain": g, "min_threshold": lo,
-/// "max_threshold": hi}` (the bounds optional, as in the TOML form).
-pub fn control_policy(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<aimd_core::ControlPolicy> {
-    use aimd_core::ControlPolicy;
-    let shape = "control must be None, \"fixed\" or a dict {\"policy\": \"integral\", \"gain\": g, \
-                 \"min_threshold\": lo, \"max_threshold\": hi} (bounds optional)";
-    if v.is_none() {
-        return Ok(ControlPolicy::Fixed);
-    }
-    if v.is_instance_of::<PyString>() {
-        let s: String = v.extract()?;
-        return match s.as_str() {
-            "fixed" => Ok(ControlPolicy::Fixed),
-            _ => Err(scenario_err(py, format!("{shape}, got {s:?}"))),
-        };
-    }
-    let d = v.cast::<PyDict>().map_err(|_| {
-        scenario_err(
-            py,
-            format!(
-                "{shape}, got {}",
-                v.get_type().name().map(|n| n.to_string()).unwrap_or_default()
-            ),
-        )
-    })?;
-    let mut policy = None;
-    let (mut gain, mut lo, mut hi) = (None, None, None);
-    for (k, val) in d.iter() {
-        let key: String = k
-            .extract()
-            .map_err(|_| scenario_err(py, format!("{shape}: keys must be strings")))?;
-        let number = |name: &str| -> PyResult<f64> {
-            if val.is_instance_of::<PyBool>() {
-                return Err(param_err(py, &format!("control.{name}"), val.repr()?, "a number"));
-            }
-            val.extract::<f64>().map_err(|_| {
-                param_err(
-                    py,
-                    &format!("control.{name}"),
-                    val.repr().map(|r| r.to_string()).unwrap_or_default(),
-                    "a number",
-                )
-            })
-        };
-        match key.as_str() {
-            "policy" => {
-                policy = Some(
-                    val.extract::<String>()
-                        .map_err(|_| scenario_err(py, format!("{shape}: policy must be a string")))?,
-                )
-            }
-            "gain" => gain = Some(number("gain")?),
-            "min_threshold" => lo = Some(number("min_threshold")?),
-            "max_threshold" => hi = Some(number("max_threshold")?),
-            other => {
-                return Err(scenario_err(
-                    py,
-                    format!(
-                        "control: unknown key {other:?}, expected \"policy\", \"gain\", \"min_threshold\", \"max_threshold\""
-                    ),
-                ));
-            }
-        }
-    }
-    match policy.as_deref() {
-        Some("fixed") if gain.is_none() && lo.is_none() && hi.is_none() => Ok(ControlPolicy::Fixed),
-        Some("fixed") => Err(scenario_err(py, "control: the \"fixed\" policy takes no parameters")),
-        Some("integral") => {
-            let gain = gain.ok_or_else(|| scenario_err(py, "control: the \"integral\" policy needs \"gain\""))?;
-            let ControlPolicy::Integral {
-                min_threshold,
-                max_threshold,
-                ..
-            } = ControlPolicy::integral(gain)
-            else {
-                unreachable!("integral() is the integral policy")
-            };
-            Ok(ControlPolicy::Integral {
-                gain,
-                min_threshold: lo.unwrap_or(min_threshold),
-                max_threshold: hi.unwrap_or(max_threshold),
-            })
-        }
-        Some(other) => Err(param_err(
-            py,
-            "control.policy",
-            format!("{other:?}"),
-            "\"fixed\" or \"integral\"",
-        )),
-        None => Err(scenario_err(py, format!("{shape}: \"policy\" is missing"))),
-    }
-}
-
-/// `population=[(step, agent, "join" | "leave"), ...]`: an agent whose first change (in step
-/// order) is a join is absent from step 0 until then.
-fn population_schedule(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<aimd_core::PopulationSchedule> {
-    use aimd_core::{ChangeKind, PopulationChange, PopulationSchedule};
-    if v.is_none() {
-        return Ok(PopulationSchedule::default());
-    }
-    if v.is_instance_of::<PyString>() {
-        return Err(scenario_err(
-            py,
-            "population must be a sequence of (step, agent, \"join\" | \"leave\") tuples, got str",
-        ));
-    }
-    let mut changes = Vec::new();
-    for (k, item) in v.try_iter()?.enumerate() {
-        let item = item?;
-        let (step, agent, kind): (u64, usize, String) = item.extract().map_err(|_| {
-            scenario_err(
-                py,
-                format!(
-                    "population[{k}] must be a (step, agent, \"join\" | \"leave\") tuple with step, agent >= 0, got {}",
-                    item.repr().map(|r| r.to_string()).unwrap_or_default()
-                ),
-            )
-        })?;
-        let kind = match kind.as_str() {
-            "join" => ChangeKind::Join,
-            "leave" => ChangeKind::Leave,
-            other => {
-                return Err(param_err(
-                    py,
-                    &format!("population[{k}].kind"),
-                    other,
-                    "\"join\" or \"leave\"",
-                ));
-            }
-        };
-        changes.push(PopulationChange { step, agent, kind });
-    }
-    // The same rule as the scenario file's lists: absent until a first (in step order) join.
-    Ok(PopulationSchedule::from_changes(changes))
-}
-
 impl ConfigArgs<'_, '_> {
     /// Starts from `base` (a scenario file's run) or the defaults and applies every argument given.
     pub fn build(&self, py: Python<'_>, base: Option<RunConfig>, n: usize) -> PyResult<RunConfig> {
         let from_run = base.is_some();
         let mut c = base.unwrap_or_else(|| RunConfig::new(Algorithm::Deterministic, 10_000));
         if let Some(a) = self.algorithm {
-            let s: String = a.extract().map_err(|_| {
-                scenario_err(
-                    py,
-                    "algorithm must be a string: one of \"deterministic\", \"stochastic\", \"classic\"",
-                )
-            })?;
+            let s = args::string(
+                py,
+                a,
+                "algorithm",
+                "one of \"deterministic\", \"stochastic\", \"classic\"",
+            )?;
             c.algorithm = Algorithm::parse(&s).map_err(|e| to_py(py, e, None))?;
         }
         if let Some(s) = self.steps {
-            c.steps = uint(py, s, "steps", 1)?;
+            c.steps = args::u64_arg(py, s, "steps", 1)?;
             if !from_run && self.record_every.is_none() {
                 c.record_every = (c.steps / 1000).max(1);
             }
         }
         if let Some(s) = self.seed {
-            c.seed = uint(py, s, "seed", 0)?;
+            c.seed = args::u64_arg(py, s, "seed", 0)?;
         }
         if let Some(d) = self.delay {
-            c.delay = usize::try_from(uint(py, d, "delay", 0)?).unwrap_or(usize::MAX);
+            c.delay = args::usize_arg(py, d, "delay", 0)?;
         }
         if let Some(r) = self.record_every {
-            c.record_every = uint(py, r, "record_every", 1)?;
+            c.record_every = args::u64_arg(py, r, "record_every", 1)?;
         }
         if let Some(t) = self.trace {
-            c.trace = if t.is_instance_of::<PyString>() {
-                return Err(scenario_err(py, "trace must be a sequence of agent indices, got str"));
-            } else {
-                arrays::index_array(py, t, "trace")?
-            };
+            c.trace = arrays::index_array(py, t, "trace")?;
         }
         if let Some(t) = self.threads {
-            c.threads = if t.is_none() {
-                None
-            } else {
-                Some(usize::try_from(uint(py, t, "threads", 1)?).unwrap_or(usize::MAX))
-            };
+            c.threads = args::opt_usize_arg(py, Some(t), "threads", 1)?;
         }
         if let Some(p) = self.population {
-            c.population = if let Ok(d) = p.cast::<pyo3::types::PyDict>() {
-                // {"random": {"initial", "arrival_rate", "mean_lifetime", "cap", "seed"}}
-                let keys: Vec<String> = d.keys().extract()?;
-                let random = match (keys.as_slice(), d.get_item("random")?) {
-                    ([only], Some(r)) if only == "random" => r,
-                    _ => {
-                        return Err(scenario_err(
-                            py,
-                            format!("population as a dict must be {{\"random\": {{...}}}}, got keys {keys:?}"),
-                        ));
-                    }
-                };
-                let churn: aimd_core::RandomChurn = from_dict(py, &random, "population.random", "initial")?;
-                churn.schedule(n, c.steps).map_err(|e| to_py(py, e, None))?
-            } else {
-                population_schedule(py, p)?
-            };
+            c.population = options::population(py, p, n, c.steps)?;
         }
         if let Some(v) = self.channel {
-            c.channel = if v.is_none() {
-                aimd_core::Channel::default()
-            } else {
-                from_dict(py, v, "channel", "loss")?
-            };
+            c.channel = options::channel(py, v)?;
         }
         if let Some(v) = self.averaging {
-            c.averaging = if v.is_none() {
-                aimd_core::Averaging::default()
-            } else {
-                from_dict(py, v, "averaging", "kind")?
-            };
+            c.averaging = options::averaging(py, v)?;
         }
         if let Some(p) = self.control {
-            c.control = control_policy(py, p)?;
+            c.control = options::control(py, p)?;
         }
         c.validate(n).map_err(|e| to_py(py, e, None))?;
         Ok(c)
@@ -346,20 +148,24 @@ impl ConfigArgs<'_, '_> {
 pub struct PyTrace {
     /// The agent.
     #[pyo3(get)]
-    agent: usize,
+    pub(crate) agent: usize,
     /// ``x_ij(k)``, shape ``(steps + 1, m)``.
     #[pyo3(get)]
-    demand: Py<PyAny>,
+    pub(crate) demand: Py<PyAny>,
     /// ``xbar_ij(k)``, shape ``(steps + 1, m)``.
     #[pyo3(get)]
-    average: Py<PyAny>,
+    pub(crate) average: Py<PyAny>,
     /// ``grad_j f_i(xbar_i(k))``, shape ``(steps + 1, m)``.
     #[pyo3(get)]
-    gradient: Py<PyAny>,
+    pub(crate) gradient: Py<PyAny>,
 }
 
 #[pymethods]
 impl PyTrace {
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        crate::pickle::reduce_trace(self, py)
+    }
+
     fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
         let shape = self.demand.bind(py).getattr("shape")?.repr()?.to_string();
         Ok(format!("Trace(agent={}, shape={shape})", self.agent))
@@ -377,71 +183,71 @@ impl PyTrace {
 pub struct PyResult_ {
     /// ``"deterministic"``, ``"stochastic"`` or ``"classic"``.
     #[pyo3(get)]
-    algorithm: &'static str,
+    pub(crate) algorithm: &'static str,
     /// Steps carried out.
     #[pyo3(get)]
-    steps: u64,
+    pub(crate) steps: u64,
     /// Steps requested.
     #[pyo3(get)]
-    requested_steps: u64,
+    pub(crate) requested_steps: u64,
     /// Whether every requested step was carried out.
     #[pyo3(get)]
-    complete: bool,
+    pub(crate) complete: bool,
     /// Number of agents ``n``.
     #[pyo3(get)]
-    n_agents: usize,
+    pub(crate) n_agents: usize,
     /// Resource names, in order.
     #[pyo3(get)]
-    resources: Vec<String>,
+    pub(crate) resources: Vec<String>,
     /// The capacities ``C_j``, ``(m,)``.
     #[pyo3(get)]
-    capacities: Py<PyAny>,
+    pub(crate) capacities: Py<PyAny>,
     /// The threshold factors ``gamma_j``, ``(m,)``: events when demand exceeds ``gamma_j * C_j``.
     #[pyo3(get)]
-    thresholds: Py<PyAny>,
+    pub(crate) thresholds: Py<PyAny>,
     /// Capacity events sent per resource, ``(m,)`` int64: the communication cost.
     #[pyo3(get)]
-    events: Py<PyAny>,
+    pub(crate) events: Py<PyAny>,
     /// Clamped ``lambda`` evaluations per resource, ``(m,)`` int64.
     #[pyo3(get)]
-    lambda_clamped: Py<PyAny>,
+    pub(crate) lambda_clamped: Py<PyAny>,
     /// Event bits the agents missed per resource, ``(m,)`` int64 (agent-steps; 0 on a
     /// perfect channel).
     #[pyo3(get)]
-    bits_lost: Py<PyAny>,
+    pub(crate) bits_lost: Py<PyAny>,
     /// Final demands ``x(K)``, ``(n, m)``.
     #[pyo3(get)]
-    demand: Py<PyAny>,
+    pub(crate) demand: Py<PyAny>,
     /// Final running averages ``xbar(K)``, ``(n, m)``.
     #[pyo3(get)]
-    average: Py<PyAny>,
+    pub(crate) average: Py<PyAny>,
     /// Derivatives at the final averages, ``grad_j f_i(xbar_i(K))``, ``(n, m)``.
     #[pyo3(get)]
-    gradient: Py<PyAny>,
+    pub(crate) gradient: Py<PyAny>,
     /// The reference optimum ``x*``, ``(n, m)``, or ``None`` when the run had none.
     #[pyo3(get)]
-    optimum: Option<Py<PyAny>>,
+    pub(crate) optimum: Option<Py<PyAny>>,
     /// The optimum's resource prices ``mu_j``, ``(m,)``, or ``None``.
     #[pyo3(get)]
-    prices: Option<Py<PyAny>>,
+    pub(crate) prices: Option<Py<PyAny>>,
     /// ``sum_i f_i(x*_i)`` evaluated by the engine, or ``None``.
     #[pyo3(get)]
-    optimum_cost: Option<f64>,
+    pub(crate) optimum_cost: Option<f64>,
     /// The full ``aimd.Optimum`` (pass it to another run's ``optimum=``), or ``None``.
     #[pyo3(get)]
-    reference: Option<Py<PyOptimum>>,
+    pub(crate) reference: Option<Py<PyOptimum>>,
     /// The recorded metrics in long format, the CLI's ``timeseries.csv`` columns, as a dict
     /// of 1-d arrays (one row per recorded step and resource). ``resource`` holds the
     /// resource names (as in the CSV), ``resource_index`` their indices; the distance
     /// columns are NaN when the run had no optimum.
     #[pyo3(get)]
-    timeseries: Py<PyDict>,
+    pub(crate) timeseries: Py<PyDict>,
     /// Traced agents' trajectories, ``{agent: Trace}``.
     #[pyo3(get)]
-    traces: Py<PyDict>,
+    pub(crate) traces: Py<PyDict>,
     /// Wall time of the steps and records in seconds (not of the optimum).
     #[pyo3(get)]
-    wall_seconds: f64,
+    pub(crate) wall_seconds: f64,
 }
 
 #[pymethods]
@@ -457,6 +263,10 @@ impl PyResult_ {
             pyo3::exceptions::PyImportError::new_err(format!("to_pandas() needs pandas (pip install pandas): {e}"))
         })?;
         pd.call_method1("DataFrame", (self.timeseries.bind(py),))
+    }
+
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        crate::pickle::reduce_result(self, py)
     }
 
     fn __repr__(&self) -> String {
@@ -482,7 +292,7 @@ fn timeseries<'py>(py: Python<'py>, r: &RunResult) -> PyResult<Bound<'py, PyDict
             "step" => arrays::counts(py, &ts.step)?,
             "resource" => {
                 let names: Vec<&str> = ts.resource.iter().map(|&j| r.resources[j].as_str()).collect();
-                arrays::freeze(np.call_method1("array", (names,))?)?.unbind()
+                arrays::sealed(&np.call_method1("array", (names,))?)?.unbind()
             }
             "total_demand" => arrays::vector(py, ts.total_demand.clone())?,
             "events" => arrays::counts(py, &ts.events)?,
@@ -578,7 +388,7 @@ pub fn convert(
 /// Runs AIMD on ``scenario`` to the end and returns a ``SimulationResult``.
 ///
 /// The GIL is released while the engine runs; Ctrl-C stops it between steps and raises
-/// ``KeyboardInterrupt``. Arguments left out take the named ``run``'s value when ``run`` is
+/// ``KeyboardInterrupt`` (also with ``progress=`` or ``callback=``). Arguments left out take the named ``run``'s value when ``run`` is
 /// given, otherwise the defaults below.
 ///
 /// Args:
@@ -618,6 +428,13 @@ pub fn convert(
 ///         can be missed; ``result.bits_lost`` counts them.
 ///     averaging: the agents' running average: ``"full"`` (default, the paper's),
 ///         ``{"kind": "window", "steps": W}`` or ``{"kind": "exponential", "weight": w}``.
+///     progress: ``True`` shows a progress bar (tqdm when it is installed, else a plain
+///         ``aimd: step k/K (p%)`` line on stderr, at most once a second). Default off.
+///     callback: ``f(step, steps)``, called every ``callback_every`` steps (default
+///         ``max(1, steps // 100)``) with the step just reached. Returning ``False`` stops
+///         the run there (the result has ``complete=False``); an exception it raises stops
+///         the run and propagates.
+///     callback_every: the callback's interval in steps, ``>= 1``.
 ///
 /// Raises:
 ///     ScenarioError: a bad argument (the message names it).
@@ -633,11 +450,12 @@ pub fn convert(
 ///     True
 #[pyfunction]
 #[pyo3(signature = (scenario, algorithm = None, *, steps = None, seed = None, delay = None,
-    record_every = None, trace = None, threads = None, optimum = None, run = None, population = None, control = None, channel = None, averaging = None))]
+    record_every = None, trace = None, threads = None, optimum = None, run = None, population = None, control = None, channel = None, averaging = None,
+    progress = None, callback = None, callback_every = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate(
     py: Python<'_>,
-    scenario: PyRef<'_, PyScenario>,
+    scenario: &Bound<'_, PyAny>,
     algorithm: Option<Bound<'_, PyAny>>,
     steps: Option<Bound<'_, PyAny>>,
     seed: Option<Bound<'_, PyAny>>,
@@ -651,13 +469,17 @@ pub fn simulate(
     control: Option<Bound<'_, PyAny>>,
     channel: Option<Bound<'_, PyAny>>,
     averaging: Option<Bound<'_, PyAny>>,
+    progress: Option<Bound<'_, PyAny>>,
+    callback: Option<Bound<'_, PyAny>>,
+    callback_every: Option<Bound<'_, PyAny>>,
 ) -> PyResult<PyResult_> {
+    let scenario = args::instance::<PyScenario>(py, scenario, "scenario", "aimd.Scenario")?.get();
     let n = scenario.inner.n_agents();
     let m = scenario.inner.n_resources();
     let base = match &run {
         None => None,
         Some(r) if r.is_none() => None,
-        Some(r) => Some(find_run(py, &scenario, r)?.config),
+        Some(r) => Some(find_run(py, scenario, r)?.config),
     };
     let from_run = base.is_some();
     let args = ConfigArgs {
@@ -688,7 +510,7 @@ pub fn simulate(
             config.optimum = o.extract::<bool>()?.then_some(OptimumMethod::Auto);
         }
         Some(o) if o.is_instance_of::<PyString>() => {
-            config.optimum = Some(parse_method(py, &o.extract::<String>()?)?);
+            config.optimum = Some(parse_method(py, &o.extract::<String>()?, "optimum")?);
         }
         Some(o) => match o.cast::<PyOptimum>() {
             Ok(p) => {
@@ -706,32 +528,40 @@ pub fn simulate(
                 given = Some(p.clone().unbind());
             }
             Err(_) => {
-                return Err(scenario_err(
+                return Err(args::wrong_type(
                     py,
-                    format!(
-                        "optimum must be True, False, \"auto\", \"clarabel\", \"separable\" or an aimd.Optimum, got {}",
-                        o.get_type().name()?
-                    ),
+                    "optimum",
+                    o,
+                    "True, False, \"auto\", \"clarabel\", \"separable\" or an aimd.Optimum",
                 ));
             }
         },
     }
+    let steps_to_run = config.steps;
     let mut sim = Simulation::new(scenario.inner.clone(), config).map_err(|e| to_py(py, e, None))?;
     if let Some(p) = &given {
         sim = sim.with_optimum(p.get().inner.clone());
     }
+    let mut observer = RunObserver::new(
+        py,
+        progress.as_ref(),
+        callback.as_ref(),
+        callback_every.as_ref(),
+        steps_to_run,
+    )?;
     let result = py.detach(|| {
         guard(|| {
-            let mut check = SignalCheck::new();
-            let r = sim.run(&mut check);
-            if let Some(e) = check.err {
+            let r = sim.run(&mut observer);
+            if let Some(e) = observer.take_err() {
                 return Err(Failure::Python(e));
             }
             r.map_err(Failure::from)
         })
     });
+    let reached = result.as_ref().map_or(0, |r| r.steps);
+    observer.finish(py, reached, steps_to_run);
     match result {
-        Ok(r) => convert(py, &scenario, r, given),
+        Ok(r) => convert(py, scenario, r, given),
         Err(f) => Err(f.into_py(py, scenario.pending())),
     }
 }
@@ -741,9 +571,7 @@ pub fn find_run(py: Python<'_>, scenario: &PyScenario, r: &Bound<'_, PyAny>) -> 
     if let Ok(run) = r.cast::<PyRun>() {
         return Ok(run.get().clone());
     }
-    let name: String = r
-        .extract()
-        .map_err(|_| scenario_err(py, "run must be the name of one of scenario.runs or an aimd.Run"))?;
+    let name = args::string(py, r, "run", "the name of one of scenario.runs or an aimd.Run")?;
     scenario.runs.iter().find(|x| x.name == name).cloned().ok_or_else(|| {
         let names: Vec<&str> = scenario.runs.iter().map(|x| x.name.as_str()).collect();
         scenario_err(

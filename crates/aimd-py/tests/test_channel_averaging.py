@@ -51,9 +51,9 @@ def test_window_average_is_the_mean_of_the_last_w_demands(paper):
 def test_bad_options_name_the_field(paper):
     with pytest.raises(aimd.ScenarioError, match=r"channel\.loss\.p = 1\.5"):
         aimd.simulate(paper, steps=10, channel={"loss": {"model": "independent", "p": 1.5}})
-    with pytest.raises(aimd.ScenarioError, match=r"channel: unknown field `lose`"):
+    with pytest.raises(aimd.ScenarioError, match=r"channel: unknown field `lose`, expected `loss` or `extra_delay`"):
         aimd.simulate(paper, steps=10, channel={"lose": {}})
     with pytest.raises(aimd.ScenarioError, match=r"averaging\.weight = 0"):
         aimd.simulate(paper, steps=10, averaging={"kind": "exponential", "weight": 0})
-    with pytest.raises(aimd.ScenarioError, match=r"averaging: unknown variant `median`"):
+    with pytest.raises(aimd.ScenarioError, match=r"averaging\.kind = 'median': unknown variant `median`"):
         aimd.simulate(paper, steps=10, averaging="median")

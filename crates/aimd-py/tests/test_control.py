@@ -72,7 +72,7 @@ def test_control_from_toml(repo):
         ({"gain": 0.1}, "\"policy\" is missing"),
         ({"policy": "fixed", "gain": 0.1}, "takes no parameters"),
         ("integral", "control must be None"),
-        (0.01, "control must be None"),
+        (0.01, "control = 0.01 (float) has the wrong type"),
     ],
 )
 def test_bad_control_is_a_scenario_error(control, message):

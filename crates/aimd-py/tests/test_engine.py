@@ -53,7 +53,7 @@ def test_views_are_read_only_snapshots(paper):
 
 def test_engine_errors(paper):
     e = aimd.Engine(paper)
-    with pytest.raises(aimd.ScenarioError, match="k = 0 is out of range: expected an integer >= 1"):
+    with pytest.raises(aimd.ScenarioError, match=r"k = 0 is out of range: expected an integer in \[1, 2\^64 - 1\]"):
         e.step(0)
     with pytest.raises(aimd.ScenarioError, match='algorithm = "x" is out of range'):
         aimd.Engine(paper, "x")

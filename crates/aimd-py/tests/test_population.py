@@ -42,7 +42,7 @@ def test_bad_population_names_the_entry(paper):
         aimd.simulate(paper, steps=10, population=[(5, 1, "leave"), (6, 2, "vanish")])
     with pytest.raises(aimd.ScenarioError, match=r"population\.changes\[0\]\.agent = 60"):
         aimd.simulate(paper, steps=10, population=[(5, 60, "leave")])
-    with pytest.raises(aimd.ScenarioError, match=r"population\[0\] must be"):
+    with pytest.raises(aimd.ScenarioTypeError, match=r"population\[0\] = \(5, 'x'\) \(tuple\) has the wrong type"):
         aimd.simulate(paper, steps=10, population=[(5, "x")])
 
 
@@ -54,8 +54,8 @@ def test_random_churn_from_a_dict(paper):
     assert np.any(a.demand[40:].sum(axis=1) > 0)  # some of the 20 absent agents arrived
     with pytest.raises(aimd.ScenarioError, match=r"population\.random\.cap = 70"):
         aimd.simulate(paper, steps=10, population={"random": {**churn["random"], "cap": 70}})
-    with pytest.raises(aimd.ScenarioError, match=r"must be \{\"random\""):
-        aimd.simulate(paper, steps=10, population={"leave": []})
+    with pytest.raises(aimd.ScenarioError, match=r"population: unknown field `rand`, expected one of `leave`, `join`, `random`"):
+        aimd.simulate(paper, steps=10, population={"rand": {}})
 
 
 def test_changes_may_be_given_in_any_order(paper):

@@ -79,7 +79,7 @@ def test_from_terms_evaluates_costs_and_gradients():
         ({"agent": [0.0, 1.0]}, "agent has dtype float64: expected an array of integers"),
         ({"agent": [0, -1]}, "agent[1] = -1 is out of range"),
         ({"resource": [0]}, "resource has 1 entries but agent has 2"),
-        ({"coef": [1.0, 2.0, 3.0]}, "coef has shape (3,): expected shape (2,)"),
+        ({"coef": [1.0, 2.0, 3.0]}, "coef has shape (3,): expected a scalar or an array that broadcasts to shape (len(agent),) = (2,)"),
         ({"coef": ["a", "b"]}, "coef has dtype <U1: expected an array of real numbers"),
         ({"agent": [[0, 1]]}, "agent has shape (1, 2): expected a 1-d array"),
         ({"power": [2.0, 1.0]}, "agent 1"),  # agent 1 has only a linear term
@@ -131,7 +131,7 @@ def test_quadratic_agents():
     [
         (np.ones((2, 2, 3)), np.zeros((2, 2)), "Q has shape (2, 2, 3): expected shape (n, m, m)"),
         (np.ones((2, 2)), np.zeros((2, 2)), "Q has shape (2, 2): expected shape (n, m, m)"),
-        (np.eye(2)[None].repeat(2, 0), np.zeros((2, 3)), "q has shape (2, 3): expected shape (2, 2)"),
+        (np.eye(2)[None].repeat(2, 0), np.zeros((2, 3)), "q has shape (2, 3): expected a scalar or an array that broadcasts to shape (n, m) = (2, 2)"),
         (np.eye(2)[None].repeat(2, 0), -np.ones((2, 2)), "q[0][0] = -1 is out of range"),
         (np.full((1, 1, 1), np.nan), np.zeros((1, 1)), "Q[0, 0, 0] = NaN is out of range: expected a finite"),
         (np.array([[[1.0, 2.0], [2.0, 1.0]]]), np.zeros((1, 2)), "not positive definite"),
@@ -156,14 +156,14 @@ def test_per_agent_alpha_beta():
         agents.with_alpha(np.where(np.arange(9).reshape(3, 3) == 5, 0.0, 0.1))
     with pytest.raises(aimd.ScenarioError, match=r"beta\[0, 0\] = 1 is out of range"):
         agents.with_beta(np.ones((3, 3)))
-    with pytest.raises(aimd.ScenarioError, match=r"alpha has shape \(3,\): expected shape \(3, 3\)"):
-        agents.with_alpha(np.ones(3))
+    with pytest.raises(aimd.ScenarioError, match=r"alpha has shape \(2,\): expected a scalar or an array that broadcasts to shape \(n, m\) = \(3, 3\)"):
+        agents.with_alpha(np.ones(2))
 
 
 def test_custom_agents_validation():
     g = lambda x, s: x  # noqa: E731
     assert aimd.Agents.custom(2, 3, gradient=g, cost=g).kind == "custom"
-    with pytest.raises(aimd.ScenarioError, match="gradient must be a callable"):
+    with pytest.raises(aimd.ScenarioTypeError, match="gradient = 1.0 \\(float\\) has the wrong type: expected a callable"):
         aimd.Agents.custom(2, 3, gradient=1.0, cost=g)
     with pytest.raises(aimd.ScenarioError, match="m = 0"):
         aimd.Agents.custom(2, 0, gradient=g, cost=g)

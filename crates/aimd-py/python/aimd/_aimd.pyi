@@ -27,6 +27,9 @@ class AimdError(Exception):
 class ScenarioError(AimdError, ValueError):
     """A bad scenario, parameter, array or file."""
 
+class ScenarioTypeError(ScenarioError, TypeError):
+    """An argument of the wrong type (a ScenarioError that is also a TypeError)."""
+
 class SolverError(AimdError):
     """The reference optimum could not be computed."""
 
@@ -67,7 +70,7 @@ class Agents:
     """The agents' private costs and optional per-agent alpha/beta."""
 
     @staticmethod
-    def tourist(n: int, seed: int = 1) -> Agents: ...
+    def tourist(n: int, seed: int = 0) -> Agents: ...
     @staticmethod
     def from_terms(
         agent: _ArrayLike,
@@ -129,7 +132,7 @@ class Scenario:
 
     def __new__(cls, resources: Sequence[Resource], agents: Agents) -> Scenario: ...
     @staticmethod
-    def paper(seed: int = 1) -> Scenario: ...
+    def paper(seed: int = 0) -> Scenario: ...
     @staticmethod
     def from_toml(path: _PathLike) -> Scenario: ...
     @staticmethod
@@ -283,6 +286,9 @@ def simulate(
     control: _Control = None,
     channel: Optional[Dict[str, Any]] = None,
     averaging: Union[None, Literal["full"], Dict[str, Any]] = None,
+    progress: Optional[bool] = None,
+    callback: Optional[Callable[[int, int], Optional[bool]]] = None,
+    callback_every: Optional[int] = None,
 ) -> SimulationResult: ...
 def optimum(
     scenario: Scenario,
@@ -294,11 +300,13 @@ def optimum(
 ) -> Optimum: ...
 def example_scenario() -> str: ...
 def _panic_for_tests(message: str) -> None: ...
+def _unpickle(kind: str, state: Any) -> Any: ...
 
 
 __all__ = [
     "AimdError",
     "ScenarioError",
+    "ScenarioTypeError",
     "SolverError",
     "NumericalError",
     "CustomCostError",
@@ -315,6 +323,7 @@ __all__ = [
     "optimum",
     "example_scenario",
     "_panic_for_tests",
+    "_unpickle",
     "TIMESERIES_COLUMNS",
     "__version__",
 ]

@@ -1,0 +1,220 @@
+//! The dict options of `simulate` and `Engine` (`control=`, `channel=`, `averaging=`,
+//! `population=`), read with `pythonize` straight into the core's serde types: the same
+//! types, and so the same keys, defaults and unknown-key errors, as the scenario file's
+//! `control`, `channel`, `averaging` and `population` keys.
+
+use crate::args;
+use crate::errors::{param_err, scenario_err, to_py};
+use aimd_core::{Averaging, ChangeKind, Channel, PopulationChange, PopulationSchedule, RawPopulation};
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyString};
+use serde::de::DeserializeOwned;
+
+/// Reads the dict `v`, the value of the argument `what`, into `T` through serde. Errors
+/// name the key path inside the dict (`channel.loss.p: invalid type ...`).
+fn from_dict<T: DeserializeOwned>(py: Python<'_>, v: &Bound<'_, PyAny>, what: &str, shape: &str) -> PyResult<T> {
+    if !v.is_instance_of::<PyDict>() {
+        return Err(args::wrong_type(py, what, v, shape));
+    }
+    let mut de = pythonize::Depythonizer::from_object(v);
+    serde_path_to_error::deserialize(&mut de).map_err(|e| {
+        let message = e.inner().to_string();
+        let mut segments: Vec<&serde_path_to_error::Segment> = e.path().iter().collect();
+        // The path of an unknown key ends in the key itself, which the message names.
+        if message.starts_with("unknown field") {
+            segments.pop();
+        }
+        // Walk to the value the error is about: serde cannot see the field names inside
+        // internally tagged variants, so the message quotes the dict it was reading.
+        let mut at = what.to_string();
+        let mut value = Some(v.clone());
+        for s in segments {
+            let key = match s {
+                serde_path_to_error::Segment::Seq { index } => {
+                    at.push_str(&format!("[{index}]"));
+                    index.into_pyobject(py).map(|k| k.into_any()).ok()
+                }
+                other => {
+                    let name = other.to_string();
+                    at.push_str(&format!(".{name}"));
+                    name.into_pyobject(py).map(|k| k.into_any()).ok()
+                }
+            };
+            value = value.zip(key).and_then(|(v, k)| v.get_item(k).ok());
+        }
+        if let Some(value) = value.filter(|_| !message.starts_with("unknown field")) {
+            at.push_str(&format!(" = {}", args::quote(&value)));
+        }
+        scenario_err(py, format!("{at}: {}", args::cut_message(&message)))
+    })
+}
+
+/// A string `s` stands for the dict `{tag: s}` (a variant without parameters: `"full"`,
+/// `"fixed"`), read by the same rule.
+fn tagged<T: DeserializeOwned>(
+    py: Python<'_>,
+    v: &Bound<'_, PyAny>,
+    what: &str,
+    tag: &str,
+    shape: &str,
+) -> PyResult<T> {
+    if v.is_instance_of::<PyString>() {
+        let d = PyDict::new(py);
+        d.set_item(tag, v)?;
+        return from_dict(py, d.as_any(), what, shape);
+    }
+    from_dict(py, v, what, shape)
+}
+
+// TODO(h2): read through the core's serde `ControlPolicy` once it rejects stray keys in
+// `{"policy": "fixed", ...}` (serde ignores them in internally tagged unit variants).
+/// `control=None | "fixed" | {"policy": "integral", "gain": g, "min_threshold": lo,
+/// "max_threshold": hi}` (the bounds optional, as in the TOML form).
+pub fn control(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<aimd_core::ControlPolicy> {
+    use aimd_core::ControlPolicy;
+    let shape = "control must be None, \"fixed\" or a dict {\"policy\": \"integral\", \"gain\": g, \
+                 \"min_threshold\": lo, \"max_threshold\": hi} (bounds optional)";
+    if v.is_none() {
+        return Ok(ControlPolicy::Fixed);
+    }
+    if v.is_instance_of::<PyString>() {
+        let s: String = v.extract()?;
+        return match s.as_str() {
+            "fixed" => Ok(ControlPolicy::Fixed),
+            _ => Err(scenario_err(py, format!("{shape}, got {:?}", args::cut(&s)))),
+        };
+    }
+    let d = v
+        .cast::<PyDict>()
+        .map_err(|_| args::wrong_type(py, "control", v, "None, \"fixed\" or a dict"))?;
+    let mut policy = None;
+    let (mut gain, mut lo, mut hi) = (None, None, None);
+    for (k, val) in d.iter() {
+        let key: String = k
+            .extract()
+            .map_err(|_| scenario_err(py, format!("{shape}: keys must be strings")))?;
+        let number = |name: &str| -> PyResult<f64> {
+            if val.is_instance_of::<PyBool>() {
+                return Err(param_err(py, &format!("control.{name}"), args::quote(&val), "a number"));
+            }
+            val.extract::<f64>()
+                .map_err(|_| param_err(py, &format!("control.{name}"), args::quote(&val), "a number"))
+        };
+        match key.as_str() {
+            "policy" => {
+                policy = Some(
+                    val.extract::<String>()
+                        .map_err(|_| scenario_err(py, format!("{shape}: policy must be a string")))?,
+                )
+            }
+            "gain" => gain = Some(number("gain")?),
+            "min_threshold" => lo = Some(number("min_threshold")?),
+            "max_threshold" => hi = Some(number("max_threshold")?),
+            other => {
+                return Err(scenario_err(
+                    py,
+                    format!(
+                        "control: unknown key {:?}, expected \"policy\", \"gain\", \"min_threshold\", \"max_threshold\"",
+                        args::cut(other)
+                    ),
+                ));
+            }
+        }
+    }
+    match policy.as_deref() {
+        Some("fixed") if gain.is_none() && lo.is_none() && hi.is_none() => Ok(ControlPolicy::Fixed),
+        Some("fixed") => Err(scenario_err(py, "control: the \"fixed\" policy takes no parameters")),
+        Some("integral") => {
+            let gain = gain.ok_or_else(|| scenario_err(py, "control: the \"integral\" policy needs \"gain\""))?;
+            let ControlPolicy::Integral {
+                min_threshold,
+                max_threshold,
+                ..
+            } = ControlPolicy::integral(gain)
+            else {
+                unreachable!("integral() is the integral policy")
+            };
+            Ok(ControlPolicy::Integral {
+                gain,
+                min_threshold: lo.unwrap_or(min_threshold),
+                max_threshold: hi.unwrap_or(max_threshold),
+            })
+        }
+        Some(other) => Err(param_err(
+            py,
+            "control.policy",
+            format!("{:?}", args::cut(other)),
+            "\"fixed\" or \"integral\"",
+        )),
+        None => Err(scenario_err(py, format!("{shape}: \"policy\" is missing"))),
+    }
+}
+
+/// `channel=None | {"loss": {...}, "extra_delay": {...}}`, as the TOML `channel` key.
+pub fn channel(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<Channel> {
+    if v.is_none() {
+        return Ok(Channel::default());
+    }
+    from_dict(
+        py,
+        v,
+        "channel",
+        "None or a dict {\"loss\": {...}, \"extra_delay\": {...}}",
+    )
+}
+
+/// `averaging=None | "full" | {"kind": "window", "steps": W} | {"kind": "exponential",
+/// "weight": w}`, as the TOML `averaging` key.
+pub fn averaging(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<Averaging> {
+    if v.is_none() {
+        return Ok(Averaging::default());
+    }
+    let shape = "None, \"full\" or a dict {\"kind\": \"window\" | \"exponential\", ...}";
+    tagged(py, v, "averaging", "kind", shape)
+}
+
+/// `population=None`, a dict as the TOML `population` key (`{"leave": [{"step": s,
+/// "agents": [...]}], "join": [...]}` or `{"random": {...}}`), or a sequence of
+/// `(step, agent, "join" | "leave")` tuples; drawn into the schedule of `n` agents over
+/// `steps` steps.
+pub fn population(py: Python<'_>, v: &Bound<'_, PyAny>, n: usize, steps: u64) -> PyResult<PopulationSchedule> {
+    if v.is_none() {
+        return Ok(PopulationSchedule::default());
+    }
+    if v.is_instance_of::<PyDict>() {
+        let spec: RawPopulation = from_dict(py, v, "population", "a dict")?;
+        return spec.schedule(n, steps).map_err(|e| to_py(py, e, None));
+    }
+    let shape = "None, a dict {\"leave\": [...], \"join\": [...]} or {\"random\": {...}}, or a sequence of \
+                 (step, agent, \"join\" | \"leave\") tuples";
+    if v.is_instance_of::<PyString>() || v.try_iter().is_err() {
+        return Err(args::wrong_type(py, "population", v, shape));
+    }
+    let tuple = "a (step, agent, \"join\" | \"leave\") tuple";
+    let mut changes = Vec::new();
+    for (k, item) in v.try_iter()?.enumerate() {
+        let item = item?;
+        let name = format!("population[{k}]");
+        if item.is_instance_of::<PyString>() || item.len().ok() != Some(3) {
+            return Err(args::wrong_type(py, &name, &item, tuple));
+        }
+        let step = args::u64_arg(py, &item.get_item(0)?, &format!("{name}.step"), 0)?;
+        let agent = args::usize_arg(py, &item.get_item(1)?, &format!("{name}.agent"), 0)?;
+        let kind = args::string(py, &item.get_item(2)?, &format!("{name}.kind"), "\"join\" or \"leave\"")?;
+        let kind = match kind.as_str() {
+            "join" => ChangeKind::Join,
+            "leave" => ChangeKind::Leave,
+            other => {
+                return Err(param_err(
+                    py,
+                    &format!("{name}.kind"),
+                    format!("{:?}", args::cut(other)),
+                    "\"join\" or \"leave\"",
+                ));
+            }
+        };
+        changes.push(PopulationChange { step, agent, kind });
+    }
+    // The same rule as the scenario file's lists: absent until a first (in step order) join.
+    Ok(PopulationSchedule::from_changes(changes))
+}
