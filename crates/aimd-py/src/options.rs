@@ -5,9 +5,9 @@
 
 use crate::args;
 use crate::errors::{param_err, scenario_err, to_py};
-use aimd_core::{Averaging, ChangeKind, Channel, PopulationChange, PopulationSchedule, RawPopulation};
+use aimd_core::{Averaging, ChangeKind, Channel, ControlPolicy, PopulationChange, PopulationSchedule, RawPopulation};
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict, PyString};
+use pyo3::types::{PyDict, PyString};
 use serde::de::DeserializeOwned;
 
 /// Reads the dict `v`, the value of the argument `what`, into `T` through serde. Errors
@@ -66,88 +66,14 @@ fn tagged<T: DeserializeOwned>(
     from_dict(py, v, what, shape)
 }
 
-// TODO(h2): read through the core's serde `ControlPolicy` once it rejects stray keys in
-// `{"policy": "fixed", ...}` (serde ignores them in internally tagged unit variants).
-/// `control=None | "fixed" | {"policy": "integral", "gain": g, "min_threshold": lo,
-/// "max_threshold": hi}` (the bounds optional, as in the TOML form).
-pub fn control(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<aimd_core::ControlPolicy> {
-    use aimd_core::ControlPolicy;
-    let shape = "control must be None, \"fixed\" or a dict {\"policy\": \"integral\", \"gain\": g, \
-                 \"min_threshold\": lo, \"max_threshold\": hi} (bounds optional)";
+/// `control=None | "fixed" | {"policy": "fixed"} | {"policy": "integral", "gain": g,
+/// "min_threshold": lo, "max_threshold": hi}` (bounds optional), as the TOML `control` key.
+pub fn control(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<ControlPolicy> {
     if v.is_none() {
         return Ok(ControlPolicy::Fixed);
     }
-    if v.is_instance_of::<PyString>() {
-        let s: String = v.extract()?;
-        return match s.as_str() {
-            "fixed" => Ok(ControlPolicy::Fixed),
-            _ => Err(scenario_err(py, format!("{shape}, got {:?}", args::cut(&s)))),
-        };
-    }
-    let d = v
-        .cast::<PyDict>()
-        .map_err(|_| args::wrong_type(py, "control", v, "None, \"fixed\" or a dict"))?;
-    let mut policy = None;
-    let (mut gain, mut lo, mut hi) = (None, None, None);
-    for (k, val) in d.iter() {
-        let key: String = k
-            .extract()
-            .map_err(|_| scenario_err(py, format!("{shape}: keys must be strings")))?;
-        let number = |name: &str| -> PyResult<f64> {
-            if val.is_instance_of::<PyBool>() {
-                return Err(param_err(py, &format!("control.{name}"), args::quote(&val), "a number"));
-            }
-            val.extract::<f64>()
-                .map_err(|_| param_err(py, &format!("control.{name}"), args::quote(&val), "a number"))
-        };
-        match key.as_str() {
-            "policy" => {
-                policy = Some(
-                    val.extract::<String>()
-                        .map_err(|_| scenario_err(py, format!("{shape}: policy must be a string")))?,
-                )
-            }
-            "gain" => gain = Some(number("gain")?),
-            "min_threshold" => lo = Some(number("min_threshold")?),
-            "max_threshold" => hi = Some(number("max_threshold")?),
-            other => {
-                return Err(scenario_err(
-                    py,
-                    format!(
-                        "control: unknown key {:?}, expected \"policy\", \"gain\", \"min_threshold\", \"max_threshold\"",
-                        args::cut(other)
-                    ),
-                ));
-            }
-        }
-    }
-    match policy.as_deref() {
-        Some("fixed") if gain.is_none() && lo.is_none() && hi.is_none() => Ok(ControlPolicy::Fixed),
-        Some("fixed") => Err(scenario_err(py, "control: the \"fixed\" policy takes no parameters")),
-        Some("integral") => {
-            let gain = gain.ok_or_else(|| scenario_err(py, "control: the \"integral\" policy needs \"gain\""))?;
-            let ControlPolicy::Integral {
-                min_threshold,
-                max_threshold,
-                ..
-            } = ControlPolicy::integral(gain)
-            else {
-                unreachable!("integral() is the integral policy")
-            };
-            Ok(ControlPolicy::Integral {
-                gain,
-                min_threshold: lo.unwrap_or(min_threshold),
-                max_threshold: hi.unwrap_or(max_threshold),
-            })
-        }
-        Some(other) => Err(param_err(
-            py,
-            "control.policy",
-            format!("{:?}", args::cut(other)),
-            "\"fixed\" or \"integral\"",
-        )),
-        None => Err(scenario_err(py, format!("{shape}: \"policy\" is missing"))),
-    }
+    let shape = "None, \"fixed\" or a dict {\"policy\": \"integral\", \"gain\": g, ...}";
+    tagged(py, v, "control", "policy", shape)
 }
 
 /// `channel=None | {"loss": {...}, "extra_delay": {...}}`, as the TOML `channel` key.

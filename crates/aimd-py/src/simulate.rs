@@ -86,7 +86,8 @@ pub struct ConfigArgs<'a, 'py> {
 }
 
 impl ConfigArgs<'_, '_> {
-    /// Starts from `base` (a scenario file's run) or the defaults and applies every argument given.
+    /// Starts from `base` (a scenario file's run) or the defaults and applies every argument
+    /// given; `n` is the number of agents (for the population schedule).
     pub fn build(&self, py: Python<'_>, base: Option<RunConfig>, n: usize) -> PyResult<RunConfig> {
         let from_run = base.is_some();
         let mut c = base.unwrap_or_else(|| RunConfig::new(Algorithm::Deterministic, 10_000));
@@ -132,7 +133,8 @@ impl ConfigArgs<'_, '_> {
         if let Some(p) = self.control {
             c.control = options::control(py, p)?;
         }
-        c.validate(n).map_err(|e| to_py(py, e, None))?;
+        // Checked as a whole by `Simulation::new` / `Engine::new` (the core's one validation),
+        // once the caller has settled the optimum.
         Ok(c)
     }
 }

@@ -92,9 +92,8 @@ INVALID = [
     ("population", {"rand": {}}, "rand"),
 ]
 
-# Stray keys in variants without parameters: the core's serde types ignore them today
-# (serde skips unknown fields of internally tagged unit variants; issue 11 section 4 makes
-# them errors in the core, and then both front ends reject them).
+# Stray keys in variants without parameters (serde itself skips unknown fields of internally
+# tagged unit variants; the core's types reject them).
 STRAY = [
     ("control", {"policy": "fixed", "gain": 0.1}, "gain"),
     ("channel", {"loss": {"model": "none", "p": 0.5}}, "p"),
@@ -126,7 +125,6 @@ def test_invalid_dicts_fail_alike(key, value, named):
 
 
 @pytest.mark.parametrize("key, value, named", STRAY, ids=[f"{k}-{n}" for k, _, n in STRAY])
-@pytest.mark.xfail(reason="the core accepts stray keys in parameterless variants until issue 11 section 4 lands")
 def test_stray_keys_in_parameterless_variants_fail_alike(key, value, named):
     _check_both_reject(key, value, named)
 
