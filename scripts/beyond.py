@@ -3,7 +3,7 @@
 Regenerates ``docs/beyond/README.md`` and its figures (``channel_loss.png``,
 ``channel_delay.png``, ``recovery.png``) on the paper's scenario (60 tourist agents, one cost
 draw per seed). Run it through ``bash scripts/beyond.sh`` (which makes ``.venv-beyond`` and
-installs the module from this checkout), or with any environment that has ``aimd[plot]``:
+installs the module from this checkout), or with any environment that has ``aimd-alloc[plot]``:
 
     python scripts/beyond.py [--out docs/beyond] [--seeds 1,2,3,4,5,6,7,8]
 
@@ -284,7 +284,7 @@ def write_page(out: pathlib.Path, seeds: list[int], c: dict[str, Any], p: dict[s
         "# Beyond the paper: a lossy, late channel and agents that come and go",
         "",
         "The paper assumes a perfect, instant broadcast and a fixed population. This page measures what",
-        "happens without them, on the paper's scenario (60 tourist agents, SPEC.md section 5), for D-AIMD",
+        "happens without them, on the paper's scenario (60 tourist agents, [model.md](../model.md) section 5), for D-AIMD",
         f"and S-AIMD, over the cost draws (seeds) {seeds_txt} (S-AIMD's draws and the channel's draws",
         "use the same seed). The third part, a control unit that holds capacity, is",
         "[controller.md](controller.md). The statements marked **Finding** are asserted, on shorter runs",

@@ -1,5 +1,5 @@
 """The numpy baseline: the strongest reasonable vectorised D-AIMD step for the paper's
-tourist population (SPEC.md section 5), timed per agent-resource-step.
+tourist population (docs/model.md section 5), timed per agent-resource-step.
 
 What makes it careful rather than straightforward:
 
@@ -10,7 +10,7 @@ What makes it careful rather than straightforward:
   ``A + B y + C y^2`` (RAM, CPU: powers 2, 4, 6) or ``A + B y + C y^3`` (disk: powers
   2, 4, 8) in ``y = xbar^2`` by Horner's rule, with ``Gamma_j`` and the powers folded into
   ``A, B, C`` once: no ``**`` with float exponents and no division by ``xbar``. At
-  ``xbar = 0`` it gives ``A``, the spec's limit (``Gamma_j`` times twice the quadratic
+  ``xbar = 0`` it gives ``A``, the limit of docs/model.md section 2.2 (``Gamma_j`` times twice the quadratic
   coefficient), with no special case. The coefficients are >= 0, so ``lambda`` only needs
   clamping at 1.
 - The decrease factor ``lambda beta + 1 - lambda`` is ``1 + lambda (beta - 1)``; the

@@ -1,5 +1,5 @@
 //! D-AIMD and S-AIMD against the reference optimum on the paper's scenario (n = 60,
-//! SPEC.md section 5): mean relative distance `sum_i |xbar_ij - x*_ij| / sum_i x*_ij` per
+//! docs/model.md section 5): mean relative distance `sum_i |xbar_ij - x*_ij| / sum_i x*_ij` per
 //! resource and the social-cost ratio `sum_i f_i(xbar_i) / sum_i f_i(x*_i)` at 1,000, 5,000,
 //! 10,000 and 30,000 steps, for seeds 1, 2, 3 (cost-draw seed; S-AIMD's draws use seed 0).
 //!

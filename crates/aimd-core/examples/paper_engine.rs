@@ -1,4 +1,4 @@
-//! The engine side of the paper's experiment (SPEC.md section 5): derivative spreads, sums
+//! The engine side of the paper's experiment (docs/model.md section 5): derivative spreads, sums
 //! of averages against capacity and event counts for D-AIMD and S-AIMD on a few seeds.
 //!
 //! `cargo run --release -p aimd-core --example paper_engine [-- seeds...]`

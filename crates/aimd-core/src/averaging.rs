@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 #[non_exhaustive]
 pub enum Averaging {
-    /// `xbar(k) = (1/(k+1)) sum_{l<=k} x(l)` (SPEC.md section 2; over the agent's own life
+    /// `xbar(k) = (1/(k+1)) sum_{l<=k} x(l)` (docs/model.md section 2; over the agent's own life
     /// when it joined late).
     #[default]
     #[serde(deserialize_with = "crate::error::no_parameters")] // no stray keys

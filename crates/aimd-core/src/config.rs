@@ -52,7 +52,7 @@ impl std::fmt::Display for Algorithm {
     }
 }
 
-/// Which method computes the reference optimum (SPEC.md section 6).
+/// Which method computes the reference optimum (docs/model.md section 6).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum OptimumMethod {

@@ -189,7 +189,7 @@ pub(crate) fn lane_sum(v: &[f64]) -> f64 {
     s
 }
 
-/// The running average update of SPEC.md section 2, `((k+1) xbar + x) / (k+2)`.
+/// The running average update of docs/model.md section 2, `((k+1) xbar + x) / (k+2)`.
 #[inline(always)]
 fn average(kp1: f64, kp2: f64, xbar: f64, x: f64) -> f64 {
     (kp1 * xbar + x) / kp2
@@ -228,7 +228,7 @@ pub(crate) fn increase<A: Param, C: Clock>(x: &mut [f64], xbar: &mut [f64], alph
 }
 
 /// Raw scaling factors `Gamma * grad / xbar` into `lambda` (in place over the gradients),
-/// with SPEC.md's rule where `xbar = 0`: `ratio_at_zero(i)` gives the finite limit of
+/// with the rule of docs/model.md section 2.2 where `xbar = 0`: `ratio_at_zero(i)` gives the finite limit of
 /// `grad / x` or `None` (then `lambda = 1`).
 #[inline]
 pub(crate) fn scaling_factors(

@@ -1,7 +1,7 @@
 //! # aimd-core
 //!
 //! The engine of **aimd**: distributed multi-resource allocation by additive increase,
-//! multiplicative decrease, following `SPEC.md` (Alam, Shorten, Wirth, Yu, Allerton 2018).
+//! multiplicative decrease, following `docs/model.md` (Alam, Shorten, Wirth, Yu, Allerton 2018).
 //!
 //! `n` agents share `m` resources. Each agent has a private convex cost. Every step the
 //! [`ControlUnit`] compares the total demand of each resource with its capacity and

@@ -4,7 +4,7 @@ use crate::error::{Result, check};
 use serde::{Deserialize, Serialize};
 
 /// One divisible resource `j` (RAM, CPU, disk, ...), with the AIMD parameters that the
-/// control unit broadcasts once at start (SPEC.md section 2).
+/// control unit broadcasts once at start (docs/model.md section 2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Resource {
     /// Display name, used in output files.
@@ -51,7 +51,7 @@ impl Resource {
         Ok(self)
     }
 
-    /// Checks every field against SPEC.md's ranges; `path` prefixes the names in errors
+    /// Checks every field against the ranges of docs/model.md section 2; `path` prefixes the names in errors
     /// (e.g. `resources[1]`).
     pub fn validate(&self, path: &str) -> Result<()> {
         if self.name.trim().is_empty() {
@@ -74,7 +74,7 @@ impl Resource {
         self.threshold * self.capacity
     }
 
-    /// The three resources of the paper's experiment (SPEC.md section 5): RAM (GB),
+    /// The three resources of the paper's experiment (docs/model.md section 5): RAM (GB),
     /// CPU (GHz), disk (units of 10 GB), with `gamma = 1`.
     pub fn paper() -> Vec<Resource> {
         let g = 1.0 / 90.0;

@@ -46,7 +46,7 @@ fn first_step_is_one_additive_increase() {
 #[test]
 fn classic_aimd_shares_are_proportional_to_alpha() {
     // Common beta, per-agent alpha: every agent's demand is alpha_i times one common
-    // sequence, so the shares of the averages are exactly alpha_i / sum(alpha) (SPEC.md 4).
+    // sequence, so the shares of the averages are exactly alpha_i / sum(alpha) (docs/model.md section 4).
     let (n, m) = (7, 2);
     let alpha: Vec<f64> = (0..n * m)
         .map(|k| 0.01 * (1 + k % 5) as f64 + 0.003 * (k / m) as f64)
@@ -177,7 +177,7 @@ fn stochastic_runs_depend_on_the_seed_only() {
     assert_eq!(d.demand, e.demand);
 }
 
-/// SPEC.md section 5: derivatives reach consensus, D-AIMD much faster than S-AIMD, and the
+/// docs/model.md section 5: derivatives reach consensus, D-AIMD much faster than S-AIMD, and the
 /// sums of averages end near capacity. Checked on five populations, not one lucky seed.
 #[test]
 fn paper_claims_hold_on_several_seeds() {

@@ -1,4 +1,4 @@
-//! The engine against a literal, naive transcription of SPEC.md sections 2 and 4: scalar
+//! The engine against a literal, naive transcription of docs/model.md sections 2 and 4: scalar
 //! loops, one agent and resource at a time, no chunks, no fusion. Every demand and average
 //! must be bit-identical, for every algorithm without randomness, every delay, with
 //! per-agent parameters, and through the non-separable (precomputed) path as well.

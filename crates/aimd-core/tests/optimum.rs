@@ -1,4 +1,4 @@
-//! The reference optimum (SPEC.md section 6): the conic solve and the separable price search
+//! The reference optimum (docs/model.md section 6): the conic solve and the separable price search
 //! must agree with each other and with the KKT conditions.
 
 mod common;

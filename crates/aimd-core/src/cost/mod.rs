@@ -66,7 +66,7 @@ pub trait Gradient {
     fn gradient_block(&self, agents: Range<usize>, x: Columns<'_>, out: ColumnsMut<'_>) -> Result<()>;
 
     /// `lim_{x_ij -> 0+} (d f_i / d x_ij) / x_ij` with the agent's other coordinates at
-    /// `x_i`, where that limit is finite (SPEC.md section 2, the `xbar = 0` rule), `None`
+    /// `x_i`, where that limit is finite (docs/model.md section 2, the `xbar = 0` rule), `None`
     /// where it is infinite or unknown (the engine then uses `lambda = 1`).
     fn gradient_ratio_at_zero(&self, agent: usize, resource: usize, x: Columns<'_>) -> Option<f64>;
 }

@@ -57,7 +57,7 @@ impl SeparablePolynomial {
     ///
     /// Errors: an index outside `n`/`m`, a coefficient that is negative or not finite, a
     /// power below 1 or not finite, an (agent, resource) pair without a strictly convex term
-    /// (`c > 0` and `p > 1`, SPEC.md section 6), or more than
+    /// (`c > 0` and `p > 1`, docs/model.md section 6), or more than
     /// [`MAX_POWERS_PER_RESOURCE`] distinct powers in one resource.
     ///
     /// ```

@@ -1,4 +1,4 @@
-//! The paper's "tourist attraction" population (SPEC.md section 5).
+//! The paper's "tourist attraction" population (docs/model.md section 5).
 
 use super::polynomial::{SeparablePolynomial, Term};
 use crate::error::{AimdError, Result};

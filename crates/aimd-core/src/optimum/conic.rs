@@ -1,4 +1,4 @@
-//! The optimum as a conic program, solved by clarabel (SPEC.md section 6).
+//! The optimum as a conic program, solved by clarabel (docs/model.md section 6).
 //!
 //! clarabel solves `min 0.5 v^T P v + q^T v` subject to `A v + s = b`, `s` in a product of
 //! cones. The variables `v` are `x` (column-major, `x_ij` at `j*n + i`) followed by one

@@ -1,4 +1,4 @@
-//! Checking an answer against the optimality conditions of SPEC.md section 1.
+//! Checking an answer against the optimality conditions of docs/model.md section 1.
 
 use super::Optimum;
 use crate::error::{AimdError, Result};

@@ -1,4 +1,4 @@
-//! The reference optimum (SPEC.md section 6): minimise `sum_i f_i(x_i)` subject to
+//! The reference optimum (docs/model.md section 6): minimise `sum_i f_i(x_i)` subject to
 //! `sum_i x_ij = C_j`, `x >= 0`.
 //!
 //! Two methods, which must agree:

@@ -1,4 +1,4 @@
-//! The exact separable price search (SPEC.md section 6).
+//! The exact separable price search (docs/model.md section 6).
 //!
 //! For separable costs the KKT conditions decouple by resource: resource `j` has a price
 //! `mu_j` at which every agent demands `x_ij(mu_j)`, the root of `f_ij'(x) = mu_j` (or `0`
