@@ -6,10 +6,11 @@
 //! in Python), [`simulate`] (whole runs and their results), [`engine`] (stepping by hand),
 //! [`optimum`] (the reference optimum), [`options`] (the dict options, read through the
 //! core's serde types), [`pickle`] (pickling), [`progress`] (progress bars
-//! and callbacks during a run).
+//! and callbacks during a run), [`cli`] (the aimd-cli command line as a console script).
 
 mod args;
 mod arrays;
+mod cli;
 mod custom;
 mod engine;
 mod errors;
@@ -39,6 +40,7 @@ fn _aimd(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(scenario::example_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(errors::_panic_for_tests, m)?)?;
     m.add_function(wrap_pyfunction!(pickle::_unpickle, m)?)?;
+    m.add_function(wrap_pyfunction!(cli::_cli_main, m)?)?;
     m.add("TIMESERIES_COLUMNS", aimd_core::TIMESERIES_COLUMNS.to_vec())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

@@ -301,6 +301,7 @@ def optimum(
 def example_scenario() -> str: ...
 def _panic_for_tests(message: str) -> None: ...
 def _unpickle(kind: str, state: Any) -> Any: ...
+def _cli_main(argv: list[str]) -> int: ...
 
 
 __all__ = [
@@ -324,6 +325,7 @@ __all__ = [
     "example_scenario",
     "_panic_for_tests",
     "_unpickle",
+    "_cli_main",
     "TIMESERIES_COLUMNS",
     "__version__",
 ]

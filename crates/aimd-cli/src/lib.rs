@@ -2,6 +2,10 @@
 //!
 //! Commands: `run`, `optimum`, `validate`, `init`. The scenario format and the output layout
 //! are documented in `docs/cli.md` and in `aimd-cli --help`.
+//!
+//! A library as well as a binary so that one entry point, [`main_from_args`], serves both the
+//! `aimd-cli` executable and the Python package's console script (`aimd`, `python -m aimd`):
+//! the same parser, commands, messages and exit statuses from the same code.
 
 mod output;
 mod parquet_out;
@@ -14,8 +18,9 @@ use aimd_core::{AimdError, NamedRun, OptimumMethod, RunResult, ScenarioFile, Sim
 use clap::{Parser, Subcommand, ValueEnum};
 use progress::{Mode, Progress};
 use std::collections::HashMap;
+use std::ffi::OsString;
+use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::ExitCode;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -217,11 +222,43 @@ impl Failure {
     }
 }
 
-fn main() -> ExitCode {
+/// Installs the panic hook of the command line: a panic is reported as an internal error
+/// (the exit status is then 1, see [`main_from_args`]). Call it once, from a process that
+/// runs the command line and nothing else.
+pub fn install_panic_hook() {
     std::panic::set_hook(Box::new(|info| {
         eprintln!("aimd-cli: internal error: {info}\nThis is a bug; please report it with the scenario file.");
     }));
-    let cli = Cli::parse();
+}
+
+/// Runs the command line on `args` (the program name first, as in `std::env::args_os`) and
+/// returns the exit status: 0 success (also `--help` and `--version`), 1 a failure during a
+/// run, 2 bad input or bad arguments, 130 interrupted by Ctrl-C. Never panics: a panic inside
+/// a command is caught and reported as status 1. Installs a Ctrl-C handler for `run`.
+pub fn main_from_args<I, T>(args: I) -> u8
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let status = dispatch(args);
+    // Whoever embeds this (the Python console script) may not flush Rust's stdout at exit.
+    let _ = std::io::stdout().flush();
+    status
+}
+
+fn dispatch<I, T>(args: I) -> u8
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(e) => {
+            // Help and version go to stdout with status 0, usage errors to stderr with 2.
+            let _ = e.print();
+            return u8::try_from(e.exit_code()).unwrap_or(2);
+        }
+    };
     let outcome = std::panic::catch_unwind(move || match cli.command {
         Command::Run {
             scenario,
@@ -254,17 +291,17 @@ fn main() -> ExitCode {
         Command::Init { file, force } => init(&file, force),
     });
     match outcome {
-        Ok(Ok(())) => ExitCode::SUCCESS,
+        Ok(Ok(())) => 0,
         Ok(Err(Failure::Input(msg))) => {
             eprintln!("error: {msg}");
-            ExitCode::from(2)
+            2
         }
         Ok(Err(Failure::Run(msg))) => {
             eprintln!("error: {msg}");
-            ExitCode::from(1)
+            1
         }
-        Ok(Err(Failure::Interrupted)) => ExitCode::from(130),
-        Err(_) => ExitCode::from(1),
+        Ok(Err(Failure::Interrupted)) => 130,
+        Err(_) => 1,
     }
 }
 
