@@ -93,7 +93,7 @@ def figure(e: dict[str, Any], s: Any, leave: int, agent: int) -> Any:
         ax.axvline(leave, color="r", lw=0.6)
         ax.set_title(f"agent {agent}, {s.resources[j].name}")
         ax.set_xlabel("step k")
-        ax.set_ylabel(f"allocation [{ {'RAM': 'GB', 'CPU': 'GHz', 'disk': '10 GB'}.get(s.resources[j].name, 'units')}]")
+        ax.set_ylabel(f"allocation [{aimd.plot.UNITS.get(s.resources[j].name, 'units')}]")
         ax.legend(fontsize="x-small")
     return fig
 

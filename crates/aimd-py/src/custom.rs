@@ -136,7 +136,7 @@ impl Gradient for PyCustomCost {
     }
 
     /// Unknown for Python costs: the engine then uses `lambda = 1` for an agent whose
-    /// average is 0 when an event arrives (SPEC.md section 2).
+    /// average is 0 when an event arrives (docs/model.md section 2).
     fn gradient_ratio_at_zero(&self, _agent: usize, _resource: usize, _x: Columns<'_>) -> Option<f64> {
         None
     }

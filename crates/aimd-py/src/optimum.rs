@@ -1,4 +1,4 @@
-//! The reference optimum `x*` (SPEC.md section 6).
+//! The reference optimum `x*` (docs/model.md section 6).
 
 use crate::args;
 use crate::arrays;

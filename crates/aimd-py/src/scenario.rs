@@ -166,7 +166,7 @@ impl PyAgents {
 
 #[pymethods]
 impl PyAgents {
-    /// The paper's "tourist attraction" population (SPEC.md section 5): ``n`` agents with
+    /// The paper's "tourist attraction" population (docs/model.md section 5): ``n`` agents with
     /// random separable polynomial costs over RAM, CPU and disk, drawn from ``seed``
     /// (default 0, as ``tourist = { count = n }`` in a scenario file).
     ///

@@ -448,7 +448,8 @@ pub fn convert(
 ///     >>> s = aimd.Scenario.paper(seed=1)
 ///     >>> d = aimd.simulate(s, "deterministic", steps=5000)
 ///     >>> st = aimd.simulate(s, "stochastic", steps=5000, optimum=d.reference)
-///     >>> bool(d.timeseries["cost_ratio"][-1] < st.timeseries["cost_ratio"][-1])
+///     >>> dist = lambda r: r.timeseries["mean_rel_distance"][-3:].sum()  # last step, 3 resources
+///     >>> bool(dist(d) < dist(st))  # D-AIMD is closer to x* than S-AIMD
 ///     True
 #[pyfunction]
 #[pyo3(signature = (scenario, algorithm = None, *, steps = None, seed = None, delay = None,

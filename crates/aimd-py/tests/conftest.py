@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import pathlib
 import shutil
+import sys
 
 import numpy as np
 import pytest
@@ -12,6 +13,18 @@ import pytest
 import aimd
 
 REPO = pathlib.Path(__file__).resolve().parents[3]
+
+# aimd.plot makes pyplot figures: draw them off screen, and close them after every test (an
+# open figure per plotting test would pile up past matplotlib's "more than 20 figures" warning).
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+@pytest.fixture(autouse=True)
+def _close_figures():
+    yield
+    plt = sys.modules.get("matplotlib.pyplot")
+    if plt is not None:
+        plt.close("all")
 
 
 @pytest.fixture(scope="session")

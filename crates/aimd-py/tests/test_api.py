@@ -23,7 +23,7 @@ def test_docstring_with_example(name):
     assert ">>>" in doc, f"{name} has no example"
 
 
-@pytest.mark.parametrize("name", aimd.plot.__all__)
+@pytest.mark.parametrize("name", [n for n in aimd.plot.__all__ if callable(getattr(aimd.plot, n))])
 def test_plot_docstrings(name):
     doc = inspect.getdoc(getattr(aimd.plot, name)) or ""
     assert ">>>" in doc, name

@@ -104,3 +104,83 @@ def test_comparisons(pair):
     other = aimd.simulate(aimd.Scenario(aimd.Resource.paper(), aimd.Agents.tourist(5)), steps=10)
     with pytest.raises(ValueError, match="different scenarios"):
         aimd.plot.compare_resources(d, other)
+
+
+FUNCTIONS = [name for name in aimd.plot.__all__ if callable(getattr(aimd.plot, name))]
+
+
+def test_figures_are_managed_by_pyplot(pair):
+    import matplotlib.pyplot as plt
+
+    d, st = pair
+    fig = aimd.plot.cost_ratio(d, st)
+    assert plt.fignum_exists(fig.number) and plt.gcf() is fig
+    # A figure outside pyplot has no manager: its show() raises AttributeError.
+    fig.show()  # Agg shows nothing, without error
+    plt.close(fig)
+    assert not plt.fignum_exists(fig.number)
+
+
+@pytest.mark.parametrize("name", FUNCTIONS)
+def test_every_function_takes_ax(name):
+    import inspect
+
+    assert "ax" in inspect.signature(getattr(aimd.plot, name)).parameters
+
+
+def test_ax_composes_figures(pair):
+    import matplotlib.pyplot as plt
+
+    d, st = pair
+    fig, grid = plt.subplots(3, 3)
+    assert aimd.plot.derivative_profiles(d, ax=grid[0]) is fig
+    assert aimd.plot.compare_agent(d, st, agent=42, ax=grid[1]) is fig
+    assert aimd.plot.cost_ratio(d, st, ax=grid[2, 0]) is fig
+    assert aimd.plot.distance_to_optimum(d, ax=grid[2, 1:]) is fig
+    assert len(fig.axes) == 9
+    np.testing.assert_array_equal(lines(grid[1, 2])[1].get_ydata(), st.traces[42].average[:, 2])
+    assert [line.get_label() for line in lines(grid[2, 0])] == ["D-AIMD", "S-AIMD", "optimum"]
+    assert len(lines(grid[2, 2])) == 3  # the right panel of distance_to_optimum
+    # One resource into one axes, by name or index; subfigures return their root figure.
+    sub = plt.figure().subfigures(1, 2)
+    ax = sub[1].subplots()
+    root = aimd.plot.sum_of_averages(d, resource="CPU", ax=ax)
+    assert root is sub[1].figure and ax.get_title() == "CPU"
+    assert lines(ax)[1].get_ydata()[0] == 20.0
+    ax = plt.figure().subplots()
+    aimd.plot.compare_derivatives(d, st, resource=2, ax=ax)
+    assert ax.get_title().startswith("disk")
+    with pytest.raises(ValueError, match=r"ax= has 2 item\(s\): expected 3"):
+        aimd.plot.derivative_profiles(d, ax=grid[0, :2])
+    with pytest.raises(ValueError, match="resource = 'GPU' is not one of"):
+        aimd.plot.total_demand(d, resource="GPU")
+    with pytest.raises(ValueError, match="resource = 3 is out of range"):
+        aimd.plot.average_allocations(d, resource=3)
+
+
+def test_axes_carry_units(pair):
+    d, st = pair
+    fig = aimd.plot.derivative_profiles(d)
+    assert [ax.get_ylabel().rsplit("[", 1)[1] for ax in fig.axes] == ["cost per GB]", "cost per GHz]", "cost per 10 GB]"]
+    fig = aimd.plot.compare_agent(d, st, units={"RAM": "MiB"})
+    assert fig.axes[0].get_ylabel().endswith("[MiB]") and "[" not in fig.axes[1].get_ylabel()
+    fig = aimd.plot.distance_to_optimum(d)
+    assert fig.axes[0].get_ylabel() == "[resource units: GB, GHz, 10 GB]"
+    assert aimd.plot.UNITS == {"RAM": "GB", "CPU": "GHz", "disk": "10 GB"}
+
+
+def test_total_demand_warns_when_records_miss_steps(pair):
+    d, _ = pair
+    aimd.plot.total_demand(d, last=50)  # every step recorded: no warning (warnings are errors here)
+    sparse = aimd.simulate(aimd.Scenario.paper(seed=1), steps=1200, record_every=10)
+    with pytest.warns(UserWarning, match=r"only 5 of the last 50 steps were recorded .* every 10 steps"):
+        fig = aimd.plot.total_demand(sparse, last=50)
+    assert len(lines(fig.axes[0])[0].get_xdata()) == 5
+    short = aimd.simulate(aimd.Scenario.paper(seed=1), steps=30, record_every=1)
+    aimd.plot.total_demand(short, last=50)  # a run shorter than the window, every step: no warning
+
+
+def test_python_md_lists_every_plot_function(repo):
+    text = (repo / "docs" / "python.md").read_text()
+    missing = [name for name in FUNCTIONS if f"{name}(" not in text]
+    assert missing == []

@@ -1,6 +1,6 @@
 """aimd: distributed multi-resource allocation by additive increase, multiplicative decrease.
 
-A Python front end to the Rust engine (SPEC.md): ``n`` agents share ``m`` resources; every
+A Python front end to the Rust engine (docs/model.md): ``n`` agents share ``m`` resources; every
 step the control unit broadcasts one capacity-event bit per resource and the agents back
 off deterministically (D-AIMD), randomly (S-AIMD) or always (classic AIMD). Their running
 averages approach the social optimum, which :func:`optimum` computes centrally.
@@ -12,8 +12,12 @@ Example:
     >>> r.average.shape
     (60, 3)
 
-See ``docs/python.md`` for the guide; :mod:`aimd.plot` draws the paper's figures.
+:mod:`aimd.plot` draws the paper's figures (imported on first use, so that matplotlib stays
+optional: ``aimd.plot.cost_ratio(...)`` works after ``import aimd``). ``python -m aimd`` (or the
+console script ``aimd``) is the ``aimd-cli`` command line.
 """
+
+from typing import TYPE_CHECKING, Any
 
 from ._aimd import (
     TIMESERIES_COLUMNS,
@@ -60,3 +64,15 @@ __all__ = [
     "optimum",
     "simulate",
 ]
+
+if TYPE_CHECKING:  # pragma: no cover
+    from . import plot as plot
+
+
+def __getattr__(name: str) -> Any:
+    # aimd.plot needs matplotlib, an optional dependency: import it only when asked for.
+    if name == "plot":
+        import importlib
+
+        return importlib.import_module(".plot", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
