@@ -50,6 +50,7 @@ SKIPPED = {
     "cargo bench": "benchmarks, minutes",
     "cargo test": "the Rust tests; scripts/test.sh runs them",
     "AIMD_CLI=": "runs the whole Python suite; scripts/test.sh runs it",
+    "AIMD_EXPLORE=1": "the exploratory mode of the randomized tests (minutes); cargo test runs their fixed seeds",
     ".venv": "uses a virtual environment made by a skipped command",
 }
 
