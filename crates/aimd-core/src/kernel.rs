@@ -37,7 +37,7 @@ pub(crate) trait Clock: Copy {
     fn factors(self, i: usize) -> (f64, f64);
     /// Whether agent `i` participates.
     fn active(self, i: usize) -> bool;
-    /// The new average from the old one and the new demand: the spec's full-history mean
+    /// The new average from the old one and the new demand: the full-history mean of docs/model.md section 2
     /// `((age+1) xbar + x) / (age+2)` unless a forgetting average wraps the clock.
     #[inline(always)]
     fn update(self, i: usize, xbar: f64, x: f64) -> f64 {

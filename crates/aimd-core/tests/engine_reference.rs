@@ -17,7 +17,7 @@ use std::sync::Arc;
 /// History of one run: `x[k][i][j]`, `xbar[k][i][j]`, events per resource.
 type History = (Vec<Vec<Vec<f64>>>, Vec<Vec<Vec<f64>>>, Vec<u64>);
 
-/// A direct transcription of the spec. `alpha[i][j]`, `beta[i][j]`.
+/// A direct transcription of docs/model.md. `alpha[i][j]`, `beta[i][j]`.
 struct Reference<'a> {
     f: &'a SeparablePolynomial,
     res: &'a [Resource],
