@@ -3,7 +3,7 @@
 //!
 //! One job per file: [`errors`] (exception hierarchy, panic guard), [`args`] (scalar
 //! arguments with messages that name them), [`arrays`] (numpy in and out), [`scenario`] (resources, agents, scenarios, runs), [`custom`] (costs written
-//! in Python), [`simulate`] (whole runs and their results), [`engine`] (stepping by hand),
+//! in Python), [`simulate`] (whole runs and their results), [`sweep`] (many runs in parallel), [`engine`] (stepping by hand),
 //! [`optimum`] (the reference optimum), [`options`] (the dict options, read through the
 //! core's serde types), [`pickle`] (pickling), [`progress`] (progress bars
 //! and callbacks during a run), [`cli`] (the aimd-cli command line as a console script).
@@ -20,6 +20,7 @@ mod pickle;
 mod progress;
 mod scenario;
 mod simulate;
+mod sweep;
 
 use pyo3::prelude::*;
 
@@ -35,7 +36,9 @@ fn _aimd(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<simulate::PyTrace>()?;
     m.add_class::<simulate::PyResult_>()?;
     m.add_class::<engine::PyEngine>()?;
+    m.add_class::<sweep::PySweepResult>()?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep::sweep, m)?)?;
     m.add_function(wrap_pyfunction!(optimum::optimum, m)?)?;
     m.add_function(wrap_pyfunction!(scenario::example_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(errors::_panic_for_tests, m)?)?;

@@ -32,7 +32,7 @@ def test_plot_docstrings(name):
 def test_methods_documented():
     missing = []
     for cls in [aimd.Resource, aimd.Agents, aimd.Scenario, aimd.Run, aimd.Optimum, aimd.Trace,
-                aimd.SimulationResult, aimd.Engine]:
+                aimd.SimulationResult, aimd.Engine, aimd.SweepResult]:
         for attr, value in vars(cls).items():
             if attr.startswith("_"):
                 continue

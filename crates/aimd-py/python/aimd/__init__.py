@@ -35,11 +35,13 @@ from ._aimd import (
     ScenarioTypeError,
     SimulationResult,
     SolverError,
+    SweepResult,
     Trace,
     __version__,
     example_scenario,
     optimum,
     simulate,
+    sweep,
 )
 
 __all__ = [
@@ -58,11 +60,13 @@ __all__ = [
     "ScenarioTypeError",
     "SimulationResult",
     "SolverError",
+    "SweepResult",
     "Trace",
     "__version__",
     "example_scenario",
     "optimum",
     "simulate",
+    "sweep",
 ]
 
 if TYPE_CHECKING:  # pragma: no cover

@@ -290,6 +290,51 @@ def simulate(
     callback: Optional[Callable[[int, int], Optional[bool]]] = None,
     callback_every: Optional[int] = None,
 ) -> SimulationResult: ...
+_SweepValue = Union[int, float, str]
+
+@final
+class SweepResult:
+    """What ``sweep`` returns: one row per run, recorded step and resource."""
+
+    @property
+    def settings(self) -> List[str]: ...
+    @property
+    def setting_columns(self) -> List[str]: ...
+    @property
+    def n_runs(self) -> int: ...
+    @property
+    def runs_done(self) -> int: ...
+    @property
+    def complete(self) -> bool: ...
+    @property
+    def resources(self) -> List[str]: ...
+    @property
+    def table(self) -> Dict[str, npt.NDArray[Any]]: ...
+    @property
+    def reference(self) -> Optional[Optimum]: ...
+    @property
+    def wall_seconds(self) -> float: ...
+    def to_pandas(self) -> Any: ...
+    def __len__(self) -> int: ...
+
+def sweep(
+    scenario: Scenario,
+    grid: Optional[Dict[str, Sequence[_SweepValue]]] = None,
+    *,
+    points: Optional[Sequence[Dict[str, _SweepValue]]] = None,
+    seeds: Union[None, int, Sequence[int]] = None,
+    algorithm: Optional[_AlgorithmName] = None,
+    steps: Optional[int] = None,
+    delay: Optional[int] = None,
+    record_every: Optional[int] = None,
+    population: Union[None, Sequence[Tuple[int, int, Literal["join", "leave"]]], Dict[str, Any]] = None,
+    control: _Control = None,
+    channel: Optional[Dict[str, Any]] = None,
+    averaging: Union[None, Literal["full"], Dict[str, Any]] = None,
+    optimum: Union[None, bool, _MethodName, Optimum] = None,
+    threads: Optional[int] = None,
+    progress: Union[None, bool, Callable[[int, int], Any]] = None,
+) -> SweepResult: ...
 def optimum(
     scenario: Scenario,
     method: _MethodName = "auto",
