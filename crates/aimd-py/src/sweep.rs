@@ -396,7 +396,9 @@ pub fn sweep(
         None => base.optimum = scenario.custom.is_none().then_some(OptimumMethod::Auto),
         Some(o) if o.is_none() => base.optimum = None,
         Some(o) if o.is_instance_of::<PyBool>() => base.optimum = o.extract::<bool>()?.then_some(OptimumMethod::Auto),
-        Some(o) if o.is_instance_of::<PyString>() => base.optimum = Some(parse_method(py, &o.extract::<String>()?)?),
+        Some(o) if o.is_instance_of::<PyString>() => {
+            base.optimum = Some(parse_method(py, &o.extract::<String>()?, "optimum")?)
+        }
         Some(o) => match o.cast::<PyOptimum>() {
             Ok(p) => {
                 let m = scenario.inner.n_resources();
