@@ -82,20 +82,43 @@ pub enum AimdError {
 }
 
 impl AimdError {
-    /// Shorthand for [`AimdError::InvalidParameter`].
+    /// Shorthand for [`AimdError::InvalidParameter`]: the one place a value is formatted
+    /// into an error, so it is quoted by a short prefix at most (a 10 MB string in a file
+    /// is named, not echoed).
     pub fn parameter(name: impl Into<String>, value: impl std::fmt::Display, expected: impl Into<String>) -> Self {
         Self::InvalidParameter {
-            name: name.into(),
-            value: value.to_string(),
+            name: bounded(name.into(), MAX_QUOTED_NAME),
+            value: bounded(value.to_string(), MAX_QUOTED_VALUE),
             expected: expected.into(),
         }
     }
 
-    /// Shorthand for [`AimdError::InvalidInput`].
+    /// Shorthand for [`AimdError::InvalidInput`]; lines of the message longer than a
+    /// screen line (a parser quoting a huge input line) are cut to a prefix.
     pub fn input(context: impl Into<String>, message: impl Into<String>) -> Self {
+        let message = message.into();
+        let message = if message.lines().any(|l| l.len() > MAX_QUOTED_LINE) {
+            message
+                .lines()
+                .map(|l| bounded(l.to_string(), MAX_QUOTED_LINE))
+                .collect::<Vec<_>>()
+                .join("\n")
+        } else {
+            message
+        };
         Self::InvalidInput {
-            context: context.into(),
-            message: message.into(),
+            context: bounded(context.into(), MAX_QUOTED_LINE),
+            message,
+        }
+    }
+
+    /// Shorthand for [`AimdError::Parse`]; the message (which may quote the line's fields)
+    /// is cut to a prefix when long.
+    pub fn parse(path: impl Into<PathBuf>, line: u64, message: impl Into<String>) -> Self {
+        Self::Parse {
+            path: path.into(),
+            line,
+            message: bounded(message.into(), MAX_QUOTED_LINE),
         }
     }
 
@@ -107,6 +130,26 @@ impl AimdError {
             Self::InvalidParameter { .. } | Self::InvalidInput { .. } | Self::Io { .. } | Self::Parse { .. }
         )
     }
+}
+
+/// Longest value quoted in an error, in bytes; longer ones are cut to a prefix.
+const MAX_QUOTED_VALUE: usize = 64;
+/// Longest parameter name (key path) quoted in an error.
+const MAX_QUOTED_NAME: usize = 200;
+/// Longest line of an input error's message.
+const MAX_QUOTED_LINE: usize = 200;
+
+/// `text` itself if it has at most `max` bytes, else its first `max` bytes or fewer (on a
+/// character boundary) followed by `...` and the full length.
+fn bounded(text: String, max: usize) -> String {
+    if text.len() <= max {
+        return text;
+    }
+    let mut end = max;
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!("{}... ({} bytes)", &text[..end], text.len())
 }
 
 /// Checks `lo < value < hi` style ranges and builds the error message in one place.
@@ -149,7 +192,29 @@ pub(crate) fn no_parameters<'de, D: serde::Deserializer<'de>>(d: D) -> std::resu
 
 #[cfg(test)]
 mod tests {
+    use super::AimdError;
     use crate::{Averaging, Channel, ControlPolicy};
+
+    #[test]
+    fn errors_quote_a_short_prefix_of_long_values() {
+        let huge = format!("{:?}", "x".repeat(10 << 20));
+        let e = AimdError::parameter("algorithm", &huge, "one of ...").to_string();
+        assert!(e.len() < 200, "{} bytes", e.len());
+        assert!(
+            e.starts_with("algorithm = \"xxxx") && e.contains("... (10485762 bytes)"),
+            "{e}"
+        );
+        let short = AimdError::parameter("beta", 1.5, "a number in [0, 1)").to_string();
+        assert_eq!(short, "beta = 1.5 is out of range: expected a number in [0, 1)");
+        // Multi-byte characters are cut on a boundary.
+        let e = AimdError::parameter("name", "é".repeat(100), "short").to_string();
+        assert!(e.contains("... (200 bytes)"), "{e}");
+        let e = AimdError::input("x.toml", format!("line 1\n1 | {}\n  | ^", "y".repeat(1 << 20))).to_string();
+        assert!(
+            e.len() < 400 && e.contains("line 1\n1 | yyy") && e.ends_with("\n  | ^"),
+            "{e}"
+        );
+    }
 
     /// The Python front end reads its dict options as JSON through the same serde types.
     #[test]

@@ -61,7 +61,7 @@ pub use error::{AimdError, Result};
 pub use metrics::{Distance, GradientStats, Record};
 pub use optimum::{Optimum, SolveOptions, SolvedBy};
 pub use population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChurn, recovery_steps};
-pub use resource::Resource;
+pub use resource::{MAX_NAME_CHARS, Resource};
 pub use results::{RunResult, Trace};
 pub use scenario::{Agents, Scenario};
 pub use scenario_file::{AgentSource, NamedRun, RawPopulation, ScenarioFile, SweepSpec, example_scenario};

@@ -3,11 +3,14 @@
 use crate::error::{Result, check};
 use serde::{Deserialize, Serialize};
 
+/// Longest resource or run name, in characters.
+pub const MAX_NAME_CHARS: usize = 100;
+
 /// One divisible resource `j` (RAM, CPU, disk, ...), with the AIMD parameters that the
 /// control unit broadcasts once at start (docs/model.md section 2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Resource {
-    /// Display name, used in output files.
+    /// Display name, used in output files (1 to [`MAX_NAME_CHARS`] characters).
     pub name: String,
     /// Capacity `C_j > 0`.
     pub capacity: f64,
@@ -54,11 +57,12 @@ impl Resource {
     /// Checks every field against the ranges of docs/model.md section 2; `path` prefixes the names in errors
     /// (e.g. `resources[1]`).
     pub fn validate(&self, path: &str) -> Result<()> {
-        if self.name.trim().is_empty() {
+        // Names are repeated on every output row: the same limit as run names.
+        if self.name.trim().is_empty() || self.name.chars().count() > MAX_NAME_CHARS {
             return Err(crate::AimdError::parameter(
                 format!("{path}.name"),
                 format!("{:?}", self.name),
-                "a non-empty name",
+                format!("a non-empty name of at most {MAX_NAME_CHARS} characters"),
             ));
         }
         check::positive(format!("{path}.capacity"), self.capacity)?;
@@ -83,5 +87,26 @@ impl Resource {
             Resource::new("CPU", 20.0, 0.02, 0.85, g).expect("paper parameters are valid"),
             Resource::new("disk", 25.0, 0.0225, 0.75, g).expect("paper parameters are valid"),
         ]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_have_the_run_names_length_limit_and_errors_quote_a_prefix() {
+        assert!(Resource::new("é".repeat(MAX_NAME_CHARS), 1.0, 0.1, 0.5, 0.1).is_ok());
+        let e = Resource::new("r".repeat(MAX_NAME_CHARS + 1), 1.0, 0.1, 0.5, 0.1)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("resource.name = \"rrr") && e.contains("at most 100 characters"),
+            "{e}"
+        );
+        let e = Resource::new("r".repeat(1 << 20), 1.0, 0.1, 0.5, 0.1)
+            .unwrap_err()
+            .to_string();
+        assert!(e.len() < 200 && e.contains("(1048578 bytes)"), "{e}");
     }
 }

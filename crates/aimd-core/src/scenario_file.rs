@@ -33,7 +33,7 @@ use crate::controller::ControlPolicy;
 use crate::cost::read_terms_csv;
 use crate::error::{AimdError, Result};
 use crate::population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChurn};
-use crate::resource::Resource;
+use crate::resource::{MAX_NAME_CHARS, Resource};
 use crate::scenario::{Agents, Scenario};
 use crate::sweep::{Sweep, SweepValue};
 use serde::Deserialize;
@@ -646,9 +646,9 @@ fn resolve(run: &RawRun, defaults: &RawRun, prefix: &str, scenario: &Scenario) -
 }
 
 /// Run names become directory names: keep them portable.
-fn check_name(name: &str) -> std::result::Result<(), &'static str> {
+fn check_name(name: &str) -> std::result::Result<(), String> {
     let ok = !name.is_empty()
-        && name.len() <= 100
+        && name.len() <= MAX_NAME_CHARS
         && !name.starts_with('.')
         && name
             .chars()
@@ -656,7 +656,9 @@ fn check_name(name: &str) -> std::result::Result<(), &'static str> {
     if ok {
         Ok(())
     } else {
-        Err("1 to 100 characters from A-Z a-z 0-9 - _ . (not starting with '.'), usable as a directory name")
+        Err(format!(
+            "1 to {MAX_NAME_CHARS} characters from A-Z a-z 0-9 - _ . (not starting with '.'), usable as a directory name"
+        ))
     }
 }
 

@@ -32,11 +32,7 @@ pub fn read_terms_csv(path: impl AsRef<Path>) -> Result<SeparablePolynomial> {
     let mut reader = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
         .from_reader(std::io::BufReader::new(file));
-    let parse_err = |line: u64, message: String| AimdError::Parse {
-        path: path.to_path_buf(),
-        line,
-        message,
-    };
+    let parse_err = |line: u64, message: String| AimdError::parse(path, line, message);
     let header = reader.headers().map_err(|e| parse_err(1, e.to_string()))?.clone();
     if header.iter().collect::<Vec<_>>() != HEADER {
         return Err(parse_err(
