@@ -547,8 +547,19 @@ impl RawPopulation {
             return random.schedule(n, steps);
         }
         let mut changes = Vec::new();
-        for (list, kind) in [(&self.leave, ChangeKind::Leave), (&self.join, ChangeKind::Join)] {
-            for c in list {
+        for (list, kind, key) in [
+            (&self.leave, ChangeKind::Leave, "leave"),
+            (&self.join, ChangeKind::Join, "join"),
+        ] {
+            for (i, c) in list.iter().enumerate() {
+                // Named by the key as written (the schedule's own check counts changes).
+                if let Some((k, &agent)) = c.agents.iter().enumerate().find(|(_, a)| **a >= n) {
+                    return Err(AimdError::parameter(
+                        format!("population.{key}[{i}].agents[{k}]"),
+                        agent,
+                        format!("an agent index in 0..{n}"),
+                    ));
+                }
                 changes.extend(c.agents.iter().map(|&agent| PopulationChange {
                     step: c.step,
                     agent,
@@ -611,29 +622,45 @@ fn resolve(run: &RawRun, defaults: &RawRun, prefix: &str, scenario: &Scenario) -
     if let Some(population) = run.population.as_ref().or(defaults.population.as_ref()) {
         let p = path("population", run.population.is_some(), defaults.population.is_some());
         config.population = population.schedule(n, steps).map_err(|e| {
-            rename(e, |name| {
-                format!("{}.{}", p, name.strip_prefix("population.").unwrap_or(name))
-            })
+            let under_p = |name: &str| format!("{}.{}", p, name.strip_prefix("population.").unwrap_or(name));
+            rename_context(rename(e, under_p), under_p)
         })?;
     }
-    config.validate(scenario).map_err(|e| {
-        rename(e, |name| {
-            let field = name.split(['[', '.']).next().unwrap_or(name);
-            let (in_run, in_defaults) = match field {
-                "steps" => (run.steps.is_some(), defaults.steps.is_some()),
-                "delay" => (run.delay.is_some(), defaults.delay.is_some()),
-                "record_every" => (run.record_every.is_some(), defaults.record_every.is_some()),
-                "trace" => (run.trace.is_some(), defaults.trace.is_some()),
-                "control" => (run.control.is_some(), defaults.control.is_some()),
-                "population" => (run.population.is_some(), defaults.population.is_some()),
-                "channel" => (run.channel.is_some(), defaults.channel.is_some()),
-                "averaging" => (run.averaging.is_some(), defaults.averaging.is_some()),
-                "optimum" => (run.optimum.is_some(), defaults.optimum.is_some()),
-                _ => (true, false),
-            };
-            path(name, in_run, in_defaults)
+    config
+        .validate(scenario)
+        .map_err(|e| {
+            rename(e, |name| {
+                let field = name.split(['[', '.']).next().unwrap_or(name);
+                let (in_run, in_defaults) = match field {
+                    "steps" => (run.steps.is_some(), defaults.steps.is_some()),
+                    "delay" => (run.delay.is_some(), defaults.delay.is_some()),
+                    "record_every" => (run.record_every.is_some(), defaults.record_every.is_some()),
+                    "trace" => (run.trace.is_some(), defaults.trace.is_some()),
+                    "control" => (run.control.is_some(), defaults.control.is_some()),
+                    "population" => (run.population.is_some(), defaults.population.is_some()),
+                    "channel" => (run.channel.is_some(), defaults.channel.is_some()),
+                    "averaging" => (run.averaging.is_some(), defaults.averaging.is_some()),
+                    "optimum" => (run.optimum.is_some(), defaults.optimum.is_some()),
+                    _ => (true, false),
+                };
+                path(name, in_run, in_defaults)
+            })
         })
-    })?;
+        .map_err(|e| {
+            // Input errors about one of the run's keys (`channel.extra_delay.steps: 2 values
+            // given`) get the key path too; others (`scenario subset`) are not keys.
+            rename_context(e, |context| {
+                let field = context.split(['[', '.']).next().unwrap_or(context);
+                match field {
+                    "trace" => path(context, run.trace.is_some(), defaults.trace.is_some()),
+                    "control" => path(context, run.control.is_some(), defaults.control.is_some()),
+                    "population" => path(context, run.population.is_some(), defaults.population.is_some()),
+                    "channel" => path(context, run.channel.is_some(), defaults.channel.is_some()),
+                    "averaging" => path(context, run.averaging.is_some(), defaults.averaging.is_some()),
+                    _ => context.to_string(),
+                }
+            })
+        })?;
     let name = match &run.name {
         Some(name) => {
             check_name(name)
@@ -669,6 +696,17 @@ fn rename(e: AimdError, f: impl Fn(&str) -> String) -> AimdError {
             name: f(&name),
             value,
             expected,
+        },
+        other => other,
+    }
+}
+
+/// Renames the context of an [`AimdError::InvalidInput`] (other errors pass through).
+fn rename_context(e: AimdError, f: impl Fn(&str) -> String) -> AimdError {
+    match e {
+        AimdError::InvalidInput { context, message } => AimdError::InvalidInput {
+            context: f(&context),
+            message,
         },
         other => other,
     }
@@ -1016,7 +1054,22 @@ gamma_norm = 0.011111111111111112
         ));
         assert_eq!(
             e,
-            "runs[0].population.changes[0].agent = 60 is out of range: expected an agent index in 0..60"
+            "runs[0].population.leave[0].agents[0] = 60 is out of range: expected an agent index in 0..60"
+        );
+        // Named by the key as written, in [defaults] too; input errors get the run's path.
+        let e = err(&with_agents(
+            "[defaults]\npopulation = { join = [{ step = 1, agents = [0] }, { step = 5, agents = [3, 61] }] }\n[[runs]]\n",
+        ));
+        assert_eq!(
+            e,
+            "defaults.population.join[1].agents[1] = 61 is out of range: expected an agent index in 0..60"
+        );
+        let e = err(&with_agents(
+            "[[runs]]\n[[runs]]\nname = \"b\"\nchannel = { extra_delay = { model = \"per_agent\", steps = [1] } }\n",
+        ));
+        assert!(
+            e.starts_with("runs[1].channel.extra_delay.steps: 1 values given"),
+            "{e}"
         );
         let e = err(&with_agents(
             "[defaults]\nchannel = { loss = { model = \"independent\", p = 2 } }\n",
