@@ -104,7 +104,7 @@ fn assert_kkt(what: &str, s: &Scenario, o: &Optimum, tol: f64) -> KktReport {
 
 #[test]
 fn random_separable_instances_agree_and_satisfy_kkt() {
-    for seed in common::seeds(12) {
+    for seed in common::seeds("optimum_random_separable", 12) {
         let shape = (seed % 12) as usize;
         let (n, m) = (5 + 7 * shape, 1 + shape % 3);
         let s = random_separable(n, m, seed);
@@ -271,7 +271,7 @@ fn random_quadratic(n: usize, m: usize, seed: u64) -> Scenario {
 
 #[test]
 fn coupled_quadratics_satisfy_kkt() {
-    for seed in common::seeds(8) {
+    for seed in common::seeds("optimum_coupled_quadratics", 8) {
         let shape = (seed % 8) as usize;
         let (n, m) = (10 + 11 * shape, 1 + shape % 4);
         let s = random_quadratic(n, m, seed);

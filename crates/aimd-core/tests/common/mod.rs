@@ -36,17 +36,27 @@ pub fn proptest_config(file: &'static str, cases: u32) -> Config {
     }
 }
 
-/// Seeds of random scenarios: `0..count` in CI; with `AIMD_EXPLORE=1`, twenty times as
-/// many fresh ones (tests name the seed in their messages, so a failure can be replayed).
+/// Seeds of random scenarios for the test recorded in `proptest-regressions/<name>.seeds`:
+/// first the seeds listed in that committed file (one per line, `#` starts a comment: past
+/// failures, replayed on every run), then `0..count` in CI; with `AIMD_EXPLORE=1`, twenty
+/// times as many fresh ones instead of `0..count`. Tests name the seed in their messages; a
+/// seed that fails goes into the file with its fix.
 #[allow(dead_code)]
-pub fn seeds(count: u64) -> Vec<u64> {
+pub fn seeds(name: &str, count: u64) -> Vec<u64> {
+    let path = format!("{}/proptest-regressions/{name}.seeds", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e} (the file is committed)"));
+    let mut seeds: Vec<u64> = text
+        .lines()
+        .map(|l| l.split('#').next().unwrap_or("").trim())
+        .filter(|l| !l.is_empty())
+        .map(|l| l.parse().unwrap_or_else(|e| panic!("{path}: {l:?}: {e}")))
+        .collect();
     if explore() {
         use std::hash::BuildHasher;
         let fresh = std::collections::hash_map::RandomState::new();
-        (0..count * u64::from(EXPLORE_FACTOR))
-            .map(|i| fresh.hash_one(i))
-            .collect()
+        seeds.extend((0..count * u64::from(EXPLORE_FACTOR)).map(|i| fresh.hash_one(i)));
     } else {
-        (0..count).collect()
+        seeds.extend(0..count);
     }
+    seeds
 }
