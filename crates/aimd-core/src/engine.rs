@@ -115,8 +115,8 @@ struct ColumnJob<'a> {
     event: bool,
     j: usize,
     step: u64,
-    kp1: f64,
-    kp2: f64,
+    /// The averages' clock of a fixed population (its reciprocal computed once per step).
+    clock: Shared,
     churn: Option<&'a Churn>,
     alpha: f64,
     beta: f64,
@@ -227,15 +227,7 @@ impl ChannelState {
 impl ColumnJob<'_> {
     fn chunk(&self, c: usize, x: &mut [f64], xbar: &mut [f64]) -> ChunkOut {
         match self.churn {
-            None => self.chunk_averaged(
-                c,
-                x,
-                xbar,
-                Shared {
-                    kp1: self.kp1,
-                    kp2: self.kp2,
-                },
-            ),
+            None => self.chunk_averaged(c, x, xbar, self.clock),
             Some(ch) => {
                 let (lo, len) = (c * CHUNK, x.len());
                 let clock = PerAgent {
@@ -542,8 +534,7 @@ impl Engine {
             event: self.acting[j],
             j,
             step: self.k,
-            kp1: (self.k + 1) as f64,
-            kp2: (self.k + 2) as f64,
+            clock: Shared::at_step(self.k),
             churn: self.churn.as_ref(),
             alpha: res.alpha,
             beta: res.beta,
@@ -622,9 +613,9 @@ impl Engine {
         let (hist, back) = win.column(j);
         let x = &self.demand[j * n..(j + 1) * n];
         let xbar = &mut self.average[j * n..(j + 1) * n];
-        let (churn, kp1, kp2) = (self.churn.as_ref(), (k + 1) as f64, (k + 2) as f64);
+        let (churn, clock) = (self.churn.as_ref(), Shared::at_step(k));
         let one = |c: usize, x: &[f64], xbar: &mut [f64], back: &mut [f64], hist: &mut [f64]| match churn {
-            None => window::update(x, xbar, back, hist, w, slot, Shared { kp1, kp2 }),
+            None => window::update(x, xbar, back, hist, w, slot, clock),
             Some(ch) => {
                 let lo = c * CHUNK;
                 let len = x.len();

@@ -35,14 +35,16 @@ impl Param for &[f64] {
 pub(crate) trait Clock: Copy {
     /// `(age + 1, age + 2)` of agent `i`, for `((age+1) xbar + x) / (age+2)`.
     fn factors(self, i: usize) -> (f64, f64);
+    /// `1 / (age + 2)` of agent `i`, exactly `1.0 / factors(i).1`.
+    fn inv_kp2(self, i: usize) -> f64;
     /// Whether agent `i` participates.
     fn active(self, i: usize) -> bool;
     /// The new average from the old one and the new demand: the full-history mean of docs/model.md section 2
     /// `((age+1) xbar + x) / (age+2)` unless a forgetting average wraps the clock.
     #[inline(always)]
     fn update(self, i: usize, xbar: f64, x: f64) -> f64 {
-        let (kp1, kp2) = self.factors(i);
-        average(kp1, kp2, xbar, x)
+        let (kp1, _) = self.factors(i);
+        average(kp1, self.inv_kp2(i), xbar, x)
     }
 }
 
@@ -51,12 +53,31 @@ pub(crate) trait Clock: Copy {
 pub(crate) struct Shared {
     pub kp1: f64,
     pub kp2: f64,
+    /// `1 / kp2`, computed once per step: the average multiplies by it instead of dividing
+    /// every element (a division costs several multiplications' throughput).
+    pub inv_kp2: f64,
+}
+
+impl Shared {
+    /// The clock of step `k -> k+1` for agents that all started at step 0.
+    pub(crate) fn at_step(k: u64) -> Self {
+        let kp2 = (k + 2) as f64;
+        Self {
+            kp1: (k + 1) as f64,
+            kp2,
+            inv_kp2: 1.0 / kp2,
+        }
+    }
 }
 
 impl Clock for Shared {
     #[inline(always)]
     fn factors(self, _i: usize) -> (f64, f64) {
         (self.kp1, self.kp2)
+    }
+    #[inline(always)]
+    fn inv_kp2(self, _i: usize) -> f64 {
+        self.inv_kp2
     }
     #[inline(always)]
     fn active(self, _i: usize) -> bool {
@@ -80,6 +101,10 @@ impl Clock for PerAgent<'_> {
     fn factors(self, i: usize) -> (f64, f64) {
         let age = self.k - self.born[i];
         (age + 1.0, age + 2.0)
+    }
+    #[inline(always)]
+    fn inv_kp2(self, i: usize) -> f64 {
+        1.0 / self.factors(i).1
     }
     #[inline(always)]
     fn active(self, i: usize) -> bool {
@@ -109,13 +134,16 @@ impl<C: Clock> Clock for Ewma<C> {
         self.inner.factors(i)
     }
     #[inline(always)]
+    fn inv_kp2(self, i: usize) -> f64 {
+        self.inner.inv_kp2(i)
+    }
+    #[inline(always)]
     fn active(self, i: usize) -> bool {
         self.inner.active(i)
     }
     #[inline(always)]
     fn update(self, i: usize, xbar: f64, x: f64) -> f64 {
-        let (_, kp2) = self.inner.factors(i);
-        let w = self.weight.max(1.0 / kp2);
+        let w = self.weight.max(self.inner.inv_kp2(i));
         xbar + w * (x - xbar)
     }
 }
@@ -130,6 +158,10 @@ impl<C: Clock> Clock for Held<C> {
     #[inline(always)]
     fn factors(self, i: usize) -> (f64, f64) {
         self.inner.factors(i)
+    }
+    #[inline(always)]
+    fn inv_kp2(self, i: usize) -> f64 {
+        self.inner.inv_kp2(i)
     }
     #[inline(always)]
     fn active(self, i: usize) -> bool {
@@ -189,10 +221,12 @@ pub(crate) fn lane_sum(v: &[f64]) -> f64 {
     s
 }
 
-/// The running average update of docs/model.md section 2, `((k+1) xbar + x) / (k+2)`.
+/// The running average update of docs/model.md section 2, `((k+1) xbar + x) / (k+2)`, as
+/// `((k+1) xbar + x) * (1 / (k+2))` with the reciprocal computed once per step (the
+/// transcription in `tests/engine_reference.rs` rounds in the same order).
 #[inline(always)]
-fn average(kp1: f64, kp2: f64, xbar: f64, x: f64) -> f64 {
-    (kp1 * xbar + x) / kp2
+fn average(kp1: f64, inv_kp2: f64, xbar: f64, x: f64) -> f64 {
+    (kp1 * xbar + x) * inv_kp2
 }
 
 fn finish(x: &[f64], xbar: &[f64], clamped: u64) -> ChunkOut {
@@ -371,7 +405,7 @@ mod tests {
     fn clamping_counts() {
         let mut x = [1.0, 1.0, 1.0];
         let mut xb = [1.0, 1.0, 1.0];
-        let out = decrease_deterministic(&mut x, &mut xb, &[-0.5, 0.5, 2.0], 0.5, Shared { kp1: 1.0, kp2: 2.0 });
+        let out = decrease_deterministic(&mut x, &mut xb, &[-0.5, 0.5, 2.0], 0.5, Shared::at_step(0));
         assert_eq!(out.clamped, 2);
         assert_eq!(x, [1.0, 0.75, 0.5]);
         assert!(out.bad.is_none());
@@ -388,7 +422,10 @@ mod tests {
         };
         increase(&mut x, &mut xb, 0.5, clock);
         assert_eq!(x, [1.5, 0.0, 2.5]);
-        assert_eq!(xb, [(11.0 * 1.0 + 1.5) / 12.0, 0.5, (3.0 * 2.0 + 2.5) / 4.0]);
+        assert_eq!(
+            xb,
+            [(11.0 * 1.0 + 1.5) * (1.0 / 12.0), 0.5, (3.0 * 2.0 + 2.5) * (1.0 / 4.0)]
+        );
         let out = decrease_deterministic(&mut x, &mut xb, &[0.5, f64::NAN, 2.0], 0.5, clock);
         assert_eq!(out.clamped, 1); // the absent agent's lambda is never evaluated
         assert_eq!(x[1], 0.0);
@@ -398,7 +435,7 @@ mod tests {
     fn non_finite_is_located() {
         let mut x = [1.0, f64::INFINITY];
         let mut xb = [1.0, 1.0];
-        let out = increase(&mut x, &mut xb, 1.0, Shared { kp1: 1.0, kp2: 2.0 });
+        let out = increase(&mut x, &mut xb, 1.0, Shared::at_step(0));
         assert_eq!(out.bad.map(|b| (b.0, b.1)), Some((1, "demand")));
     }
 }

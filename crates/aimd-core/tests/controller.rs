@@ -215,7 +215,8 @@ fn fingerprint(r: &RunResult) -> u64 {
 
 /// The fixed policy is the paper's control unit, bit for bit: these fingerprints of the
 /// final demands, averages and event counts were taken before the controller existed
-/// (commit 4191400).
+/// (commit 4191400), and taken again when the full average began to multiply by `1/(k+2)`
+/// instead of dividing by `k+2` (the engine's rounding changed, not the control unit).
 #[test]
 fn fixed_policy_is_bit_identical_to_before() {
     let want = [
@@ -235,9 +236,9 @@ fn fixed_policy_is_bit_identical_to_before() {
     }
 }
 
-const FP_D: u64 = 0xc549_3545_eb30_139a;
-const FP_S: u64 = 0xe2a9_4c99_cd5c_c6f6;
-const FP_C: u64 = 0x2471_ac68_4f25_d6b9;
+const FP_D: u64 = 0x8aff_06d3_e378_d724;
+const FP_S: u64 = 0x0ded_6694_70f6_9a7d;
+const FP_C: u64 = 0x44b6_da9a_3b65_058d;
 
 #[test]
 fn bad_controller_parameters_name_field_value_and_range() {

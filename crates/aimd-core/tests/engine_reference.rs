@@ -95,7 +95,9 @@ impl Reference<'_> {
                     };
                     x[i][j] = xn;
                     xbar[i][j] = match self.averaging {
-                        Averaging::Full => ((age + 1.0) * old_xbar[i][j] + xn) / (age + 2.0),
+                        // Times the reciprocal of age + 2, as the engine rounds (it computes
+                        // the reciprocal once per step instead of dividing every element).
+                        Averaging::Full => ((age + 1.0) * old_xbar[i][j] + xn) * (1.0 / (age + 2.0)),
                         Averaging::Exponential { weight } => {
                             let w = weight.max(1.0 / (age + 2.0));
                             old_xbar[i][j] + w * (xn - old_xbar[i][j])
