@@ -8,7 +8,10 @@ use crate::control::{ControlUnit, SignalPath};
 use crate::cost::{CostModel, Gradient, SeparableCost};
 use crate::draws::Draws;
 use crate::error::{AimdError, Result};
-use crate::kernel::{self, CHUNK, ChunkOut, Clock, Column, Ewma, Held, PerAgent, Shared, first_non_finite, lane_sum};
+use crate::kernel::{
+    self, CHUNK, ChunkOut, Clock, Column, Everyone, Ewma, Heard, Held, Param, PerAgent, Shared, first_non_finite,
+    lane_sum,
+};
 use crate::population::{ChangeKind, PopulationChange};
 use crate::scenario::Scenario;
 use crate::window::{self, WindowState};
@@ -250,12 +253,6 @@ impl ColumnJob<'_> {
         }
     }
 
-    /// The additive increases of a chunk's agents, common or per agent.
-    fn alpha_chunk(&self, lo: usize, len: usize) -> Column<'_> {
-        self.alpha_col
-            .map_or(Column::Common(self.alpha), |a| Column::PerAgent(&a[lo..lo + len]))
-    }
-
     /// The raw scaling factors of the chunk's agents at their current averages: computed into
     /// `buf` for separable costs, read from the precomputed buffer otherwise.
     #[inline(always)]
@@ -278,86 +275,76 @@ impl ColumnJob<'_> {
         }
     }
 
-    /// A chunk behind a faulty channel: each agent's own bit (its extra delay, its losses),
-    /// then one mixed pass.
-    fn chunk_channel<C: Clock>(
-        &self,
-        lo: usize,
-        x: &mut [f64],
-        xbar: &mut [f64],
-        clock: C,
-        ch: ChannelView<'_>,
-    ) -> ChunkOut {
-        let len = x.len();
-        let j = self.j;
-        EVENTS.with_borrow_mut(|events| {
-            if events.len() < CHUNK {
-                events.resize(CHUNK, false); // once per thread
-            }
-            let events = &mut events[..len];
-            for (i, e) in events.iter_mut().enumerate() {
-                let extra = ch.extra.map_or(0, |d| d[lo + i]);
-                *e = ch.signal.deliver_late(extra)[j] && clock.active(i);
-            }
-            SCRATCH.with_borrow_mut(|scratch| {
-                if scratch.len() < 2 * CHUNK {
-                    scratch.resize(2 * CHUNK, 0.0);
-                }
-                let (lambda_local, u) = scratch.split_at_mut(CHUNK);
-                let u = &mut u[..len];
-                let mut lost = 0;
-                if *ch.loss != Loss::None && events.iter().any(|&e| e) {
-                    ch.draws.fill_uniform(self.step, j, lo, u);
-                    for i in 0..len {
-                        let p = match *ch.loss {
-                            Loss::None => 0.0,
-                            Loss::Independent { p } => p,
-                            Loss::GilbertElliott {
-                                loss_good, loss_bad, ..
-                            } => {
-                                if ch.bad[lo + i] {
-                                    loss_bad
-                                } else {
-                                    loss_good
-                                }
-                            }
-                        };
-                        if events[i] && u[i] < p {
-                            events[i] = false;
-                            lost += 1;
+    /// Which agents of a chunk behind a faulty channel hear an event (each agent's extra
+    /// delay and losses) into `events`; returns the bits lost. `u` is scratch for the draws.
+    fn hear<C: Clock>(&self, lo: usize, clock: C, ch: ChannelView<'_>, events: &mut [bool], u: &mut [f64]) -> u64 {
+        for (i, e) in events.iter_mut().enumerate() {
+            let extra = ch.extra.map_or(0, |d| d[lo + i]);
+            *e = ch.signal.deliver_late(extra)[self.j] && clock.active(i);
+        }
+        let mut lost = 0;
+        if *ch.loss != Loss::None && events.iter().any(|&e| e) {
+            ch.draws.fill_uniform(self.step, self.j, lo, u);
+            for (i, (e, &u)) in events.iter_mut().zip(u.iter()).enumerate() {
+                let p = match *ch.loss {
+                    Loss::None => 0.0,
+                    Loss::Independent { p } => p,
+                    Loss::GilbertElliott {
+                        loss_good, loss_bad, ..
+                    } => {
+                        if ch.bad[lo + i] {
+                            loss_bad
+                        } else {
+                            loss_good
                         }
                     }
+                };
+                if *e && u < p {
+                    *e = false;
+                    lost += 1;
                 }
-                let beta_at = |i: usize| self.beta_col.map_or(self.beta, |b| b[lo + i]);
-                let mut out = if !events.iter().any(|&e| e) {
-                    match self.alpha_col {
-                        None => kernel::increase(x, xbar, self.alpha, clock),
-                        Some(a) => kernel::increase(x, xbar, &a[lo..lo + len], clock),
-                    }
-                } else if self.algorithm == Algorithm::Classic {
-                    kernel::mixed(x, xbar, events, self.alpha_chunk(lo, len), clock, |i, xi| {
-                        beta_at(i) * xi
-                    })
+            }
+        }
+        lost
+    }
+
+    /// The one dispatch of a chunk: who heard an event (nobody, everyone on a perfect
+    /// channel, each agent its own bit behind a faulty one), then [`kernel::update`] with
+    /// the algorithm's [`Decrease`](kernel::Decrease) rule. Common parameters stay scalars
+    /// on a perfect channel so the loops vectorise.
+    fn chunk_with<C: Clock>(&self, c: usize, x: &mut [f64], xbar: &mut [f64], clock: C) -> ChunkOut {
+        let lo = c * CHUNK;
+        let len = x.len();
+        SCRATCH.with_borrow_mut(|scratch| {
+            if scratch.len() < 2 * CHUNK {
+                scratch.resize(2 * CHUNK, 0.0); // once per thread, never again
+            }
+            let (lambda, u) = scratch.split_at_mut(CHUNK);
+            let (lambda, u) = (&mut lambda[..len], &mut u[..len]);
+            let Some(ch) = self.channel else {
+                return match (self.event, self.alpha_col, self.beta_col) {
+                    (false, None, _) => kernel::increase(x, xbar, self.alpha, clock),
+                    (false, Some(a), _) => kernel::increase(x, xbar, &a[lo..lo + len], clock),
+                    (true, _, None) => self.back_off(lo, x, xbar, Everyone, 0.0, self.beta, clock, lambda, u),
+                    (true, _, Some(b)) => self.back_off(lo, x, xbar, Everyone, 0.0, &b[lo..lo + len], clock, lambda, u),
+                };
+            };
+            EVENTS.with_borrow_mut(|events| {
+                if events.len() < CHUNK {
+                    events.resize(CHUNK, false); // once per thread
+                }
+                let events = &mut events[..len];
+                let lost = self.hear(lo, clock, ch, events, u);
+                let alpha = self
+                    .alpha_col
+                    .map_or(Column::Common(self.alpha), |a| Column::PerAgent(&a[lo..lo + len]));
+                let mut out = if events.iter().any(|&e| e) {
+                    let beta = self
+                        .beta_col
+                        .map_or(Column::Common(self.beta), |b| Column::PerAgent(&b[lo..lo + len]));
+                    self.back_off(lo, x, xbar, &events[..], alpha, beta, clock, lambda, u)
                 } else {
-                    let lambda = match self.lambdas(lo, xbar, &mut lambda_local[..len]) {
-                        Ok(l) => l,
-                        Err(bad) => return bad,
-                    };
-                    let mut clamped = 0;
-                    let mut out = if self.algorithm == Algorithm::Deterministic {
-                        kernel::mixed(x, xbar, events, self.alpha_chunk(lo, len), clock, |i, xi| {
-                            let lam = kernel::clamp_lambda(lambda[i], &mut clamped);
-                            (lam * beta_at(i) + 1.0 - lam) * xi
-                        })
-                    } else {
-                        self.draws.fill_uniform(self.step, j, lo, u);
-                        kernel::mixed(x, xbar, events, self.alpha_chunk(lo, len), clock, |i, xi| {
-                            let lam = kernel::clamp_lambda(lambda[i], &mut clamped);
-                            if u[i] < lam { beta_at(i) * xi } else { xi }
-                        })
-                    };
-                    out.clamped = clamped;
-                    out
+                    kernel::increase(x, xbar, alpha, clock)
                 };
                 out.lost = lost;
                 out
@@ -365,48 +352,40 @@ impl ColumnJob<'_> {
         })
     }
 
-    fn chunk_with<C: Clock>(&self, c: usize, x: &mut [f64], xbar: &mut [f64], clock: C) -> ChunkOut {
-        let lo = c * CHUNK;
-        let len = x.len();
-        if let Some(ch) = self.channel {
-            return self.chunk_channel(lo, x, xbar, clock, ch);
-        }
-        if !self.event {
-            return match self.alpha_col {
-                None => kernel::increase(x, xbar, self.alpha, clock),
-                Some(a) => kernel::increase(x, xbar, &a[lo..lo + len], clock),
-            };
-        }
+    /// A chunk in which the agents `heard` back off by the algorithm's rule (scaling factors
+    /// into `lambda`, S-AIMD's draws into `u`) and the others add `alpha`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn back_off<H: Heard, A: Param, B: Param, C: Clock>(
+        &self,
+        lo: usize,
+        x: &mut [f64],
+        xbar: &mut [f64],
+        heard: H,
+        alpha: A,
+        beta: B,
+        clock: C,
+        lambda: &mut [f64],
+        u: &mut [f64],
+    ) -> ChunkOut {
         if self.algorithm == Algorithm::Classic {
-            return match self.beta_col {
-                None => kernel::decrease_classic(x, xbar, self.beta, clock),
-                Some(b) => kernel::decrease_classic(x, xbar, &b[lo..lo + len], clock),
-            };
+            return kernel::update(x, xbar, heard, alpha, kernel::Classic { beta }, clock);
         }
-        SCRATCH.with_borrow_mut(|scratch| {
-            if scratch.len() < 2 * CHUNK {
-                scratch.resize(2 * CHUNK, 0.0); // once per thread, never again
-            }
-            let (lambda_local, u) = scratch.split_at_mut(CHUNK);
-            let lambda = match self.lambdas(lo, xbar, &mut lambda_local[..len]) {
-                Ok(l) => l,
-                Err(bad) => return bad,
+        let lambda = match self.lambdas(lo, xbar, lambda) {
+            Ok(l) => l,
+            Err(bad) => return bad,
+        };
+        if self.algorithm == Algorithm::Deterministic {
+            kernel::update(x, xbar, heard, alpha, kernel::Deterministic { lambda, beta }, clock)
+        } else {
+            self.draws.fill_uniform(self.step, self.j, lo, u);
+            let rule = kernel::Stochastic {
+                lambda,
+                uniform: u,
+                beta,
             };
-            match self.algorithm {
-                Algorithm::Deterministic => match self.beta_col {
-                    None => kernel::decrease_deterministic(x, xbar, lambda, self.beta, clock),
-                    Some(b) => kernel::decrease_deterministic(x, xbar, lambda, &b[lo..lo + len], clock),
-                },
-                _ => {
-                    let u = &mut u[..len];
-                    self.draws.fill_uniform(self.step, self.j, lo, u);
-                    match self.beta_col {
-                        None => kernel::decrease_stochastic(x, xbar, lambda, u, self.beta, clock),
-                        Some(b) => kernel::decrease_stochastic(x, xbar, lambda, u, &b[lo..lo + len], clock),
-                    }
-                }
-            }
-        })
+            kernel::update(x, xbar, heard, alpha, rule, clock)
+        }
     }
 }
 

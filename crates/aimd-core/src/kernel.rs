@@ -112,15 +112,6 @@ impl Clock for PerAgent<'_> {
     }
 }
 
-/// One agent's update: the new demand and average, or no change for an absent agent.
-#[inline(always)]
-fn settle<C: Clock>(clock: C, i: usize, x: &mut f64, xbar: &mut f64, xn: f64) {
-    if clock.active(i) {
-        *x = xn;
-        *xbar = clock.update(i, *xbar, xn);
-    }
-}
-
 /// Exponential forgetting over any clock: weight `max(w, 1/(age+2))` on the newest demand.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Ewma<C> {
@@ -229,36 +220,181 @@ fn average(kp1: f64, inv_kp2: f64, xbar: f64, x: f64) -> f64 {
     (kp1 * xbar + x) * inv_kp2
 }
 
-fn finish(x: &[f64], xbar: &[f64], clamped: u64) -> ChunkOut {
-    let sum_x = lane_sum(x);
-    // The sum of the averages is only a finiteness check: one add per element.
-    let sum_avg = lane_sum(xbar);
-    let mut out = ChunkOut {
-        sum_x,
-        clamped,
-        bad: None,
-        lost: 0,
-    };
-    if !(sum_x.is_finite() && sum_avg.is_finite()) {
-        out.bad = first_non_finite(x, "demand").or_else(|| first_non_finite(xbar, "average"));
-    }
-    out
+/// The lanes of [`lane_sum`] added up, in its order.
+#[inline(always)]
+fn combine(l: [f64; 8]) -> f64 {
+    ((l[0] + l[1]) + (l[2] + l[3])) + ((l[4] + l[5]) + (l[6] + l[7]))
 }
 
 pub(crate) fn first_non_finite(v: &[f64], what: &'static str) -> Option<(usize, &'static str, f64)> {
     v.iter().position(|a| !a.is_finite()).map(|i| (i, what, v[i]))
 }
 
-/// Additive increase, shared by every algorithm: `x += alpha`.
-#[inline]
-pub(crate) fn increase<A: Param, C: Clock>(x: &mut [f64], xbar: &mut [f64], alpha: A, clock: C) -> ChunkOut {
+/// Which agents of a chunk heard a capacity event (and back off); the others increase.
+pub(crate) trait Heard: Copy {
+    fn at(self, i: usize) -> bool;
+}
+
+/// No agent of the chunk heard one: all increase.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Nobody;
+
+/// Every agent of the chunk heard one (a perfect channel on an event step): all back off.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Everyone;
+
+impl Heard for Nobody {
+    #[inline(always)]
+    fn at(self, _i: usize) -> bool {
+        false
+    }
+}
+
+impl Heard for Everyone {
+    #[inline(always)]
+    fn at(self, _i: usize) -> bool {
+        true
+    }
+}
+
+/// Each agent's own bit (a lossy or late channel).
+impl Heard for &[bool] {
+    #[inline(always)]
+    fn at(self, i: usize) -> bool {
+        self[i]
+    }
+}
+
+/// How an agent that heard a capacity event backs off: the one place the algorithms differ.
+pub(crate) trait Decrease: Copy {
+    /// The new demand of agent `i` from its demand `x`; a `lambda` the clamp into `[0, 1]`
+    /// changed is counted in `clamped`.
+    fn decrease(self, i: usize, x: f64, clamped: &mut u64) -> f64;
+}
+
+/// D-AIMD: `x *= lambda * beta + 1 - lambda` (docs/model.md section 2).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Deterministic<'a, B> {
+    /// Raw (unclamped) scaling factors of the chunk's agents.
+    pub lambda: &'a [f64],
+    pub beta: B,
+}
+
+/// S-AIMD: with probability `lambda`, `x *= beta`; `uniform[i]` in `[0, 1)` (docs/model.md
+/// section 4).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Stochastic<'a, B> {
+    /// Raw (unclamped) scaling factors of the chunk's agents.
+    pub lambda: &'a [f64],
+    pub uniform: &'a [f64],
+    pub beta: B,
+}
+
+/// Classic AIMD: `lambda = 1`, `x *= beta`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Classic<B> {
+    pub beta: B,
+}
+
+/// The rule of a chunk in which nobody backs off (never asked).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct NoDecrease;
+
+impl<B: Param> Decrease for Deterministic<'_, B> {
+    #[inline(always)]
+    fn decrease(self, i: usize, x: f64, clamped: &mut u64) -> f64 {
+        let lam = clamp_lambda(self.lambda[i], clamped);
+        (lam * self.beta.at(i) + 1.0 - lam) * x
+    }
+}
+
+impl<B: Param> Decrease for Stochastic<'_, B> {
+    #[inline(always)]
+    fn decrease(self, i: usize, x: f64, clamped: &mut u64) -> f64 {
+        let lam = clamp_lambda(self.lambda[i], clamped);
+        if self.uniform[i] < lam { self.beta.at(i) * x } else { x }
+    }
+}
+
+impl<B: Param> Decrease for Classic<B> {
+    #[inline(always)]
+    fn decrease(self, i: usize, x: f64, _clamped: &mut u64) -> f64 {
+        self.beta.at(i) * x
+    }
+}
+
+impl Decrease for NoDecrease {
+    #[inline(always)]
+    fn decrease(self, _i: usize, x: f64, _clamped: &mut u64) -> f64 {
+        x
+    }
+}
+
+/// One chunk's step, for every algorithm, channel and averaging: each present agent that
+/// heard an event backs off by `rule`, the others add `alpha`; the average moves by `clock`.
+/// The chunk's partial sums (demand, and the averages for the finiteness check) are taken in
+/// the same pass, in the lane order of [`lane_sum`], so they equal `lane_sum` of the result.
+/// Branch-free for a fixed population and a perfect channel, where `clock.active` and
+/// `heard.at` are constants.
+#[inline(always)]
+pub(crate) fn update<H: Heard, A: Param, D: Decrease, C: Clock>(
+    x: &mut [f64],
+    xbar: &mut [f64],
+    heard: H,
+    alpha: A,
+    rule: D,
+    clock: C,
+) -> ChunkOut {
     let n = x.len();
     let xbar = &mut xbar[..n];
-    for i in 0..n {
-        let xn = x[i] + alpha.at(i);
-        settle(clock, i, &mut x[i], &mut xbar[i], xn);
+    let mut clamped = 0;
+    let mut one = |i: usize, x: &mut f64, xbar: &mut f64| {
+        if clock.active(i) {
+            let xn = if heard.at(i) {
+                rule.decrease(i, *x, &mut clamped)
+            } else {
+                *x + alpha.at(i)
+            };
+            *x = xn;
+            *xbar = clock.update(i, *xbar, xn);
+        }
+    };
+    let (mut lx, mut la) = ([0.0f64; 8], [0.0f64; 8]);
+    let body = n - n % 8;
+    for (b, (x8, a8)) in x[..body]
+        .chunks_exact_mut(8)
+        .zip(xbar[..body].chunks_exact_mut(8))
+        .enumerate()
+    {
+        for k in 0..8 {
+            one(8 * b + k, &mut x8[k], &mut a8[k]);
+            lx[k] += x8[k];
+            la[k] += a8[k];
+        }
     }
-    finish(x, xbar, 0)
+    let (mut sum_x, mut sum_avg) = (combine(lx), combine(la));
+    for i in body..n {
+        one(i, &mut x[i], &mut xbar[i]);
+        sum_x += x[i];
+        sum_avg += xbar[i];
+    }
+    let mut out = ChunkOut {
+        sum_x,
+        clamped,
+        bad: None,
+        lost: 0,
+    };
+    // The sum of the averages is only a finiteness check: one add per element.
+    if !(sum_x.is_finite() && sum_avg.is_finite()) {
+        out.bad = first_non_finite(x, "demand").or_else(|| first_non_finite(xbar, "average"));
+    }
+    out
+}
+
+/// Additive increase, shared by every algorithm: `x += alpha`.
+#[inline(always)]
+pub(crate) fn increase<A: Param, C: Clock>(x: &mut [f64], xbar: &mut [f64], alpha: A, clock: C) -> ChunkOut {
+    update(x, xbar, Nobody, alpha, NoDecrease, clock)
 }
 
 /// Raw scaling factors `Gamma * grad / xbar` into `lambda` (in place over the gradients),
@@ -296,92 +432,6 @@ pub(crate) fn clamp_lambda(raw: f64, clamped: &mut u64) -> f64 {
     lam
 }
 
-/// D-AIMD decrease: `x *= lambda * beta + 1 - lambda`.
-#[inline]
-pub(crate) fn decrease_deterministic<B: Param, C: Clock>(
-    x: &mut [f64],
-    xbar: &mut [f64],
-    lambda_raw: &[f64],
-    beta: B,
-    clock: C,
-) -> ChunkOut {
-    let n = x.len();
-    let (xbar, lambda_raw) = (&mut xbar[..n], &lambda_raw[..n]);
-    let mut clamped = 0;
-    for i in 0..n {
-        if !clock.active(i) {
-            continue;
-        }
-        let lam = clamp_lambda(lambda_raw[i], &mut clamped);
-        let xn = (lam * beta.at(i) + 1.0 - lam) * x[i];
-        settle(clock, i, &mut x[i], &mut xbar[i], xn);
-    }
-    finish(x, xbar, clamped)
-}
-
-/// S-AIMD decrease: with probability `lambda`, `x *= beta`; `uniform[i]` in `[0, 1)`.
-#[inline]
-pub(crate) fn decrease_stochastic<B: Param, C: Clock>(
-    x: &mut [f64],
-    xbar: &mut [f64],
-    lambda_raw: &[f64],
-    uniform: &[f64],
-    beta: B,
-    clock: C,
-) -> ChunkOut {
-    let n = x.len();
-    let (xbar, lambda_raw, uniform) = (&mut xbar[..n], &lambda_raw[..n], &uniform[..n]);
-    let mut clamped = 0;
-    for i in 0..n {
-        if !clock.active(i) {
-            continue;
-        }
-        let lam = clamp_lambda(lambda_raw[i], &mut clamped);
-        let xn = if uniform[i] < lam { beta.at(i) * x[i] } else { x[i] };
-        settle(clock, i, &mut x[i], &mut xbar[i], xn);
-    }
-    finish(x, xbar, clamped)
-}
-
-/// A chunk whose agents did not all hear the same bit (lossy or late channel): agents with
-/// `events[i]` back off through `decrease(i, x_i)`, the others increase by `alpha`.
-#[inline]
-pub(crate) fn mixed<A: Param, C: Clock>(
-    x: &mut [f64],
-    xbar: &mut [f64],
-    events: &[bool],
-    alpha: A,
-    clock: C,
-    mut decrease: impl FnMut(usize, f64) -> f64,
-) -> ChunkOut {
-    let n = x.len();
-    let (xbar, events) = (&mut xbar[..n], &events[..n]);
-    for i in 0..n {
-        if !clock.active(i) {
-            continue;
-        }
-        let xn = if events[i] {
-            decrease(i, x[i])
-        } else {
-            x[i] + alpha.at(i)
-        };
-        settle(clock, i, &mut x[i], &mut xbar[i], xn);
-    }
-    finish(x, xbar, 0)
-}
-
-/// Classic AIMD decrease: `lambda = 1`, `x *= beta`.
-#[inline]
-pub(crate) fn decrease_classic<B: Param, C: Clock>(x: &mut [f64], xbar: &mut [f64], beta: B, clock: C) -> ChunkOut {
-    let n = x.len();
-    let xbar = &mut xbar[..n];
-    for i in 0..n {
-        let xn = beta.at(i) * x[i];
-        settle(clock, i, &mut x[i], &mut xbar[i], xn);
-    }
-    finish(x, xbar, 0)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -405,7 +455,17 @@ mod tests {
     fn clamping_counts() {
         let mut x = [1.0, 1.0, 1.0];
         let mut xb = [1.0, 1.0, 1.0];
-        let out = decrease_deterministic(&mut x, &mut xb, &[-0.5, 0.5, 2.0], 0.5, Shared::at_step(0));
+        let out = update(
+            &mut x,
+            &mut xb,
+            Everyone,
+            0.0,
+            Deterministic {
+                lambda: &[-0.5, 0.5, 2.0],
+                beta: 0.5,
+            },
+            Shared::at_step(0),
+        );
         assert_eq!(out.clamped, 2);
         assert_eq!(x, [1.0, 0.75, 0.5]);
         assert!(out.bad.is_none());
@@ -426,9 +486,69 @@ mod tests {
             xb,
             [(11.0 * 1.0 + 1.5) * (1.0 / 12.0), 0.5, (3.0 * 2.0 + 2.5) * (1.0 / 4.0)]
         );
-        let out = decrease_deterministic(&mut x, &mut xb, &[0.5, f64::NAN, 2.0], 0.5, clock);
+        let out = update(
+            &mut x,
+            &mut xb,
+            Everyone,
+            0.0,
+            Deterministic {
+                lambda: &[0.5, f64::NAN, 2.0],
+                beta: 0.5,
+            },
+            clock,
+        );
         assert_eq!(out.clamped, 1); // the absent agent's lambda is never evaluated
         assert_eq!(x[1], 0.0);
+    }
+
+    #[test]
+    fn one_update_for_every_rule() {
+        // 21 agents: two full lanes of 8 and a remainder of 5.
+        let n = 21;
+        let x0: Vec<f64> = (0..n).map(|i| 0.1 + i as f64 * 0.37).collect();
+        let lam: Vec<f64> = (0..n).map(|i| (i as f64 - 3.0) * 0.07).collect();
+        let u: Vec<f64> = (0..n).map(|i| ((i * 7) % 10) as f64 / 10.0).collect();
+        let heard: Vec<bool> = (0..n).map(|i| i % 3 != 0).collect();
+        let beta: Vec<f64> = (0..n).map(|i| 0.3 + 0.02 * i as f64).collect();
+        let clock = Shared::at_step(4);
+        let mut x = x0.clone();
+        let mut xb = vec![1.0; n];
+        let rule = Stochastic {
+            lambda: &lam,
+            uniform: &u,
+            beta: &beta[..],
+        };
+        let out = update(&mut x, &mut xb, &heard[..], 0.25, rule, clock);
+        let mut clamped = 0;
+        for i in 0..n {
+            let l = lam[i].clamp(0.0, 1.0);
+            clamped += u64::from(heard[i] && l != lam[i]);
+            let want = if !heard[i] {
+                x0[i] + 0.25
+            } else if u[i] < l {
+                beta[i] * x0[i]
+            } else {
+                x0[i]
+            };
+            assert_eq!(x[i], want, "agent {i}");
+            assert_eq!(xb[i], (5.0 * 1.0 + want) * (1.0 / 6.0), "agent {i}");
+        }
+        assert!(clamped > 0 && x.iter().zip(&x0).any(|(a, b)| a < b));
+        assert_eq!((out.sum_x, out.clamped), (lane_sum(&x), clamped));
+        let mut y = x0.clone();
+        let mut yb = vec![1.0; n];
+        let out = update(&mut y, &mut yb, Everyone, 0.0, Classic { beta: 0.5 }, clock);
+        assert!(y.iter().zip(&x0).all(|(a, b)| *a == 0.5 * b));
+        assert_eq!((out.sum_x, out.clamped), (lane_sum(&y), 0));
+        let rule = Deterministic {
+            lambda: &lam,
+            beta: 0.5,
+        };
+        let out = update(&mut y, &mut yb, Everyone, 0.0, rule, clock);
+        assert_eq!(
+            out.clamped,
+            lam.iter().filter(|l| !(0.0..=1.0).contains(*l)).count() as u64
+        );
     }
 
     #[test]
