@@ -2,7 +2,7 @@
 
 use crate::averaging::Averaging;
 use crate::channel::Channel;
-use crate::controller::ControlPolicy;
+use crate::control::ControlPolicy;
 use crate::cost::CostModel;
 use crate::error::{AimdError, Result};
 use crate::population::PopulationSchedule;

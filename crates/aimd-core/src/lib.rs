@@ -28,7 +28,6 @@ mod channel;
 mod columns;
 mod config;
 mod control;
-mod controller;
 pub mod cost;
 mod draws;
 mod engine;
@@ -50,8 +49,7 @@ pub use averaging::{Averaging, MAX_WINDOW};
 pub use channel::{Channel, ExtraDelay, Loss, MAX_EXTRA_DELAY};
 pub use columns::{Columns, ColumnsMut};
 pub use config::{Algorithm, MAX_DELAY, OptimumMethod, RunConfig};
-pub use control::{ControlUnit, SignalPath};
-pub use controller::{ControlPolicy, MAX_ADAPTIVE_THRESHOLD};
+pub use control::{ControlPolicy, ControlUnit, MAX_ADAPTIVE_THRESHOLD, SignalPath};
 pub use cost::{
     Cost, CostModel, CoupledQuadratic, CustomCost, Gradient, SeparableCost, SeparablePolynomial, Term, Tourist,
     TouristType, read_terms_csv, write_terms_csv,

@@ -29,7 +29,7 @@
 use crate::averaging::Averaging;
 use crate::channel::Channel;
 use crate::config::{Algorithm, OptimumMethod, RunConfig};
-use crate::controller::ControlPolicy;
+use crate::control::ControlPolicy;
 use crate::cost::read_terms_csv;
 use crate::error::{AimdError, Result};
 use crate::population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChurn};
@@ -933,7 +933,7 @@ gamma_norm = 0.011111111111111112
 
     #[test]
     fn control_policy_per_run_or_from_defaults_with_key_paths() {
-        use crate::controller::ControlPolicy;
+        use crate::control::ControlPolicy;
         let file = parse(&with_agents(
             "[defaults]\ncontrol = { policy = \"integral\", gain = 0.01 }\n\
              [[runs]]\nname = \"a\"\n\
