@@ -391,10 +391,13 @@ impl ColumnJob<'_> {
 
 impl Engine {
     /// A fresh run at step 0 (`x(0) = xbar(0) = 0`) of `scenario` under `config`
-    /// (validated here; `config.steps` is not used by the engine itself).
+    /// (validated here, and its state checked against the [`MemoryLimit`](crate::MemoryLimit)
+    /// in force; `config.steps` only sets the steps a random churn is drawn over).
     pub fn new(scenario: Arc<Scenario>, config: &RunConfig) -> Result<Self> {
         let (n, m) = (scenario.n_agents(), scenario.n_resources());
+        crate::footprint::check_engine(&scenario, config)?;
         config.validate(&scenario)?;
+        let population = config.population.drawn(n, config.steps)?;
         let pool = match config.threads {
             Some(t) => Some(Arc::new(
                 rayon::ThreadPoolBuilder::new()
@@ -432,15 +435,15 @@ impl Engine {
             block,
             draws: Draws::new(config.seed, m),
             pool,
-            churn: (!config.population.is_fixed()).then(|| {
+            churn: (!population.is_fixed()).then(|| {
                 let mut active = vec![true; n];
-                for &a in &config.population.absent_at_start {
+                for &a in &population.absent_at_start {
                     active[a] = false;
                 }
                 Churn {
                     active,
                     born: vec![0.0; n],
-                    changes: config.population.ordered().into_iter().map(|(_, c)| c).collect(),
+                    changes: population.ordered().into_iter().map(|(_, c)| c).collect(),
                     next: 0,
                     version: 0,
                 }

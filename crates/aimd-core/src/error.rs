@@ -76,6 +76,25 @@ pub enum AimdError {
         /// Why it matters and what to try.
         detail: String,
     },
+    /// An input asks for more memory than the limit allows (see [`MemoryLimit`](crate::MemoryLimit)).
+    #[error(
+        "{name} = {value} needs about {} ({needed} bytes) of memory, more than the limit of {} ({limit} bytes, \
+         {origin}): use a smaller value, or raise the limit (aimd-cli --max-memory, Python max_memory=)",
+        crate::memory::human(*needed),
+        crate::memory::human(u128::from(*limit))
+    )]
+    Memory {
+        /// The key (parameter path) whose value sets the size, e.g. `agents.tourist.count`.
+        name: String,
+        /// Its value.
+        value: String,
+        /// Estimated bytes needed.
+        needed: u128,
+        /// The limit in bytes.
+        limit: u64,
+        /// Where the limit came from.
+        origin: &'static str,
+    },
     /// A user-supplied (custom) cost function failed.
     #[error("custom cost function failed: {0}")]
     Callback(String),
@@ -122,12 +141,42 @@ impl AimdError {
         }
     }
 
+    /// Renames the key of a parameter or memory error (other errors pass through): front
+    /// ends and the scenario file give the core's plain names their full key paths.
+    pub fn renamed(self, f: impl Fn(&str) -> String) -> Self {
+        match self {
+            Self::InvalidParameter { name, value, expected } => Self::InvalidParameter {
+                name: f(&name),
+                value,
+                expected,
+            },
+            Self::Memory {
+                name,
+                value,
+                needed,
+                limit,
+                origin,
+            } => Self::Memory {
+                name: f(&name),
+                value,
+                needed,
+                limit,
+                origin,
+            },
+            other => other,
+        }
+    }
+
     /// True for errors caused by the input (parameters, files), as opposed to failures
     /// during a computation. Front ends map these to "bad input" exit codes / exceptions.
     pub fn is_input_error(&self) -> bool {
         matches!(
             self,
-            Self::InvalidParameter { .. } | Self::InvalidInput { .. } | Self::Io { .. } | Self::Parse { .. }
+            Self::InvalidParameter { .. }
+                | Self::InvalidInput { .. }
+                | Self::Io { .. }
+                | Self::Parse { .. }
+                | Self::Memory { .. }
         )
     }
 }

@@ -24,6 +24,7 @@
 //! ```
 
 mod averaging;
+pub mod bounded;
 mod channel;
 mod columns;
 mod config;
@@ -32,7 +33,9 @@ pub mod cost;
 mod draws;
 mod engine;
 mod error;
+mod footprint;
 mod kernel;
+pub mod memory;
 mod metrics;
 pub mod optimum;
 mod population;
@@ -56,6 +59,7 @@ pub use cost::{
 };
 pub use engine::Engine;
 pub use error::{AimdError, Result};
+pub use memory::MemoryLimit;
 pub use metrics::{Distance, GradientStats, Record};
 pub use optimum::{Optimum, SolveOptions, SolvedBy};
 pub use population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChurn, recovery_steps};

@@ -31,8 +31,10 @@ pub struct PopulationChange {
     pub kind: ChangeKind,
 }
 
-/// Who participates when: agents absent at step 0 and the scheduled changes.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+/// Who participates when: agents absent at step 0 and the scheduled changes, or a random
+/// churn that is drawn into them over the steps the run carries out (see
+/// [`PopulationSchedule::drawn`]).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct PopulationSchedule {
     /// Agents not participating at step 0 (they may join later).
     #[serde(default)]
@@ -40,18 +42,45 @@ pub struct PopulationSchedule {
     /// Joins and leaves, in any order (applied in step order, then in the order given).
     #[serde(default)]
     pub changes: Vec<PopulationChange>,
+    /// Random churn, drawn when the run starts over its `steps` (then the lists above are
+    /// empty): a `--steps` override or `steps=` argument changes what is drawn, and nothing
+    /// is drawn (or allocated) for a run that is only validated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub random: Option<RandomChurn>,
 }
 
 impl PopulationSchedule {
     /// Whether the population is fixed (no absent agents, no changes): the engine then takes
     /// its fixed-population path, which costs nothing extra.
     pub fn is_fixed(&self) -> bool {
-        self.absent_at_start.is_empty() && self.changes.is_empty()
+        self.absent_at_start.is_empty() && self.changes.is_empty() && self.random.is_none()
+    }
+
+    /// The schedule with any random churn drawn over `steps` steps for `n` agents (after a
+    /// memory check of its expected size); an explicit schedule as it is.
+    pub fn drawn(&self, n: usize, steps: u64) -> Result<std::borrow::Cow<'_, Self>> {
+        match &self.random {
+            None => Ok(std::borrow::Cow::Borrowed(self)),
+            Some(r) => Ok(std::borrow::Cow::Owned(r.schedule(n, steps)?)),
+        }
     }
 
     /// Checks indices and consistency (no join of a present agent, no leave of an absent
     /// one) for `n` agents.
     pub fn validate(&self, n: usize) -> Result<()> {
+        if let Some(random) = &self.random {
+            if !(self.absent_at_start.is_empty() && self.changes.is_empty()) {
+                return Err(AimdError::parameter(
+                    "population.random",
+                    "given with leave/join lists",
+                    "either explicit leave/join lists or random, not both",
+                ));
+            }
+            return random.validate(n);
+        }
+        if self.is_fixed() {
+            return Ok(());
+        }
         let mut present = vec![true; n];
         for (k, &a) in self.absent_at_start.iter().enumerate() {
             let name = format!("population.absent_at_start[{k}]");
@@ -122,8 +151,8 @@ impl PopulationSchedule {
     /// ```
     pub fn from_changes(changes: Vec<PopulationChange>) -> Self {
         let mut s = Self {
-            absent_at_start: Vec::new(),
             changes,
+            ..Self::default()
         };
         let mut seen = std::collections::HashSet::new();
         for (_, c) in s.ordered() {
@@ -228,6 +257,12 @@ impl RandomChurn {
         use rand::SeedableRng;
         use rand_distr::{Distribution, Exp, Poisson};
         self.validate(n)?;
+        let changes = crate::footprint::churn_changes(self, steps);
+        crate::memory::check(
+            "population.random",
+            format!("about {changes} joins and leaves over {steps} steps"),
+            changes.saturating_mul(crate::footprint::PER_CHANGE),
+        )?;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(self.seed);
         let life =
             Exp::new(1.0 / self.mean_lifetime).map_err(|e| AimdError::input("population.random", e.to_string()))?;
@@ -238,7 +273,7 @@ impl RandomChurn {
         let lifetime = |rng: &mut rand_chacha::ChaCha8Rng| -> u64 { (life.sample(rng).ceil() as u64).max(1) };
         let mut s = PopulationSchedule {
             absent_at_start: (self.initial..n).collect(),
-            changes: Vec::new(),
+            ..PopulationSchedule::default()
         };
         // (departure step, agent) of everyone present; free agents in arrival-preference order.
         let mut present: std::collections::BTreeSet<(u64, usize)> = std::collections::BTreeSet::new();
@@ -247,6 +282,17 @@ impl RandomChurn {
         }
         let mut fresh: std::collections::VecDeque<usize> = (self.initial..n).collect();
         let mut gone: std::collections::VecDeque<usize> = std::collections::VecDeque::new();
+        let Some(arrivals) = arrivals else {
+            // Departures only: the same leaves, without a pass over every step.
+            while let Some((t, agent)) = present.pop_first().filter(|&(t, _)| t <= steps) {
+                s.changes.push(PopulationChange {
+                    step: t,
+                    agent,
+                    kind: ChangeKind::Leave,
+                });
+            }
+            return Ok(s);
+        };
         for step in 1..=steps {
             while let Some(&(t, agent)) = present.first() {
                 if t > step {
@@ -260,7 +306,7 @@ impl RandomChurn {
                 });
                 gone.push_back(agent);
             }
-            let k = arrivals.as_ref().map_or(0, |p| p.sample(&mut rng) as u64);
+            let k = arrivals.sample(&mut rng) as u64;
             for _ in 0..k {
                 if present.len() >= self.cap {
                     break;
@@ -371,7 +417,7 @@ mod tests {
         );
         let s = PopulationSchedule {
             absent_at_start: vec![2, 2],
-            changes: vec![],
+            ..PopulationSchedule::default()
         };
         assert!(s.validate(5).is_err());
     }

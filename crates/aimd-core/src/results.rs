@@ -66,6 +66,9 @@ pub struct RunResult {
     pub optimum_cost: Option<f64>,
     /// Wall time of the steps and records (not of the optimum).
     pub wall_seconds: f64,
+    /// Who participated when, as carried out (a random churn as drawn for this run).
+    #[serde(default)]
+    pub population: crate::population::PopulationSchedule,
 }
 
 impl RunResult {

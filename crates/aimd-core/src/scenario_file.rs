@@ -27,6 +27,7 @@
 //! range are reported with their key path (e.g. `resources[1].beta`).
 
 use crate::averaging::Averaging;
+use crate::bounded::{max_scenario_bytes, read_text};
 use crate::channel::Channel;
 use crate::config::{Algorithm, OptimumMethod, RunConfig};
 use crate::control::ControlPolicy;
@@ -115,10 +116,8 @@ impl ScenarioFile {
     /// Reads and validates the scenario file at `path`; an agents CSV is looked up relative
     /// to the file's directory.
     pub fn from_path(path: &Path) -> Result<ScenarioFile> {
-        let text = std::fs::read_to_string(path).map_err(|source| AimdError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        // Bounded, so that a file that never ends fails fast.
+        let text = read_text(path, max_scenario_bytes())?;
         let base = match path.parent() {
             Some(p) if !p.as_os_str().is_empty() => p,
             _ => Path::new("."),
@@ -533,9 +532,9 @@ struct RawChange {
 }
 
 impl RawPopulation {
-    /// The schedule for `n` agents over `steps` steps (random churn is drawn here); errors
-    /// name their keys under `population.`.
-    pub fn schedule(&self, n: usize, steps: u64) -> Result<PopulationSchedule> {
+    /// The schedule for `n` agents (a random churn is kept as such, drawn when the run starts
+    /// over the steps it carries out); errors name their keys under `population.`.
+    pub fn schedule(&self, n: usize) -> Result<PopulationSchedule> {
         if let Some(random) = &self.random {
             if !(self.leave.is_empty() && self.join.is_empty()) {
                 return Err(AimdError::parameter(
@@ -544,7 +543,12 @@ impl RawPopulation {
                     "either explicit leave/join lists or random, not both",
                 ));
             }
-            return random.schedule(n, steps);
+            // Drawn when the run starts, over the steps it will carry out.
+            random.validate(n)?;
+            return Ok(PopulationSchedule {
+                random: Some(random.clone()),
+                ..PopulationSchedule::default()
+            });
         }
         let mut changes = Vec::new();
         for (list, kind, key) in [
@@ -621,7 +625,7 @@ fn resolve(run: &RawRun, defaults: &RawRun, prefix: &str, scenario: &Scenario) -
     }
     if let Some(population) = run.population.as_ref().or(defaults.population.as_ref()) {
         let p = path("population", run.population.is_some(), defaults.population.is_some());
-        config.population = population.schedule(n, steps).map_err(|e| {
+        config.population = population.schedule(n).map_err(|e| {
             let under_p = |name: &str| format!("{}.{}", p, name.strip_prefix("population.").unwrap_or(name));
             rename_context(rename(e, under_p), under_p)
         })?;
@@ -689,16 +693,9 @@ fn check_name(name: &str) -> std::result::Result<(), String> {
     }
 }
 
-/// Renames the parameter of an [`AimdError::InvalidParameter`] (other errors pass through).
+/// Renames the key of a parameter or memory error (other errors pass through).
 fn rename(e: AimdError, f: impl Fn(&str) -> String) -> AimdError {
-    match e {
-        AimdError::InvalidParameter { name, value, expected } => AimdError::InvalidParameter {
-            name: f(&name),
-            value,
-            expected,
-        },
-        other => other,
-    }
+    e.renamed(f)
 }
 
 /// Renames the context of an [`AimdError::InvalidInput`] (other errors pass through).
@@ -1041,8 +1038,10 @@ gamma_norm = 0.011111111111111112
         assert_eq!(churn.channel.loss, Loss::Independent { p: 0.1 });
         assert_eq!(churn.averaging, Averaging::Window { steps: 200 });
         let random = &file.runs[1].config;
-        assert_eq!(random.population.absent_at_start, (40..60).collect::<Vec<_>>());
-        assert!(!random.population.changes.is_empty());
+        assert!(random.population.changes.is_empty(), "drawn when the run starts");
+        let drawn = random.population.drawn(60, random.steps).unwrap();
+        assert_eq!(drawn.absent_at_start, (40..60).collect::<Vec<_>>());
+        assert!(!drawn.changes.is_empty());
         assert_eq!(random.channel.extra_delay, ExtraDelay::Uniform { max: 3 });
         assert_eq!(random.averaging, Averaging::Exponential { weight: 0.01 });
         let plain = parse(&with_agents("")).unwrap();

@@ -33,8 +33,11 @@ pub struct Simulation {
 }
 
 impl Simulation {
-    /// Validates `config` against `scenario`.
+    /// Validates `config` against `scenario` and checks that the run (its state, optimum,
+    /// traces and records) fits the [`MemoryLimit`](crate::MemoryLimit) in force.
     pub fn new(scenario: Arc<Scenario>, config: RunConfig) -> Result<Self> {
+        // The memory check first: validation itself allocates per agent.
+        crate::footprint::check_run(&scenario, &config)?;
         config.validate(&scenario)?;
         Ok(Self {
             scenario,
@@ -52,7 +55,17 @@ impl Simulation {
 
     /// Carries out the run.
     pub fn run(&self, observer: &mut dyn Observer) -> Result<RunResult> {
-        let mut engine = Engine::new(self.scenario.clone(), &self.config)?;
+        // A random churn is drawn here, over the steps this run carries out.
+        let population = self
+            .config
+            .population
+            .drawn(self.scenario.n_agents(), self.config.steps)?
+            .into_owned();
+        let config = RunConfig {
+            population: population.clone(),
+            ..self.config.clone()
+        };
+        let mut engine = Engine::new(self.scenario.clone(), &config)?;
         let (n, m) = (self.scenario.n_agents(), self.scenario.n_resources());
         let method = self
             .config
@@ -61,7 +74,7 @@ impl Simulation {
         let mut tracker = match (method, &self.optimum) {
             (None, _) => None,
             // A shared optimum is for the whole population: usable while everyone is present.
-            (Some(_), Some(o)) if self.config.population.absent_at_start.is_empty() => {
+            (Some(_), Some(o)) if population.absent_at_start.is_empty() => {
                 Some(OptimumTracker::new(&engine, Some(o.clone()))?)
             }
             (Some(method), _) => Some(OptimumTracker::new(&engine, solve_for_active(&engine, method)?)?),
@@ -149,6 +162,7 @@ impl Simulation {
             optimum,
             optimum_cost,
             wall_seconds,
+            population,
         })
     }
 }

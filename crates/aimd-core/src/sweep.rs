@@ -401,6 +401,7 @@ impl Sweep {
             } else {
                 scenario.clone()
             };
+            crate::footprint::check_run(&run_scenario, &config).map_err(context)?;
             config.validate(&run_scenario).map_err(context)?;
             points.push(Point {
                 scenario: run_scenario,
@@ -457,6 +458,8 @@ impl Sweep {
         };
         let done = AtomicUsize::new(0);
         let total = self.points.len();
+        // The caller's memory limit holds on the worker threads too.
+        let limit = crate::MemoryLimit::current();
         let outcomes: Vec<Option<Result<SweepRun>>> = (0..total)
             .into_par_iter()
             .map(|r| {
@@ -464,7 +467,7 @@ impl Sweep {
                     return None;
                 }
                 let p = &self.points[r];
-                let out = run_one(p, r, optimum.as_ref(), monitor);
+                let out = limit.scope(|| run_one(p, r, optimum.as_ref(), monitor));
                 let d = done.fetch_add(1, Ordering::Relaxed) + 1;
                 monitor.run_finished(d, total);
                 Some(out)

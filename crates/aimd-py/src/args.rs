@@ -6,6 +6,7 @@
 //! `OverflowError` or a `TypeError` that does not say which argument it was.
 
 use crate::errors::{param_err, type_err};
+use aimd_core::MemoryLimit;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyFloat, PyInt, PyString};
 use std::path::PathBuf;
@@ -176,4 +177,40 @@ pub fn instance<'a, 'py, T: pyo3::PyClass>(
 ) -> PyResult<&'a Bound<'py, T>> {
     v.cast::<T>()
         .map_err(|_| wrong_type(py, name, v, &format!("an {what}")))
+}
+
+/// What `max_memory=` accepts, in messages.
+const MAX_MEMORY_EXPECTED: &str =
+    "None, a number of bytes >= 1 or a size such as \"512M\" or \"8G\" (K, M, G, T: powers of 1024)";
+
+/// `max_memory=`: `None` (the memory available on the machine), an integer number of bytes
+/// or a size string (`"512M"`, `"8G"`), read by the core's [`MemoryLimit::parse`].
+pub fn max_memory(py: Python<'_>, v: Option<&Bound<'_, PyAny>>) -> PyResult<Option<MemoryLimit>> {
+    let Some(v) = v.filter(|v| !v.is_none()) else {
+        return Ok(None);
+    };
+    if v.is_instance_of::<PyString>() {
+        let text: String = v.extract()?;
+        return MemoryLimit::parse("max_memory", &text)
+            .map(Some)
+            .map_err(|e| crate::errors::to_py(py, e, None));
+    }
+    let is_int = !v.is_instance_of::<PyBool>()
+        && (v.is_instance_of::<PyInt>() || v.hasattr("__index__").unwrap_or(false))
+        && !is_numpy_bool(v);
+    if !is_int {
+        return Err(wrong_type(py, "max_memory", v, MAX_MEMORY_EXPECTED));
+    }
+    let bytes = int_in(py, v, "max_memory", 1, i128::from(u64::MAX))?;
+    Ok(Some(MemoryLimit::bytes(
+        u64::try_from(bytes).expect("checked against the u64 range"),
+    )))
+}
+
+/// Runs `f` under `limit` (`None`: the limit in force, by default the machine's available memory).
+pub fn with_limit<R>(limit: Option<MemoryLimit>, f: impl FnOnce() -> R) -> R {
+    match limit {
+        Some(l) => l.scope(f),
+        None => f(),
+    }
 }

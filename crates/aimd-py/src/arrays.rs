@@ -121,6 +121,15 @@ pub fn broadcast_float_array<'py>(
     finite: bool,
 ) -> PyResult<FloatArray> {
     let arr = as_array(py, obj, name, "iuf")?;
+    // The full array is copied (and reordered) from the broadcast view: a scalar alpha for
+    // 10^12 custom agents must fail fast, not abort.
+    let cells = aimd_core::memory::product(&shape.iter().map(|&s| s as u128).collect::<Vec<_>>());
+    aimd_core::memory::check(
+        name,
+        format!("an array of shape {}", shape_text(shape)),
+        aimd_core::memory::product(&[cells, 8, 3]),
+    )
+    .map_err(|e| crate::errors::to_py(py, e, None))?;
     let np = py.import("numpy")?;
     let wide = np.call_method1("broadcast_to", (&arr, shape.to_vec())).map_err(|_| {
         let given: Vec<usize> = arr.getattr("shape").and_then(|s| s.extract()).unwrap_or_default();

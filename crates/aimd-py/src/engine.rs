@@ -22,7 +22,9 @@ use std::sync::Arc;
 /// Args:
 ///     scenario: the ``aimd.Scenario``.
 ///     algorithm: ``"deterministic"`` (default), ``"stochastic"`` or ``"classic"``.
-///     seed, delay, threads, control: as in ``simulate``.
+///     seed, delay, threads, control, population, channel, averaging, max_memory: as in
+///         ``simulate`` (an engine whose state would not fit ``max_memory`` raises
+///         ``ScenarioError`` naming the key, the bytes needed and the limit).
 ///
 /// Example:
 ///     >>> e = aimd.Engine(aimd.Scenario.paper(seed=1), "deterministic")
@@ -63,7 +65,7 @@ impl PyEngine {
 #[pymethods]
 impl PyEngine {
     #[new]
-    #[pyo3(signature = (scenario, algorithm = None, *, seed = None, delay = None, threads = None, control = None, population = None, channel = None, averaging = None))]
+    #[pyo3(signature = (scenario, algorithm = None, *, seed = None, delay = None, threads = None, control = None, population = None, channel = None, averaging = None, max_memory = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -76,8 +78,10 @@ impl PyEngine {
         population: Option<Bound<'_, PyAny>>,
         channel: Option<Bound<'_, PyAny>>,
         averaging: Option<Bound<'_, PyAny>>,
+        max_memory: Option<Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let scenario = args::instance::<PyScenario>(py, scenario, "scenario", "aimd.Scenario")?;
+        let limit = args::max_memory(py, max_memory.as_ref())?;
         let s = scenario.get();
         let args = ConfigArgs {
             algorithm: algorithm.as_ref(),
@@ -95,7 +99,8 @@ impl PyEngine {
         let mut config = args.build(py, None, s.inner.n_agents())?;
         config.optimum = None;
         let inner = s.inner.clone();
-        let engine = guard(|| Engine::new(inner, &config).map_err(Failure::from)).map_err(|f| f.into_py(py, None))?;
+        let engine = guard(|| args::with_limit(limit, || Engine::new(inner, &config)).map_err(Failure::from))
+            .map_err(|f| f.into_py(py, None))?;
         Ok(Self {
             engine,
             custom: s.custom.clone(),

@@ -101,15 +101,16 @@ pub fn averaging(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<Averaging> {
 
 /// `population=None`, a dict as the TOML `population` key (`{"leave": [{"step": s,
 /// "agents": [...]}], "join": [...]}` or `{"random": {...}}`), or a sequence of
-/// `(step, agent, "join" | "leave")` tuples; drawn into the schedule of `n` agents over
-/// `steps` steps.
-pub fn population(py: Python<'_>, v: &Bound<'_, PyAny>, n: usize, steps: u64) -> PyResult<PopulationSchedule> {
+/// `(step, agent, "join" | "leave")` tuples, for `n` agents (a random churn is drawn when
+/// the run starts, over its steps).
+pub fn population(py: Python<'_>, v: &Bound<'_, PyAny>, n: usize) -> PyResult<PopulationSchedule> {
     if v.is_none() {
         return Ok(PopulationSchedule::default());
     }
     if v.is_instance_of::<PyDict>() {
         let spec: RawPopulation = from_dict(py, v, "population", "a dict")?;
-        return spec.schedule(n, steps).map_err(|e| to_py(py, e, None));
+        // A random churn is drawn when the run starts, over its steps (after a memory check).
+        return spec.schedule(n).map_err(|e| to_py(py, e, None));
     }
     let shape = "None, a dict {\"leave\": [...], \"join\": [...]} or {\"random\": {...}}, or a sequence of \
                  (step, agent, \"join\" | \"leave\") tuples";

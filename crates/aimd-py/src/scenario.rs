@@ -168,17 +168,25 @@ impl PyAgents {
 impl PyAgents {
     /// The paper's "tourist attraction" population (docs/model.md section 5): ``n`` agents with
     /// random separable polynomial costs over RAM, CPU and disk, drawn from ``seed``
-    /// (default 0, as ``tourist = { count = n }`` in a scenario file).
+    /// (default 0, as ``tourist = { count = n }`` in a scenario file). A population that
+    /// would not fit ``max_memory`` (bytes, or a size such as ``"512M"``; default: the memory
+    /// available on the machine) raises ``ScenarioError`` naming the bytes needed and the limit.
     ///
     /// Example:
     ///     >>> aimd.Agents.tourist(60, seed=1).n
     ///     60
     #[staticmethod]
-    #[pyo3(signature = (n, seed = None), text_signature = "(n, seed=0)")]
-    fn tourist(py: Python<'_>, n: &Bound<'_, PyAny>, seed: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+    #[pyo3(signature = (n, seed = None, *, max_memory = None), text_signature = "(n, seed=0, *, max_memory=None)")]
+    fn tourist(
+        py: Python<'_>,
+        n: &Bound<'_, PyAny>,
+        seed: Option<&Bound<'_, PyAny>>,
+        max_memory: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
         let n = args::usize_arg(py, n, "n", 1)?;
         let seed = seed.map_or(Ok(DEFAULT_SEED), |s| args::u64_arg(py, s, "seed", 0))?;
-        Agents::tourist(n, seed)
+        let limit = args::max_memory(py, max_memory)?;
+        args::with_limit(limit, || Agents::tourist(n, seed))
             .map(Self::plain)
             .map_err(|e| to_py(py, e, None))
     }
@@ -187,14 +195,17 @@ impl PyAgents {
     /// adds ``coef[k] * x[agent[k], resource[k]] ** power[k]``. ``coef >= 0``, ``power >= 1``;
     /// every (agent, resource) pair needs a strictly convex term (``coef > 0``, ``power > 1``).
     /// ``n`` and ``m`` default to one more than the largest index. ``coef`` and ``power``
-    /// may be scalars (one value for every term).
+    /// may be scalars (one value for every term). Costs for more agents or resources than fit
+    /// ``max_memory`` (bytes or a size such as ``"512M"``; default: the memory available on
+    /// the machine) raise ``ScenarioError`` naming ``n`` (or ``m``), the bytes and the limit.
     ///
     /// Example:
     ///     >>> a = aimd.Agents.from_terms([0, 1], [0, 0], [1.0, 3.0], [2.0, 2.0])
     ///     >>> a.n, a.m
     ///     (2, 1)
     #[staticmethod]
-    #[pyo3(signature = (agent, resource, coef, power, *, n = None, m = None))]
+    #[pyo3(signature = (agent, resource, coef, power, *, n = None, m = None, max_memory = None))]
+    #[allow(clippy::too_many_arguments)]
     fn from_terms(
         py: Python<'_>,
         agent: &Bound<'_, PyAny>,
@@ -203,9 +214,11 @@ impl PyAgents {
         power: &Bound<'_, PyAny>,
         n: Option<&Bound<'_, PyAny>>,
         m: Option<&Bound<'_, PyAny>>,
+        max_memory: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let n = args::opt_usize_arg(py, n, "n", 0)?;
         let m = args::opt_usize_arg(py, m, "m", 0)?;
+        let limit = args::max_memory(py, max_memory)?;
         let agent = index_array(py, agent, "agent")?;
         let resource = index_array(py, resource, "resource")?;
         let k = agent.len();
@@ -240,21 +253,25 @@ impl PyAgents {
                 power: power[i],
             })
             .collect();
-        SeparablePolynomial::from_terms(n, m, &terms)
+        args::with_limit(limit, || SeparablePolynomial::from_terms(n, m, &terms))
             .map(|c| Self::plain(Agents::separable(c)))
             .map_err(|e| to_py(py, e, None))
     }
 
     /// Separable polynomial costs from a terms CSV with header ``agent,resource,coef,power``
-    /// (the CLI's format).
+    /// (the CLI's format). Lines are at most 4096 bytes and the file at most an eighth of
+    /// ``max_memory`` (bytes or a size such as ``"512M"``; default: the memory available on
+    /// the machine), so that a file that never ends (``/dev/zero``) fails fast.
     ///
     /// Example:
     ///     >>> aimd.Agents.from_csv("agents.csv").kind  # doctest: +SKIP
     ///     'separable'
     #[staticmethod]
-    fn from_csv(py: Python<'_>, path: &Bound<'_, PyAny>) -> PyResult<Self> {
+    #[pyo3(signature = (path, *, max_memory = None))]
+    fn from_csv(py: Python<'_>, path: &Bound<'_, PyAny>, max_memory: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
         let path = args::path(py, path, "path")?;
-        aimd_core::read_terms_csv(&path)
+        let limit = args::max_memory(py, max_memory)?;
+        args::with_limit(limit, || aimd_core::read_terms_csv(&path))
             .map(|c| Self::plain(Agents::separable(c)))
             .map_err(|e| to_py(py, e, None))
     }
@@ -651,28 +668,42 @@ impl PyScenario {
     ///     >>> s = aimd.Scenario.from_toml("scenarios/paper.toml")  # doctest: +SKIP
     ///     >>> list(s.runs)                                         # doctest: +SKIP
     ///     ['d-aimd', 's-aimd']
+    ///
+    /// Sizes are checked against ``max_memory`` (bytes or a size such as ``"512M"``; default:
+    /// the memory available on the machine): agents, and each run's state, traces and records,
+    /// that would not fit raise ``ScenarioError`` naming the key, the bytes and the limit.
     #[staticmethod]
-    fn from_toml(py: Python<'_>, path: &Bound<'_, PyAny>) -> PyResult<Self> {
+    #[pyo3(signature = (path, *, max_memory = None))]
+    fn from_toml(py: Python<'_>, path: &Bound<'_, PyAny>, max_memory: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
         let path = args::path(py, path, "path")?;
-        let file = ScenarioFile::from_path(&path).map_err(|e| to_py(py, e, None))?;
+        let limit = args::max_memory(py, max_memory)?;
+        let file = args::with_limit(limit, || ScenarioFile::from_path(&path)).map_err(|e| to_py(py, e, None))?;
         Ok(Self::from_file(file))
     }
 
     /// Parses TOML scenario text; a relative agents CSV path is resolved against ``base_dir``.
+    /// ``max_memory`` as for ``from_toml``.
     ///
     /// Example:
     ///     >>> s = aimd.Scenario.from_toml_str(aimd.example_scenario())
     ///     >>> s.n_agents
     ///     60
     #[staticmethod]
-    #[pyo3(signature = (text, base_dir = None))]
-    fn from_toml_str(py: Python<'_>, text: &Bound<'_, PyAny>, base_dir: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+    #[pyo3(signature = (text, base_dir = None, *, max_memory = None))]
+    fn from_toml_str(
+        py: Python<'_>,
+        text: &Bound<'_, PyAny>,
+        base_dir: Option<&Bound<'_, PyAny>>,
+        max_memory: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
         let text = args::string(py, text, "text", "the TOML text as a str")?;
         let base = match base_dir {
             Some(b) if !b.is_none() => args::path(py, b, "base_dir")?,
             _ => PathBuf::from("."),
         };
-        let file = ScenarioFile::from_toml_str(&text, &base, "<string>").map_err(|e| to_py(py, e, None))?;
+        let limit = args::max_memory(py, max_memory)?;
+        let file = args::with_limit(limit, || ScenarioFile::from_toml_str(&text, &base, "<string>"))
+            .map_err(|e| to_py(py, e, None))?;
         Ok(Self::from_file(file))
     }
 

@@ -122,7 +122,7 @@ impl ConfigArgs<'_, '_> {
             c.threads = args::opt_usize_arg(py, Some(t), "threads", 1)?;
         }
         if let Some(p) = self.population {
-            c.population = options::population(py, p, n, c.steps)?;
+            c.population = options::population(py, p, n)?;
         }
         if let Some(v) = self.channel {
             c.channel = options::channel(py, v)?;
@@ -437,9 +437,15 @@ pub fn convert(
 ///         the run there (the result has ``complete=False``); an exception it raises stops
 ///         the run and propagates.
 ///     callback_every: the callback's interval in steps, ``>= 1``.
+///     max_memory: the memory the run may take, in bytes or as a size such as ``"512M"`` or
+///         ``"8G"`` (K, M, G, T: powers of 1024); default ``None``: the memory available on
+///         the machine. The run's state, traces and records are estimated before anything
+///         is allocated; a run that would not fit raises ``ScenarioError`` naming the key
+///         (``trace``, ``record_every``, ``agents``, ...), the bytes needed and the limit.
 ///
 /// Raises:
-///     ScenarioError: a bad argument (the message names it).
+///     ScenarioError: a bad argument (the message names it), or a run that would not fit
+///         ``max_memory``.
 ///     NumericalError: a value became NaN or infinite.
 ///     SolverError: the reference optimum failed.
 ///     CustomCostError: a Python cost function failed.
@@ -454,7 +460,7 @@ pub fn convert(
 #[pyfunction]
 #[pyo3(signature = (scenario, algorithm = None, *, steps = None, seed = None, delay = None,
     record_every = None, trace = None, threads = None, optimum = None, run = None, population = None, control = None, channel = None, averaging = None,
-    progress = None, callback = None, callback_every = None))]
+    progress = None, callback = None, callback_every = None, max_memory = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate(
     py: Python<'_>,
@@ -475,8 +481,10 @@ pub fn simulate(
     progress: Option<Bound<'_, PyAny>>,
     callback: Option<Bound<'_, PyAny>>,
     callback_every: Option<Bound<'_, PyAny>>,
+    max_memory: Option<Bound<'_, PyAny>>,
 ) -> PyResult<PyResult_> {
     let scenario = args::instance::<PyScenario>(py, scenario, "scenario", "aimd.Scenario")?.get();
+    let limit = args::max_memory(py, max_memory.as_ref())?;
     let n = scenario.inner.n_agents();
     let m = scenario.inner.n_resources();
     let base = match &run {
@@ -541,7 +549,8 @@ pub fn simulate(
         },
     }
     let steps_to_run = config.steps;
-    let mut sim = Simulation::new(scenario.inner.clone(), config).map_err(|e| to_py(py, e, None))?;
+    let mut sim =
+        args::with_limit(limit, || Simulation::new(scenario.inner.clone(), config)).map_err(|e| to_py(py, e, None))?;
     if let Some(p) = &given {
         sim = sim.with_optimum(p.get().inner.clone());
     }
@@ -554,7 +563,7 @@ pub fn simulate(
     )?;
     let result = py.detach(|| {
         guard(|| {
-            let r = sim.run(&mut observer);
+            let r = args::with_limit(limit, || sim.run(&mut observer));
             if let Some(e) = observer.take_err() {
                 return Err(Failure::Python(e));
             }

@@ -58,7 +58,8 @@ impl SeparablePolynomial {
     /// Errors: an index outside `n`/`m`, a coefficient that is negative or not finite, a
     /// power below 1 or not finite, an (agent, resource) pair without a strictly convex term
     /// (`c > 0` and `p > 1`, docs/model.md section 6), or more than
-    /// [`MAX_POWERS_PER_RESOURCE`] distinct powers in one resource.
+    /// [`MAX_POWERS_PER_RESOURCE`] distinct powers in one resource, or more agents (`n`) or
+    /// resources (`m`) than fit the [`MemoryLimit`](crate::MemoryLimit) in force.
     ///
     /// ```
     /// # use aimd_core::{SeparablePolynomial, Term};
@@ -75,6 +76,8 @@ impl SeparablePolynomial {
                 format!("need at least one agent and one resource, got n = {n}, m = {m}"),
             ));
         }
+        // Per resource: its list of powers and its slots.
+        crate::memory::check("m", m, (m as u128).saturating_mul(48))?;
         let mut powers: Vec<Vec<f64>> = vec![Vec::new(); m];
         for (k, t) in terms.iter().enumerate() {
             let name = |f: &str| format!("terms[{k}].{f}");
@@ -103,6 +106,8 @@ impl SeparablePolynomial {
                 ps.push(t.power);
             }
         }
+        let slots: usize = powers.iter().map(Vec::len).sum();
+        crate::memory::check("n", n, crate::memory::product(&[n as u128, slots as u128, 8]))?;
         let mut per_resource = Vec::with_capacity(m);
         for (j, mut ps) in powers.into_iter().enumerate() {
             if ps.len() > MAX_POWERS_PER_RESOURCE {

@@ -2,13 +2,20 @@
 //! per term, agents and resources numbered from 0.
 
 use super::polynomial::{SeparablePolynomial, Term};
+use crate::bounded::{self, Bounded, Exceeded, MAX_CSV_LINE};
 use crate::error::{AimdError, Result};
+use crate::memory::{self, MemoryLimit};
 use std::path::Path;
+
+/// Peak bytes of memory per byte of a terms CSV while it is read.
+const BYTES_PER_CSV_BYTE: u64 = 8;
 
 const HEADER: [&str; 4] = ["agent", "resource", "coef", "power"];
 
 /// Reads a terms CSV into separable polynomial costs. The number of agents and resources is
-/// one more than the largest index; an agent or resource that is skipped is an error.
+/// one more than the largest index; an agent or resource that is skipped is an error. Lines
+/// are at most [`MAX_CSV_LINE`](crate::bounded::MAX_CSV_LINE) bytes and the file at most an
+/// eighth of the [`MemoryLimit`] in force (what it takes in memory while read).
 ///
 /// ```
 /// # use aimd_core::read_terms_csv;
@@ -29,11 +36,49 @@ pub fn read_terms_csv(path: impl AsRef<Path>) -> Result<SeparablePolynomial> {
         path: path.to_path_buf(),
         source,
     })?;
-    let mut reader = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .from_reader(std::io::BufReader::new(file));
+    // A line of at least 8 bytes ("0,0,1,2\n") becomes a 32-byte term in a growing vector.
+    let max_size = MemoryLimit::current().get() / BYTES_PER_CSV_BYTE;
+    if let Ok(meta) = file.metadata() {
+        if meta.is_file() {
+            memory::check(
+                &path.display().to_string(),
+                format!("a file of {} bytes", meta.len()),
+                u128::from(meta.len()) * u128::from(BYTES_PER_CSV_BYTE),
+            )?;
+        }
+    }
+    let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(Bounded::new(
+        std::io::BufReader::new(file),
+        max_size,
+        MAX_CSV_LINE,
+    ));
     let parse_err = |line: u64, message: String| AimdError::parse(path, line, message);
-    let header = reader.headers().map_err(|e| parse_err(1, e.to_string()))?.clone();
+    // A bound crossed while reading, else the CSV error at its line.
+    let csv_err = |e: csv::Error, line: u64| -> AimdError {
+        let pos = e.position().map_or(line, |p| p.line());
+        if let csv::ErrorKind::Io(io) = e.kind() {
+            match bounded::exceeded(io) {
+                Some(Exceeded::Line { line, max }) => {
+                    return parse_err(
+                        line,
+                        format!("the line is longer than {max} bytes: expected agent,resource,coef,power"),
+                    );
+                }
+                Some(Exceeded::Size(max)) => {
+                    return AimdError::Memory {
+                        name: path.display().to_string(),
+                        value: format!("a file longer than {max} bytes"),
+                        needed: u128::from(max) * u128::from(BYTES_PER_CSV_BYTE),
+                        limit: MemoryLimit::current().get(),
+                        origin: "the memory limit in force",
+                    };
+                }
+                None => {}
+            }
+        }
+        parse_err(pos, e.to_string())
+    };
+    let header = reader.headers().map_err(|e| csv_err(e, 1))?.clone();
     if header.iter().collect::<Vec<_>>() != HEADER {
         return Err(parse_err(
             1,
@@ -46,7 +91,7 @@ pub fn read_terms_csv(path: impl AsRef<Path>) -> Result<SeparablePolynomial> {
     let mut terms = Vec::new();
     let (mut n, mut m) = (0usize, 0usize);
     for rec in reader.records() {
-        let rec = rec.map_err(|e| parse_err(e.position().map_or(0, |p| p.line()), e.to_string()))?;
+        let rec = rec.map_err(|e| csv_err(e, 0))?;
         let line = rec.position().map_or(0, |p| p.line());
         let field = |k: usize| rec.get(k).unwrap_or("");
         let index = |k: usize| -> Result<usize> {
@@ -89,7 +134,14 @@ pub fn read_terms_csv(path: impl AsRef<Path>) -> Result<SeparablePolynomial> {
     }
     SeparablePolynomial::from_terms(n, m, &terms).map_err(|e| match e {
         AimdError::InvalidInput { message, .. } => AimdError::input(path.display().to_string(), message),
-        other => other,
+        other => other.renamed(|name| match name {
+            "n" => format!("{}: agents (one more than the largest agent index)", path.display()),
+            "m" => format!(
+                "{}: resources (one more than the largest resource index)",
+                path.display()
+            ),
+            other => other.to_string(),
+        }),
     })
 }
 

@@ -5,6 +5,10 @@ use crate::error::{AimdError, Result};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+/// Peak bytes per agent while a population is drawn and turned into costs: type and
+/// coefficients, then 9 power slots of 8 bytes (rounded up).
+const BYTES_PER_AGENT: u128 = 1 + 16 + 9 * 8 + 7;
+
 /// Which of the paper's three cost types an agent drew.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum TouristType {
@@ -30,7 +34,8 @@ pub struct Tourist {
 impl Tourist {
     /// Draws `n` agents from `seed` (ChaCha8; for each agent in order: `a, b, c, d`, then the
     /// type with probability 1/3 each). The same `(n, seed)` always gives the same agents, and
-    /// the first `k` agents of a larger draw equal a draw of `k`.
+    /// the first `k` agents of a larger draw equal a draw of `k`. A population that would not
+    /// fit the [`MemoryLimit`](crate::MemoryLimit) in force is an error (`agents.count`).
     ///
     /// ```
     /// # use aimd_core::Tourist;
@@ -44,6 +49,7 @@ impl Tourist {
         if n == 0 {
             return Err(AimdError::parameter("agents.count", n, "an integer >= 1"));
         }
+        crate::memory::check("agents.count", n, (n as u128).saturating_mul(BYTES_PER_AGENT))?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut types = Vec::with_capacity(n);
         let mut coefficients = Vec::with_capacity(n);

@@ -20,6 +20,8 @@ _MethodName = Literal["auto", "clarabel", "separable"]
 _GradientFn = Callable[[_FloatArray, slice], _ArrayLike]
 _CostFn = Callable[[_FloatArray, slice], _ArrayLike]
 _Control = Union[None, Literal["fixed"], Dict[str, Union[str, float]]]
+# Bytes, or a size such as "512M" or "8G"; None: the memory available on the machine.
+_MaxMemory = Union[None, int, str]
 
 class AimdError(Exception):
     """Base class of every error raised by aimd."""
@@ -70,7 +72,7 @@ class Agents:
     """The agents' private costs and optional per-agent alpha/beta."""
 
     @staticmethod
-    def tourist(n: int, seed: int = 0) -> Agents: ...
+    def tourist(n: int, seed: int = 0, *, max_memory: _MaxMemory = None) -> Agents: ...
     @staticmethod
     def from_terms(
         agent: _ArrayLike,
@@ -80,9 +82,10 @@ class Agents:
         *,
         n: Optional[int] = None,
         m: Optional[int] = None,
+        max_memory: _MaxMemory = None,
     ) -> Agents: ...
     @staticmethod
-    def from_csv(path: _PathLike) -> Agents: ...
+    def from_csv(path: _PathLike, *, max_memory: _MaxMemory = None) -> Agents: ...
     @staticmethod
     def quadratic(Q: _ArrayLike, q: _ArrayLike) -> Agents: ...
     @staticmethod
@@ -134,9 +137,11 @@ class Scenario:
     @staticmethod
     def paper(seed: int = 0) -> Scenario: ...
     @staticmethod
-    def from_toml(path: _PathLike) -> Scenario: ...
+    def from_toml(path: _PathLike, *, max_memory: _MaxMemory = None) -> Scenario: ...
     @staticmethod
-    def from_toml_str(text: str, base_dir: Optional[_PathLike] = None) -> Scenario: ...
+    def from_toml_str(
+        text: str, base_dir: Optional[_PathLike] = None, *, max_memory: _MaxMemory = None
+    ) -> Scenario: ...
     @property
     def resources(self) -> List[Resource]: ...
     @property
@@ -246,6 +251,7 @@ class Engine:
         population: Union[None, Sequence[Tuple[int, int, Literal["join", "leave"]]], Dict[str, Any]] = None,
         channel: Optional[Dict[str, Any]] = None,
         averaging: Union[None, Literal["full"], Dict[str, Any]] = None,
+        max_memory: _MaxMemory = None,
     ) -> Engine: ...
     def step(self, k: int = 1) -> int: ...
     @property
@@ -289,6 +295,7 @@ def simulate(
     progress: Optional[bool] = None,
     callback: Optional[Callable[[int, int], Optional[bool]]] = None,
     callback_every: Optional[int] = None,
+    max_memory: _MaxMemory = None,
 ) -> SimulationResult: ...
 _SweepValue = Union[int, float, str]
 

@@ -1,0 +1,214 @@
+//! How much memory a run needs, estimated from its scenario and configuration before any of
+//! it is allocated, and checked against the [`MemoryLimit`](crate::MemoryLimit).
+//!
+//! The estimate is of the peak, by part: the engine's state (`n x m` cells times the arrays
+//! the engine keeps, the sliding-window history, the population and channel state, the
+//! feedback path), the reference optimum, the traces and the records. Traces and records
+//! are counted twice: the front ends convert them once (CSV rows, numpy arrays) while the
+//! result is alive. When the total does not fit, the error names the largest part's key.
+
+use crate::averaging::Averaging;
+use crate::config::{OptimumMethod, RunConfig};
+use crate::cost::CostModel;
+use crate::error::Result;
+use crate::memory::{self, product};
+use crate::population::RandomChurn;
+use crate::scenario::Scenario;
+
+/// Bytes per agent-resource cell of the engine: demands and averages, the result's copies of
+/// them and of the gradients at the end, and the metrics' scratch.
+const STATE_PER_CELL: u128 = 8 * (2 + 3 + 1);
+/// Extra bytes per cell for costs whose scaling factors are precomputed (not separable).
+const LAMBDA_PER_CELL: u128 = 8;
+/// Bytes per scheduled join or leave: the schedule (with the slack of a growing vector), the
+/// ordered copy the checks make and the engine's own list.
+pub(crate) const PER_CHANGE: u128 = 24 * 2 + 32 + 24;
+/// Bytes per record kept: the record itself and its rows in the timeseries conversion.
+const RECORD_FIXED: u128 = 400;
+const RECORD_PER_RESOURCE: u128 = 256;
+
+/// One part of a run's memory, with the key that sets its size.
+struct Part {
+    key: &'static str,
+    value: String,
+    bytes: u128,
+}
+
+/// Checks that the engine's state for `config` over `scenario` fits the limit in force.
+pub(crate) fn check_engine(scenario: &Scenario, config: &RunConfig) -> Result<()> {
+    check_parts(engine_parts(scenario, config))
+}
+
+/// Checks that a whole run (state, optimum, traces, records) fits the limit in force.
+pub(crate) fn check_run(scenario: &Scenario, config: &RunConfig) -> Result<()> {
+    let mut parts = engine_parts(scenario, config);
+    parts.extend(kept_parts(scenario, config));
+    check_parts(parts)
+}
+
+fn check_parts(parts: Vec<Part>) -> Result<()> {
+    let total = parts.iter().fold(0u128, |a, p| a.saturating_add(p.bytes));
+    let Some(largest) = parts.into_iter().max_by_key(|p| p.bytes) else {
+        return Ok(());
+    };
+    memory::check(largest.key, largest.value, total)
+}
+
+fn engine_parts(scenario: &Scenario, config: &RunConfig) -> Vec<Part> {
+    let (n, m) = (scenario.n_agents() as u128, scenario.n_resources() as u128);
+    let cells = product(&[n, m]);
+    let mut per_cell = STATE_PER_CELL;
+    if scenario.agents().cost().as_separable().is_none() {
+        per_cell += LAMBDA_PER_CELL;
+    }
+    // Per agent: participation and birth step, a faulty channel's delay and link state.
+    let per_agent = 9 + 9;
+    let mut parts = vec![Part {
+        key: "agents",
+        value: format!("{n} agents x {m} resources"),
+        bytes: product(&[cells, per_cell]).saturating_add(product(&[n, per_agent])),
+    }];
+    if let Averaging::Window { steps } = config.averaging {
+        parts.push(Part {
+            key: "averaging.steps",
+            value: format!("{steps} (for {n} agents x {m} resources)"),
+            bytes: product(&[cells, steps as u128 + 1, 8]),
+        });
+    }
+    let delay = config.delay as u128 + config.channel.max_extra_delay() as u128 + 1;
+    parts.push(Part {
+        key: "delay",
+        value: config.delay.to_string(),
+        bytes: product(&[delay, m + 24]),
+    });
+    let changes = match &config.population.random {
+        Some(r) => churn_changes(r, config.steps),
+        None => config.population.changes.len() as u128,
+    };
+    parts.push(Part {
+        key: if config.population.random.is_some() {
+            "population.random"
+        } else {
+            "population"
+        },
+        value: format!("about {changes} joins and leaves over {} steps", config.steps),
+        bytes: product(&[changes, PER_CHANGE]),
+    });
+    parts
+}
+
+fn kept_parts(scenario: &Scenario, config: &RunConfig) -> Vec<Part> {
+    let (n, m) = (scenario.n_agents() as u128, scenario.n_resources() as u128);
+    let steps = u128::from(config.steps);
+    let mut parts = Vec::new();
+    let traced = config.trace.len() as u128;
+    if traced > 0 {
+        parts.push(Part {
+            key: "trace",
+            value: format!("{traced} agent(s) over {steps} steps"),
+            bytes: product(&[traced, steps + 1, m, 3 * 8, 2]),
+        });
+    }
+    let records = steps / u128::from(config.record_every.max(1)) + 2;
+    parts.push(Part {
+        key: "record_every",
+        value: format!("{} over {steps} steps", config.record_every),
+        bytes: product(&[records, RECORD_FIXED + m * RECORD_PER_RESOURCE, 2]),
+    });
+    if let Some(method) = config.optimum {
+        let per_agent = match (method, scenario.agents().cost()) {
+            (OptimumMethod::Auto | OptimumMethod::Separable, CostModel::Separable(_)) => m * 8 * 4,
+            // The conic program: a block of m x m per agent, factorised.
+            _ => (m * m + m) * 8 * 20,
+        };
+        parts.push(Part {
+            key: "optimum",
+            value: format!("{method:?} for {n} agents").to_ascii_lowercase(),
+            bytes: product(&[n, per_agent]),
+        });
+    }
+    parts
+}
+
+/// The joins and leaves a random churn draws over `steps` steps, in expectation (rounded
+/// up): arrivals are at most `arrival_rate` per step, and at most `cap` agents present at a
+/// time, each staying `max(1, mean_lifetime)` steps on average, can leave per lifetime.
+pub(crate) fn churn_changes(r: &RandomChurn, steps: u64) -> u128 {
+    let steps = steps as f64;
+    let turnover = r.cap as f64 / r.mean_lifetime.max(1.0);
+    let joins = r.arrival_rate.min(turnover) * steps + r.cap as f64;
+    let changes = (r.initial as f64 + 2.0 * joins).ceil();
+    if changes >= u128::MAX as f64 {
+        u128::MAX
+    } else {
+        changes as u128
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Algorithm;
+    use crate::memory::MemoryLimit;
+    use crate::population::PopulationSchedule;
+
+    #[test]
+    fn the_error_names_the_largest_part() {
+        let s = Scenario::paper(1).unwrap();
+        let mut c = RunConfig::new(Algorithm::Deterministic, 1_000_000_000_000);
+        c.trace = vec![0];
+        c.record_every = 1_000_000_000;
+        let e = check_run(&s, &c).unwrap_err().to_string();
+        assert!(
+            e.starts_with("trace = 1 agent(s) over 1000000000000 steps needs"),
+            "{e}"
+        );
+        c.trace.clear();
+        c.record_every = 1;
+        let e = check_run(&s, &c).unwrap_err().to_string();
+        assert!(e.starts_with("record_every = 1 over 1000000000000 steps needs"), "{e}");
+        // The engine alone keeps neither.
+        assert!(check_engine(&s, &c).is_ok());
+        c.record_every = 1000;
+        c.steps = 10_000;
+        assert!(check_run(&s, &c).is_ok());
+        c.averaging = Averaging::Window { steps: 1_000_000 };
+        let e = MemoryLimit::bytes(1 << 30)
+            .scope(|| check_engine(&s, &c))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("averaging.steps = 1000000 (for 60 agents x 3 resources) needs"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn random_churn_is_estimated_over_the_steps_given() {
+        let r = RandomChurn {
+            initial: 10,
+            arrival_rate: 5.0,
+            mean_lifetime: 1.0,
+            cap: 60,
+            seed: 0,
+        };
+        assert_eq!(churn_changes(&r, 100), 10 + 2 * (500 + 60));
+        let slow = RandomChurn {
+            mean_lifetime: 600.0,
+            ..r.clone()
+        };
+        assert_eq!(churn_changes(&slow, 100), 10 + 2 * (10 + 60));
+        let s = Scenario::paper(1).unwrap();
+        let mut c = RunConfig::new(Algorithm::Deterministic, 1_000_000_000_000);
+        c.record_every = c.steps;
+        c.optimum = None;
+        c.population = PopulationSchedule {
+            random: Some(r),
+            ..PopulationSchedule::default()
+        };
+        let e = check_engine(&s, &c).unwrap_err().to_string();
+        assert!(e.starts_with("population.random = about "), "{e}");
+        c.steps = 50;
+        assert!(check_engine(&s, &c).is_ok());
+    }
+}
