@@ -92,7 +92,10 @@ fn output_directory_that_cannot_be_created() {
 fn run_keeping_too_much_in_memory_is_refused_before_running() {
     let paper = repo("scenarios/paper.toml").display().to_string();
     let e = fails(&["run", &paper, "--steps", "100000000000"], 2);
-    assert!(e.contains("GiB") && e.contains("d-aimd"), "{e}");
+    assert!(
+        e.contains("TiB") && e.contains("runs[d-aimd].record_every = 10 over 100000000000 steps"),
+        "{e}"
+    );
 }
 
 #[test]

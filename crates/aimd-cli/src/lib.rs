@@ -13,8 +13,11 @@ mod progress;
 mod sweep_cmd;
 mod table;
 
+use aimd_core::bounded;
 use aimd_core::optimum::solve;
-use aimd_core::{AimdError, NamedRun, OptimumMethod, RunResult, ScenarioFile, Simulation, example_scenario};
+use aimd_core::{
+    AimdError, MemoryLimit, NamedRun, OptimumMethod, RunResult, ScenarioFile, Simulation, example_scenario,
+};
 use clap::{Parser, Subcommand, ValueEnum};
 use progress::{Mode, Progress};
 use std::collections::HashMap;
@@ -71,16 +74,31 @@ OUTPUT, per run, in DIR/<run name>/ (DIR defaults to out/<scenario file stem>); 
   A sweep writes DIR/sweep.csv (run, the swept settings, then the timeseries columns; one row
   per run, recorded step and resource) and DIR/sweep.json (settings, runs, complete, optimum).
   Numbers read back exactly (shortest round-trip); NaN/inf are never written (empty cell or
-  null). Files are written atomically. Resources are named by their scenario name.
+  null). Resources are named by their scenario name. Each file is written to a temporary
+  .aimd-*.tmp and renamed into place; a rerun removes the old summary.json (sweep.json) first
+  and writes the new one last, so a summary describes exactly the files beside it, and a
+  directory without one holds no complete result. Leftover .aimd-*.tmp files of a run killed
+  while writing are removed by the next run into the directory.
+
+MEMORY
+  Every size taken from the input (agents, window, traces, records, random churn, CSV files)
+  is estimated before it is allocated; a run that would not fit is refused with exit status 2,
+  naming the key, the bytes needed and the limit: --max-memory SIZE (e.g. 512M, 8G), by
+  default the memory available on this machine (MemAvailable, or the cgroup's limit).
 
 PROGRESS
   On a terminal a bar; otherwise (a log, a pipe) a plain line every 5 seconds
   (AIMD_PROGRESS_INTERVAL=SECONDS to change it); nothing with --quiet.
 
+SIGNALS
+  SIGINT (Ctrl-C), SIGTERM and SIGHUP stop the run at the next step; what was computed is
+  written with \"complete\": false. A second signal exits at once without writing.
+
 EXIT STATUS
-  0 success, 1 a failure during a run (solver, non-finite values, writing), 2 bad input
-  (arguments, scenario file, agents CSV), 130 interrupted by Ctrl-C (partial results written
-  with \"complete\": false).";
+  0 success, 1 a failure during a run (solver, non-finite values, writing: a full disk, a
+  read-only directory), 2 bad input (arguments, scenario file, agents CSV, sizes beyond the
+  memory limit), 128 + the signal's number when stopped by one: 130 SIGINT, 143 SIGTERM,
+  129 SIGHUP (partial results written with \"complete\": false).";
 
 /// Distributed multi-resource allocation by AIMD: TOML scenarios in, CSV and JSON out.
 #[derive(Parser, Debug)]
@@ -131,6 +149,10 @@ enum Command {
         /// No progress and no table (`--json` still prints its document).
         #[arg(long, short)]
         quiet: bool,
+        /// Memory the run may take: bytes or a number with K, M, G, T (powers of 1024), e.g.
+        /// 512M, 8G [default: the memory available on this machine].
+        #[arg(long, value_name = "SIZE")]
+        max_memory: Option<String>,
     },
     /// Compute the reference optimum alone and print its prices per resource.
     Optimum {
@@ -150,6 +172,9 @@ enum Command {
     Validate {
         /// The scenario file (TOML), or `-` for standard input (as `init -` writes it).
         scenario: PathBuf,
+        /// Memory a run may take, as for `run` [default: the memory available on this machine].
+        #[arg(long, value_name = "SIZE")]
+        max_memory: Option<String>,
     },
     /// Write a commented example scenario (the paper's experiment) to start from.
     Init {
@@ -208,7 +233,7 @@ enum Failure {
     Input(String),
     /// A failure during a run: exit status 1.
     Run(String),
-    /// Ctrl-C: exit status 130.
+    /// Stopped by SIGINT (Ctrl-C), SIGTERM or SIGHUP: exit status 128 + the signal's number.
     Interrupted,
 }
 
@@ -233,8 +258,9 @@ pub fn install_panic_hook() {
 
 /// Runs the command line on `args` (the program name first, as in `std::env::args_os`) and
 /// returns the exit status: 0 success (also `--help` and `--version`), 1 a failure during a
-/// run, 2 bad input or bad arguments, 130 interrupted by Ctrl-C. Never panics: a panic inside
-/// a command is caught and reported as status 1. Installs a Ctrl-C handler for `run`.
+/// run, 2 bad input or bad arguments, 128 + the signal's number when stopped by SIGINT (130),
+/// SIGTERM (143) or SIGHUP (129). Never panics: a panic inside a command is caught and
+/// reported as status 1. Installs the handler of those signals for `run`.
 pub fn main_from_args<I, T>(args: I) -> u8
 where
     I: IntoIterator<Item = T>,
@@ -270,16 +296,19 @@ where
             format,
             json,
             quiet,
-        } => run(&RunArgs {
-            scenario,
-            out,
-            steps,
-            seed,
-            threads: threads.map(|t| t as usize),
-            no_optimum,
-            format,
-            json,
-            quiet,
+            max_memory,
+        } => with_limit(max_memory.as_deref(), || {
+            run(&RunArgs {
+                scenario,
+                out,
+                steps,
+                seed,
+                threads: threads.map(|t| t as usize),
+                no_optimum,
+                format,
+                json,
+                quiet,
+            })
         }),
         Command::Optimum {
             scenario,
@@ -287,7 +316,7 @@ where
             out,
             json,
         } => optimum(&scenario, method.into(), out.as_deref(), json),
-        Command::Validate { scenario } => validate(&scenario),
+        Command::Validate { scenario, max_memory } => with_limit(max_memory.as_deref(), || validate(&scenario)),
         Command::Init { file, force } => init(&file, force),
     });
     match outcome {
@@ -300,8 +329,18 @@ where
             eprintln!("error: {msg}");
             1
         }
-        Ok(Err(Failure::Interrupted)) => 130,
+        Ok(Err(Failure::Interrupted)) => progress::interrupted_status(),
         Err(_) => 1,
+    }
+}
+
+/// Runs `f` under the memory limit `--max-memory` gives (default: the machine's available memory).
+fn with_limit(max_memory: Option<&str>, f: impl FnOnce() -> Result<(), Failure>) -> Result<(), Failure> {
+    match max_memory {
+        None => f(),
+        Some(text) => MemoryLimit::parse("--max-memory", text)
+            .map_err(Failure::from_core)?
+            .scope(f),
     }
 }
 
@@ -310,8 +349,12 @@ where
 fn load(path: &Path) -> Result<ScenarioFile, Failure> {
     let parsed = if path.as_os_str() == "-" {
         let mut text = String::new();
-        std::io::Read::read_to_string(&mut std::io::stdin(), &mut text)
-            .map_err(|e| Failure::Input(format!("cannot read the scenario from standard input: {e}")))?;
+        let max = bounded::max_scenario_bytes();
+        std::io::Read::read_to_string(&mut bounded::Bounded::new(std::io::stdin(), max, usize::MAX), &mut text)
+            .map_err(|e| match bounded::exceeded(&e) {
+                Some(why) => Failure::Input(format!("standard input: {why}: expected a scenario file")),
+                None => Failure::Input(format!("cannot read the scenario from standard input: {e}")),
+            })?;
         ScenarioFile::from_toml_str(&text, Path::new("."), "<stdin>")
     } else {
         ScenarioFile::from_path(path)
@@ -362,18 +405,12 @@ fn prepare(file: &ScenarioFile, args: &RunArgs) -> Result<Vec<(NamedRun, Simulat
             if args.no_optimum {
                 c.optimum = None;
             }
-            check_memory(&run.name, &c, file.scenario.n_resources())?;
             let sim = Simulation::new(file.scenario.clone(), c.clone()).map_err(|e| {
-                let e = match e {
-                    AimdError::InvalidParameter { name, value, expected } => {
-                        let name = match name.as_str() {
-                            "steps" | "threads" | "seed" => format!("--{name}"),
-                            other => format!("runs[{}].{other}", run.name),
-                        };
-                        AimdError::InvalidParameter { name, value, expected }
-                    }
-                    other => other,
-                };
+                let e = e.renamed(|name| match name {
+                    "steps" | "threads" | "seed" => format!("--{name}"),
+                    "agents" => "agents".to_string(),
+                    other => format!("runs[{}].{other}", run.name),
+                });
                 Failure::from_core(e)
             })?;
             let run = NamedRun {
@@ -385,31 +422,8 @@ fn prepare(file: &ScenarioFile, args: &RunArgs) -> Result<Vec<(NamedRun, Simulat
         .collect()
 }
 
-/// Memory a run keeps beyond the engine's state: traces and records. A run over a billion
-/// steps with `trace = [42]` would otherwise abort on allocation instead of saying why.
-const MAX_KEPT_BYTES: f64 = 4.0 * (1u64 << 30) as f64;
-
-fn check_memory(name: &str, c: &aimd_core::RunConfig, m: usize) -> Result<(), Failure> {
-    let steps = c.steps as f64;
-    let traces = c.trace.len() as f64 * (steps + 1.0) * m as f64 * 3.0 * 8.0;
-    let records = (steps / c.record_every as f64 + 2.0) * (m as f64 * 14.0 * 8.0 + 150.0);
-    let total = traces + records;
-    if total > MAX_KEPT_BYTES {
-        return Err(Failure::Input(format!(
-            "run {name:?}: {} steps with {} traced agent(s) and a record every {} steps would keep {:.1} GiB \
-             of traces and records in memory (limit 4 GiB): trace fewer agents, raise record_every or run \
-             fewer steps",
-            c.steps,
-            c.trace.len(),
-            c.record_every,
-            total / (1u64 << 30) as f64
-        )));
-    }
-    Ok(())
-}
-
 fn run(args: &RunArgs) -> Result<(), Failure> {
-    progress::install_ctrlc();
+    progress::install_signal_handler();
     let file = load(&args.scenario)?;
     let (configs, sims): (Vec<NamedRun>, Vec<Simulation>) = prepare(&file, args)?.into_iter().unzip();
     let out_dir = match &args.out {
@@ -428,8 +442,9 @@ fn run(args: &RunArgs) -> Result<(), Failure> {
     }
     for run in &configs {
         let dir = out_dir.join(&run.name);
-        std::fs::create_dir_all(&dir)
-            .map_err(|e| Failure::Input(format!("cannot create output directory {}: {e}", dir.display())))?;
+        create_out_dir(&dir)?;
+        // What a run killed while writing left behind.
+        output::remove_stale_temporaries(&dir);
     }
     let mode = Mode::pick(args.quiet);
     let say = |msg: &str| {
@@ -547,6 +562,20 @@ fn run(args: &RunArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+/// Creates an output directory. A path that cannot be a directory (a file is in the way,
+/// an empty or invalid name) is bad input (exit status 2); a file system that refuses
+/// (read-only, full, no permission) is a failure to write the results (exit status 1).
+pub(crate) fn create_out_dir(dir: &Path) -> Result<(), Failure> {
+    use std::io::ErrorKind::*;
+    std::fs::create_dir_all(dir).map_err(|e| {
+        let msg = format!("cannot create output directory {}: {e}", dir.display());
+        match e.kind() {
+            ReadOnlyFilesystem | StorageFull | QuotaExceeded | PermissionDenied => Failure::Run(msg),
+            _ => Failure::Input(msg),
+        }
+    })
+}
+
 fn write_run(
     dir: &Path,
     scenario_path: &Path,
@@ -555,27 +584,13 @@ fn write_run(
     r: &RunResult,
     format: Format,
 ) -> std::io::Result<()> {
-    // Tables of the other format from an earlier run of the same name would be stale, as
-    // would a traces file when nothing is traced now.
-    for stale in ["traces.csv", "traces.parquet", "agents", "timeseries"]
+    // An earlier run's summary first, then its tables of either format: the new summary,
+    // written last, then describes exactly the files beside it (docs/cli.md, "Guarantees").
+    let tables: Vec<String> = ["agents", "timeseries", "traces"]
         .iter()
-        .flat_map(|name| {
-            let other = if format == Format::Csv { "parquet" } else { "csv" };
-            match name.split_once('.') {
-                Some(_) => vec![name.to_string()],
-                None => vec![format!("{name}.{other}")],
-            }
-        })
-    {
-        if stale == format!("traces.{}", format.ext()) && !r.traces.is_empty() {
-            continue;
-        }
-        match std::fs::remove_file(dir.join(&stale)) {
-            Ok(()) => {}
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-            Err(e) => return Err(e),
-        }
-    }
+        .flat_map(|t| [format!("{t}.csv"), format!("{t}.parquet")])
+        .collect();
+    output::clear_results(dir, "summary.json", &tables)?;
     let file_of = |name: &str| dir.join(format!("{name}.{}", format.ext()));
     match format {
         Format::Csv => {

@@ -24,6 +24,57 @@ pub fn num(out: &mut String, v: f64) {
     }
 }
 
+/// Prefix and suffix of the temporary files [`write_atomic`] writes (`.aimd-XXXXXX.tmp`).
+const TMP_PREFIX: &str = ".aimd-";
+const TMP_SUFFIX: &str = ".tmp";
+
+/// Removes the temporary files (`.aimd-*.tmp`) that a run killed while writing left in
+/// `dir`; returns how many. Best effort: a directory that cannot be read or a file that
+/// cannot be removed is left to the write that follows, which reports its own error.
+pub fn remove_stale_temporaries(dir: &Path) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    entries
+        .flatten()
+        .filter(|e| {
+            let name = e.file_name();
+            let name = name.to_string_lossy();
+            name.starts_with(TMP_PREFIX) && name.ends_with(TMP_SUFFIX) && e.file_type().is_ok_and(|t| t.is_file())
+        })
+        .filter(|e| std::fs::remove_file(e.path()).is_ok())
+        .count()
+}
+
+/// Clears the results of an earlier run from `dir` before a new one is written there:
+/// `summary` first (then the directory is synced, so that it never again stands beside
+/// files it does not describe), then each of `tables` that exists. The new tables are
+/// written next and the new summary last, so a summary in a results directory always
+/// describes exactly the files beside it; a directory without one holds no complete result.
+pub fn clear_results(dir: &Path, summary: &str, tables: &[String]) -> io::Result<()> {
+    let remove = |name: &str| match std::fs::remove_file(dir.join(name)) {
+        Ok(()) => Ok(true),
+        Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(false),
+        Err(e) => Err(e),
+    };
+    if remove(summary)? {
+        sync_dir(dir);
+    }
+    for t in tables {
+        remove(t)?;
+    }
+    remove_stale_temporaries(dir);
+    Ok(())
+}
+
+/// Makes the directory's entries durable (a rename or removal survives a crash); best
+/// effort, as not every platform can open a directory.
+pub fn sync_dir(dir: &Path) {
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+}
+
 /// Writes `path` through a temporary file in the same directory, renamed into place only
 /// once complete: a crash or kill never leaves a truncated file under the final name.
 pub fn write_atomic(path: &Path, write: impl FnOnce(&mut dyn Write) -> io::Result<()>) -> io::Result<()> {
@@ -32,7 +83,7 @@ pub fn write_atomic(path: &Path, write: impl FnOnce(&mut dyn Write) -> io::Resul
         _ => Path::new("."),
     };
     let mut builder = tempfile::Builder::new();
-    builder.prefix(".aimd-").suffix(".tmp");
+    builder.prefix(TMP_PREFIX).suffix(TMP_SUFFIX);
     // tempfile creates 0600 files; results are ordinary files, readable like any other.
     #[cfg(unix)]
     {
@@ -47,6 +98,7 @@ pub fn write_atomic(path: &Path, write: impl FnOnce(&mut dyn Write) -> io::Resul
     }
     tmp.as_file().sync_all()?;
     tmp.persist(path).map_err(|e| e.error)?;
+    sync_dir(dir);
     Ok(())
 }
 
@@ -360,8 +412,9 @@ impl Summary {
                 control: c.control.clone(),
                 channel: c.channel.clone(),
                 averaging: c.averaging,
-                population_changes: c.population.changes.len(),
-                absent_at_start: c.population.absent_at_start.len(),
+                // As carried out: a random churn as drawn over this run's steps.
+                population_changes: r.population.changes.len(),
+                absent_at_start: r.population.absent_at_start.len(),
             },
             agent_source: match source {
                 AgentSource::Tourist { count, seed } => SourceSummary::Tourist {

@@ -1,41 +1,104 @@
-//! Progress (a bar on a terminal, plain lines in a log) and Ctrl-C handling, as an
+//! Progress (a bar on a terminal, plain lines in a log) and the handling of Ctrl-C, SIGTERM
+//! and SIGHUP, as an
 //! [`Observer`] of a run or a [`SweepMonitor`] of a sweep.
 
 use aimd_core::{Observer, SweepMonitor};
 use indicatif::{HumanCount, ProgressBar, ProgressDrawTarget, ProgressState, ProgressStyle};
+#[cfg(unix)]
+use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
 use std::io::IsTerminal;
 use std::ops::ControlFlow;
-use std::sync::atomic::{AtomicBool, Ordering};
+#[cfg(not(unix))]
+const SIGINT: i32 = 2;
+#[cfg(not(unix))]
+const SIGHUP: i32 = 1;
+#[cfg(not(unix))]
+const SIGTERM: i32 = 15;
+use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-/// Set by the Ctrl-C handler; every observer stops its run at the next step boundary.
+/// Set by the signal handler; every observer stops its run at the next step boundary.
 pub fn interrupt_flag() -> Arc<AtomicBool> {
     static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
     FLAG.get_or_init(|| Arc::new(AtomicBool::new(false))).clone()
 }
 
-/// Installs the Ctrl-C handler: the first press asks the run to stop at a step boundary
-/// (results so far are written, marked incomplete); a second press exits at once with 130.
-pub fn install_ctrlc() {
-    let flag = interrupt_flag();
-    let result = ctrlc::set_handler(move || {
-        if flag.swap(true, Ordering::SeqCst) {
-            eprintln!("\naimd-cli: interrupted again, exiting without writing");
-            std::process::exit(130);
-        }
-        eprintln!(
-            "\naimd-cli: interrupted: stopping at the next step, writing what was computed (Ctrl-C again to quit now)"
-        );
-    });
-    if let Err(e) = result {
-        eprintln!("aimd-cli: warning: cannot install the Ctrl-C handler ({e}); Ctrl-C will not save partial results");
+/// The first signal received (0: none yet).
+static SIGNAL: AtomicI32 = AtomicI32::new(0);
+
+/// The signals that stop a run: SIGINT (Ctrl-C), SIGTERM (`kill`, a batch system's time
+/// limit) and SIGHUP (the terminal went away).
+#[cfg(unix)]
+const STOP_SIGNALS: [i32; 3] = [SIGINT, SIGTERM, SIGHUP];
+
+/// The name of a stop signal, for messages.
+fn signal_name(signal: i32) -> &'static str {
+    match signal {
+        SIGINT => "SIGINT (Ctrl-C)",
+        SIGTERM => "SIGTERM",
+        SIGHUP => "SIGHUP",
+        _ => "a signal",
     }
 }
 
-/// Whether Ctrl-C was pressed.
+/// Installs the handler of SIGINT, SIGTERM and SIGHUP (all handled alike): the first asks
+/// the run to stop at a step boundary (results so far are written, marked incomplete, and
+/// the exit status is 128 + the signal's number: 130 for SIGINT, 143 for SIGTERM); a second
+/// exits at once with that status, without writing (a results directory is then left
+/// without `summary.json`, and the next run into it removes what was half-written).
+pub fn install_signal_handler() {
+    // Once per process: a second handler thread would see every signal as a second one.
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(install);
+}
+
+fn install() {
+    #[cfg(unix)]
+    {
+        let flag = interrupt_flag();
+        match signal_hook::iterator::Signals::new(STOP_SIGNALS) {
+            Ok(mut signals) => {
+                std::thread::spawn(move || {
+                    for signal in signals.forever() {
+                        let first = SIGNAL.compare_exchange(0, signal, Ordering::SeqCst, Ordering::SeqCst);
+                        flag.store(true, Ordering::SeqCst);
+                        match first {
+                            Ok(_) => eprintln!(
+                                "\naimd-cli: {} received: stopping at the next step, writing what was computed \
+                                 (again to quit at once)",
+                                signal_name(signal)
+                            ),
+                            Err(_) => {
+                                eprintln!(
+                                    "\naimd-cli: {} received again, exiting without writing",
+                                    signal_name(signal)
+                                );
+                                std::process::exit(128 + signal);
+                            }
+                        }
+                    }
+                });
+            }
+            Err(e) => eprintln!(
+                "aimd-cli: warning: cannot install the signal handler ({e}); Ctrl-C and SIGTERM will not save \
+                 partial results"
+            ),
+        }
+    }
+}
+
+/// Whether a stop signal was received.
 pub fn interrupted() -> bool {
     interrupt_flag().load(Ordering::SeqCst)
+}
+
+/// The exit status after a stop signal: 128 + its number (130 for SIGINT, 143 for SIGTERM).
+pub fn interrupted_status() -> u8 {
+    match SIGNAL.load(Ordering::SeqCst) {
+        0 => 128 + SIGINT as u8,
+        s => u8::try_from(128 + s).unwrap_or(130),
+    }
 }
 
 /// How progress is shown.

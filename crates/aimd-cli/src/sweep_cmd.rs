@@ -10,9 +10,6 @@ use serde::Serialize;
 use std::path::Path;
 use std::sync::Arc;
 
-/// Memory the sweep's records may take (they are all kept until the table is written).
-const MAX_RECORD_BYTES: f64 = 4.0 * (1u64 << 30) as f64;
-
 /// `sweep.json`.
 #[derive(Serialize)]
 struct SweepSummary<'a> {
@@ -60,22 +57,19 @@ pub fn run_sweep(
         .map_err(|e| Failure::Run(format!("cannot start {threads} worker threads: {e}")))?;
     let sweep = spec.build(file.scenario.clone(), base).map_err(Failure::from_core)?;
     let m = file.scenario.n_resources();
-    let bytes: f64 = (0..sweep.len())
+    // The records of every run are kept until the table is written: the same memory limit
+    // as every other input-sized allocation (--max-memory).
+    let bytes: u128 = (0..sweep.len())
         .map(|r| {
             let c = sweep.config(r);
-            (c.steps as f64 / c.record_every as f64 + 2.0) * (m as f64 * 14.0 * 8.0 + 150.0)
+            let records = u128::from(c.steps / c.record_every.max(1)) + 2;
+            records.saturating_mul(m as u128 * 14 * 8 + 150).saturating_mul(2)
         })
-        .sum();
-    if bytes > MAX_RECORD_BYTES {
-        return Err(Failure::Input(format!(
-            "sweep: {} runs would keep {:.1} GiB of records in memory (limit 4 GiB): raise record_every \
-             (record_every = steps keeps one record per run) or sweep fewer runs",
-            sweep.len(),
-            bytes / (1u64 << 30) as f64
-        )));
-    }
-    std::fs::create_dir_all(out_dir)
-        .map_err(|e| Failure::Input(format!("cannot create output directory {}: {e}", out_dir.display())))?;
+        .fold(0u128, u128::saturating_add);
+    aimd_core::memory::check("sweep", format!("{} runs", sweep.len()), bytes).map_err(Failure::from_core)?;
+    crate::create_out_dir(out_dir)?;
+    // What a sweep killed while writing left behind.
+    output::remove_stale_temporaries(out_dir);
     let say = |msg: &str| {
         if !args.quiet {
             eprintln!("{msg}");
@@ -181,6 +175,9 @@ fn write_sweep(
     let table = result.table();
     let path = dir.join(table_name);
     let fail = |e: std::io::Error| Failure::Run(format!("cannot write the sweep to {}: {e}", path.display()));
+    // An earlier sweep's summary first, then its tables: the new sweep.json, written last,
+    // describes exactly the table beside it.
+    output::clear_results(dir, "sweep.json", &["sweep.csv".into(), "sweep.parquet".into()]).map_err(fail)?;
     match args.format {
         Format::Csv => output::write_atomic(&path, |w| output::write_sweep(w, &table, &result.resources)),
         Format::Parquet => output::write_atomic(&path, |w| parquet_out::write_sweep(w, &table, &result.resources)),

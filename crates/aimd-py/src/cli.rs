@@ -7,8 +7,9 @@ use std::ffi::OsString;
 use std::sync::Once;
 
 /// Runs the aimd-cli command line on `argv` (program name first) and returns its exit status
-/// (0, 1, 2 or 130). Meant for a process that runs the command line and then exits: it
-/// installs aimd-cli's panic hook and, for `run`, its Ctrl-C handler in place of Python's.
+/// (0, 1, 2, or 128 + a signal's number: 130 SIGINT, 143 SIGTERM, 129 SIGHUP). Meant for a
+/// process that runs the command line and then exits: it installs aimd-cli's panic hook and,
+/// for `run`, its handler of SIGINT, SIGTERM and SIGHUP in place of Python's.
 #[pyfunction]
 pub fn _cli_main(py: Python<'_>, argv: Vec<OsString>) -> u8 {
     static HOOK: Once = Once::new();
