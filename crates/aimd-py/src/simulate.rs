@@ -588,7 +588,11 @@ pub fn find_run(py: Python<'_>, scenario: &PyScenario, r: &Bound<'_, PyAny>) -> 
         let names: Vec<&str> = scenario.runs.iter().map(|x| x.name.as_str()).collect();
         scenario_err(
             py,
-            format!("run = {name:?} is not a run of this scenario: expected one of {names:?}"),
+            format!(
+                "run = {} is not a run of this scenario: expected one of {}",
+                args::cut(&format!("{name:?}")),
+                args::cut(&format!("{names:?}"))
+            ),
         )
     })
 }

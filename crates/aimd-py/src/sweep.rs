@@ -442,7 +442,7 @@ pub fn sweep(
                 let name: String = k
                     .extract()
                     .map_err(|_| scenario_err(py, "grid keys must be setting names (str)"))?;
-                let vals = values(py, &v, &format!("grid[{name:?}]"))?;
+                let vals = values(py, &v, &format!("grid[{}]", crate::args::cut(&format!("{name:?}"))))?;
                 axes.push((name, vals));
             }
             Sweep::grid(scenario.inner.clone(), base, axes, seeds)

@@ -90,6 +90,14 @@ INVALID = [
     ("population", {"random": {**CHURN, "cap": 70}}, "cap"),
     ("population", {"random": {**CHURN, "lifetime": 3.0}}, "lifetime"),
     ("population", {"rand": {}}, "rand"),
+    # An unknown key in every table of every option (issue 11 section 4).
+    ("channel", {"loss": {"model": "gilbert_elliott", "good_to_bad": 0.1, "bad_to_good": 0.3, "loss_good": 0.0, "loss_bad": 0.5, "p": 0.1}}, "unknown field `p`"),
+    ("channel", {"extra_delay": {"model": "uniform", "max": 2, "steps": [1]}}, "unknown field `steps`"),
+    ("channel", {"extra_delay": {"model": "per_agent", "steps": [0] * 60, "max": 1}}, "unknown field `max`"),
+    ("averaging", {"kind": "window", "steps": 5, "weight": 0.1}, "unknown field `weight`"),
+    ("averaging", {"kind": "exponential", "weight": 0.1, "steps": 5}, "unknown field `steps`"),
+    ("control", {"policy": "integral", "gain": 0.01, "min": 0.5}, "unknown field `min`"),
+    ("population", {"join": [{"step": 5, "agents": [1], "when": 3}]}, "unknown field `when`"),
 ]
 
 # Stray keys in variants without parameters (serde itself skips unknown fields of internally
