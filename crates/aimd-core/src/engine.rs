@@ -13,6 +13,7 @@ use crate::kernel::{
     lane_sum,
 };
 use crate::population::{ChangeKind, PopulationChange};
+use crate::reduce::{Combine, ExactSum, LIMBS, Shard};
 use crate::scenario::Scenario;
 use crate::window::{self, WindowState};
 use rayon::prelude::*;
@@ -73,6 +74,23 @@ pub struct Engine {
     acting: Vec<bool>,
     heard: Vec<bool>,
     partials: Vec<ChunkOut>,
+    /// The local agents are global agents `offset..offset + n` of `n_global`.
+    offset: usize,
+    n_global: usize,
+    /// Combines the partials with the other shards' (`None`: the engine runs every agent).
+    group: Option<Arc<dyn Combine>>,
+    /// This step's demand sum of every chunk, `[j * chunks + c]`: the partials the exact
+    /// reduction combines into `totals`.
+    chunk_sums: Vec<f64>,
+    sums: Vec<ExactSum>,
+    /// This step's clamped evaluations and lost bits per resource (before combining).
+    step_clamped: Vec<u64>,
+    step_lost: Vec<u64>,
+    /// The integer buffer a sharded step combines.
+    reduce_buf: Vec<i64>,
+    /// A stop asked for here, and whether any shard has asked (see [`Engine::request_stop`]).
+    stop_requested: bool,
+    stop_agreed: bool,
     /// Raw scaling factors for costs that are not separable, in blocks of `block` agents,
     /// each block column-major (empty for separable costs).
     lambda_buf: Vec<f64>,
@@ -114,6 +132,9 @@ pub(crate) struct Churn {
 
 /// Everything a chunk needs to update one resource column; shared read-only by all chunks.
 struct ColumnJob<'a> {
+    /// Global index of the engine's first agent: costs, parameters and draws are keyed by
+    /// global agent.
+    offset: usize,
     algorithm: Algorithm,
     event: bool,
     j: usize,
@@ -153,6 +174,8 @@ struct ChannelState {
     max_extra: usize,
     /// Gilbert-Elliott link state per agent (`true`: bad).
     bad: Vec<bool>,
+    /// Global index of the first agent (the draws are keyed by global agent).
+    offset: usize,
     /// Loss and link-state draws, independent of S-AIMD's (stream `m` drives the links).
     draws: Draws,
 }
@@ -178,7 +201,8 @@ impl<'a> LambdaColumn<'a> {
 }
 
 impl ChannelState {
-    fn new(channel: &Channel, n: usize, m: usize, seed: u64) -> Option<Self> {
+    /// The channel state of global agents `agents`.
+    fn new(channel: &Channel, agents: std::ops::Range<usize>, m: usize, seed: u64) -> Option<Self> {
         if channel.is_ideal() {
             return None;
         }
@@ -186,10 +210,10 @@ impl ChannelState {
         let draws = Draws::new(seed ^ 0x6A09_E667_F3BC_C908, m + 1);
         let extra = match &channel.extra_delay {
             ExtraDelay::None => Vec::new(),
-            ExtraDelay::PerAgent { steps } => steps.clone(),
+            ExtraDelay::PerAgent { steps } => steps[agents.clone()].to_vec(),
             ExtraDelay::Uniform { max } => {
-                let mut u = vec![0.0; n];
-                draws.fill_uniform(u64::MAX, m, 0, &mut u);
+                let mut u = vec![0.0; agents.len()];
+                draws.fill_uniform(u64::MAX, m, agents.start, &mut u);
                 u.iter()
                     .map(|u| ((u * (*max as f64 + 1.0)) as usize).min(*max))
                     .collect()
@@ -199,7 +223,8 @@ impl ChannelState {
             loss: channel.loss.clone(),
             max_extra: extra.iter().copied().max().unwrap_or(0),
             extra,
-            bad: vec![false; n],
+            bad: vec![false; agents.len()],
+            offset: agents.start,
             draws,
         })
     }
@@ -219,7 +244,7 @@ impl ChannelState {
         let mut u = [0.0f64; CHUNK];
         for (c, bad) in self.bad.chunks_mut(CHUNK).enumerate() {
             let u = &mut u[..bad.len()];
-            self.draws.fill_uniform(step, m, c * CHUNK, u);
+            self.draws.fill_uniform(step, m, self.offset + c * CHUNK, u);
             for (b, &u) in bad.iter_mut().zip(u.iter()) {
                 *b = if *b { u >= bad_to_good } else { u < good_to_bad };
             }
@@ -260,14 +285,15 @@ impl ColumnJob<'_> {
         let len = buf.len();
         match (self.separable, self.lambda_col) {
             (Some(sep), _) => {
-                sep.partial_column(self.j, lo..lo + len, xbar, buf);
+                let g = self.offset + lo;
+                sep.partial_column(self.j, g..g + len, xbar, buf);
                 if !lane_sum(buf).is_finite() {
                     return Err(ChunkOut {
                         bad: first_non_finite(buf, "gradient"),
                         ..ChunkOut::default()
                     });
                 }
-                kernel::scaling_factors(self.gamma_norm, xbar, buf, |i| sep.piece_ratio_at_zero(lo + i, self.j));
+                kernel::scaling_factors(self.gamma_norm, xbar, buf, |i| sep.piece_ratio_at_zero(g + i, self.j));
                 Ok(buf)
             }
             (None, Some(col)) => Ok(col.chunk(lo, len)),
@@ -284,7 +310,7 @@ impl ColumnJob<'_> {
         }
         let mut lost = 0;
         if *ch.loss != Loss::None && events.iter().any(|&e| e) {
-            ch.draws.fill_uniform(self.step, self.j, lo, u);
+            ch.draws.fill_uniform(self.step, self.j, self.offset + lo, u);
             for (i, (e, &u)) in events.iter_mut().zip(u.iter()).enumerate() {
                 let p = match *ch.loss {
                     Loss::None => 0.0,
@@ -378,7 +404,7 @@ impl ColumnJob<'_> {
         if self.algorithm == Algorithm::Deterministic {
             kernel::update(x, xbar, heard, alpha, kernel::Deterministic { lambda, beta }, clock)
         } else {
-            self.draws.fill_uniform(self.step, self.j, lo, u);
+            self.draws.fill_uniform(self.step, self.j, self.offset + lo, u);
             let rule = kernel::Stochastic {
                 lambda,
                 uniform: u,
@@ -394,10 +420,52 @@ impl Engine {
     /// (validated here, and its state checked against the [`MemoryLimit`](crate::MemoryLimit)
     /// in force; `config.steps` only sets the steps a random churn is drawn over).
     pub fn new(scenario: Arc<Scenario>, config: &RunConfig) -> Result<Self> {
-        let (n, m) = (scenario.n_agents(), scenario.n_resources());
         crate::footprint::check_engine(&scenario, config)?;
+        let n = scenario.n_agents();
+        Self::build(scenario, config, 0..n, None)
+    }
+
+    /// A fresh run of one shard of `scenario`: the global agents `shard.agents` only, their
+    /// partial sums combined with the other shards' through `shard.group` at every step.
+    /// Every shard of a run must be built from the same scenario and configuration, and
+    /// all must step together (each [`step`](Engine::step) waits for the others); the
+    /// control unit then sees the same totals on every shard, and the shards together
+    /// compute exactly the demands, averages, events and records of the whole run.
+    ///
+    /// The shard starts on a chunk boundary ([`CHUNK_AGENTS`](crate::CHUNK_AGENTS)); its
+    /// arrays ([`demand`](Engine::demand), ...) hold its own agents only. Costs with a
+    /// user-supplied gradient cannot be sharded.
+    pub fn new_shard(scenario: Arc<Scenario>, config: &RunConfig, shard: Shard) -> Result<Self> {
+        let n = scenario.n_agents();
+        let r = shard.agents.clone();
+        if r.start > r.end || r.end > n || (r.start % CHUNK != 0 && r.start != n) {
+            return Err(AimdError::input(
+                "shard.agents",
+                format!(
+                    "{}..{} is not a range of the {n} agents starting on a multiple of {CHUNK}",
+                    r.start, r.end
+                ),
+            ));
+        }
+        if matches!(scenario.agents().cost(), CostModel::Custom(_)) {
+            return Err(AimdError::input(
+                "shard",
+                "a cost with a user-supplied gradient cannot be sharded; run it in one process",
+            ));
+        }
+        Self::build(scenario, config, r, Some(shard.group))
+    }
+
+    fn build(
+        scenario: Arc<Scenario>,
+        config: &RunConfig,
+        agents: std::ops::Range<usize>,
+        group: Option<Arc<dyn Combine>>,
+    ) -> Result<Self> {
+        let (n_global, m) = (scenario.n_agents(), scenario.n_resources());
+        let (offset, n) = (agents.start, agents.len());
         config.validate(&scenario)?;
-        let population = config.population.drawn(n, config.steps)?;
+        let population = config.population.drawn(n_global, config.steps)?;
         let pool = match config.threads {
             Some(t) => Some(Arc::new(
                 rayon::ThreadPoolBuilder::new()
@@ -431,6 +499,16 @@ impl Engine {
             acting: vec![false; m],
             heard: vec![false; m],
             partials: vec![ChunkOut::default(); n.div_ceil(CHUNK)],
+            offset,
+            n_global,
+            group,
+            chunk_sums: vec![0.0; m * n.div_ceil(CHUNK)],
+            sums: vec![ExactSum::new(); m],
+            step_clamped: vec![0; m],
+            step_lost: vec![0; m],
+            reduce_buf: Vec::new(),
+            stop_requested: false,
+            stop_agreed: false,
             lambda_buf,
             block,
             draws: Draws::new(config.seed, m),
@@ -438,7 +516,9 @@ impl Engine {
             churn: (!population.is_fixed()).then(|| {
                 let mut active = vec![true; n];
                 for &a in &population.absent_at_start {
-                    active[a] = false;
+                    if agents.contains(&a) {
+                        active[a - offset] = false;
+                    }
                 }
                 Churn {
                     active,
@@ -448,7 +528,7 @@ impl Engine {
                     version: 0,
                 }
             }),
-            channel: ChannelState::new(&config.channel, n, m, config.seed),
+            channel: ChannelState::new(&config.channel, agents.clone(), m, config.seed),
             bits_lost: vec![0; m],
             averaging: config.averaging,
             window: match config.averaging {
@@ -473,6 +553,13 @@ impl Engine {
     }
 
     fn step_inner(&mut self) -> Result<()> {
+        let local = self.advance();
+        self.reduce(local)
+    }
+
+    /// The shard-local part of a step: every column moves from `x(k)` to `x(k+1)`, joins
+    /// and leaves apply, and `chunk_sums` holds the partial sums of `x(k+1)`.
+    fn advance(&mut self) -> Result<()> {
         let bits = self.control.observe(&self.totals);
         self.signal.transmit(bits);
         self.acting.copy_from_slice(self.signal.deliver());
@@ -506,12 +593,62 @@ impl Engine {
         Ok(())
     }
 
+    /// Combines the chunk partials of the step into the totals the control unit observes
+    /// next: exactly, so the totals do not depend on how agents are split into chunks,
+    /// threads or shards. A sharded engine also learns here whether any shard failed.
+    fn reduce(&mut self, local: Result<()>) -> Result<()> {
+        let (m, chunks) = (self.m, self.partials.len());
+        let Some(group) = self.group.clone() else {
+            local?;
+            for j in 0..m {
+                let s = &mut self.sums[j];
+                s.clear();
+                s.add_all(&self.chunk_sums[j * chunks..(j + 1) * chunks]);
+                self.totals[j] = s.value();
+                self.clamped[j] += self.step_clamped[j];
+                self.bits_lost[j] += self.step_lost[j];
+            }
+            return Ok(());
+        };
+        let buf = &mut self.reduce_buf;
+        buf.clear();
+        for j in 0..m {
+            let s = &mut self.sums[j];
+            s.clear();
+            if local.is_ok() {
+                s.add_all(&self.chunk_sums[j * chunks..(j + 1) * chunks]);
+            }
+            buf.extend_from_slice(s.limbs());
+        }
+        buf.extend(self.step_clamped.iter().chain(&self.step_lost).map(|&c| c as i64));
+        buf.push(i64::from(self.stop_requested));
+        buf.push(i64::from(local.is_err()));
+        group.sum_i64(buf);
+        self.stop_agreed = buf[buf.len() - 2] > 0;
+        if buf[buf.len() - 1] > 0 {
+            local?;
+            return Err(AimdError::input(
+                "shard",
+                format!("another shard failed at step {}; its error ends the run", self.k),
+            ));
+        }
+        for j in 0..m {
+            let limbs: &[i64; LIMBS] = buf[j * LIMBS..(j + 1) * LIMBS].try_into().expect("LIMBS per resource");
+            self.totals[j] = ExactSum::from_limbs(limbs).value();
+            self.clamped[j] += buf[m * LIMBS + j] as u64;
+            self.bits_lost[j] += buf[m * LIMBS + m + j] as u64;
+        }
+        Ok(())
+    }
+
     fn column_pass(&mut self, j: usize) -> Result<()> {
         let n = self.n;
         let scenario = &*self.scenario;
         let res = &scenario.resources()[j];
         let agents = scenario.agents();
+        let (ng, lo) = (self.n_global, self.offset);
         let job = ColumnJob {
+            offset: lo,
             algorithm: self.algorithm,
             event: self.acting[j],
             j,
@@ -521,8 +658,8 @@ impl Engine {
             alpha: res.alpha,
             beta: res.beta,
             gamma_norm: res.gamma_norm,
-            alpha_col: agents.alpha().map(|a| &a[j * n..(j + 1) * n]),
-            beta_col: agents.beta().map(|b| &b[j * n..(j + 1) * n]),
+            alpha_col: agents.alpha().map(|a| &a[j * ng + lo..j * ng + lo + n]),
+            beta_col: agents.beta().map(|b| &b[j * ng + lo..j * ng + lo + n]),
             separable: agents.cost().as_separable(),
             lambda_col: (!self.lambda_buf.is_empty()).then_some(LambdaColumn {
                 buf: &self.lambda_buf,
@@ -563,26 +700,24 @@ impl Engine {
                 *out = job.chunk(c, x, a);
             }
         }
-        let mut total = 0.0;
-        let mut clamped = 0;
-        let mut lost = 0;
+        let chunks = self.partials.len();
+        let (mut clamped, mut lost) = (0, 0);
         for (c, p) in self.partials.iter().enumerate() {
             if let Some((off, quantity, value)) = p.bad {
                 return Err(AimdError::NonFinite {
                     quantity,
                     value,
                     step: self.k + 1,
-                    agent: c * CHUNK + off,
+                    agent: self.offset + c * CHUNK + off,
                     resource: j,
                 });
             }
-            total += p.sum_x;
+            self.chunk_sums[j * chunks + c] = p.sum_x;
             clamped += p.clamped;
             lost += p.lost;
         }
-        self.bits_lost[j] += lost;
-        self.totals[j] = total;
-        self.clamped[j] += clamped;
+        self.step_clamped[j] = clamped;
+        self.step_lost[j] = lost;
         Ok(())
     }
 
@@ -640,12 +775,17 @@ impl Engine {
     /// zero with a fresh average.
     #[inline]
     fn apply_population_changes(&mut self) {
-        let (n, k) = (self.n, self.k);
+        let (n, k, offset) = (self.n, self.k, self.offset);
         let Some(ch) = self.churn.as_mut() else { return };
         let mut changed = false;
         while let Some(c) = ch.changes.get(ch.next).copied().filter(|c| c.step == k) {
             ch.next += 1;
-            let i = c.agent;
+            // Every shard sees every change (the population version is global) and applies
+            // those of its own agents.
+            changed = true;
+            let Some(i) = c.agent.checked_sub(offset).filter(|&i| i < n) else {
+                continue;
+            };
             match c.kind {
                 ChangeKind::Leave => ch.active[i] = false,
                 ChangeKind::Join => {
@@ -663,13 +803,16 @@ impl Engine {
             for j in 0..self.m {
                 self.demand[j * n + i] = 0.0;
             }
-            changed = true;
         }
         if changed {
             ch.version += 1;
-            // The same chunked sums the kernels produce, so totals stay bit-reproducible.
-            for j in 0..self.m {
-                self.totals[j] = self.demand[j * n..(j + 1) * n].chunks(CHUNK).map(lane_sum).sum();
+            // The same chunk sums the kernels produce, for the exact reduction of the step.
+            for (s, x) in self
+                .chunk_sums
+                .iter_mut()
+                .zip(self.demand.chunks(n.max(1)).flat_map(|col| col.chunks(CHUNK)))
+            {
+                *s = lane_sum(x);
             }
         }
     }
@@ -687,7 +830,7 @@ impl Engine {
     /// Scaling factors for costs whose gradient couples resources: all gradients at
     /// `xbar(k)` must be taken before any column moves on to `k+1`.
     fn precompute_lambda(&mut self) -> Result<()> {
-        let (n, m, block) = (self.n, self.m, self.block);
+        let (n, m, block, offset) = (self.n, self.m, self.block, self.offset);
         let scenario = &*self.scenario;
         let cost = scenario.agents().cost();
         let avg = Columns::new(&self.average, n);
@@ -697,13 +840,14 @@ impl Engine {
             let lo = b * block;
             let rows = buf.len() / m;
             let x = avg.block(lo..lo + rows);
-            cost.gradient_block(lo..lo + rows, x, ColumnsMut::new(buf, rows))?;
+            let g = offset + lo;
+            cost.gradient_block(g..g + rows, x, ColumnsMut::new(buf, rows))?;
             if let Some(pos) = buf.iter().position(|g| !g.is_finite()) {
                 return Err(AimdError::NonFinite {
                     quantity: "gradient",
                     value: buf[pos],
                     step: step + 1,
-                    agent: lo + pos % rows,
+                    agent: g + pos % rows,
                     resource: pos / rows,
                 });
             }
@@ -711,7 +855,7 @@ impl Engine {
                 if heard[j] {
                     let col = &mut buf[j * rows..(j + 1) * rows];
                     kernel::scaling_factors(r.gamma_norm, x.column(j), col, |i| {
-                        cost.gradient_ratio_at_zero(lo + i, j, x.block(i..i + 1))
+                        cost.gradient_ratio_at_zero(g + i, j, x.block(i..i + 1))
                     });
                 }
             }
@@ -745,12 +889,12 @@ impl Engine {
         self.algorithm
     }
 
-    /// Current demands `x(k)`, column-major `n x m`.
+    /// Current demands `x(k)`, column-major `n x m` (a shard: its own agents only).
     pub fn demand(&self) -> &[f64] {
         &self.demand
     }
 
-    /// Current running averages `xbar(k)`, column-major `n x m`.
+    /// Current running averages `xbar(k)`, column-major `n x m` (a shard: its own agents only).
     pub fn average(&self) -> &[f64] {
         &self.average
     }
@@ -795,16 +939,48 @@ impl Engine {
 
     /// Gradients at the current averages, `grad_j f_i(xbar_i(k))`, column-major `n x m`.
     pub fn gradient_at_average(&self) -> Result<Vec<f64>> {
-        crate::metrics::gradient_matrix(self.scenario.agents().cost(), &self.average, self.n, self.block)
+        let cost = self.scenario.agents().cost();
+        crate::metrics::gradient_matrix(cost, &self.average, self.offset..self.offset + self.n, self.block)
     }
 
-    /// Gradient of agent `i` at its current average, into `out` (`m` values).
+    /// Gradient of (global) agent `i` at its current average, into `out` (`m` values).
     pub fn agent_gradient(&self, i: usize, out: &mut [f64]) -> Result<()> {
-        let x = Columns::new(&self.average, self.n).block(i..i + 1);
+        let Some(local) = i.checked_sub(self.offset).filter(|&l| l < self.n) else {
+            return Err(AimdError::input(
+                "agent",
+                format!("{i} is not one of this engine's agents {:?}", self.agents()),
+            ));
+        };
+        let x = Columns::new(&self.average, self.n).block(local..local + 1);
         self.scenario
             .agents()
             .cost()
             .gradient_block(i..i + 1, x, ColumnsMut::new(out, 1))
+    }
+
+    /// Asks to stop the run (an interruption): a shard passes the request to the others
+    /// with its next step, after which [`stop_agreed`](Engine::stop_agreed) is true on
+    /// every shard; an engine that is not sharded agrees at once.
+    pub fn request_stop(&mut self) {
+        self.stop_requested = true;
+        if self.group.is_none() {
+            self.stop_agreed = true;
+        }
+    }
+
+    /// Whether a stop was requested here or, for a shard, by any shard by the last step.
+    pub fn stop_agreed(&self) -> bool {
+        self.stop_agreed
+    }
+
+    /// The global agents this engine runs: all of them, or its shard's.
+    pub fn agents(&self) -> std::ops::Range<usize> {
+        self.offset..self.offset + self.n
+    }
+
+    /// The group combining this shard's partials with the other shards' (`None`: not sharded).
+    pub(crate) fn group(&self) -> Option<&dyn Combine> {
+        self.group.as_deref()
     }
 
     pub(crate) fn block_size(&self) -> usize {

@@ -1,12 +1,15 @@
 //! What is measured at a recorded step: consensus of derivatives, social costs and the
-//! distance to the reference optimum. Reductions run over fixed blocks of agents and are
-//! combined in block order, so the numbers do not depend on the thread count.
+//! distance to the reference optimum. Reductions run over fixed blocks of agents whose
+//! partials are combined exactly ([`ExactSum`]), so the numbers depend neither on the thread
+//! count nor on how the agents are split into shards.
 
 use crate::columns::{Columns, ColumnsMut};
 use crate::cost::{Cost, CostModel, Gradient};
 use crate::error::{AimdError, Result};
+use crate::reduce::{Combine, ExactSum, LIMBS};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::ops::Range;
 
 /// Summary of `grad_j f_i(xbar_i)` across agents for one resource.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -104,7 +107,8 @@ impl Moments {
         s
     }
 
-    /// Chan et al.'s pairwise combination.
+    /// Chan et al.'s pairwise combination (the record combines blocks exactly instead).
+    #[cfg(test)]
     fn merge(self, o: Self) -> Self {
         if o.count == 0.0 {
             return self;
@@ -149,6 +153,8 @@ impl Moments {
 
 struct BlockMetrics {
     grad: Vec<Moments>,
+    /// Per resource, the plain sum of the block's derivatives (for the exact mean).
+    grad_sum: Vec<f64>,
     sum_avg: Vec<f64>,
     cost_avg: f64,
     cost_dem: f64,
@@ -160,15 +166,20 @@ struct BlockMetrics {
 /// Inputs of a record pass.
 pub(crate) struct RecordInput<'a> {
     pub cost: &'a CostModel,
+    /// The agents of `demand`/`average` are global agents `offset..offset + n`.
+    pub offset: usize,
     pub n: usize,
     pub m: usize,
     pub block: usize,
     pub step: u64,
     pub demand: &'a [f64],
     pub average: &'a [f64],
+    /// The optimum of the same agents (`n x m`) and the optimal social cost of all agents.
     pub optimum: Option<(&'a [f64], f64)>,
     /// Who participates (`None`: everyone); absent agents are left out of every metric.
     pub active: Option<&'a [bool]>,
+    /// Combines the partials with the other shards' (`None`: not sharded).
+    pub group: Option<&'a dyn Combine>,
 }
 
 fn non_finite(quantity: &'static str, value: f64, step: u64, agent: usize, resource: usize) -> AimdError {
@@ -181,28 +192,35 @@ fn non_finite(quantity: &'static str, value: f64, step: u64, agent: usize, resou
     }
 }
 
+fn masked_sum(v: &[f64], on: impl Fn(usize) -> bool) -> f64 {
+    v.iter().enumerate().filter(|&(i, _)| on(i)).map(|(_, v)| v).sum()
+}
+
 fn block_metrics(inp: &RecordInput<'_>, b: usize) -> Result<BlockMetrics> {
     let (n, m) = (inp.n, inp.m);
     let lo = b * inp.block;
     let hi = (lo + inp.block).min(n);
     let rows = hi - lo;
+    let global = inp.offset + lo..inp.offset + hi;
     let avg = Columns::new(inp.average, n).block(lo..hi);
     let dem = Columns::new(inp.demand, n).block(lo..hi);
     let mut g = vec![0.0; rows * m];
-    inp.cost.gradient_block(lo..hi, avg, ColumnsMut::new(&mut g, rows))?;
+    inp.cost
+        .gradient_block(global.clone(), avg, ColumnsMut::new(&mut g, rows))?;
     let active = inp.active.map(|a| &a[lo..hi]);
     let on = |i: usize| active.is_none_or(|a| a[i]);
     let mut c = vec![0.0; rows];
-    inp.cost.cost_block(lo..hi, avg, &mut c)?;
-    let cost_avg: f64 = c.iter().enumerate().filter(|&(i, _)| on(i)).map(|(_, v)| v).sum();
+    inp.cost.cost_block(global.clone(), avg, &mut c)?;
+    let cost_avg = masked_sum(&c, on);
     if !cost_avg.is_finite() {
         let i = c.iter().position(|v| !v.is_finite()).unwrap_or(0);
-        return Err(non_finite("cost", c[i], inp.step, lo + i, 0));
+        return Err(non_finite("cost", c[i], inp.step, global.start + i, 0));
     }
-    inp.cost.cost_block(lo..hi, dem, &mut c)?;
-    let cost_dem: f64 = c.iter().enumerate().filter(|&(i, _)| on(i)).map(|(_, v)| v).sum();
+    inp.cost.cost_block(global.clone(), dem, &mut c)?;
+    let cost_dem = masked_sum(&c, on);
     let mut out = BlockMetrics {
         grad: Vec::with_capacity(m),
+        grad_sum: Vec::with_capacity(m),
         sum_avg: Vec::with_capacity(m),
         cost_avg,
         cost_dem,
@@ -213,17 +231,11 @@ fn block_metrics(inp: &RecordInput<'_>, b: usize) -> Result<BlockMetrics> {
     for j in 0..m {
         let gj = &g[j * rows..(j + 1) * rows];
         if let Some(i) = gj.iter().position(|v| !v.is_finite()) {
-            return Err(non_finite("gradient", gj[i], inp.step, lo + i, j));
+            return Err(non_finite("gradient", gj[i], inp.step, global.start + i, j));
         }
         out.grad.push(Moments::of_masked(gj, active));
-        out.sum_avg.push(
-            avg.column(j)
-                .iter()
-                .enumerate()
-                .filter(|&(i, _)| on(i))
-                .map(|(_, v)| v)
-                .sum(),
-        );
+        out.grad_sum.push(masked_sum(gj, on));
+        out.sum_avg.push(masked_sum(avg.column(j), on));
         if let Some((xs, _)) = inp.optimum {
             let xs = Columns::new(xs, n).block(lo..hi).column(j);
             for (i, (a, s)) in avg.column(j).iter().zip(xs).enumerate() {
@@ -240,7 +252,113 @@ fn block_metrics(inp: &RecordInput<'_>, b: usize) -> Result<BlockMetrics> {
     Ok(out)
 }
 
+/// The exactly combined sums of a record (stage 1): per resource the sums of averages,
+/// derivatives, distances and optimum demands, then the two social costs.
+struct RecordSums {
+    m: usize,
+    sums: Vec<ExactSum>,
+    count: u64,
+    /// Per resource: largest derivative, minus the smallest, largest distance.
+    maxima: Vec<f64>,
+}
+
+impl RecordSums {
+    const PER_RESOURCE: usize = 4;
+
+    fn of(parts: &[BlockMetrics], m: usize) -> Self {
+        let mut sums = vec![ExactSum::new(); Self::PER_RESOURCE * m + 2];
+        let mut maxima = vec![f64::NEG_INFINITY; 3 * m];
+        let mut count = 0;
+        for p in parts {
+            for j in 0..m {
+                let s = &mut sums[Self::PER_RESOURCE * j..Self::PER_RESOURCE * (j + 1)];
+                s[0].add(p.sum_avg[j]);
+                s[1].add(p.grad_sum[j]);
+                s[2].add(p.abs_dist[j]);
+                s[3].add(p.sum_opt[j]);
+                maxima[3 * j] = maxima[3 * j].max(p.grad[j].max);
+                maxima[3 * j + 1] = maxima[3 * j + 1].max(-p.grad[j].min);
+                maxima[3 * j + 2] = maxima[3 * j + 2].max(p.max_abs[j]);
+            }
+            sums[Self::PER_RESOURCE * m].add(p.cost_avg);
+            sums[Self::PER_RESOURCE * m + 1].add(p.cost_dem);
+            count += p.grad.first().map_or(0, |g| g.count as u64);
+        }
+        Self { m, sums, count, maxima }
+    }
+
+    fn get(&self, j: usize, what: usize) -> f64 {
+        self.sums[Self::PER_RESOURCE * j + what].value()
+    }
+
+    fn costs(&self) -> (f64, f64) {
+        let at = Self::PER_RESOURCE * self.m;
+        (self.sums[at].value(), self.sums[at + 1].value())
+    }
+
+    /// Combines with the other shards (`failed`: this shard's pass failed). Returns whether
+    /// any shard failed.
+    fn combine(&mut self, group: &dyn Combine, failed: bool) -> bool {
+        let mut buf = Vec::with_capacity(self.sums.len() * LIMBS + 2);
+        for s in &mut self.sums {
+            buf.extend_from_slice(s.limbs());
+        }
+        buf.push(self.count as i64);
+        buf.push(i64::from(failed));
+        group.sum_i64(&mut buf);
+        for (k, s) in self.sums.iter_mut().enumerate() {
+            *s = ExactSum::from_limbs(buf[k * LIMBS..(k + 1) * LIMBS].try_into().expect("LIMBS"));
+        }
+        self.count = buf[buf.len() - 2] as u64;
+        group.max_f64(&mut self.maxima);
+        buf[buf.len() - 1] > 0
+    }
+}
+
+/// Sums `f` over the blocks exactly (and over the shards, when sharded).
+fn exact_sum_over(parts: &[BlockMetrics], group: Option<&dyn Combine>, f: impl Fn(&BlockMetrics) -> f64) -> f64 {
+    let mut s = ExactSum::new();
+    for p in parts {
+        s.add(f(p));
+    }
+    if let Some(g) = group {
+        let mut buf = s.limbs().to_vec();
+        g.sum_i64(&mut buf);
+        s = ExactSum::from_limbs(buf[..].try_into().expect("LIMBS"));
+    }
+    s.value()
+}
+
+fn gradient_stats(parts: &[BlockMetrics], sums: &RecordSums, j: usize, group: Option<&dyn Combine>) -> GradientStats {
+    let count = sums.count as f64;
+    if sums.count == 0 {
+        return Moments::EMPTY.stats();
+    }
+    let mean = sums.get(j, 1) / count;
+    // Chan et al.'s combination, with the exact global mean: each block adds its own
+    // squared deviations and its offset from the mean, summed exactly.
+    let m2 = exact_sum_over(parts, group, |p| {
+        let g = p.grad[j];
+        if g.count == 0.0 {
+            return 0.0;
+        }
+        let d = g.mean - mean;
+        g.m2 + g.count * d * d
+    });
+    Moments {
+        count,
+        mean,
+        m2,
+        min: -sums.maxima[3 * j + 1],
+        max: sums.maxima[3 * j],
+    }
+    .stats()
+}
+
 /// Runs the record pass (the caller provides the thread pool context).
+///
+/// Every metric is combined from the partials of fixed blocks of agents exactly (sums) or
+/// by min/max, so it does not depend on threads or on how agents are split into shards.
 pub(crate) fn record(
     inp: &RecordInput<'_>,
     total_demand: &[f64],
@@ -249,43 +367,40 @@ pub(crate) fn record(
     threshold: &[f64],
 ) -> Result<Record> {
     let blocks = inp.n.div_ceil(inp.block);
-    let parts: Vec<BlockMetrics> = if inp.cost.is_thread_safe() && blocks > 1 {
-        (0..blocks)
-            .into_par_iter()
-            .map(|b| block_metrics(inp, b))
-            .collect::<Result<_>>()?
+    let parts: Result<Vec<BlockMetrics>> = if inp.cost.is_thread_safe() && blocks > 1 {
+        (0..blocks).into_par_iter().map(|b| block_metrics(inp, b)).collect()
     } else {
-        (0..blocks).map(|b| block_metrics(inp, b)).collect::<Result<_>>()?
+        (0..blocks).map(|b| block_metrics(inp, b)).collect()
     };
     let m = inp.m;
-    let mut grad = vec![Moments::EMPTY; m];
-    let mut sum_avg = vec![0.0; m];
-    let (mut cost_avg, mut cost_dem) = (0.0, 0.0);
-    let mut abs = vec![0.0; m];
-    let mut max_abs = vec![0.0f64; m];
-    let mut sum_opt = vec![0.0; m];
-    for p in &parts {
-        for j in 0..m {
-            grad[j] = grad[j].merge(p.grad[j]);
-            sum_avg[j] += p.sum_avg[j];
-            abs[j] += p.abs_dist[j];
-            max_abs[j] = max_abs[j].max(p.max_abs[j]);
-            sum_opt[j] += p.sum_opt[j];
+    let (parts, local) = match parts {
+        Ok(p) => (p, Ok(())),
+        Err(e) => (Vec::new(), Err(e)),
+    };
+    let mut sums = RecordSums::of(&parts, m);
+    if let Some(group) = inp.group {
+        if sums.combine(group, local.is_err()) {
+            local?;
+            return Err(AimdError::input(
+                "shard",
+                format!("another shard failed recording step {}", inp.step),
+            ));
         }
-        cost_avg += p.cost_avg;
-        cost_dem += p.cost_dem;
     }
+    local?;
+    let gradient = (0..m).map(|j| gradient_stats(&parts, &sums, j, inp.group)).collect();
+    let (cost_avg, cost_dem) = sums.costs();
     let distance = inp.optimum.map(|(_, opt_cost)| Distance {
-        mean_rel: abs.iter().zip(&sum_opt).map(|(a, s)| a / s).collect(),
-        max_abs,
+        mean_rel: (0..m).map(|j| sums.get(j, 2) / sums.get(j, 3)).collect(),
+        max_abs: (0..m).map(|j| sums.maxima[3 * j + 2].max(0.0)).collect(),
         cost_ratio: cost_avg / opt_cost,
     });
     Ok(Record {
         step: inp.step,
         total_demand: total_demand.to_vec(),
         events: events.to_vec(),
-        sum_average: sum_avg,
-        gradient: grad.into_iter().map(Moments::stats).collect(),
+        sum_average: (0..m).map(|j| sums.get(j, 0)).collect(),
+        gradient,
         lambda_clamped: clamped.to_vec(),
         threshold: threshold.to_vec(),
         cost_average: cost_avg,
@@ -294,14 +409,17 @@ pub(crate) fn record(
     })
 }
 
-/// `sum_i f_i(x_i)` with the fixed block reduction.
-pub(crate) fn social_cost(cost: &CostModel, x: &[f64], n: usize, block: usize) -> Result<f64> {
+/// `sum_i f_i(x_i)` over the global agents `agents` (`x` is theirs, `n x m`), from fixed
+/// blocks combined exactly.
+pub(crate) fn social_cost(cost: &CostModel, x: &[f64], agents: Range<usize>, block: usize) -> Result<f64> {
+    let n = agents.len();
     let blocks = n.div_ceil(block);
     let one = |b: usize| -> Result<f64> {
         let lo = b * block;
         let hi = (lo + block).min(n);
         let mut c = vec![0.0; hi - lo];
-        cost.cost_block(lo..hi, Columns::new(x, n).block(lo..hi), &mut c)?;
+        let g = agents.start + lo..agents.start + hi;
+        cost.cost_block(g, Columns::new(x, n).block(lo..hi), &mut c)?;
         Ok(c.iter().sum())
     };
     let parts: Vec<f64> = if cost.is_thread_safe() && blocks > 1 {
@@ -309,12 +427,15 @@ pub(crate) fn social_cost(cost: &CostModel, x: &[f64], n: usize, block: usize) -
     } else {
         (0..blocks).map(one).collect::<Result<_>>()?
     };
-    Ok(parts.iter().sum())
+    let mut s = ExactSum::new();
+    s.add_all(&parts);
+    Ok(s.value())
 }
 
-/// Gradients of all agents at `x`, column-major.
-pub(crate) fn gradient_matrix(cost: &CostModel, x: &[f64], n: usize, block: usize) -> Result<Vec<f64>> {
+/// Gradients of the global agents `agents` at `x` (theirs, `n x m`), column-major.
+pub(crate) fn gradient_matrix(cost: &CostModel, x: &[f64], agents: Range<usize>, block: usize) -> Result<Vec<f64>> {
     let m = cost.n_resources();
+    let n = agents.len();
     let mut out = vec![0.0; n * m];
     let mut buf = vec![0.0; block.min(n) * m];
     let mut lo = 0;
@@ -322,7 +443,8 @@ pub(crate) fn gradient_matrix(cost: &CostModel, x: &[f64], n: usize, block: usiz
         let hi = (lo + block).min(n);
         let rows = hi - lo;
         let b = &mut buf[..rows * m];
-        cost.gradient_block(lo..hi, Columns::new(x, n).block(lo..hi), ColumnsMut::new(b, rows))?;
+        let g = agents.start + lo..agents.start + hi;
+        cost.gradient_block(g, Columns::new(x, n).block(lo..hi), ColumnsMut::new(b, rows))?;
         for j in 0..m {
             out[j * n + lo..j * n + hi].copy_from_slice(&b[j * rows..(j + 1) * rows]);
         }

@@ -5,6 +5,7 @@ use crate::engine::Engine;
 use crate::error::Result;
 use crate::metrics::{self, Record, RecordInput};
 use crate::optimum::{self, Optimum};
+use crate::reduce::Shard;
 use crate::results::{RunResult, Trace};
 use crate::scenario::Scenario;
 use std::ops::ControlFlow;
@@ -30,6 +31,7 @@ pub struct Simulation {
     scenario: Arc<Scenario>,
     config: RunConfig,
     optimum: Option<Arc<Optimum>>,
+    shard: Option<Shard>,
 }
 
 impl Simulation {
@@ -43,7 +45,19 @@ impl Simulation {
             scenario,
             config,
             optimum: None,
+            shard: None,
         })
+    }
+
+    /// Runs one shard of the population ([`Engine::new_shard`]): every shard of the run
+    /// must run the same simulation, each with its own shard. Records, events and counters
+    /// are those of the whole run on every shard; the result's `demand`, `average` and
+    /// `gradient` hold the shard's agents only (column-major over them) and its traces
+    /// those of the traced agents it owns. An interruption is agreed between the shards
+    /// at the next step, so all stop at the same step.
+    pub fn with_shard(mut self, shard: Shard) -> Self {
+        self.shard = Some(shard);
+        self
     }
 
     /// Uses an optimum computed earlier (several runs over the same agents share one),
@@ -65,8 +79,12 @@ impl Simulation {
             population: population.clone(),
             ..self.config.clone()
         };
-        let mut engine = Engine::new(self.scenario.clone(), &config)?;
+        let mut engine = match &self.shard {
+            None => Engine::new(self.scenario.clone(), &config)?,
+            Some(shard) => Engine::new_shard(self.scenario.clone(), &config, shard.clone())?,
+        };
         let (n, m) = (self.scenario.n_agents(), self.scenario.n_resources());
+        let own = engine.agents();
         let method = self
             .config
             .optimum
@@ -77,7 +95,10 @@ impl Simulation {
             (Some(_), Some(o)) if population.absent_at_start.is_empty() => {
                 Some(OptimumTracker::new(&engine, Some(o.clone()))?)
             }
-            (Some(method), _) => Some(OptimumTracker::new(&engine, solve_for_active(&engine, method)?)?),
+            (Some(method), _) => Some(OptimumTracker::new(
+                &engine,
+                solve_for_active(&engine, &config, method)?,
+            )?),
         };
         let steps = self.config.steps;
         let every = self.config.record_every;
@@ -86,6 +107,7 @@ impl Simulation {
             .config
             .trace
             .iter()
+            .filter(|a| own.contains(a))
             .map(|&agent| {
                 let cap = (steps as usize + 1).saturating_mul(m);
                 Trace {
@@ -99,12 +121,13 @@ impl Simulation {
         let mut records = Vec::with_capacity((steps / every) as usize + 2);
         let mut grad = vec![0.0; m];
         let take_traces = |engine: &Engine, traces: &mut [Trace], grad: &mut [f64]| -> Result<()> {
+            let (lo, len) = (engine.agents().start, engine.agents().len());
             for t in traces.iter_mut() {
                 let i = t.agent;
                 engine.agent_gradient(i, grad)?;
                 for j in 0..m {
-                    t.demand.push(engine.demand()[j * n + i]);
-                    t.average.push(engine.average()[j * n + i]);
+                    t.demand.push(engine.demand()[j * len + i - lo]);
+                    t.average.push(engine.average()[j * len + i - lo]);
                 }
                 t.gradient.extend_from_slice(grad);
             }
@@ -117,16 +140,19 @@ impl Simulation {
             let k = engine.current_step();
             take_traces(&engine, &mut traces, &mut grad)?;
             if k % every == 0 || k == steps {
-                records.push(record_tracked(&engine, tracker.as_mut(), method)?);
+                records.push(record_tracked(&engine, &config, tracker.as_mut(), method)?);
             }
             if k < steps && observer.on_step(k, steps).is_break() {
+                engine.request_stop();
+            }
+            if k < steps && engine.stop_agreed() {
                 complete = false;
                 break;
             }
         }
         let k = engine.current_step();
         if records.last().map(|r| r.step) != Some(k) && k > 0 {
-            records.push(record_tracked(&engine, tracker.as_mut(), method)?);
+            records.push(record_tracked(&engine, &config, tracker.as_mut(), method)?);
         }
         let (optimum, optimum_cost) = match tracker {
             Some(OptimumTracker {
@@ -180,9 +206,8 @@ impl OptimumTracker {
     fn new(engine: &Engine, optimum: Option<Arc<Optimum>>) -> Result<Self> {
         let s = engine.scenario();
         let cost = match &optimum {
-            Some(o) => {
-                engine.in_pool(|| metrics::social_cost(s.agents().cost(), &o.x, s.n_agents(), engine.block_size()))?
-            }
+            Some(o) => engine
+                .in_pool(|| metrics::social_cost(s.agents().cost(), &o.x, 0..s.n_agents(), engine.block_size()))?,
             None => 0.0,
         };
         Ok(Self {
@@ -193,11 +218,29 @@ impl OptimumTracker {
     }
 }
 
+/// Who participates at step `k` of a run of `n` agents under `config`'s schedule (`None`:
+/// the population is fixed): the schedule replayed, so every shard knows it for all agents.
+fn active_at(config: &RunConfig, n: usize, k: u64) -> Option<Vec<bool>> {
+    let p = &config.population;
+    if p.is_fixed() {
+        return None;
+    }
+    let mut active = vec![true; n];
+    for &a in &p.absent_at_start {
+        active[a] = false;
+    }
+    for (_, c) in p.ordered().into_iter().take_while(|(_, c)| c.step <= k) {
+        active[c.agent] = c.kind == crate::population::ChangeKind::Join;
+    }
+    Some(active)
+}
+
 /// The optimum for the agents participating now, as an `n x m` matrix (0 for absent
-/// agents); `None` when nobody participates.
-fn solve_for_active(engine: &Engine, method: OptimumMethod) -> Result<Option<Arc<Optimum>>> {
+/// agents); `None` when nobody participates. Every shard solves it for all agents (the
+/// same bits everywhere).
+fn solve_for_active(engine: &Engine, config: &RunConfig, method: OptimumMethod) -> Result<Option<Arc<Optimum>>> {
     let scenario = engine.scenario();
-    let Some(active) = engine.active() else {
+    let Some(active) = active_at(config, scenario.n_agents(), engine.current_step()) else {
         return Ok(Some(Arc::new(optimum::solve(scenario, method)?)));
     };
     let who: Vec<usize> = (0..active.len()).filter(|&i| active[i]).collect();
@@ -217,6 +260,7 @@ fn solve_for_active(engine: &Engine, method: OptimumMethod) -> Result<Option<Arc
 
 fn record_tracked(
     engine: &Engine,
+    config: &RunConfig,
     tracker: Option<&mut OptimumTracker>,
     method: Option<OptimumMethod>,
 ) -> Result<Record> {
@@ -224,7 +268,7 @@ fn record_tracked(
         return record(engine, None, None);
     };
     if t.version != engine.population_version() {
-        *t = OptimumTracker::new(engine, solve_for_active(engine, method.unwrap_or_default())?)?;
+        *t = OptimumTracker::new(engine, solve_for_active(engine, config, method.unwrap_or_default())?)?;
     }
     match &t.optimum {
         Some(o) => record(engine, Some(o), Some(t.cost)),
@@ -233,18 +277,38 @@ fn record_tracked(
 }
 
 /// The metrics of the engine's current state.
+///
+/// `optimum` is the optimum of the whole population (all `n` agents) and `optimum_cost`
+/// its social cost. A sharded engine ([`Engine::new_shard`]) must be recorded on every
+/// shard at the same step: the shards' partials are combined, and each gets the record of
+/// the whole population.
 pub fn record(engine: &Engine, optimum: Option<&Optimum>, optimum_cost: Option<f64>) -> Result<Record> {
     let scenario = engine.scenario();
+    let (n_all, agents) = (scenario.n_agents(), engine.agents());
+    // The optimum of this engine's own agents, column-major like its state.
+    let own: Option<std::borrow::Cow<'_, [f64]>> = optimum.map(|o| {
+        if agents.len() == n_all {
+            o.x.as_slice().into()
+        } else {
+            o.x.chunks(n_all.max(1))
+                .flat_map(|col| &col[agents.clone()])
+                .copied()
+                .collect::<Vec<f64>>()
+                .into()
+        }
+    });
     let inp = RecordInput {
         cost: scenario.agents().cost(),
-        n: scenario.n_agents(),
+        offset: agents.start,
+        n: agents.len(),
         m: scenario.n_resources(),
         block: engine.block_size(),
         step: engine.current_step(),
         demand: engine.demand(),
         average: engine.average(),
-        optimum: optimum.zip(optimum_cost).map(|(o, c)| (o.x.as_slice(), c)),
+        optimum: own.as_deref().zip(optimum_cost),
         active: engine.active(),
+        group: engine.group(),
     };
     engine.in_pool(|| {
         metrics::record(

@@ -87,7 +87,7 @@ pub fn kkt_report_with(scenario: &Scenario, optimum: &Optimum, relative_threshol
         ));
     }
     let cost = scenario.agents().cost();
-    let grad = metrics::gradient_matrix(cost, &optimum.x, n, 4096)?;
+    let grad = metrics::gradient_matrix(cost, &optimum.x, 0..n, 4096)?;
     let caps = scenario.capacities();
     let mut r = KktReport {
         capacity: 0.0,

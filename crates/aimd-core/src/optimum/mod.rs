@@ -189,7 +189,7 @@ pub fn solve_with(scenario: &Scenario, method: OptimumMethod, options: &SolveOpt
             (s.x, s.prices, s.iterations, SolvedBy::Clarabel, s.warning)
         }
     };
-    let objective = metrics::social_cost(cost, &x, scenario.n_agents(), 4096)?;
+    let objective = metrics::social_cost(cost, &x, 0..scenario.n_agents(), 4096)?;
     if !objective.is_finite() {
         return Err(AimdError::Solver {
             method: by.name(),

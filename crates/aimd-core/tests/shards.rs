@@ -1,0 +1,298 @@
+//! A run split into shards (contiguous ranges of agents on chunk boundaries, each its own
+//! engine, their partial sums combined exactly at every step) gives bit for bit the
+//! demands, averages, events, counters and records of the same run in one engine: with
+//! 1, 2, 3 and 5 shards, for every algorithm, with churn, a lossy and late channel,
+//! forgetting averages, the integral controller and a cost that couples resources.
+
+use aimd_core::{
+    Agents, Algorithm, Averaging, Channel, ControlPolicy, CostModel, CoupledQuadratic, Engine, ExactSum, ExtraDelay,
+    Loss, PopulationSchedule, Record, Resource, RunConfig, Scenario, Shard, ThreadGroup, record, shard_ranges,
+};
+use std::sync::Arc;
+
+/// What a run leaves behind, in global agent order.
+#[derive(Debug, PartialEq)]
+struct Outcome {
+    demand: Vec<u64>,
+    average: Vec<u64>,
+    totals: Vec<Vec<u64>>,
+    events: Vec<u64>,
+    bits_lost: Vec<u64>,
+    clamped: Vec<u64>,
+    thresholds: Vec<u64>,
+    records: Vec<String>,
+}
+
+fn bits(v: &[f64]) -> Vec<u64> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+/// Records compared through their bits (Debug prints every digit of an f64).
+fn show(r: &Record) -> String {
+    format!("{r:?}")
+}
+
+/// The splits the issue asks for: 1 (through the group), 2, 3 and 5 shards.
+const ALL: [usize; 4] = [1, 2, 3, 5];
+const STEPS: u64 = 40;
+const EVERY: u64 = 20;
+
+fn drive(engine: &mut Engine) -> (Vec<Vec<u64>>, Vec<String>) {
+    let mut totals = Vec::new();
+    let mut records = Vec::new();
+    for k in 1..=STEPS {
+        engine.step().unwrap();
+        totals.push(bits(engine.total_demand()));
+        if k % EVERY == 0 {
+            records.push(show(&record(engine, None, None).unwrap()));
+        }
+    }
+    (totals, records)
+}
+
+fn whole(s: &Arc<Scenario>, c: &RunConfig) -> Outcome {
+    let mut e = Engine::new(s.clone(), c).unwrap();
+    let (totals, records) = drive(&mut e);
+    Outcome {
+        demand: bits(e.demand()),
+        average: bits(e.average()),
+        totals,
+        events: e.events().to_vec(),
+        bits_lost: e.bits_lost().to_vec(),
+        clamped: e.lambda_clamped().to_vec(),
+        thresholds: bits(e.thresholds()),
+        records,
+    }
+}
+
+fn split(s: &Arc<Scenario>, c: &RunConfig, parts: usize) -> Outcome {
+    let (n, m) = (s.n_agents(), s.n_resources());
+    let group = ThreadGroup::new(parts);
+    let ranges = shard_ranges(n, parts);
+    let shards: Vec<(Engine, Vec<Vec<u64>>, Vec<String>)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = ranges
+            .iter()
+            .map(|r| {
+                let shard = Shard {
+                    agents: r.clone(),
+                    group: group.clone(),
+                };
+                scope.spawn(move || {
+                    let mut e = Engine::new_shard(s.clone(), c, shard).unwrap();
+                    let (totals, records) = drive(&mut e);
+                    (e, totals, records)
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let (first, totals, records) = &shards[0];
+    for (e, t, r) in &shards[1..] {
+        // Every shard sees the same totals, counters and records.
+        assert_eq!(t, totals);
+        assert_eq!(r, records);
+        assert_eq!(e.events(), first.events());
+        assert_eq!(e.bits_lost(), first.bits_lost());
+        assert_eq!(e.lambda_clamped(), first.lambda_clamped());
+    }
+    let gather = |get: fn(&Engine) -> &[f64]| {
+        let mut out = vec![0.0; n * m];
+        for (e, _, _) in &shards {
+            let r = e.agents();
+            let local = get(e);
+            for j in 0..m {
+                out[j * n + r.start..j * n + r.end].copy_from_slice(&local[j * r.len()..(j + 1) * r.len()]);
+            }
+        }
+        bits(&out)
+    };
+    Outcome {
+        demand: gather(Engine::demand),
+        average: gather(Engine::average),
+        totals: totals.clone(),
+        events: first.events().to_vec(),
+        bits_lost: first.bits_lost().to_vec(),
+        clamped: first.lambda_clamped().to_vec(),
+        thresholds: bits(first.thresholds()),
+        records: records.clone(),
+    }
+}
+
+/// The whole run against the run split into each of `splits` shards.
+fn check(s: &Arc<Scenario>, c: &RunConfig, what: &str, splits: &[usize]) {
+    let want = whole(s, c);
+    assert!(want.events.iter().any(|&e| e > 0), "{what}: the run has events");
+    for &parts in splits {
+        let got = split(s, c, parts);
+        assert!(got == want, "{what}: {parts} shards differ from the whole run");
+    }
+}
+
+/// 9,000 agents: five chunks, so five shards of one chunk each, and shards of unequal size.
+fn scenario() -> Arc<Scenario> {
+    Arc::new(Scenario::paper_scaled(9_000, 4).unwrap())
+}
+
+fn config(algorithm: Algorithm) -> RunConfig {
+    let mut c = RunConfig::new(algorithm, STEPS);
+    c.optimum = None;
+    c.seed = 21;
+    c.delay = 1;
+    c
+}
+
+#[test]
+fn every_algorithm_splits_exactly() {
+    let s = scenario();
+    check(&s, &config(Algorithm::Deterministic), "D-AIMD", &ALL);
+    // Fewer splits for the others: a debug build is slow.
+    for algorithm in [Algorithm::Stochastic, Algorithm::Classic] {
+        check(&s, &config(algorithm), &format!("{algorithm}"), &[2, 5]);
+    }
+}
+
+#[test]
+fn churn_lossy_late_channel_and_forgetting_averages_split_exactly() {
+    let s = scenario();
+    let mut c = config(Algorithm::Stochastic);
+    c.population = PopulationSchedule::default()
+        .leave_at(10, (0..9_000).step_by(7))
+        .join_at(20, [2047, 2048, 4100, 8999])
+        .leave_at(25, (6000..6100).filter(|i| i % 7 != 0));
+    c.channel = Channel {
+        loss: Loss::GilbertElliott {
+            good_to_bad: 0.05,
+            bad_to_good: 0.3,
+            loss_good: 0.02,
+            loss_bad: 0.5,
+        },
+        extra_delay: ExtraDelay::Uniform { max: 3 },
+    };
+    c.averaging = Averaging::Window { steps: 7 };
+    check(
+        &s,
+        &c,
+        "S-AIMD, churn, Gilbert-Elliott loss, uniform extra delays, window",
+        &ALL,
+    );
+    let mut c = config(Algorithm::Deterministic);
+    c.control = ControlPolicy::integral(0.05);
+    c.averaging = Averaging::Exponential { weight: 0.2 };
+    c.channel = Channel {
+        loss: Loss::Independent { p: 0.2 },
+        extra_delay: ExtraDelay::PerAgent {
+            steps: (0..9_000).map(|i| i % 4).collect(),
+        },
+    };
+    check(
+        &s,
+        &c,
+        "integral controller, independent loss, per-agent delays, exponential",
+        &[3],
+    );
+}
+
+#[test]
+fn coupled_costs_split_exactly() {
+    let (n, m) = (5_000, 2);
+    let q: Vec<f64> = (0..n)
+        .flat_map(|i| [2.0 + (i % 5) as f64, 0.5, 0.5, 1.0 + (i % 3) as f64])
+        .collect();
+    let lin: Vec<f64> = (0..n * m).map(|k| 0.1 * (k % 7) as f64).collect();
+    let f = CoupledQuadratic::new(n, m, q, lin).unwrap();
+    let resources = (0..m)
+        .map(|j| Resource::new(format!("r{j}"), 40.0 * (j + 1) as f64, 0.01, 0.5, 0.1))
+        .collect::<Result<Vec<_>, _>>()
+        .unwrap();
+    let s = Arc::new(Scenario::new(resources, Agents::new(CostModel::Quadratic(Arc::new(f)))).unwrap());
+    check(&s, &config(Algorithm::Deterministic), "coupled quadratic, D-AIMD", &ALL);
+}
+
+/// The totals are the exact sums of the chunk sums, correctly rounded; not the old
+/// left-to-right float sum, which depends on where the chunks start.
+#[test]
+fn totals_are_the_exact_sum_of_the_chunk_sums() {
+    let s = scenario();
+    let mut e = Engine::new(s.clone(), &config(Algorithm::Deterministic)).unwrap();
+    for _ in 0..30 {
+        e.step().unwrap();
+    }
+    let n = s.n_agents();
+    for j in 0..s.n_resources() {
+        let col = &e.demand()[j * n..(j + 1) * n];
+        let mut exact = ExactSum::new();
+        for chunk in col.chunks(aimd_core::CHUNK_AGENTS) {
+            // The kernels' lane sum: eight lanes, then the remainder.
+            let mut lanes = [0.0f64; 8];
+            let mut it = chunk.chunks_exact(8);
+            for c in &mut it {
+                for k in 0..8 {
+                    lanes[k] += c[k];
+                }
+            }
+            let mut t =
+                ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3])) + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]));
+            for &r in it.remainder() {
+                t += r;
+            }
+            exact.add(t);
+        }
+        assert_eq!(e.total_demand()[j].to_bits(), exact.value().to_bits(), "resource {j}");
+    }
+}
+
+#[test]
+fn a_failing_shard_stops_every_shard() {
+    let n = 3 * aimd_core::CHUNK_AGENTS;
+    let s0 = Scenario::paper_scaled(n, 1).unwrap();
+    // The last agent (in the last shard) grows past f64::MAX at step 2: x(1) = 1e308.
+    let mut alpha: Vec<f64> = (0..n).flat_map(|_| s0.resources().iter().map(|r| r.alpha)).collect();
+    alpha[(n - 1) * 3] = 1e308; // agent-major: agent n-1, resource 0
+    let agents = s0.agents().clone().with_alpha(alpha).unwrap();
+    let s = Arc::new(Scenario::new(s0.resources().to_vec(), agents).unwrap());
+    let c = config(Algorithm::Deterministic);
+    let group = ThreadGroup::new(3);
+    let errors: Vec<String> = std::thread::scope(|scope| {
+        let hs: Vec<_> = shard_ranges(n, 3)
+            .into_iter()
+            .map(|r| {
+                let shard = Shard {
+                    agents: r,
+                    group: group.clone(),
+                };
+                let (s, c) = (&s, &c);
+                scope.spawn(move || {
+                    let mut e = Engine::new_shard(s.clone(), c, shard).unwrap();
+                    (0..10)
+                        .find_map(|_| e.step().err())
+                        .map(|e| e.to_string())
+                        .unwrap_or_default()
+                })
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let want = format!("non-finite demand (inf) at step 2, agent {}, resource 0", n - 1);
+    assert!(errors[2].contains(&want), "{}", errors[2]);
+    for e in &errors[..2] {
+        assert!(e.contains("another shard failed at step 2"), "{e}");
+    }
+}
+
+#[test]
+fn bad_shards_are_refused() {
+    let s = scenario();
+    let c = config(Algorithm::Deterministic);
+    for r in [1..100, 0..9_001, 2048..9_001] {
+        let e = Engine::new_shard(
+            s.clone(),
+            &c,
+            Shard {
+                agents: r,
+                group: ThreadGroup::new(1),
+            },
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("shard.agents"), "{e}");
+    }
+}
