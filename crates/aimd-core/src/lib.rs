@@ -33,6 +33,7 @@ pub mod cost;
 mod draws;
 mod engine;
 mod error;
+mod events;
 mod footprint;
 mod kernel;
 pub mod memory;
@@ -60,6 +61,7 @@ pub use cost::{
 };
 pub use engine::Engine;
 pub use error::{AimdError, Result};
+pub use events::{EventLaw, EventPrediction, predict_events};
 pub use memory::MemoryLimit;
 pub use metrics::{Distance, GradientStats, Record};
 pub use optimum::{Optimum, SolveOptions, SolvedBy};

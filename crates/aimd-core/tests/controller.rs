@@ -57,17 +57,7 @@ fn integral_controller_holds_capacity_on_the_paper_scenario() {
     ] {
         for seed in seeds {
             let s = Arc::new(Scenario::paper(seed).unwrap());
-            // S-AIMD's averages sit close to capacity on some resources already (seed 6: RAM
-            // -0.06% with gamma = 1): the upper bound 1 then clamps the integral and leaves
-            // up to 0.3% below capacity; a little headroom above 1 removes that bias.
-            let control = match algorithm {
-                Algorithm::Deterministic => ControlPolicy::integral(GAIN),
-                _ => ControlPolicy::Integral {
-                    gain: GAIN,
-                    min_threshold: 0.5,
-                    max_threshold: 1.05,
-                },
-            };
+            let control = ControlPolicy::integral(GAIN);
             let fixed = simulate(&s, &config(algorithm, 10_000, seed, ControlPolicy::Fixed)).unwrap();
             let held = simulate(&s, &config(algorithm, 10_000, seed, control)).unwrap();
             let (ef, eh) = (worst_excess(&s, &fixed), worst_excess(&s, &held));
@@ -96,6 +86,40 @@ fn integral_controller_holds_capacity_on_the_paper_scenario() {
             );
         }
     }
+}
+
+/// Issue 17, the failure the default bounds `[0.5, 2]` fix, on the draw where it was worst
+/// (tourist draw 78, D-AIMD, 20,000 steps): with the old upper bound 1 the RAM average stays
+/// 1% below capacity (the clamp throws away the credit the integral needs); with the default
+/// every sum ends within 0.1% of capacity. The check on 24 hold-out draws at 20,000 and 30,000
+/// steps, for D-AIMD and S-AIMD, runs from Python on the release-built module
+/// (`crates/aimd-py/tests/test_control.py::test_default_controller_holds_capacity_on_hold_out_draws`):
+/// in this debug-built suite it would take minutes.
+#[test]
+fn default_bounds_repay_the_deficit_a_bound_of_one_keeps() {
+    let s = Arc::new(Scenario::paper(78).unwrap());
+    let run = |control| {
+        let mut c = config(Algorithm::Deterministic, 20_000, 0, control);
+        c.optimum = None;
+        c.record_every = 20_000;
+        simulate(&s, &c).unwrap()
+    };
+    let excess = |r: &RunResult| -> Vec<f64> {
+        let rec = r.last_record().unwrap();
+        rec.sum_average
+            .iter()
+            .zip(s.resources())
+            .map(|(a, res)| a / res.capacity - 1.0)
+            .collect()
+    };
+    let capped = ControlPolicy::Integral {
+        gain: GAIN,
+        min_threshold: 0.5,
+        max_threshold: 1.0,
+    };
+    let (old, new) = (excess(&run(capped)), excess(&run(ControlPolicy::integral(GAIN))));
+    assert!(old[0] < -0.005, "bound 1: RAM {old:?}");
+    assert!(new.iter().all(|e| e.abs() < 1e-3), "default bounds: {new:?}");
 }
 
 /// No single fixed threshold does what the controller does on every resource: the best
@@ -285,15 +309,12 @@ fn bad_controller_parameters_name_field_value_and_range() {
     }
 }
 
-/// Classic AIMD undershoots capacity: a `max_threshold` above 1 lets the controller hold it.
+/// Classic AIMD undershoots capacity (by 7-20% with `gamma = 1`): the default upper bound 2
+/// leaves the controller room to hold it.
 #[test]
-fn a_bound_above_one_holds_capacity_for_classic_aimd() {
+fn the_default_bounds_hold_capacity_for_classic_aimd() {
     let s = Arc::new(Scenario::paper(1).unwrap());
-    let policy = ControlPolicy::Integral {
-        gain: GAIN,
-        min_threshold: 0.5,
-        max_threshold: 2.0,
-    };
+    let policy = ControlPolicy::integral(GAIN);
     let mut c = config(Algorithm::Classic, 10_000, 0, ControlPolicy::Fixed);
     c.optimum = None;
     let fixed = simulate(&s, &c).unwrap();

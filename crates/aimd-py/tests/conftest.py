@@ -13,6 +13,11 @@ import pytest
 import aimd
 
 REPO = pathlib.Path(__file__).resolve().parents[3]
+sys.path.insert(0, str(REPO / "scripts"))
+
+from holdout import hold_out_seeds  # noqa: E402  (the seed sets the docs and scripts use)
+
+__all__ = ["hold_out_seeds", "quartic_terms"]
 
 # aimd.plot makes pyplot figures: draw them off screen, and close them after every test (an
 # open figure per plotting test would pile up past matplotlib's "more than 20 figures" warning).

@@ -4,8 +4,12 @@ import numpy as np
 import pytest
 
 import aimd
+from conftest import hold_out_seeds
 
 INTEGRAL = {"policy": "integral", "gain": 0.01}
+# The hold-out tourist draws of docs/beyond/controller.md: the default bounds [0.5, 2] were
+# chosen on draws 1-200 (crates/aimd-core/examples/controller_draws.rs), never on these.
+CONTROL_HOLD_OUT = hold_out_seeds(1701, 24)
 
 
 def _worst_excess(r):
@@ -26,6 +30,25 @@ def test_integral_controller_holds_capacity(seed):
     assert gap(held) < 0.25 * gap(fixed)
 
 
+@pytest.mark.parametrize("algorithm", ["deterministic", "stochastic"])
+def test_default_controller_holds_capacity_on_hold_out_draws(algorithm):
+    """Issue 17: with the documented settings (gain 0.01, default bounds), on 24 hold-out
+    tourist draws, after 20,000 and 30,000 steps: every sum of averages within 0.1% of
+    capacity, and the distance to x* (mean over resources) below the fixed-threshold run's."""
+    assert min(CONTROL_HOLD_OUT) > 200, "the hold-out set overlaps the choice set"
+    for seed in CONTROL_HOLD_OUT:
+        s = aimd.Scenario.paper(seed=seed)
+        kw = dict(steps=30_000, seed=seed, record_every=10_000, optimum=aimd.optimum(s))
+        fixed = aimd.simulate(s, algorithm, **kw)
+        held = aimd.simulate(s, algorithm, control=INTEGRAL, **kw)
+        for k in (20_000, 30_000):
+            rows = lambda r, name: r.timeseries[name][r.timeseries["step"] == k]  # noqa: E731
+            excess = rows(held, "sum_average") / s.capacities - 1.0
+            assert np.all(np.abs(excess) < 1e-3), f"{algorithm}, draw {seed}, step {k}: {excess}"
+            dh, df = rows(held, "mean_rel_distance").mean(), rows(fixed, "mean_rel_distance").mean()
+            assert dh < df, f"{algorithm}, draw {seed}, step {k}: distance {dh} against {df} fixed"
+
+
 def test_fixed_is_the_default_and_the_engine_exposes_thresholds():
     s = aimd.Scenario.paper(seed=1)
     a = aimd.simulate(s, "stochastic", steps=2000, seed=4, optimum=False)
@@ -36,7 +59,7 @@ def test_fixed_is_the_default_and_the_engine_exposes_thresholds():
     assert np.array_equal(e.thresholds, [1.0, 1.0, 1.0])
     e.step(3000)
     g = e.thresholds
-    assert np.all((g >= 0.9) & (g <= 1.0)) and np.all(g < 1.0)
+    assert np.all((g >= 0.9) & (g < 1.0)), g
     assert np.array_equal(aimd.Engine(s).thresholds, [1.0, 1.0, 1.0])
 
 

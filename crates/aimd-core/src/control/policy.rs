@@ -6,8 +6,9 @@
 //! With fixed thresholds the averages of the paper's scenario overshoot capacity: the
 //! control unit only reacts to an excess one step late (and the agents' multiplicative
 //! decrease is mild under D-AIMD), so the time average of `sum_i x_ij(k)` settles a few
-//! percent above `C_j`. [`ControlPolicy::Integral`] lets the control unit move each threshold
-//! `gamma_j` from its own observation of the total demand, nothing else:
+//! percent above `C_j` (and on some draws a resource sits below it). [`ControlPolicy::Integral`]
+//! lets the control unit move each threshold `gamma_j` from its own observation of the total
+//! demand, nothing else:
 //!
 //! ```text
 //! e_j(k)         = (sum_i x_ij(k) - C_j) / C_j                   relative excess, observed
@@ -19,9 +20,18 @@
 //! While no bound is active, `gamma_j(K) = gamma_j(0) - gain * sum_{k<K} e_j(k)`, so the
 //! average relative excess over the first `K` steps is `(gamma_j(0) - gamma_j(K)) / (gain K)`:
 //! it goes to zero like `1 / (gain K)` and the long-run average total demand equals `C_j`.
-//! The bounds are an anti-windup clamp (during the start-up ramp, when demand is far below
-//! capacity, the threshold rests at `max_threshold` instead of accumulating credit it would
-//! later spend above capacity) and a safety limit on how early the unit may signal.
+//! That identity is the whole argument, and every time a bound clamps `gamma_j` it loses the
+//! clamped amount for good. The bounds are therefore safety limits, wide by default
+//! (`[0.5, 2]`), not an anti-windup: the "windup" during the start-up ramp (demand far below
+//! capacity, `gamma_j` rising by `gain * |e_j|` per step, to about 1.1 on the paper's
+//! scenario) is exactly the credit for the start-up deficit, which the following overshoot
+//! repays, so that the full-history averages `sum_i xbar_ij` (not only the recent demand)
+//! reach `C_j`. An upper bound of 1 (never signal later than the paper's unit) cuts that
+//! repayment and, on draws whose averages sit below capacity with `gamma = 1`, holds them
+//! there (tourist draw 78: RAM 1% below capacity after 20,000 steps, `docs/beyond/controller.md`).
+//! The default bound is reached only when the ramp's summed deficit `sum_k |e_j(k)|` exceeds
+//! `(2 - gamma_j(0)) / gain` (100 at gain 0.01: a linear ramp from 0 of about 200 steps, the
+//! paper's takes about 20); there a smaller gain keeps the identity.
 //!
 //! The controller is serial, deterministic and per resource: it still sends exactly one bit
 //! per resource per step, learns nothing about any agent, and leaves runs bit-reproducible.
@@ -65,10 +75,11 @@ pub enum ControlPolicy {
         /// Lowest threshold factor, in `(0, max_threshold]` (default `0.5`).
         #[serde(default = "default_min_threshold")]
         min_threshold: f64,
-        /// Highest threshold factor, in `[min_threshold, 2]` (default `1`: never signal later
-        /// than the paper's control unit). Values above 1 let the unit hold capacity for
-        /// algorithms whose averages undershoot it (classic AIMD with a small `beta`), at the
-        /// price of total demand above `C_j` at times without a signal.
+        /// Highest threshold factor, in `[min_threshold, 2]` (default `2`, the largest
+        /// accepted: a safety limit, see the [module documentation](self)). The default lets
+        /// the unit repay the start-up deficit and hold capacity where the averages sit below
+        /// it with `gamma = 1` (some tourist draws, classic AIMD). `1` never signals later than
+        /// the paper's control unit, at the price of leaving such deficits unpaid.
         #[serde(default = "default_max_threshold")]
         max_threshold: f64,
     },
@@ -79,11 +90,11 @@ fn default_min_threshold() -> f64 {
 }
 
 fn default_max_threshold() -> f64 {
-    1.0
+    MAX_ADAPTIVE_THRESHOLD
 }
 
 impl ControlPolicy {
-    /// The integral controller with gain `gain` and the default bounds `[0.5, 1]`.
+    /// The integral controller with gain `gain` and the default bounds `[0.5, 2]`.
     pub fn integral(gain: f64) -> Self {
         Self::Integral {
             gain,
