@@ -62,6 +62,20 @@ fn check_run(dir: &Path, file: &ScenarioFile, run: usize, r: &RunResult) {
         }
         _ => panic!("optimum and distance disagree"),
     }
+    // The predicted events beside the counted ones: the core's prediction for the run's steps.
+    let mut config = file.runs[run].config.clone();
+    config.steps = r.steps;
+    match aimd::predict_events(&file.scenario, &config, r.optimum.as_deref()) {
+        Ok(p) => {
+            let got = &s["predicted_events"];
+            assert_eq!(got["law"], p.law.name());
+            assert_eq!(json_f64s(&got["rate"]), p.rate, "predicted rate");
+            assert_eq!(json_f64s(&got["events"]), p.events, "predicted events");
+            same(got["bits_per_step"].as_f64().unwrap(), p.bits_per_step, "bits_per_step");
+            assert_eq!(got["caveats"], serde_json::json!(p.caveats));
+        }
+        Err(_) => assert!(s["predicted_events"].is_null(), "{}", s["predicted_events"]),
+    }
 
     // agents.csv: one row per agent and resource, agent-major.
     let a = Csv::read(&dir.join("agents.csv"));
@@ -347,6 +361,18 @@ fn optimum_command_prints_prices_and_writes_x() {
             .find(|l| l.starts_with(&r.name))
             .unwrap_or_else(|| panic!("{stdout}"));
         assert!(line.contains(&p.to_string()), "price of {} missing: {line}", r.name);
+    }
+    // Every run's predicted events, as the core computes them.
+    for run in &file.runs {
+        let p = aimd::predict_events(&file.scenario, &run.config, Some(&o)).unwrap();
+        let line = stdout
+            .lines()
+            .find(|l| l.trim_start().starts_with(&format!("run {:?}", run.name)))
+            .unwrap_or_else(|| panic!("no prediction for {}: {stdout}", run.name));
+        for (r, (rate, events)) in file.scenario.resources().iter().zip(p.rate.iter().zip(&p.events)) {
+            let want = format!("{} {events:.0} (rate {rate:.4})", r.name);
+            assert!(line.contains(&want), "{want} missing: {line}");
+        }
     }
     let x = Csv::read(&csv);
     assert_eq!(x.header, ["agent", "resource", "optimum"]);

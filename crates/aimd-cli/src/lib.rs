@@ -654,6 +654,7 @@ fn optimum(path: &Path, method: OptimumMethod, out: Option<&Path>, json: bool) -
         let sum: f64 = o.x[j * n..(j + 1) * n].iter().sum();
         println!("{:<14} {:>14} {:>24} {:>24}", r.name, r.capacity, o.prices[j], sum);
     }
+    print_predicted_events(&file, &o);
     if let Some(out) = out {
         println!("x* written to {}", out.display());
     }
@@ -702,6 +703,38 @@ fn shown(path: &Path) -> String {
         "<stdin>".to_string()
     } else {
         path.display().to_string()
+    }
+}
+
+/// The event-rate law for every run of the file (`docs/events.md`): per resource the
+/// predicted fraction of steps with an event and the events of the run's steps.
+fn print_predicted_events(file: &ScenarioFile, o: &aimd_core::Optimum) {
+    println!("predicted events (docs/events.md):");
+    for run in &file.runs {
+        match aimd_core::predict_events(&file.scenario, &run.config, Some(o)) {
+            Ok(p) => {
+                let per: Vec<String> = file
+                    .scenario
+                    .resources()
+                    .iter()
+                    .zip(p.rate.iter().zip(&p.events))
+                    .map(|(r, (rate, events))| format!("{} {events:.0} (rate {rate:.4})", r.name))
+                    .collect();
+                println!(
+                    "  run {:?} ({}, {} steps, {} law): {}; {:.4} bits per step",
+                    run.name,
+                    run.config.algorithm,
+                    run.config.steps,
+                    p.law.name(),
+                    per.join(", "),
+                    p.bits_per_step
+                );
+                for c in &p.caveats {
+                    println!("    caveat: {c}");
+                }
+            }
+            Err(e) => println!("  run {:?}: no prediction: {e}", run.name),
+        }
     }
 }
 

@@ -312,6 +312,39 @@ impl OptimumSummary {
     }
 }
 
+/// The predicted events (`aimd_core::predict_events`) as they appear in `summary.json`,
+/// beside the counted ones.
+#[derive(Serialize)]
+pub struct PredictionSummary {
+    law: &'static str,
+    rate: Vec<Option<f64>>,
+    events: Vec<Option<f64>>,
+    bits_per_step: Option<f64>,
+    caveats: Vec<String>,
+}
+
+impl PredictionSummary {
+    /// The prediction of `config` over `steps` steps, or `None` when it needs prices that
+    /// the run did not compute (D-/S-AIMD without an optimum).
+    pub fn new(
+        scenario: &Scenario,
+        config: &aimd_core::RunConfig,
+        steps: u64,
+        optimum: Option<&Optimum>,
+    ) -> Option<Self> {
+        let mut c = config.clone();
+        c.steps = steps.max(1);
+        let p = aimd_core::predict_events(scenario, &c, optimum).ok()?;
+        Some(Self {
+            law: p.law.name(),
+            rate: fins(&p.rate),
+            events: fins(&p.events),
+            bits_per_step: fin(p.bits_per_step),
+            caveats: p.caveats,
+        })
+    }
+}
+
 #[derive(Serialize)]
 struct ConfigSummary {
     seed: u64,
@@ -360,6 +393,7 @@ pub struct Summary {
     resources: Vec<String>,
     capacities: Vec<Option<f64>>,
     events: Vec<u64>,
+    predicted_events: Option<PredictionSummary>,
     lambda_clamped: Vec<u64>,
     bits_lost: Vec<u64>,
     wall_seconds: Option<f64>,
@@ -388,6 +422,7 @@ impl Summary {
             resources: r.resources.clone(),
             capacities: fins(&scenario.capacities()),
             events: r.events.clone(),
+            predicted_events: PredictionSummary::new(scenario, c, r.steps, r.optimum.as_deref()),
             lambda_clamped: r.lambda_clamped.clone(),
             bits_lost: r.bits_lost.clone(),
             wall_seconds: fin(r.wall_seconds),

@@ -16,7 +16,7 @@ fn main() -> aimd_core::Result<()> {
         c.seed = seed;
         c.optimum = None;
         c.record_every = burn;
-        let p = predict_events(&s, &c, &o)?;
+        let p = predict_events(&s, &c, Some(&o))?;
         let r = simulate(&s, &c)?;
         let at = r.records.iter().find(|rec| rec.step == burn).unwrap();
         let counted: Vec<f64> = r

@@ -80,23 +80,27 @@ pub struct EventPrediction {
     pub caveats: Vec<String>,
 }
 
-/// Predicts the capacity events of `config` on `scenario` from the reference `optimum`
-/// (its prices are used by the balance law; the sawtooth needs none of it).
+/// Predicts the capacity events of `config` on `scenario` from the reference `optimum`:
+/// the balance law (D-AIMD, S-AIMD) needs its prices, the sawtooth (classic AIMD) nothing
+/// of it (`None` is then enough).
 ///
 /// ```
 /// use aimd_core::{Algorithm, OptimumMethod, RunConfig, Scenario, optimum, predict_events};
 /// let s = Scenario::paper(1)?;
 /// let o = optimum::solve(&s, OptimumMethod::Auto)?;
-/// let p = predict_events(&s, &RunConfig::new(Algorithm::Deterministic, 10_000), &o)?;
+/// let p = predict_events(&s, &RunConfig::new(Algorithm::Deterministic, 10_000), Some(&o))?;
 /// // alpha / (alpha + (1 - beta) Gamma mu) with the prices 5.824, 4.473, 4.925
 /// assert!((p.rate[0] - 0.025 / (0.025 + 0.3 * o.prices[0] / 90.0)).abs() < 1e-12);
 /// assert!(p.caveats.is_empty());
+/// // Classic AIMD needs no optimum.
+/// let c = predict_events(&s, &RunConfig::new(Algorithm::Classic, 10_000), None)?;
+/// assert_eq!(c.law, aimd_core::EventLaw::Sawtooth);
 /// # Ok::<(), aimd_core::AimdError>(())
 /// ```
-pub fn predict_events(scenario: &Scenario, config: &RunConfig, optimum: &Optimum) -> Result<EventPrediction> {
+pub fn predict_events(scenario: &Scenario, config: &RunConfig, optimum: Option<&Optimum>) -> Result<EventPrediction> {
     let n = scenario.n_agents();
     let m = scenario.n_resources();
-    if optimum.prices.len() != m || optimum.x.len() != n * m {
+    if let Some(optimum) = optimum.filter(|o| o.prices.len() != m || o.x.len() != n * m) {
         return Err(AimdError::input(
             "optimum",
             format!(
@@ -118,6 +122,15 @@ pub fn predict_events(scenario: &Scenario, config: &RunConfig, optimum: &Optimum
         .collect();
     let (law, rate, events) = match config.algorithm {
         Algorithm::Deterministic | Algorithm::Stochastic => {
+            let optimum = optimum.ok_or_else(|| {
+                AimdError::input(
+                    "event prediction",
+                    format!(
+                        "the balance law of {} needs the reference prices: no optimum given",
+                        config.algorithm
+                    ),
+                )
+            })?;
             let rate: Vec<f64> = resources
                 .iter()
                 .zip(&optimum.prices)
@@ -179,7 +192,7 @@ fn sawtooth_events(scenario: &Scenario, config: &RunConfig) -> Vec<u64> {
 }
 
 /// What puts `config` on `scenario` outside the derivations of the [module](self).
-fn caveats(scenario: &Scenario, config: &RunConfig, optimum: &Optimum) -> Vec<String> {
+fn caveats(scenario: &Scenario, config: &RunConfig, optimum: Option<&Optimum>) -> Vec<String> {
     let mut out = Vec::new();
     let agents = scenario.agents();
     if agents.alpha().is_some() || agents.beta().is_some() {
@@ -195,9 +208,9 @@ fn caveats(scenario: &Scenario, config: &RunConfig, optimum: &Optimum) -> Vec<St
     if !config.population.is_fixed() {
         out.push("agents come and go: n and the optimum change during the run".to_string());
     }
-    if config.algorithm == Algorithm::Classic {
+    let Some(optimum) = optimum.filter(|_| config.algorithm != Algorithm::Classic) else {
         return out;
-    }
+    };
     let n = scenario.n_agents();
     for (j, r) in scenario.resources().iter().enumerate() {
         if r.threshold < 1.0 && config.control == ControlPolicy::Fixed {

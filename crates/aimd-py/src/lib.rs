@@ -4,9 +4,10 @@
 //! One job per file: [`errors`] (exception hierarchy, panic guard), [`args`] (scalar
 //! arguments with messages that name them), [`arrays`] (numpy in and out), [`scenario`] (resources, agents, scenarios, runs), [`custom`] (costs written
 //! in Python), [`simulate`] (whole runs and their results), [`sweep`] (many runs in parallel), [`engine`] (stepping by hand),
-//! [`optimum`] (the reference optimum), [`options`] (the dict options, read through the
-//! core's serde types), [`pickle`] (pickling), [`progress`] (progress bars
-//! and callbacks during a run), [`cli`] (the aimd-cli command line as a console script).
+//! [`optimum`] (the reference optimum), [`events`] (the event-rate law), [`options`] (the
+//! dict options, read through the core's serde types), [`pickle`] (pickling), [`progress`]
+//! (progress bars and callbacks during a run), [`cli`] (the aimd-cli command line as a
+//! console script).
 
 mod args;
 mod arrays;
@@ -14,6 +15,7 @@ mod cli;
 mod custom;
 mod engine;
 mod errors;
+mod events;
 mod optimum;
 mod options;
 mod pickle;
@@ -37,9 +39,11 @@ fn _aimd(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<simulate::PyResult_>()?;
     m.add_class::<engine::PyEngine>()?;
     m.add_class::<sweep::PySweepResult>()?;
+    m.add_class::<events::PyEventPrediction>()?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(sweep::sweep, m)?)?;
     m.add_function(wrap_pyfunction!(optimum::optimum, m)?)?;
+    m.add_function(wrap_pyfunction!(events::predict_events, m)?)?;
     m.add_function(wrap_pyfunction!(scenario::example_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(errors::_panic_for_tests, m)?)?;
     m.add_function(wrap_pyfunction!(pickle::_unpickle, m)?)?;

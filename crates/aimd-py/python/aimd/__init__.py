@@ -25,6 +25,7 @@ from ._aimd import (
     Agents,
     CustomCostError,
     Engine,
+    EventPrediction,
     InternalError,
     NumericalError,
     Optimum,
@@ -40,6 +41,7 @@ from ._aimd import (
     __version__,
     example_scenario,
     optimum,
+    predict_events,
     simulate,
     sweep,
 )
@@ -50,6 +52,7 @@ __all__ = [
     "Agents",
     "CustomCostError",
     "Engine",
+    "EventPrediction",
     "InternalError",
     "NumericalError",
     "Optimum",
@@ -65,6 +68,7 @@ __all__ = [
     "__version__",
     "example_scenario",
     "optimum",
+    "predict_events",
     "simulate",
     "sweep",
 ]

@@ -175,6 +175,33 @@ class Optimum:
     def warning(self) -> Optional[str]: ...
 
 @final
+class EventPrediction:
+    """The predicted capacity events of one run, per resource (``predict_events``)."""
+
+    @property
+    def algorithm(self) -> Literal["deterministic", "stochastic", "classic"]: ...
+    @property
+    def law(self) -> Literal["balance", "sawtooth"]: ...
+    @property
+    def steps(self) -> int: ...
+    @property
+    def rate(self) -> _FloatArray:
+        """(m,): predicted fraction of steps with an event after the start-up ramp."""
+    @property
+    def events(self) -> _FloatArray:
+        """(m,): predicted events of the whole run, counted like ``SimulationResult.events``."""
+    @property
+    def first_event(self) -> _IntArray:
+        """(m,): first step whose ramping total demand exceeds the threshold."""
+    @property
+    def bits_per_step(self) -> float: ...
+    @property
+    def caveats(self) -> List[str]:
+        """Why the prediction may not hold for this run (empty when it does)."""
+    @property
+    def resources(self) -> List[str]: ...
+
+@final
 class Trace:
     """The full trajectory of one traced agent, arrays of shape (steps + 1, m)."""
 
@@ -350,6 +377,25 @@ def optimum(
     max_iter: int = 500,
     verbose: bool = False,
 ) -> Optimum: ...
+def predict_events(
+    scenario: Scenario,
+    algorithm: Optional[_AlgorithmName] = None,
+    *,
+    steps: Optional[int] = None,
+    delay: Optional[int] = None,
+    optimum: Union[None, Literal[True], _MethodName, Optimum] = None,
+    run: Union[None, str, Run] = None,
+    population: Union[None, Sequence[Tuple[int, int, Literal["join", "leave"]]], Dict[str, Any]] = None,
+    control: _Control = None,
+    channel: Optional[Dict[str, Any]] = None,
+    averaging: Union[None, Literal["full"], Dict[str, Any]] = None,
+) -> EventPrediction:
+    """Predicts the capacity events of a run from the reference prices, without running it.
+
+    D-AIMD and S-AIMD: ``rate_j = alpha_j / (alpha_j + (1 - beta_j) Gamma_j mu_j)``;
+    classic AIMD: the total demand's sawtooth ``X <- X + n alpha_j`` or ``beta_j X``,
+    iterated. See ``docs/events.md``.
+    """
 def example_scenario() -> str: ...
 def _panic_for_tests(message: str) -> None: ...
 def _unpickle(kind: str, state: Any) -> Any: ...
@@ -369,11 +415,13 @@ __all__ = [
     "Scenario",
     "Run",
     "Optimum",
+    "EventPrediction",
     "Trace",
     "SimulationResult",
     "Engine",
     "simulate",
     "optimum",
+    "predict_events",
     "example_scenario",
     "_panic_for_tests",
     "_unpickle",
