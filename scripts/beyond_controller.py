@@ -11,8 +11,13 @@ paper's scenario (60 tourist agents, 30,000 steps), from the repository root:
 * ``gamma = 1``: the paper's control unit;
 * the best fixed ``gamma``: a common threshold for all resources, swept over ``SWEEP``, the
   one with the smallest final distance to the optimum (chosen per agent draw, with hindsight);
-* the integral controller ``{"policy": "integral", "gain": 0.01}`` (bounds [0.5, 1]) and the
-  same with ``max_threshold = 1.05``.
+* the integral controller ``{"policy": "integral", "gain": 0.01}`` (default bounds [0.5, 2]) and
+  the same with ``max_threshold = 1`` (the default before issue 17).
+
+The table is on agent draws ``SEEDS`` (1-5, the choice set with draws 1-200 of
+``crates/aimd-core/examples/controller_draws.rs``); the hold-out paragraph is on
+``hold_out_seeds(1701, 24)`` (``scripts/holdout.py``), the draws
+``crates/aimd-py/tests/test_control.py`` asserts on.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ import pathlib
 import numpy as np
 
 import aimd
+from holdout import hold_out_seeds
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 STEPS = 30_000
@@ -30,8 +36,9 @@ EVERY = 30
 SWEEP = [0.95, 0.96, 0.97, 0.975, 0.98, 0.985, 0.99, 1.0]
 GAIN = 0.01
 INTEGRAL = {"policy": "integral", "gain": GAIN}
-INTEGRAL_HEADROOM = {"policy": "integral", "gain": GAIN, "max_threshold": 1.05}
+INTEGRAL_CAPPED = {"policy": "integral", "gain": GAIN, "max_threshold": 1.0}
 SEEDS = [1, 2, 3, 4, 5]
+HOLD_OUT = hold_out_seeds(1701, 24)
 
 
 def with_threshold(base: aimd.Scenario, gamma: float) -> aimd.Scenario:
@@ -61,8 +68,8 @@ def run_all(seed: int, algorithm: str) -> dict:
     return {
         "gamma = 1": fixed[1.0],
         f"best fixed gamma = {best}": fixed[best],
-        "integral, bounds [0.5, 1]": series(aimd.simulate(base, algorithm, control=INTEGRAL, **kw)),
-        "integral, bounds [0.5, 1.05]": series(aimd.simulate(base, algorithm, control=INTEGRAL_HEADROOM, **kw)),
+        "integral, bounds [0.5, 2] (default)": series(aimd.simulate(base, algorithm, control=INTEGRAL, **kw)),
+        "integral, bounds [0.5, 1]": series(aimd.simulate(base, algorithm, control=INTEGRAL_CAPPED, **kw)),
         "_best": best,
     }
 
@@ -115,7 +122,7 @@ def figure(runs: dict, path: pathlib.Path) -> None:
     a.set_xlabel("step")
     a.legend(fontsize=8)
     a = ax[1, 1]
-    for control, ls, name in [(INTEGRAL, "-", "bounds [0.5, 1]"), (INTEGRAL_HEADROOM, "--", "bounds [0.5, 1.05]")]:
+    for control, ls, name in [(INTEGRAL, "-", "bounds [0.5, 2]"), (INTEGRAL_CAPPED, "--", "bounds [0.5, 1]")]:
         steps, g = thresholds_over_time(1, control)
         for j, (res, c) in enumerate(zip(resources, ["tab:purple", "tab:brown", "tab:gray"])):
             a.plot(steps, g[:, j], ls, color=c, lw=1, label=f"{res}, {name}")
@@ -145,7 +152,7 @@ def table(all_runs: dict) -> str:
         "|---|---|---|---|---|---|",
     ]
     for algorithm, per_seed in all_runs.items():
-        keys = ["gamma = 1", "best fixed", "integral, bounds [0.5, 1]", "integral, bounds [0.5, 1.05]"]
+        keys = ["gamma = 1", "best fixed", "integral, bounds [0.5, 2]", "integral, bounds [0.5, 1]"]
         for key in keys:
             vals = []
             for runs in per_seed:
@@ -199,16 +206,20 @@ controller is serial and deterministic).
   all hold capacity there (0.001 leaves about +0.1% after 30,000 steps, the `1 / (gain K)`
   term); larger gains make the threshold follow the demand's sawtooth.
 * **Bounds.** `min_threshold` in `(0, 1]` (default 0.5) limits how early the unit may signal;
-  `max_threshold` in `[min_threshold, 2]` (default 1: never later than the paper's unit) is also
-  the anti-windup clamp: during the start-up ramp, when demand is far below capacity, the
-  threshold rests at the bound instead of accumulating credit. With the default bound 1 the
-  start-up deficit stays in the full-history averages (about -0.03% after 30,000 steps,
-  decaying like 1/K), and where an algorithm's averages already sit at or below capacity
-  with `gamma = 1` (S-AIMD's RAM on some draws) the clamp leaves them there. A little headroom,
-  `max_threshold = 1.05`, removes both: the threshold rises to 1.05 during the ramp and the
-  later overshoot repays the deficit. A bound above 1 is also what lets the controller hold
-  capacity for classic AIMD, whose averages undershoot (by 7-20% on the paper's scenario with
-  `gamma = 1`).
+  `max_threshold` in `[min_threshold, 2]` (default 2) how late. They are safety limits, not an
+  anti-windup: every step a bound clamps `gamma_j` breaks the identity above and loses the
+  clamped credit for good. During the start-up ramp the demand is far below capacity and the
+  threshold rises (to about 1.1 on the paper's scenario); that credit is exactly the start-up
+  deficit, and the overshoot that follows repays it, so that the full-history averages reach
+  `C_j`. With the earlier default `max_threshold = 1` (never signal later than the paper's
+  unit) the deficit stays (about -0.03% after 30,000 steps) and, worse, on draws whose averages
+  sit below capacity with `gamma = 1` the clamp holds them there: tourist draw 78 ends 1.0%
+  below capacity on RAM after 20,000 steps, draws 82, 83 and 77 0.97%, 0.53% and 0.33% (issue 17).
+  The default bound 2 is reached only after a ramp whose summed deficit `sum_k |e_j(k)|` exceeds
+  `(2 - gamma_j(0)) / gain` (100 at gain 0.01, a linear ramp of about 200 steps; the paper's
+  takes about 20); there a smaller gain keeps the identity. The bound 2 is also what lets the
+  controller hold capacity for classic AIMD, whose averages undershoot (by 7-20% on the
+  paper's scenario with `gamma = 1`; the controller's thresholds settle near 1.1-1.3).
 * **Cost.** With the fixed policy (the default) the control unit is the paper's, bit for bit
   (`fixed_policy_is_bit_identical_to_before` in `crates/aimd-core/tests/controller.rs`), and
   the step benchmark does not change (see below).
@@ -230,18 +241,49 @@ holding capacity improves it less; the sums and the cost ratio improve as much a
 The communication cost barely moves (last column: about 1% more one-bits than with
 `gamma = 1`, as many as with the best fixed `gamma`).
 
+## On draws nobody tuned on
+
+{hold_out}
+
 The finding is asserted on 10,000-step runs in `crates/aimd-core/tests/controller.rs`
-(`integral_controller_holds_capacity_on_the_paper_scenario`: D-AIMD on 4 draws with the
-default bounds and S-AIMD on 4 more with `max_threshold = 1.05`, worst excess above 0.5% with `gamma = 1` and below 0.3% with the controller, cost-ratio
-gap at least 4 times smaller, D-AIMD distance at least 20% smaller;
-`controller_beats_the_best_common_fixed_threshold`) and from Python in
-`crates/aimd-py/tests/test_control.py`.
+(`integral_controller_holds_capacity_on_the_paper_scenario`: D-AIMD on draws 1-4 and S-AIMD
+on 5-8 with the default bounds, worst excess above 0.5% with `gamma = 1` and below 0.3% with
+the controller, cost-ratio gap at least 4 times smaller, D-AIMD distance at least 20% smaller;
+`controller_beats_the_best_common_fixed_threshold`; `default_bounds_repay_the_deficit_a_bound_of_one_keeps`
+on draw 78), and on the 24 hold-out draws above from Python in
+`crates/aimd-py/tests/test_control.py` (`test_default_controller_holds_capacity_on_hold_out_draws`:
+every sum within 0.1% of capacity and the distance below the fixed run's, at 20,000 and 30,000 steps).
 
 Regenerate this page and its figure with
 
     python3 -m venv .venv-beyond && .venv-beyond/bin/pip install "./crates/aimd-py[plot]"
     .venv-beyond/bin/python scripts/beyond_controller.py
 """
+
+
+def hold_out_paragraph() -> str:
+    """Worst numbers of the default controller on the hold-out draws, D-AIMD and S-AIMD."""
+    parts = []
+    for algorithm, label in (("deterministic", "D-AIMD"), ("stochastic", "S-AIMD")):
+        excess, ratio = [], []
+        for seed in HOLD_OUT:
+            s = aimd.Scenario.paper(seed=seed)
+            kw = dict(steps=STEPS, seed=seed, record_every=10_000, optimum=aimd.optimum(s))
+            fixed = aimd.simulate(s, algorithm, **kw)
+            held = aimd.simulate(s, algorithm, control=INTEGRAL, **kw)
+            for k in (20_000, 30_000):
+                rows = lambda r, name: r.timeseries[name][r.timeseries["step"] == k]  # noqa: E731
+                excess.append(float(np.max(np.abs(rows(held, "sum_average") / s.capacities - 1))))
+                ratio.append(float(rows(held, "mean_rel_distance").mean() / rows(fixed, "mean_rel_distance").mean()))
+        parts.append(
+            f"{label}: every sum of averages within {100 * max(excess):.3f}% of capacity, distance to `x*` "
+            f"{min(ratio):.2f}-{max(ratio):.2f} times the fixed-threshold run's"
+        )
+    return (
+        f"The defaults were chosen on draws 1-200; on {len(HOLD_OUT)} other tourist draws, "
+        "`hold_out_seeds(1701, 24)` (`scripts/holdout.py`: SplitMix64 from key 1701), after 20,000 and "
+        f"{STEPS:,} steps with gain {GAIN} and the default bounds: " + "; ".join(parts) + "."
+    )
 
 
 def main() -> None:
@@ -254,7 +296,7 @@ def main() -> None:
     figure(all_runs["D-AIMD"][0], out / "controller.png")
     d = all_runs["D-AIMD"]
     fixed = np.array([final(r["gamma = 1"]) for r in d])
-    held = np.array([final(r["integral, bounds [0.5, 1]"]) for r in d])
+    held = np.array([final(r["integral, bounds [0.5, 2] (default)"]) for r in d])
     best = np.array([final(next(v for k, v in r.items() if k.startswith("best"))) for r in d])
     takeaway = (
         f"On the paper's scenario (D-AIMD, {STEPS:,} steps, {len(SEEDS)} agent draws) the integral "
@@ -266,6 +308,7 @@ def main() -> None:
     )
     doc = DOC.format(
         takeaway=takeaway,
+        hold_out=hold_out_paragraph(),
         steps=STEPS,
         seeds=", ".join(map(str, SEEDS)),
         table=table(all_runs),

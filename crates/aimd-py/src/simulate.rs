@@ -419,7 +419,7 @@ pub fn convert(
 ///     control: how the control unit sets its thresholds: ``None`` or ``"fixed"`` (the
 ///         resources' ``gamma_j``, the paper), or the integral controller that holds the
 ///         long-run average total demand at capacity, ``{"policy": "integral", "gain": 0.01,
-///         "min_threshold": 0.5, "max_threshold": 1.0}`` (bounds optional, defaults shown):
+///         "min_threshold": 0.5, "max_threshold": 2.0}`` (bounds optional, defaults shown):
 ///         each step ``gamma_j -= gain * (total_j - C_j) / C_j``, clamped into the bounds,
 ///         still one bit per resource per step. See ``docs/python.md``.
 ///     channel: a lossy, late channel, as a dict like the TOML key: ``{"loss": {"model":
