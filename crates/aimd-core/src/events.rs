@@ -110,7 +110,7 @@ pub fn predict_events(scenario: &Scenario, config: &RunConfig, optimum: Option<&
             ),
         ));
     }
-    config.validate(n)?;
+    config.validate(scenario)?;
     let resources = scenario.resources();
     let first_event: Vec<u64> = resources
         .iter()

@@ -176,7 +176,7 @@ pub fn predict_events(
     let method = match (&optimum, &given) {
         (_, Some(_)) | (None, _) => OptimumMethod::Auto,
         (Some(o), None) if o.is_none() => OptimumMethod::Auto,
-        (Some(o), None) if o.is_instance_of::<PyString>() => parse_method(py, &o.extract::<String>()?)?,
+        (Some(o), None) if o.is_instance_of::<PyString>() => parse_method(py, &o.extract::<String>()?, "optimum")?,
         (Some(o), None) if o.extract::<bool>().ok() == Some(true) => OptimumMethod::Auto,
         (Some(o), None) => {
             return Err(scenario_err(
