@@ -7,6 +7,8 @@ use aimd_core::{
 };
 use std::sync::Arc;
 
+mod common;
+
 const GAIN: f64 = 0.01;
 
 fn config(algorithm: Algorithm, steps: u64, seed: u64, control: ControlPolicy) -> RunConfig {
@@ -48,12 +50,14 @@ fn cost_gap(r: &RunResult) -> f64 {
 /// The claim of `docs/beyond/controller.md`, on shorter runs and several agent draws:
 /// with `gamma = 1` the sums of averages overshoot capacity by 0.5-3.5%, with the integral
 /// controller they end within 0.3% of it, and the cost ratio (and, for D-AIMD, the
-/// distance to the optimum) improves with them.
+/// distance to the optimum) improves with them. Draws 1-8 (the bounds were set on them) and
+/// two hold-out draws per algorithm from the page's hold-out set `hold_out_seeds(1701, 24)`.
 #[test]
 fn integral_controller_holds_capacity_on_the_paper_scenario() {
+    let hold = common::hold_out_seeds(1701, 4);
     for (algorithm, seeds) in [
-        (Algorithm::Deterministic, [1u64, 2, 3, 4]),
-        (Algorithm::Stochastic, [5, 6, 7, 8]),
+        (Algorithm::Deterministic, [1u64, 2, 3, 4, hold[0], hold[1]]),
+        (Algorithm::Stochastic, [5, 6, 7, 8, hold[2], hold[3]]),
     ] {
         for seed in seeds {
             let s = Arc::new(Scenario::paper(seed).unwrap());
@@ -126,7 +130,8 @@ fn default_bounds_repay_the_deficit_a_bound_of_one_keeps() {
 /// common `gamma` of a small sweep still leaves a larger worst excess.
 #[test]
 fn controller_beats_the_best_common_fixed_threshold() {
-    for seed in [1u64, 2, 3] {
+    // Draws 1-3 and one hold-out draw of docs/beyond/controller.md.
+    for seed in [1u64, 2, 3, common::hold_out_seeds(1701, 5)[4]] {
         let c = config(Algorithm::Deterministic, 10_000, seed, ControlPolicy::Fixed);
         let best_fixed = [0.96, 0.97, 0.98, 0.99, 1.0]
             .iter()

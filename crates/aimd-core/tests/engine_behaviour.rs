@@ -8,6 +8,8 @@ use aimd_core::{
 };
 use std::sync::Arc;
 
+mod common;
+
 fn run(scenario: &Arc<Scenario>, algorithm: Algorithm, steps: u64, seed: u64, threads: Option<usize>) -> RunResult {
     let mut c = RunConfig::new(algorithm, steps);
     c.seed = seed;
@@ -178,10 +180,12 @@ fn stochastic_runs_depend_on_the_seed_only() {
 }
 
 /// docs/model.md section 5: derivatives reach consensus, D-AIMD much faster than S-AIMD, and the
-/// sums of averages end near capacity. Checked on five populations, not one lucky seed.
+/// sums of averages end near capacity. Checked on five populations, not one lucky seed (draws
+/// 1-5, whose measurements in docs/paper set the bounds), and on the hold-out draws
+/// `hold_out_seeds(1704, 5)` of docs/paper's last section, which set nothing.
 #[test]
 fn paper_claims_hold_on_several_seeds() {
-    for seed in 1..=5u64 {
+    for seed in (1..=5u64).chain(common::hold_out_seeds(1704, 5)) {
         let s = Arc::new(Scenario::paper(seed).unwrap());
         let mut c = RunConfig::new(Algorithm::Deterministic, 10_000);
         c.record_every = 500;
@@ -357,5 +361,16 @@ fn bad_run_configuration_is_named() {
     assert_eq!(
         e,
         "agents[1].alpha[1] = -1 is out of range: expected a finite number > 0"
+    );
+}
+
+/// `common::hold_out_seeds` draws what `scripts/holdout.py` draws (the Python tests and the
+/// docs' scripts use that one): the first set of docs/paper, printed by
+/// `python3 scripts/holdout.py 1704 5`.
+#[test]
+fn hold_out_seeds_match_the_python_sets() {
+    assert_eq!(
+        common::hold_out_seeds(1704, 5),
+        [1_123_241_870, 393_103_288, 21_929_354, 1_498_115_836, 2_002_355_374]
     );
 }

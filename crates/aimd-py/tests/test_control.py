@@ -18,7 +18,8 @@ def _worst_excess(r):
     return float(np.max(np.abs(ts["sum_average"][last] / r.capacities - 1.0)))
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
+# Draws 1-3 (the choice set of controller.md) and three of the hold-out draws.
+@pytest.mark.parametrize("seed", [1, 2, 3, *CONTROL_HOLD_OUT[:3]])
 def test_integral_controller_holds_capacity(seed):
     s = aimd.Scenario.paper(seed=seed)
     fixed = aimd.simulate(s, "deterministic", steps=10_000, record_every=100)

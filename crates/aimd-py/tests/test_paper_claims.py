@@ -5,7 +5,9 @@ Complements ``crates/aimd-core/tests/engine_behaviour.rs::paper_claims_hold_on_s
 (D-AIMD's spread shrinks and is under 0.1 at 10k steps, D-AIMD's spread is under half of
 S-AIMD's at 5k, the sums of averages are within 4% of the capacities, no lambda clamps), which
 is not repeated here. Bounds come from the measurements in docs/paper/README.md (seeds 1-5)
-with a margin; each can fail.
+with a margin; each can fail. Every test also runs on the hold-out draws
+``hold_out_seeds(1704, 5)`` (``scripts/holdout.py``; the page's last section), which played no
+part in setting a bound.
 """
 
 from __future__ import annotations
@@ -19,8 +21,11 @@ import pytest  # noqa: E402
 
 import aimd  # noqa: E402
 import aimd.plot  # noqa: E402
+from conftest import hold_out_seeds  # noqa: E402
 
-SEEDS = (1, 2, 3, 4, 5)
+CHOICE = (1, 2, 3, 4, 5)
+HOLD_OUT = tuple(hold_out_seeds(1704, 5))
+SEEDS = CHOICE + HOLD_OUT
 STEPS = 10_000
 
 
@@ -92,7 +97,7 @@ def test_both_end_near_the_same_averages_and_social_cost(pairs):
 def test_threshold_below_one_reduces_the_overshoot():
     """Claim 7: every gamma < 1 lowers the averages' sums and the share of steps with the demand
     above C_j, on every resource, and leaves the split among the agents unchanged."""
-    for seed in (1, 2, 3):
+    for seed in CHOICE[:3] + HOLD_OUT[:3]:
         s = aimd.Scenario.paper(seed=seed)
         ref = aimd.optimum(s)
         prev_over, prev_frac, shapes = None, None, []
@@ -128,7 +133,7 @@ def test_the_rest_carry_on_when_agents_leave():
     leavers = list(range(0, 60, 4))
     keep = [i for i in range(60) if i % 4]
     leave, steps, window = 4_000, 8_000, 2_000
-    for seed in (1, 2, 3):
+    for seed in CHOICE[:3] + HOLD_OUT[:3]:
         s = aimd.Scenario.paper(seed=seed)
         r = aimd.simulate(s, "deterministic", steps=steps, record_every=1, trace=keep,
                           population=[(leave, i, "leave") for i in leavers])

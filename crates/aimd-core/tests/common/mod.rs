@@ -60,3 +60,21 @@ pub fn seeds(name: &str, count: u64) -> Vec<u64> {
     }
     seeds
 }
+
+/// `count` 31-bit hold-out seeds drawn by SplitMix64 from `key`: the same draws as
+/// `hold_out_seeds` of `scripts/holdout.py`. A documented number is chosen (settings, margins)
+/// on one set of draws and checked again on such a set, which played no part in the choice;
+/// the docs name the key of each set.
+#[allow(dead_code)]
+pub fn hold_out_seeds(key: u64, count: usize) -> Vec<u64> {
+    let mut state = key;
+    (0..count)
+        .map(|_| {
+            state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            (z ^ (z >> 31)) >> 33
+        })
+        .collect()
+}
