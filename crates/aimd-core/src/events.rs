@@ -27,8 +27,7 @@
 //! `lambda` clamped at `x*`, thresholds below 1, ...).
 
 use crate::config::{Algorithm, RunConfig};
-use crate::control::{ControlUnit, SignalPath};
-use crate::controller::ControlPolicy;
+use crate::control::{ControlPolicy, ControlUnit, SignalPath};
 use crate::error::{AimdError, Result};
 use crate::optimum::Optimum;
 use crate::scenario::Scenario;
