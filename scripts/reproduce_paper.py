@@ -46,6 +46,9 @@ PAPER_TABLE1: dict[int, tuple[Any, Any, Any, Any]] = {
     10_000: ((3889, 3950, 2800), (5446, 6880, 6151), 65.53, 50.62),
     30_000: ((11515, 11851, 8357), None, 989.6, None),
 }
+# The hold-out cost draws (scripts/holdout.py): the claims' rules and the CI assertions are
+# checked again on them; nothing on the page was chosen on them.
+HOLD_OUT_KEY = 1704
 CONSENSUS = 0.1  # "consensus reached": relative spread (max - min) / mean below this on every resource
 
 
@@ -299,8 +302,12 @@ def seed_study(seeds: list[int], steps: int) -> list[dict[str, Any]]:
 
 def table1(s: Any, repeats: int) -> list[dict[str, Any]]:
     out = []
+    ref = aimd.optimum(s)
     for k in TABLE_STEPS:
         row: dict[str, Any] = {"steps": k}
+        # The event-rate law (docs/events.md): the same rate for D-AIMD and S-AIMD.
+        for tag, run in (("d", "d-aimd"), ("s", "s-aimd")):
+            row[f"predicted_{tag}"] = aimd.predict_events(s, run=run, steps=k, optimum=ref).events
         for tag, run in (("d", "d-aimd"), ("s", "s-aimd")):
             times = []
             for _ in range(repeats):
@@ -313,7 +320,68 @@ def table1(s: Any, repeats: int) -> list[dict[str, Any]]:
     return out
 
 
-def table1_md(rows: list[dict[str, Any]], repeats: int) -> str:
+def law_study(s: Any, t1: list[dict[str, Any]], draws: int = 200) -> dict[str, Any]:
+    """Claim 9 and the event-rate law: how well the law predicts the counts, the rates it
+    allows over ``draws`` cost draws, and the parameters the paper's S-AIMD column would need
+    (fitted to its 10,000-step row), checked by running S-AIMD with them."""
+    ref = aimd.optimum(s)
+    res = s.resources
+    alpha = np.array([r.alpha for r in res])
+    beta = np.array([r.beta for r in res])
+    gamma = np.array([r.gamma_norm for r in res])
+    p = aimd.predict_events(s, run="s-aimd", optimum=ref)
+    k0 = np.asarray(p.first_event, dtype=float)
+
+    def rel(pred: Any, got: Any) -> float:
+        return float(np.max(np.abs(np.asarray(pred, dtype=float) / np.asarray(got, dtype=float) - 1)))
+
+    long_rows = [r for r in t1 if r["steps"] >= 1_000]
+    err_d = max(rel(r["predicted_d"], r["events_d"]) for r in long_rows)
+    err_s = max(rel(r["predicted_s"], r["events_s"]) for r in long_rows)
+    err_paper_d = max(rel(r["predicted_d"], PAPER_TABLE1[r["steps"]][1]) for r in long_rows
+                      if PAPER_TABLE1[r["steps"]][1] is not None)
+    # The rates the law allows with the stated alpha, beta, Gamma: they depend on the costs
+    # only through the prices mu_j, so a cost draw is all an S-AIMD of the paper could differ in.
+    rates = np.array([
+        aimd.predict_events(q, "stochastic", optimum=aimd.optimum(q)).rate
+        for q in (aimd.Scenario.paper(seed=seed) for seed in range(1, draws + 1))
+    ])
+    # The paper's S-AIMD rates (its 10,000-step row, counted from the first event) and the
+    # alpha_j or Gamma_j that give them under the law: alpha = r (1 - beta) Gamma mu / (1 - r).
+    k = 10_000
+    paper_rate = np.asarray(PAPER_TABLE1[k][0], dtype=float) / (k - k0)
+    mu = np.asarray(ref.prices)
+    alpha_fit = paper_rate * (1 - beta) * gamma * mu / (1 - paper_rate)
+    gamma_fit = alpha * (1 - paper_rate) / (paper_rate * (1 - beta) * mu)
+
+    def saimd_with(values: Any, field: str) -> list[Any]:
+        changed = [
+            aimd.Resource(r.name, r.capacity, float(v) if field == "alpha" else r.alpha, r.beta,
+                          float(v) if field == "gamma_norm" else r.gamma_norm, threshold=r.threshold)
+            for r, v in zip(res, values)
+        ]
+        q = aimd.Scenario(changed, s.agents)
+        return [aimd.simulate(q, "stochastic", steps=steps, seed=1, delay=1, record_every=steps, optimum=False).events
+                for steps in TABLE_STEPS]
+
+    return {
+        "rate": p.rate,
+        "prices": mu,
+        "err_d": err_d,
+        "err_s": err_s,
+        "err_paper_d": err_paper_d,
+        "draws": draws,
+        "rate_min": rates.min(axis=0),
+        "rate_max": rates.max(axis=0),
+        "paper_rate_s": paper_rate,
+        "alpha_fit": alpha_fit,
+        "gamma_fit": gamma_fit,
+        "events_alpha_fit": saimd_with(alpha_fit, "alpha"),
+        "events_gamma_fit": saimd_with(gamma_fit, "gamma_norm"),
+    }
+
+
+def table1_md(rows: list[dict[str, Any]], repeats: int, law: dict[str, Any]) -> str:
     lines = [
         "# Table 1: capacity events and wall time",
         "",
@@ -326,14 +394,19 @@ def table1_md(rows: list[dict[str, Any]], repeats: int) -> str:
         "The paper's: MATLAB-era code on an Intel Core i5-6500, 3.2 GHz, 8 GB. The paper has no D-AIMD",
         "row at 30,000 steps.",
         "",
+        "The column \"law\" is the event-rate law's prediction for both algorithms ([events.md](../events.md)),",
+        "from the prices alone, nothing run.",
+        "",
         "| steps | S-AIMD events, paper | S-AIMD events, ours | D-AIMD events, paper | D-AIMD events, ours "
-        "| S-AIMD s, paper | S-AIMD s, ours | D-AIMD s, paper | D-AIMD s, ours |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| law (D- and S-AIMD) | S-AIMD s, paper | S-AIMD s, ours | D-AIMD s, paper | D-AIMD s, ours |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         ps, pd, pts, ptd = PAPER_TABLE1[row["steps"]]
+        assert np.array_equal(row["predicted_d"], row["predicted_s"]), "the law is the same for D- and S-AIMD"
         lines.append(
             f"| {row['steps']:,} | {fmt(ps)} | {fmt(row['events_s'])} | {fmt(pd)} | {fmt(row['events_d'])} "
+            f"| {fmt(np.round(row['predicted_d']).astype(int))} "
             f"| {fmt(pts, 4)} | {row['seconds_s']:.2e} | {fmt(ptd, 4)} | {row['seconds_d']:.2e} |"
         )
     last = rows[-1]
@@ -351,9 +424,39 @@ def table1_md(rows: list[dict[str, Any]], repeats: int) -> str:
         "  close, not equal). Our S-AIMD sends about as many events as D-AIMD (S/D ratio of the totals "
         f"{min(per_step):.3f} to {max(per_step):.3f} over the rows), where the paper's sends about a",
         "  third fewer (0.69 at 500 steps, 0.65 at 10,000). See README.md, claim 9.",
+        *law_md(law),
         "",
     ]
     return "\n".join(lines)
+
+
+def law_md(law: dict[str, Any]) -> list[str]:
+    """The event-rate law against the paper's S-AIMD column (table1.md)."""
+    f3 = lambda v: ", ".join(f"{x:.3f}" for x in v)  # noqa: E731
+    f4 = lambda v: ", ".join(f"{x:.4f}" for x in v)  # noqa: E731
+    ten = TABLE_STEPS.index(10_000)
+    return [
+        "- The law: over a long run each agent's increases balance its decreases, and with averages",
+        "  near `x*` the expected decrease per event is `(1 - beta_j) Gamma_j mu_j` for every agent and",
+        "  for both algorithms, so `r_j = alpha_j / (alpha_j + (1 - beta_j) Gamma_j mu_j)` per step:",
+        f"  {f3(law['rate'])} with the prices {f3(law['prices'])}. From 1,000 steps on it is within",
+        f"  {100 * law['err_d']:.1f}% of our D-AIMD counts, {100 * law['err_s']:.1f}% of our S-AIMD counts and "
+        f"{100 * law['err_paper_d']:.1f}% of the paper's D-AIMD counts.",
+        "- Under the stated `alpha, beta, Gamma` the law leaves no room for fewer S-AIMD events: the rate depends on",
+        "  the costs only through `mu_j`, and over the cost draws 1-"
+        f"{law['draws']} the law's rates lie in {f3(law['rate_min'])}",
+        f"  to {f3(law['rate_max'])}; the paper's S-AIMD rates (its 10,000-step row, counted from the first",
+        f"  event) are {f3(law['paper_rate_s'])}, below every draw's.",
+        "- What the paper's S-AIMD column needs instead: under the law, its 10,000-step row is",
+        f"  `alpha = ({f4(law['alpha_fit'])})` with the stated `Gamma = 1/90`, or",
+        f"  `Gamma = ({f4(law['gamma_fit'])})` (1/{', 1/'.join(f'{1 / g:.0f}' for g in law['gamma_fit'])}) with the "
+        "stated `alpha`; neither is",
+        "  stated in the paper. Running our S-AIMD with them (seed 1) gives "
+        f"{fmt(law['events_alpha_fit'][ten])} and {fmt(law['events_gamma_fit'][ten])} events",
+        "  in 10,000 steps against the paper's "
+        f"{fmt(PAPER_TABLE1[10_000][0])}; at 30,000 steps {fmt(law['events_alpha_fit'][-1])} and "
+        f"{fmt(law['events_gamma_fit'][-1])} against {fmt(PAPER_TABLE1[30_000][0])}.",
+    ]
 
 
 # --------------------------------------------------------------------------------------------
@@ -455,16 +558,91 @@ def verdict(ok: bool, differs: bool) -> str:
     return "**reproduced with a difference**" if differs else "**reproduced**"
 
 
+def claim9_row(t1: list[dict[str, Any]], law: dict[str, Any], cev_d: list[int], K: int) -> str:
+    """Claim 9's row: the event counts, explained by the event-rate law (docs/events.md)."""
+    t_last = t1[-1]
+    ratio = float(np.sum(t_last["events_s"]) / np.sum(t_last["events_d"]))
+    f3 = lambda v: ", ".join(f"{x:.3f}" for x in v)  # noqa: E731
+    return (
+        f"| 9 | Table 1: S-AIMD broadcasts fewer events than D-AIMD for a given number of steps (about a third "
+        f"fewer), but D-AIMD needs fewer to reach consensus | S-AIMD / D-AIMD events at {K:,} steps "
+        f"{ratio:.3f} (seed 1; [table1.md](table1.md)). The event-rate law ([events.md](../events.md)) gives both "
+        f"algorithms the same rate, `alpha_j / (alpha_j + (1 - beta_j) Gamma_j mu_j)` = {f3(law['rate'])} events per "
+        f"step, within {100 * max(law['err_d'], law['err_s']):.1f}% of both our counts from 1,000 steps on; the paper's "
+        f"S-AIMD rates {f3(law['paper_rate_s'])} lie below the law's on every cost draw 1-{law['draws']} (smallest "
+        f"{f3(law['rate_min'])}); its column fits `alpha = ({', '.join(f'{v:.4f}' for v in law['alpha_fit'])})` or "
+        f"`Gamma = (1/{', 1/'.join(f'{1 / g:.0f}' for g in law['gamma_fit'])})`. Events until consensus D-AIMD "
+        f"{rng(cev_d, lambda v: fmt(int(v)))} (all three resources), S-AIMD does not reach consensus in {K:,} steps "
+        "| **not reproduced with the stated parameters; explained** for the per-step counts: under the same "
+        "`alpha, beta, Gamma` no S-AIMD sends fewer bits than D-AIMD, and the paper's S-AIMD column matches S-AIMD "
+        "with a smaller `alpha` or a larger `Gamma` that the paper does not state. The second half holds: D-AIMD reaches "
+        "consensus on fewer bits |"
+    )
+
+
+def claim_rules(rows: list[dict[str, Any]], K: int) -> dict[int, bool]:
+    """The verdict rules of claims 1-6 (the page lists them) applied to seed-study rows."""
+
+    def allv(key: str, k: Any = None) -> np.ndarray:
+        return np.asarray([r[key] if k is None else r[key][k] for r in rows], dtype=float)
+
+    sp_dK = allv("spread_d", K)
+    return {
+        1: bool(np.all(sp_dK < CONSENSUS) and np.all(sp_dK < allv("spread_d", 500) / 3)),
+        2: bool(np.all(allv("dist_d", K) < 0.05) and np.all(allv("shape_d") < 0.01)),
+        3: bool(
+            np.all(allv("spread_d", 5_000) < allv("spread_s", 5_000) / 3)
+            and np.all(allv("dist_d", 1_000) < allv("dist_s", 1_000))
+            and all(r["consensus_step_d"] is not None for r in rows)
+        ),
+        4: bool(np.all(allv("diff_median") < 1e-2)),
+        5: bool(np.all(np.abs(np.concatenate([allv("sum_over_d"), allv("sum_over_s")])) < 0.05)),
+        6: bool(np.all(allv("cost_gap") < 0.025)),
+    }
+
+
+def holdout_md(rows: list[dict[str, Any]], key: int, K: int) -> list[str]:
+    """The hold-out paragraph: rules 1-6 and the main numbers on draws that chose nothing."""
+    ok = claim_rules(rows, K)
+    seeds = ", ".join(str(r["seed"]) for r in rows)
+
+    def allv(key_: str, k: Any = None) -> np.ndarray:
+        return np.asarray([r[key_] if k is None else r[key_][k] for r in rows], dtype=float)
+
+    held = [c for c, v in ok.items() if v]
+    failed = [c for c, v in ok.items() if not v]
+    return [
+        "## Which draws the numbers come from",
+        "",
+        "Every number above is of cost draws 1-5 (the choice set): the figures and Table 1 of draw 1,",
+        "the claims, the gamma sweep and the leavers of draws 1-5. The bounds of the CI assertions",
+        "(`crates/aimd-py/tests/test_paper_claims.py`, `crates/aimd-core/tests/engine_behaviour.rs`) were",
+        "set from them with a margin; the same assertions also run on the hold-out draws",
+        f"`hold_out_seeds({key}, {len(rows)})` (`scripts/holdout.py`), which played no part in setting anything.",
+        f"On those draws ({seeds}), {K:,} steps, this script applies the verdict rules 1-6 again: "
+        + (f"rules {', '.join(map(str, held))} hold" if held else "none holds")
+        + (f", rules {', '.join(map(str, failed))} do not" if failed else "")
+        + f". There: D-AIMD spread {rng(allv('spread_d', K))} at {K:,}, distance to `x*` D-AIMD "
+        f"{rng(allv('dist_d', K), pct)}, S-AIMD {rng(allv('dist_s', K), pct)}, at the used capacity D-AIMD "
+        f"{rng(allv('shape_d'), pct)}; sums of averages D-AIMD {rng(allv('sum_over_d'), pct)}, S-AIMD "
+        f"{rng(allv('sum_over_s'), pct)} above `C_j`; median `abs(xbar_D - xbar_S)` {rng(allv('diff_median'))}; "
+        f"social costs {rng(allv('cost_gap'), pct)} apart.",
+        "",
+    ]
+
+
 def report(
     out: Path,
     figs: list[str],
     main: dict[str, Any],
     seeds: list[dict[str, Any]],
     t1: list[dict[str, Any]],
+    law: dict[str, Any],
     gam: dict[str, Any],
     pop: dict[str, Any] | None,
     steps: int,
     command: str,
+    holdout: list[dict[str, Any]],
 ) -> str:
     n = main["numbers"]
     K = steps
@@ -537,14 +715,15 @@ def report(
     add("|---|---|---|---|")
 
     # 1 consensus
-    ok1 = bool(np.all(sp_dK < CONSENSUS) and np.all(sp_dK < sp_d500 / 3))
+    ok = claim_rules(seeds, K)
+    ok1 = ok[1]
     add(
         f"| 1 | derivatives reach consensus (Fig. 1a) | D-AIMD spread {rng(sp_d500)} at 500 steps, {rng(sp_d5)} at "
         f"5,000, {rng(sp_dK)} at {K:,} (all resources, seeds {seed_list}); it stops falling after about 5,000 "
         f"steps (and creeps up slightly) instead of going to 0 | {verdict(ok1, True)}: near-consensus (a few percent), not exact |"
     )
     # 2 averages approach x*
-    ok2 = bool(np.all(dist_dK < 0.05) and np.all(shape_d < 0.01))
+    ok2 = ok[2]
     add(
         f"| 2 | averages approach `x*` (Fig. 1b, 1c, 2a) | mean relative distance to `x*` at {K:,}: D-AIMD {rng(dist_dK, pct)}, "
         f"S-AIMD {rng(dist_sK, pct)}; to the optimum at the used capacity: D-AIMD {rng(shape_d, pct)}, S-AIMD "
@@ -554,7 +733,7 @@ def report(
         f"optimum at the used capacity the cost ratio is {rng(np.concatenate([shr_d, shr_s]), lambda v: f'{v:.5f}')} |"
     )
     # 3 D faster than S
-    ok3 = bool(np.all(sp_d5 < sp_s5 / 3) and np.all(dist_d1 < dist_s1) and all(c is not None for c in cons_d))
+    ok3 = ok[3]
     s_cons = "never within the run" if all(c is None for c in cons_s) else ", ".join(fmt(c) for c in cons_s)
     add(
         f"| 3 | D-AIMD converges much faster than S-AIMD (Fig. 3, 4) | spread at 5,000 steps D-AIMD {rng(sp_d5)} vs "
@@ -563,7 +742,7 @@ def report(
         f"(spread still {rng(sp_sK)} at {K:,}) | {verdict(ok3, False)} |"
     )
     # 4 same averages
-    ok4 = bool(np.all(med < 1e-2))
+    ok4 = ok[4]
     add(
         f"| 4 | both end near the same averages; most differences of order 1e-3 at step 30,000 (Fig. 5a, 5b) | "
         f"`abs(xbar_D - xbar_S)` at {K:,} over the 180 agent-resource pairs: median {rng(med)}, 90th percentile "
@@ -572,7 +751,7 @@ def report(
         f"{rng(sp_sK)} at {K:,}); the paper reports no maximum |"
     )
     # 5 sum of averages near C
-    ok5 = bool(np.all(np.abs(np.concatenate([over_d, over_s])) < 0.05))
+    ok5 = ok[5]
     add(
         f"| 5 | `sum_i xbar_ij` ends near `C_j` (Fig. 2c) | `sum_i xbar_ij / C_j - 1` at {K:,}: D-AIMD "
         f"{rng(over_d, pct)}, S-AIMD {rng(over_s, pct)} | {verdict(ok5, True)}: always slightly above (the "
@@ -581,7 +760,7 @@ def report(
         f"{pct(g1['frac_above'].min(), 0)}-{pct(g1['frac_above'].max(), 0)} of the steps) |"
     )
     # 6 same social cost
-    ok6 = bool(np.all(gap < 0.025))
+    ok6 = ok[6]
     add(
         f"| 6 | both reach the same social cost (Fig. 5c) | `sum f(xbar_D) / sum f(xbar_S) - 1` at {K:,}: "
         f"{rng(gap, pct)} in absolute value | {verdict(ok6, False)} |"
@@ -609,18 +788,8 @@ def report(
             f"{verdict(pop['ok'], pop['differs'])}{pop['claim_note']} |"
         )
     # 9 events
+    add(claim9_row(t1, law, cev_d, K))
     t_last = t1[-1]
-    ratio = float(np.sum(t_last["events_s"]) / np.sum(t_last["events_d"]))
-    ok9 = False
-    add(
-        f"| 9 | Table 1: S-AIMD broadcasts fewer events than D-AIMD for a given number of steps (about a third "
-        f"fewer), but D-AIMD needs fewer to reach consensus | S-AIMD / D-AIMD events at {K:,} steps "
-        f"{ratio:.3f} (seed 1; [table1.md](table1.md)); events until consensus D-AIMD {rng(cev_d, lambda v: fmt(int(v)))} (all three "
-        f"resources), S-AIMD does not reach consensus in {K:,} steps | {verdict(ok9, False)} for the per-step "
-        "counts (ours are about equal; D-AIMD's match the paper's closely, so the difference is on the S-AIMD "
-        "side; we found no reading of the paper that explains it). The second half holds: D-AIMD reaches "
-        "consensus on fewer bits |"
-    )
     ok10 = all(r["seconds_d"] < r["seconds_s"] for r in t1 if r["steps"] >= 3_000)
     add(
         f"| 10 | D-AIMD runs faster than S-AIMD (Table 1) | wall time at {K:,} steps: D-AIMD "
@@ -763,6 +932,7 @@ def report(
     add("`crates/aimd-py/tests/test_paper_claims.py` (and `crates/aimd-core/tests/engine_behaviour.rs`,")
     add("`paper_claims_hold_on_several_seeds`).")
     add("")
+    L.extend(holdout_md(holdout, HOLD_OUT_KEY, K))
     return "\n".join(L)
 
 
@@ -785,9 +955,14 @@ def main() -> int:
     main_res = main_run(scenario, figs)
     print("seeds ...", flush=True)
     seed_rows = seed_study(seeds, steps)
+    print("hold-out draws ...", flush=True)
+    from holdout import hold_out_seeds  # type: ignore[import-not-found]
+
+    hold_rows = seed_study(hold_out_seeds(HOLD_OUT_KEY, 5), steps)
     print("Table 1 ...", flush=True)
     t1 = table1(scenario, args.repeats)
-    (out / "table1.md").write_text(table1_md(t1, args.repeats))
+    law = law_study(scenario, t1)
+    (out / "table1.md").write_text(table1_md(t1, args.repeats, law))
     print("threshold gamma ...", flush=True)
     gam = gamma_study(seeds, steps, window=5_000)
     figs.save(gamma_figure(gam, list(main_res["d"].resources)), "gamma_sweep.png")
@@ -806,12 +981,14 @@ def main() -> int:
         print("agents leaving: not supported by this build of aimd (pending)", flush=True)
 
     command = "bash scripts/reproduce-paper.sh"
-    (out / "README.md").write_text(report(out, figs.made, main_res, seed_rows, t1, gam, pop, steps, command))
+    (out / "README.md").write_text(report(out, figs.made, main_res, seed_rows, t1, law, gam, pop, steps, command, hold_rows))
     results = {
         "machine": machine(),
         "main": main_res["numbers"],
         "seeds": seed_rows,
+        "hold_out_seeds": hold_rows,
         "table1": t1,
+        "event_law": law,
         "gamma": [
             {k: v for k, v in r.items()} for r in gam["rows"]
         ],
