@@ -420,6 +420,8 @@ __all__ = [
     "SimulationResult",
     "Engine",
     "simulate",
+    "sweep",
+    "SweepResult",
     "optimum",
     "predict_events",
     "example_scenario",
