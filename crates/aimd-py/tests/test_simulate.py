@@ -329,7 +329,10 @@ def test_gil_is_released(paper):
         t.join()
     during = [x for x in ticks if start < x < end]
     assert end - start > 0.05
-    assert len(during) >= 0.3 * (end - start) / 0.005
+    # With the GIL held for the whole call the ticker could not run at all between start and
+    # end; a few ticks prove it was released. Not a rate: on a loaded machine the ticker gets
+    # far fewer than one tick per 5 ms, and timings do not belong in unit tests.
+    assert len(during) >= 3, (len(during), end - start)
 
 
 def test_internal_error_for_panics():
