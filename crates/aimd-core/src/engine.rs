@@ -286,14 +286,23 @@ impl ColumnJob<'_> {
         match (self.separable, self.lambda_col) {
             (Some(sep), _) => {
                 let g = self.offset + lo;
-                sep.partial_column(self.j, g..g + len, xbar, buf);
+                // f'(x)/x straight from the polynomial where the powers allow (no division
+                // and no special case at x = 0), else the gradient divided by the average.
+                let ratio = sep.ratio_column(self.j, g..g + len, xbar, buf);
+                if !ratio {
+                    sep.partial_column(self.j, g..g + len, xbar, buf);
+                }
                 if !lane_sum(buf).is_finite() {
                     return Err(ChunkOut {
                         bad: first_non_finite(buf, "gradient"),
                         ..ChunkOut::default()
                     });
                 }
-                kernel::scaling_factors(self.gamma_norm, xbar, buf, |i| sep.piece_ratio_at_zero(g + i, self.j));
+                if ratio {
+                    kernel::scale(self.gamma_norm, buf);
+                } else {
+                    kernel::scaling_factors(self.gamma_norm, xbar, buf, |i| sep.piece_ratio_at_zero(g + i, self.j));
+                }
                 Ok(buf)
             }
             (None, Some(col)) => Ok(col.chunk(lo, len)),

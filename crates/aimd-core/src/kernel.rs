@@ -423,6 +423,14 @@ pub(crate) fn scaling_factors(
     }
 }
 
+/// Raw scaling factors `Gamma * (grad / xbar)` from ratios computed without division.
+#[inline]
+pub(crate) fn scale(gamma_norm: f64, ratio_to_lambda: &mut [f64]) {
+    for r in ratio_to_lambda.iter_mut() {
+        *r *= gamma_norm;
+    }
+}
+
 /// `lambda` clamped into `[0, 1]`, counting every evaluation the clamp changed.
 #[inline(always)]
 pub(crate) fn clamp_lambda(raw: f64, clamped: &mut u64) -> f64 {

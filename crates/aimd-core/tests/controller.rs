@@ -245,7 +245,9 @@ fn fingerprint(r: &RunResult) -> u64 {
 /// The fixed policy is the paper's control unit, bit for bit: these fingerprints of the
 /// final demands, averages and event counts were taken before the controller existed
 /// (commit 4191400), and taken again when the full average began to multiply by `1/(k+2)`
-/// instead of dividing by `k+2` (the engine's rounding changed, not the control unit).
+/// instead of dividing by `k+2`, when `lambda` of a polynomial cost began to be evaluated as
+/// the polynomial `f'(x)/x` (D-AIMD and S-AIMD) and when S-AIMD's draws moved to SplitMix64
+/// (S-AIMD): the engine's rounding and draws changed, not the control unit.
 #[test]
 fn fixed_policy_is_bit_identical_to_before() {
     let want = [
@@ -265,8 +267,8 @@ fn fixed_policy_is_bit_identical_to_before() {
     }
 }
 
-const FP_D: u64 = 0x8aff_06d3_e378_d724;
-const FP_S: u64 = 0x0ded_6694_70f6_9a7d;
+const FP_D: u64 = 0xa36d_a34d_4503_55ec;
+const FP_S: u64 = 0x495b_2551_286d_8cd7;
 const FP_C: u64 = 0x44b6_da9a_3b65_058d;
 
 #[test]

@@ -29,6 +29,9 @@ struct Reference<'a> {
     /// Extra feedback delay per agent (empty: none).
     extra: Vec<usize>,
     averaging: Averaging,
+    /// Whether the engine sees the costs through the custom (precomputed) path, which
+    /// divides the gradient by the average.
+    hidden: bool,
 }
 
 impl Reference<'_> {
@@ -81,7 +84,14 @@ impl Reference<'_> {
                             Algorithm::Classic => self.beta[i][j] * x[i][j],
                             _ => {
                                 let g = self.f.piece_derivative(i, j, old_xbar[i][j]);
-                                let raw = if old_xbar[i][j] > 0.0 {
+                                // Separable costs whose powers are integers >= 2 take f'(x)/x
+                                // as a polynomial, without the division (and its rounding).
+                                let ratio = (!self.hidden)
+                                    .then(|| self.f.piece_ratio(i, j, old_xbar[i][j]))
+                                    .flatten();
+                                let raw = if let Some(r) = ratio {
+                                    self.res[j].gamma_norm * r
+                                } else if old_xbar[i][j] > 0.0 {
                                     self.res[j].gamma_norm * g / old_xbar[i][j]
                                 } else {
                                     self.f
@@ -231,6 +241,7 @@ fn check(case: &Case, hidden: bool) {
             _ => Vec::new(),
         },
         averaging: case.averaging,
+        hidden,
     };
     let (hx, hxbar, events) = reference.run(case.steps);
     let f = Arc::new(f);

@@ -34,6 +34,8 @@ struct Slot {
     cost_exp: Exponent,
     grad_exp: Exponent,
     hess_exp: Exponent,
+    /// Exponent of `f'(x) / x`: `power - 2`.
+    ratio_exp: Exponent,
     /// `n` coefficients, one per agent.
     coef: Vec<f64>,
 }
@@ -127,6 +129,7 @@ impl SeparablePolynomial {
                     cost_exp: Exponent::of(p),
                     grad_exp: Exponent::of(p - 1.0),
                     hess_exp: Exponent::of(p - 2.0),
+                    ratio_exp: Exponent::of(p - 2.0),
                     coef: vec![0.0; n],
                 })
                 .collect();
@@ -198,6 +201,7 @@ impl SeparablePolynomial {
                         cost_exp: Exponent::of(power),
                         grad_exp: Exponent::of(power - 1.0),
                         hess_exp: Exponent::of(power - 2.0),
+                        ratio_exp: Exponent::of(power - 2.0),
                         coef,
                     }),
                 }
@@ -317,6 +321,42 @@ impl SeparablePolynomial {
             .iter()
             .find(|s| s.power == power)
             .map(|s| s.coef.as_slice())
+    }
+
+    /// Whether `f'_ij(x) / x` of `resource` is a polynomial (every power an integer >= 2),
+    /// so that [`piece_ratio`](Self::piece_ratio) evaluates it without dividing.
+    pub fn ratio_is_polynomial(&self, resource: usize) -> bool {
+        self.per_resource[resource]
+            .slots
+            .iter()
+            .all(|s| matches!(s.ratio_exp, Exponent::Int(_)))
+    }
+
+    /// `f'_ij(x) / x = sum_t p_t c_t x^(p_t - 2)` of one agent, evaluated without a division
+    /// (summed in slot order, as the engine does), or `None` when some power of the resource
+    /// is not an integer >= 2. At `x = 0` it is the limit of SPEC.md section 4, twice the
+    /// quadratic coefficient ([`piece_ratio_at_zero`](SeparableCost::piece_ratio_at_zero)).
+    pub fn piece_ratio(&self, agent: usize, resource: usize, x: f64) -> Option<f64> {
+        self.ratio_is_polynomial(resource).then(|| {
+            self.per_resource[resource]
+                .slots
+                .iter()
+                .map(|s| s.power * s.coef[agent] * s.ratio_exp.pow(x))
+                .sum()
+        })
+    }
+
+    /// [`piece_ratio`](Self::piece_ratio) of the agents `agents` at `x` into `out`, one loop
+    /// per slot; `false` (and `out` untouched) when the resource's ratio is not a polynomial.
+    pub(crate) fn ratio_column(&self, resource: usize, agents: Range<usize>, x: &[f64], out: &mut [f64]) -> bool {
+        if !self.ratio_is_polynomial(resource) {
+            return false;
+        }
+        out.fill(0.0);
+        for s in &self.per_resource[resource].slots {
+            add_scaled_powers(s.ratio_exp, s.power, &s.coef[agents.clone()], x, out);
+        }
+        true
     }
 
     /// Bytes of coefficient data read per agent when the gradient of `resource` is evaluated.
@@ -452,6 +492,44 @@ mod tests {
         assert_eq!(f.piece_ratio_at_zero(1, 0), Some(0.0));
         assert_eq!(f.piece_ratio_at_zero(0, 1), Some(0.0)); // 2.5 x^1.5 / x -> 0
         assert_eq!(f.piece_ratio_at_zero(1, 1), None); // the linear term: 1 / x -> inf
+    }
+
+    #[test]
+    fn ratio_is_the_derivative_over_x_without_division() {
+        let f = SeparablePolynomial::from_terms(
+            2,
+            2,
+            &[
+                t(0, 0, 3.0, 2.0),
+                t(0, 0, 1.5, 6.0),
+                t(1, 0, 4.0, 4.0),
+                t(0, 1, 1.0, 2.5),
+                t(1, 1, 1.0, 3.0),
+            ],
+        )
+        .unwrap();
+        assert!(f.ratio_is_polynomial(0) && !f.ratio_is_polynomial(1));
+        for &x in &[0.3, 1.0, 2.7] {
+            for i in 0..2 {
+                let r = f.piece_ratio(i, 0, x).unwrap();
+                let want = f.piece_derivative(i, 0, x) / x;
+                assert!(
+                    (r - want).abs() <= 1e-14 * want.abs(),
+                    "agent {i}, x {x}: {r} vs {want}"
+                );
+            }
+        }
+        assert_eq!(f.piece_ratio(0, 0, 0.0), f.piece_ratio_at_zero(0, 0));
+        assert_eq!(f.piece_ratio(1, 0, 0.0), Some(0.0));
+        assert_eq!(f.piece_ratio(0, 1, 1.0), None);
+        let x = [0.0, 1.7];
+        let mut out = [9.0; 2];
+        assert!(f.ratio_column(0, 0..2, &x, &mut out));
+        assert_eq!(
+            out,
+            [f.piece_ratio(0, 0, 0.0).unwrap(), f.piece_ratio(1, 0, 1.7).unwrap()]
+        );
+        assert!(!f.ratio_column(1, 0..2, &x, &mut out));
     }
 
     #[test]
