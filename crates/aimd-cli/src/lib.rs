@@ -61,8 +61,10 @@ SCENARIO FILE (TOML; unknown keys are errors; full reference in docs/cli.md)
 OUTPUT, per run, in DIR/<run name>/ (DIR defaults to out/<scenario file stem>); with
 --format parquet the tables are .parquet files with the same columns
   summary.json     run, algorithm, steps, requested_steps, complete, agents, resources, events,
-                   lambda_clamped, bits_lost, wall_seconds, config, optimum {objective, method, prices, ...}
-                   or null, final {step, mean_rel_distance[], max_abs_distance[], cost_ratio,
+                   lambda_clamped, bits_lost, wall_seconds, config, optimum {status, success,
+                   kkt, objective, method, prices, ...} or null (status \"inaccurate\": x* only
+                   good to its KKT residuals, also marked under the run's table row), final
+                   {step, mean_rel_distance[], max_abs_distance[], cost_ratio,
                    derivative_spread[], sum_average[], total_demand[], cost_average}
   timeseries.csv   one row per recorded step and resource: step,resource,total_demand,events,
                    sum_average,grad_min,grad_max,grad_mean,grad_std,grad_spread,
@@ -489,8 +491,10 @@ fn run(args: &RunArgs) -> Result<(), Failure> {
                 eprintln!("warning: optimum: {w}");
             }
             say(&format!(
-                "optimum: {} in {:.3} s, {} iterations, objective {}, prices {}",
+                "optimum: {} ({}, largest KKT residual {:.1e}) in {:.3} s, {} iterations, objective {}, prices {}",
                 o.method.name(),
+                o.status.name(),
+                o.kkt.max_violation(),
                 o.seconds,
                 o.iterations,
                 o.objective,
@@ -645,6 +649,12 @@ fn optimum(path: &Path, method: OptimumMethod, out: Option<&Path>, json: bool) -
         o.seconds
     );
     println!("objective {}", o.objective);
+    println!(
+        "status {} (success {}): KKT residuals {}",
+        o.status.name(),
+        o.success(),
+        o.kkt.summary()
+    );
     if let Some(w) = &o.warning {
         println!("warning: {w}");
     }
@@ -667,6 +677,7 @@ fn optimum_json(path: &Path, file: &ScenarioFile, o: &aimd_core::Optimum, out: O
     let mut optimum = serde_json::to_value(o).map_err(|e| Failure::Run(format!("cannot encode the optimum: {e}")))?;
     if let Some(map) = optimum.as_object_mut() {
         map.remove("x");
+        map.insert("success".into(), serde_json::Value::Bool(o.success()));
     }
     let n = file.scenario.n_agents();
     let resources: Vec<serde_json::Value> = file

@@ -285,13 +285,44 @@ fn fins(v: &[f64]) -> Vec<Option<f64>> {
     v.iter().map(|&x| fin(x)).collect()
 }
 
-/// The optimum as it appears in `summary.json`.
+/// The KKT certificate as it appears in `summary.json` (see `aimd_core::optimum::KktReport`).
+#[derive(Serialize)]
+pub struct KktSummary {
+    capacity: Option<f64>,
+    negativity: Option<f64>,
+    stationarity: Option<f64>,
+    dual_feasibility: Option<f64>,
+    complementarity: Option<f64>,
+    objective_gap: Option<f64>,
+    max_violation: Option<f64>,
+}
+
+impl KktSummary {
+    /// The residuals of `k`.
+    pub fn new(k: &aimd_core::optimum::KktReport) -> Self {
+        Self {
+            capacity: fin(k.capacity),
+            negativity: fin(k.negativity),
+            stationarity: fin(k.stationarity),
+            dual_feasibility: fin(k.dual_feasibility),
+            complementarity: fin(k.complementarity),
+            objective_gap: fin(k.objective_gap),
+            max_violation: fin(k.max_violation()),
+        }
+    }
+}
+
+/// The optimum as it appears in `summary.json`: `status` (`optimal` or `inaccurate`),
+/// `success` and the certificate `kkt` say how far its `x*` can be trusted.
 #[derive(Serialize)]
 pub struct OptimumSummary {
+    status: &'static str,
+    success: bool,
     objective: Option<f64>,
     cost: Option<f64>,
     method: &'static str,
     prices: Vec<Option<f64>>,
+    kkt: KktSummary,
     iterations: u64,
     seconds: Option<f64>,
     warning: Option<String>,
@@ -301,10 +332,13 @@ impl OptimumSummary {
     /// `optimum_cost`: `sum_i f_i(x*_i)` by the engine's cost code, when known.
     pub fn new(o: &Optimum, optimum_cost: Option<f64>) -> Self {
         Self {
+            status: o.status.name(),
+            success: o.success(),
             objective: fin(o.objective),
             cost: optimum_cost.and_then(fin),
             method: o.method.name(),
             prices: fins(&o.prices),
+            kkt: KktSummary::new(&o.kkt),
             iterations: o.iterations,
             seconds: fin(o.seconds),
             warning: o.warning.clone(),

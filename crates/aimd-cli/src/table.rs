@@ -33,6 +33,9 @@ pub struct JsonRow {
     events: Vec<u64>,
     mean_rel_distance: Option<Vec<Option<f64>>>,
     cost_ratio: Option<f64>,
+    /// The certificate status of the optimum the distances are measured against
+    /// (`optimal` or `inaccurate`), `null` without one.
+    optimum_status: Option<&'static str>,
     wall_seconds: f64,
     /// The run's output directory.
     dir: String,
@@ -136,6 +139,15 @@ impl Table {
             ];
             out.push(layout(&cells));
         }
+        // Distances measured against an x* that failed the strict certificate are marked,
+        // so they are never read as exact.
+        if let Some(o) = r.optimum.as_ref().filter(|o| !o.success()) {
+            out.push(format!(
+                "  ! x* is {} (KKT residual {:.1e}): distances only that exact",
+                o.status.name(),
+                o.kkt.max_violation()
+            ));
+        }
         out
     }
 
@@ -153,6 +165,7 @@ impl Table {
                 events: r.events.clone(),
                 mean_rel_distance: distance.map(|d| d.mean_rel.iter().map(|&x| fin(x)).collect()),
                 cost_ratio: distance.and_then(|d| fin(d.cost_ratio)),
+                optimum_status: r.optimum.as_ref().map(|o| o.status.name()),
                 wall_seconds: total_seconds,
                 dir: dir.display().to_string(),
             });
@@ -212,5 +225,25 @@ mod tests {
         assert!(lines[1].starts_with("s-aimd         S-AIMD"), "{}", lines[1]);
         assert!(lines[2].contains("a-very-~"), "{}", lines[2]);
         assert_eq!(lines[4], "a-run-name-that-is-far-too-long-for-its-column");
+    }
+
+    #[test]
+    fn a_run_against_an_inaccurate_optimum_says_so() {
+        let s = Arc::new(Scenario::paper(1).unwrap());
+        let c = RunConfig::new(Algorithm::Deterministic, 20);
+        let mut r = simulate(&s, &c).unwrap();
+        let run = aimd_core::NamedRun {
+            name: "d".into(),
+            config: c,
+        };
+        assert!(!Table::new(false).lines(&run, &r, 1.0).iter().any(|l| l.contains("x*")));
+        let mut o = (**r.optimum.as_ref().unwrap()).clone();
+        o.status = aimd_core::OptimumStatus::Inaccurate;
+        o.kkt.stationarity = 2.5e-5;
+        r.optimum = Some(Arc::new(o));
+        let lines = Table::new(false).lines(&run, &r, 1.0);
+        let last = lines.last().unwrap();
+        assert!(last.contains("x* is inaccurate (KKT residual 2.5e-5)"), "{lines:#?}");
+        assert!(last.chars().count() <= MAX_WIDTH, "{last}");
     }
 }

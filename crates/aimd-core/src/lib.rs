@@ -64,7 +64,7 @@ pub use error::{AimdError, Result};
 pub use events::{EventLaw, EventPrediction, predict_events};
 pub use memory::MemoryLimit;
 pub use metrics::{Distance, GradientStats, Record};
-pub use optimum::{Optimum, SolveOptions, SolvedBy};
+pub use optimum::{Optimum, OptimumStatus, SolveOptions, SolvedBy};
 pub use population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChurn, recovery_steps};
 pub use reduce::{CHUNK_AGENTS, Combine, ExactSum, Shard, ThreadGroup, shard_ranges};
 pub use resource::{MAX_NAME_CHARS, Resource};

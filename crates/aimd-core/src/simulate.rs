@@ -2,7 +2,7 @@
 
 use crate::config::{OptimumMethod, RunConfig};
 use crate::engine::Engine;
-use crate::error::Result;
+use crate::error::{AimdError, Result};
 use crate::metrics::{self, Record, RecordInput};
 use crate::optimum::{self, Optimum};
 use crate::reduce::Shard;
@@ -61,7 +61,8 @@ impl Simulation {
     }
 
     /// Uses an optimum computed earlier (several runs over the same agents share one),
-    /// instead of solving again when `config.optimum` is set.
+    /// instead of solving again when `config.optimum` is set. [`run`](Self::run) refuses
+    /// one solved for other costs or capacities (its [`Optimum::fingerprint`]).
     pub fn with_optimum(mut self, optimum: Arc<Optimum>) -> Self {
         self.optimum = Some(optimum);
         self
@@ -69,6 +70,9 @@ impl Simulation {
 
     /// Carries out the run.
     pub fn run(&self, observer: &mut dyn Observer) -> Result<RunResult> {
+        if let Some(o) = &self.optimum {
+            check_belongs(o, &self.scenario)?;
+        }
         // A random churn is drawn here, over the steps this run carries out.
         let population = self
             .config
@@ -191,6 +195,29 @@ impl Simulation {
             population,
         })
     }
+}
+
+/// An optimum handed to a run must be the scenario's own: measuring a run against the
+/// `x*` of other costs gives plausible-looking, meaningless distances and cost ratios.
+fn check_belongs(o: &Optimum, scenario: &Scenario) -> Result<()> {
+    if o.belongs_to(scenario) {
+        return Ok(());
+    }
+    Err(AimdError::parameter(
+        "optimum",
+        format!(
+            "an optimum of {} demands with fingerprint {:016x}",
+            o.x.len(),
+            o.fingerprint
+        ),
+        format!(
+            "the optimum of this scenario ({} agents x {} resources, fingerprint {:016x}): it was \
+             solved for other costs or capacities",
+            scenario.n_agents(),
+            scenario.n_resources(),
+            optimum::fingerprint(scenario.agents().cost(), &scenario.capacities())
+        ),
+    ))
 }
 
 /// The optimum the current participants should approach, re-solved when they change.

@@ -577,3 +577,329 @@ fn runs_report_the_distance_to_the_optimum() {
     assert_eq!(r.records[0].step, 1_000);
     assert!(first.mean_rel.iter().sum::<f64>() > 0.0);
 }
+
+/// A solved optimum with `x`, `prices` and `objective` replaced by a hand-made candidate.
+fn candidate(base: &Optimum, x: Vec<f64>, prices: Vec<f64>, objective: f64) -> Optimum {
+    Optimum {
+        x,
+        prices,
+        objective,
+        ..base.clone()
+    }
+}
+
+#[test]
+fn the_certificate_matches_hand_computed_residuals() {
+    // Two agents, one resource of capacity 2: f_0 = x^2, f_1 = x^2 + 5 x. The optimum is
+    // x = (2, 0), mu = 4 (agent 1's f'(0) = 5 >= 4 prices it out).
+    let t = |agent, coef, power| Term {
+        agent,
+        resource: 0,
+        coef,
+        power,
+    };
+    let f = SeparablePolynomial::from_terms(2, 1, &[t(0, 1.0, 2.0), t(1, 1.0, 2.0), t(1, 5.0, 1.0)]).unwrap();
+    let s = Scenario::new(vec![resource(0, 2.0)], Agents::separable(f)).unwrap();
+    let o = optimum::solve(&s, OptimumMethod::Separable).unwrap();
+    assert_eq!((o.x.clone(), o.prices.clone()), (vec![2.0, 0.0], vec![4.0]));
+    assert_eq!(o.kkt, kkt_report(&s, &o).unwrap());
+    assert!(o.success() && o.kkt.max_violation() == 0.0, "{:?}", o.kkt);
+
+    // Feasible, both active: x = (1.5, 0.5), mu = 4. Share C/n = 1, g = (3, 6).
+    let k = kkt_report(&s, &candidate(&o, vec![1.5, 0.5], vec![4.0], 5.0)).unwrap();
+    assert_eq!(k.capacity, 0.0);
+    assert_eq!(k.negativity, 0.0);
+    assert_eq!(k.active, vec![2]);
+    assert!((k.stationarity - 0.5).abs() < 1e-15, "{k:?}"); // |6 - 4| / 4
+    assert_eq!(k.dual_feasibility, 0.0);
+    // max(|min(1.5, -1/4)|, |min(0.5, 1/2)|)
+    assert!((k.complementarity - 0.5).abs() < 1e-15, "{k:?}");
+    // sum g x - C min g = 4.5 + 3 - 6 over max(|5|, mu C = 8)
+    assert!((k.objective_gap - 1.5 / 8.0).abs() < 1e-15, "{k:?}");
+
+    // Infeasible: x = (1.9, 0.05), mu = 4.2: g = (3.8, 5.1).
+    let k = kkt_report(&s, &candidate(&o, vec![1.9, 0.05], vec![4.2], 3.9)).unwrap();
+    assert!((k.capacity - 0.025).abs() < 1e-15, "{k:?}");
+    assert!((k.stationarity - 0.9 / 4.2).abs() < 1e-14, "{k:?}");
+    assert!((k.complementarity - 0.4 / 4.2).abs() < 1e-14, "{k:?}");
+    assert_eq!(k.objective_gap, 0.0); // 7.475 - 7.6 < 0
+
+    // Agent 1 at 0 with its f'(0) = 5 below the price 5.5: the complementary inequality
+    // fails by (5.5 - 5) / 5.5; agent 0's g = 4 is off by 1.5 / 5.5.
+    let k = kkt_report(&s, &candidate(&o, vec![2.0, 0.0], vec![5.5], 4.0)).unwrap();
+    assert_eq!(k.active, vec![1]);
+    assert!((k.dual_feasibility - 0.5 / 5.5).abs() < 1e-15, "{k:?}");
+    assert!((k.stationarity - 1.5 / 5.5).abs() < 1e-15, "{k:?}");
+    assert!((k.complementarity - 1.5 / 5.5).abs() < 1e-15, "{k:?}");
+    assert_eq!(k.objective_gap, 0.0); // 8 - 2 * 4
+
+    // A negative entry.
+    let k = kkt_report(&s, &candidate(&o, vec![2.25, -0.25], vec![4.5], 5.0)).unwrap();
+    assert!((k.negativity - 0.25).abs() < 1e-15, "{k:?}");
+}
+
+/// `c x^p` with `x` in units `a` times larger: `c a^(1-p) x^p` on capacities `a C`, whose
+/// optimum is `a x*` at the same prices.
+fn in_units(s: &Scenario, a: f64) -> Scenario {
+    let f = s.agents().cost().as_separable().unwrap();
+    let terms: Vec<Term> = f
+        .terms()
+        .into_iter()
+        .map(|t| Term {
+            coef: t.coef * a.powf(1.0 - t.power),
+            ..t
+        })
+        .collect();
+    let f = SeparablePolynomial::from_terms(s.n_agents(), s.n_resources(), &terms).unwrap();
+    let res = s
+        .resources()
+        .iter()
+        .enumerate()
+        .map(|(j, r)| resource(j, r.capacity * a))
+        .collect();
+    Scenario::new(res, Agents::separable(f)).unwrap()
+}
+
+const UNITS: [f64; 7] = [1e-9, 1e-6, 1e-3, 1.0, 1e3, 1e6, 1e9];
+
+/// `o` in the units of `base`: `x / a`.
+fn back(o: &Optimum, a: f64) -> Optimum {
+    Optimum {
+        x: o.x.iter().map(|v| v / a).collect(),
+        objective: o.objective / a,
+        ..o.clone()
+    }
+}
+
+#[test]
+fn answers_agree_across_units() {
+    let base = random_separable(40, 2, 3);
+    let fast = optimum::solve(&base, OptimumMethod::Separable).unwrap();
+    let mut conic_optimal = 0;
+    for a in UNITS {
+        let s = in_units(&base, a);
+        let what = format!("units x{a:e}");
+        let f = optimum::solve(&s, OptimumMethod::Separable).unwrap();
+        assert!(f.success(), "{what}: {:?}", f.kkt);
+        assert!(rel_inf(&back(&f, a).x, &fast.x) <= 1e-12, "{what}");
+        assert!(rel_inf(&f.prices, &fast.prices) <= 1e-12, "{what}");
+        // The certificate is unit-free.
+        assert!(f.kkt.holds(1e-10), "{what}: {:?}", f.kkt);
+        match optimum::solve(&s, OptimumMethod::Clarabel) {
+            Ok(c) if c.success() => {
+                conic_optimal += 1;
+                assert_agree(&what, &fast, &back(&c, a));
+            }
+            Ok(c) => assert!(
+                c.warning.as_ref().is_some_and(|w| w.contains("inaccurate")),
+                "{what}: {c:?}"
+            ),
+            Err(e) => assert!(matches!(e, AimdError::Solver { .. }), "{what}: {e}"),
+        }
+    }
+    // Scaling is what makes clarabel unit-free: before it, capacities below 1e-3 gave
+    // wrong prices without a warning.
+    assert!(
+        conic_optimal >= UNITS.len() - 1,
+        "only {conic_optimal} of {} unit systems solved",
+        UNITS.len()
+    );
+}
+
+/// The issue's diagonal quadratics: `Q_i = diag(U(0.5, 3))`, `q_i = U(0, 0.1) C / n`, as a
+/// coupled quadratic (clarabel) and as separable terms (the exact price search).
+fn diagonal_pair(n: usize, m: usize, capacity: f64, seed: u64) -> (Scenario, Scenario) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut q_mat = vec![0.0; n * m * m];
+    let mut q_lin = vec![0.0; n * m];
+    let mut terms = Vec::new();
+    for i in 0..n {
+        for j in 0..m {
+            let d = rng.random_range(0.5..3.0);
+            let l = rng.random_range(0.0..0.1) * capacity / n as f64;
+            q_mat[i * m * m + j * m + j] = d;
+            q_lin[i * m + j] = l;
+            terms.push(Term {
+                agent: i,
+                resource: j,
+                coef: d / 2.0,
+                power: 2.0,
+            });
+            if l > 0.0 {
+                terms.push(Term {
+                    agent: i,
+                    resource: j,
+                    coef: l,
+                    power: 1.0,
+                });
+            }
+        }
+    }
+    let res: Vec<Resource> = (0..m).map(|j| resource(j, capacity)).collect();
+    let quad = Scenario::new(
+        res.clone(),
+        Agents::quadratic(CoupledQuadratic::new(n, m, q_mat, q_lin).unwrap()),
+    )
+    .unwrap();
+    let sep = Scenario::new(
+        res,
+        Agents::separable(SeparablePolynomial::from_terms(n, m, &terms).unwrap()),
+    )
+    .unwrap();
+    (quad, sep)
+}
+
+#[test]
+fn diagonal_quadratics_agree_with_the_price_search_at_every_scale() {
+    for (k, capacity) in UNITS.into_iter().enumerate() {
+        let (quad, sep) = diagonal_pair(50, 2, capacity, 40 + k as u64);
+        let fast = optimum::solve(&sep, OptimumMethod::Separable).unwrap();
+        let conic = optimum::solve(&quad, OptimumMethod::Clarabel).unwrap();
+        let what = format!("diagonal quadratic at capacity {capacity:e}");
+        assert!(conic.success(), "{what}: {:?} {:?}", conic.kkt, conic.warning);
+        assert_agree(&what, &fast, &conic);
+        assert!(fast.prices.iter().all(|&p| p > 0.0), "{what}: {:?}", fast.prices);
+    }
+}
+
+/// The issue's random instances: 1-3 terms per cell with powers from {1.5, 2, 2.5, 3, 4, 7}
+/// and coefficients in [0.1, 5], in 15 % of cells a linear term in [5, 40], capacities
+/// U(0.2, 0.6) n.
+fn issue_instance(n: usize, m: usize, seed: u64) -> Scenario {
+    let powers = [1.5, 2.0, 2.5, 3.0, 4.0, 7.0];
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut terms = Vec::new();
+    for i in 0..n {
+        for j in 0..m {
+            for _ in 0..rng.random_range(1..=3) {
+                terms.push(Term {
+                    agent: i,
+                    resource: j,
+                    coef: rng.random_range(0.1..5.0),
+                    power: powers[rng.random_range(0..powers.len())],
+                });
+            }
+            if rng.random_bool(0.15) {
+                terms.push(Term {
+                    agent: i,
+                    resource: j,
+                    coef: rng.random_range(5.0..40.0),
+                    power: 1.0,
+                });
+            }
+        }
+    }
+    let f = SeparablePolynomial::from_terms(n, m, &terms).unwrap();
+    let res = (0..m)
+        .map(|j| resource(j, n as f64 * rng.random_range(0.2..0.6)))
+        .collect();
+    Scenario::new(res, Agents::separable(f)).unwrap()
+}
+
+#[test]
+fn hard_random_instances_are_right_or_flagged() {
+    // Seeds 100.. (the retry settings were chosen on seeds 0..20). CI solves two instances
+    // of 120 agents (a debug-build conic solve of the issue's 200 takes tens of seconds);
+    // `AIMD_EXPLORE=1` solves 40 of the issue's size.
+    let explore = std::env::var_os("AIMD_EXPLORE").is_some();
+    let (count, n) = if explore { (40, 200) } else { (2, 120) };
+    for seed in 100..100 + count {
+        let s = issue_instance(n, 3, seed);
+        let exact = optimum::solve(&s, OptimumMethod::Separable).unwrap();
+        assert!(
+            exact.success() && exact.kkt.holds(1e-10),
+            "seed {seed}: {:?}",
+            exact.kkt
+        );
+        assert!(
+            exact.x.contains(&0.0),
+            "seed {seed}: linear terms should price agents out"
+        );
+        match optimum::solve(&s, OptimumMethod::Clarabel) {
+            Ok(c) => {
+                let dx = rel_inf(&c.x, &exact.x);
+                assert_eq!(c.kkt, kkt_report(&s, &c).unwrap());
+                if c.success() {
+                    assert!(dx <= 1e-6, "seed {seed}: optimal but x* off by {dx:e}: {:?}", c.kkt);
+                } else {
+                    let w = c.warning.as_deref().unwrap_or_default();
+                    assert!(w.contains("inaccurate") && w.contains("clarabel"), "seed {seed}: {w}");
+                }
+            }
+            Err(e) => assert!(
+                matches!(&e, AimdError::Solver { method: "clarabel", .. }) && e.to_string().contains("residuals"),
+                "seed {seed}: {e}"
+            ),
+        }
+    }
+}
+
+#[test]
+fn a_capacity_near_the_limits_of_f64_is_never_reported_optimal_when_wrong() {
+    for capacity in [1e-300, 1e300] {
+        let s = Scenario::new(
+            Resource::paper()
+                .into_iter()
+                .map(|mut r| {
+                    r.capacity = capacity;
+                    r
+                })
+                .collect(),
+            Agents::tourist(60, 1).unwrap(),
+        )
+        .unwrap();
+        for method in [OptimumMethod::Separable, OptimumMethod::Clarabel] {
+            match optimum::solve(&s, method) {
+                Ok(o) => {
+                    // Whatever comes back must pass its own certificate.
+                    let k = kkt_report(&s, &o).unwrap();
+                    assert_eq!(k, o.kkt);
+                    assert!(
+                        k.holds(SolveOptions::default().inaccurate_tolerance),
+                        "{capacity:e} {method:?}: {k:?}"
+                    );
+                    for j in 0..3 {
+                        let sum: f64 = o.x[j * 60..(j + 1) * 60].iter().sum();
+                        assert!((sum / capacity - 1.0).abs() < 1e-3, "{capacity:e} {method:?}: {sum:e}");
+                    }
+                }
+                Err(e) => assert!(
+                    matches!(e, AimdError::Solver { .. } | AimdError::InvalidInput { .. }),
+                    "{e}"
+                ),
+            }
+        }
+    }
+}
+
+#[test]
+fn a_run_refuses_an_optimum_of_another_scenario() {
+    let s1 = Arc::new(Scenario::paper(1).unwrap());
+    let s2 = Scenario::paper(2).unwrap();
+    let other = Arc::new(optimum::solve(&s2, OptimumMethod::Auto).unwrap());
+    let own = Arc::new(optimum::solve(&s1, OptimumMethod::Auto).unwrap());
+    assert!(own.belongs_to(&s1) && !other.belongs_to(&s1) && other.belongs_to(&s2));
+    assert_ne!(own.fingerprint, other.fingerprint);
+    let config = RunConfig::new(Algorithm::Deterministic, 50);
+    let e = aimd_core::Simulation::new(s1.clone(), config.clone())
+        .unwrap()
+        .with_optimum(other)
+        .run(&mut ())
+        .unwrap_err();
+    assert!(e.is_input_error(), "{e}");
+    assert!(e.to_string().starts_with("optimum = "), "{e}");
+    // The same costs with another capacity are another scenario too.
+    let mut res = Resource::paper();
+    res[1].capacity *= 1.5;
+    let wider = Scenario::new(res, s1.agents().clone()).unwrap();
+    assert!(!own.belongs_to(&wider));
+    // Its own optimum is accepted, and the fingerprint does not depend on the method.
+    let r = aimd_core::Simulation::new(s1.clone(), config)
+        .unwrap()
+        .with_optimum(own.clone())
+        .run(&mut ())
+        .unwrap();
+    assert!(r.optimum.is_some());
+    let conic = optimum::solve(&s1, OptimumMethod::Clarabel).unwrap();
+    assert_eq!(conic.fingerprint, own.fingerprint);
+}

@@ -10,13 +10,15 @@ use pyo3::types::PyTuple;
 use std::sync::Arc;
 
 /// The centralized social optimum: ``x`` ``(n, m)``, the resource ``prices`` ``(m,)``, the
-/// ``objective`` ``sum_i f_i(x*_i)`` and the ``method`` that ran. Pass it to
-/// ``simulate(..., optimum=opt)`` to share one solve between runs.
+/// ``objective`` ``sum_i f_i(x*_i)``, the ``method`` that ran, and its KKT certificate:
+/// ``status`` (``"optimal"`` or ``"inaccurate"``), ``success`` and the residuals ``kkt``.
+/// Pass it to ``simulate(..., optimum=opt)`` to share one solve between runs of the same
+/// scenario (another scenario's optimum is refused with ``ScenarioError``).
 ///
 /// Example:
 ///     >>> opt = aimd.optimum(aimd.Scenario.paper(seed=1))
-///     >>> opt.x.shape, opt.method
-///     ((60, 3), 'separable')
+///     >>> opt.x.shape, opt.method, opt.status, opt.success
+///     ((60, 3), 'separable', 'optimal', True)
 #[pyclass(name = "Optimum", module = "aimd", frozen)]
 pub struct PyOptimum {
     pub inner: Arc<Optimum>,
@@ -57,7 +59,47 @@ impl PyOptimum {
     fn seconds(&self) -> f64 {
         self.inner.seconds
     }
-    /// A warning worth showing (e.g. clarabel's ``AlmostSolved``), or ``None``.
+    /// ``"optimal"`` (every KKT residual within ``kkt_tolerance``) or ``"inaccurate"``
+    /// (within ``inaccurate_tolerance`` only: distances to ``x*`` below about the residuals
+    /// are not meaningful). A worse answer is never returned: ``optimum`` raises instead.
+    #[getter]
+    fn status(&self) -> &'static str {
+        self.inner.status.name()
+    }
+    /// ``status == "optimal"``.
+    #[getter]
+    fn success(&self) -> bool {
+        self.inner.success()
+    }
+    /// The KKT certificate, a dict of relative residuals: ``capacity`` (``max_j |sum_i x_ij
+    /// - C_j| / C_j``), ``negativity``, ``stationarity`` (``|grad_j f_i - mu_j| / |mu_j|``
+    /// where ``x*_ij > 0``), ``dual_feasibility`` (``mu_j - grad_j f_i`` where ``x*_ij =
+    /// 0``), ``complementarity``, ``objective_gap`` (a bound on the objective's excess over
+    /// the optimum) and ``max_violation``, the largest of them.
+    #[getter]
+    fn kkt<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+        let k = &self.inner.kkt;
+        let d = pyo3::types::PyDict::new(py);
+        for (key, v) in [
+            ("capacity", k.capacity),
+            ("negativity", k.negativity),
+            ("stationarity", k.stationarity),
+            ("dual_feasibility", k.dual_feasibility),
+            ("complementarity", k.complementarity),
+            ("objective_gap", k.objective_gap),
+            ("max_violation", k.max_violation()),
+        ] {
+            d.set_item(key, v)?;
+        }
+        Ok(d)
+    }
+    /// A fingerprint of the costs and capacities this optimum was solved for.
+    #[getter]
+    fn fingerprint(&self) -> u64 {
+        self.inner.fingerprint
+    }
+    /// A note worth showing (clarabel's statuses when it stopped short or was retried, or
+    /// why the answer is ``"inaccurate"``), or ``None``.
     #[getter]
     fn warning(&self) -> Option<String> {
         self.inner.warning.clone()
@@ -68,8 +110,9 @@ impl PyOptimum {
 
     fn __repr__(&self) -> String {
         format!(
-            "Optimum(method='{}', objective={:?}, prices={:?})",
+            "Optimum(method='{}', status='{}', objective={:?}, prices={:?})",
             self.inner.method.name(),
+            self.inner.status.name(),
             self.inner.objective,
             self.inner.prices
         )
@@ -97,9 +140,15 @@ pub fn parse_method(py: Python<'_>, method: &str, name: &str) -> PyResult<Optimu
 ///     tolerance: clarabel's gap and feasibility tolerance in ``[1e-14, 1e-3]`` (default 1e-12).
 ///     max_iter: clarabel's iteration limit ``>= 1`` (default 500).
 ///     verbose: print clarabel's iteration log.
+///     kkt_tolerance: the answer is ``"optimal"`` when every KKT residual is at most this,
+///         in ``[1e-15, 1e-2]`` (default 1e-6).
+///     inaccurate_tolerance: above ``kkt_tolerance`` but at most this the answer is
+///         ``"inaccurate"``; above it ``SolverError`` is raised. In ``[kkt_tolerance, 1]``
+///         (default 1e-3).
 ///
 /// Raises:
-///     SolverError: the solver failed (its status is in the message).
+///     SolverError: the solver failed, or its answer fails the KKT certificate (the status
+///         and the residuals are in the message).
 ///
 /// Example:
 ///     >>> opt = aimd.optimum(aimd.Scenario.paper(seed=1), method="clarabel")
@@ -107,9 +156,10 @@ pub fn parse_method(py: Python<'_>, method: &str, name: &str) -> PyResult<Optimu
 ///     True
 #[pyfunction]
 #[pyo3(
-    signature = (scenario, method = None, *, tolerance = None, max_iter = None, verbose = None),
-    text_signature = "(scenario, method='auto', *, tolerance=1e-12, max_iter=500, verbose=False)"
+    signature = (scenario, method = None, *, tolerance = None, max_iter = None, verbose = None, kkt_tolerance = None, inaccurate_tolerance = None),
+    text_signature = "(scenario, method='auto', *, tolerance=1e-12, max_iter=500, verbose=False, kkt_tolerance=1e-6, inaccurate_tolerance=1e-3)"
 )]
+#[allow(clippy::too_many_arguments)]
 pub fn optimum(
     py: Python<'_>,
     scenario: &Bound<'_, PyAny>,
@@ -117,6 +167,8 @@ pub fn optimum(
     tolerance: Option<&Bound<'_, PyAny>>,
     max_iter: Option<&Bound<'_, PyAny>>,
     verbose: Option<&Bound<'_, PyAny>>,
+    kkt_tolerance: Option<&Bound<'_, PyAny>>,
+    inaccurate_tolerance: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<PyOptimum> {
     let scenario = args::instance::<PyScenario>(py, scenario, "scenario", "aimd.Scenario")?.get();
     let defaults = SolveOptions::default();
@@ -132,10 +184,17 @@ pub fn optimum(
         args::int_in(py, v, "max_iter", 1, i128::from(u32::MAX)).map(|x| u32::try_from(x).expect("checked"))
     })?;
     let verbose = verbose.map_or(Ok(false), |v| args::flag(py, v, "verbose"))?;
+    let kkt_tolerance = kkt_tolerance.map_or(Ok(defaults.kkt_tolerance), |t| args::real(py, t, "kkt_tolerance"))?;
+    let inaccurate_tolerance = inaccurate_tolerance.map_or(Ok(defaults.inaccurate_tolerance), |t| {
+        args::real(py, t, "inaccurate_tolerance")
+    })?;
     let options = SolveOptions {
         verbose,
         tolerance,
         max_iter,
+        kkt_tolerance,
+        inaccurate_tolerance,
+        ..SolveOptions::default()
     };
     let s = scenario.inner.clone();
     let run = || guard(|| aimd_core::optimum::solve_with(&s, method, &options).map_err(Failure::from));

@@ -254,6 +254,13 @@ pub struct PyResult_ {
 
 #[pymethods]
 impl PyResult_ {
+    /// The optimum's certificate status, ``"optimal"`` or ``"inaccurate"`` (distances and
+    /// the cost ratio are then only as good as its residuals, ``reference.kkt``), or
+    /// ``None`` when the run had no optimum.
+    #[getter]
+    fn optimum_status(&self) -> Option<&'static str> {
+        self.reference.as_ref().map(|r| r.get().inner.status.name())
+    }
     /// The timeseries as a ``pandas.DataFrame`` (needs pandas).
     ///
     /// Example:

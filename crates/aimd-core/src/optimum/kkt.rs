@@ -1,6 +1,8 @@
-//! Checking an answer against the optimality conditions of docs/model.md section 1.
+//! Checking an answer against the optimality conditions of docs/model.md section 1: the
+//! certificate every [`Optimum`] carries.
 
 use super::Optimum;
+use crate::cost::CostModel;
 use crate::error::{AimdError, Result};
 use crate::metrics;
 use crate::scenario::Scenario;
@@ -8,25 +10,34 @@ use serde::{Deserialize, Serialize};
 
 /// How far a candidate `(x, mu)` is from satisfying the KKT conditions of the social
 /// optimum: `sum_i x_ij = C_j`, `x >= 0`, `d f_i / d x_ij = mu_j` where `x_ij > 0` and
-/// `>= mu_j` where `x_ij = 0`.
+/// `>= mu_j` where `x_ij = 0`; and how far its objective can be above the optimum.
 ///
-/// Derivative gaps are relative to the price scale `|mu_j|` (1 if `mu_j = 0`), demands
-/// relative to the average share `C_j / n`. An entry counts as positive ("active") when it
+/// Every residual is relative, so the same answer in other units has the same report:
+/// derivative gaps are relative to the price scale `|mu_j|` (1 if `mu_j = 0`), demands
+/// relative to the average share `C_j / n`, the objective gap relative to
+/// `max(|objective|, sum_j |mu_j| C_j)`. An entry counts as positive ("active") when it
 /// exceeds `threshold[j]`: an interior-point answer has tiny positive values where the
 /// exact optimum has zeros.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct KktReport {
-    /// `max_j |sum_i x_ij - C_j| / C_j`.
+    /// Primal feasibility of the capacities: `max_j |sum_i x_ij - C_j| / C_j`.
     pub capacity: f64,
-    /// `max(0, -min_ij x_ij) / (C_j / n)`: how negative the most negative entry is.
+    /// Primal feasibility of the signs: `max(0, -min_ij x_ij) / (C_j / n)`, how negative
+    /// the most negative entry is.
     pub negativity: f64,
-    /// `max |d f_i / d x_ij - mu_j| / |mu_j|` over the active entries.
+    /// Stationarity: `max |d f_i / d x_ij - mu_j| / |mu_j|` over the active entries.
     pub stationarity: f64,
-    /// `max max(0, mu_j - d f_i / d x_ij) / |mu_j|` over the inactive entries.
+    /// The complementary inequality where `x*_ij = 0`: `max max(0, mu_j - d f_i / d x_ij) /
+    /// |mu_j|` over the inactive entries.
     pub dual_feasibility: f64,
     /// The threshold-free residual `max_ij |min(x_ij / (C_j / n), (d f_i / d x_ij - mu_j) /
     /// |mu_j|)|`, zero exactly at a KKT point.
     pub complementarity: f64,
+    /// The objective gap: by convexity `sum_i f_i(x_i) - min <= sum_j (sum_i g_ij x_ij -
+    /// C_j min_i g_ij)` (`g` the gradient at `x`; the Frank-Wolfe bound, exact for feasible
+    /// `x`), relative to `max(|objective|, sum_j |mu_j| C_j)`.
+    #[serde(default)]
+    pub objective_gap: f64,
     /// Active entries per resource.
     pub active: Vec<usize>,
     /// The activity threshold used per resource.
@@ -34,20 +45,38 @@ pub struct KktReport {
 }
 
 impl KktReport {
-    /// The largest of the five residuals.
+    /// The largest of the six residuals.
     pub fn max_violation(&self) -> f64 {
         self.capacity
             .max(self.negativity)
             .max(self.stationarity)
             .max(self.dual_feasibility)
             .max(self.complementarity)
+            .max(self.objective_gap)
     }
 
     /// Whether every residual is at most `tol`.
     pub fn holds(&self, tol: f64) -> bool {
         self.max_violation() <= tol
     }
+
+    /// `capacity ..., stationarity ...`: the residuals in one line, for messages.
+    pub fn summary(&self) -> String {
+        format!(
+            "capacity {:.1e}, negativity {:.1e}, stationarity {:.1e}, dual feasibility {:.1e}, \
+             complementarity {:.1e}, objective gap {:.1e}",
+            self.capacity,
+            self.negativity,
+            self.stationarity,
+            self.dual_feasibility,
+            self.complementarity,
+            self.objective_gap
+        )
+    }
 }
+
+/// The activity threshold of [`kkt_report`], relative to the average share `C_j / n`.
+pub const ACTIVITY_THRESHOLD: f64 = 1e-6;
 
 /// [`kkt_report_with`] with the activity threshold `1e-6 * C_j / n`.
 ///
@@ -57,23 +86,43 @@ impl KktReport {
 /// let opt = optimum::solve(&s, OptimumMethod::Separable)?;
 /// let kkt = optimum::kkt_report(&s, &opt)?;
 /// assert!(kkt.holds(1e-9), "{kkt:?}");
+/// assert_eq!(kkt, opt.kkt); // the answer carries the same certificate
 /// # Ok::<(), aimd_core::AimdError>(())
 /// ```
 pub fn kkt_report(scenario: &Scenario, optimum: &Optimum) -> Result<KktReport> {
-    kkt_report_with(scenario, optimum, 1e-6)
+    kkt_report_with(scenario, optimum, ACTIVITY_THRESHOLD)
 }
 
-/// Measures the KKT residuals of `optimum` (its `x` and `prices`) for `scenario`'s costs;
-/// an entry is active when `x_ij > relative_threshold * C_j / n`.
+/// Measures the KKT residuals of `optimum` (its `x`, `prices` and `objective`) for
+/// `scenario`'s costs; an entry is active when `x_ij > relative_threshold * C_j / n`.
 pub fn kkt_report_with(scenario: &Scenario, optimum: &Optimum, relative_threshold: f64) -> Result<KktReport> {
-    let (n, m) = (scenario.n_agents(), scenario.n_resources());
-    if optimum.x.len() != n * m || optimum.prices.len() != m {
+    measure(
+        scenario.agents().cost(),
+        &scenario.capacities(),
+        &optimum.x,
+        &optimum.prices,
+        optimum.objective,
+        relative_threshold,
+    )
+}
+
+/// The residuals of `(x, prices)` with objective `objective` for `cost` and `capacities`.
+pub(crate) fn measure(
+    cost: &CostModel,
+    caps: &[f64],
+    x_all: &[f64],
+    prices: &[f64],
+    objective: f64,
+    relative_threshold: f64,
+) -> Result<KktReport> {
+    let (n, m) = (cost.n_agents(), caps.len());
+    if x_all.len() != n * m || prices.len() != m {
         return Err(AimdError::input(
             "KKT check",
             format!(
                 "the optimum has {} demands and {} prices, the scenario needs n*m = {} and m = {}",
-                optimum.x.len(),
-                optimum.prices.len(),
+                x_all.len(),
+                prices.len(),
                 n * m,
                 m
             ),
@@ -86,47 +135,64 @@ pub fn kkt_report_with(scenario: &Scenario, optimum: &Optimum, relative_threshol
             "a finite number >= 0",
         ));
     }
-    let cost = scenario.agents().cost();
-    let grad = metrics::gradient_matrix(cost, &optimum.x, 0..n, 4096)?;
-    let caps = scenario.capacities();
+    let grad = metrics::gradient_matrix(cost, x_all, 0..n, 4096)?;
     let mut r = KktReport {
         capacity: 0.0,
         negativity: 0.0,
         stationarity: 0.0,
         dual_feasibility: 0.0,
         complementarity: 0.0,
+        objective_gap: 0.0,
         active: vec![0; m],
         threshold: vec![0.0; m],
     };
+    let (mut gap, mut price_scale) = (0.0, 0.0);
     for j in 0..m {
         let share = caps[j] / n as f64;
         let thr = relative_threshold * share;
         r.threshold[j] = thr;
-        let mu = optimum.prices[j];
+        let mu = prices[j];
         let scale = if mu != 0.0 { mu.abs() } else { 1.0 };
-        let x = &optimum.x[j * n..(j + 1) * n];
+        let x = &x_all[j * n..(j + 1) * n];
         let g = &grad[j * n..(j + 1) * n];
         let total: f64 = x.iter().sum();
         r.capacity = r.capacity.max((total - caps[j]).abs() / caps[j]);
+        let (mut gx, mut gmin) = (0.0, f64::INFINITY);
         for (&xi, &gi) in x.iter().zip(g) {
-            let gap = (gi - mu) / scale;
+            let dev = (gi - mu) / scale;
             r.negativity = r.negativity.max(-xi / share);
             if xi > thr {
                 r.active[j] += 1;
-                r.stationarity = r.stationarity.max(gap.abs());
+                r.stationarity = r.stationarity.max(dev.abs());
             } else {
-                r.dual_feasibility = r.dual_feasibility.max(-gap);
+                r.dual_feasibility = r.dual_feasibility.max(-dev);
             }
-            r.complementarity = r.complementarity.max((xi / share).min(gap).abs());
+            r.complementarity = r.complementarity.max((xi / share).min(dev).abs());
+            gx += gi * xi;
+            gmin = gmin.min(gi);
         }
+        gap += gx - caps[j] * gmin;
+        price_scale += mu.abs() * caps[j];
     }
-    for v in [r.capacity, r.stationarity, r.dual_feasibility, r.complementarity] {
-        if !v.is_finite() {
-            return Err(AimdError::input(
-                "KKT check",
-                format!("a residual is {v}: the optimum or the costs' derivatives there are not finite"),
-            ));
-        }
+    // A positive gap over a zero scale is infinite (reported below), no gap is no gap.
+    r.objective_gap = if gap > 0.0 {
+        gap / objective.abs().max(price_scale)
+    } else {
+        0.0
+    };
+    let residuals = [
+        r.capacity,
+        r.negativity,
+        r.stationarity,
+        r.dual_feasibility,
+        r.complementarity,
+        r.objective_gap,
+    ];
+    if let Some(v) = residuals.into_iter().find(|v| !v.is_finite()) {
+        return Err(AimdError::input(
+            "KKT check",
+            format!("a residual is {v}: the optimum or the costs' derivatives there are not finite"),
+        ));
     }
     Ok(r)
 }

@@ -28,10 +28,12 @@
 //! ```
 
 mod conic;
+mod fingerprint;
 mod kkt;
 mod separable;
 
-pub use kkt::{KktReport, kkt_report, kkt_report_with};
+pub use fingerprint::fingerprint;
+pub use kkt::{ACTIVITY_THRESHOLD, KktReport, kkt_report, kkt_report_with};
 
 use crate::config::OptimumMethod;
 use crate::cost::CostModel;
@@ -61,8 +63,31 @@ impl SolvedBy {
     }
 }
 
+/// What the KKT certificate says about an answer (an answer that fails it is an error,
+/// never an `Optimum`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OptimumStatus {
+    /// Every residual is within [`SolveOptions::kkt_tolerance`].
+    Optimal,
+    /// Some residual is above [`SolveOptions::kkt_tolerance`] but within
+    /// [`SolveOptions::inaccurate_tolerance`]: usable with care (distances to `x*` below
+    /// about the residuals are not meaningful).
+    Inaccurate,
+}
+
+impl OptimumStatus {
+    /// `optimal` or `inaccurate`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Optimal => "optimal",
+            Self::Inaccurate => "inaccurate",
+        }
+    }
+}
+
 /// Options of the solve (the clarabel ones do not affect the separable method, which always
-/// solves to rounding accuracy).
+/// solves to rounding accuracy; the certificate's tolerances apply to every method).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SolveOptions {
     /// Let clarabel print its iteration log (default: silent).
@@ -72,8 +97,18 @@ pub struct SolveOptions {
     /// in `x*` goes roughly like the square root of the duality gap, and `1e-12` is what
     /// makes clarabel's `x*` agree with the exact price search to about `1e-6`).
     pub tolerance: f64,
-    /// clarabel's iteration limit, `>= 1` (default 500).
+    /// clarabel's iteration limit, `>= 1` (default 500; retries get twice as many).
     pub max_iter: u32,
+    /// An answer is `optimal` when every KKT residual ([`KktReport`]) is at most this, in
+    /// `[1e-15, 1e-2]` (default `1e-6`).
+    pub kkt_tolerance: f64,
+    /// An answer whose largest residual is above `kkt_tolerance` but at most this is
+    /// returned as `inaccurate`; above it the solve fails. In `[kkt_tolerance, 1]`
+    /// (default `1e-3`).
+    pub inaccurate_tolerance: f64,
+    /// Retry clarabel with other settings when its answer fails the certificate (default
+    /// `true`).
+    pub retry: bool,
 }
 
 impl Default for SolveOptions {
@@ -82,6 +117,9 @@ impl Default for SolveOptions {
             verbose: false,
             tolerance: 1e-12,
             max_iter: 500,
+            kkt_tolerance: 1e-6,
+            inaccurate_tolerance: 1e-3,
+            retry: true,
         }
     }
 }
@@ -99,11 +137,25 @@ impl SolveOptions {
         if self.max_iter == 0 {
             return Err(AimdError::parameter("max_iter", self.max_iter, "an integer >= 1"));
         }
+        if !(1e-15..=1e-2).contains(&self.kkt_tolerance) {
+            return Err(AimdError::parameter(
+                "kkt_tolerance",
+                self.kkt_tolerance,
+                "a number in [1e-15, 1e-2]",
+            ));
+        }
+        if !(self.kkt_tolerance..=1.0).contains(&self.inaccurate_tolerance) {
+            return Err(AimdError::parameter(
+                "inaccurate_tolerance",
+                self.inaccurate_tolerance,
+                format!("a number in [kkt_tolerance = {:e}, 1]", self.kkt_tolerance),
+            ));
+        }
         Ok(())
     }
 }
 
-/// The centralized optimum `x*` and its prices.
+/// The centralized optimum `x*`, its prices and its certificate.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Optimum {
     /// `x*`, column-major `n x m` (resource `j` at `[j*n .. (j+1)*n]`).
@@ -114,33 +166,92 @@ pub struct Optimum {
     pub objective: f64,
     /// Which method ran.
     pub method: SolvedBy,
-    /// Iterations of the solver: clarabel's interior-point iterations, or the price
-    /// search's price iterations summed over resources.
+    /// What the certificate says: `optimal` or `inaccurate`.
+    pub status: OptimumStatus,
+    /// The KKT certificate of `(x, prices)`: the residuals behind `status`.
+    pub kkt: KktReport,
+    /// [`fingerprint`] of the costs and capacities solved for: a run refuses an optimum
+    /// of another scenario.
+    pub fingerprint: u64,
+    /// Iterations of the solver: clarabel's interior-point iterations (of the attempt
+    /// returned), or the price search's price iterations summed over resources.
     pub iterations: u64,
-    /// Wall time of the solve.
+    /// Wall time of the solve (certificate included).
     pub seconds: f64,
-    /// A warning worth showing (e.g. clarabel's `AlmostSolved`, with its residuals).
+    /// A note worth showing: clarabel's statuses when it stopped short or was retried, or
+    /// why the answer is `inaccurate`.
     pub warning: Option<String>,
+}
+
+impl Optimum {
+    /// Whether the certificate calls the answer optimal (`status == Optimal`).
+    pub fn success(&self) -> bool {
+        self.status == OptimumStatus::Optimal
+    }
+
+    /// Whether this optimum was solved for `scenario`'s costs and capacities.
+    pub fn belongs_to(&self, scenario: &Scenario) -> bool {
+        self.x.len() == scenario.n_agents() * scenario.n_resources()
+            && self.fingerprint == fingerprint(scenario.agents().cost(), &scenario.capacities())
+    }
+}
+
+/// A point proposed by a method, before the certificate.
+#[derive(Debug, Clone)]
+pub(crate) struct Candidate {
+    pub x: Vec<f64>,
+    pub prices: Vec<f64>,
+    pub iterations: u64,
+    pub note: Option<String>,
+}
+
+/// A candidate with its objective and certificate.
+#[derive(Debug, Clone)]
+pub(crate) struct Judged {
+    pub candidate: Candidate,
+    pub objective: f64,
+    pub kkt: KktReport,
+}
+
+/// The objective and certificate of `c` in the user's units.
+fn judge(cost: &CostModel, caps: &[f64], by: SolvedBy, c: Candidate) -> Result<Judged> {
+    let objective = metrics::social_cost(cost, &c.x, 0..cost.n_agents(), 4096)?;
+    if !objective.is_finite() {
+        return Err(AimdError::Solver {
+            method: by.name(),
+            status: "NonFinite".into(),
+            detail: format!("the social cost at the computed optimum is {objective}"),
+        });
+    }
+    let kkt = kkt::measure(cost, caps, &c.x, &c.prices, objective, ACTIVITY_THRESHOLD)?;
+    Ok(Judged {
+        candidate: c,
+        objective,
+        kkt,
+    })
 }
 
 /// Computes the reference optimum of `scenario` with `method`.
 ///
 /// `Auto` uses the separable price search for separable costs and clarabel otherwise.
+/// Every answer carries its KKT certificate ([`Optimum::kkt`]) and the status it earns
+/// ([`Optimum::status`]); an answer whose residuals exceed
+/// [`SolveOptions::inaccurate_tolerance`] is an error, never an `Optimum`.
 ///
 /// Errors: `Separable` forced on costs that are not separable, any method on custom costs
-/// (they have no conic form and no separable structure the engine can see), and every
-/// clarabel status other than `Solved` or `AlmostSolved` (the latter is returned with
-/// [`Optimum::warning`] set).
+/// (they have no conic form and no separable structure the engine can see), a clarabel
+/// failure that no retry repairs, and any answer that fails its certificate.
 ///
 /// ```
-/// use aimd_core::{Agents, CoupledQuadratic, OptimumMethod, Resource, Scenario, SolvedBy, optimum};
+/// use aimd_core::{Agents, CoupledQuadratic, OptimumMethod, OptimumStatus, Resource, Scenario, SolvedBy, optimum};
 ///
 /// // Two agents, one resource of capacity 3: f_0 = x^2, f_1 = x^2 / 2 + x.
 /// let f = CoupledQuadratic::new(2, 1, vec![2.0, 1.0], vec![0.0, 1.0])?;
 /// let r = Resource::new("R", 3.0, 0.01, 0.5, 0.1)?;
 /// let s = Scenario::new(vec![r], Agents::quadratic(f))?;
-/// let opt = optimum::solve(&s, OptimumMethod::Auto)?;
-/// assert_eq!(opt.method, SolvedBy::Clarabel);
+/// let opt = optimum::solve(&s, OptimumMethod::Clarabel)?;
+/// assert_eq!((opt.method, opt.status), (SolvedBy::Clarabel, OptimumStatus::Optimal));
+/// assert!(opt.success() && opt.kkt.holds(1e-6));
 /// // 2 x_0 = x_1 + 1 = mu with x_0 + x_1 = 3: x = (4/3, 5/3), mu = 8/3.
 /// assert!((opt.x[0] - 4.0 / 3.0).abs() < 1e-7 && (opt.prices[0] - 8.0 / 3.0).abs() < 1e-7);
 /// assert!(optimum::solve(&s, OptimumMethod::Separable).is_err());
@@ -156,7 +267,8 @@ pub fn solve_with(scenario: &Scenario, method: OptimumMethod, options: &SolveOpt
     let start = Instant::now();
     let cost = scenario.agents().cost();
     let caps = scenario.capacities();
-    let (x, prices, iterations, by, warning) = match (method, cost) {
+    let mut by_clarabel = |c: Candidate| judge(cost, &caps, SolvedBy::Clarabel, c);
+    let (judged, by) = match (method, cost) {
         (_, CostModel::Custom(_)) => {
             return Err(AimdError::input(
                 "optimum",
@@ -166,8 +278,14 @@ pub fn solve_with(scenario: &Scenario, method: OptimumMethod, options: &SolveOpt
             ));
         }
         (OptimumMethod::Auto | OptimumMethod::Separable, CostModel::Separable(c)) => {
-            let (x, p, it) = separable::solve(c, &caps)?;
-            (x, p, it, SolvedBy::Separable, None)
+            let (x, prices, iterations) = separable::solve(c, &caps)?;
+            let candidate = Candidate {
+                x,
+                prices,
+                iterations,
+                note: None,
+            };
+            (judge(cost, &caps, SolvedBy::Separable, candidate)?, SolvedBy::Separable)
         }
         (OptimumMethod::Separable, other) => {
             return Err(AimdError::parameter(
@@ -180,29 +298,60 @@ pub fn solve_with(scenario: &Scenario, method: OptimumMethod, options: &SolveOpt
                 ),
             ));
         }
-        (OptimumMethod::Auto | OptimumMethod::Clarabel, CostModel::Quadratic(c)) => {
-            let s = conic::solve_quadratic(c, &caps, options)?;
-            (s.x, s.prices, s.iterations, SolvedBy::Clarabel, s.warning)
-        }
-        (OptimumMethod::Clarabel, CostModel::Separable(c)) => {
-            let s = conic::solve_separable(c, &caps, options)?;
-            (s.x, s.prices, s.iterations, SolvedBy::Clarabel, s.warning)
-        }
+        (OptimumMethod::Auto | OptimumMethod::Clarabel, CostModel::Quadratic(c)) => (
+            conic::solve_quadratic(c, &caps, options, &mut by_clarabel)?,
+            SolvedBy::Clarabel,
+        ),
+        (OptimumMethod::Clarabel, CostModel::Separable(c)) => (
+            conic::solve_separable(c, &caps, options, &mut by_clarabel)?,
+            SolvedBy::Clarabel,
+        ),
     };
-    let objective = metrics::social_cost(cost, &x, 0..scenario.n_agents(), 4096)?;
-    if !objective.is_finite() {
+    finish(judged, by, options, fingerprint(cost, &caps), start)
+}
+
+/// Turns a judged answer into an `Optimum` with the status its certificate earns, or the
+/// error it deserves.
+fn finish(j: Judged, by: SolvedBy, options: &SolveOptions, fingerprint: u64, start: Instant) -> Result<Optimum> {
+    let worst = j.kkt.max_violation();
+    let status = if worst <= options.kkt_tolerance {
+        OptimumStatus::Optimal
+    } else if worst <= options.inaccurate_tolerance {
+        OptimumStatus::Inaccurate
+    } else {
         return Err(AimdError::Solver {
             method: by.name(),
-            status: "NonFinite".into(),
-            detail: format!("the social cost at the computed optimum is {objective}"),
+            status: "Uncertified".into(),
+            detail: format!(
+                "the answer fails its KKT certificate: residuals {} exceed the tolerance {:e}{}",
+                j.kkt.summary(),
+                options.inaccurate_tolerance,
+                j.candidate.note.map(|n| format!(" ({n})")).unwrap_or_default()
+            ),
+        });
+    };
+    let mut warning = j.candidate.note;
+    if status == OptimumStatus::Inaccurate {
+        let why = format!(
+            "inaccurate optimum: the largest KKT residual is {worst:.1e}, above the tolerance {:e} ({}); \
+             distances to x* below about {worst:.0e} are not meaningful",
+            options.kkt_tolerance,
+            j.kkt.summary()
+        );
+        warning = Some(match warning {
+            Some(w) => format!("{why}; {w}"),
+            None => why,
         });
     }
     Ok(Optimum {
-        x,
-        prices,
-        objective,
+        x: j.candidate.x,
+        prices: j.candidate.prices,
+        objective: j.objective,
         method: by,
-        iterations,
+        status,
+        kkt: j.kkt,
+        fingerprint,
+        iterations: j.candidate.iterations,
         seconds: start.elapsed().as_secs_f64(),
         warning,
     })
