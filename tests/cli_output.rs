@@ -172,6 +172,12 @@ fn optimum_json_carries_the_core_struct_without_x() {
     let o = aimd::optimum::solve(&file.scenario, aimd::OptimumMethod::Separable).unwrap();
     let mut expected = serde_json::to_value(&o).unwrap();
     expected.as_object_mut().unwrap().remove("x");
+    // The CLI adds the certificate's verdict beside its status (docs/cli.md).
+    expected
+        .as_object_mut()
+        .unwrap()
+        .insert("success".into(), serde_json::Value::Bool(o.success()));
+    assert!(o.success(), "the small scenario's optimum is certified optimal");
     let mut got = doc["optimum"].clone();
     // Wall time differs from one solve to the next.
     for v in [&mut expected, &mut got] {
