@@ -115,8 +115,9 @@ pub fn predict_events(scenario: &Scenario, config: &RunConfig, optimum: Option<&
         .iter()
         .map(|r| {
             let level = r.threshold * r.capacity;
-            // Smallest k with k n alpha > level.
-            (level / (n as f64 * r.alpha)).floor() as u64 + 1
+            // Smallest k with k n alpha > level; saturating, since a level of 1e308 over a
+            // small alpha is past u64::MAX (the cast saturates, the + 1 must too).
+            ((level / (n as f64 * r.alpha)).floor() as u64).saturating_add(1)
         })
         .collect();
     let (law, rate, events) = match config.algorithm {
