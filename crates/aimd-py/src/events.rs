@@ -15,7 +15,7 @@ use std::sync::Arc;
 ///
 /// Example:
 ///     >>> p = aimd.predict_events(aimd.Scenario.paper(seed=1), "deterministic", steps=10_000)
-///     >>> p.law, [round(r, 3) for r in p.rate]
+///     >>> p.law, [round(float(r), 3) for r in p.rate]
 ///     ('balance', [0.563, 0.728, 0.622])
 #[pyclass(name = "EventPrediction", module = "aimd", frozen)]
 pub struct PyEventPrediction {

@@ -99,7 +99,12 @@ def test_delay_costs_accuracy_and_erases_daimds_lead(draws):
         d = {(alg, k): dist(run(draws, seed, alg, delay=k)) for alg in ALGS for k in (0, 1, 10)}
         growth = {alg: d[(alg, 10)] / d[(alg, 1)] for alg in ALGS}
         for alg in ALGS:
-            assert d[(alg, 0)] < d[(alg, 1)] < d[(alg, 10)], (seed, alg, d)
+            assert d[(alg, 1)] < d[(alg, 10)], (seed, alg, d)
+        assert d[("deterministic", 0)] < d[("deterministic", 1)], (seed, d)
+        # S-AIMD's delay 0 and delay 1 are within its draw-to-draw noise: with the SplitMix64
+        # draws (1eb8aec) seed 2 gives 0.03318 at delay 0 and 0.03316 at delay 1, so the order
+        # between them is not a finding; the cost of delay is d(10) / d(1) below.
+        assert d[("stochastic", 0)] < 1.01 * d[("stochastic", 1)], (seed, d)
             assert growth[alg] > 2.5, (seed, alg, growth)
         assert growth["deterministic"] > 1.2 * growth["stochastic"], (seed, growth)
         assert d[("deterministic", 0)] < 0.6 * d[("stochastic", 0)], (seed, d)

@@ -178,6 +178,22 @@ def test_shell_command(block, command, cli, shell_dirs):
     for start, reason in SKIPPED.items():
         if command.startswith(start):
             pytest.skip(f"{block.name}: `{command}`: {reason}")
+    if " | " in command:  # a pipeline of the commands below, stdout into the next's stdin
+        data = None
+        for part in command.split(" | "):
+            words = resolve(block, part.strip(), cli)
+            proc = subprocess.run(words, cwd=shell_dirs(block.path), input=data, capture_output=True,
+                                  text=True, timeout=600)
+            assert proc.returncode == 0, f"`{part}` of `{command}` failed ({proc.returncode}):\n{proc.stderr}"
+            data = proc.stdout
+        return
+    words = resolve(block, command, cli)
+    proc = subprocess.run(words, cwd=shell_dirs(block.path), capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, f"`{command}` failed ({proc.returncode}):\n{proc.stderr}"
+
+
+def resolve(block, command, cli):
+    """The argv of one documented command (the CLI under test for `aimd-cli`)."""
     words = shlex.split(command)
     if words[:6] == ["cargo", "run", "--release", "-p", "aimd-cli", "--"]:
         words = [cli, *words[6:]]
@@ -189,5 +205,4 @@ def test_shell_command(block, command, cli, shell_dirs):
         words = [script, *words[1:]]
     else:
         pytest.fail(f"{block.name}: no rule to run `{command}`: add one here or to SKIPPED")
-    proc = subprocess.run(words, cwd=shell_dirs(block.path), capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, f"`{command}` failed ({proc.returncode}):\n{proc.stderr}"
+    return words

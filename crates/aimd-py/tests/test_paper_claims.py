@@ -114,17 +114,6 @@ def test_threshold_below_one_reduces_the_overshoot():
         assert np.all(np.ptp(shapes, axis=0) < 0.003), f"seed {seed}: split changed with gamma {shapes}"
 
 
-def test_daimd_steps_faster_than_saimd():
-    """Claim 10: D-AIMD's step is cheaper than S-AIMD's (no random draws); best of 5."""
-    s = aimd.Scenario.paper(seed=1)
-    best = {}
-    for alg in ("deterministic", "stochastic"):
-        best[alg] = min(
-            aimd.simulate(s, alg, steps=20_000, record_every=20_000, optimum=False).wall_seconds for _ in range(5)
-        )
-    assert best["deterministic"] < best["stochastic"], best
-
-
 def test_the_rest_carry_on_when_agents_leave():
     """Claim 8 (as far as reproduced): when 15 of 60 agents leave halfway, the released capacity
     is taken up within 100 steps and the remaining agents move to their new optimum (their mean

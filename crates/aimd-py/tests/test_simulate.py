@@ -194,21 +194,27 @@ def test_custom_cost_equals_terms(small_resources, algorithm):
     want = aimd.simulate(native, algorithm, optimum=False, **kw)
     got = aimd.simulate(custom, algorithm, **kw)  # custom costs: optimum off by default
     assert got.reference is None
-    np.testing.assert_array_equal(got.demand, want.demand)
-    np.testing.assert_array_equal(got.average, want.average)
-    np.testing.assert_array_equal(got.gradient, want.gradient)
+    # Not bit for bit: for whole powers >= 2 the native path takes lambda as the polynomial
+    # f'(x)/x (no division), a custom cost's lambda divides its gradient by x, so the two
+    # round differently in the last bit (docs/model.md, lambda). Same events, same path to
+    # within a few ulps over the run.
+    close = dict(rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(got.demand, want.demand, **close)
+    np.testing.assert_allclose(got.average, want.average, **close)
+    np.testing.assert_allclose(got.gradient, want.gradient, **close)
     np.testing.assert_array_equal(got.events, want.events)
     for col in aimd.TIMESERIES_COLUMNS:
-        if col not in ("mean_rel_distance", "max_abs_distance", "cost_ratio"):
-            np.testing.assert_array_equal(got.timeseries[col], want.timeseries[col], err_msg=col)
-    np.testing.assert_array_equal(got.traces[7].gradient, want.traces[7].gradient)
+        if col not in ("mean_rel_distance", "max_abs_distance", "cost_ratio", "resource"):
+            np.testing.assert_allclose(got.timeseries[col], want.timeseries[col], err_msg=col, **close)
+    np.testing.assert_array_equal(got.timeseries["resource"], want.timeseries["resource"])
+    np.testing.assert_allclose(got.traces[7].gradient, want.traces[7].gradient, **close)
     assert calls["gradient"] > 0 and calls["cost"] > 0
     assert n in calls["rows"]  # whole population in one block
     # With a shared optimum from the native form, the distance columns agree too.
     opt = aimd.optimum(native)
     with_opt = aimd.simulate(custom, algorithm, optimum=opt, **kw)
     ref = aimd.simulate(native, algorithm, optimum=opt, **kw)
-    np.testing.assert_array_equal(with_opt.timeseries["cost_ratio"], ref.timeseries["cost_ratio"])
+    np.testing.assert_allclose(with_opt.timeseries["cost_ratio"], ref.timeseries["cost_ratio"], **close)
 
 
 def test_custom_cost_engine_and_agents(small_resources):
@@ -224,7 +230,9 @@ def test_custom_cost_engine_and_agents(small_resources):
     e.step(800)
     f = aimd.Engine(aimd.Scenario(small_resources, native))
     f.step(800)
-    np.testing.assert_array_equal(e.average, f.average)
+    # lambda rounds differently (see test_custom_cost_equals_terms): equal to a few ulps.
+    np.testing.assert_allclose(e.average, f.average, rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(e.events, f.events)
 
 
 def test_custom_cost_failures(small_resources):

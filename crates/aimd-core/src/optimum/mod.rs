@@ -189,10 +189,18 @@ impl Optimum {
         self.status == OptimumStatus::Optimal
     }
 
-    /// Whether this optimum was solved for `scenario`'s costs and capacities.
+    /// Whether this optimum was solved for `scenario`'s costs and capacities (for custom
+    /// costs, which cannot be fingerprinted: whether it has the scenario's shape).
     pub fn belongs_to(&self, scenario: &Scenario) -> bool {
-        self.x.len() == scenario.n_agents() * scenario.n_resources()
-            && self.fingerprint == fingerprint(scenario.agents().cost(), &scenario.capacities())
+        let shaped =
+            self.x.len() == scenario.n_agents() * scenario.n_resources() && self.prices.len() == scenario.n_resources();
+        // Costs written by the user (Python callbacks) cannot be fingerprinted and have no
+        // optimum of their own: the documented way to measure them is an optimum solved for
+        // an equivalent native scenario, so only its shape can be checked.
+        if matches!(scenario.agents().cost(), CostModel::Custom(_)) {
+            return shaped;
+        }
+        shaped && self.fingerprint == fingerprint(scenario.agents().cost(), &scenario.capacities())
     }
 }
 

@@ -25,7 +25,12 @@ def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
     # Rust writes to the same file descriptors: what Python buffered must come first.
     sys.stdout.flush()
     sys.stderr.flush()
-    return _cli_main([name, *args])
+    try:
+        return _cli_main([name, *args])
+    except KeyboardInterrupt:
+        # The Rust handler saw the same SIGINT and has already written the partial results;
+        # Python's own handler still raises once the call returns. The status is the CLI's.
+        return 130
 
 
 if __name__ == "__main__":
