@@ -105,6 +105,7 @@ def test_delay_costs_accuracy_and_erases_daimds_lead(draws):
         # draws (1eb8aec) seed 2 gives 0.03318 at delay 0 and 0.03316 at delay 1, so the order
         # between them is not a finding; the cost of delay is d(10) / d(1) below.
         assert d[("stochastic", 0)] < 1.01 * d[("stochastic", 1)], (seed, d)
+        for alg in ALGS:
             assert growth[alg] > 2.5, (seed, alg, growth)
         assert growth["deterministic"] > 1.2 * growth["stochastic"], (seed, growth)
         assert d[("deterministic", 0)] < 0.6 * d[("stochastic", 0)], (seed, d)
