@@ -480,26 +480,7 @@ fn run(args: &RunArgs) -> Result<(), Failure> {
                 "computing the reference optimum ({})...",
                 output::method_name(method)
             ));
-            let o = solve(&file.scenario, method).map_err(|e| {
-                let hint = " (use --no-optimum to run without the distance metrics)";
-                match Failure::from_core(e) {
-                    Failure::Run(m) => Failure::Run(format!("{m}{hint}")),
-                    other => other,
-                }
-            })?;
-            if let Some(w) = &o.warning {
-                eprintln!("warning: optimum: {w}");
-            }
-            say(&format!(
-                "optimum: {} ({}, largest KKT residual {:.1e}) in {:.3} s, {} iterations, objective {}, prices {}",
-                o.method.name(),
-                o.status.name(),
-                o.kkt.max_violation(),
-                o.seconds,
-                o.iterations,
-                o.objective,
-                prices_text(&file, &o.prices)
-            ));
+            let o = solve_reported(&file, method, &say)?;
             optima.insert(method, Arc::new(o));
             if progress::interrupted() {
                 return Err(Failure::Interrupted);
@@ -618,6 +599,37 @@ fn write_run(
         serde_json::to_writer_pretty(&mut *w, &summary)?;
         w.write_all(b"\n")
     })
+}
+
+/// Solves the reference optimum of `file` for a run or a sweep and reports it through `say`:
+/// the one place a solver failure gets its `--no-optimum` hint and the answer's certificate is
+/// shown.
+fn solve_reported(
+    file: &ScenarioFile,
+    method: OptimumMethod,
+    say: &dyn Fn(&str),
+) -> Result<aimd_core::Optimum, Failure> {
+    let o = solve(&file.scenario, method).map_err(|e| {
+        let hint = " (use --no-optimum to run without the distance metrics)";
+        match Failure::from_core(e) {
+            Failure::Run(m) => Failure::Run(format!("{m}{hint}")),
+            other => other,
+        }
+    })?;
+    if let Some(w) = &o.warning {
+        eprintln!("warning: optimum: {w}");
+    }
+    say(&format!(
+        "optimum: {} ({}, largest KKT residual {:.1e}) in {:.3} s, {} iterations, objective {}, prices {}",
+        o.method.name(),
+        o.status.name(),
+        o.kkt.max_violation(),
+        o.seconds,
+        o.iterations,
+        o.objective,
+        prices_text(file, &o.prices)
+    ));
+    Ok(o)
 }
 
 fn prices_text(file: &ScenarioFile, prices: &[f64]) -> String {

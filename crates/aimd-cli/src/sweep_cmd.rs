@@ -3,8 +3,7 @@
 
 use crate::output::{self, OptimumSummary};
 use crate::progress::{self, Mode, SweepProgress};
-use crate::{Failure, Format, RunArgs, parquet_out, prices_text, shown};
-use aimd_core::optimum::solve;
+use crate::{Failure, Format, RunArgs, parquet_out, shown, solve_reported};
 use aimd_core::{ColumnKind, RunConfig, ScenarioFile, SweepResult, SweepSpec};
 use serde::Serialize;
 use std::path::Path;
@@ -97,20 +96,7 @@ pub fn run_sweep(
                 "computing the reference optimum once for every run ({})...",
                 output::method_name(method)
             ));
-            let o = solve(&file.scenario, method).map_err(|e| match Failure::from_core(e) {
-                Failure::Run(m) => Failure::Run(format!("{m} (use --no-optimum to run without the distance metrics)")),
-                other => other,
-            })?;
-            if let Some(w) = &o.warning {
-                eprintln!("warning: optimum: {w}");
-            }
-            say(&format!(
-                "optimum: {} in {:.3} s, objective {}, prices {}",
-                o.method.name(),
-                o.seconds,
-                o.objective,
-                prices_text(file, &o.prices)
-            ));
+            let o = solve_reported(file, method, &say)?;
             sweep.with_optimum(Arc::new(o))
         }
         None => sweep,
