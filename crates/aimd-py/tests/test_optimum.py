@@ -55,3 +55,51 @@ def test_optimum_errors(paper):
     # SolverError and NumericalError are AimdErrors but not ValueErrors.
     assert issubclass(aimd.SolverError, aimd.AimdError) and not issubclass(aimd.SolverError, ValueError)
     assert issubclass(aimd.NumericalError, aimd.AimdError)
+
+
+def test_every_answer_carries_its_certificate(paper):
+    for method in ("separable", "clarabel"):
+        o = aimd.optimum(paper, method)
+        assert (o.status, o.success) == ("optimal", True), (method, o.kkt)
+        keys = {"capacity", "negativity", "stationarity", "dual_feasibility", "complementarity", "objective_gap"}
+        assert set(o.kkt) == keys | {"max_violation"}
+        assert o.kkt["max_violation"] == max(o.kkt[k] for k in keys) <= 1e-6
+        # The capacity residual is the one the user can check by hand.
+        caps = paper.capacities
+        assert o.kkt["capacity"] == pytest.approx(np.max(np.abs(o.x.sum(axis=0) - caps) / caps), abs=1e-15)
+        assert f"status='{o.status}'" in repr(o)
+
+
+def test_a_strict_tolerance_makes_an_answer_inaccurate_or_an_error(paper):
+    worst = aimd.optimum(paper, "clarabel").kkt["max_violation"]
+    strict = max(worst / 10, 1e-15)
+    if worst > strict:
+        o = aimd.optimum(paper, "clarabel", kkt_tolerance=strict, inaccurate_tolerance=1.0)
+        if o.status == "inaccurate":
+            assert not o.success and "inaccurate" in o.warning
+        else:  # a retry found a better iterate
+            assert o.success and o.kkt["max_violation"] <= strict
+    with pytest.raises(aimd.ScenarioError, match="inaccurate_tolerance = 0.000000001 is out of range"):
+        aimd.optimum(paper, kkt_tolerance=1e-6, inaccurate_tolerance=1e-9)
+    with pytest.raises(aimd.ScenarioError, match="kkt_tolerance = 0.5 is out of range"):
+        aimd.optimum(paper, kkt_tolerance=0.5)
+
+
+def test_a_run_reports_the_status_of_its_optimum(paper):
+    r = aimd.simulate(paper, steps=50)
+    assert r.optimum_status == "optimal" and r.reference.success
+    assert aimd.simulate(paper, steps=50, optimum=False).optimum_status is None
+
+
+def test_an_optimum_of_another_scenario_is_refused():
+    s1, s2 = aimd.Scenario.paper(seed=1), aimd.Scenario.paper(seed=2)
+    other = aimd.optimum(s2)
+    assert other.fingerprint != aimd.optimum(s1).fingerprint
+    assert aimd.optimum(s1, "clarabel").fingerprint == aimd.optimum(s1).fingerprint
+    with pytest.raises(aimd.ScenarioError, match="optimum = .*solved for other costs or capacities"):
+        aimd.simulate(s1, steps=2000, optimum=other)
+    # Its own optimum is accepted, also after pickling.
+    import pickle
+
+    own = pickle.loads(pickle.dumps(aimd.optimum(s1)))
+    assert aimd.simulate(s1, steps=50, optimum=own).optimum_status == "optimal"
