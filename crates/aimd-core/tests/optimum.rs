@@ -903,3 +903,49 @@ fn a_run_refuses_an_optimum_of_another_scenario() {
     let conic = optimum::solve(&s1, OptimumMethod::Clarabel).unwrap();
     assert_eq!(conic.fingerprint, own.fingerprint);
 }
+
+#[test]
+fn a_first_clarabel_attempt_cut_short_is_retried() {
+    // The first attempt gets half the iterations clarabel needs, the retries twice as
+    // many: the answer is certified optimal and says that it was retried.
+    let s = random_quadratic(40, 3, 3);
+    let full = optimum::solve(&s, OptimumMethod::Clarabel).unwrap();
+    assert!(full.success() && full.warning.is_none(), "{:?}", full.warning);
+    let half = u32::try_from(full.iterations / 2 + 1).unwrap();
+    assert!(u64::from(half) < full.iterations && u64::from(2 * half) >= full.iterations);
+    let options = SolveOptions {
+        max_iter: half,
+        ..SolveOptions::default()
+    };
+    let retried = optimum::solve_with(&s, OptimumMethod::Clarabel, &options).unwrap();
+    assert!(retried.success(), "{:?}", retried.kkt);
+    // The note names the first attempt's status (MaxIterations, or AlmostSolved where
+    // clarabel's last iterate was close) and the retry that solved it.
+    let w = retried.warning.as_deref().unwrap_or_default();
+    let first = w.strip_prefix("clarabel: ").unwrap_or_default();
+    assert!(
+        (first.starts_with("MaxIterations with the given settings")
+            || first.starts_with("AlmostSolved with the given settings"))
+            && w.contains(&format!("settings after {half} iterations"))
+            && w.contains("; then Solved"),
+        "{w}"
+    );
+    assert_agree("retried", &full, &retried);
+    // Without retries the same cut is a failure or an answer flagged inaccurate, never
+    // optimal.
+    let once = SolveOptions {
+        retry: false,
+        ..options
+    };
+    match optimum::solve_with(&s, OptimumMethod::Clarabel, &once) {
+        Ok(o) => assert!(
+            !o.success() && o.warning.as_deref().is_some_and(|w| w.contains("inaccurate")),
+            "{o:?}"
+        ),
+        Err(e) => assert!(
+            matches!(&e, AimdError::Solver { status, .. } if status == "MaxIterations" || status == "AlmostSolved")
+                && e.to_string().contains("residuals"),
+            "{e}"
+        ),
+    }
+}
