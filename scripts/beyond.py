@@ -70,7 +70,8 @@ COLOR = {"deterministic": "C0", "stochastic": "C1"}
 
 
 def col(r: Any, name: str) -> np.ndarray:
-    return np.asarray(r.timeseries[name], dtype=float).reshape(-1, len(r.resources))
+    """A timeseries column, wide: (records, m) per resource, (records,) per step."""
+    return np.asarray(r.series[name], dtype=float)
 
 
 def final_distance(r: Any) -> float:
@@ -86,10 +87,7 @@ def quarter(seed: int, n: int = 60) -> list[int]:
 def recovery(r: Any, change: int, threshold: float = RECOVERED) -> int | None:
     """Steps from ``change`` to the first recorded step at which every resource's mean relative
     distance is within ``threshold`` (None: not within the run)."""
-    st = col(r, "step")[:, 0]
-    worst = col(r, "mean_rel_distance").max(axis=1)
-    hit = np.nonzero((st >= change) & (worst <= threshold))[0]
-    return int(st[hit[0]] - change) if hit.size else None
+    return r.recovery_steps([change], threshold)[0]
 
 
 def rng_(v: np.ndarray, pct: bool = True, digits: int = 1) -> str:
@@ -199,7 +197,7 @@ def population_study(seeds: list[int]) -> dict[str, Any]:
                 for name, av in AVERAGING.items():
                     r = change_run(seed, alg, kind, av, ref)
                     worst = col(r, "mean_rel_distance").max(axis=1)
-                    st = col(r, "step")[:, 0]
+                    st = col(r, "step")
                     steps = st
                     rows.append({
                         "seed": seed, "algorithm": alg, "kind": kind, "averaging": name,

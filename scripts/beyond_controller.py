@@ -42,19 +42,18 @@ HOLD_OUT = hold_out_seeds(1701, 24)
 
 
 def with_threshold(base: aimd.Scenario, gamma: float) -> aimd.Scenario:
-    res = [aimd.Resource(r.name, r.capacity, r.alpha, r.beta, r.gamma_norm, threshold=gamma) for r in base.resources]
-    return aimd.Scenario(res, base.agents)
+    return aimd.Scenario([r.replace(threshold=gamma) for r in base.resources], base.agents)
 
 
 def series(r: aimd.SimulationResult) -> dict:
     """Per recorded step: excess of the sums of averages over capacity (per resource),
     mean distance to the optimum (averaged over resources) and the cost ratio."""
-    ts = r.timeseries
+    w = r.series
     m = len(r.capacities)
-    steps = ts["step"].reshape(-1, m)[:, 0]
-    excess = ts["sum_average"].reshape(-1, m) / r.capacities - 1.0
-    dist = ts["mean_rel_distance"].reshape(-1, m)
-    ratio = ts["cost_ratio"].reshape(-1, m)[:, 0]
+    steps = w["step"]
+    excess = w["sum_average"] / r.capacities - 1.0
+    dist = w["mean_rel_distance"]
+    ratio = w["cost_ratio"]
     bits = float(r.events.sum()) / (m * r.steps)
     return {"step": steps, "excess": excess, "distance": dist.mean(axis=1), "ratio": ratio, "bits": bits}
 

@@ -17,17 +17,6 @@ import aimd
 import aimd.plot
 
 
-def subset(s: Any, keep: list[int]) -> Any:
-    """The scenario of only the agents ``keep`` (renumbered 0..len(keep)), same resources."""
-    t = s.agents.terms()
-    index = {a: i for i, a in enumerate(keep)}
-    rows = np.isin(t["agent"], keep)
-    agent = np.array([index[int(a)] for a in t["agent"][rows]], dtype=np.int64)
-    agents = aimd.Agents.from_terms(agent, t["resource"][rows], t["coef"][rows], t["power"][rows], n=len(keep),
-                                    m=s.n_resources)
-    return aimd.Scenario(list(s.resources), agents)
-
-
 def spread(g: np.ndarray) -> np.ndarray:
     return (g.max(axis=0) - g.min(axis=0)) / np.abs(g.mean(axis=0))
 
@@ -37,7 +26,7 @@ def one(s: Any, algorithm: str, seed: int, leavers: list[int], leave: int, steps
     agents' demand is averaged (their allocation after the change; their running averages
     ``xbar`` also remember the first half)."""
     keep = [i for i in range(s.n_agents) if i not in set(leavers)]
-    alone = subset(s, keep)
+    alone = s.subset(keep)
     a = aimd.simulate(s, algorithm, steps=steps, seed=seed, record_every=10, trace=keep,
                       population=[(leave, i, "leave") for i in leavers])
     b = aimd.simulate(alone, algorithm, steps=steps, seed=seed, record_every=10, trace=list(range(len(keep))))
@@ -46,8 +35,8 @@ def one(s: Any, algorithm: str, seed: int, leavers: list[int], leave: int, steps
     wa = np.array([a.traces[i].demand[-window:].mean(axis=0) for i in keep])
     wb = np.array([b.traces[i].demand[-window:].mean(axis=0) for i in range(len(keep))])
     cap = s.capacities
-    tot = np.asarray(a.timeseries["total_demand"]).reshape(-1, s.n_resources)
-    ks = np.asarray(a.timeseries["step"]).reshape(-1, s.n_resources)[:, 0]
+    tot = a.series["total_demand"]
+    ks = a.series["step"]
     after = ks >= leave
     # First recorded step after the leave at which the total demand is back at the capacity.
     back = [int(ks[after][np.argmax(tot[after][:, j] >= cap[j])] - leave) for j in range(s.n_resources)]

@@ -57,13 +57,12 @@ CONSENSUS = 0.1  # "consensus reached": relative spread (max - min) / mean below
 
 
 def column(r: Any, name: str) -> np.ndarray:
-    """A per-resource timeseries column as (records, m)."""
-    m = len(r.resources)
-    return np.asarray(r.timeseries[name], dtype=float).reshape(-1, m)
+    """A timeseries column, wide: (records, m) per resource, (records,) per step."""
+    return np.asarray(r.series[name], dtype=float)
 
 
 def steps_of(r: Any) -> np.ndarray:
-    return np.asarray(r.timeseries["step"]).reshape(-1, len(r.resources))[:, 0]
+    return r.series["step"]
 
 
 def at(r: Any, name: str, k: int) -> np.ndarray:
@@ -86,16 +85,11 @@ def first_step_below(r: Any, name: str, level: float) -> int | None:
 
 
 def with_threshold(s: Any, gamma: float) -> Any:
-    res = [aimd.Resource(r.name, r.capacity, r.alpha, r.beta, r.gamma_norm, threshold=gamma) for r in s.resources]
-    return aimd.Scenario(res, s.agents)
+    return aimd.Scenario([r.replace(threshold=gamma) for r in s.resources], s.agents)
 
 
 def with_capacities(s: Any, capacities: np.ndarray) -> Any:
-    res = [
-        aimd.Resource(r.name, float(c), r.alpha, r.beta, r.gamma_norm, threshold=r.threshold)
-        for r, c in zip(s.resources, capacities)
-    ]
-    return aimd.Scenario(res, s.agents)
+    return aimd.Scenario([r.replace(capacity=float(c)) for r, c in zip(s.resources, capacities)], s.agents)
 
 
 def shape_distance(s: Any, r: Any) -> tuple[np.ndarray, float]:
@@ -227,7 +221,7 @@ def main_run(s: Any, fig: Figures) -> dict[str, Any]:
     out["numbers"] = {
         "events_d": d.events,
         "events_s": st.events,
-        "cost_ratio_d": float(at(d, "cost_ratio", d.steps)[0]),
+        "cost_ratio_d": float(at(d, "cost_ratio", d.steps)),
         "cost_ratio_s": float(at(st, "cost_ratio", st.steps)[0]),
         "diff_median": float(np.median(diff)),
         "diff_p90": float(np.quantile(diff, 0.9)),
@@ -279,7 +273,7 @@ def seed_study(seeds: list[int], steps: int) -> list[dict[str, Any]]:
         for tag, r in (("d", d), ("s", st)):
             row[f"spread_{tag}"] = {k: at(r, "grad_spread", k) for k in (500, 1_000, 5_000, 10_000, steps)}
             row[f"dist_{tag}"] = {k: at(r, "mean_rel_distance", k) for k in (500, 1_000, 5_000, 10_000, steps)}
-            row[f"cost_ratio_{tag}"] = {k: float(at(r, "cost_ratio", k)[0]) for k in (1_000, 5_000, 10_000, steps)}
+            row[f"cost_ratio_{tag}"] = {k: float(at(r, "cost_ratio", k)) for k in (1_000, 5_000, 10_000, steps)}
             row[f"sum_over_{tag}"] = r.average.sum(axis=0) / s.capacities - 1
             row[f"shape_{tag}"], row[f"shape_ratio_{tag}"] = shape_distance(s, r)
             row[f"events_{tag}"] = r.events
@@ -482,7 +476,7 @@ def gamma_study(seeds: list[int], steps: int, window: int) -> dict[str, Any]:
                     "mean_excess": np.maximum(tot - 1, 0).mean(axis=0),
                     "peak_excess": np.maximum(tot - 1, 0).max(axis=0),
                     "dist": at(r, "mean_rel_distance", steps),
-                    "cost_ratio": float(at(r, "cost_ratio", steps)[0]),
+                    "cost_ratio": float(at(r, "cost_ratio", steps)),
                     "shape": shape_distance(s, r)[0],
                 }
                 out["rows"].append(row)

@@ -1,8 +1,8 @@
 //! The output files of a run, written atomically, numbers in shortest round-trip form.
 
 use aimd_core::{
-    AgentSource, NamedRun, Optimum, OptimumMethod, RunResult, Scenario, SweepColumn, SweepTable, TIMESERIES_COLUMNS,
-    Timeseries,
+    AgentSource, NamedRun, Optimum, OptimumMethod, RunResult, Scenario, SeriesValues, SweepColumn, SweepTable,
+    TIMESERIES_COLUMNS, Timeseries,
 };
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -163,30 +163,14 @@ pub fn write_timeseries(w: &mut dyn Write, result: &RunResult) -> io::Result<()>
     row.finish()
 }
 
-/// The [`TIMESERIES_COLUMNS`] cells of row `r`.
+/// The [`TIMESERIES_COLUMNS`] cells of row `r`, written by each column's type.
 fn timeseries_cells<W: Write>(row: &mut Row<W>, ts: &Timeseries, resources: &[String], r: usize) -> io::Result<()> {
-    let pick = |c: &Option<Vec<f64>>, r: usize| c.as_ref().map(|v| v[r]);
-    for col in TIMESERIES_COLUMNS {
-        match col {
-            "step" => row.int(ts.step[r])?,
-            "resource" => row.s(&resources[ts.resource[r]])?,
-            "total_demand" => row.f(ts.total_demand[r])?,
-            "events" => row.int(ts.events[r])?,
-            "sum_average" => row.f(ts.sum_average[r])?,
-            "grad_min" => row.f(ts.grad_min[r])?,
-            "grad_max" => row.f(ts.grad_max[r])?,
-            "grad_mean" => row.f(ts.grad_mean[r])?,
-            "grad_std" => row.f(ts.grad_std[r])?,
-            "grad_spread" => row.f(ts.grad_spread[r])?,
-            "mean_rel_distance" => row.opt(pick(&ts.mean_rel_distance, r))?,
-            "max_abs_distance" => row.opt(pick(&ts.max_abs_distance, r))?,
-            "cost_ratio" => row.opt(pick(&ts.cost_ratio, r))?,
-            "lambda_clamped" => row.int(ts.lambda_clamped[r])?,
-            "cost_average" => row.f(ts.cost_average[r])?,
-            "cost_demand" => row.f(ts.cost_demand[r])?,
-            "threshold" => row.f(ts.threshold[r])?,
-            // A column this version does not know: an empty cell keeps the table rectangular.
-            _ => row.s("")?,
+    for col in ts.columns() {
+        match col.values {
+            SeriesValues::Count(v) => row.int(v[r])?,
+            SeriesValues::Resource(v) => row.s(&resources[v[r]])?,
+            SeriesValues::Real(v) => row.f(v[r])?,
+            SeriesValues::MaybeReal(v) => row.opt(v.map(|v| v[r]))?,
         }
     }
     Ok(())
@@ -561,15 +545,5 @@ mod tests {
         );
         write_atomic(&path, |w| w.write_all(b"whole")).unwrap();
         assert_eq!(std::fs::read_to_string(&path).unwrap(), "whole");
-    }
-
-    #[test]
-    fn every_timeseries_column_is_known() {
-        // The match in write_timeseries must cover the core's columns: a fresh column there
-        // would otherwise be written empty.
-        let src = include_str!("output.rs");
-        for col in TIMESERIES_COLUMNS {
-            assert!(src.contains(&format!("\"{col}\" => row.")), "column {col} not written");
-        }
     }
 }

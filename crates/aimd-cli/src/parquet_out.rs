@@ -3,7 +3,7 @@
 //! written in batches so that a table of millions of rows is never held twice. Non-finite
 //! numbers are written as nulls, as the CSV files leave them empty.
 
-use aimd_core::{RunResult, SweepColumn, SweepTable, TIMESERIES_COLUMNS, Timeseries};
+use aimd_core::{RunResult, SeriesValues, SweepColumn, SweepTable, Timeseries};
 use arrow_array::{ArrayRef, Float64Array, RecordBatch, StringArray, UInt64Array};
 use arrow_schema::{DataType, Field, Schema};
 use parquet::arrow::ArrowWriter;
@@ -149,56 +149,37 @@ pub fn write_traces(w: &mut dyn Write, r: &RunResult) -> io::Result<()> {
     })
 }
 
-fn timeseries_kind(c: &str) -> Kind {
-    match c {
-        "step" | "events" | "lambda_clamped" => Kind::U64,
-        "resource" => Kind::Str,
-        _ => Kind::F64,
-    }
+/// The Parquet types of the timeseries columns, by the core's column types.
+fn timeseries_fields(ts: &Timeseries) -> Vec<(String, Kind)> {
+    ts.columns()
+        .iter()
+        .map(|c| {
+            let kind = match c.values {
+                SeriesValues::Count(_) => Kind::U64,
+                SeriesValues::Resource(_) => Kind::Str,
+                SeriesValues::Real(_) | SeriesValues::MaybeReal(_) => Kind::F64,
+            };
+            (c.name.to_string(), kind)
+        })
+        .collect()
 }
 
-/// Column `name` of a timeseries for a range of rows.
-fn timeseries_values(ts: &Timeseries, resources: &[String], name: &str, rows: Range<usize>) -> Values {
-    let f = |v: &[f64]| Values::F64(v[rows.clone()].iter().map(|&x| finite(x)).collect());
-    let opt = |v: &Option<Vec<f64>>| match v {
-        Some(v) => f(v),
-        None => Values::F64(vec![None; rows.len()]),
-    };
-    match name {
-        "step" => Values::U64(ts.step[rows.clone()].to_vec()),
-        "resource" => Values::Str(
-            ts.resource[rows.clone()]
-                .iter()
-                .map(|&j| resources[j].clone())
-                .collect(),
-        ),
-        "total_demand" => f(&ts.total_demand),
-        "events" => Values::U64(ts.events[rows.clone()].to_vec()),
-        "sum_average" => f(&ts.sum_average),
-        "grad_min" => f(&ts.grad_min),
-        "grad_max" => f(&ts.grad_max),
-        "grad_mean" => f(&ts.grad_mean),
-        "grad_std" => f(&ts.grad_std),
-        "grad_spread" => f(&ts.grad_spread),
-        "mean_rel_distance" => opt(&ts.mean_rel_distance),
-        "max_abs_distance" => opt(&ts.max_abs_distance),
-        "cost_ratio" => opt(&ts.cost_ratio),
-        "lambda_clamped" => Values::U64(ts.lambda_clamped[rows.clone()].to_vec()),
-        "cost_average" => f(&ts.cost_average),
-        "cost_demand" => f(&ts.cost_demand),
-        "threshold" => f(&ts.threshold),
-        // A column this version does not know: nulls keep the table rectangular.
-        _ => Values::F64(vec![None; rows.len()]),
+/// Column `c` of a timeseries for a range of rows.
+fn timeseries_values(ts: &Timeseries, resources: &[String], c: usize, rows: Range<usize>) -> Values {
+    match ts.columns()[c].values {
+        SeriesValues::Count(v) => Values::U64(v[rows].to_vec()),
+        SeriesValues::Resource(v) => Values::Str(v[rows].iter().map(|&j| resources[j].clone()).collect()),
+        SeriesValues::Real(v) => Values::F64(v[rows].iter().map(|&x| finite(x)).collect()),
+        SeriesValues::MaybeReal(Some(v)) => Values::F64(v[rows].iter().map(|&x| finite(x)).collect()),
+        SeriesValues::MaybeReal(None) => Values::F64(vec![None; rows.len()]),
     }
 }
 
 /// `timeseries.parquet`: the columns of `timeseries.csv`.
 pub fn write_timeseries(w: &mut dyn Write, r: &RunResult) -> io::Result<()> {
     let ts = Timeseries::from_records(&r.records);
-    let f = fields(&TIMESERIES_COLUMNS, timeseries_kind);
-    write_table(w, &f, ts.len(), |c, rows| {
-        timeseries_values(&ts, &r.resources, TIMESERIES_COLUMNS[c], rows)
-    })
+    let f = timeseries_fields(&ts);
+    write_table(w, &f, ts.len(), |c, rows| timeseries_values(&ts, &r.resources, c, rows))
 }
 
 /// `sweep.parquet`: `run`, the swept settings, then the timeseries columns.
@@ -213,7 +194,7 @@ pub fn write_sweep(w: &mut dyn Write, t: &SweepTable, resources: &[String]) -> i
         f.push((name.clone(), kind));
     }
     let grid = t.columns.len();
-    f.extend(fields(&TIMESERIES_COLUMNS, timeseries_kind));
+    f.extend(timeseries_fields(&t.series));
     write_table(w, &f, t.run.len(), |c, rows| match c {
         0 => Values::U64(t.run[rows].to_vec()),
         c if c <= grid => match &t.columns[c - 1].1 {
@@ -221,7 +202,7 @@ pub fn write_sweep(w: &mut dyn Write, t: &SweepTable, resources: &[String]) -> i
             SweepColumn::Float(v) => Values::F64(v[rows].iter().map(|&x| finite(x)).collect()),
             SweepColumn::Text(v) => Values::Str(v[rows].to_vec()),
         },
-        c => timeseries_values(&t.series, resources, TIMESERIES_COLUMNS[c - 1 - grid], rows),
+        c => timeseries_values(&t.series, resources, c - 1 - grid, rows),
     })
 }
 

@@ -167,6 +167,63 @@ impl AimdError {
         }
     }
 
+    /// The same error one level down a path: a parameter `beta` found within
+    /// `resources[1]` becomes `resources[1].beta` (an index path `[3]` becomes
+    /// `resources[3]`; a memory error's key likewise), an input error's context gains the
+    /// prefix. Other errors are
+    /// returned unchanged. Checks name their own fields; whoever holds the field's place in
+    /// a larger structure adds it, so no caller rewrites a message.
+    ///
+    /// ```
+    /// # use aimd_core::AimdError;
+    /// let e = AimdError::parameter("beta", 1.5, "a number in [0, 1)").within("resources[1]");
+    /// assert_eq!(e.to_string(), "resources[1].beta = 1.5 is out of range: expected a number in [0, 1)");
+    /// let e = AimdError::parameter("[3]", -1, "an index").within("trace").within("runs[0]");
+    /// assert_eq!(e.to_string(), "runs[0].trace[3] = -1 is out of range: expected an index");
+    /// ```
+    pub fn within(self, prefix: impl std::fmt::Display) -> Self {
+        let path = |name: String| {
+            if name.starts_with('[') || name.is_empty() {
+                format!("{prefix}{name}")
+            } else {
+                format!("{prefix}.{name}")
+            }
+        };
+        match self {
+            Self::InvalidParameter { name, value, expected } => Self::InvalidParameter {
+                name: path(name),
+                value,
+                expected,
+            },
+            Self::Memory {
+                name,
+                value,
+                needed,
+                limit,
+                origin,
+            } => Self::Memory {
+                name: path(name),
+                value,
+                needed,
+                limit,
+                origin,
+            },
+            Self::InvalidInput { context, message } => Self::InvalidInput {
+                context: format!("{prefix}: {context}"),
+                message,
+            },
+            other => other,
+        }
+    }
+
+    /// The parameter path of an [`AimdError::InvalidParameter`] (`None` for other errors).
+    pub fn parameter_name(&self) -> Option<&str> {
+        match self {
+            Self::InvalidParameter { name, .. } => Some(name),
+            _ => None,
+        }
+    }
+
     /// True for errors caused by the input (parameters, files), as opposed to failures
     /// during a computation. Front ends map these to "bad input" exit codes / exceptions.
     pub fn is_input_error(&self) -> bool {

@@ -65,7 +65,9 @@ pub use events::{EventLaw, EventPrediction, predict_events};
 pub use memory::MemoryLimit;
 pub use metrics::{Distance, GradientStats, Record};
 pub use optimum::{Optimum, OptimumStatus, SolveOptions, SolvedBy};
-pub use population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChurn, recovery_steps};
+pub use population::{
+    ChangeKind, PopulationChange, PopulationSchedule, RandomChurn, recovery_steps, recovery_steps_long,
+};
 pub use reduce::{CHUNK_AGENTS, Combine, ExactSum, Shard, ThreadGroup, shard_ranges};
 pub use resource::{MAX_NAME_CHARS, Resource};
 pub use results::{RunResult, Trace};
@@ -76,4 +78,4 @@ pub use sweep::{
     ColumnKind, MAX_RUNS, SWEEP_SETTINGS, Sweep, SweepColumn, SweepMonitor, SweepResult, SweepRun, SweepTable,
     SweepValue,
 };
-pub use timeseries::{TIMESERIES_COLUMNS, Timeseries};
+pub use timeseries::{SeriesValues, TIMESERIES_COLUMNS, Timeseries, TimeseriesColumn, Varies};

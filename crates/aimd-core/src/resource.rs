@@ -44,7 +44,7 @@ impl Resource {
             gamma_norm,
             threshold: 1.0,
         };
-        r.validate("resource")?;
+        r.validate().map_err(|e| e.within("resource"))?;
         Ok(r)
     }
 
@@ -54,22 +54,23 @@ impl Resource {
         Ok(self)
     }
 
-    /// Checks every field against the ranges of docs/model.md section 2; `path` prefixes the names in errors
-    /// (e.g. `resources[1]`).
-    pub fn validate(&self, path: &str) -> Result<()> {
+    /// Checks every field against the ranges of docs/model.md section 2; errors name the
+    /// bare field (`beta = 1.5 ...`): whoever holds the resource adds its place with
+    /// [`AimdError::within`](crate::AimdError::within) (e.g. `resources[1]`).
+    pub fn validate(&self) -> Result<()> {
         // Names are repeated on every output row: the same limit as run names.
         if self.name.trim().is_empty() || self.name.chars().count() > MAX_NAME_CHARS {
             return Err(crate::AimdError::parameter(
-                format!("{path}.name"),
+                "name",
                 format!("{:?}", self.name),
                 format!("a non-empty name of at most {MAX_NAME_CHARS} characters"),
             ));
         }
-        check::positive(format!("{path}.capacity"), self.capacity)?;
-        check::positive(format!("{path}.alpha"), self.alpha)?;
-        check::beta(format!("{path}.beta"), self.beta)?;
-        check::positive(format!("{path}.gamma_norm"), self.gamma_norm)?;
-        check::threshold(format!("{path}.threshold"), self.threshold)?;
+        check::positive("capacity", self.capacity)?;
+        check::positive("alpha", self.alpha)?;
+        check::beta("beta", self.beta)?;
+        check::positive("gamma_norm", self.gamma_norm)?;
+        check::threshold("threshold", self.threshold)?;
         Ok(())
     }
 

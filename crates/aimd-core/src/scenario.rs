@@ -91,6 +91,48 @@ impl Agents {
         Ok(out)
     }
 
+    /// The given agents only, renumbered `0..agents.len()` in the order given, with their
+    /// own `alpha`/`beta` when set. Custom costs cannot be restricted (the engine does not
+    /// know their structure).
+    ///
+    /// ```
+    /// # use aimd_core::Agents;
+    /// let a = Agents::tourist(60, 1)?.with_alpha(vec![0.01; 180])?;
+    /// let b = a.subset(&[59, 0])?;
+    /// assert_eq!((b.n_agents(), b.alpha().unwrap().len()), (2, 6));
+    /// assert!(a.subset(&[60]).is_err());
+    /// # Ok::<(), aimd_core::AimdError>(())
+    /// ```
+    pub fn subset(&self, agents: &[usize]) -> Result<Self> {
+        if agents.is_empty() {
+            return Err(AimdError::input(
+                "agents",
+                "no agents given: expected at least one agent index",
+            ));
+        }
+        let cost = match &self.cost {
+            CostModel::Separable(c) => CostModel::Separable(Arc::new(c.subset(agents)?)),
+            CostModel::Quadratic(c) => CostModel::Quadratic(Arc::new(c.subset(agents)?)),
+            CostModel::Custom(_) => {
+                return Err(AimdError::input(
+                    "agents",
+                    "custom costs cannot be restricted to a subset of the agents (the engine does not know their structure)",
+                ));
+            }
+        };
+        let (n, m) = (self.n_agents(), self.n_resources());
+        // Column-major `[j*n + i]` in, `[j*k + new]` out; indices were checked by the costs.
+        let pick = |v: &Option<Arc<Vec<f64>>>| {
+            v.as_ref()
+                .map(|v| Arc::new((0..m).flat_map(|j| agents.iter().map(move |&i| v[j * n + i])).collect()))
+        };
+        Ok(Self {
+            alpha: pick(&self.alpha),
+            beta: pick(&self.beta),
+            cost,
+        })
+    }
+
     /// The cost model.
     pub fn cost(&self) -> &CostModel {
         &self.cost
@@ -141,7 +183,7 @@ impl Scenario {
             return Err(AimdError::input("scenario", "no resources"));
         }
         for (j, r) in resources.iter().enumerate() {
-            r.validate(&format!("resources[{j}]"))?;
+            r.validate().map_err(|e| e.within(format_args!("resources[{j}]")))?;
             if resources[..j].iter().any(|o| o.name == r.name) {
                 return Err(AimdError::parameter(
                     format!("resources[{j}].name"),
@@ -196,17 +238,13 @@ impl Scenario {
         if agents.is_empty() {
             return Err(AimdError::input("scenario subset", "no agents participate"));
         }
-        let costs = match self.agents.cost() {
-            CostModel::Separable(c) => Agents::separable(c.subset(agents)?),
-            CostModel::Quadratic(c) => Agents::quadratic(c.subset(agents)?),
-            CostModel::Custom(_) => {
-                return Err(AimdError::input(
-                    "scenario subset",
-                    "custom costs cannot be restricted to the participating agents; switch the optimum off",
-                ));
-            }
-        };
-        Self::new(self.resources.clone(), costs)
+        if matches!(self.agents.cost(), CostModel::Custom(_)) {
+            return Err(AimdError::input(
+                "scenario subset",
+                "custom costs cannot be restricted to the participating agents; switch the optimum off",
+            ));
+        }
+        Self::new(self.resources.clone(), self.agents.subset(agents)?)
     }
 
     /// The resources.

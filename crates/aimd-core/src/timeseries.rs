@@ -1,5 +1,10 @@
 //! The recorded metrics in long format (one row per recorded step and resource): the
 //! layout of the CLI's `timeseries.csv` and of the Python `timeseries` dict.
+//!
+//! Front ends do not match column names: they iterate [`Timeseries::columns`], whose
+//! [`SeriesValues`] says how to write each column and whose [`Varies`] says whether it has
+//! one value per resource or one per step (repeated on each resource's row), which is what
+//! a wide `(records, m)` view needs.
 
 use crate::metrics::Record;
 
@@ -23,6 +28,42 @@ pub const TIMESERIES_COLUMNS: [&str; 17] = [
     "cost_demand",
     "threshold",
 ];
+
+/// Whether a column's value differs between the resources of one recorded step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Varies {
+    /// One value per resource: a wide view has shape `(records, m)`.
+    PerResource,
+    /// One value per recorded step, repeated on each resource's row: a wide view has
+    /// shape `(records,)`.
+    PerStep,
+}
+
+/// The values of one column, typed so that a writer needs no column names.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SeriesValues<'a> {
+    /// Steps and counts.
+    Count(&'a [u64]),
+    /// Resource indices (the CSV writes the resource's name).
+    Resource(&'a [usize]),
+    /// Real numbers; NaN only where the column's documentation says so.
+    Real(&'a [f64]),
+    /// Real numbers that exist only when the run had an optimum (the distance columns):
+    /// `None` for a run without one (written as empty cells / NaN / nulls).
+    MaybeReal(Option<&'a [f64]>),
+}
+
+/// One column of a [`Timeseries`]: its name (as in [`TIMESERIES_COLUMNS`]), how it varies
+/// and its values.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TimeseriesColumn<'a> {
+    /// The column's name in files and in Python.
+    pub name: &'static str,
+    /// Per resource or per step.
+    pub varies: Varies,
+    /// The values, one per row.
+    pub values: SeriesValues<'a>,
+}
 
 /// Long-format columns built from a run's records. `resource` is the resource index;
 /// the distance columns are `None` when the run had no optimum, and NaN on the rows of
@@ -148,6 +189,42 @@ impl Timeseries {
         self.threshold.extend(other.threshold);
     }
 
+    /// Every column in [`TIMESERIES_COLUMNS`] order, typed: what the CLI's CSV and Parquet
+    /// writers and the Python result iterate.
+    ///
+    /// ```
+    /// # use aimd_core::{SeriesValues, Timeseries, Varies, TIMESERIES_COLUMNS};
+    /// let ts = Timeseries::default();
+    /// let cols = ts.columns();
+    /// assert_eq!(cols.map(|c| c.name), TIMESERIES_COLUMNS);
+    /// assert_eq!(cols[0].varies, Varies::PerStep); // step
+    /// assert!(matches!(cols[1].values, SeriesValues::Resource(_)));
+    /// ```
+    pub fn columns(&self) -> [TimeseriesColumn<'_>; 17] {
+        use SeriesValues::{Count, MaybeReal, Real, Resource};
+        use Varies::{PerResource as R, PerStep as S};
+        let col = |name, varies, values| TimeseriesColumn { name, varies, values };
+        [
+            col("step", S, Count(&self.step)),
+            col("resource", R, Resource(&self.resource)),
+            col("total_demand", R, Real(&self.total_demand)),
+            col("events", R, Count(&self.events)),
+            col("sum_average", R, Real(&self.sum_average)),
+            col("grad_min", R, Real(&self.grad_min)),
+            col("grad_max", R, Real(&self.grad_max)),
+            col("grad_mean", R, Real(&self.grad_mean)),
+            col("grad_std", R, Real(&self.grad_std)),
+            col("grad_spread", R, Real(&self.grad_spread)),
+            col("mean_rel_distance", R, MaybeReal(self.mean_rel_distance.as_deref())),
+            col("max_abs_distance", R, MaybeReal(self.max_abs_distance.as_deref())),
+            col("cost_ratio", S, MaybeReal(self.cost_ratio.as_deref())),
+            col("lambda_clamped", R, Count(&self.lambda_clamped)),
+            col("cost_average", S, Real(&self.cost_average)),
+            col("cost_demand", S, Real(&self.cost_demand)),
+            col("threshold", R, Real(&self.threshold)),
+        ]
+    }
+
     /// Number of rows.
     pub fn len(&self) -> usize {
         self.step.len()
@@ -156,5 +233,52 @@ impl Timeseries {
     /// Whether there are no rows.
     pub fn is_empty(&self) -> bool {
         self.step.is_empty()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Algorithm, RunConfig, Scenario, simulate};
+    use std::sync::Arc;
+
+    #[test]
+    fn columns_follow_the_file_order_and_the_records() {
+        let s = Arc::new(Scenario::paper(1).unwrap());
+        let mut c = RunConfig::new(Algorithm::Deterministic, 40);
+        c.record_every = 10;
+        let r = simulate(&s, &c).unwrap();
+        let ts = Timeseries::from_records(&r.records);
+        let cols = ts.columns();
+        assert_eq!(cols.map(|c| c.name), TIMESERIES_COLUMNS);
+        let m = r.resources.len();
+        for col in cols {
+            let len = match col.values {
+                SeriesValues::Count(v) => v.len(),
+                SeriesValues::Resource(v) => v.len(),
+                SeriesValues::Real(v) => v.len(),
+                SeriesValues::MaybeReal(v) => v.expect("the run had an optimum").len(),
+            };
+            assert_eq!(len, ts.len(), "{}", col.name);
+            if col.varies == Varies::PerStep {
+                // Per-step columns repeat on every resource's row of a step.
+                let same = |a: usize, b: usize| match col.values {
+                    SeriesValues::Count(v) => v[a] == v[b],
+                    SeriesValues::Real(v) | SeriesValues::MaybeReal(Some(v)) => v[a].to_bits() == v[b].to_bits(),
+                    _ => false,
+                };
+                assert!(
+                    (0..ts.len()).all(|i| same(i, i - i % m)),
+                    "{} varies within a step",
+                    col.name
+                );
+            }
+        }
+        // Row 2 m + 1 is resource 1 of the third record.
+        let rec = &r.records[2];
+        assert_eq!(cols[4].values, SeriesValues::Real(&ts.sum_average));
+        assert_eq!(ts.sum_average[2 * m + 1].to_bits(), rec.sum_average[1].to_bits());
+        assert_eq!(ts.threshold[2 * m + 1], rec.threshold[1]);
+        assert_eq!(ts.step[2 * m + 1], rec.step);
     }
 }

@@ -3,7 +3,7 @@
 
 use aimd_core::{
     Algorithm, ChangeKind, OptimumMethod, PopulationChange, PopulationSchedule, RunConfig, RunResult, Scenario,
-    Timeseries, optimum, simulate,
+    Timeseries, optimum, recovery_steps, recovery_steps_long, simulate,
 };
 use std::sync::Arc;
 
@@ -205,4 +205,51 @@ fn a_step_without_participants_is_legal_and_its_metrics_are_empty() {
     assert!(gone.complete && gone.optimum.is_none());
     assert!(gone.last_record().unwrap().distance.is_none());
     assert!(gone.demand.iter().all(|&x| x == 0.0));
+}
+
+/// `recovery_steps` on a run whose agents leave: the answer is the first recorded step at
+/// or after the change whose every resource's mean relative distance is within the
+/// threshold, read here from the records by hand; the long-table form agrees.
+#[test]
+fn recovery_steps_finds_the_first_record_back_within_the_threshold() {
+    let s = Arc::new(Scenario::paper(3).unwrap());
+    let leave = 3_000;
+    let r = run(
+        &s,
+        Algorithm::Deterministic,
+        8_000,
+        PopulationSchedule::default().leave_at(leave, (0..60).step_by(4)),
+    );
+    let worst = |k: usize| {
+        let d = r.records[k].distance.as_ref().unwrap();
+        d.mean_rel.iter().fold(0.0f64, |a, &b| a.max(b))
+    };
+    // The first record at or after the change, whose optimum is that of the remaining agents.
+    let before = r.records.iter().position(|x| x.step >= leave).unwrap();
+    let jump = worst(before);
+    // A threshold between the distance right after the change and the run's final one.
+    let last = worst(r.records.len() - 1);
+    assert!(last < jump);
+    let threshold = 0.5 * (last + jump);
+    let want = (before..r.records.len()).find(|&k| worst(k) <= threshold).unwrap();
+    let changes = [leave, 0, 7_900];
+    let got = recovery_steps(&r.records, &changes, threshold);
+    assert_eq!(got[0], Some(r.records[want].step - leave));
+    assert!(got[0].unwrap() > 0);
+    let from0 = (0..r.records.len()).find(|&k| worst(k) <= threshold).unwrap();
+    assert_eq!(got[1], Some(r.records[from0].step));
+    let late = (0..r.records.len()).find(|&k| r.records[k].step >= 7_900 && worst(k) <= threshold);
+    assert_eq!(got[2], late.map(|k| r.records[k].step - 7_900));
+    assert!(got[2].is_some(), "the last record is within the threshold");
+    // Never within a threshold below every distance; no optimum means no answer.
+    assert_eq!(recovery_steps(&r.records, &[leave], -1.0), vec![None]);
+    let ts = Timeseries::from_records(&r.records);
+    let rel = ts.mean_rel_distance.as_ref().unwrap();
+    assert_eq!(recovery_steps_long(&ts.step, rel, &changes, threshold).unwrap(), got);
+    let mut c = RunConfig::new(Algorithm::Deterministic, 500);
+    c.optimum = None;
+    let none = simulate(&s, &c).unwrap();
+    assert_eq!(recovery_steps(&none.records, &[0], 1.0), vec![None]);
+    let e = recovery_steps_long(&ts.step, &rel[1..], &changes, threshold).unwrap_err();
+    assert!(e.to_string().contains("mean_rel_distance has"), "{e}");
 }

@@ -4,7 +4,9 @@
 //! ```text
 //! AimdError(Exception)
 //! ├── ScenarioError(AimdError, ValueError)   bad parameters, shapes, files
-//! │   └── ScenarioTypeError(ScenarioError, TypeError)   an argument of the wrong type
+//! │   ├── ScenarioTypeError(ScenarioError, TypeError)   an argument of the wrong type
+//! │   ├── ScenarioFileNotFoundError(ScenarioError, FileNotFoundError)   a missing input file
+//! │   └── ScenarioPermissionError(ScenarioError, PermissionError)       an unreadable one
 //! ├── SolverError(AimdError)                 the reference optimum failed
 //! ├── NumericalError(AimdError)              a value became NaN/inf during a run
 //! ├── CustomCostError(AimdError)             a Python cost/gradient failed (__cause__ = its exception)
@@ -22,6 +24,8 @@ pub struct Types {
     pub base: Py<PyType>,
     pub scenario: Py<PyType>,
     pub scenario_type: Py<PyType>,
+    pub not_found: Py<PyType>,
+    pub permission: Py<PyType>,
     pub solver: Py<PyType>,
     pub numerical: Py<PyType>,
     pub custom: Py<PyType>,
@@ -71,9 +75,38 @@ pub fn types(py: Python<'_>) -> PyResult<&Types> {
              >>> aimd.Resource(\"RAM\", \"32\", 0.025, 0.7, 1 / 90)\nTraceback (most recent call last):\n\
              ...\naimd.ScenarioTypeError: capacity = '32' (str) has the wrong type: expected a real number",
         )?;
+        let not_found = make(
+            py,
+            "ScenarioFileNotFoundError",
+            PyTuple::new(
+                py,
+                [
+                    scenario.bind(py).clone(),
+                    py.get_type::<pyo3::exceptions::PyFileNotFoundError>(),
+                ],
+            )?,
+            "An input file that does not exist (a ScenarioError that is also a FileNotFoundError).\n\n\
+             >>> try:\n...     aimd.Scenario.from_toml(\"no-such-file.toml\")\n\
+             ... except FileNotFoundError as e:\n...     print(type(e).__name__)\nScenarioFileNotFoundError",
+        )?;
+        let permission = make(
+            py,
+            "ScenarioPermissionError",
+            PyTuple::new(
+                py,
+                [
+                    scenario.bind(py).clone(),
+                    py.get_type::<pyo3::exceptions::PyPermissionError>(),
+                ],
+            )?,
+            "An input file that may not be read (a ScenarioError that is also a PermissionError).\n\n\
+             >>> issubclass(aimd.ScenarioPermissionError, PermissionError)\nTrue",
+        )?;
         Ok(Types {
             scenario,
             scenario_type,
+            not_found,
+            permission,
             solver: sub(
                 "SolverError",
                 "The reference optimum could not be computed (solver status and advice in the message).\n\n\
@@ -157,9 +190,50 @@ pub fn to_py(py: Python<'_>, err: AimdError, custom: Option<&dyn PendingError>) 
             }
         }
         AimdError::NonFinite { .. } => new_err(py, &t.numerical, msg),
+        // I/O errors by kind: a missing file is a FileNotFoundError (and a ScenarioError).
+        AimdError::Io { ref source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
+            new_err(py, &t.not_found, msg)
+        }
+        AimdError::Io { ref source, .. } if source.kind() == std::io::ErrorKind::PermissionDenied => {
+            new_err(py, &t.permission, msg)
+        }
         AimdError::Solver { .. } => new_err(py, &t.solver, msg),
         e if e.is_input_error() => new_err(py, &t.scenario, msg),
         _ => new_err(py, &t.base, msg),
+    }
+}
+
+/// The error of the bindings' functions at the Python boundary: a Python exception, made
+/// from a core error by its kind ([`to_py`]). `From` both ways lets `?` work on an
+/// `AimdError` and on a `PyErr` in one function returning [`PyRes`], and pyo3 raises it.
+/// (Errors of custom costs need their pending exception: those go through
+/// [`Failure::into_py`].)
+pub struct Error(PyErr);
+
+/// What the bindings' functions return.
+pub type PyRes<T> = Result<T, Error>;
+
+impl From<AimdError> for Error {
+    fn from(e: AimdError) -> Self {
+        Error(Python::attach(|py| to_py(py, e, None)))
+    }
+}
+
+impl From<PyErr> for Error {
+    fn from(e: PyErr) -> Self {
+        Error(e)
+    }
+}
+
+impl From<pyo3::CastError<'_, '_>> for Error {
+    fn from(e: pyo3::CastError<'_, '_>) -> Self {
+        Error(e.into())
+    }
+}
+
+impl From<Error> for PyErr {
+    fn from(e: Error) -> Self {
+        e.0
     }
 }
 
@@ -227,6 +301,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("AimdError", t.base.bind(py))?;
     m.add("ScenarioError", t.scenario.bind(py))?;
     m.add("ScenarioTypeError", t.scenario_type.bind(py))?;
+    m.add("ScenarioFileNotFoundError", t.not_found.bind(py))?;
+    m.add("ScenarioPermissionError", t.permission.bind(py))?;
     m.add("SolverError", t.solver.bind(py))?;
     m.add("NumericalError", t.numerical.bind(py))?;
     m.add("CustomCostError", t.custom.bind(py))?;

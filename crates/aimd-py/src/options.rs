@@ -4,7 +4,7 @@
 //! `control`, `channel`, `averaging` and `population` keys.
 
 use crate::args;
-use crate::errors::{param_err, scenario_err, to_py};
+use crate::errors::{PyRes, param_err, scenario_err};
 use aimd_core::{Averaging, ChangeKind, Channel, ControlPolicy, PopulationChange, PopulationSchedule, RawPopulation};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
@@ -103,19 +103,19 @@ pub fn averaging(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<Averaging> {
 /// "agents": [...]}], "join": [...]}` or `{"random": {...}}`), or a sequence of
 /// `(step, agent, "join" | "leave")` tuples, for `n` agents (a random churn is drawn when
 /// the run starts, over its steps).
-pub fn population(py: Python<'_>, v: &Bound<'_, PyAny>, n: usize) -> PyResult<PopulationSchedule> {
+pub fn population(py: Python<'_>, v: &Bound<'_, PyAny>, n: usize) -> PyRes<PopulationSchedule> {
     if v.is_none() {
         return Ok(PopulationSchedule::default());
     }
     if v.is_instance_of::<PyDict>() {
         let spec: RawPopulation = from_dict(py, v, "population", "a dict")?;
         // A random churn is drawn when the run starts, over its steps (after a memory check).
-        return spec.schedule(n).map_err(|e| to_py(py, e, None));
+        return Ok(spec.schedule(n)?);
     }
     let shape = "None, a dict {\"leave\": [...], \"join\": [...]} or {\"random\": {...}}, or a sequence of \
                  (step, agent, \"join\" | \"leave\") tuples";
     if v.is_instance_of::<PyString>() || v.try_iter().is_err() {
-        return Err(args::wrong_type(py, "population", v, shape));
+        return Err(args::wrong_type(py, "population", v, shape).into());
     }
     let tuple = "a (step, agent, \"join\" | \"leave\") tuple";
     let mut changes = Vec::new();
@@ -123,7 +123,7 @@ pub fn population(py: Python<'_>, v: &Bound<'_, PyAny>, n: usize) -> PyResult<Po
         let item = item?;
         let name = format!("population[{k}]");
         if item.is_instance_of::<PyString>() || item.len().ok() != Some(3) {
-            return Err(args::wrong_type(py, &name, &item, tuple));
+            return Err(args::wrong_type(py, &name, &item, tuple).into());
         }
         let step = args::u64_arg(py, &item.get_item(0)?, &format!("{name}.step"), 0)?;
         let agent = args::usize_arg(py, &item.get_item(1)?, &format!("{name}.agent"), 0)?;
@@ -137,7 +137,8 @@ pub fn population(py: Python<'_>, v: &Bound<'_, PyAny>, n: usize) -> PyResult<Po
                     &format!("{name}.kind"),
                     format!("{:?}", args::cut(other)),
                     "\"join\" or \"leave\"",
-                ));
+                )
+                .into());
             }
         };
         changes.push(PopulationChange { step, agent, kind });

@@ -10,7 +10,7 @@
 
 use crate::arrays::{self, float_array, index_array};
 use crate::custom::PyCustomCost;
-use crate::errors::{scenario_err, to_py};
+use crate::errors::{PyRes, scenario_err};
 use crate::optimum::PyOptimum;
 use crate::scenario::{PyAgents, PyResource, PyRun, PyScenario};
 use crate::simulate::{PyResult_, PyTrace};
@@ -90,7 +90,7 @@ impl PyAgents {
         Ok(d)
     }
 
-    fn from_state(py: Python<'_>, d: &Bound<'_, PyDict>) -> PyResult<Self> {
+    fn from_state(py: Python<'_>, d: &Bound<'_, PyDict>) -> PyRes<Self> {
         let n: usize = item(d, "n")?.extract()?;
         let m: usize = item(d, "m")?.extract()?;
         let kind: String = item(d, "kind")?.extract()?;
@@ -109,13 +109,13 @@ impl PyAgents {
                         power: power[t],
                     })
                     .collect();
-                let c = SeparablePolynomial::from_terms(n, m, &terms).map_err(|e| to_py(py, e, None))?;
+                let c = SeparablePolynomial::from_terms(n, m, &terms)?;
                 (Agents::separable(c), None)
             }
             "quadratic" => {
                 let mats = float_array(py, &item(d, "Q")?, "Q", &[Some(n * m * m)], &["n*m*m"], true)?.data;
                 let lin = float_array(py, &item(d, "q")?, "q", &[Some(n * m)], &["n*m"], true)?.data;
-                let c = CoupledQuadratic::new(n, m, mats, lin).map_err(|e| to_py(py, e, None))?;
+                let c = CoupledQuadratic::new(n, m, mats, lin)?;
                 (Agents::quadratic(c), None)
             }
             "custom" => {
@@ -125,13 +125,10 @@ impl PyAgents {
                     item(d, "gradient")?.unbind(),
                     item(d, "cost")?.unbind(),
                 ));
-                (Agents::custom(c.clone()).map_err(|e| to_py(py, e, None))?, Some(c))
+                (Agents::custom(c.clone())?, Some(c))
             }
             other => {
-                return Err(scenario_err(
-                    py,
-                    format!("pickled state: unknown agents kind {other:?}"),
-                ));
+                return Err(scenario_err(py, format!("pickled state: unknown agents kind {other:?}")).into());
             }
         };
         for (key, with) in [
@@ -141,7 +138,7 @@ impl PyAgents {
             let v = item(d, key)?;
             if !v.is_none() {
                 let v = float_array(py, &v, key, &[Some(n * m)], &["n*m"], true)?.data;
-                inner = with(inner, v).map_err(|e| to_py(py, e, None))?;
+                inner = with(inner, v)?;
             }
         }
         Ok(Self { inner, custom })
@@ -201,15 +198,14 @@ pub fn reduce_scenario<'py>(this: &PyScenario, py: Python<'py>) -> PyResult<Boun
     reduce(py, "Scenario", d.into_any())
 }
 
-fn scenario_from_state(py: Python<'_>, d: &Bound<'_, PyDict>) -> PyResult<PyScenario> {
+fn scenario_from_state(py: Python<'_>, d: &Bound<'_, PyDict>) -> PyRes<PyScenario> {
     let resources: Vec<PyResource> = item(d, "resources")?.extract()?;
     let agents = PyAgents::from_state(py, item(d, "agents")?.cast::<PyDict>()?)?;
     let runs: Vec<PyRun> = item(d, "runs")?
         .try_iter()?
         .map(|r| r.and_then(|r| Ok(r.cast::<PyRun>()?.get().clone())))
         .collect::<PyResult<_>>()?;
-    let inner = Scenario::new(resources.into_iter().map(|r| r.inner).collect(), agents.inner)
-        .map_err(|e| to_py(py, e, None))?;
+    let inner = Scenario::new(resources.into_iter().map(|r| r.inner).collect(), agents.inner)?;
     Ok(PyScenario {
         inner: Arc::new(inner),
         custom: agents.custom,
@@ -294,13 +290,14 @@ pub fn reduce_result<'py>(this: &PyResult_, py: Python<'py>) -> PyResult<Bound<'
     reduce(py, "SimulationResult", d.into_any())
 }
 
-fn result_from_state(py: Python<'_>, d: &Bound<'_, PyDict>) -> PyResult<PyResult_> {
+fn result_from_state(py: Python<'_>, d: &Bound<'_, PyDict>) -> PyRes<PyResult_> {
     let algorithm: String = item(d, "algorithm")?.extract()?;
-    let algorithm = Algorithm::parse(&algorithm).map_err(|e| to_py(py, e, None))?.name();
+    let algorithm = Algorithm::parse(&algorithm)?.name();
     let timeseries = PyDict::new(py);
     for (k, v) in item(d, "timeseries")?.cast::<PyDict>()?.iter() {
         timeseries.set_item(k, arrays::sealed(&v)?)?;
     }
+    let resources: Vec<String> = item(d, "resources")?.extract()?;
     let traces = PyDict::new(py);
     for (k, v) in item(d, "traces")?.cast::<PyDict>()?.iter() {
         v.cast::<PyTrace>()?;
@@ -318,7 +315,7 @@ fn result_from_state(py: Python<'_>, d: &Bound<'_, PyDict>) -> PyResult<PyResult
         requested_steps: item(d, "requested_steps")?.extract()?,
         complete: item(d, "complete")?.extract()?,
         n_agents: item(d, "n_agents")?.extract()?,
-        resources: item(d, "resources")?.extract()?,
+        resources: resources.clone(),
         capacities: sealed(d, "capacities")?,
         thresholds: sealed(d, "thresholds")?,
         events: sealed(d, "events")?,
@@ -331,6 +328,7 @@ fn result_from_state(py: Python<'_>, d: &Bound<'_, PyDict>) -> PyResult<PyResult
         prices: sealed_opt(d, "prices")?,
         optimum_cost: item(d, "optimum_cost")?.extract()?,
         reference,
+        series: crate::simulate::wide(py, &timeseries, resources.len())?.unbind(),
         timeseries: timeseries.unbind(),
         traces: traces.unbind(),
         wall_seconds: item(d, "wall_seconds")?.extract()?,

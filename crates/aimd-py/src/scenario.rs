@@ -3,7 +3,7 @@
 use crate::args;
 use crate::arrays::{self, broadcast_float_array, float_array, index_array};
 use crate::custom::PyCustomCost;
-use crate::errors::{PendingError, param_err, scenario_err, to_py};
+use crate::errors::{PendingError, PyRes, param_err, scenario_err, to_py, type_err};
 use aimd_core::{
     Agents, Columns, ColumnsMut, Cost, CoupledQuadratic, Gradient, OptimumMethod, Resource, RunConfig, Scenario,
     ScenarioFile, SeparablePolynomial, Term,
@@ -52,7 +52,7 @@ impl PyResource {
         beta: &Bound<'_, PyAny>,
         gamma_norm: &Bound<'_, PyAny>,
         threshold: Option<&Bound<'_, PyAny>>,
-    ) -> PyResult<Self> {
+    ) -> PyRes<Self> {
         let inner = Resource {
             name: args::string(py, name, "name", "a str")?,
             capacity: args::real(py, capacity, "capacity")?,
@@ -61,13 +61,7 @@ impl PyResource {
             gamma_norm: args::real(py, gamma_norm, "gamma_norm")?,
             threshold: threshold.map_or(Ok(1.0), |t| args::real(py, t, "threshold"))?,
         };
-        // Plain argument names in the messages ("beta = 1.5 is out of range ...").
-        let strip = |e: aimd_core::AimdError| {
-            let err = to_py(py, e, None);
-            let msg = err.value(py).to_string().replacen("resource.", "", 1);
-            scenario_err(py, msg)
-        };
-        inner.validate("resource").map_err(strip)?;
+        inner.validate()?; // bare field names: "beta = 1.5 is out of range ..."
         Ok(Self { inner })
     }
 
@@ -113,6 +107,40 @@ impl PyResource {
             .into_iter()
             .map(|inner| PyResource { inner })
             .collect()
+    }
+
+    /// A copy with the given fields replaced (``name``, ``capacity``, ``alpha``, ``beta``,
+    /// ``gamma_norm``, ``threshold``), checked like the constructor.
+    ///
+    /// Example:
+    ///     >>> ram = aimd.Resource.paper()[0].replace(capacity=40.0, threshold=0.95)
+    ///     >>> ram.name, ram.capacity, ram.alpha, ram.threshold
+    ///     ('RAM', 40.0, 0.025, 0.95)
+    #[pyo3(signature = (**fields))]
+    fn replace(&self, py: Python<'_>, fields: Option<&Bound<'_, PyDict>>) -> PyRes<Self> {
+        let mut r = self.inner.clone();
+        for (key, v) in fields.into_iter().flat_map(|f| f.iter()) {
+            let key: String = key.extract()?;
+            match key.as_str() {
+                "name" => r.name = args::string(py, &v, "name", "a str")?,
+                "capacity" => r.capacity = args::real(py, &v, "capacity")?,
+                "alpha" => r.alpha = args::real(py, &v, "alpha")?,
+                "beta" => r.beta = args::real(py, &v, "beta")?,
+                "gamma_norm" => r.gamma_norm = args::real(py, &v, "gamma_norm")?,
+                "threshold" => r.threshold = args::real(py, &v, "threshold")?,
+                other => {
+                    return Err(type_err(
+                        py,
+                        format!(
+                            "replace() got an unknown field {other:?}: expected one of name, capacity, alpha, beta, gamma_norm, threshold"
+                        ),
+                    )
+                    .into());
+                }
+            }
+        }
+        r.validate()?;
+        Ok(Self { inner: r })
     }
 
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
@@ -182,13 +210,11 @@ impl PyAgents {
         n: &Bound<'_, PyAny>,
         seed: Option<&Bound<'_, PyAny>>,
         max_memory: Option<&Bound<'_, PyAny>>,
-    ) -> PyResult<Self> {
+    ) -> PyRes<Self> {
         let n = args::usize_arg(py, n, "n", 1)?;
         let seed = seed.map_or(Ok(DEFAULT_SEED), |s| args::u64_arg(py, s, "seed", 0))?;
         let limit = args::max_memory(py, max_memory)?;
-        args::with_limit(limit, || Agents::tourist(n, seed))
-            .map(Self::plain)
-            .map_err(|e| to_py(py, e, None))
+        Ok(Self::plain(args::with_limit(limit, || Agents::tourist(n, seed))?))
     }
 
     /// Separable polynomial costs ``f_i(x) = sum c * x_ij**p`` in long format: term ``k``
@@ -215,7 +241,7 @@ impl PyAgents {
         n: Option<&Bound<'_, PyAny>>,
         m: Option<&Bound<'_, PyAny>>,
         max_memory: Option<&Bound<'_, PyAny>>,
-    ) -> PyResult<Self> {
+    ) -> PyRes<Self> {
         let n = args::opt_usize_arg(py, n, "n", 0)?;
         let m = args::opt_usize_arg(py, m, "m", 0)?;
         let limit = args::max_memory(py, max_memory)?;
@@ -231,16 +257,17 @@ impl PyAgents {
                     "resource has {} entries but agent has {k}: the four arrays must have the same length",
                     resource.len()
                 ),
-            ));
+            )
+            .into());
         }
         for (i, c) in coef.iter().enumerate() {
             if !(c.is_finite() && *c >= 0.0) {
-                return Err(param_err(py, &format!("coef[{i}]"), c, "a finite number >= 0"));
+                return Err(param_err(py, &format!("coef[{i}]"), c, "a finite number >= 0").into());
             }
         }
         for (i, p) in power.iter().enumerate() {
             if !(p.is_finite() && *p >= 1.0) {
-                return Err(param_err(py, &format!("power[{i}]"), p, "a finite number >= 1"));
+                return Err(param_err(py, &format!("power[{i}]"), p, "a finite number >= 1").into());
             }
         }
         let n = n.unwrap_or_else(|| agent.iter().max().map_or(0, |a| a + 1));
@@ -253,9 +280,8 @@ impl PyAgents {
                 power: power[i],
             })
             .collect();
-        args::with_limit(limit, || SeparablePolynomial::from_terms(n, m, &terms))
-            .map(|c| Self::plain(Agents::separable(c)))
-            .map_err(|e| to_py(py, e, None))
+        let c = args::with_limit(limit, || SeparablePolynomial::from_terms(n, m, &terms))?;
+        Ok(Self::plain(Agents::separable(c)))
     }
 
     /// Separable polynomial costs from a terms CSV with header ``agent,resource,coef,power``
@@ -268,12 +294,11 @@ impl PyAgents {
     ///     'separable'
     #[staticmethod]
     #[pyo3(signature = (path, *, max_memory = None))]
-    fn from_csv(py: Python<'_>, path: &Bound<'_, PyAny>, max_memory: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+    fn from_csv(py: Python<'_>, path: &Bound<'_, PyAny>, max_memory: Option<&Bound<'_, PyAny>>) -> PyRes<Self> {
         let path = args::path(py, path, "path")?;
         let limit = args::max_memory(py, max_memory)?;
-        args::with_limit(limit, || aimd_core::read_terms_csv(&path))
-            .map(|c| Self::plain(Agents::separable(c)))
-            .map_err(|e| to_py(py, e, None))
+        let c = args::with_limit(limit, || aimd_core::read_terms_csv(&path))?;
+        Ok(Self::plain(Agents::separable(c)))
     }
 
     /// Coupled quadratic costs ``f_i(x) = 0.5 x^T Q[i] x + q[i]^T x`` with ``Q`` of shape
@@ -287,19 +312,20 @@ impl PyAgents {
     #[staticmethod]
     #[allow(non_snake_case)]
     #[pyo3(signature = (Q, q))]
-    fn quadratic(py: Python<'_>, Q: &Bound<'_, PyAny>, q: &Bound<'_, PyAny>) -> PyResult<Self> {
+    fn quadratic(py: Python<'_>, Q: &Bound<'_, PyAny>, q: &Bound<'_, PyAny>) -> PyRes<Self> {
         let qm = float_array(py, Q, "Q", &[None, None, None], &["n", "m", "m"], true)?;
         let (n, m) = (qm.shape[0], qm.shape[1]);
         if qm.shape[2] != m {
             return Err(scenario_err(
                 py,
                 format!("Q has shape ({n}, {m}, {}): expected shape (n, m, m)", qm.shape[2]),
-            ));
+            )
+            .into());
         }
         let ql = broadcast_float_array(py, q, "q", &[n, m], &["n", "m"], true)?;
-        CoupledQuadratic::new(n, m, qm.data, ql.data)
-            .map(|c| Self::plain(Agents::quadratic(c)))
-            .map_err(|e| to_py(py, e, None))
+        Ok(Self::plain(Agents::quadratic(CoupledQuadratic::new(
+            n, m, qm.data, ql.data,
+        )?)))
     }
 
     /// A cost family written in Python (slower than the native families: every block is a
@@ -326,16 +352,16 @@ impl PyAgents {
         m: &Bound<'_, PyAny>,
         gradient: Py<PyAny>,
         cost: Py<PyAny>,
-    ) -> PyResult<Self> {
+    ) -> PyRes<Self> {
         let n = args::usize_arg(py, n, "n", 1)?;
         let m = args::usize_arg(py, m, "m", 1)?;
         for (name, f) in [("gradient", &gradient), ("cost", &cost)] {
             if !f.bind(py).is_callable() {
-                return Err(args::wrong_type(py, name, f.bind(py), "a callable f(x, agents)"));
+                return Err(args::wrong_type(py, name, f.bind(py), "a callable f(x, agents)").into());
             }
         }
         let c = Arc::new(PyCustomCost::new(n, m, gradient, cost));
-        let inner = Agents::custom(c.clone()).map_err(|e| to_py(py, e, None))?;
+        let inner = Agents::custom(c.clone())?;
         Ok(Self { inner, custom: Some(c) })
     }
 
@@ -349,20 +375,15 @@ impl PyAgents {
     ///     >>> aimd.Agents.tourist(4).with_alpha(0.01).alpha.shape
     ///     (4, 3)
     #[pyo3(signature = (alpha))]
-    fn with_alpha(&self, py: Python<'_>, alpha: &Bound<'_, PyAny>) -> PyResult<Self> {
+    fn with_alpha(&self, py: Python<'_>, alpha: &Bound<'_, PyAny>) -> PyRes<Self> {
         let (n, m) = (self.inner.n_agents(), self.inner.n_resources());
         let a = broadcast_float_array(py, alpha, "alpha", &[n, m], &["n", "m"], true)?;
         for (k, v) in a.data.iter().enumerate() {
             if *v <= 0.0 {
-                return Err(param_err(
-                    py,
-                    &format!("alpha[{}, {}]", k / m, k % m),
-                    v,
-                    "a finite number > 0",
-                ));
+                return Err(param_err(py, &format!("alpha[{}, {}]", k / m, k % m), v, "a finite number > 0").into());
             }
         }
-        let inner = self.inner.clone().with_alpha(a.data).map_err(|e| to_py(py, e, None))?;
+        let inner = self.inner.clone().with_alpha(a.data)?;
         Ok(Self {
             inner,
             custom: self.custom.clone(),
@@ -377,20 +398,15 @@ impl PyAgents {
     ///     >>> aimd.Agents.tourist(4).with_beta([0.5, 0.6, 0.7]).beta[2].tolist()
     ///     [0.5, 0.6, 0.7]
     #[pyo3(signature = (beta))]
-    fn with_beta(&self, py: Python<'_>, beta: &Bound<'_, PyAny>) -> PyResult<Self> {
+    fn with_beta(&self, py: Python<'_>, beta: &Bound<'_, PyAny>) -> PyRes<Self> {
         let (n, m) = (self.inner.n_agents(), self.inner.n_resources());
         let b = broadcast_float_array(py, beta, "beta", &[n, m], &["n", "m"], true)?;
         for (k, v) in b.data.iter().enumerate() {
             if !(0.0..1.0).contains(v) {
-                return Err(param_err(
-                    py,
-                    &format!("beta[{}, {}]", k / m, k % m),
-                    v,
-                    "a number in [0, 1)",
-                ));
+                return Err(param_err(py, &format!("beta[{}, {}]", k / m, k % m), v, "a number in [0, 1)").into());
             }
         }
-        let inner = self.inner.clone().with_beta(b.data).map_err(|e| to_py(py, e, None))?;
+        let inner = self.inner.clone().with_beta(b.data)?;
         Ok(Self {
             inner,
             custom: self.custom.clone(),
@@ -619,15 +635,10 @@ impl PyScenario {
 #[pymethods]
 impl PyScenario {
     #[new]
-    fn new(py: Python<'_>, resources: &Bound<'_, PyAny>, agents: &Bound<'_, PyAny>) -> PyResult<Self> {
+    fn new(py: Python<'_>, resources: &Bound<'_, PyAny>, agents: &Bound<'_, PyAny>) -> PyRes<Self> {
         let agents = args::instance::<PyAgents>(py, agents, "agents", "aimd.Agents")?.get();
         if resources.is_instance_of::<pyo3::types::PyString>() || resources.try_iter().is_err() {
-            return Err(args::wrong_type(
-                py,
-                "resources",
-                resources,
-                "a sequence of aimd.Resource",
-            ));
+            return Err(args::wrong_type(py, "resources", resources, "a sequence of aimd.Resource").into());
         }
         let mut res = Vec::new();
         for (j, r) in resources.try_iter()?.enumerate() {
@@ -635,7 +646,7 @@ impl PyScenario {
             let r = args::instance::<PyResource>(py, &r, &format!("resources[{j}]"), "aimd.Resource")?;
             res.push(r.get().inner.clone());
         }
-        let inner = Scenario::new(res, agents.inner.clone()).map_err(|e| to_py(py, e, None))?;
+        let inner = Scenario::new(res, agents.inner.clone())?;
         Ok(Self {
             inner: Arc::new(inner),
             custom: agents.custom.clone(),
@@ -651,9 +662,9 @@ impl PyScenario {
     ///     60
     #[staticmethod]
     #[pyo3(signature = (seed = None), text_signature = "(seed=0)")]
-    fn paper(py: Python<'_>, seed: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+    fn paper(py: Python<'_>, seed: Option<&Bound<'_, PyAny>>) -> PyRes<Self> {
         let seed = seed.map_or(Ok(DEFAULT_SEED), |s| args::u64_arg(py, s, "seed", 0))?;
-        let inner = Scenario::paper(seed).map_err(|e| to_py(py, e, None))?;
+        let inner = Scenario::paper(seed)?;
         Ok(Self {
             inner: Arc::new(inner),
             custom: None,
@@ -674,10 +685,10 @@ impl PyScenario {
     /// that would not fit raise ``ScenarioError`` naming the key, the bytes and the limit.
     #[staticmethod]
     #[pyo3(signature = (path, *, max_memory = None))]
-    fn from_toml(py: Python<'_>, path: &Bound<'_, PyAny>, max_memory: Option<&Bound<'_, PyAny>>) -> PyResult<Self> {
+    fn from_toml(py: Python<'_>, path: &Bound<'_, PyAny>, max_memory: Option<&Bound<'_, PyAny>>) -> PyRes<Self> {
         let path = args::path(py, path, "path")?;
         let limit = args::max_memory(py, max_memory)?;
-        let file = args::with_limit(limit, || ScenarioFile::from_path(&path)).map_err(|e| to_py(py, e, None))?;
+        let file = args::with_limit(limit, || ScenarioFile::from_path(&path))?;
         Ok(Self::from_file(file))
     }
 
@@ -695,15 +706,14 @@ impl PyScenario {
         text: &Bound<'_, PyAny>,
         base_dir: Option<&Bound<'_, PyAny>>,
         max_memory: Option<&Bound<'_, PyAny>>,
-    ) -> PyResult<Self> {
+    ) -> PyRes<Self> {
         let text = args::string(py, text, "text", "the TOML text as a str")?;
         let base = match base_dir {
             Some(b) if !b.is_none() => args::path(py, b, "base_dir")?,
             _ => PathBuf::from("."),
         };
         let limit = args::max_memory(py, max_memory)?;
-        let file = args::with_limit(limit, || ScenarioFile::from_toml_str(&text, &base, "<string>"))
-            .map_err(|e| to_py(py, e, None))?;
+        let file = args::with_limit(limit, || ScenarioFile::from_toml_str(&text, &base, "<string>"))?;
         Ok(Self::from_file(file))
     }
 
@@ -742,6 +752,27 @@ impl PyScenario {
     #[getter]
     fn capacities(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
         arrays::vector(py, self.inner.capacities())
+    }
+
+    /// The same resources shared by the given agents only, renumbered ``0..len(agents)`` in
+    /// the order given, each with its own costs (and own ``alpha``/``beta`` when set). The
+    /// scenario file's runs are not kept (their traces and populations name agents of this
+    /// scenario). Custom costs cannot be restricted.
+    ///
+    /// Example:
+    ///     >>> s = aimd.Scenario.paper(1)
+    ///     >>> t = s.subset([i for i in range(60) if i % 4])        # 15 agents fewer
+    ///     >>> x = np.full((60, 3), 0.5)
+    ///     >>> t.n_agents, bool((t.agents.gradient(x[:45])[0] == s.agents.gradient(x)[1]).all())
+    ///     (45, True)
+    fn subset(&self, py: Python<'_>, agents: &Bound<'_, PyAny>) -> PyRes<Self> {
+        let who = index_array(py, agents, "agents")?;
+        let inner = Scenario::new(self.inner.resources().to_vec(), self.inner.agents().subset(&who)?)?;
+        Ok(Self {
+            inner: Arc::new(inner),
+            custom: None,
+            runs: Vec::new(),
+        })
     }
 
     /// The runs of the scenario file, by name, in file order (empty for scenarios built in code).

@@ -3,14 +3,16 @@
 
 use crate::args;
 use crate::arrays;
-use crate::errors::{Failure, guard, scenario_err, to_py};
+use crate::errors::{Failure, PyRes, guard, scenario_err};
 use crate::optimum::{PyOptimum, parse_method};
 use crate::options;
 use crate::progress::RunObserver;
 use crate::scenario::{PyRun, PyScenario};
-use aimd_core::{Algorithm, Observer, OptimumMethod, RunConfig, RunResult, Simulation, TIMESERIES_COLUMNS, Timeseries};
+use aimd_core::{
+    Algorithm, Observer, OptimumMethod, RunConfig, RunResult, SeriesValues, Simulation, Timeseries, Varies,
+};
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict, PyString, PyTuple};
+use pyo3::types::{PyBool, PyDict, PySlice, PyString, PyTuple};
 use std::ops::ControlFlow;
 use std::time::{Duration, Instant};
 
@@ -88,7 +90,7 @@ pub struct ConfigArgs<'a, 'py> {
 impl ConfigArgs<'_, '_> {
     /// Starts from `base` (a scenario file's run) or the defaults and applies every argument
     /// given; `n` is the number of agents (for the population schedule).
-    pub fn build(&self, py: Python<'_>, base: Option<RunConfig>, n: usize) -> PyResult<RunConfig> {
+    pub fn build(&self, py: Python<'_>, base: Option<RunConfig>, n: usize) -> PyRes<RunConfig> {
         let from_run = base.is_some();
         let mut c = base.unwrap_or_else(|| RunConfig::new(Algorithm::Deterministic, 10_000));
         if let Some(a) = self.algorithm {
@@ -98,7 +100,7 @@ impl ConfigArgs<'_, '_> {
                 "algorithm",
                 "one of \"deterministic\", \"stochastic\", \"classic\"",
             )?;
-            c.algorithm = Algorithm::parse(&s).map_err(|e| to_py(py, e, None))?;
+            c.algorithm = Algorithm::parse(&s)?;
         }
         if let Some(s) = self.steps {
             c.steps = args::u64_arg(py, s, "steps", 1)?;
@@ -244,6 +246,17 @@ pub struct PyResult_ {
     /// columns are NaN when the run had no optimum.
     #[pyo3(get)]
     pub(crate) timeseries: Py<PyDict>,
+    /// The same metrics, wide: ``series["sum_average"]`` has shape ``(records, m)``, row
+    /// ``r`` the ``r``-th recorded step, column ``j`` resource ``j``; the per-step columns
+    /// (``step``, ``cost_ratio``, ``cost_average``, ``cost_demand``) have shape
+    /// ``(records,)``. Read-only views of the ``timeseries`` arrays (no copies).
+    ///
+    /// Example:
+    ///     >>> r = aimd.simulate(aimd.Scenario.paper(1), steps=100, record_every=10)
+    ///     >>> r.series["sum_average"].shape, r.series["step"][:3].tolist()
+    ///     ((10, 3), [10, 20, 30])
+    #[pyo3(get)]
+    pub(crate) series: Py<PyDict>,
     /// Traced agents' trajectories, ``{agent: Trace}``.
     #[pyo3(get)]
     pub(crate) traces: Py<PyDict>,
@@ -274,6 +287,44 @@ impl PyResult_ {
         pd.call_method1("DataFrame", (self.timeseries.bind(py),))
     }
 
+    /// Steps each change needed to come back within ``threshold`` of the optimum: for every
+    /// step in ``changes``, the first recorded step at or after it at which every resource's
+    /// mean relative distance is at most ``threshold``, minus the change step; ``None`` if
+    /// it never did within the run (or the run had no optimum). The core's
+    /// ``recovery_steps``; record often (``record_every``) for a fine answer.
+    ///
+    /// Example:
+    ///     >>> s = aimd.Scenario.paper(1)
+    ///     >>> r = aimd.simulate(s, steps=4000, record_every=10, population=[(2000, 3, "leave")])
+    ///     >>> r.recovery_steps([2000], threshold=1.0)
+    ///     [0]
+    #[pyo3(signature = (changes, threshold = None), text_signature = "(changes, threshold=0.05)")]
+    fn recovery_steps(
+        &self,
+        py: Python<'_>,
+        changes: &Bound<'_, PyAny>,
+        threshold: Option<&Bound<'_, PyAny>>,
+    ) -> PyRes<Vec<Option<u64>>> {
+        let changes: Vec<u64> = arrays::index_array(py, changes, "changes")?
+            .into_iter()
+            .map(|c| c as u64)
+            .collect();
+        let threshold = threshold.map_or(Ok(0.05), |t| args::real(py, t, "threshold"))?;
+        if !(threshold.is_finite() && threshold >= 0.0) {
+            return Err(crate::errors::param_err(py, "threshold", threshold, "a finite number >= 0").into());
+        }
+        let ts = self.timeseries.bind(py);
+        let column = |name: &str| -> PyResult<Bound<'_, PyAny>> {
+            ts.get_item(name)?
+                .ok_or_else(|| scenario_err(py, format!("timeseries has no {name} column")))
+        };
+        let step = column("step")?.extract::<numpy::PyReadonlyArray1<i64>>()?;
+        let step: Vec<u64> = step.as_array().iter().map(|&k| k as u64).collect();
+        let rel = column("mean_rel_distance")?.extract::<numpy::PyReadonlyArray1<f64>>()?;
+        let rel: Vec<f64> = rel.as_array().to_vec();
+        Ok(aimd_core::recovery_steps_long(&step, &rel, &changes, threshold)?)
+    }
+
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
         crate::pickle::reduce_result(self, py)
     }
@@ -292,42 +343,47 @@ impl PyResult_ {
 
 fn timeseries<'py>(py: Python<'py>, r: &RunResult) -> PyResult<Bound<'py, PyDict>> {
     let ts = Timeseries::from_records(&r.records);
-    let rows = ts.len();
     let np = py.import("numpy")?;
     let d = PyDict::new(py);
-    let nan = || vec![f64::NAN; rows];
-    for col in TIMESERIES_COLUMNS {
-        let v: Py<PyAny> = match col {
-            "step" => arrays::counts(py, &ts.step)?,
-            "resource" => {
-                let names: Vec<&str> = ts.resource.iter().map(|&j| r.resources[j].as_str()).collect();
+    for col in ts.columns() {
+        let v: Py<PyAny> = match col.values {
+            SeriesValues::Count(v) => arrays::counts(py, v)?,
+            SeriesValues::Resource(v) => {
+                let names: Vec<&str> = v.iter().map(|&j| r.resources[j].as_str()).collect();
                 arrays::sealed(&np.call_method1("array", (names,))?)?.unbind()
             }
-            "total_demand" => arrays::vector(py, ts.total_demand.clone())?,
-            "events" => arrays::counts(py, &ts.events)?,
-            "sum_average" => arrays::vector(py, ts.sum_average.clone())?,
-            "grad_min" => arrays::vector(py, ts.grad_min.clone())?,
-            "grad_max" => arrays::vector(py, ts.grad_max.clone())?,
-            "grad_mean" => arrays::vector(py, ts.grad_mean.clone())?,
-            "grad_std" => arrays::vector(py, ts.grad_std.clone())?,
-            "grad_spread" => arrays::vector(py, ts.grad_spread.clone())?,
-            "mean_rel_distance" => arrays::vector(py, ts.mean_rel_distance.clone().unwrap_or_else(nan))?,
-            "max_abs_distance" => arrays::vector(py, ts.max_abs_distance.clone().unwrap_or_else(nan))?,
-            "cost_ratio" => arrays::vector(py, ts.cost_ratio.clone().unwrap_or_else(nan))?,
-            "lambda_clamped" => arrays::counts(py, &ts.lambda_clamped)?,
-            "cost_average" => arrays::vector(py, ts.cost_average.clone())?,
-            "cost_demand" => arrays::vector(py, ts.cost_demand.clone())?,
-            "threshold" => arrays::vector(py, ts.threshold.clone())?,
-            other => {
-                return Err(pyo3::exceptions::PyRuntimeError::new_err(format!(
-                    "internal error: unknown timeseries column {other:?}"
-                )));
+            SeriesValues::Real(v) => arrays::vector(py, v.to_vec())?,
+            SeriesValues::MaybeReal(v) => {
+                arrays::vector(py, v.map_or_else(|| vec![f64::NAN; ts.len()], <[f64]>::to_vec))?
             }
         };
-        d.set_item(col, v)?;
+        d.set_item(col.name, v)?;
     }
     let idx: Vec<u64> = ts.resource.iter().map(|&j| j as u64).collect();
     d.set_item("resource_index", arrays::counts(py, &idx)?)?;
+    Ok(d)
+}
+
+/// The wide view of the long table `long` of a run with `m` resources: every column that
+/// varies per resource as a `(records, m)` view, every per-step column as a `(records,)`
+/// view (no copies; read-only like the long arrays).
+pub fn wide<'py>(py: Python<'py>, long: &Bound<'py, PyDict>, m: usize) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    if m == 0 {
+        return Ok(d);
+    }
+    for col in Timeseries::default().columns() {
+        if matches!(col.values, SeriesValues::Resource(_)) {
+            continue; // the resources are the wide view's second axis
+        }
+        let Some(arr) = long.get_item(col.name)? else { continue };
+        let rows: usize = arr.len()?;
+        let view = match col.varies {
+            Varies::PerResource => arr.call_method1("reshape", ((rows / m, m),))?,
+            Varies::PerStep => arr.get_item(PySlice::new(py, 0, isize::MAX, m as isize))?,
+        };
+        d.set_item(col.name, arrays::freeze(view)?)?;
+    }
     Ok(d)
 }
 
@@ -342,7 +398,9 @@ pub fn convert(
     let capacities = arrays::vector(py, res.iter().map(|x| x.capacity).collect())?;
     let thresholds = arrays::vector(py, res.iter().map(|x| x.threshold).collect())?;
     let (n, m) = (r.n_agents, r.resources.len());
-    let ts = timeseries(py, &r)?.unbind();
+    let ts = timeseries(py, &r)?;
+    let series = wide(py, &ts, m)?.unbind();
+    let ts = ts.unbind();
     let traces = PyDict::new(py);
     for t in &r.traces {
         let k = t.len(m);
@@ -388,6 +446,7 @@ pub fn convert(
         optimum_cost: r.optimum_cost,
         reference,
         timeseries: ts,
+        series,
         traces: traces.unbind(),
         wall_seconds: r.wall_seconds,
         resources: r.resources,
@@ -489,7 +548,7 @@ pub fn simulate(
     callback: Option<Bound<'_, PyAny>>,
     callback_every: Option<Bound<'_, PyAny>>,
     max_memory: Option<Bound<'_, PyAny>>,
-) -> PyResult<PyResult_> {
+) -> PyRes<PyResult_> {
     let scenario = args::instance::<PyScenario>(py, scenario, "scenario", "aimd.Scenario")?.get();
     let limit = args::max_memory(py, max_memory.as_ref())?;
     let n = scenario.inner.n_agents();
@@ -541,7 +600,7 @@ pub fn simulate(
                             p.get().n,
                             p.get().inner.prices.len()
                         ),
-                    ));
+                    ).into());
                 }
                 given = Some(p.clone().unbind());
             }
@@ -551,13 +610,13 @@ pub fn simulate(
                     "optimum",
                     o,
                     "True, False, \"auto\", \"clarabel\", \"separable\" or an aimd.Optimum",
-                ));
+                )
+                .into());
             }
         },
     }
     let steps_to_run = config.steps;
-    let mut sim =
-        args::with_limit(limit, || Simulation::new(scenario.inner.clone(), config)).map_err(|e| to_py(py, e, None))?;
+    let mut sim = args::with_limit(limit, || Simulation::new(scenario.inner.clone(), config))?;
     if let Some(p) = &given {
         sim = sim.with_optimum(p.get().inner.clone());
     }
@@ -580,8 +639,8 @@ pub fn simulate(
     let reached = result.as_ref().map_or(0, |r| r.steps);
     observer.finish(py, reached, steps_to_run);
     match result {
-        Ok(r) => convert(py, scenario, r, given),
-        Err(f) => Err(f.into_py(py, scenario.pending())),
+        Ok(r) => Ok(convert(py, scenario, r, given)?),
+        Err(f) => Err(f.into_py(py, scenario.pending()).into()),
     }
 }
 

@@ -32,6 +32,12 @@ class ScenarioError(AimdError, ValueError):
 class ScenarioTypeError(ScenarioError, TypeError):
     """An argument of the wrong type (a ScenarioError that is also a TypeError)."""
 
+class ScenarioFileNotFoundError(ScenarioError, FileNotFoundError):
+    """An input file that does not exist (a ScenarioError that is also a FileNotFoundError)."""
+
+class ScenarioPermissionError(ScenarioError, PermissionError):
+    """An input file that may not be read (a ScenarioError that is also a PermissionError)."""
+
 class SolverError(AimdError):
     """The reference optimum could not be computed."""
 
@@ -65,6 +71,17 @@ class Resource:
     def threshold(self) -> float: ...
     @staticmethod
     def paper() -> List[Resource]: ...
+    def replace(
+        self,
+        *,
+        name: str = ...,
+        capacity: float = ...,
+        alpha: float = ...,
+        beta: float = ...,
+        gamma_norm: float = ...,
+        threshold: float = ...,
+    ) -> Resource:
+        """A copy with the given fields replaced, checked like the constructor."""
     def __eq__(self, other: object, /) -> bool: ...
 
 @final
@@ -152,6 +169,8 @@ class Scenario:
     def n_resources(self) -> int: ...
     @property
     def capacities(self) -> _FloatArray: ...
+    def subset(self, agents: _ArrayLike) -> Scenario:
+        """The same resources shared by the given agents only (renumbered in the order given)."""
     @property
     def runs(self) -> Dict[str, Run]: ...
 
@@ -265,12 +284,20 @@ class SimulationResult:
     @property
     def reference(self) -> Optional[Optimum]: ...
     @property
-    def timeseries(self) -> Dict[str, npt.NDArray[Any]]: ...
+    def timeseries(self) -> Dict[str, npt.NDArray[Any]]:
+        """The recorded metrics in long format: one row per recorded step and resource."""
+    @property
+    def series(self) -> Dict[str, npt.NDArray[Any]]:
+        """The recorded metrics wide: ``(records, m)`` per-resource columns, ``(records,)``
+        per-step columns (``step``, ``cost_ratio``, ``cost_average``, ``cost_demand``)."""
     @property
     def traces(self) -> Dict[int, Trace]: ...
     @property
     def wall_seconds(self) -> float: ...
     def to_pandas(self) -> Any: ...
+    def recovery_steps(self, changes: Sequence[int], threshold: float = 0.05) -> List[Optional[int]]:
+        """Steps each change needed to come back within ``threshold`` of the optimum (every
+        resource's mean relative distance), ``None`` if it never did."""
 
 @final
 class Engine:
@@ -418,6 +445,8 @@ __all__ = [
     "AimdError",
     "ScenarioError",
     "ScenarioTypeError",
+    "ScenarioFileNotFoundError",
+    "ScenarioPermissionError",
     "SolverError",
     "NumericalError",
     "CustomCostError",

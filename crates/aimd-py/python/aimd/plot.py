@@ -162,9 +162,9 @@ def _color(r: SimulationResult) -> str:
 def _column(r: SimulationResult, name: str, j: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(steps, values) of a timeseries column for resource j (or the first resource's rows
     for per-step columns)."""
-    ts = r.timeseries
-    rows = ts["resource_index"] == (0 if j is None else j)
-    return ts["step"][rows], ts[name][rows]
+    w = r.series
+    v = w[name]
+    return w["step"], (v if v.ndim == 1 else v[:, 0 if j is None else j])
 
 
 def _need_optimum(r: SimulationResult, what: str) -> None:
