@@ -1,6 +1,4 @@
-//! Having an integration test makes `cargo test` build the `aimd-cli` binary itself (not
-//! only its unit-test harness), so the end-to-end tests of the root package (`tests/cli_*.rs`)
-//! run the binary of the current sources.
+//! The binary the end-to-end tests of this package run (`CARGO_BIN_EXE_aimd-cli`) starts.
 
 #[test]
 fn binary_runs() {

@@ -3,7 +3,7 @@
 
 mod cli_common;
 
-use aimd::{Algorithm, ScenarioFile, SweepColumn, TIMESERIES_COLUMNS, simulate};
+use aimd_core::{Algorithm, ScenarioFile, SweepColumn, TIMESERIES_COLUMNS, simulate};
 use cli_common::*;
 use std::path::Path;
 
@@ -66,7 +66,7 @@ fn the_sweep_table_holds_the_core_sweep_run_by_run() {
     for r in &mut resources {
         r.threshold = 0.95;
     }
-    let alone = std::sync::Arc::new(aimd::Scenario::new(resources, file.scenario.agents().clone()).unwrap());
+    let alone = std::sync::Arc::new(aimd_core::Scenario::new(resources, file.scenario.agents().clone()).unwrap());
     assert_eq!(config.algorithm, Algorithm::Stochastic);
     let single = simulate(&alone, &config).unwrap();
     let first = &single.records[0];

@@ -1,40 +1,12 @@
-//! Helpers shared by the end-to-end tests of `aimd-cli` (`tests/cli_*.rs`).
+//! Helpers shared by the end-to-end tests of `aimd-cli` (`crates/aimd-cli/tests/*.rs`).
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
-use std::sync::OnceLock;
 
-/// The `aimd-cli` binary of the current sources.
-///
-/// Cargo sets `CARGO_BIN_EXE_<name>` only for the package that owns the binary, and
-/// `cargo test -p aimd` alone would not rebuild it, so the binary is built here once
-/// (a no-op when `cargo test` already built it) in this test binary's profile.
+/// The `aimd-cli` binary of the current sources: cargo builds it for this package's
+/// integration tests and names it in `CARGO_BIN_EXE_aimd-cli`.
 pub fn bin() -> &'static Path {
-    static BIN: OnceLock<PathBuf> = OnceLock::new();
-    BIN.get_or_init(|| {
-        let exe = std::env::current_exe().expect("test executable path");
-        // target/<profile>/deps/cli_run-<hash>
-        let profile_dir = exe
-            .parent()
-            .and_then(Path::parent)
-            .expect("target/<profile>")
-            .to_path_buf();
-        let mut cmd = Command::new(env!("CARGO"));
-        cmd.args(["build", "--quiet", "-p", "aimd-cli", "--bin", "aimd-cli"])
-            .current_dir(env!("CARGO_MANIFEST_DIR"));
-        if profile_dir.file_name().is_some_and(|p| p == "release") {
-            cmd.arg("--release");
-        }
-        if let Some(target_dir) = profile_dir.parent() {
-            cmd.arg("--target-dir").arg(target_dir);
-        }
-        let status = cmd.status().expect("cargo runs");
-        assert!(status.success(), "cargo build -p aimd-cli failed");
-        let path = profile_dir.join(format!("aimd-cli{}", std::env::consts::EXE_SUFFIX));
-        assert!(path.exists(), "{} not built", path.display());
-        path
-    })
+    Path::new(env!("CARGO_BIN_EXE_aimd-cli"))
 }
 
 /// A command running the binary.
@@ -42,9 +14,14 @@ pub fn cli() -> assert_cmd::Command {
     assert_cmd::Command::new(bin())
 }
 
-/// A file of the repository.
+/// A file of the repository (paths from the workspace root, e.g. `tests/data/small.toml`).
 pub fn repo(path: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
+    let crate_dir = Path::new(env!("CARGO_MANIFEST_DIR")); // crates/aimd-cli
+    crate_dir
+        .parent()
+        .and_then(Path::parent)
+        .expect("the workspace root")
+        .join(path)
 }
 
 /// A CSV: its header and its rows.

@@ -168,8 +168,8 @@ fn optimum_json_carries_the_core_struct_without_x() {
         .stdout
         .clone();
     let doc: serde_json::Value = serde_json::from_slice(&out).unwrap();
-    let file = aimd::ScenarioFile::from_path(&path).unwrap();
-    let o = aimd::optimum::solve(&file.scenario, aimd::OptimumMethod::Separable).unwrap();
+    let file = aimd_core::ScenarioFile::from_path(&path).unwrap();
+    let o = aimd_core::optimum::solve(&file.scenario, aimd_core::OptimumMethod::Separable).unwrap();
     let mut expected = serde_json::to_value(&o).unwrap();
     expected.as_object_mut().unwrap().remove("x");
     // The CLI adds the certificate's verdict beside its status (docs/cli.md).

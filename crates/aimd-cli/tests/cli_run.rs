@@ -3,7 +3,7 @@
 
 mod cli_common;
 
-use aimd::{RunConfig, RunResult, ScenarioFile, TIMESERIES_COLUMNS, Timeseries, simulate};
+use aimd_core::{RunConfig, RunResult, ScenarioFile, TIMESERIES_COLUMNS, Timeseries, simulate};
 use cli_common::*;
 use std::path::Path;
 
@@ -65,7 +65,7 @@ fn check_run(dir: &Path, file: &ScenarioFile, run: usize, r: &RunResult) {
     // The predicted events beside the counted ones: the core's prediction for the run's steps.
     let mut config = file.runs[run].config.clone();
     config.steps = r.steps;
-    match aimd::predict_events(&file.scenario, &config, r.optimum.as_deref()) {
+    match aimd_core::predict_events(&file.scenario, &config, r.optimum.as_deref()) {
         Ok(p) => {
             let got = &s["predicted_events"];
             assert_eq!(got["law"], p.law.name());
@@ -202,11 +202,11 @@ fn paper_scenario_outputs_match_the_core() {
 #[test]
 fn paper_scenario_is_the_papers_experiment() {
     let file = ScenarioFile::from_path(&repo("scenarios/paper.toml")).unwrap();
-    assert_eq!(file.scenario.resources(), aimd::Resource::paper().as_slice());
+    assert_eq!(file.scenario.resources(), aimd_core::Resource::paper().as_slice());
     let algorithms: Vec<_> = file.runs.iter().map(|r| r.config.algorithm).collect();
     assert_eq!(
         algorithms,
-        [aimd::Algorithm::Deterministic, aimd::Algorithm::Stochastic]
+        [aimd_core::Algorithm::Deterministic, aimd_core::Algorithm::Stochastic]
     );
     for r in &file.runs {
         assert_eq!(r.config.steps, 30_000);
@@ -354,7 +354,7 @@ fn optimum_command_prints_prices_and_writes_x() {
         .success();
     let stdout = String::from_utf8_lossy(&assert.get_output().stdout).to_string();
     let file = ScenarioFile::from_path(&path).unwrap();
-    let o = aimd::optimum::solve(&file.scenario, aimd::OptimumMethod::Separable).unwrap();
+    let o = aimd_core::optimum::solve(&file.scenario, aimd_core::OptimumMethod::Separable).unwrap();
     for (r, p) in file.scenario.resources().iter().zip(&o.prices) {
         let line = stdout
             .lines()
@@ -364,7 +364,7 @@ fn optimum_command_prints_prices_and_writes_x() {
     }
     // Every run's predicted events, as the core computes them.
     for run in &file.runs {
-        let p = aimd::predict_events(&file.scenario, &run.config, Some(&o)).unwrap();
+        let p = aimd_core::predict_events(&file.scenario, &run.config, Some(&o)).unwrap();
         let line = stdout
             .lines()
             .find(|l| l.trim_start().starts_with(&format!("run {:?}", run.name)))
@@ -411,7 +411,7 @@ fn init_writes_a_valid_example_and_refuses_to_overwrite() {
     let work = tempfile::tempdir().unwrap();
     cli().current_dir(work.path()).arg("init").assert().success();
     let path = work.path().join("scenario.toml");
-    assert_eq!(std::fs::read_to_string(&path).unwrap(), aimd::example_scenario());
+    assert_eq!(std::fs::read_to_string(&path).unwrap(), aimd_core::example_scenario());
     cli()
         .current_dir(work.path())
         .arg("validate")
@@ -426,7 +426,7 @@ fn init_writes_a_valid_example_and_refuses_to_overwrite() {
         .assert()
         .success();
     let stdout = cli().args(["init", "-"]).assert().success().get_output().stdout.clone();
-    assert_eq!(String::from_utf8(stdout).unwrap(), aimd::example_scenario());
+    assert_eq!(String::from_utf8(stdout).unwrap(), aimd_core::example_scenario());
     // The example runs (shortened).
     cli()
         .current_dir(work.path())
