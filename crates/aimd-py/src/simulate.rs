@@ -298,7 +298,7 @@ impl PyResult_ {
     ///     >>> r = aimd.simulate(s, steps=4000, record_every=10, population=[(2000, 3, "leave")])
     ///     >>> r.recovery_steps([2000], threshold=1.0)
     ///     [0]
-    #[pyo3(signature = (changes, threshold = None), text_signature = "(changes, threshold=0.05)")]
+    #[pyo3(signature = (changes, threshold = None), text_signature = "($self, changes, threshold=0.05)")]
     fn recovery_steps(
         &self,
         py: Python<'_>,

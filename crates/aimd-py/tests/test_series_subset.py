@@ -47,7 +47,8 @@ def test_series_is_the_long_table_wide(leave_run):
         with pytest.raises(ValueError):
             w.setflags(write=True)
     assert r.series["step"][-1] == r.steps
-    np.testing.assert_array_equal(r.series["sum_average"][-1], r.average.sum(axis=0))
+    # Leavers' demand is released, so the last record's totals are the final demands' sums.
+    np.testing.assert_allclose(r.series["total_demand"][-1], r.demand.sum(axis=0), rtol=1e-12)
 
 
 def test_series_survives_pickling(leave_run):
@@ -63,15 +64,15 @@ def test_recovery_steps_matches_the_rule(leave_run):
     _, r = leave_run
     steps = r.series["step"]
     worst = r.series["mean_rel_distance"].max(axis=1)
-    before = worst[steps == 3000][0]
-    after = worst[steps == 3020][0]
-    assert after > before
+    # The first record at or after the leave measures against the remaining agents' optimum.
+    after = worst[steps >= 3000][0]
+    assert after > worst[-1]
     threshold = 0.5 * (after + worst[-1])
     (hit,) = np.nonzero((steps >= 3000) & (worst <= threshold))
     assert r.recovery_steps([3000], threshold) == [int(steps[hit[0]] - 3000)]
     assert r.recovery_steps([3000], threshold=0.0) == [None]
     assert r.recovery_steps([], 0.05) == []
-    with pytest.raises(aimd.ScenarioError, match=r"threshold = nan is out of range"):
+    with pytest.raises(aimd.ScenarioError, match=r"threshold = NaN is out of range: expected a finite number >= 0"):
         r.recovery_steps([3000], float("nan"))
     with pytest.raises(aimd.ScenarioError, match=r"changes"):
         r.recovery_steps([-1], 0.05)

@@ -71,16 +71,7 @@ class Resource:
     def threshold(self) -> float: ...
     @staticmethod
     def paper() -> List[Resource]: ...
-    def replace(
-        self,
-        *,
-        name: str = ...,
-        capacity: float = ...,
-        alpha: float = ...,
-        beta: float = ...,
-        gamma_norm: float = ...,
-        threshold: float = ...,
-    ) -> Resource:
+    def replace(self, **fields: Any) -> Resource:
         """A copy with the given fields replaced, checked like the constructor."""
     def __eq__(self, other: object, /) -> bool: ...
 
@@ -459,10 +450,10 @@ __all__ = [
     "EventPrediction",
     "Trace",
     "SimulationResult",
+    "SweepResult",
     "Engine",
     "simulate",
     "sweep",
-    "SweepResult",
     "optimum",
     "predict_events",
     "example_scenario",
