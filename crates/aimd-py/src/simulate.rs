@@ -342,14 +342,23 @@ impl PyResult_ {
 }
 
 fn timeseries<'py>(py: Python<'py>, r: &RunResult) -> PyResult<Bound<'py, PyDict>> {
-    let ts = Timeseries::from_records(&r.records);
-    let np = py.import("numpy")?;
     let d = PyDict::new(py);
+    timeseries_columns(&d, &Timeseries::from_records(&r.records), &r.resources)?;
+    Ok(d)
+}
+
+/// Puts the long table `ts` into `d`: every column of [`Timeseries::columns`] as a
+/// read-only numpy array (the resource column as the names in `resources`, NaN for the
+/// distance columns of a run without an optimum), then `resource_index`. The one writer of
+/// a timeseries for Python: [`SimulationResult`](PyResult_) and the sweep's table use it.
+pub fn timeseries_columns(d: &Bound<'_, PyDict>, ts: &Timeseries, resources: &[String]) -> PyResult<()> {
+    let py = d.py();
+    let np = py.import("numpy")?;
     for col in ts.columns() {
         let v: Py<PyAny> = match col.values {
             SeriesValues::Count(v) => arrays::counts(py, v)?,
             SeriesValues::Resource(v) => {
-                let names: Vec<&str> = v.iter().map(|&j| r.resources[j].as_str()).collect();
+                let names: Vec<&str> = v.iter().map(|&j| resources[j].as_str()).collect();
                 arrays::sealed(&np.call_method1("array", (names,))?)?.unbind()
             }
             SeriesValues::Real(v) => arrays::vector(py, v.to_vec())?,
@@ -361,7 +370,7 @@ fn timeseries<'py>(py: Python<'py>, r: &RunResult) -> PyResult<Bound<'py, PyDict
     }
     let idx: Vec<u64> = ts.resource.iter().map(|&j| j as u64).collect();
     d.set_item("resource_index", arrays::counts(py, &idx)?)?;
-    Ok(d)
+    Ok(())
 }
 
 /// The wide view of the long table `long` of a run with `m` resources: every column that

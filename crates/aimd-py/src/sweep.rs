@@ -7,9 +7,7 @@ use crate::errors::{Failure, guard, param_err, scenario_err, to_py};
 use crate::optimum::{PyOptimum, parse_method};
 use crate::scenario::PyScenario;
 use crate::simulate::ConfigArgs;
-use aimd_core::{
-    OptimumMethod, RunConfig, Sweep, SweepColumn, SweepMonitor, SweepResult, SweepValue, TIMESERIES_COLUMNS,
-};
+use aimd_core::{OptimumMethod, RunConfig, Sweep, SweepColumn, SweepMonitor, SweepResult, SweepValue};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyString};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -207,46 +205,12 @@ fn table<'py>(py: Python<'py>, r: &SweepResult) -> PyResult<(Bound<'py, PyDict>,
         let v: Py<PyAny> = match col {
             SweepColumn::Int(v) => arrays::counts(py, v)?,
             SweepColumn::Float(v) => arrays::vector(py, v.clone())?,
-            SweepColumn::Text(v) => arrays::freeze(np.call_method1("array", (v.clone(),))?)?.unbind(),
+            SweepColumn::Text(v) => arrays::sealed(&np.call_method1("array", (v.clone(),))?)?.unbind(),
         };
         d.set_item(name, v)?;
         names.push(name.clone());
     }
-    let ts = &t.series;
-    let rows = ts.len();
-    let nan = || vec![f64::NAN; rows];
-    for col in TIMESERIES_COLUMNS {
-        let v: Py<PyAny> = match col {
-            "step" => arrays::counts(py, &ts.step)?,
-            "resource" => {
-                let names: Vec<&str> = ts.resource.iter().map(|&j| r.resources[j].as_str()).collect();
-                arrays::freeze(np.call_method1("array", (names,))?)?.unbind()
-            }
-            "total_demand" => arrays::vector(py, ts.total_demand.clone())?,
-            "events" => arrays::counts(py, &ts.events)?,
-            "sum_average" => arrays::vector(py, ts.sum_average.clone())?,
-            "grad_min" => arrays::vector(py, ts.grad_min.clone())?,
-            "grad_max" => arrays::vector(py, ts.grad_max.clone())?,
-            "grad_mean" => arrays::vector(py, ts.grad_mean.clone())?,
-            "grad_std" => arrays::vector(py, ts.grad_std.clone())?,
-            "grad_spread" => arrays::vector(py, ts.grad_spread.clone())?,
-            "mean_rel_distance" => arrays::vector(py, ts.mean_rel_distance.clone().unwrap_or_else(nan))?,
-            "max_abs_distance" => arrays::vector(py, ts.max_abs_distance.clone().unwrap_or_else(nan))?,
-            "cost_ratio" => arrays::vector(py, ts.cost_ratio.clone().unwrap_or_else(nan))?,
-            "lambda_clamped" => arrays::counts(py, &ts.lambda_clamped)?,
-            "cost_average" => arrays::vector(py, ts.cost_average.clone())?,
-            "cost_demand" => arrays::vector(py, ts.cost_demand.clone())?,
-            "threshold" => arrays::vector(py, ts.threshold.clone())?,
-            other => {
-                return Err(pyo3::exceptions::PyRuntimeError::new_err(format!(
-                    "internal error: unknown timeseries column {other:?}"
-                )));
-            }
-        };
-        d.set_item(col, v)?;
-    }
-    let idx: Vec<u64> = ts.resource.iter().map(|&j| j as u64).collect();
-    d.set_item("resource_index", arrays::counts(py, &idx)?)?;
+    crate::simulate::timeseries_columns(&d, &t.series, &r.resources)?;
     Ok((d, names))
 }
 

@@ -38,6 +38,9 @@ def _handed_out():
     found += list(_arrays(agents, "agents")) + list(_arrays(s, "scenario"))
     found += [("engine.gradient()", e.gradient()), ("agents.cost()", agents.cost(x)), ("agents.gradient()", agents.gradient(x))]
     found += [(f"agents.terms()[{k!r}]", v) for k, v in agents.terms().items()]
+    sweep = aimd.sweep(s, {"algorithm": ["deterministic", "stochastic"], "threshold": [1.0, 0.98]}, steps=20,
+                       record_every=10)
+    found += list(_arrays(sweep, "sweep"))
     return found
 
 
@@ -48,7 +51,9 @@ def test_every_kind_of_array_is_covered():
     names = {n for n, _ in HANDED_OUT}
     for must in ["result.average", "result.demand", "result.timeseries['resource']", "result.traces[3].average",
                  "result.reference.x", "engine.demand", "engine.average", "optimum.x", "agents.alpha",
-                 "scenario.capacities"]:
+                 "scenario.capacities", "sweep.table['resource']", "sweep.table['algorithm']",
+                 "sweep.table['threshold_set']", "sweep.table['sum_average']", "sweep.table['run']",
+                 "sweep.reference.x"]:
         assert must in names, sorted(names)
 
 
