@@ -442,8 +442,9 @@ impl Engine {
     /// compute exactly the demands, averages, events and records of the whole run.
     ///
     /// The shard starts on a chunk boundary ([`CHUNK_AGENTS`](crate::CHUNK_AGENTS)); its
-    /// arrays ([`demand`](Engine::demand), ...) hold its own agents only. Costs with a
-    /// user-supplied gradient cannot be sharded.
+    /// arrays ([`demand`](Engine::demand), ...) hold its own agents only, and it is checked
+    /// against the [`MemoryLimit`](crate::MemoryLimit) in force for those agents. Costs with
+    /// a user-supplied gradient cannot be sharded.
     pub fn new_shard(scenario: Arc<Scenario>, config: &RunConfig, shard: Shard) -> Result<Self> {
         let n = scenario.n_agents();
         let r = shard.agents.clone();
@@ -462,6 +463,7 @@ impl Engine {
                 "a cost with a user-supplied gradient cannot be sharded; run it in one process",
             ));
         }
+        crate::footprint::check_shard_engine(&scenario, config, r.len())?;
         Self::build(scenario, config, r, Some(shard.group))
     }
 

@@ -46,6 +46,28 @@ pub(crate) fn check_run(scenario: &Scenario, config: &RunConfig) -> Result<()> {
     check_parts(parts)
 }
 
+/// Checks that the engine of a shard of `agents` of the scenario's agents fits the limit
+/// in force (the limit of this process: each shard checks its own).
+pub(crate) fn check_shard_engine(scenario: &Scenario, config: &RunConfig, agents: usize) -> Result<()> {
+    check_parts(engine_parts_of(scenario, config, agents))
+}
+
+/// Checks that one shard's run fits the limit in force: its engine for its `agents`, what
+/// the whole run keeps (every shard solves the optimum and keeps the records), and the
+/// whole population's final arrays (demand, average and gradient, `n x m` each, and a
+/// column of integers to gather them), which a front end gathers to write them.
+pub(crate) fn check_shard_run(scenario: &Scenario, config: &RunConfig, agents: usize) -> Result<()> {
+    let mut parts = engine_parts_of(scenario, config, agents);
+    parts.extend(kept_parts(scenario, config));
+    let (n, m) = (scenario.n_agents() as u128, scenario.n_resources() as u128);
+    parts.push(Part {
+        key: "agents",
+        value: format!("{n} agents x {m} resources (the final state, gathered on every shard)"),
+        bytes: product(&[n, m, 3 * 8]).saturating_add(product(&[n, 8])),
+    });
+    check_parts(parts)
+}
+
 fn check_parts(parts: Vec<Part>) -> Result<()> {
     let total = parts.iter().fold(0u128, |a, p| a.saturating_add(p.bytes));
     let Some(largest) = parts.into_iter().max_by_key(|p| p.bytes) else {
@@ -55,7 +77,12 @@ fn check_parts(parts: Vec<Part>) -> Result<()> {
 }
 
 fn engine_parts(scenario: &Scenario, config: &RunConfig) -> Vec<Part> {
-    let (n, m) = (scenario.n_agents() as u128, scenario.n_resources() as u128);
+    engine_parts_of(scenario, config, scenario.n_agents())
+}
+
+/// The parts of an engine running `agents` of the scenario's agents.
+fn engine_parts_of(scenario: &Scenario, config: &RunConfig, agents: usize) -> Vec<Part> {
+    let (n, m) = (agents as u128, scenario.n_resources() as u128);
     let cells = product(&[n, m]);
     let mut per_cell = STATE_PER_CELL;
     if scenario.agents().cost().as_separable().is_none() {

@@ -49,6 +49,21 @@ impl Simulation {
         })
     }
 
+    /// [`Simulation::new`] for one shard of the population: the memory check is of this
+    /// shard ([`Engine::new_shard`]'s state for `shard.agents`), plus what every shard keeps
+    /// of the whole run (optimum, traces, records) and the whole population's final arrays,
+    /// which a front end gathers to write them (see [`with_shard`](Self::with_shard)).
+    pub fn new_shard(scenario: Arc<Scenario>, config: RunConfig, shard: Shard) -> Result<Self> {
+        crate::footprint::check_shard_run(&scenario, &config, shard.agents.len())?;
+        config.validate(&scenario)?;
+        Ok(Self {
+            scenario,
+            config,
+            optimum: None,
+            shard: Some(shard),
+        })
+    }
+
     /// Runs one shard of the population ([`Engine::new_shard`]): every shard of the run
     /// must run the same simulation, each with its own shard. Records, events and counters
     /// are those of the whole run on every shard; the result's `demand`, `average` and
@@ -85,7 +100,23 @@ impl Simulation {
         };
         let mut engine = match &self.shard {
             None => Engine::new(self.scenario.clone(), &config)?,
-            Some(shard) => Engine::new_shard(self.scenario.clone(), &config, shard.clone())?,
+            Some(shard) => {
+                // Every shard learns whether all started: one that failed (its memory limit,
+                // a bad range) would otherwise leave the others waiting at the first step.
+                let engine = Engine::new_shard(self.scenario.clone(), &config, shard.clone());
+                let mut failed = [i64::from(engine.is_err())];
+                shard.group.sum_i64(&mut failed);
+                match engine {
+                    Err(e) => return Err(e),
+                    Ok(_) if failed[0] > 0 => {
+                        return Err(AimdError::input(
+                            "shard",
+                            "another shard could not start the run; its error ends the run",
+                        ));
+                    }
+                    Ok(e) => e,
+                }
+            }
         };
         let (n, m) = (self.scenario.n_agents(), self.scenario.n_resources());
         let own = engine.agents();

@@ -296,3 +296,64 @@ fn bad_shards_are_refused() {
         assert!(e.to_string().contains("shard.agents"), "{e}");
     }
 }
+
+/// Each shard checks its own memory (a shard's state, not the whole population's), and a
+/// shard that cannot start ends the run on every shard instead of leaving the others
+/// waiting at the first step.
+#[test]
+fn a_shard_that_cannot_start_stops_every_shard() {
+    use aimd_core::{MemoryLimit, Simulation};
+    let s = scenario();
+    let c = config(Algorithm::Deterministic);
+    let ranges = shard_ranges(s.n_agents(), 3);
+    // A limit the whole run does not fit under, but a shard of a third of it does.
+    let limit = 800 * 1024;
+    assert!(MemoryLimit::bytes(limit).scope(|| Engine::new(s.clone(), &c)).is_err());
+    let g = ThreadGroup::new(3);
+    let errors: Vec<Option<String>> = std::thread::scope(|scope| {
+        let hs: Vec<_> = ranges
+            .iter()
+            .enumerate()
+            .map(|(p, r)| {
+                let (s, c, g) = (s.clone(), c.clone(), g.clone());
+                let shard = Shard {
+                    agents: r.clone(),
+                    group: g,
+                };
+                scope.spawn(move || {
+                    let sim = Simulation::new(s, c).unwrap().with_shard(shard);
+                    // Shard 1 alone under a limit its state does not fit.
+                    let l = if p == 1 { 1024 } else { limit };
+                    MemoryLimit::bytes(l)
+                        .scope(|| sim.run(&mut ()))
+                        .err()
+                        .map(|e| e.to_string())
+                })
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let own = errors[1].as_deref().unwrap_or_default();
+    assert!(own.contains("agents") && own.contains("1.0 KiB"), "{own}");
+    for e in [&errors[0], &errors[2]] {
+        let e = e.as_deref().unwrap_or_default();
+        assert!(e.contains("another shard could not start"), "{e}");
+    }
+    // Under the limit every shard fits, so the sharded run goes through.
+    let g = ThreadGroup::new(3);
+    let ok = std::thread::scope(|scope| {
+        let hs: Vec<_> = ranges
+            .iter()
+            .map(|r| {
+                let (s, c) = (s.clone(), c.clone());
+                let shard = Shard {
+                    agents: r.clone(),
+                    group: g.clone(),
+                };
+                scope.spawn(move || MemoryLimit::bytes(limit).scope(|| Engine::new_shard(s, &c, shard).is_ok()))
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect::<Vec<bool>>()
+    });
+    assert_eq!(ok, vec![true; 3]);
+}
