@@ -7,6 +7,16 @@ cd "$(dirname "$0")/.."
 echo "== Rust: unit, integration, end-to-end and doc tests"
 cargo test --workspace --exclude aimd-py
 
+echo "== aimd-mpi: runs sharded over MPI ranks (mpirun -np 1, 2, 3) against aimd-cli run"
+if bash scripts/mpi-deps.sh; then
+    # One test at a time: each starts up to 3 ranks.
+    cargo test -p aimd-mpi --features mpi -- --test-threads=1
+else
+    echo "SKIPPED (no MPI): crates/aimd-mpi/tests/mpirun.rs: paper_scenario_is_bit_identical_on_1_2_3_ranks," \
+        "churn_lossy_window_is_bit_identical_on_1_2_3_ranks, a_panicking_rank_aborts_the_job_naming_it," \
+        "bad_input_on_one_rank_ends_the_job_naming_it"
+fi
+
 echo "== Python: build the aimd module into a fresh virtual environment and run its tests"
 cargo build -p aimd-cli
 rm -rf .venv-test

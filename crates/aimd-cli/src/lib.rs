@@ -7,6 +7,7 @@
 //! `aimd-cli` executable and the Python package's console script (`aimd`, `python -m aimd`):
 //! the same parser, commands, messages and exit statuses from the same code.
 
+mod cluster;
 mod output;
 mod parquet_out;
 mod progress;
@@ -18,7 +19,8 @@ use aimd_core::optimum::solve;
 use aimd_core::{
     AimdError, MemoryLimit, NamedRun, OptimumMethod, RunResult, ScenarioFile, Simulation, example_scenario,
 };
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand, ValueEnum};
+pub use cluster::{Cluster, MAX_CONIC_AGENTS};
 use progress::{Mode, Progress};
 use std::collections::HashMap;
 use std::ffi::OsString;
@@ -237,9 +239,31 @@ enum Failure {
     Run(String),
     /// Stopped by SIGINT (Ctrl-C), SIGTERM or SIGHUP: exit status 128 + the signal's number.
     Interrupted,
+    /// A sharded job stopped because another rank failed, which reported it: this exit
+    /// status, no message.
+    Quiet(u8),
 }
 
 impl Failure {
+    /// The exit status.
+    fn status(&self) -> u8 {
+        match self {
+            Failure::Input(_) => 2,
+            Failure::Run(_) => 1,
+            Failure::Interrupted => progress::interrupted_status(),
+            Failure::Quiet(s) => *s,
+        }
+    }
+
+    /// The failure as one rank of `size` reports it.
+    fn on_rank(self, rank: usize, size: usize) -> Self {
+        match self {
+            Failure::Input(m) => Failure::Input(format!("rank {rank} of {size}: {m}")),
+            Failure::Run(m) => Failure::Run(format!("rank {rank} of {size}: {m}")),
+            other => other,
+        }
+    }
+
     fn from_core(e: AimdError) -> Self {
         if e.is_input_error() {
             Failure::Input(e.to_string())
@@ -268,18 +292,81 @@ where
     I: IntoIterator<Item = T>,
     T: Into<OsString> + Clone,
 {
-    let status = dispatch(args);
+    let status = dispatch(args, None);
     // Whoever embeds this (the Python console script) may not flush Rust's stdout at exit.
     let _ = std::io::stdout().flush();
     status
 }
 
-fn dispatch<I, T>(args: I) -> u8
+/// [`main_from_args`] as one rank of a sharded job (the `aimd-mpi` binary): `run` runs this
+/// rank's shard of every run and rank 0 writes the results, byte for byte what `aimd-cli run`
+/// writes (wall times aside); the other commands are refused (use `aimd-cli`). Every rank of
+/// the job must call it with the same arguments; a rank that fails before the others (bad
+/// arguments, a scenario file it cannot read, its memory limit) makes all of them stop with
+/// a non-zero status, rank 0 naming the failing ranks.
+pub fn main_sharded<I, T>(args: I, cluster: Cluster) -> u8
 where
     I: IntoIterator<Item = T>,
     T: Into<OsString> + Clone,
 {
-    let cli = match Cli::try_parse_from(args) {
+    let status = dispatch(args, Some(&cluster));
+    let _ = std::io::stdout().flush();
+    status
+}
+
+fn dispatch<I, T>(args: I, cluster: Option<&Cluster>) -> u8
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let args: Vec<OsString> = args.into_iter().map(Into::into).collect();
+    let command = match cluster {
+        None => Cli::command(),
+        Some(_) => Cli::command()
+            .name("aimd-mpi")
+            .bin_name("aimd-mpi")
+            .about("aimd-cli's `run` sharded over MPI ranks: mpirun -np N aimd-mpi run scenario.toml --out DIR")
+            .long_about(
+                "aimd-cli's `run` sharded over MPI ranks, bit-identical to `aimd-cli run` on any number of \
+                 ranks (wall times aside): mpirun -np N aimd-mpi run scenario.toml --out DIR. The same \
+                 arguments, scenario format and output layout as `aimd-cli run` (below); rank 0 writes the \
+                 results. See docs/scale-out.md.",
+            ),
+    };
+    let parsed = command
+        .try_get_matches_from(&args)
+        .and_then(|m| Cli::from_arg_matches(&m));
+    if let Some(c) = cluster {
+        // Every rank parses; all go on only if all parsed them (whether all have the same
+        // arguments is checked with the scenario, so that a file one rank cannot read is
+        // named as such).
+        let verdict = match &parsed {
+            Ok(Cli {
+                command: Command::Run { .. },
+            }) => Ok(()),
+            Ok(_) => Err(Failure::Input(
+                "aimd-mpi runs `run` only; use aimd-cli for optimum, validate and init".into(),
+            )),
+            // Help and version: rank 0 prints them below.
+            Err(e) if e.exit_code() == 0 => Ok(()),
+            Err(e) => {
+                let text = e.render().to_string();
+                Err(Failure::Input(
+                    text.trim_start_matches("error: ").trim_end().to_string(),
+                ))
+            }
+        };
+        match c.agree("reading the arguments", verdict, 0) {
+            Ok(()) if parsed.is_err() && !c.is_root() => return 0,
+            Ok(()) => {}
+            Err(Failure::Input(m) | Failure::Run(m)) => {
+                eprintln!("error: {m}");
+                return 2;
+            }
+            Err(other) => return other.status(),
+        }
+    }
+    let cli = match parsed {
         Ok(cli) => cli,
         Err(e) => {
             // Help and version go to stdout with status 0, usage errors to stderr with 2.
@@ -287,7 +374,8 @@ where
             return u8::try_from(e.exit_code()).unwrap_or(2);
         }
     };
-    let outcome = std::panic::catch_unwind(move || match cli.command {
+    let argv: Vec<&[u8]> = args.iter().skip(1).map(|a| a.as_encoded_bytes()).collect();
+    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(move || match cli.command {
         Command::Run {
             scenario,
             out,
@@ -300,17 +388,21 @@ where
             quiet,
             max_memory,
         } => with_limit(max_memory.as_deref(), || {
-            run(&RunArgs {
-                scenario,
-                out,
-                steps,
-                seed,
-                threads: threads.map(|t| t as usize),
-                no_optimum,
-                format,
-                json,
-                quiet,
-            })
+            run(
+                &RunArgs {
+                    scenario,
+                    out,
+                    steps,
+                    seed,
+                    threads: threads.map(|t| t as usize),
+                    no_optimum,
+                    format,
+                    json,
+                    quiet,
+                    argv: cluster::fingerprint(&argv),
+                },
+                cluster,
+            )
         }),
         Command::Optimum {
             scenario,
@@ -320,7 +412,7 @@ where
         } => optimum(&scenario, method.into(), out.as_deref(), json),
         Command::Validate { scenario, max_memory } => with_limit(max_memory.as_deref(), || validate(&scenario)),
         Command::Init { file, force } => init(&file, force),
-    });
+    }));
     match outcome {
         Ok(Ok(())) => 0,
         Ok(Err(Failure::Input(msg))) => {
@@ -332,6 +424,7 @@ where
             1
         }
         Ok(Err(Failure::Interrupted)) => progress::interrupted_status(),
+        Ok(Err(Failure::Quiet(status))) => status,
         Err(_) => 1,
     }
 }
@@ -377,6 +470,7 @@ fn load(path: &Path) -> Result<ScenarioFile, Failure> {
     })
 }
 
+#[derive(Clone)]
 struct RunArgs {
     scenario: PathBuf,
     out: Option<PathBuf>,
@@ -387,10 +481,16 @@ struct RunArgs {
     format: Format,
     json: bool,
     quiet: bool,
+    /// A fingerprint of the command line (a sharded job checks that every rank has the same).
+    argv: u64,
 }
 
 /// The runs of a file with the command line's overrides, each checked by the core.
-fn prepare(file: &ScenarioFile, args: &RunArgs) -> Result<Vec<(NamedRun, Simulation)>, Failure> {
+fn prepare(
+    file: &ScenarioFile,
+    args: &RunArgs,
+    cluster: Option<&Cluster>,
+) -> Result<Vec<(NamedRun, Simulation)>, Failure> {
     file.runs
         .iter()
         .map(|run| {
@@ -407,7 +507,11 @@ fn prepare(file: &ScenarioFile, args: &RunArgs) -> Result<Vec<(NamedRun, Simulat
             if args.no_optimum {
                 c.optimum = None;
             }
-            let sim = Simulation::new(file.scenario.clone(), c.clone()).map_err(|e| {
+            let sim = match cluster {
+                None => Simulation::new(file.scenario.clone(), c.clone()),
+                Some(cl) => Simulation::new_shard(file.scenario.clone(), c.clone(), cl.shard(file.scenario.n_agents())),
+            };
+            let sim = sim.map_err(|e| {
                 let e = e.renamed(|name| match name {
                     "steps" | "threads" | "seed" => format!("--{name}"),
                     "agents" => "agents".to_string(),
@@ -424,10 +528,71 @@ fn prepare(file: &ScenarioFile, args: &RunArgs) -> Result<Vec<(NamedRun, Simulat
         .collect()
 }
 
-fn run(args: &RunArgs) -> Result<(), Failure> {
+/// A sharded job solves a conic optimum whole on every rank: refused past a size.
+fn check_conic_size(file: &ScenarioFile, configs: &[NamedRun]) -> Result<(), Failure> {
+    let n = file.scenario.n_agents();
+    let conic = |m: OptimumMethod| {
+        m == OptimumMethod::Clarabel
+            || (m == OptimumMethod::Auto && file.scenario.agents().cost().as_separable().is_none())
+    };
+    match configs.iter().find(|r| r.config.optimum.is_some_and(conic)) {
+        Some(r) if n > MAX_CONIC_AGENTS => Err(Failure::Input(format!(
+            "runs[{}].optimum: the conic method (clarabel) is solved whole on every rank, which aimd-mpi allows \
+             up to {MAX_CONIC_AGENTS} agents, not {n}: use optimum = \"separable\" for separable costs, or \
+             optimum = false (or --no-optimum)",
+            r.name
+        ))),
+        _ => Ok(()),
+    }
+}
+
+fn run(args: &RunArgs, cluster: Option<&Cluster>) -> Result<(), Failure> {
     progress::install_signal_handler();
-    let file = load(&args.scenario)?;
-    let (configs, sims): (Vec<NamedRun>, Vec<Simulation>) = prepare(&file, args)?.into_iter().unzip();
+    // In a sharded job rank 0 alone reports; every other rank is quiet.
+    let follower;
+    let args = match cluster {
+        Some(c) if !c.is_root() => {
+            follower = RunArgs {
+                quiet: true,
+                json: false,
+                ..args.clone()
+            };
+            &follower
+        }
+        _ => args,
+    };
+    let root = cluster.is_none_or(Cluster::is_root);
+    // Every stage that can fail on one rank only ends with all ranks agreeing (`agreed`).
+    let agreed = |stage: &str, r: Result<(), Failure>| match cluster {
+        None => r,
+        Some(c) => c.agree(stage, r, 0),
+    };
+    let loaded = load(&args.scenario).and_then(|file| {
+        let prepared = prepare(&file, args, cluster)?;
+        if cluster.is_some() {
+            if file.sweep.is_some() {
+                return Err(Failure::Input(
+                    "aimd-mpi runs [[runs]], not a [sweep]: run sweeps with aimd-cli".into(),
+                ));
+            }
+            let configs: Vec<NamedRun> = prepared.iter().map(|(r, _)| r.clone()).collect();
+            check_conic_size(&file, &configs)?;
+        }
+        Ok((file, prepared))
+    });
+    let (file, prepared) = match cluster {
+        None => loaded?,
+        Some(c) => {
+            // The scenario's text is part of the agreement: every rank must read the same.
+            let text = std::fs::read(&args.scenario).unwrap_or_default();
+            c.agree(
+                "reading the scenario",
+                loaded,
+                cluster::fingerprint(&[&text, &args.argv.to_le_bytes()]),
+            )?
+        }
+    };
+    let (configs, sims): (Vec<NamedRun>, Vec<Simulation>) = prepared.into_iter().unzip();
     let out_dir = match &args.out {
         Some(d) => d.clone(),
         None if args.scenario.as_os_str() == "-" => Path::new("out").join("stdin"),
@@ -442,12 +607,18 @@ fn run(args: &RunArgs) -> Result<(), Failure> {
     if let Some(spec) = &file.sweep {
         return sweep_cmd::run_sweep(args, &file, spec, configs[0].config.clone(), &out_dir);
     }
-    for run in &configs {
+    let made = configs.iter().filter(|_| root).try_for_each(|run| {
         let dir = out_dir.join(&run.name);
         create_out_dir(&dir)?;
         // What a run killed while writing left behind.
         output::remove_stale_temporaries(&dir);
-    }
+        Ok(())
+    });
+    agreed("creating the output directories", made)?;
+    let interrupted = || match cluster {
+        None => progress::interrupted(),
+        Some(c) => c.any(progress::interrupted()),
+    };
     let mode = Mode::pick(args.quiet);
     let say = |msg: &str| {
         if !args.quiet {
@@ -455,7 +626,7 @@ fn run(args: &RunArgs) -> Result<(), Failure> {
         }
     };
     say(&format!(
-        "{}: {} agents, {} resources ({}), {} run(s) -> {}",
+        "{}: {} agents, {} resources ({}), {} run(s) -> {}{}",
         shown(&args.scenario),
         file.scenario.n_agents(),
         file.scenario.n_resources(),
@@ -466,10 +637,12 @@ fn run(args: &RunArgs) -> Result<(), Failure> {
             .collect::<Vec<_>>()
             .join(", "),
         configs.len(),
-        out_dir.display()
+        out_dir.display(),
+        cluster.map_or(String::new(), |c| format!(", sharded over {} ranks", c.size))
     ));
 
-    // One optimum per method, shared by every run that asks for it.
+    // One optimum per method, shared by every run that asks for it (in a sharded job every
+    // rank solves it: the same bits everywhere, and the records need it on every shard).
     let mut optima: HashMap<OptimumMethod, Arc<aimd_core::Optimum>> = HashMap::new();
     for run in &configs {
         if let Some(method) = run.config.optimum {
@@ -480,9 +653,13 @@ fn run(args: &RunArgs) -> Result<(), Failure> {
                 "computing the reference optimum ({})...",
                 output::method_name(method)
             ));
-            let o = solve_reported(&file, method, &say)?;
+            let o = solve_reported(&file, method, &say, root);
+            let o = match cluster {
+                None => o?,
+                Some(c) => c.agree("solving the reference optimum", o, 0)?,
+            };
             optima.insert(method, Arc::new(o));
-            if progress::interrupted() {
+            if interrupted() {
                 return Err(Failure::Interrupted);
             }
         }
@@ -491,7 +668,7 @@ fn run(args: &RunArgs) -> Result<(), Failure> {
     let mut table = table::Table::new(args.json);
     let mut failures = Vec::new();
     for (run, sim) in configs.iter().zip(sims) {
-        if progress::interrupted() {
+        if interrupted() {
             break;
         }
         let sim = match run.config.optimum.and_then(|m| optima.get(&m)) {
@@ -502,27 +679,49 @@ fn run(args: &RunArgs) -> Result<(), Failure> {
         let mut observer = Progress::new(&run.name, mode);
         let result = sim.run(&mut observer);
         observer.finish();
+        let result = match cluster {
+            None => result,
+            Some(c) => {
+                // Errors inside the steps are agreed by the engine; one at the very end
+                // (the final gradients) is not.
+                let mut flag = [i64::from(result.is_err())];
+                c.group.sum_i64(&mut flag);
+                match result {
+                    Ok(_) if flag[0] > 0 => Err(AimdError::input(
+                        "shard",
+                        "another rank's run failed; its error ends the run",
+                    )),
+                    Ok(r) => Ok(c.gather(r, &run.config.trace, file.scenario.n_resources())),
+                    Err(e) => Err(e),
+                }
+            }
+        };
         let result = match result {
             Ok(r) => r,
             Err(e) => {
-                eprintln!("error: run {:?} failed: {e}", run.name);
+                let who = cluster.map_or(String::new(), |c| format!("rank {} of {}: ", c.rank, c.size));
+                eprintln!("error: {who}run {:?} failed: {e}", run.name);
                 failures.push(run.name.clone());
                 continue;
             }
         };
         let dir = out_dir.join(&run.name);
-        write_run(&dir, &args.scenario, &file, run, &result, args.format).map_err(|e| {
-            Failure::Run(format!(
-                "cannot write the results of run {:?} to {}: {e}",
-                run.name,
-                dir.display()
-            ))
-        })?;
+        let written = match root {
+            true => write_run(&dir, &args.scenario, &file, run, &result, args.format).map_err(|e| {
+                Failure::Run(format!(
+                    "cannot write the results of run {:?} to {}: {e}",
+                    run.name,
+                    dir.display()
+                ))
+            }),
+            false => Ok(()),
+        };
+        agreed("writing the results", written)?;
         let total = started.elapsed().as_secs_f64();
         if !args.quiet || args.json {
             table.row(run, &result, total, &dir);
         }
-        if !result.complete {
+        if !result.complete && root {
             eprintln!(
                 "run {:?} interrupted at step {} of {}: results written to {} with \"complete\": false",
                 run.name,
@@ -532,17 +731,20 @@ fn run(args: &RunArgs) -> Result<(), Failure> {
             );
         }
     }
-    table.finish();
-    if progress::interrupted() {
+    if root {
+        table.finish();
+    }
+    if interrupted() {
         return Err(Failure::Interrupted);
     }
     if !failures.is_empty() {
-        return Err(Failure::Run(format!(
+        let msg = format!(
             "{} of {} runs failed: {}",
             failures.len(),
             configs.len(),
             failures.join(", ")
-        )));
+        );
+        return Err(if root { Failure::Run(msg) } else { Failure::Quiet(1) });
     }
     Ok(())
 }
@@ -608,6 +810,7 @@ fn solve_reported(
     file: &ScenarioFile,
     method: OptimumMethod,
     say: &dyn Fn(&str),
+    warn: bool,
 ) -> Result<aimd_core::Optimum, Failure> {
     let o = solve(&file.scenario, method).map_err(|e| {
         let hint = " (use --no-optimum to run without the distance metrics)";
@@ -616,7 +819,7 @@ fn solve_reported(
             other => other,
         }
     })?;
-    if let Some(w) = &o.warning {
+    if let Some(w) = o.warning.as_ref().filter(|_| warn) {
         eprintln!("warning: optimum: {w}");
     }
     say(&format!(
@@ -773,8 +976,9 @@ fn validate(path: &Path) -> Result<(), Failure> {
         format: Format::Csv,
         json: false,
         quiet: true,
+        argv: 0,
     };
-    prepare(&file, &args)?;
+    prepare(&file, &args, None)?;
     let s = &file.scenario;
     println!(
         "{}: ok: {} agents ({} costs), {} resources ({})",

@@ -1,0 +1,294 @@
+//! `mpirun -np 1, 2, 3 aimd-mpi run` against `aimd-cli run` (the same library in this
+//! process): every output file byte for byte the same, `summary.json` after dropping its wall
+//! times; and a rank that fails ends the job non-zero, within a timeout, naming the rank.
+//!
+//! Needs `mpirun` (Open MPI: libopenmpi-dev openmpi-bin); `scripts/test.sh` runs these with
+//! `--features mpi` when it is present. More ranks than cores are allowed
+//! (`OMPI_MCA_rmaps_base_oversubscribe`), and running as root too (CI containers).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_aimd-mpi");
+/// A job that has not ended by then is taken as hung (debug builds, a shared machine).
+const TIMEOUT: Duration = Duration::from_secs(240);
+
+/// 60 agents (one chunk: rank 0 owns them all, the others run empty shards), both
+/// algorithms, the optimum, a traced agent.
+const PAPER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/paper.toml");
+
+/// 4,200 agents (3 chunks, split 1+2 on 2 ranks and 1+1+1 on 3), with churn, a lossy and
+/// late channel, windowed averages, the integral controller, traced agents in different
+/// shards, the separable optimum re-solved as the population changes, both randomised
+/// algorithms.
+const CHURN: &str = r#"
+[[resources]]
+name = "RAM"
+capacity = 2200
+alpha = 0.025
+beta = 0.7
+gamma_norm = 0.011111111111111112
+
+[[resources]]
+name = "CPU"
+capacity = 1400
+alpha = 0.02
+beta = 0.85
+gamma_norm = 0.011111111111111112
+
+[[resources]]
+name = "disk"
+capacity = 1700
+alpha = 0.0225
+beta = 0.75
+gamma_norm = 0.011111111111111112
+
+[agents]
+tourist = { count = 4200, seed = 3 }
+
+[defaults]
+steps = 150
+record_every = 25
+delay = 2
+trace = [5, 2100, 4150]
+optimum = "separable"
+averaging = { kind = "window", steps = 40 }
+channel = { loss = { model = "gilbert_elliott", good_to_bad = 0.05, bad_to_good = 0.3, loss_good = 0.01, loss_bad = 0.5 }, extra_delay = { model = "uniform", max = 3 } }
+population = { random = { initial = 3600, arrival_rate = 2.0, mean_lifetime = 100, cap = 4200, seed = 9 } }
+
+[[runs]]
+name = "s-aimd"
+algorithm = "stochastic"
+seed = 4
+control = { policy = "integral", gain = 0.01 }
+
+[[runs]]
+name = "d-aimd"
+algorithm = "deterministic"
+population = { leave = [{ step = 50, agents = [1, 2100, 4097] }], join = [{ step = 100, agents = [2100] }] }
+"#;
+
+fn mpirun(np: usize, args: &[&str], env: &[(&str, &str)]) -> Output {
+    let mut cmd = Command::new("mpirun");
+    cmd.args(["-np", &np.to_string()])
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .env("OMPI_MCA_rmaps_base_oversubscribe", "1")
+        // Waiting ranks give their core away: the machine may have fewer cores than ranks.
+        .env("OMPI_MCA_mpi_yield_when_idle", "1");
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    cmd.arg(BIN).args(args);
+    run_with_timeout(cmd)
+}
+
+fn run_with_timeout(mut cmd: Command) -> Output {
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("mpirun (Open MPI) must be installed: apt-get install libopenmpi-dev openmpi-bin");
+    let start = Instant::now();
+    loop {
+        if child.try_wait().expect("wait").is_some() {
+            return child.wait_with_output().expect("output");
+        }
+        if start.elapsed() > TIMEOUT {
+            let _ = child.kill();
+            let out = child.wait_with_output().expect("output");
+            panic!(
+                "the job did not end within {TIMEOUT:?} (a hang)\nstderr:\n{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn reference(scenario: &Path, out: &Path, extra: &[&str]) {
+    let mut args = vec![
+        "aimd-cli",
+        "run",
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    assert_eq!(aimd_cli::main_from_args(args), 0, "aimd-cli run {scenario:?}");
+}
+
+/// Every file under `dir`, relative to it.
+fn files(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push(p.strip_prefix(dir).unwrap().to_path_buf());
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// `summary.json` less its wall times (the run's and the optimum solver's).
+fn summary_less_times(p: &Path) -> serde_json::Value {
+    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap();
+    let o = v.as_object_mut().unwrap();
+    assert!(o.remove("wall_seconds").is_some(), "{p:?} has wall_seconds");
+    if let Some(opt) = o.get_mut("optimum").and_then(|x| x.as_object_mut()) {
+        assert!(opt.remove("seconds").is_some(), "{p:?} optimum has seconds");
+    }
+    v
+}
+
+fn assert_same_outputs(want: &Path, got: &Path, what: &str) {
+    let (a, b) = (files(want), files(got));
+    assert_eq!(a, b, "{what}: the same files");
+    assert!(a.iter().any(|f| f.ends_with("agents.csv")), "{what}: {a:?}");
+    assert!(a.iter().any(|f| f.ends_with("traces.csv")), "{what}: {a:?}");
+    for f in &a {
+        let (x, y) = (want.join(f), got.join(f));
+        if f.ends_with("summary.json") {
+            assert_eq!(summary_less_times(&x), summary_less_times(&y), "{what}: {f:?}");
+            continue;
+        }
+        let (x, y) = (std::fs::read(&x).unwrap(), std::fs::read(&y).unwrap());
+        assert!(x == y, "{what}: {f:?} differs ({} vs {} bytes)", x.len(), y.len());
+    }
+}
+
+fn check_identical(scenario: &Path, extra: &[&str]) {
+    let tmp = tempfile::tempdir().unwrap();
+    let want = tmp.path().join("cli");
+    reference(scenario, &want, extra);
+    for np in [1, 2, 3] {
+        let got = tmp.path().join(format!("np{np}"));
+        let mut args = vec!["run", scenario.to_str().unwrap(), "--out", got.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let out = mpirun(np, &args, &[]);
+        assert!(
+            out.status.success(),
+            "mpirun -np {np}: {:?}\n{}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert_same_outputs(&want, &got, &format!("{scenario:?} on {np} ranks"));
+    }
+}
+
+#[test]
+fn paper_scenario_is_bit_identical_on_1_2_3_ranks() {
+    check_identical(Path::new(PAPER), &["--steps", "1500", "-q", "-j", "1"]);
+}
+
+#[test]
+fn churn_lossy_window_is_bit_identical_on_1_2_3_ranks() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = tmp.path().join("churn.toml");
+    std::fs::write(&scenario, CHURN).unwrap();
+    check_identical(&scenario, &["-q", "-j", "1"]);
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// The paper scenario with 5,000 agents: 3 chunks, so every rank of 3 owns some.
+fn three_chunks(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(PAPER)
+        .unwrap()
+        .replace("count = 60", "count = 5000");
+    assert!(text.contains("count = 5000"));
+    let p = dir.join("three.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn a_panicking_rank_aborts_the_job_naming_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = three_chunks(tmp.path());
+    let out = tmp.path().join("out");
+    let o = mpirun(
+        3,
+        &[
+            "run",
+            s.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--steps",
+            "300",
+            "-q",
+            "-j",
+            "1",
+        ],
+        &[("AIMD_MPI_INJECT_PANIC", "1:40")],
+    );
+    let err = stderr(&o);
+    assert!(!o.status.success(), "{err}");
+    assert!(err.contains("rank 1 of 3: internal error"), "{err}");
+    assert!(err.contains("injected failure"), "{err}");
+    // No summary: the job did not complete.
+    assert!(!out.join("d-aimd").join("summary.json").exists());
+}
+
+#[test]
+fn bad_input_on_one_rank_ends_the_job_naming_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = three_chunks(tmp.path());
+    let out = tmp.path().join("out");
+    let (s, out) = (s.to_str().unwrap(), out.to_str().unwrap());
+    let missing = tmp.path().join("missing.toml");
+    // MPMD: ranks 0 and 2 read the scenario, rank 1 a file that does not exist.
+    let o = mpirun_mpmd(&[
+        (2, vec!["run", s, "--out", out, "-q"]),
+        (1, vec!["run", missing.to_str().unwrap(), "--out", out, "-q"]),
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("rank 2 of 3"), "{err}");
+    assert!(err.contains("missing.toml"), "{err}");
+    assert!(err.contains("failed on rank 2 of 3"), "{err}");
+    // A memory limit only one rank's engine fits under: the per-shard check refuses on that
+    // rank, the others stop with it.
+    let o = mpirun_mpmd(&[
+        (1, vec!["run", s, "--out", out, "-q"]),
+        (1, vec!["run", s, "--out", out, "-q", "--max-memory", "64K"]),
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("rank 1 of 2"), "{err}");
+    assert!(err.contains("64K") || err.contains("65536"), "{err}");
+    // Different arguments on different ranks are refused, not run.
+    let o = mpirun_mpmd(&[
+        (1, vec!["run", s, "--out", out, "-q", "--steps", "10"]),
+        (1, vec!["run", s, "--out", out, "-q", "--steps", "11"]),
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("different arguments"), "{err}");
+    assert!(!Path::new(out).join("d-aimd").join("summary.json").exists());
+}
+
+/// `mpirun -np A bin args : -np B bin args ...`.
+fn mpirun_mpmd(parts: &[(usize, Vec<&str>)]) -> Output {
+    let mut cmd = Command::new("mpirun");
+    cmd.env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .env("OMPI_MCA_rmaps_base_oversubscribe", "1")
+        .env("OMPI_MCA_mpi_yield_when_idle", "1");
+    for (k, (np, args)) in parts.iter().enumerate() {
+        if k > 0 {
+            cmd.arg(":");
+        }
+        cmd.args(["-np", &np.to_string(), BIN]).args(args);
+    }
+    run_with_timeout(cmd)
+}
