@@ -104,11 +104,11 @@ impl Cluster {
             Ok(_) if !failed.is_empty() => {
                 if self.is_root() {
                     let names: Vec<String> = failed.iter().map(usize::to_string).collect();
-                    eprintln!(
+                    super::error_line(&format!(
                         "error: {stage} failed on rank {} of {} (its message above)",
                         names.join(", "),
                         self.size
-                    );
+                    ));
                 }
                 Err(Failure::Quiet(status))
             }

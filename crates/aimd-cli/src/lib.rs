@@ -360,7 +360,7 @@ where
             Ok(()) if parsed.is_err() && !c.is_root() => return 0,
             Ok(()) => {}
             Err(Failure::Input(m) | Failure::Run(m)) => {
-                eprintln!("error: {m}");
+                error_line(&format!("error: {m}"));
                 return 2;
             }
             Err(other) => return other.status(),
@@ -416,17 +416,23 @@ where
     match outcome {
         Ok(Ok(())) => 0,
         Ok(Err(Failure::Input(msg))) => {
-            eprintln!("error: {msg}");
+            error_line(&format!("error: {msg}"));
             2
         }
         Ok(Err(Failure::Run(msg))) => {
-            eprintln!("error: {msg}");
+            error_line(&format!("error: {msg}"));
             1
         }
         Ok(Err(Failure::Interrupted)) => progress::interrupted_status(),
         Ok(Err(Failure::Quiet(status))) => status,
         Err(_) => 1,
     }
+}
+
+/// Writes one line to stderr in one write, so that the lines of the ranks of a sharded job
+/// (their stderr merged by `mpirun`) do not interleave.
+pub(crate) fn error_line(line: &str) {
+    let _ = std::io::stderr().write_all(format!("{line}\n").as_bytes());
 }
 
 /// Runs `f` under the memory limit `--max-memory` gives (default: the machine's available memory).
@@ -700,7 +706,7 @@ fn run(args: &RunArgs, cluster: Option<&Cluster>) -> Result<(), Failure> {
             Ok(r) => r,
             Err(e) => {
                 let who = cluster.map_or(String::new(), |c| format!("rank {} of {}: ", c.rank, c.size));
-                eprintln!("error: {who}run {:?} failed: {e}", run.name);
+                error_line(&format!("error: {who}run {:?} failed: {e}", run.name));
                 failures.push(run.name.clone());
                 continue;
             }

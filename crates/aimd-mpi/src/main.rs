@@ -17,68 +17,13 @@
 //! reduction (1-based).
 
 use aimd_cli::{Cluster, main_sharded};
-use aimd_core::Combine;
+use aimd_mpi::{World, inject_from_env};
 use mpi::Threading;
-use mpi::collective::SystemOperation;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use std::io::Write;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
-
-/// `MPI_COMM_WORLD` as the engine's [`Combine`].
-struct World {
-    comm: SimpleCommunicator,
-    ints: Mutex<Vec<i64>>,
-    floats: Mutex<Vec<f64>>,
-    calls: AtomicU64,
-    /// `(rank, call)`: panic there (a test of the abort path).
-    inject: Option<(usize, u64)>,
-    rank: usize,
-}
-
-// SAFETY: MPI is initialised with at least MPI_THREAD_SERIALIZED (checked in `main`), so MPI
-// may be called from any thread as long as calls do not overlap. Every call goes through
-// `sum_i64`/`max_f64`, which hold a lock for the whole call, so they never overlap.
-#[allow(unsafe_code)]
-unsafe impl Sync for World {}
-// SAFETY: as above; the communicator handle is a plain value valid on every thread.
-#[allow(unsafe_code)]
-unsafe impl Send for World {}
-
-impl World {
-    fn tick(&self) {
-        let call = self.calls.fetch_add(1, Ordering::Relaxed) + 1;
-        if self.inject == Some((self.rank, call)) {
-            panic!("injected failure (AIMD_MPI_INJECT_PANIC) at reduction {call}");
-        }
-    }
-}
-
-impl Combine for World {
-    fn sum_i64(&self, buf: &mut [i64]) {
-        let mut send = self.ints.lock().unwrap_or_else(|e| e.into_inner());
-        self.tick();
-        send.clear();
-        send.extend_from_slice(buf);
-        self.comm.all_reduce_into(&send[..], buf, SystemOperation::sum());
-    }
-
-    fn max_f64(&self, buf: &mut [f64]) {
-        let mut send = self.floats.lock().unwrap_or_else(|e| e.into_inner());
-        self.tick();
-        send.clear();
-        send.extend_from_slice(buf);
-        self.comm.all_reduce_into(&send[..], buf, SystemOperation::max());
-    }
-}
-
-fn inject() -> Option<(usize, u64)> {
-    let v = std::env::var("AIMD_MPI_INJECT_PANIC").ok()?;
-    let (r, c) = v.split_once(':')?;
-    Some((r.trim().parse().ok()?, c.trim().parse().ok()?))
-}
+use std::sync::Arc;
 
 fn main() -> ExitCode {
     let Some((universe, threading)) = mpi::initialize_with_threading(Threading::Serialized) else {
@@ -92,22 +37,16 @@ fn main() -> ExitCode {
         return ExitCode::from(1);
     }
     std::panic::set_hook(Box::new(move |info| {
-        eprintln!(
+        let line = format!(
             "aimd-mpi: rank {rank} of {size}: internal error: {info}\nThis is a bug; please report it with the \
-             scenario file. Aborting every rank."
+             scenario file. Aborting every rank.\n"
         );
+        let _ = std::io::stderr().write_all(line.as_bytes());
         let _ = std::io::stderr().flush();
         // The other ranks would wait for this one forever.
         SimpleCommunicator::world().abort(70);
     }));
-    let group = Arc::new(World {
-        comm: world,
-        ints: Mutex::new(Vec::new()),
-        floats: Mutex::new(Vec::new()),
-        calls: AtomicU64::new(0),
-        inject: inject(),
-        rank,
-    });
+    let group = Arc::new(World::new(world, inject_from_env()));
     let code = main_sharded(std::env::args_os(), Cluster { rank, size, group });
     drop(universe); // MPI_Finalize
     ExitCode::from(code)
