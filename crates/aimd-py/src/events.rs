@@ -3,12 +3,11 @@
 
 use crate::arrays;
 use crate::errors::{Failure, guard, scenario_err};
-use crate::optimum::{PyOptimum, parse_method};
+use crate::optimum::{OptimumArg, optimum_arg};
 use crate::scenario::PyScenario;
 use crate::simulate::{ConfigArgs, find_run};
 use aimd_core::{Algorithm, EventPrediction, Optimum, OptimumMethod};
 use pyo3::prelude::*;
-use pyo3::types::PyString;
 use std::sync::Arc;
 
 /// The predicted capacity events of one run, per resource (see ``aimd.predict_events``).
@@ -152,43 +151,22 @@ pub fn predict_events(
         averaging: averaging.as_ref(),
     };
     let config = args.build(py, base, n)?;
-    let given: Option<Arc<Optimum>> = match &optimum {
-        None => None,
-        Some(o) if o.is_none() => None,
-        Some(o) => match o.cast::<PyOptimum>() {
-            Ok(p) => {
-                let inner = p.get().inner.clone();
-                if inner.x.len() != n * m || inner.prices.len() != m {
-                    return Err(scenario_err(
-                        py,
-                        format!(
-                            "optimum was computed for {} agents and {} resources, but the scenario has n = {n}, m = {m}",
-                            p.get().n,
-                            inner.prices.len()
-                        ),
-                    ));
-                }
-                Some(inner)
-            }
-            Err(_) => None,
-        },
-    };
-    let method = match (&optimum, &given) {
-        (_, Some(_)) | (None, _) => OptimumMethod::Auto,
-        (Some(o), None) if o.is_none() => OptimumMethod::Auto,
-        (Some(o), None) if o.is_instance_of::<PyString>() => parse_method(py, &o.extract::<String>()?, "optimum")?,
-        (Some(o), None) if o.extract::<bool>().ok() == Some(true) => OptimumMethod::Auto,
-        (Some(o), None) => {
+    // None or True: solve (classic AIMD only when asked for); False is refused, the law
+    // needs the prices.
+    let arg = optimum_arg(py, optimum.as_ref(), n, m)?;
+    let asked = !matches!(arg, OptimumArg::Default);
+    let (method, given): (OptimumMethod, Option<Arc<Optimum>>) = match arg {
+        OptimumArg::Default => (OptimumMethod::Auto, None),
+        OptimumArg::Solve(method) => (method, None),
+        OptimumArg::Given(p) => (OptimumMethod::Auto, Some(p.get().inner.clone())),
+        OptimumArg::Off => {
             return Err(scenario_err(
                 py,
-                format!(
-                    "optimum must be None, True, \"auto\", \"clarabel\", \"separable\" or an aimd.Optimum, got {}",
-                    o.repr().map(|r| r.to_string()).unwrap_or_default()
-                ),
+                "optimum = False cannot be used here: the event-rate law needs the prices of the optimum \
+                 (expected None, True, \"auto\", \"clarabel\", \"separable\" or an aimd.Optimum)",
             ));
         }
     };
-    let asked = optimum.as_ref().is_some_and(|o| !o.is_none());
     let s = scenario.inner.clone();
     let result = py.detach(|| {
         guard(|| {

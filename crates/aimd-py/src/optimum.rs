@@ -6,7 +6,7 @@ use crate::errors::{Failure, guard};
 use crate::scenario::PyScenario;
 use aimd_core::{Optimum, OptimumMethod, SolveOptions};
 use pyo3::prelude::*;
-use pyo3::types::PyTuple;
+use pyo3::types::{PyBool, PyString, PyTuple};
 use std::sync::Arc;
 
 /// The centralized social optimum: ``x`` ``(n, m)``, the resource ``prices`` ``(m,)``, the
@@ -129,6 +129,78 @@ pub fn parse_method(py: Python<'_>, method: &str, name: &str) -> PyResult<Optimu
             "\"auto\", \"clarabel\" or \"separable\"",
         )
     })
+}
+
+/// What an `optimum=` argument of `simulate`, `sweep` and `predict_events` asks for.
+pub enum OptimumArg {
+    /// Left out or `None`: the function's default.
+    Default,
+    /// `False`: no optimum.
+    Off,
+    /// `True` (`auto`) or a method name: solve with that method.
+    Solve(OptimumMethod),
+    /// An `aimd.Optimum` of the scenario's shape, used as it is.
+    Given(Py<PyOptimum>),
+}
+
+impl OptimumArg {
+    /// Sets a run's `optimum` method from the argument: `default` for [`OptimumArg::Default`]
+    /// (`None`: leave it), none for `False`, the method asked for; an `aimd.Optimum` leaves
+    /// it and is returned.
+    pub fn apply(
+        self,
+        method: &mut Option<OptimumMethod>,
+        default: Option<Option<OptimumMethod>>,
+    ) -> Option<Py<PyOptimum>> {
+        match self {
+            Self::Default => {
+                if let Some(d) = default {
+                    *method = d;
+                }
+            }
+            Self::Off => *method = None,
+            Self::Solve(m) => *method = Some(m),
+            Self::Given(p) => return Some(p),
+        }
+        None
+    }
+}
+
+/// What `optimum=` accepts, in messages.
+pub const OPTIMUM_EXPECTED: &str = "True, False, \"auto\", \"clarabel\", \"separable\" or an aimd.Optimum";
+
+/// Reads an `optimum=` argument for a scenario of `n` agents and `m` resources: an
+/// `aimd.Optimum` of another shape is refused with `ScenarioError`, any other type with
+/// `ScenarioTypeError`.
+pub fn optimum_arg(py: Python<'_>, v: Option<&Bound<'_, PyAny>>, n: usize, m: usize) -> PyResult<OptimumArg> {
+    let Some(v) = v.filter(|v| !v.is_none()) else {
+        return Ok(OptimumArg::Default);
+    };
+    if v.is_instance_of::<PyBool>() {
+        return Ok(if v.extract::<bool>()? {
+            OptimumArg::Solve(OptimumMethod::Auto)
+        } else {
+            OptimumArg::Off
+        });
+    }
+    if v.is_instance_of::<PyString>() {
+        return Ok(OptimumArg::Solve(parse_method(py, &v.extract::<String>()?, "optimum")?));
+    }
+    let p = v
+        .cast::<PyOptimum>()
+        .map_err(|_| args::wrong_type(py, "optimum", v, OPTIMUM_EXPECTED))?;
+    let inner = &p.get().inner;
+    if inner.x.len() != n * m || inner.prices.len() != m {
+        return Err(crate::errors::scenario_err(
+            py,
+            format!(
+                "optimum was computed for {} agents and {} resources, but the scenario has n = {n}, m = {m}",
+                p.get().n,
+                inner.prices.len()
+            ),
+        ));
+    }
+    Ok(OptimumArg::Given(p.clone().unbind()))
 }
 
 /// Computes the reference optimum of ``scenario`` centrally (the GIL is released meanwhile).

@@ -4,7 +4,7 @@
 use crate::args;
 use crate::arrays;
 use crate::errors::{Failure, PyRes, guard, scenario_err};
-use crate::optimum::{PyOptimum, parse_method};
+use crate::optimum::{PyOptimum, optimum_arg};
 use crate::options;
 use crate::progress::RunObserver;
 use crate::scenario::{PyRun, PyScenario};
@@ -12,7 +12,7 @@ use aimd_core::{
     Algorithm, Observer, OptimumMethod, RunConfig, RunResult, SeriesValues, Simulation, Timeseries, Varies,
 };
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict, PySlice, PyString, PyTuple};
+use pyo3::types::{PyDict, PySlice, PyTuple};
 use std::ops::ControlFlow;
 use std::time::{Duration, Instant};
 
@@ -582,48 +582,10 @@ pub fn simulate(
         averaging: averaging.as_ref(),
     };
     let mut config = args.build(py, base, n)?;
-    let mut given: Option<Py<PyOptimum>> = None;
-    match &optimum {
-        None => {
-            if !from_run {
-                // Custom costs have no reference optimum: off unless asked for.
-                let custom = scenario.custom.is_some();
-                config.optimum = (!custom).then_some(OptimumMethod::Auto);
-            }
-        }
-        Some(o) if o.is_none() => config.optimum = None,
-        Some(o) if o.is_instance_of::<PyBool>() => {
-            config.optimum = o.extract::<bool>()?.then_some(OptimumMethod::Auto);
-        }
-        Some(o) if o.is_instance_of::<PyString>() => {
-            config.optimum = Some(parse_method(py, &o.extract::<String>()?, "optimum")?);
-        }
-        Some(o) => match o.cast::<PyOptimum>() {
-            Ok(p) => {
-                let x_len = p.get().inner.x.len();
-                if x_len != n * m || p.get().inner.prices.len() != m {
-                    return Err(scenario_err(
-                        py,
-                        format!(
-                            "optimum was computed for {} agents and {} resources, but the scenario has n = {n}, m = {m}",
-                            p.get().n,
-                            p.get().inner.prices.len()
-                        ),
-                    ).into());
-                }
-                given = Some(p.clone().unbind());
-            }
-            Err(_) => {
-                return Err(args::wrong_type(
-                    py,
-                    "optimum",
-                    o,
-                    "True, False, \"auto\", \"clarabel\", \"separable\" or an aimd.Optimum",
-                )
-                .into());
-            }
-        },
-    }
+    // A named run keeps its own optimum setting; custom costs have no reference optimum:
+    // off unless asked for.
+    let default = (!from_run).then(|| scenario.custom.is_none().then_some(OptimumMethod::Auto));
+    let given = optimum_arg(py, optimum.as_ref(), n, m)?.apply(&mut config.optimum, default);
     let steps_to_run = config.steps;
     let mut sim = args::with_limit(limit, || Simulation::new(scenario.inner.clone(), config))?;
     if let Some(p) = &given {

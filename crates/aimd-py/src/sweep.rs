@@ -4,7 +4,7 @@
 
 use crate::arrays;
 use crate::errors::{Failure, guard, param_err, scenario_err, to_py};
-use crate::optimum::{PyOptimum, parse_method};
+use crate::optimum::{PyOptimum, optimum_arg};
 use crate::scenario::PyScenario;
 use crate::simulate::ConfigArgs;
 use aimd_core::{OptimumMethod, RunConfig, Sweep, SweepColumn, SweepMonitor, SweepResult, SweepValue};
@@ -355,47 +355,59 @@ pub fn sweep(
         averaging: averaging.as_ref(),
     };
     let mut base: RunConfig = args.build(py, None, n)?;
-    let mut given: Option<Py<PyOptimum>> = None;
-    match &optimum {
-        None => base.optimum = scenario.custom.is_none().then_some(OptimumMethod::Auto),
-        Some(o) if o.is_none() => base.optimum = None,
-        Some(o) if o.is_instance_of::<PyBool>() => base.optimum = o.extract::<bool>()?.then_some(OptimumMethod::Auto),
-        Some(o) if o.is_instance_of::<PyString>() => {
-            base.optimum = Some(parse_method(py, &o.extract::<String>()?, "optimum")?)
-        }
-        Some(o) => match o.cast::<PyOptimum>() {
-            Ok(p) => {
-                let m = scenario.inner.n_resources();
-                if p.get().inner.x.len() != n * m {
-                    return Err(scenario_err(
-                        py,
-                        format!(
-                            "optimum was computed for {} agents, but the scenario has n = {n}",
-                            p.get().n
-                        ),
-                    ));
-                }
-                base.optimum = Some(OptimumMethod::Auto);
-                given = Some(p.clone().unbind());
-            }
-            Err(_) => {
-                return Err(scenario_err(
-                    py,
-                    format!(
-                        "optimum must be True, False, \"auto\", \"clarabel\", \"separable\" or an aimd.Optimum, got {}",
-                        o.get_type().name()?
-                    ),
-                ));
-            }
-        },
+    let m = scenario.inner.n_resources();
+    // Custom costs have no reference optimum: off unless asked for.
+    let default = Some(scenario.custom.is_none().then_some(OptimumMethod::Auto));
+    let given = optimum_arg(py, optimum.as_ref(), n, m)?.apply(&mut base.optimum, default);
+    if given.is_some() {
+        base.optimum = Some(OptimumMethod::Auto);
     }
+    let sweep = build_sweep(py, &scenario.inner, base, grid, points, seeds)?;
+    let sweep = match &given {
+        Some(p) => sweep.with_optimum(p.get().inner.clone()),
+        None => sweep,
+    };
+    let pool = thread_pool(py, threads.as_ref())?;
+    let mut report = Report::new(py, progress.as_ref(), sweep.len())?;
+    let outcome = run_polled(py, &sweep, pool.as_ref(), &mut report);
+    report.close(py);
+    let result = outcome?.map_err(|f| f.into_py(py, scenario.pending()))?;
+    let (d, setting_columns) = table(py, &result)?;
+    let reference = match (given, &result.optimum) {
+        (Some(p), _) => Some(p),
+        (None, Some(o)) => Some(Py::new(py, PyOptimum { inner: o.clone(), n })?),
+        (None, None) => None,
+    };
+    Ok(PySweepResult {
+        settings: result.columns.iter().map(|(n, _)| n.clone()).collect(),
+        setting_columns,
+        n_runs: result.total_runs,
+        runs_done: result.runs.len(),
+        complete: result.complete,
+        resources: result.resources.clone(),
+        table: d.unbind(),
+        reference,
+        wall_seconds: result.wall_seconds,
+    })
+}
+
+/// The sweep of `grid` (axes of values) or `points` (one dict per run), each with `seeds`
+/// innermost, over `scenario` with the base run `base`.
+fn build_sweep(
+    py: Python<'_>,
+    scenario: &Arc<aimd_core::Scenario>,
+    base: RunConfig,
+    grid: Option<Bound<'_, PyAny>>,
+    points: Option<Bound<'_, PyAny>>,
+    seeds: Option<Bound<'_, PyAny>>,
+) -> PyResult<Sweep> {
     let seeds = match seeds.as_ref().filter(|s| !s.is_none()) {
         Some(s) => Some(self::seeds(py, s)?),
         None => None,
     };
     let grid = grid.filter(|g| !g.is_none());
     let points = points.filter(|p| !p.is_none());
-    let sweep = match (grid, points) {
+    match (grid, points) {
         (Some(_), Some(_)) => return Err(scenario_err(py, "give either grid or points, not both")),
         (Some(g), None) => {
             let d = g
@@ -409,7 +421,7 @@ pub fn sweep(
                 let vals = values(py, &v, &format!("grid[{}]", crate::args::cut(&format!("{name:?}"))))?;
                 axes.push((name, vals));
             }
-            Sweep::grid(scenario.inner.clone(), base, axes, seeds)
+            Sweep::grid(scenario.clone(), base, axes, seeds)
         }
         (None, Some(p)) => {
             let mut columns: Vec<String> = Vec::new();
@@ -443,19 +455,19 @@ pub fn sweep(
                 }
                 rows.push(row);
             }
-            Sweep::points(scenario.inner.clone(), base, columns, rows, seeds)
+            Sweep::points(scenario.clone(), base, columns, rows, seeds)
         }
         (None, None) => match seeds {
-            Some(s) => Sweep::grid(scenario.inner.clone(), base, Vec::new(), Some(s)),
+            Some(s) => Sweep::grid(scenario.clone(), base, Vec::new(), Some(s)),
             None => return Err(scenario_err(py, "nothing to sweep: give grid, points or seeds")),
         },
     }
-    .map_err(|e| to_py(py, e, None))?;
-    let sweep = match &given {
-        Some(p) => sweep.with_optimum(p.get().inner.clone()),
-        None => sweep,
-    };
-    let pool = match threads.as_ref().filter(|t| !t.is_none()) {
+    .map_err(|e| to_py(py, e, None))
+}
+
+/// `threads=`: `None` (the global pool, all cores) or a pool of 1 to 4096 worker threads.
+fn thread_pool(py: Python<'_>, threads: Option<&Bound<'_, PyAny>>) -> PyResult<Option<rayon::ThreadPool>> {
+    Ok(match threads.filter(|t| !t.is_none()) {
         None => None,
         Some(t) => {
             let k = match t.extract::<u64>() {
@@ -469,9 +481,19 @@ pub fn sweep(
                     .map_err(|e| scenario_err(py, format!("cannot start {k} worker threads: {e}")))?,
             )
         }
-    };
+    })
+}
+
+/// Runs `sweep` on a worker thread (in `pool` if given) with the GIL released, checking for
+/// Ctrl-C and reporting progress from this thread every `POLL`; a signal or a failing
+/// progress callback stops the sweep at the next run boundary.
+fn run_polled(
+    py: Python<'_>,
+    sweep: &Sweep,
+    pool: Option<&rayon::ThreadPool>,
+    report: &mut Report,
+) -> Result<Result<SweepResult, Failure>, PyErr> {
     let total = sweep.len();
-    let mut report = Report::new(py, progress.as_ref(), total)?;
     let shared = Arc::new(Shared::default());
     let outcome: Mutex<Option<Result<SweepResult, Failure>>> = Mutex::new(None);
     let mut raised: Option<PyErr> = None;
@@ -480,7 +502,7 @@ pub fn sweep(
             let worker = s.spawn(|| {
                 let r = guard(|| {
                     let run = || sweep.run(&*shared).map_err(Failure::from);
-                    match &pool {
+                    match pool {
                         Some(p) => p.install(run),
                         None => run(),
                     }
@@ -514,31 +536,12 @@ pub fn sweep(
             }
         });
     });
-    report.close(py);
     if let Some(e) = raised {
         return Err(e);
     }
-    let result = outcome
+    Ok(outcome
         .into_inner()
         .ok()
         .flatten()
-        .unwrap_or_else(|| Err(Failure::Panic("the sweep's thread ended without a result".into())));
-    let result = result.map_err(|f| f.into_py(py, scenario.pending()))?;
-    let (d, setting_columns) = table(py, &result)?;
-    let reference = match (given, &result.optimum) {
-        (Some(p), _) => Some(p),
-        (None, Some(o)) => Some(Py::new(py, PyOptimum { inner: o.clone(), n })?),
-        (None, None) => None,
-    };
-    Ok(PySweepResult {
-        settings: result.columns.iter().map(|(n, _)| n.clone()).collect(),
-        setting_columns,
-        n_runs: result.total_runs,
-        runs_done: result.runs.len(),
-        complete: result.complete,
-        resources: result.resources.clone(),
-        table: d.unbind(),
-        reference,
-        wall_seconds: result.wall_seconds,
-    })
+        .unwrap_or_else(|| Err(Failure::Panic("the sweep's thread ended without a result".into()))))
 }

@@ -107,8 +107,10 @@ def test_prediction_arguments_and_errors():
     assert any("lossy" in c for c in lossy.caveats)
     with pytest.raises(aimd.ScenarioError, match="steps = 0 is out of range"):
         aimd.predict_events(s, steps=0)
-    with pytest.raises(aimd.ScenarioError, match="optimum must be"):
+    with pytest.raises(aimd.ScenarioTypeError, match=r"optimum = 3 \(int\) has the wrong type: expected True, False"):
         aimd.predict_events(s, optimum=3)
+    with pytest.raises(aimd.ScenarioError, match="optimum = False cannot be used here"):
+        aimd.predict_events(s, optimum=False)
     with pytest.raises(aimd.ScenarioError, match="optimum was computed for 60 agents"):
         aimd.predict_events(random_scenario("tourist", 10, 1), optimum=opt)
 

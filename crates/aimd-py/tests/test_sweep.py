@@ -92,6 +92,23 @@ def test_bad_sweeps_raise_scenario_errors(paper: aimd.Scenario, kwargs: dict, me
     assert message in str(e.value)
 
 
+def test_optimum_argument_is_read_as_simulate_reads_it(paper: aimd.Scenario) -> None:
+    # One reader of optimum= for simulate, sweep and predict_events: the same errors.
+    other = aimd.optimum(aimd.Scenario(aimd.Resource.paper(), aimd.Agents.tourist(10)))
+    for call in (aimd.simulate, aimd.sweep, aimd.predict_events):
+        kw = {"seeds": 1} if call is aimd.sweep else {}
+        with pytest.raises(aimd.ScenarioError, match="optimum was computed for 10 agents and 3 resources"):
+            call(paper, steps=10, optimum=other, **kw)
+        with pytest.raises(aimd.ScenarioTypeError, match=r"optimum = 3\.0 \(float\) has the wrong type"):
+            call(paper, steps=10, optimum=3.0, **kw)
+        with pytest.raises(aimd.ScenarioError, match='optimum = "best" is out of range'):
+            call(paper, steps=10, optimum="best", **kw)
+    # A given optimum is the sweep's reference, not solved again.
+    mine = aimd.optimum(paper)
+    r = aimd.sweep(paper, seeds=1, steps=10, optimum=mine)
+    assert r.reference is mine
+
+
 def test_cli_parquet_reads_in_pandas_and_polars(cli: str, repo, tmp_path) -> None:
     pd = pytest.importorskip("pandas")
     pytest.importorskip("pyarrow")
