@@ -42,6 +42,23 @@ fn make(py: Python<'_>, name: &str, bases: Bound<'_, PyTuple>, doc: &str) -> PyR
     Ok(ty.cast_into::<PyType>()?.unbind())
 }
 
+/// The docstring of `aimd.SolverError`.
+const DOC_SOLVER_ERROR: &str = "The reference optimum could not be computed (solver status and advice in the message).\n\n\
+    >>> aimd.optimum(scenario_with_quadratic_costs, method=\"separable\")  # doctest: +SKIP\n\
+    Traceback (most recent call last):\naimd.SolverError: ...";
+/// The docstring of `aimd.NumericalError`.
+const DOC_NUMERICAL_ERROR: &str = "A demand, average, gradient or cost became NaN or infinite during a run; the run was \
+    stopped.\n\n>>> try:\n...     aimd.simulate(s, steps=100)\n... except aimd.NumericalError as e:\n\
+    ...     print(e)  # doctest: +SKIP";
+/// The docstring of `aimd.CustomCostError`.
+const DOC_CUSTOM_COST_ERROR: &str = "A custom cost or gradient written in Python failed or returned a bad array. When the \
+    Python function raised, that exception is the __cause__.\n\n\
+    >>> try:\n...     aimd.simulate(s_with_broken_custom_cost, steps=10)\n\
+    ... except aimd.CustomCostError as e:\n...     print(repr(e.__cause__))  # doctest: +SKIP";
+/// The docstring of `aimd.InternalError`.
+const DOC_INTERNAL_ERROR: &str = "A bug in aimd (a Rust panic, caught at the boundary). Please report it with the message.\n\n\
+    >>> issubclass(aimd.InternalError, aimd.AimdError)\nTrue";
+
 /// The classes (created on first use).
 pub fn types(py: Python<'_>) -> PyResult<&Types> {
     TYPES.get_or_try_init(py, || {
@@ -56,49 +73,40 @@ pub fn types(py: Python<'_>) -> PyResult<&Types> {
              ... except aimd.AimdError as e:\n...     print(type(e).__name__)\nScenarioError",
         )?;
         let sub = |name: &str, doc: &str| make(py, name, PyTuple::new(py, [base.bind(py).clone()])?, doc);
-        let scenario = make(
-            py,
+        // A class of aimd's that is also one of Python's (`ScenarioError` is a `ValueError`).
+        let also = |name: &str, ours: &Py<PyType>, builtin: Bound<'_, PyType>, doc: &str| {
+            make(py, name, PyTuple::new(py, [ours.bind(py).clone(), builtin])?, doc)
+        };
+        let scenario = also(
             "ScenarioError",
-            PyTuple::new(py, [base.bind(py).clone(), value])?,
+            &base,
+            value,
             "A bad scenario, parameter, array or file (also a ValueError). The message names the \
              argument, the value and what was expected.\n\n\
              >>> aimd.Resource(\"RAM\", 32.0, 0.025, 1.5, 1 / 90)\nTraceback (most recent call last):\n\
              ...\naimd.ScenarioError: beta = 1.5 is out of range: expected a number in [0, 1)",
         )?;
-        let type_error = py.get_type::<pyo3::exceptions::PyTypeError>();
-        let scenario_type = make(
-            py,
+        let scenario_type = also(
             "ScenarioTypeError",
-            PyTuple::new(py, [scenario.bind(py).clone(), type_error])?,
+            &scenario,
+            py.get_type::<pyo3::exceptions::PyTypeError>(),
             "An argument of the wrong type (a ScenarioError that is also a TypeError). The message \
              names the argument, quotes the value and says what was expected.\n\n\
              >>> aimd.Resource(\"RAM\", \"32\", 0.025, 0.7, 1 / 90)\nTraceback (most recent call last):\n\
              ...\naimd.ScenarioTypeError: capacity = '32' (str) has the wrong type: expected a real number",
         )?;
-        let not_found = make(
-            py,
+        let not_found = also(
             "ScenarioFileNotFoundError",
-            PyTuple::new(
-                py,
-                [
-                    scenario.bind(py).clone(),
-                    py.get_type::<pyo3::exceptions::PyFileNotFoundError>(),
-                ],
-            )?,
+            &scenario,
+            py.get_type::<pyo3::exceptions::PyFileNotFoundError>(),
             "An input file that does not exist (a ScenarioError that is also a FileNotFoundError).\n\n\
              >>> try:\n...     aimd.Scenario.from_toml(\"no-such-file.toml\")\n\
              ... except FileNotFoundError as e:\n...     print(type(e).__name__)\nScenarioFileNotFoundError",
         )?;
-        let permission = make(
-            py,
+        let permission = also(
             "ScenarioPermissionError",
-            PyTuple::new(
-                py,
-                [
-                    scenario.bind(py).clone(),
-                    py.get_type::<pyo3::exceptions::PyPermissionError>(),
-                ],
-            )?,
+            &scenario,
+            py.get_type::<pyo3::exceptions::PyPermissionError>(),
             "An input file that may not be read (a ScenarioError that is also a PermissionError).\n\n\
              >>> issubclass(aimd.ScenarioPermissionError, PermissionError)\nTrue",
         )?;
@@ -107,30 +115,10 @@ pub fn types(py: Python<'_>) -> PyResult<&Types> {
             scenario_type,
             not_found,
             permission,
-            solver: sub(
-                "SolverError",
-                "The reference optimum could not be computed (solver status and advice in the message).\n\n\
-                 >>> aimd.optimum(scenario_with_quadratic_costs, method=\"separable\")  # doctest: +SKIP\n\
-                 Traceback (most recent call last):\naimd.SolverError: ...",
-            )?,
-            numerical: sub(
-                "NumericalError",
-                "A demand, average, gradient or cost became NaN or infinite during a run; the run was \
-                 stopped.\n\n>>> try:\n...     aimd.simulate(s, steps=100)\n... except aimd.NumericalError as e:\n\
-                 ...     print(e)  # doctest: +SKIP",
-            )?,
-            custom: sub(
-                "CustomCostError",
-                "A custom cost or gradient written in Python failed or returned a bad array. When the \
-                 Python function raised, that exception is the __cause__.\n\n\
-                 >>> try:\n...     aimd.simulate(s_with_broken_custom_cost, steps=10)\n\
-                 ... except aimd.CustomCostError as e:\n...     print(repr(e.__cause__))  # doctest: +SKIP",
-            )?,
-            internal: sub(
-                "InternalError",
-                "A bug in aimd (a Rust panic, caught at the boundary). Please report it with the message.\n\n\
-                 >>> issubclass(aimd.InternalError, aimd.AimdError)\nTrue",
-            )?,
+            solver: sub("SolverError", DOC_SOLVER_ERROR)?,
+            numerical: sub("NumericalError", DOC_NUMERICAL_ERROR)?,
+            custom: sub("CustomCostError", DOC_CUSTOM_COST_ERROR)?,
+            internal: sub("InternalError", DOC_INTERNAL_ERROR)?,
             base,
         })
     })
