@@ -509,6 +509,31 @@ struct RawRun {
     averaging: Option<Averaging>,
 }
 
+impl RawRun {
+    /// Whether this table sets the run key `key` (`None`: `key` is not a run key).
+    fn sets(&self, key: &str) -> Option<bool> {
+        Some(match key {
+            "name" => self.name.is_some(),
+            "algorithm" => self.algorithm.is_some(),
+            "steps" => self.steps.is_some(),
+            "seed" => self.seed.is_some(),
+            "delay" => self.delay.is_some(),
+            "record_every" => self.record_every.is_some(),
+            "trace" => self.trace.is_some(),
+            "optimum" => self.optimum.is_some(),
+            "control" => self.control.is_some(),
+            "population" => self.population.is_some(),
+            "channel" => self.channel.is_some(),
+            "averaging" => self.averaging.is_some(),
+            _ => return None,
+        })
+    }
+}
+
+/// Run keys whose input errors (`channel.extra_delay.steps: 2 values given`) name the key
+/// in their context; other contexts (`scenario subset`) are not keys.
+const CONTEXT_KEYS: [&str; 5] = ["trace", "control", "population", "channel", "averaging"];
+
 /// The `population` key as written, before it is drawn into a schedule:
 /// `population = { leave = [{ step, agents }], join = [{ step, agents }] }` or
 /// `population = { random = { initial, arrival_rate, mean_lifetime, cap, seed } }`.
@@ -581,20 +606,25 @@ const DEFAULT_STEPS: u64 = 10_000;
 /// Merges a run with the defaults and validates it; `prefix` is the run's key path.
 fn resolve(run: &RawRun, defaults: &RawRun, prefix: &str, scenario: &Scenario) -> Result<NamedRun> {
     let n = scenario.n_agents();
-    // The key path a value came from: the run's own key, else the [defaults] key.
-    let path = |field: &str, in_run: bool, in_defaults: bool| {
-        if !in_run && in_defaults {
-            format!("defaults.{field}")
-        } else {
-            format!("{prefix}.{field}")
+    // The key path of `name` (`trace[3]`, `channel.loss.p`): under the run's own key, else
+    // under [defaults] when only the defaults set it.
+    let path = |name: &str| {
+        let key = name.split(['[', '.']).next().unwrap_or(name);
+        match (run.sets(key), defaults.sets(key)) {
+            (Some(false), Some(true)) => format!("defaults.{name}"),
+            _ => format!("{prefix}.{name}"),
         }
     };
-    let algorithm_text = run.algorithm.as_ref().or(defaults.algorithm.as_ref());
-    let algorithm = match algorithm_text {
-        Some(s) => Algorithm::parse(s).map_err(|e| {
-            let p = path("algorithm", run.algorithm.is_some(), defaults.algorithm.is_some());
-            rename(e, |_| p.clone())
-        })?,
+    let context_path = |context: &str| {
+        let key = context.split(['[', '.']).next().unwrap_or(context);
+        if CONTEXT_KEYS.contains(&key) {
+            path(context)
+        } else {
+            context.to_string()
+        }
+    };
+    let algorithm = match run.algorithm.as_ref().or(defaults.algorithm.as_ref()) {
+        Some(s) => Algorithm::parse(s).map_err(|e| rename(e, |_| path("algorithm")))?,
         None => Algorithm::Deterministic,
     };
     let steps = run.steps.or(defaults.steps).unwrap_or(DEFAULT_STEPS);
@@ -624,47 +654,20 @@ fn resolve(run: &RawRun, defaults: &RawRun, prefix: &str, scenario: &Scenario) -
         config.averaging = averaging;
     }
     if let Some(population) = run.population.as_ref().or(defaults.population.as_ref()) {
-        let p = path("population", run.population.is_some(), defaults.population.is_some());
-        config.population = population.schedule(n).map_err(|e| {
-            let under_p = |name: &str| format!("{}.{}", p, name.strip_prefix("population.").unwrap_or(name));
-            rename_context(rename(e, under_p), under_p)
-        })?;
+        // The schedule's errors name their keys under `population.`.
+        let under = |name: &str| {
+            path(&format!(
+                "population.{}",
+                name.strip_prefix("population.").unwrap_or(name)
+            ))
+        };
+        config.population = population
+            .schedule(n)
+            .map_err(|e| rename_context(rename(e, under), under))?;
     }
     config
         .validate(scenario)
-        .map_err(|e| {
-            rename(e, |name| {
-                let field = name.split(['[', '.']).next().unwrap_or(name);
-                let (in_run, in_defaults) = match field {
-                    "steps" => (run.steps.is_some(), defaults.steps.is_some()),
-                    "delay" => (run.delay.is_some(), defaults.delay.is_some()),
-                    "record_every" => (run.record_every.is_some(), defaults.record_every.is_some()),
-                    "trace" => (run.trace.is_some(), defaults.trace.is_some()),
-                    "control" => (run.control.is_some(), defaults.control.is_some()),
-                    "population" => (run.population.is_some(), defaults.population.is_some()),
-                    "channel" => (run.channel.is_some(), defaults.channel.is_some()),
-                    "averaging" => (run.averaging.is_some(), defaults.averaging.is_some()),
-                    "optimum" => (run.optimum.is_some(), defaults.optimum.is_some()),
-                    _ => (true, false),
-                };
-                path(name, in_run, in_defaults)
-            })
-        })
-        .map_err(|e| {
-            // Input errors about one of the run's keys (`channel.extra_delay.steps: 2 values
-            // given`) get the key path too; others (`scenario subset`) are not keys.
-            rename_context(e, |context| {
-                let field = context.split(['[', '.']).next().unwrap_or(context);
-                match field {
-                    "trace" => path(context, run.trace.is_some(), defaults.trace.is_some()),
-                    "control" => path(context, run.control.is_some(), defaults.control.is_some()),
-                    "population" => path(context, run.population.is_some(), defaults.population.is_some()),
-                    "channel" => path(context, run.channel.is_some(), defaults.channel.is_some()),
-                    "averaging" => path(context, run.averaging.is_some(), defaults.averaging.is_some()),
-                    _ => context.to_string(),
-                }
-            })
-        })?;
+        .map_err(|e| rename_context(rename(e, path), context_path))?;
     let name = match &run.name {
         Some(name) => {
             check_name(name)
