@@ -292,3 +292,73 @@ fn mpirun_mpmd(parts: &[(usize, Vec<&str>)]) -> Output {
     }
     run_with_timeout(cmd)
 }
+
+/// SIGTERM to `mpirun` (a batch system's time limit) reaches every rank: they stop at the
+/// same step and rank 0 writes what was computed with `"complete": false`. Open MPI kills
+/// the ranks 1 s after forwarding the signal unless `odls_base_sigkill_timeout` gives them
+/// longer (docs/scale-out.md); mpirun then waits that long before it exits.
+#[test]
+fn sigterm_writes_partial_results() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(three_chunks(tmp.path()))
+        .unwrap()
+        .replace("record_every = 10 ", "record_every = 100000 ")
+        .replace("trace = [42]", "trace = []");
+    assert!(text.contains("record_every = 100000") && text.contains("trace = []"));
+    let s = tmp.path().join("long.toml");
+    std::fs::write(&s, text).unwrap();
+    let out = tmp.path().join("out");
+    let mut cmd = Command::new("mpirun");
+    cmd.args(["-np", "2"])
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .env("OMPI_MCA_rmaps_base_oversubscribe", "1")
+        .env("OMPI_MCA_mpi_yield_when_idle", "1")
+        .env("OMPI_MCA_odls_base_sigkill_timeout", "5")
+        .arg(BIN)
+        .args([
+            "run",
+            s.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "-q",
+            "-j",
+            "1",
+        ])
+        .args(["--steps", "10000000", "--no-optimum"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    let child = cmd.spawn().expect("mpirun");
+    let pid = child.id().to_string();
+    // The run has started once its output directory exists; then let it take some steps.
+    let start = Instant::now();
+    while !out.join("d-aimd").exists() {
+        assert!(start.elapsed() < TIMEOUT, "the job did not start");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    let killed = Command::new("kill").args(["-TERM", &pid]).status().unwrap();
+    assert!(killed.success());
+    let mut child = child;
+    let deadline = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            deadline.elapsed() < TIMEOUT,
+            "the job did not end after SIGTERM (a hang)"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let err = stderr(&child.wait_with_output().unwrap());
+    assert!(!status.success(), "{err}");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("d-aimd").join("summary.json")).expect(&err)).unwrap();
+    assert_eq!(summary["complete"], serde_json::Value::Bool(false), "{summary}");
+    let steps = summary["steps"].as_u64().unwrap();
+    assert!(steps > 0 && steps < 10_000_000, "{steps}");
+    assert!(out.join("d-aimd").join("agents.csv").exists());
+    // The second run never started.
+    assert!(!out.join("s-aimd").join("summary.json").exists());
+}
