@@ -56,16 +56,7 @@ pub fn run_sweep(
         .map_err(|e| Failure::Run(format!("cannot start {threads} worker threads: {e}")))?;
     let sweep = spec.build(file.scenario.clone(), base).map_err(Failure::from_core)?;
     let m = file.scenario.n_resources();
-    // The records of every run are kept until the table is written: the same memory limit
-    // as every other input-sized allocation (--max-memory).
-    let bytes: u128 = (0..sweep.len())
-        .map(|r| {
-            let c = sweep.config(r);
-            let records = u128::from(c.steps / c.record_every.max(1)) + 2;
-            records.saturating_mul(m as u128 * 14 * 8 + 150).saturating_mul(2)
-        })
-        .fold(0u128, u128::saturating_add);
-    aimd_core::memory::check("sweep", format!("{} runs", sweep.len()), bytes).map_err(Failure::from_core)?;
+    check_memory(&sweep, m)?;
     crate::create_out_dir(out_dir)?;
     // What a sweep killed while writing left behind.
     output::remove_stale_temporaries(out_dir);
@@ -110,6 +101,33 @@ pub fn run_sweep(
     let result = result.map_err(Failure::from_core)?;
     let table_name = format!("sweep.{}", args.format.ext());
     let rows = write_sweep(out_dir, &table_name, args, file, &result, threads)?;
+    report(args, &out_dir.join(&table_name), out_dir, &result, rows, threads);
+    if !result.complete {
+        eprintln!(
+            "sweep interrupted after {} of {} runs: the table holds them, sweep.json says \"complete\": false",
+            result.runs.len(),
+            result.total_runs
+        );
+        return Err(Failure::Interrupted);
+    }
+    Ok(())
+}
+
+/// The records of every run are kept until the table is written: the same memory limit as
+/// every other input-sized allocation (--max-memory).
+fn check_memory(sweep: &aimd_core::Sweep, m: usize) -> Result<(), Failure> {
+    let bytes: u128 = (0..sweep.len())
+        .map(|r| {
+            let c = sweep.config(r);
+            let records = u128::from(c.steps / c.record_every.max(1)) + 2;
+            records.saturating_mul(m as u128 * 14 * 8 + 150).saturating_mul(2)
+        })
+        .fold(0u128, u128::saturating_add);
+    aimd_core::memory::check("sweep", format!("{} runs", sweep.len()), bytes).map_err(Failure::from_core)
+}
+
+/// The sweep's result on stdout: a JSON document with --json, else one line (none with --quiet).
+fn report(args: &RunArgs, table: &Path, out_dir: &Path, result: &SweepResult, rows: usize, threads: usize) {
     let per_run = result.wall_seconds / result.runs.len().max(1) as f64;
     if args.json {
         let doc = serde_json::json!({
@@ -118,7 +136,7 @@ pub fn run_sweep(
                 "runs_done": result.runs.len(),
                 "complete": result.complete,
                 "rows": rows,
-                "table": out_dir.join(&table_name).display().to_string(),
+                "table": table.display().to_string(),
                 "summary": out_dir.join("sweep.json").display().to_string(),
                 "wall_seconds": result.wall_seconds,
                 "seconds_per_run": per_run,
@@ -134,18 +152,9 @@ pub fn run_sweep(
             per_run * 1e3,
             threads,
             rows,
-            out_dir.join(&table_name).display()
+            table.display()
         );
     }
-    if !result.complete {
-        eprintln!(
-            "sweep interrupted after {} of {} runs: the table holds them, sweep.json says \"complete\": false",
-            result.runs.len(),
-            result.total_runs
-        );
-        return Err(Failure::Interrupted);
-    }
-    Ok(())
 }
 
 /// Writes the table then `sweep.json` (last: its presence means the table is complete);
