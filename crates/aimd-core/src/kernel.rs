@@ -11,11 +11,19 @@ pub(crate) const CHUNK: usize = 2048;
 /// A per-agent or common parameter, resolved once per chunk.
 pub(crate) trait Param: Copy {
     fn at(self, i: usize) -> f64;
+    /// The parameter of agents `lo..lo + len` only, indexed from 0: the kernel windows
+    /// every input to the chunk's length once, so that indexing inside its loop needs no
+    /// bounds check and the loop vectorises.
+    fn window(self, lo: usize, len: usize) -> Self;
 }
 
 impl Param for f64 {
     #[inline(always)]
     fn at(self, _i: usize) -> f64 {
+        self
+    }
+    #[inline(always)]
+    fn window(self, _lo: usize, _len: usize) -> Self {
         self
     }
 }
@@ -24,6 +32,10 @@ impl Param for &[f64] {
     #[inline(always)]
     fn at(self, i: usize) -> f64 {
         self[i]
+    }
+    #[inline(always)]
+    fn window(self, lo: usize, len: usize) -> Self {
+        &self[lo..lo + len]
     }
 }
 
@@ -39,6 +51,8 @@ pub(crate) trait Clock: Copy {
     fn inv_kp2(self, i: usize) -> f64;
     /// Whether agent `i` participates.
     fn active(self, i: usize) -> bool;
+    /// The clock of agents `lo..lo + len` only (see [`Param::window`]).
+    fn window(self, lo: usize, len: usize) -> Self;
     /// The new average from the old one and the new demand: the full-history mean of docs/model.md section 2
     /// `((age+1) xbar + x) / (age+2)` unless a forgetting average wraps the clock.
     #[inline(always)]
@@ -83,6 +97,10 @@ impl Clock for Shared {
     fn active(self, _i: usize) -> bool {
         true
     }
+    #[inline(always)]
+    fn window(self, _lo: usize, _len: usize) -> Self {
+        self
+    }
 }
 
 /// Agents with their own start step; absent agents keep `x = 0` and a frozen average.
@@ -110,6 +128,14 @@ impl Clock for PerAgent<'_> {
     fn active(self, i: usize) -> bool {
         self.active[i]
     }
+    #[inline(always)]
+    fn window(self, lo: usize, len: usize) -> Self {
+        Self {
+            k: self.k,
+            born: &self.born[lo..lo + len],
+            active: &self.active[lo..lo + len],
+        }
+    }
 }
 
 /// Exponential forgetting over any clock: weight `max(w, 1/(age+2))` on the newest demand.
@@ -131,6 +157,13 @@ impl<C: Clock> Clock for Ewma<C> {
     #[inline(always)]
     fn active(self, i: usize) -> bool {
         self.inner.active(i)
+    }
+    #[inline(always)]
+    fn window(self, lo: usize, len: usize) -> Self {
+        Self {
+            inner: self.inner.window(lo, len),
+            weight: self.weight,
+        }
     }
     #[inline(always)]
     fn update(self, i: usize, xbar: f64, x: f64) -> f64 {
@@ -159,6 +192,12 @@ impl<C: Clock> Clock for Held<C> {
         self.inner.active(i)
     }
     #[inline(always)]
+    fn window(self, lo: usize, len: usize) -> Self {
+        Self {
+            inner: self.inner.window(lo, len),
+        }
+    }
+    #[inline(always)]
     fn update(self, _i: usize, xbar: f64, _x: f64) -> f64 {
         xbar
     }
@@ -178,6 +217,13 @@ impl Param for Column<'_> {
         match self {
             Column::Common(v) => v,
             Column::PerAgent(s) => s[i],
+        }
+    }
+    #[inline(always)]
+    fn window(self, lo: usize, len: usize) -> Self {
+        match self {
+            Column::Common(v) => Column::Common(v),
+            Column::PerAgent(s) => Column::PerAgent(&s[lo..lo + len]),
         }
     }
 }
@@ -220,12 +266,6 @@ fn average(kp1: f64, inv_kp2: f64, xbar: f64, x: f64) -> f64 {
     (kp1 * xbar + x) * inv_kp2
 }
 
-/// The lanes of [`lane_sum`] added up, in its order.
-#[inline(always)]
-fn combine(l: [f64; 8]) -> f64 {
-    ((l[0] + l[1]) + (l[2] + l[3])) + ((l[4] + l[5]) + (l[6] + l[7]))
-}
-
 pub(crate) fn first_non_finite(v: &[f64], what: &'static str) -> Option<(usize, &'static str, f64)> {
     v.iter().position(|a| !a.is_finite()).map(|i| (i, what, v[i]))
 }
@@ -233,6 +273,8 @@ pub(crate) fn first_non_finite(v: &[f64], what: &'static str) -> Option<(usize, 
 /// Which agents of a chunk heard a capacity event (and back off); the others increase.
 pub(crate) trait Heard: Copy {
     fn at(self, i: usize) -> bool;
+    /// Agents `lo..lo + len` only (see [`Param::window`]).
+    fn window(self, lo: usize, len: usize) -> Self;
 }
 
 /// No agent of the chunk heard one: all increase.
@@ -248,12 +290,20 @@ impl Heard for Nobody {
     fn at(self, _i: usize) -> bool {
         false
     }
+    #[inline(always)]
+    fn window(self, _lo: usize, _len: usize) -> Self {
+        self
+    }
 }
 
 impl Heard for Everyone {
     #[inline(always)]
     fn at(self, _i: usize) -> bool {
         true
+    }
+    #[inline(always)]
+    fn window(self, _lo: usize, _len: usize) -> Self {
+        self
     }
 }
 
@@ -263,6 +313,10 @@ impl Heard for &[bool] {
     fn at(self, i: usize) -> bool {
         self[i]
     }
+    #[inline(always)]
+    fn window(self, lo: usize, len: usize) -> Self {
+        &self[lo..lo + len]
+    }
 }
 
 /// How an agent that heard a capacity event backs off: the one place the algorithms differ.
@@ -270,6 +324,8 @@ pub(crate) trait Decrease: Copy {
     /// The new demand of agent `i` from its demand `x`; a `lambda` the clamp into `[0, 1]`
     /// changed is counted in `clamped`.
     fn decrease(self, i: usize, x: f64, clamped: &mut u64) -> f64;
+    /// The rule of agents `lo..lo + len` only (see [`Param::window`]).
+    fn window(self, lo: usize, len: usize) -> Self;
 }
 
 /// D-AIMD: `x *= lambda * beta + 1 - lambda` (docs/model.md section 2).
@@ -306,6 +362,13 @@ impl<B: Param> Decrease for Deterministic<'_, B> {
         let lam = clamp_lambda(self.lambda[i], clamped);
         (lam * self.beta.at(i) + 1.0 - lam) * x
     }
+    #[inline(always)]
+    fn window(self, lo: usize, len: usize) -> Self {
+        Self {
+            lambda: &self.lambda[lo..lo + len],
+            beta: self.beta.window(lo, len),
+        }
+    }
 }
 
 impl<B: Param> Decrease for Stochastic<'_, B> {
@@ -314,12 +377,26 @@ impl<B: Param> Decrease for Stochastic<'_, B> {
         let lam = clamp_lambda(self.lambda[i], clamped);
         if self.uniform[i] < lam { self.beta.at(i) * x } else { x }
     }
+    #[inline(always)]
+    fn window(self, lo: usize, len: usize) -> Self {
+        Self {
+            lambda: &self.lambda[lo..lo + len],
+            uniform: &self.uniform[lo..lo + len],
+            beta: self.beta.window(lo, len),
+        }
+    }
 }
 
 impl<B: Param> Decrease for Classic<B> {
     #[inline(always)]
     fn decrease(self, i: usize, x: f64, _clamped: &mut u64) -> f64 {
         self.beta.at(i) * x
+    }
+    #[inline(always)]
+    fn window(self, lo: usize, len: usize) -> Self {
+        Self {
+            beta: self.beta.window(lo, len),
+        }
     }
 }
 
@@ -328,12 +405,17 @@ impl Decrease for NoDecrease {
     fn decrease(self, _i: usize, x: f64, _clamped: &mut u64) -> f64 {
         x
     }
+    #[inline(always)]
+    fn window(self, _lo: usize, _len: usize) -> Self {
+        self
+    }
 }
 
 /// One chunk's step, for every algorithm, channel and averaging: each present agent that
 /// heard an event backs off by `rule`, the others add `alpha`; the average moves by `clock`.
-/// The chunk's partial sums (demand, and the averages for the finiteness check) are taken in
-/// the same pass, in the lane order of [`lane_sum`], so they equal `lane_sum` of the result.
+/// The chunk's partial sums (demand, and the averages for the finiteness check) are
+/// [`lane_sum`]s of the result, taken after the update loop: with the sums in the loop, the
+/// loop did not vectorise (a reduction across blocks of 8), and a chunk is still in L1 for them.
 /// Branch-free for a fixed population and a perfect channel, where `clock.active` and
 /// `heard.at` are constants.
 #[inline(always)]
@@ -347,37 +429,39 @@ pub(crate) fn update<H: Heard, A: Param, D: Decrease, C: Clock>(
 ) -> ChunkOut {
     let n = x.len();
     let xbar = &mut xbar[..n];
-    let mut clamped = 0;
-    let mut one = |i: usize, x: &mut f64, xbar: &mut f64| {
+    // One agent; its inputs are windowed to the chunk, so `i` is below every length.
+    #[inline(always)]
+    fn one<H: Heard, A: Param, D: Decrease, C: Clock>(
+        (heard, alpha, rule, clock): (H, A, D, C),
+        i: usize,
+        x: &mut f64,
+        xbar: &mut f64,
+        clamped: &mut u64,
+    ) {
         if clock.active(i) {
             let xn = if heard.at(i) {
-                rule.decrease(i, *x, &mut clamped)
+                rule.decrease(i, *x, clamped)
             } else {
                 *x + alpha.at(i)
             };
             *x = xn;
             *xbar = clock.update(i, *xbar, xn);
         }
+    }
+    let window = |lo: usize, len: usize| {
+        (
+            heard.window(lo, len),
+            alpha.window(lo, len),
+            rule.window(lo, len),
+            clock.window(lo, len),
+        )
     };
-    let (mut lx, mut la) = ([0.0f64; 8], [0.0f64; 8]);
-    let body = n - n % 8;
-    for (b, (x8, a8)) in x[..body]
-        .chunks_exact_mut(8)
-        .zip(xbar[..body].chunks_exact_mut(8))
-        .enumerate()
-    {
-        for k in 0..8 {
-            one(8 * b + k, &mut x8[k], &mut a8[k]);
-            lx[k] += x8[k];
-            la[k] += a8[k];
-        }
+    let w = window(0, n);
+    let mut clamped = 0u64;
+    for (i, (x, xbar)) in x.iter_mut().zip(xbar.iter_mut()).enumerate() {
+        one(w, i, x, xbar, &mut clamped);
     }
-    let (mut sum_x, mut sum_avg) = (combine(lx), combine(la));
-    for i in body..n {
-        one(i, &mut x[i], &mut xbar[i]);
-        sum_x += x[i];
-        sum_avg += xbar[i];
-    }
+    let (sum_x, sum_avg) = (lane_sum(x), lane_sum(xbar));
     let mut out = ChunkOut {
         sum_x,
         clamped,

@@ -51,6 +51,11 @@ pub struct ExactSum {
     lo: usize,
     hi: usize,
     adds: u32,
+    /// Finite non-zero values added since the last clear (saturating; a merge counts as
+    /// many), and the first of them: a sum of one value is that value, read back without
+    /// rounding the limbs (the common case of a population in one chunk).
+    count: u32,
+    only: f64,
 }
 
 impl std::fmt::Debug for ExactSum {
@@ -75,6 +80,8 @@ impl ExactSum {
             lo: VALUE_LIMBS,
             hi: 0,
             adds: 0,
+            count: 0,
+            only: 0.0,
         }
     }
 
@@ -88,6 +95,7 @@ impl ExactSum {
         self.lo = VALUE_LIMBS;
         self.hi = 0;
         self.adds = 0;
+        self.count = 0;
     }
 
     /// Adds `x` exactly.
@@ -136,6 +144,10 @@ impl ExactSum {
         self.lo = self.lo.min(k);
         self.hi = self.hi.max(k + 3);
         self.adds += 1;
+        if self.count == 0 {
+            self.only = x;
+        }
+        self.count = self.count.saturating_add(1);
         if self.adds >= RENORMALISE_AFTER {
             self.normalise();
         }
@@ -156,6 +168,7 @@ impl ExactSum {
         self.lo = self.lo.min(other.lo);
         self.hi = self.hi.max(other.hi);
         self.adds = self.adds.saturating_add(other.adds);
+        self.count = u32::MAX;
         self.normalise();
     }
 
@@ -198,6 +211,7 @@ impl ExactSum {
         s.limbs.copy_from_slice(limbs);
         s.lo = 0;
         s.hi = VALUE_LIMBS;
+        s.count = u32::MAX;
         s.normalise();
         s
     }
@@ -213,6 +227,9 @@ impl ExactSum {
         }
         if neg > 0 {
             return f64::NEG_INFINITY;
+        }
+        if self.count == 1 {
+            return self.only;
         }
         if self.lo >= self.hi.min(VALUE_LIMBS) {
             return 0.0;
@@ -432,6 +449,53 @@ mod tests {
         assert!(exact(&[1.0, f64::NAN]).is_nan());
         assert_eq!(exact(&[f64::INFINITY, 1.0]), f64::INFINITY);
         assert_eq!(exact(&[1.0, -1.0]).to_bits(), 0.0f64.to_bits());
+    }
+
+    /// A sum of one value is read back without rounding the limbs: it must be the value
+    /// the limbs round to, for every kind of double, also after clears and merges.
+    #[test]
+    fn one_value_reads_back_as_the_limbs_round() {
+        let tiny = f64::from_bits(1);
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut values = vec![
+            1.0,
+            -1.0,
+            tiny,
+            -tiny,
+            f64::MIN_POSITIVE,
+            f64::MAX,
+            -f64::MAX,
+            0.1,
+            3e-310,
+        ];
+        for _ in 0..2000 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let v = f64::from_bits(state);
+            if v.is_finite() {
+                values.push(v);
+            }
+        }
+        for &v in &values {
+            let mut s = ExactSum::new();
+            s.add(v);
+            let mut rounded = s.clone();
+            rounded.count = u32::MAX; // force the limb path
+            assert_eq!(s.value().to_bits(), rounded.value().to_bits(), "{v:e}");
+            assert_eq!(s.value().to_bits(), v.to_bits(), "{v:e}");
+            s.clear();
+            s.add(0.0);
+            s.add(v);
+            assert_eq!(s.value().to_bits(), v.to_bits(), "{v:e} after a clear and a zero");
+            let mut t = ExactSum::new();
+            t.merge(&s);
+            assert_eq!(t.value().to_bits(), v.to_bits(), "{v:e} merged into an empty sum");
+        }
+        let mut two = ExactSum::new();
+        two.add(1.0);
+        two.add(-1.0);
+        assert_eq!(two.value().to_bits(), 0.0f64.to_bits());
     }
 
     /// The exact sum of two doubles is their IEEE sum (one correct rounding), whatever

@@ -6,7 +6,7 @@
 //! where the agent has no such term). The gradient of a block is then one vectorisable
 //! loop per slot, with the exponent fixed for the whole loop.
 
-use super::powers::{Exponent, add_scaled_powers};
+use super::powers::{Exponent, add_scaled_powers, set_scaled_powers};
 use super::{Cost, Gradient, SeparableCost};
 use crate::columns::{Columns, ColumnsMut};
 use crate::error::{AimdError, Result};
@@ -352,9 +352,15 @@ impl SeparablePolynomial {
         if !self.ratio_is_polynomial(resource) {
             return false;
         }
-        out.fill(0.0);
-        for s in &self.per_resource[resource].slots {
-            add_scaled_powers(s.ratio_exp, s.power, &s.coef[agents.clone()], x, out);
+        let slots = &self.per_resource[resource].slots;
+        match slots.split_first() {
+            None => out.fill(0.0),
+            Some((first, rest)) => {
+                set_scaled_powers(first.ratio_exp, first.power, &first.coef[agents.clone()], x, out);
+                for s in rest {
+                    add_scaled_powers(s.ratio_exp, s.power, &s.coef[agents.clone()], x, out);
+                }
+            }
         }
         true
     }

@@ -65,13 +65,26 @@ pub(crate) fn powi(x: f64, k: u32) -> f64 {
 /// `out[i] += scale * coef[i] * x[i]^e`, with one loop per exponent class.
 #[inline]
 pub(crate) fn add_scaled_powers(e: Exponent, scale: f64, coef: &[f64], x: &[f64], out: &mut [f64]) {
+    scaled_powers::<true>(e, scale, coef, x, out);
+}
+
+/// `out[i] = scale * coef[i] * x[i]^e`: the first term of a sum, written without first
+/// zeroing `out` (one pass less; `0 + t` is `t` but for the sign of a zero term, which no
+/// use of a ratio can tell apart).
+#[inline]
+pub(crate) fn set_scaled_powers(e: Exponent, scale: f64, coef: &[f64], x: &[f64], out: &mut [f64]) {
+    scaled_powers::<false>(e, scale, coef, x, out);
+}
+
+#[inline(always)]
+fn scaled_powers<const ADD: bool>(e: Exponent, scale: f64, coef: &[f64], x: &[f64], out: &mut [f64]) {
     let n = out.len();
     let (coef, x) = (&coef[..n], &x[..n]);
     macro_rules! lp {
         ($f:expr) => {
             for i in 0..n {
-                let xi = x[i];
-                out[i] += scale * coef[i] * $f(xi);
+                let t = scale * coef[i] * $f(x[i]);
+                out[i] = if ADD { out[i] + t } else { t };
             }
         };
     }
