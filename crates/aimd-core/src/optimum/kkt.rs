@@ -106,23 +106,16 @@ pub fn kkt_report_with(scenario: &Scenario, optimum: &Optimum, relative_threshol
     )
 }
 
-/// The residuals of `(x, prices)` with objective `objective` for `cost` and `capacities`.
-pub(crate) fn measure(
-    cost: &CostModel,
-    caps: &[f64],
-    x_all: &[f64],
-    prices: &[f64],
-    objective: f64,
-    relative_threshold: f64,
-) -> Result<KktReport> {
-    let (n, m) = (cost.n_agents(), caps.len());
-    if x_all.len() != n * m || prices.len() != m {
+/// The optimum's shape (`x_len` demands and `prices_len` prices for `n` agents and `m`
+/// resources) and the activity threshold, checked before anything is measured.
+fn check_inputs(n: usize, m: usize, x_len: usize, prices_len: usize, relative_threshold: f64) -> Result<()> {
+    if x_len != n * m || prices_len != m {
         return Err(AimdError::input(
             "KKT check",
             format!(
                 "the optimum has {} demands and {} prices, the scenario needs n*m = {} and m = {}",
-                x_all.len(),
-                prices.len(),
+                x_len,
+                prices_len,
                 n * m,
                 m
             ),
@@ -135,6 +128,20 @@ pub(crate) fn measure(
             "a finite number >= 0",
         ));
     }
+    Ok(())
+}
+
+/// The residuals of `(x, prices)` with objective `objective` for `cost` and `capacities`.
+pub(crate) fn measure(
+    cost: &CostModel,
+    caps: &[f64],
+    x_all: &[f64],
+    prices: &[f64],
+    objective: f64,
+    relative_threshold: f64,
+) -> Result<KktReport> {
+    let (n, m) = (cost.n_agents(), caps.len());
+    check_inputs(n, m, x_all.len(), prices.len(), relative_threshold)?;
     let grad = metrics::gradient_matrix(cost, x_all, 0..n, 4096)?;
     let mut r = KktReport {
         capacity: 0.0,
