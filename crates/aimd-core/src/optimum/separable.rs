@@ -345,28 +345,17 @@ pub(crate) fn solve_resource(
     x.fill(share);
     let mut ih = vec![0.0; n];
     let (mut rho, mut prev_mu) = (1.0f64, mu);
-    let agent_failure = |e: AgentFailure| {
-        failure(
-            j,
-            format!(
-                "agent {} has no finite demand at price {:e} (last iterate {:e})",
-                e.agent, e.mu, e.x
-            ),
-        )
-    };
     for it in 1..=MAX_OUTER {
+        let done = |price: f64| Ok(ResourceSolution { price, iterations: it });
         let step_tol = (STEP_TOL_FACTOR * rho).clamp(STEP_TOL, STEP_TOL_FACTOR);
         let (d, dd) = piece
             .total_demand(mu, mu - prev_mu, x, &mut ih, share, step_tol)
-            .map_err(agent_failure)?;
+            .map_err(|e| agent_failure(j, &e))?;
         prev_mu = mu;
         let r = d - capacity;
         rho = r.abs() / capacity;
         if r.abs() <= DEMAND_TOL * capacity {
-            return Ok(ResourceSolution {
-                price: mu,
-                iterations: it,
-            });
+            return done(mu);
         }
         if r > 0.0 {
             mu_hi = mu;
@@ -375,21 +364,9 @@ pub(crate) fn solve_resource(
         }
         if mu_hi.is_finite() && mu_hi - mu_lo <= 4.0 * f64::EPSILON * mu_hi {
             // The price is determined to rounding; the residual is summation error.
-            return Ok(ResourceSolution {
-                price: mu,
-                iterations: it,
-            });
+            return done(mu);
         }
-        let above = mu - base;
-        let mut mn = if d > 0.0 && dd > 0.0 && r.abs() > FAR * capacity {
-            // Far from the answer D behaves like a power of (mu - base).
-            let elasticity = above * dd / d;
-            base + above * (capacity / d).powf(1.0 / elasticity)
-        } else if dd > 0.0 {
-            mu - r / dd
-        } else {
-            f64::NAN
-        };
+        let mut mn = next_price(mu, base, d, dd, capacity);
         if !(mn > mu_lo && mn < mu_hi) {
             if !mu_hi.is_finite() {
                 mu_hi = upper(mu_lo)?.0.max(mu);
@@ -400,10 +377,7 @@ pub(crate) fn solve_resource(
             let d = piece.linear_update(mn, mn - mu, x, &ih);
             prev_mu = mn;
             if d.is_some_and(|d| (d - capacity).abs() <= DEMAND_TOL * capacity) {
-                return Ok(ResourceSolution {
-                    price: mn,
-                    iterations: it,
-                });
+                return done(mn);
             }
         }
         mu = mn;
@@ -412,6 +386,33 @@ pub(crate) fn solve_resource(
         j,
         format!("{MAX_OUTER} price iterations, bracket [{mu_lo:e}, {mu_hi:e}]"),
     ))
+}
+
+/// The next price after `mu`, where the total demand is `d` with derivative `dd`: far from
+/// the capacity D behaves like a power of `mu - base`, near it a Newton step; NaN when the
+/// derivative gives no step (the caller bisects).
+fn next_price(mu: f64, base: f64, d: f64, dd: f64, capacity: f64) -> f64 {
+    let r = d - capacity;
+    let above = mu - base;
+    if d > 0.0 && dd > 0.0 && r.abs() > FAR * capacity {
+        let elasticity = above * dd / d;
+        base + above * (capacity / d).powf(1.0 / elasticity)
+    } else if dd > 0.0 {
+        mu - r / dd
+    } else {
+        f64::NAN
+    }
+}
+
+/// The error of resource `j` when an agent has no finite demand at a price.
+fn agent_failure(j: usize, e: &AgentFailure) -> AimdError {
+    failure(
+        j,
+        format!(
+            "agent {} has no finite demand at price {:e} (last iterate {:e})",
+            e.agent, e.mu, e.x
+        ),
+    )
 }
 
 /// The price of resource `j` for a stride sample of `SAMPLE` agents sharing the same
