@@ -14,7 +14,7 @@ if bash scripts/mpi-deps.sh; then
 else
     echo "SKIPPED (no MPI): crates/aimd-mpi/tests/mpirun.rs: paper_scenario_is_bit_identical_on_1_2_3_ranks," \
         "churn_lossy_window_is_bit_identical_on_1_2_3_ranks, a_panicking_rank_aborts_the_job_naming_it," \
-        "bad_input_on_one_rank_ends_the_job_naming_it"
+        "bad_input_on_one_rank_ends_the_job_naming_it, sigterm_writes_partial_results"
 fi
 
 echo "== Python: build the aimd module into a fresh virtual environment and run its tests"

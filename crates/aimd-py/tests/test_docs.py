@@ -52,6 +52,9 @@ SKIPPED = {
     "AIMD_CLI=": "runs the whole Python suite; scripts/test.sh runs it",
     "AIMD_EXPLORE=1": "the exploratory mode of the randomized tests (minutes); cargo test runs their fixed seeds",
     ".venv": "uses a virtual environment made by a skipped command",
+    "sudo apt-get": "installs system packages (MPI); scripts/mpi-deps.sh does it for the tests",
+    "mpirun": "needs MPI; crates/aimd-mpi/tests/mpirun.rs runs aimd-mpi under mpirun against aimd-cli",
+    "srun": "needs a Slurm cluster",
 }
 
 
