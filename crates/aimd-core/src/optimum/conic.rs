@@ -384,20 +384,7 @@ fn run(
             ));
             continue;
         }
-        // An interior point is >= 0 up to the residual; clip the rounding below 0.
-        let mut x = vec![0.0; nx];
-        for (j, s) in prog.share.iter().enumerate() {
-            for (xi, &yi) in x[j * n..(j + 1) * n].iter_mut().zip(&sol.x[j * n..(j + 1) * n]) {
-                *xi = (yi * s).max(0.0);
-            }
-        }
-        let prices = (0..m).map(|j| -sol.z[j] * prog.price_log_scale[j].exp()).collect();
-        let candidate = Candidate {
-            x,
-            prices,
-            iterations: u64::from(sol.iterations),
-            note: None,
-        };
+        let candidate = unscaled(&prog, &sol.x, &sol.z, n, m, u64::from(sol.iterations));
         history.push(line);
         match judge(candidate) {
             Ok(j) => {
@@ -421,10 +408,34 @@ fn run(
             }
         }
     }
-    let Some((mut best, status)) = best else {
+    let Some((best, status)) = best else {
         return Err(last_error.unwrap_or_else(|| solver_error("NoIterate", "clarabel produced no iterate")));
     };
-    let history = history.join("; then ");
+    certified(best, status, &history.join("; then "), options)
+}
+
+/// The clarabel iterate `(x, z)` after `iterations` in the user's units: demands (clipped
+/// at 0: an interior point is >= 0 up to the residual) and prices.
+fn unscaled(prog: &Program, sx: &[f64], sz: &[f64], n: usize, m: usize, iterations: u64) -> Candidate {
+    let mut x = vec![0.0; n * m];
+    for (j, s) in prog.share.iter().enumerate() {
+        for (xi, &yi) in x[j * n..(j + 1) * n].iter_mut().zip(&sx[j * n..(j + 1) * n]) {
+            *xi = (yi * s).max(0.0);
+        }
+    }
+    let prices = (0..m).map(|j| -sz[j] * prog.price_log_scale[j].exp()).collect();
+    Candidate {
+        x,
+        prices,
+        iterations,
+        note: None,
+    }
+}
+
+/// The best iterate if its certificate is within the inaccurate tolerance (with a note of
+/// the attempts when it took more than one or clarabel did not call it solved), else the
+/// solver error naming the residuals and the attempts (`history`).
+fn certified(mut best: Judged, status: SolverStatus, history: &str, options: &SolveOptions) -> Result<Judged> {
     if !best.kkt.holds(options.inaccurate_tolerance) {
         let meaning = match status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => "clarabel's answer fails its KKT certificate",
