@@ -51,7 +51,7 @@ SCENARIO FILE (TOML; unknown keys are errors; full reference in docs/cli.md)
     delay = 1              feedback delay in steps, 0..=1000000, default 1 (the paper's)
     record_every = 30      >= 1, default max(1, steps/1000); the last step is always recorded
     trace = [42]           agents (0-based) whose every step goes to traces.csv, default []
-    optimum = true         true (= \"auto\"), false, \"auto\", \"clarabel\" or \"separable\"; default true
+    optimum = true         true (= \"auto\"), false, \"auto\", \"clarabel\", \"separable\" or \"dual\"; default true
 
   [sweep]                  optional, instead of [[runs]]: many runs of [defaults], in parallel
     grid = { threshold = [1.0, 0.99, 0.98], delay = [1, 2] }   every combination, first key
@@ -212,12 +212,14 @@ impl Format {
 
 #[derive(Copy, Clone, Debug, ValueEnum)]
 enum Method {
-    /// Separable price search when every cost is separable, clarabel otherwise.
+    /// Separable price search for separable costs, dual decomposition (clarabel if it does not certify) for coupled quadratics.
     Auto,
     /// Conic program solved by clarabel.
     Clarabel,
     /// Exact separable price search.
     Separable,
+    /// Dual decomposition over agents (coupled quadratic costs).
+    Dual,
 }
 
 impl From<Method> for OptimumMethod {
@@ -226,6 +228,7 @@ impl From<Method> for OptimumMethod {
             Method::Auto => OptimumMethod::Auto,
             Method::Clarabel => OptimumMethod::Clarabel,
             Method::Separable => OptimumMethod::Separable,
+            Method::Dual => OptimumMethod::Dual,
         }
     }
 }

@@ -482,14 +482,9 @@ impl Summary {
     }
 }
 
-/// `auto`, `clarabel` or `separable`.
+/// `auto`, `clarabel`, `separable` or `dual`.
 pub fn method_name(m: OptimumMethod) -> String {
-    match m {
-        OptimumMethod::Auto => "auto",
-        OptimumMethod::Clarabel => "clarabel",
-        OptimumMethod::Separable => "separable",
-    }
-    .to_string()
+    m.name().to_string()
 }
 
 #[cfg(test)]

@@ -65,6 +65,12 @@ fn missing_scenario_file_and_bad_arguments() {
     fails(&["run", &paper, "--steps", "0"], 2);
     fails(&["run", &paper, "--threads", "0"], 2);
     fails(&["optimum", &paper, "--method", "magic"], 2);
+    // The dual decomposition is for coupled quadratics; the paper's costs are separable.
+    let e = fails(&["optimum", &paper, "--method", "dual"], 2);
+    assert!(
+        e.contains("optimum method = dual is out of range") && e.contains("separable costs"),
+        "{e}"
+    );
     fails(&["frobnicate"], 2);
 }
 

@@ -56,27 +56,44 @@ impl std::fmt::Display for Algorithm {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum OptimumMethod {
-    /// The exact separable price search when every cost is separable, clarabel otherwise.
+    /// The exact separable price search when every cost is separable; for coupled
+    /// quadratic costs the dual decomposition, falling back to clarabel if its answer does
+    /// not certify.
     #[default]
     Auto,
     /// The conic solve with clarabel.
     Clarabel,
     /// The exact separable price search (errors for non-separable costs).
     Separable,
+    /// The dual decomposition over agents for coupled quadratic costs: a Newton search on
+    /// the prices, every agent's own `m`-variable problem solved exactly (errors for other
+    /// costs).
+    Dual,
 }
 
 impl OptimumMethod {
-    /// Parses `auto`, `clarabel` or `separable`.
+    /// Parses `auto`, `clarabel`, `separable` or `dual`.
     pub fn parse(s: &str) -> Result<Self> {
         match s.to_ascii_lowercase().as_str() {
             "auto" => Ok(Self::Auto),
             "clarabel" => Ok(Self::Clarabel),
             "separable" => Ok(Self::Separable),
+            "dual" => Ok(Self::Dual),
             _ => Err(AimdError::parameter(
                 "method",
                 format!("{s:?}"),
-                "one of \"auto\", \"clarabel\", \"separable\"",
+                "one of \"auto\", \"clarabel\", \"separable\", \"dual\"",
             )),
+        }
+    }
+
+    /// `auto`, `clarabel`, `separable` or `dual`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Auto => "auto",
+            Self::Clarabel => "clarabel",
+            Self::Separable => "separable",
+            Self::Dual => "dual",
         }
     }
 }

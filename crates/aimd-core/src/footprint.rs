@@ -145,6 +145,8 @@ fn kept_parts(scenario: &Scenario, config: &RunConfig) -> Vec<Part> {
     if let Some(method) = config.optimum {
         let per_agent = match (method, scenario.agents().cost()) {
             (OptimumMethod::Auto | OptimumMethod::Separable, CostModel::Separable(_)) => m * 8 * 4,
+            // The dual method: the answer, its warm start and trial, agent-major.
+            (OptimumMethod::Dual, CostModel::Quadratic(_)) => m * 8 * 4,
             // The conic program: a block of m x m per agent, factorised.
             _ => (m * m + m) * 8 * 20,
         };

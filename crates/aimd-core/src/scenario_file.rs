@@ -242,7 +242,7 @@ steps = 5000          # K >= 1
 record_every = 10     # metrics every this many steps (default: max(1, steps / 1000))
 delay = 1             # feedback delay in steps; 1 is the paper's timing
 trace = [42]          # agents whose every step is written to traces.csv
-optimum = true        # true (= "auto"), false, "auto", "clarabel" or "separable"
+optimum = true        # true (= "auto"), false, "auto", "clarabel", "separable" or "dual"
 # control = { policy = "integral", gain = 0.01 }  # thresholds that hold capacity (default: fixed)
 # population = { leave = [{ step = 2500, agents = [0, 4, 8] }], join = [{ step = 4000, agents = [59] }] }
 #                       # agents that come and go (an agent whose first change is a join starts absent),
@@ -477,7 +477,7 @@ impl<'de> Deserialize<'de> for OptimumSetting {
         impl serde::de::Visitor<'_> for V {
             type Value = OptimumSetting;
             fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-                f.write_str("true, false, \"auto\", \"clarabel\" or \"separable\"")
+                f.write_str("true, false, \"auto\", \"clarabel\", \"separable\" or \"dual\"")
             }
             fn visit_bool<E: serde::de::Error>(self, v: bool) -> std::result::Result<Self::Value, E> {
                 Ok(OptimumSetting(v.then_some(OptimumMethod::Auto)))

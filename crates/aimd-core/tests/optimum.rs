@@ -5,8 +5,8 @@ mod common;
 
 use aimd_core::optimum::{self, KktReport, Optimum, SolveOptions, kkt_report};
 use aimd_core::{
-    Agents, AimdError, Algorithm, Columns, ColumnsMut, Cost, CoupledQuadratic, CustomCost, Gradient, OptimumMethod,
-    Resource, RunConfig, Scenario, SeparablePolynomial, SolvedBy, Term, simulate,
+    Agents, AimdError, Algorithm, Columns, ColumnsMut, Cost, CostModel, CoupledQuadratic, CustomCost, Gradient,
+    OptimumMethod, Resource, RunConfig, Scenario, SeparablePolynomial, SolvedBy, Term, simulate,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -275,17 +275,22 @@ fn coupled_quadratics_satisfy_kkt() {
         let shape = (seed % 8) as usize;
         let (n, m) = (10 + 11 * shape, 1 + shape % 4);
         let s = random_quadratic(n, m, seed);
-        let o = optimum::solve(&s, OptimumMethod::Auto).unwrap();
-        assert_eq!(o.method, SolvedBy::Clarabel);
-        assert!(o.iterations > 0 && o.seconds >= 0.0);
-        let k = assert_kkt(&format!("quadratic seed {seed} (n = {n}, m = {m})"), &s, &o, 1e-6);
-        assert!(k.active.iter().all(|&a| a > 0));
-        // The objective is the social cost at x*.
-        let f = s.agents().cost();
-        let mut c = vec![0.0; n];
-        f.cost_block(0..n, Columns::new(&o.x, n), &mut c).unwrap();
-        let direct: f64 = c.iter().sum();
-        assert!((direct - o.objective).abs() <= 1e-12 * direct.abs());
+        for (method, by) in [
+            (OptimumMethod::Auto, SolvedBy::Dual),
+            (OptimumMethod::Clarabel, SolvedBy::Clarabel),
+        ] {
+            let o = optimum::solve(&s, method).unwrap();
+            assert_eq!(o.method, by);
+            assert!(o.iterations > 0 && o.seconds >= 0.0);
+            let k = assert_kkt(&format!("quadratic seed {seed} (n = {n}, m = {m})"), &s, &o, 1e-6);
+            assert!(k.active.iter().all(|&a| a > 0));
+            // The objective is the social cost at x*.
+            let f = s.agents().cost();
+            let mut c = vec![0.0; n];
+            f.cost_block(0..n, Columns::new(&o.x, n), &mut c).unwrap();
+            let direct: f64 = c.iter().sum();
+            assert!((direct - o.objective).abs() <= 1e-12 * direct.abs());
+        }
     }
 }
 
@@ -902,6 +907,134 @@ fn a_run_refuses_an_optimum_of_another_scenario() {
     assert!(r.optimum.is_some());
     let conic = optimum::solve(&s1, OptimumMethod::Clarabel).unwrap();
     assert_eq!(conic.fingerprint, own.fingerprint);
+}
+
+/// Coupled quadratic costs in units `a` times larger (`x' = a x`): `Q / a` and `q` on
+/// capacities `a C`, whose optimum is `a x*` at the same prices.
+fn quadratic_in_units(s: &Scenario, a: f64) -> Scenario {
+    let CostModel::Quadratic(f) = s.agents().cost() else {
+        panic!("coupled quadratic costs expected")
+    };
+    let (n, m) = (f.n_agents(), f.n_resources());
+    let q: Vec<f64> = (0..n).flat_map(|i| f.q_matrix(i).iter().map(|v| v / a)).collect();
+    let lin: Vec<f64> = (0..n).flat_map(|i| (0..m).map(move |j| f.q_linear(i, j))).collect();
+    let res = s
+        .resources()
+        .iter()
+        .enumerate()
+        .map(|(j, r)| resource(j, r.capacity * a))
+        .collect();
+    Scenario::new(res, Agents::quadratic(CoupledQuadratic::new(n, m, q, lin).unwrap())).unwrap()
+}
+
+#[test]
+fn the_dual_method_agrees_with_clarabel_on_coupled_quadratics() {
+    for seed in common::seeds("optimum_dual", 8) {
+        let shape = (seed % 8) as usize;
+        let (n, m) = (12 + 23 * shape, 1 + shape);
+        let s = random_quadratic(n, m, seed);
+        let what = format!("quadratic seed {seed} (n = {n}, m = {m})");
+        let dual = optimum::solve(&s, OptimumMethod::Dual).unwrap();
+        assert_eq!((dual.method, dual.warning.as_deref()), (SolvedBy::Dual, None), "{what}");
+        // Exact up to rounding, and the answer carries the certificate kkt_report gives.
+        assert_eq!(dual.kkt, kkt_report(&s, &dual).unwrap(), "{what}");
+        assert!(dual.success() && dual.kkt.holds(1e-10), "{what}: {:?}", dual.kkt);
+        let conic = optimum::solve(&s, OptimumMethod::Clarabel).unwrap();
+        assert!(conic.success(), "{what}: {:?}", conic.kkt);
+        assert_agree(&what, &dual, &conic);
+        // The default for coupled quadratics is the dual method, with the same answer.
+        let auto = optimum::solve(&s, OptimumMethod::Auto).unwrap();
+        assert_eq!(
+            (auto.method, &auto.x, &auto.prices),
+            (SolvedBy::Dual, &dual.x, &dual.prices)
+        );
+    }
+}
+
+#[test]
+fn the_dual_method_on_diagonal_quadratics_matches_the_price_search_at_every_scale() {
+    for (k, capacity) in UNITS.into_iter().enumerate() {
+        let (quad, sep) = diagonal_pair(50, 2, capacity, 140 + k as u64);
+        let fast = optimum::solve(&sep, OptimumMethod::Separable).unwrap();
+        let dual = optimum::solve(&quad, OptimumMethod::Dual).unwrap();
+        let what = format!("diagonal quadratic at capacity {capacity:e}");
+        assert!(dual.success() && dual.kkt.holds(1e-10), "{what}: {:?}", dual.kkt);
+        // Both are exact: they agree to rounding, far below assert_agree's 1e-6.
+        assert!(
+            rel_inf(&dual.x, &fast.x) <= 1e-12,
+            "{what}: {:?} vs {:?}",
+            dual.x,
+            fast.x
+        );
+        assert!(rel_inf(&dual.prices, &fast.prices) <= 1e-12, "{what}");
+        assert!((dual.objective / fast.objective - 1.0).abs() <= 1e-12, "{what}");
+    }
+}
+
+#[test]
+fn the_dual_method_is_unit_free_on_coupled_quadratics() {
+    let base = random_quadratic(60, 3, 7);
+    let one = optimum::solve(&base, OptimumMethod::Dual).unwrap();
+    for a in UNITS {
+        let s = quadratic_in_units(&base, a);
+        let what = format!("units x{a:e}");
+        let o = optimum::solve(&s, OptimumMethod::Dual).unwrap();
+        assert!(o.success() && o.kkt.holds(1e-10), "{what}: {:?}", o.kkt);
+        assert!(rel_inf(&back(&o, a).x, &one.x) <= 1e-10, "{what}");
+        assert!(
+            rel_inf(&o.prices, &one.prices) <= 1e-10,
+            "{what}: {:?} vs {:?}",
+            o.prices,
+            one.prices
+        );
+    }
+}
+
+#[test]
+fn the_dual_method_is_independent_of_the_thread_count() {
+    // More agents than one parallel chunk, so the partial sums are combined.
+    let s = random_quadratic(5000, 3, 11);
+    let run = |threads| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| optimum::solve(&s, OptimumMethod::Dual).unwrap())
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a.x, b.x);
+    assert_eq!(a.prices, b.prices);
+    assert_eq!(a.objective, b.objective);
+    assert_kkt("5000 coupled quadratics", &s, &a, 1e-10);
+}
+
+#[test]
+fn the_dual_method_prices_agents_out_and_refuses_other_costs() {
+    // Two agents, two resources. Agent 1's linear cost 10 on resource 1 is above the
+    // price, so it gets nothing there: x_0 = Q_0^-1 (mu - q_0), and agent 1's resource-1
+    // entry is 0 with gradient Q_1[1][0] x_10 + 10 >= mu_1.
+    let f = CoupledQuadratic::new(
+        2,
+        2,
+        vec![2.0, 1.0, 1.0, 2.0, 1.0, 0.0, 0.0, 1.0],
+        vec![0.0, 0.0, 0.0, 10.0],
+    )
+    .unwrap();
+    let s = Scenario::new(vec![resource(0, 3.0), resource(1, 1.0)], Agents::quadratic(f)).unwrap();
+    let o = optimum::solve(&s, OptimumMethod::Dual).unwrap();
+    // By hand: agent 1 takes x_10 = mu_0 (Q_1 = I, q = 0 there), agent 0 takes all of
+    // resource 1: x_01 = 1; agent 0's stationarity 2 x_00 + x_01 = mu_0, x_00 + 2 x_01 = mu_1
+    // and x_00 + x_10 = 3: 2 x_00 + 1 = 3 - x_00, x_00 = 2/3, mu_0 = 7/3, mu_1 = 8/3.
+    let want_x = [2.0 / 3.0, 7.0 / 3.0, 1.0, 0.0];
+    assert!(rel_inf(&o.x, &want_x) <= 1e-15, "{:?}", o.x);
+    assert!(rel_inf(&o.prices, &[7.0 / 3.0, 8.0 / 3.0]) <= 1e-15, "{:?}", o.prices);
+    assert_eq!(o.x[3], 0.0);
+    assert_eq!(o.kkt.active, vec![2, 1]);
+    assert!(o.success() && o.kkt.holds(1e-14), "{:?}", o.kkt);
+    let e = optimum::solve(&Scenario::paper(1).unwrap(), OptimumMethod::Dual).unwrap_err();
+    assert!(matches!(e, AimdError::InvalidParameter { .. }), "{e}");
+    assert!(e.to_string().contains("separable costs"), "{e}");
+    assert_eq!(OptimumMethod::parse("dual").unwrap(), OptimumMethod::Dual);
 }
 
 #[test]

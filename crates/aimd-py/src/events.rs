@@ -100,7 +100,7 @@ impl PyEventPrediction {
 ///     algorithm: ``"deterministic"`` (default), ``"stochastic"`` or ``"classic"``.
 ///     steps: the run's number of steps (default 10000).
 ///     delay, population, control, channel, averaging: as for ``aimd.simulate``.
-///     optimum: ``None`` or ``True`` (``"auto"``), ``"auto"``, ``"clarabel"``, ``"separable"``,
+///     optimum: ``None`` or ``True`` (``"auto"``), ``"auto"``, ``"clarabel"``, ``"separable"``, ``"dual"``,
 ///         or an ``aimd.Optimum`` computed earlier for this scenario (its prices are used).
 ///     run: the name of one of ``scenario.runs`` (or an ``aimd.Run``) to start from.
 ///
@@ -163,7 +163,7 @@ pub fn predict_events(
             return Err(scenario_err(
                 py,
                 "optimum = False cannot be used here: the event-rate law needs the prices of the optimum \
-                 (expected None, True, \"auto\", \"clarabel\", \"separable\" or an aimd.Optimum)",
+                 (expected None, True, \"auto\", \"clarabel\", \"separable\", \"dual\" or an aimd.Optimum)",
             ));
         }
     };

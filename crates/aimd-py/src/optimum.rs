@@ -44,7 +44,7 @@ impl PyOptimum {
     fn objective(&self) -> f64 {
         self.inner.objective
     }
-    /// ``"clarabel"`` or ``"separable"``: the method that ran.
+    /// ``"clarabel"``, ``"separable"`` or ``"dual"``: the method that ran.
     #[getter]
     fn method(&self) -> &'static str {
         self.inner.method.name()
@@ -119,14 +119,14 @@ impl PyOptimum {
     }
 }
 
-/// Parses `"auto" | "clarabel" | "separable"`, the value of the argument `name`.
+/// Parses `"auto" | "clarabel" | "separable" | "dual"`, the value of the argument `name`.
 pub fn parse_method(py: Python<'_>, method: &str, name: &str) -> PyResult<OptimumMethod> {
     OptimumMethod::parse(method).map_err(|_| {
         crate::errors::param_err(
             py,
             name,
             format!("{:?}", args::cut(method)),
-            "\"auto\", \"clarabel\" or \"separable\"",
+            "\"auto\", \"clarabel\", \"separable\" or \"dual\"",
         )
     })
 }
@@ -167,7 +167,7 @@ impl OptimumArg {
 }
 
 /// What `optimum=` accepts, in messages.
-pub const OPTIMUM_EXPECTED: &str = "True, False, \"auto\", \"clarabel\", \"separable\" or an aimd.Optimum";
+pub const OPTIMUM_EXPECTED: &str = "True, False, \"auto\", \"clarabel\", \"separable\", \"dual\" or an aimd.Optimum";
 
 /// Reads an `optimum=` argument for a scenario of `n` agents and `m` resources: an
 /// `aimd.Optimum` of another shape is refused with `ScenarioError`, any other type with
@@ -208,7 +208,9 @@ pub fn optimum_arg(py: Python<'_>, v: Option<&Bound<'_, PyAny>>, n: usize, m: us
 /// Args:
 ///     scenario: the scenario.
 ///     method: ``"auto"`` (the exact separable price search when every cost is separable,
-///         clarabel otherwise), ``"clarabel"`` (the conic program) or ``"separable"``.
+///         the dual decomposition for coupled quadratics, clarabel where that does not
+///         certify), ``"clarabel"`` (the conic program), ``"separable"`` or ``"dual"`` (the
+///         dual decomposition over agents, coupled quadratic costs only).
 ///     tolerance: clarabel's gap and feasibility tolerance in ``[1e-14, 1e-3]`` (default 1e-12).
 ///     max_iter: clarabel's iteration limit ``>= 1`` (default 500).
 ///     verbose: print clarabel's iteration log.
@@ -246,7 +248,7 @@ pub fn optimum(
     let defaults = SolveOptions::default();
     let method = match method {
         Some(m) if !m.is_none() => {
-            let text = args::string(py, m, "method", "\"auto\", \"clarabel\" or \"separable\"")?;
+            let text = args::string(py, m, "method", "\"auto\", \"clarabel\", \"separable\" or \"dual\"")?;
             parse_method(py, &text, "method")?
         }
         _ => OptimumMethod::Auto,

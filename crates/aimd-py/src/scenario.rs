@@ -581,7 +581,7 @@ impl PyRun {
     fn threads(&self) -> Option<usize> {
         self.config.threads
     }
-    /// The optimum method (``"auto"``, ``"clarabel"``, ``"separable"``) or ``None`` (off).
+    /// The optimum method (``"auto"``, ``"clarabel"``, ``"separable"``, ``"dual"``) or ``None`` (off).
     #[getter]
     fn optimum(&self) -> Option<&'static str> {
         self.config.optimum.map(method_name)
@@ -605,11 +605,7 @@ impl PyRun {
 
 /// The name of an optimum method.
 pub fn method_name(m: OptimumMethod) -> &'static str {
-    match m {
-        OptimumMethod::Auto => "auto",
-        OptimumMethod::Clarabel => "clarabel",
-        OptimumMethod::Separable => "separable",
-    }
+    m.name()
 }
 
 /// Resources plus the agents sharing them.

@@ -480,7 +480,7 @@ pub fn convert(
 ///     threads: worker threads (default ``None``: all cores).
 ///     optimum: ``True`` (``"auto"``; the default, except for custom costs, which have no
 ///         reference optimum and default to ``False``), ``False``, ``"auto"``, ``"clarabel"``,
-///         ``"separable"``, or an ``aimd.Optimum`` computed earlier for this scenario.
+///         ``"separable"``, ``"dual"``, or an ``aimd.Optimum`` computed earlier for this scenario.
 ///     run: the name of one of ``scenario.runs`` (or an ``aimd.Run``) to start from.
 ///     population: agents that come and go, as ``(step, agent, "join" | "leave")`` tuples;
 ///         an agent whose first change is a join is absent from step 0 until it joins. A

@@ -26,18 +26,25 @@ def test_methods_agree_and_satisfy_kkt(paper):
     assert "Optimum(method='separable'" in repr(sep)
 
 
-def test_quadratic_uses_clarabel():
+def test_quadratic_uses_the_dual_method_and_clarabel_on_request():
     # f_0 = x^2, f_1 = x^2 / 2 + x, capacity 3: x* = (4/3, 5/3), mu = 8/3.
     s = aimd.Scenario(
         [aimd.Resource("R", 3.0, 0.01, 0.5, 0.1)],
         aimd.Agents.quadratic(np.array([[[2.0]], [[1.0]]]), np.array([[0.0], [1.0]])),
     )
     o = aimd.optimum(s)
-    assert o.method == "clarabel"
-    np.testing.assert_allclose(o.x[:, 0], [4 / 3, 5 / 3], atol=1e-7)
-    np.testing.assert_allclose(o.prices, [8 / 3], atol=1e-7)
+    assert (o.method, o.status, o.warning) == ("dual", "optimal", None)
+    np.testing.assert_allclose(o.x[:, 0], [4 / 3, 5 / 3], rtol=1e-15)
+    np.testing.assert_allclose(o.prices, [8 / 3], rtol=1e-15)
+    assert aimd.optimum(s, "dual").x.tolist() == o.x.tolist()
+    c = aimd.optimum(s, "clarabel")
+    assert c.method == "clarabel"
+    np.testing.assert_allclose(c.x[:, 0], [4 / 3, 5 / 3], atol=1e-7)
+    np.testing.assert_allclose(c.prices, [8 / 3], atol=1e-7)
     with pytest.raises(aimd.ScenarioError, match="separable"):
         aimd.optimum(s, "separable")
+    with pytest.raises(aimd.ScenarioError, match='optimum method = dual is out of range'):
+        aimd.optimum(aimd.Scenario.paper(seed=1), "dual")
 
 
 def test_optimum_errors(paper):

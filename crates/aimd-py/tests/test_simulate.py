@@ -132,7 +132,7 @@ def test_run_from_file(repo):
         ({"trace": "abc"}, "trace = 'abc' (str) has the wrong type: expected a 1-d array of indices"),
         ({"trace": [0.5]}, "trace has dtype float64: expected an array of integers"),
         ({"threads": 0}, "threads = 0 is out of range: expected an integer in [1, 2^64 - 1]"),
-        ({"optimum": "best"}, 'optimum = "best" is out of range: expected "auto", "clarabel" or "separable"'),
+        ({"optimum": "best"}, 'optimum = "best" is out of range: expected "auto", "clarabel", "separable" or "dual"'),
         ({"optimum": 3.0}, "optimum = 3.0 (float) has the wrong type: expected True, False"),
     ],
 )

@@ -1,7 +1,7 @@
 //! The reference optimum (docs/model.md section 6): minimise `sum_i f_i(x_i)` subject to
 //! `sum_i x_ij = C_j`, `x >= 0`.
 //!
-//! Two methods, which must agree:
+//! Three methods, which must agree:
 //! - **clarabel**: the problem as a conic program (linear terms into the linear objective,
 //!   quadratic terms and the coupled family's `Q_i` into the quadratic objective, every other
 //!   power `x^p` as an epigraph variable in a 3-d power cone of exponent `1/p`), solved by an
@@ -9,9 +9,14 @@
 //! - **separable**: for separable costs, the exact price search: per resource, the price
 //!   `mu_j` at which the agents' demands `x_ij(mu_j)` (the root of `f_ij'(x) = mu_j`, or `0`
 //!   where `f_ij'(0) >= mu_j`) add up to `C_j`. It runs in parallel over agents and handles
-//!   millions of agents in a fraction of a second.
+//!   millions of agents in a fraction of a second;
+//! - **dual**: for coupled quadratic costs, the dual decomposition: the capacity rows are
+//!   the only coupling between agents, so for given prices every agent solves its own
+//!   `m`-variable problem exactly (an active-set method), and a safeguarded Newton search
+//!   on the concave dual finds the prices, with `O(n)` work per iteration.
 //!
-//! [`solve`] picks the separable method for separable costs and clarabel otherwise;
+//! [`solve`] picks the separable method for separable costs and the dual method (clarabel
+//! if its answer does not certify) for coupled quadratics;
 //! [`kkt_report`] checks any answer against the optimality conditions.
 //!
 //! ```
@@ -28,6 +33,7 @@
 //! ```
 
 mod conic;
+mod dual;
 mod fingerprint;
 mod kkt;
 mod separable;
@@ -51,14 +57,17 @@ pub enum SolvedBy {
     Clarabel,
     /// The exact separable price search.
     Separable,
+    /// The dual decomposition over agents (coupled quadratic costs).
+    Dual,
 }
 
 impl SolvedBy {
-    /// `clarabel` or `separable`.
+    /// `clarabel`, `separable` or `dual`.
     pub fn name(self) -> &'static str {
         match self {
             Self::Clarabel => "clarabel",
             Self::Separable => "separable",
+            Self::Dual => "dual",
         }
     }
 }
@@ -174,7 +183,8 @@ pub struct Optimum {
     /// of another scenario.
     pub fingerprint: u64,
     /// Iterations of the solver: clarabel's interior-point iterations (of the attempt
-    /// returned), or the price search's price iterations summed over resources.
+    /// returned), the price search's price iterations summed over resources, or the dual
+    /// method's passes over the agents (Newton steps and line-search trials).
     pub iterations: u64,
     /// Wall time of the solve (certificate included).
     pub seconds: f64,
@@ -241,12 +251,15 @@ fn judge(cost: &CostModel, caps: &[f64], by: SolvedBy, c: Candidate) -> Result<J
 
 /// Computes the reference optimum of `scenario` with `method`.
 ///
-/// `Auto` uses the separable price search for separable costs and clarabel otherwise.
+/// `Auto` uses the separable price search for separable costs and the dual decomposition
+/// for coupled quadratics, where an answer of the dual method that is not certified
+/// `optimal` is replaced by clarabel's (the warning says so).
 /// Every answer carries its KKT certificate ([`Optimum::kkt`]) and the status it earns
 /// ([`Optimum::status`]); an answer whose residuals exceed
 /// [`SolveOptions::inaccurate_tolerance`] is an error, never an `Optimum`.
 ///
-/// Errors: `Separable` forced on costs that are not separable, any method on custom costs
+/// Errors: `Separable` forced on costs that are not separable, `Dual` on costs that are not
+/// coupled quadratics, any method on custom costs
 /// (they have no conic form and no separable structure the engine can see), a clarabel
 /// failure that no retry repairs, and any answer that fails its certificate.
 ///
@@ -262,6 +275,10 @@ fn judge(cost: &CostModel, caps: &[f64], by: SolvedBy, c: Candidate) -> Result<J
 /// assert!(opt.success() && opt.kkt.holds(1e-6));
 /// // 2 x_0 = x_1 + 1 = mu with x_0 + x_1 = 3: x = (4/3, 5/3), mu = 8/3.
 /// assert!((opt.x[0] - 4.0 / 3.0).abs() < 1e-7 && (opt.prices[0] - 8.0 / 3.0).abs() < 1e-7);
+/// // The default for coupled quadratics is the dual decomposition, exact to rounding.
+/// let dual = optimum::solve(&s, OptimumMethod::Auto)?;
+/// assert_eq!((dual.method, dual.status), (SolvedBy::Dual, OptimumStatus::Optimal));
+/// assert!((dual.x[0] - 4.0 / 3.0).abs() < 1e-14 && (dual.prices[0] - 8.0 / 3.0).abs() < 1e-14);
 /// assert!(optimum::solve(&s, OptimumMethod::Separable).is_err());
 /// # Ok::<(), aimd_core::AimdError>(())
 /// ```
@@ -276,6 +293,7 @@ pub fn solve_with(scenario: &Scenario, method: OptimumMethod, options: &SolveOpt
     let cost = scenario.agents().cost();
     let caps = scenario.capacities();
     let mut by_clarabel = |c: Candidate| judge(cost, &caps, SolvedBy::Clarabel, c);
+    let print = fingerprint(cost, &caps);
     let (judged, by) = match (method, cost) {
         (_, CostModel::Custom(_)) => {
             return Err(AimdError::input(
@@ -300,13 +318,49 @@ pub fn solve_with(scenario: &Scenario, method: OptimumMethod, options: &SolveOpt
                 "optimum method",
                 "separable",
                 format!(
-                    "\"auto\" or \"clarabel\" for {} costs (the separable price search needs costs \
-                     that are a sum of one-variable pieces)",
+                    "\"auto\", \"clarabel\" or \"dual\" for {} costs (the separable price search \
+                     needs costs that are a sum of one-variable pieces)",
                     other.kind()
                 ),
             ));
         }
-        (OptimumMethod::Auto | OptimumMethod::Clarabel, CostModel::Quadratic(c)) => (
+        (OptimumMethod::Dual, CostModel::Quadratic(c)) => (
+            judge(cost, &caps, SolvedBy::Dual, dual::solve_quadratic(c, &caps)?)?,
+            SolvedBy::Dual,
+        ),
+        (OptimumMethod::Dual, other) => {
+            return Err(AimdError::parameter(
+                "optimum method",
+                "dual",
+                format!(
+                    "\"auto\", \"clarabel\" or \"separable\" for {} costs (the dual decomposition \
+                     is implemented for coupled quadratic costs; separable costs have the exact \
+                     separable price search)",
+                    other.kind()
+                ),
+            ));
+        }
+        (OptimumMethod::Auto, CostModel::Quadratic(c)) => {
+            // The dual method when it certifies, clarabel otherwise (saying why).
+            let why = match dual::solve_quadratic(c, &caps) {
+                Ok(candidate) => match judge(cost, &caps, SolvedBy::Dual, candidate) {
+                    Ok(j) if j.kkt.holds(options.kkt_tolerance) => {
+                        return finish(j, SolvedBy::Dual, options, print, start);
+                    }
+                    Ok(j) => format!("its residuals are {}", j.kkt.summary()),
+                    Err(e) => e.to_string(),
+                },
+                Err(e) => e.to_string(),
+            };
+            let mut j = conic::solve_quadratic(c, &caps, options, &mut by_clarabel)?;
+            let note = format!("the dual method's answer was not certified ({why}), so clarabel solved it");
+            j.candidate.note = Some(match j.candidate.note.take() {
+                Some(n) => format!("{note}; {n}"),
+                None => note,
+            });
+            (j, SolvedBy::Clarabel)
+        }
+        (OptimumMethod::Clarabel, CostModel::Quadratic(c)) => (
             conic::solve_quadratic(c, &caps, options, &mut by_clarabel)?,
             SolvedBy::Clarabel,
         ),
@@ -315,7 +369,7 @@ pub fn solve_with(scenario: &Scenario, method: OptimumMethod, options: &SolveOpt
             SolvedBy::Clarabel,
         ),
     };
-    finish(judged, by, options, fingerprint(cost, &caps), start)
+    finish(judged, by, options, print, start)
 }
 
 /// Turns a judged answer into an `Optimum` with the status its certificate earns, or the

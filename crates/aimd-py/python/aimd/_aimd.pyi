@@ -16,7 +16,7 @@ _IntArray = npt.NDArray[np.int64]
 _ArrayLike = npt.ArrayLike
 _PathLike = Union[str, "os.PathLike[str]"]
 _AlgorithmName = Literal["deterministic", "stochastic", "classic", "d-aimd", "s-aimd", "daimd", "saimd", "aimd"]
-_MethodName = Literal["auto", "clarabel", "separable"]
+_MethodName = Literal["auto", "clarabel", "separable", "dual"]
 _GradientFn = Callable[[_FloatArray, slice], _ArrayLike]
 _CostFn = Callable[[_FloatArray, slice], _ArrayLike]
 _Control = Union[None, Literal["fixed"], Dict[str, Union[str, float]]]
@@ -176,7 +176,7 @@ class Optimum:
     @property
     def objective(self) -> float: ...
     @property
-    def method(self) -> Literal["clarabel", "separable"]: ...
+    def method(self) -> Literal["clarabel", "separable", "dual"]: ...
     @property
     def iterations(self) -> int: ...
     @property

@@ -1,0 +1,479 @@
+//! The dual decomposition ("price") method for costs that couple an agent's resources
+//! (docs/model.md section 6).
+//!
+//! The capacity rows `sum_i x_ij = C_j` are the only coupling between agents, so their
+//! Lagrangian dual separates over agents: for prices `mu` every agent solves its own
+//! `m`-variable problem `x_i(mu) = argmin_{x >= 0} f_i(x) - mu^T x`, and the dual function
+//! `D(mu) = sum_i (f_i(x_i(mu)) - mu^T x_i(mu)) + mu^T C` is concave with gradient
+//! `C - sum_i x_i(mu)`. The prices are found by Newton's method on `D`: where every agent's
+//! set of positive entries `P_i` stays put, `x_i` is affine in `mu` with Jacobian
+//! `E_P Q_PP^{-1} E_P^T`, so the Newton system is `(sum_i E_P Q_PP^{-1} E_P^T) dmu = C -
+//! sum_i x_i(mu)`; for quadratics one Newton step is exact once the sets are right. A
+//! backtracking line search on `D` (Armijo) makes it converge from any start; the start is
+//! the price of the costs' diagonal, which ignores the coupling.
+//!
+//! Each agent's problem `min 0.5 x^T Q x + (q - mu)^T x`, `x >= 0` is solved by the
+//! Lawson-Hanson active-set method (finite, exact up to rounding), warm-started from the
+//! agent's previous answer. Every pass over the agents is `O(n m^3)` and runs on rayon in
+//! fixed chunks whose partial sums are added in chunk order, so the answer does not depend
+//! on the number of threads.
+
+use super::Candidate;
+use crate::cost::CoupledQuadratic;
+use crate::error::{AimdError, Result};
+use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
+
+/// Agents per parallel work item (fixed, so reductions do not depend on the thread count).
+const CHUNK: usize = 1024;
+/// The search stops when `|sum_i x_ij - C_j| <= DEMAND_TOL * C_j` for every `j`.
+const DEMAND_TOL: f64 = 1e-14;
+/// A capacity residual at which a stalled search is at rounding level (no note).
+const ROUNDING_RESIDUAL: f64 = 1e-12;
+/// Newton steps before the search stops and lets the certificate judge.
+const MAX_OUTER: u32 = 100;
+/// Halvings of one Newton step before the search gives up improving.
+const MAX_HALVINGS: u32 = 60;
+/// Armijo's sufficient-increase fraction.
+const ARMIJO: f64 = 1e-4;
+
+fn failure(detail: String) -> AimdError {
+    AimdError::Solver {
+        method: "dual",
+        status: "NoConvergence".into(),
+        detail,
+    }
+}
+
+/// Scratch space of one agent's problem.
+struct Scratch {
+    m: usize,
+    free: Vec<bool>,
+    idx: Vec<usize>,
+    /// Cholesky factor of `Q_PP` (row-major `k x k`, lower triangle).
+    l: Vec<f64>,
+    z: Vec<f64>,
+    y: Vec<f64>,
+}
+
+impl Scratch {
+    fn new(m: usize) -> Self {
+        Self {
+            m,
+            free: vec![false; m],
+            idx: Vec::with_capacity(m),
+            l: vec![0.0; m * m],
+            z: vec![0.0; m],
+            y: vec![0.0; m],
+        }
+    }
+
+    /// Factors `Q_PP` for the current free set into `l`; false if it is not positive
+    /// definite (impossible for the SPD `Q` the family accepts, short of rounding).
+    fn factor(&mut self, q: &[f64]) -> bool {
+        let (m, k) = (self.m, self.idx.len());
+        for a in 0..k {
+            for b in 0..=a {
+                let mut s = q[self.idx[a] * m + self.idx[b]];
+                for t in 0..b {
+                    s -= self.l[a * m + t] * self.l[b * m + t];
+                }
+                if a == b {
+                    if s.is_nan() || s <= 0.0 {
+                        return false;
+                    }
+                    self.l[a * m + a] = s.sqrt();
+                } else {
+                    self.l[a * m + b] = s / self.l[b * m + b];
+                }
+            }
+        }
+        true
+    }
+
+    /// Solves `Q_PP v = rhs` (first `k` entries of `rhs`) in place with the factor.
+    fn solve_in_place(&self, rhs: &mut [f64]) {
+        let (m, k) = (self.m, self.idx.len());
+        for a in 0..k {
+            let row = &self.l[a * m..a * m + a];
+            let s = rhs[a] - row.iter().zip(&rhs[..a]).map(|(l, r)| l * r).sum::<f64>();
+            rhs[a] = s / self.l[a * m + a];
+        }
+        for a in (0..k).rev() {
+            let s = rhs[a] - (a + 1..k).map(|t| self.l[t * m + a] * rhs[t]).sum::<f64>();
+            rhs[a] = s / self.l[a * m + a];
+        }
+    }
+
+    fn collect_free(&mut self) {
+        self.idx.clear();
+        for j in 0..self.m {
+            if self.free[j] {
+                self.idx.push(j);
+            }
+        }
+    }
+}
+
+/// One agent's `argmin_{x >= 0} 0.5 x^T Q x + c^T x` by Lawson-Hanson, warm-started from
+/// `x` (feasible on entry, the answer on exit). Leaves the factor of the final `Q_PP` in
+/// `s`. Errors only on a bug or non-finite arithmetic.
+fn agent_qp(q: &[f64], c: &[f64], x: &mut [f64], s: &mut Scratch) -> std::result::Result<(), ()> {
+    let m = s.m;
+    for (free, xj) in s.free.iter_mut().zip(x.iter_mut()) {
+        *free = *xj > 0.0;
+        if !*free {
+            *xj = 0.0;
+        }
+    }
+    let mut budget = 8 * m + 16;
+    let mut just_added: Option<usize> = None;
+    loop {
+        // Optimal on the free set, staying feasible.
+        loop {
+            budget = budget.checked_sub(1).ok_or(())?;
+            s.collect_free();
+            let k = s.idx.len();
+            if k == 0 {
+                break;
+            }
+            if !s.factor(q) {
+                return Err(());
+            }
+            for a in 0..k {
+                s.z[a] = -c[s.idx[a]];
+            }
+            let mut z = std::mem::take(&mut s.z);
+            s.solve_in_place(&mut z[..k]);
+            s.z = z;
+            if s.z[..k].iter().all(|&v| v > 0.0) {
+                for a in 0..k {
+                    x[s.idx[a]] = s.z[a];
+                }
+                break;
+            }
+            // The entry just freed came back non-positive: its reduced gradient was
+            // rounding. Bind it again and stop.
+            if let Some(j) = just_added.take()
+                && let Some(a) = s.idx.iter().position(|&v| v == j)
+                && s.z[a] <= 0.0
+                && x[j] == 0.0
+            {
+                s.free[j] = false;
+                s.collect_free();
+                if !s.idx.is_empty() && !s.factor(q) {
+                    return Err(());
+                }
+                return Ok(());
+            }
+            let mut alpha = f64::INFINITY;
+            for a in 0..k {
+                let (xv, zv) = (x[s.idx[a]], s.z[a]);
+                if zv <= 0.0 {
+                    alpha = alpha.min(xv / (xv - zv));
+                }
+            }
+            for a in 0..k {
+                let j = s.idx[a];
+                let (xv, zv) = (x[j], s.z[a]);
+                let nx = xv + alpha * (zv - xv);
+                if zv <= 0.0 && xv / (xv - zv) <= alpha || nx <= 0.0 {
+                    x[j] = 0.0;
+                    s.free[j] = false;
+                } else {
+                    x[j] = nx;
+                }
+            }
+        }
+        // The bound entry whose reduced gradient most wants to grow.
+        let mut best: Option<(usize, f64)> = None;
+        for j in 0..m {
+            if s.free[j] {
+                continue;
+            }
+            let mut g = c[j];
+            let mut scale = c[j].abs();
+            for k in 0..m {
+                let t = q[j * m + k] * x[k];
+                g += t;
+                scale += t.abs();
+            }
+            if !g.is_finite() {
+                return Err(());
+            }
+            if -g > 1e-14 * scale && best.is_none_or(|(_, b)| -g > b) {
+                best = Some((j, -g));
+            }
+        }
+        match best {
+            None => return Ok(()),
+            Some((j, _)) => {
+                s.free[j] = true;
+                just_added = Some(j);
+            }
+        }
+    }
+}
+
+/// What one pass over the agents at prices `mu` gives.
+#[derive(Debug, Clone)]
+struct Pass {
+    /// `sum_i x_ij(mu)`.
+    total: Vec<f64>,
+    /// `sum_i E_P Q_PP^{-1} E_P^T`, row-major `m x m`.
+    jac: Vec<f64>,
+    /// `sum_i f_i(x_i) - mu^T x_i`.
+    inner: f64,
+}
+
+impl Pass {
+    fn zero(m: usize) -> Self {
+        Self {
+            total: vec![0.0; m],
+            jac: vec![0.0; m * m],
+            inner: 0.0,
+        }
+    }
+    fn add(mut self, o: &Self) -> Self {
+        self.total.iter_mut().zip(&o.total).for_each(|(a, b)| *a += b);
+        self.jac.iter_mut().zip(&o.jac).for_each(|(a, b)| *a += b);
+        self.inner += o.inner;
+        self
+    }
+    /// `D(mu)`.
+    fn dual(&self, mu: &[f64], caps: &[f64]) -> f64 {
+        self.inner + mu.iter().zip(caps).map(|(a, b)| a * b).sum::<f64>()
+    }
+    /// `max_j |sum_i x_ij - C_j| / C_j`.
+    fn residual(&self, caps: &[f64]) -> f64 {
+        self.total
+            .iter()
+            .zip(caps)
+            .map(|(t, c)| (t - c).abs() / c)
+            .fold(0.0, f64::max)
+    }
+}
+
+/// Every agent's answer at `mu` into `xr` (agent-major `n x m`, also the warm start).
+fn pass(costs: &CoupledQuadratic, mu: &[f64], xr: &mut [f64]) -> Result<Pass> {
+    let m = costs.n_resources();
+    let parts: Vec<std::result::Result<Pass, usize>> = xr
+        .par_chunks_mut(CHUNK * m)
+        .enumerate()
+        .map(|(b, xs)| {
+            let mut s = Scratch::new(m);
+            let mut c = vec![0.0; m];
+            let mut part = Pass::zero(m);
+            for (r, x) in xs.chunks_mut(m).enumerate() {
+                let i = b * CHUNK + r;
+                let q = costs.q_matrix(i);
+                for j in 0..m {
+                    c[j] = costs.q_linear(i, j) - mu[j];
+                }
+                agent_qp(q, &c, x, &mut s).map_err(|()| i)?;
+                let mut h = 0.0;
+                for j in 0..m {
+                    part.total[j] += x[j];
+                    let qx: f64 = (0..m).map(|k| q[j * m + k] * x[k]).sum();
+                    h += x[j] * (0.5 * qx + c[j]);
+                }
+                part.inner += h;
+                // The inverse of Q_PP, column by column, into the Jacobian.
+                let k = s.idx.len();
+                for a in 0..k {
+                    s.y[..k].fill(0.0);
+                    s.y[a] = 1.0;
+                    let mut y = std::mem::take(&mut s.y);
+                    s.solve_in_place(&mut y[..k]);
+                    for (&row, &v) in s.idx.iter().zip(&y[..k]) {
+                        part.jac[row * m + s.idx[a]] += v;
+                    }
+                    s.y = y;
+                }
+            }
+            Ok(part)
+        })
+        .collect();
+    let mut total = Pass::zero(m);
+    for p in parts {
+        match p {
+            Ok(p) => total = total.add(&p),
+            Err(i) => {
+                return Err(failure(format!(
+                    "agent {i}'s own problem at prices {mu:?} did not solve (its active-set method met \
+                     non-finite values or ran out of its iteration budget)"
+                )));
+            }
+        }
+    }
+    if !(total.inner.is_finite() && total.total.iter().all(|v| v.is_finite())) {
+        return Err(failure(format!("the agents' demands at prices {mu:?} are not finite")));
+    }
+    Ok(total)
+}
+
+/// The price of resource `j` for the diagonal of the costs (the coupling ignored): the
+/// `mu` with `sum_i max(0, (mu - q_ij) / Q_i,jj) = C_j`, by Newton from above (the sum is
+/// convex, increasing and piecewise linear, so the iteration is monotone and finite).
+fn diagonal_price(costs: &CoupledQuadratic, j: usize, capacity: f64) -> f64 {
+    let (n, m) = (costs.n_agents(), costs.n_resources());
+    let diag = |i: usize| costs.q_matrix(i)[j * m + j];
+    let inv: f64 = (0..n).map(|i| 1.0 / diag(i)).sum();
+    let qmax = (0..n).map(|i| costs.q_linear(i, j)).fold(f64::NEG_INFINITY, f64::max);
+    let mut mu = qmax + capacity / inv;
+    for _ in 0..100 {
+        let (mut f, mut df) = (0.0, 0.0);
+        for i in 0..n {
+            let d = mu - costs.q_linear(i, j);
+            if d > 0.0 {
+                f += d / diag(i);
+                df += 1.0 / diag(i);
+            }
+        }
+        if df <= 0.0 || f - capacity <= 1e-15 * capacity {
+            break;
+        }
+        let next = mu - (f - capacity) / df;
+        if next.is_nan() || next >= mu {
+            break;
+        }
+        mu = next;
+    }
+    mu
+}
+
+/// The solution in the engine's layout: `x` column-major `n x m`, the prices, the number
+/// of passes over the agents, and a note when the search stopped before the capacities
+/// were met to `DEMAND_TOL` (the certificate then judges how far off it is).
+pub(crate) fn solve_quadratic(costs: &CoupledQuadratic, caps: &[f64]) -> Result<Candidate> {
+    let (n, m) = (costs.n_agents(), costs.n_resources());
+    // Per resource, the demand response if every agent were active on it alone: the step
+    // used for a resource nobody is active on yet (where the Jacobian is singular).
+    let fill: Vec<f64> = (0..m)
+        .map(|j| (0..n).map(|i| 1.0 / costs.q_matrix(i)[j * m + j]).sum())
+        .collect();
+    let mut mu: Vec<f64> = (0..m).map(|j| diagonal_price(costs, j, caps[j])).collect();
+    let mut xr = vec![0.0; n * m];
+    let mut trial_x = vec![0.0; n * m];
+    let mut cur = pass(costs, &mu, &mut xr)?;
+    let mut passes = 1u64;
+    let mut outer = 0;
+    let mut note = None;
+    while cur.residual(caps) > DEMAND_TOL {
+        outer += 1;
+        if outer > MAX_OUTER {
+            note = Some(format!(
+                "dual: stopped after {MAX_OUTER} Newton steps at capacity residual {:.1e}",
+                cur.residual(caps)
+            ));
+            break;
+        }
+        let r: Vec<f64> = (0..m).map(|j| caps[j] - cur.total[j]).collect();
+        let mut jac = DMatrix::from_row_slice(m, m, &cur.jac);
+        for j in 0..m {
+            if jac[(j, j)] <= 1e-12 * fill[j] {
+                jac[(j, j)] += fill[j];
+            }
+        }
+        let dmu: Vec<f64> = match jac.clone().cholesky() {
+            Some(ch) => ch.solve(&DVector::from_column_slice(&r)).iter().copied().collect(),
+            None => (0..m).map(|j| r[j] / jac[(j, j)].max(fill[j])).collect(),
+        };
+        let slope: f64 = r.iter().zip(&dmu).map(|(a, b)| a * b).sum();
+        let d0 = cur.dual(&mu, caps);
+        let res0 = cur.residual(caps);
+        let mut t = 1.0;
+        let mut accepted = None;
+        for _ in 0..=MAX_HALVINGS {
+            let trial: Vec<f64> = mu.iter().zip(&dmu).map(|(a, b)| a + t * b).collect();
+            trial_x.copy_from_slice(&xr);
+            let p = pass(costs, &trial, &mut trial_x)?;
+            passes += 1;
+            // Armijo on the concave dual, or (where its increase drowns in rounding) a
+            // clear fall of the capacity residual.
+            if p.dual(&trial, caps) >= d0 + ARMIJO * t * slope || p.residual(caps) < 0.5 * res0 {
+                accepted = Some((trial, p));
+                break;
+            }
+            t *= 0.5;
+        }
+        match accepted {
+            Some((trial, p)) => {
+                mu = trial;
+                std::mem::swap(&mut xr, &mut trial_x);
+                cur = p;
+            }
+            // No step improves: the prices are as good as rounding allows; the
+            // certificate judges the answer.
+            None => {
+                note = Some(format!(
+                    "dual: no Newton step improved the dual after {outer} steps, at capacity residual {:.1e}",
+                    cur.residual(caps)
+                ));
+                break;
+            }
+        }
+    }
+    // At rounding level the stop is no news.
+    if cur.residual(caps) <= ROUNDING_RESIDUAL {
+        note = None;
+    }
+    let mut x = vec![0.0; n * m];
+    for i in 0..n {
+        for j in 0..m {
+            x[j * n + i] = xr[i * m + j];
+        }
+    }
+    Ok(Candidate {
+        x,
+        prices: mu,
+        iterations: passes,
+        note,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn one_agent_problem_by_hand() {
+        // Q = [[2, 1], [1, 2]], c = (-1, 1): unconstrained x = Q^-1 (1, -1) = (1, -1), so
+        // x_1 binds; then 2 x_0 = 1, x_0 = 0.5, reduced gradient of x_1: 1 + 0.5 > 0.
+        let q = [2.0, 1.0, 1.0, 2.0];
+        for warm in [[0.0, 0.0], [3.0, 3.0], [0.0, 1.0]] {
+            let mut x = warm;
+            let mut s = Scratch::new(2);
+            agent_qp(&q, &[-1.0, 1.0], &mut x, &mut s).unwrap();
+            // The bound entry is exactly 0; the free one goes through the Cholesky factor
+            // sqrt(2), so it is 0.5 to an ulp.
+            assert!(
+                (x[0] - 0.5).abs() <= f64::EPSILON && x[1] == 0.0,
+                "warm start {warm:?}: {x:?}"
+            );
+        }
+        // Both positive: c = (-3, -3): x = Q^-1 (3, 3) = (1, 1).
+        let mut x = [0.0, 0.0];
+        agent_qp(&q, &[-3.0, -3.0], &mut x, &mut Scratch::new(2)).unwrap();
+        assert!((x[0] - 1.0).abs() < 1e-15 && (x[1] - 1.0).abs() < 1e-15, "{x:?}");
+        // Nothing wanted: c >= 0.
+        let mut x = [1.0, 1.0];
+        agent_qp(&q, &[0.5, 0.0], &mut x, &mut Scratch::new(2)).unwrap();
+        assert_eq!(x, [0.0, 0.0]);
+    }
+
+    #[test]
+    fn jacobian_is_the_inverse_on_the_free_set() {
+        let f = CoupledQuadratic::new(1, 2, vec![2.0, 1.0, 1.0, 2.0], vec![0.0, 0.0]).unwrap();
+        let mut xr = vec![0.0; 2];
+        let p = pass(&f, &[3.0, 3.0], &mut xr).unwrap();
+        // Q^-1 = [[2, -1], [-1, 2]] / 3.
+        let want = [2.0 / 3.0, -1.0 / 3.0, -1.0 / 3.0, 2.0 / 3.0];
+        assert!(
+            p.jac.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-15),
+            "{:?}",
+            p.jac
+        );
+        assert!((p.total[0] - 1.0).abs() < 1e-15);
+    }
+}
