@@ -3,10 +3,11 @@ go), asserted on shorter runs than the page's and on several cost draws, so that
 breaks one fails CI.
 
 The page measures 10,000 steps (channel) and a change at 10,000 of 20,000 steps (population) on
-seeds 1-8. Here: 5,000 steps, and a change at 5,000 of 10,000, on seeds 1-5. Each bound is set
-from the spread measured on seeds 1-10 at exactly these lengths (quoted beside it) with a margin,
-so each can fail. The controller's findings are asserted in test_control.py and
-crates/aimd-core/tests/controller.rs.
+seeds 1-8. Here: 5,000 steps, and a change at 5,000 of 10,000, on the choice draws 1-5 and on
+the hold-out draws ``hold_out_seeds(1705, 5)`` (``scripts/holdout.py``). Each bound is set from
+the spread measured on seeds 1-10 at exactly these lengths (quoted beside it) with a margin, so
+each can fail; the hold-out draws played no part in setting any of them. The controller's
+findings are asserted in test_control.py and crates/aimd-core/tests/controller.rs.
 """
 
 from __future__ import annotations
@@ -15,8 +16,11 @@ import numpy as np
 import pytest
 
 import aimd
+from conftest import hold_out_seeds
 
-SEEDS = (1, 2, 3, 4, 5)
+CHOICE = (1, 2, 3, 4, 5)
+HOLD_OUT = tuple(hold_out_seeds(1705, 5))
+SEEDS = CHOICE + HOLD_OUT
 STEPS = 5_000
 ALGS = ("deterministic", "stochastic")
 # The page's Gilbert-Elliott channel: stationary P(bad) = 0.05 / (0.05 + 0.2) = 0.2, every bit

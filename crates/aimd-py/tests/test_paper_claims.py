@@ -5,7 +5,7 @@ Complements ``crates/aimd-core/tests/engine_behaviour.rs::paper_claims_hold_on_s
 (D-AIMD's spread shrinks and is under 0.1 at 10k steps, D-AIMD's spread is under half of
 S-AIMD's at 5k, the sums of averages are within 4% of the capacities, no lambda clamps), which
 is not repeated here. Bounds come from the measurements in docs/paper/README.md (seeds 1-5)
-with a margin; each can fail. Every test but the leavers' also runs on the hold-out draws
+with a margin; each can fail. Every test also runs on the hold-out draws
 ``hold_out_seeds(1704, 5)`` (``scripts/holdout.py``), which played no part in setting a bound.
 """
 
@@ -121,7 +121,7 @@ def test_the_rest_carry_on_when_agents_leave():
     leavers = list(range(0, 60, 4))
     keep = [i for i in range(60) if i % 4]
     leave, steps, window = 4_000, 8_000, 2_000
-    for seed in CHOICE[:3]:  # not yet on the hold-out draws (issue 17 s.3, pending)
+    for seed in CHOICE[:3] + HOLD_OUT:
         s = aimd.Scenario.paper(seed=seed)
         r = aimd.simulate(s, "deterministic", steps=steps, record_every=1, trace=keep,
                           population=[(leave, i, "leave") for i in leavers])
