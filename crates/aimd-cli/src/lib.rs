@@ -168,7 +168,8 @@ enum Command {
         /// Write x* to this CSV (agent,resource,optimum).
         #[arg(long, short)]
         out: Option<PathBuf>,
-        /// Print the optimum as JSON (every field of the solver's result but x*) instead of text.
+        /// Print the optimum as JSON (every field of the solver's result but x*, and each run's
+        /// predicted events) instead of text.
         #[arg(long)]
         json: bool,
     },
@@ -919,11 +920,29 @@ fn optimum_json(path: &Path, file: &ScenarioFile, o: &aimd_core::Optimum, out: O
             })
         })
         .collect();
+    // The event-rate law for every run, as the text output and summary.json give it.
+    let predicted: Vec<serde_json::Value> = file
+        .runs
+        .iter()
+        .map(|run| {
+            let steps = run.config.steps;
+            match output::PredictionSummary::new(&file.scenario, &run.config, steps, Some(o)) {
+                Some(p) => serde_json::json!({"run": run.name, "steps": steps, "prediction": p}),
+                None => {
+                    let why = aimd_core::predict_events(&file.scenario, &run.config, Some(o))
+                        .err()
+                        .map_or_else(|| "no prediction".to_string(), |e| e.to_string());
+                    serde_json::json!({"run": run.name, "steps": steps, "error": why})
+                }
+            }
+        })
+        .collect();
     let doc = serde_json::json!({
         "scenario": shown(path),
         "agents": n,
         "resources": resources,
         "optimum": optimum,
+        "predicted_events": predicted,
         "x_file": out.map(|p| p.display().to_string()),
     });
     let text =

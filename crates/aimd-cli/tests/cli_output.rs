@@ -194,6 +194,23 @@ fn optimum_json_carries_the_core_struct_without_x() {
         o.x[n..2 * n].iter().sum(),
         "sum_x",
     );
+    // The event-rate law of every run, as the core predicts it at this optimum.
+    let predicted = doc["predicted_events"].as_array().unwrap();
+    assert_eq!(predicted.len(), file.runs.len());
+    for (got, run) in predicted.iter().zip(&file.runs) {
+        assert_eq!(got["run"], run.name.as_str());
+        assert_eq!(got["steps"], run.config.steps);
+        let want = aimd_core::predict_events(&file.scenario, &run.config, Some(&o)).unwrap();
+        assert_eq!(got["prediction"]["law"], want.law.name());
+        for (j, (&rate, &events)) in want.rate.iter().zip(&want.events).enumerate() {
+            same(got["prediction"]["rate"][j].as_f64().unwrap(), rate, "predicted rate");
+            same(
+                got["prediction"]["events"][j].as_f64().unwrap(),
+                events,
+                "predicted events",
+            );
+        }
+    }
 }
 
 #[test]
