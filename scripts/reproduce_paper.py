@@ -408,12 +408,23 @@ def table1_md(rows: list[dict[str, Any]], repeats: int, law: dict[str, Any]) -> 
     ten = next(r for r in rows if r["steps"] == 10_000)
     ratio_d = PAPER_TABLE1[10_000][3] / ten["seconds_d"]
     per_step = [float(np.sum(r["events_s"]) / np.sum(r["events_d"])) for r in rows]
+    s_over_d = last["seconds_s"] / last["seconds_d"]
+    if s_over_d > 1.05:
+        speed = [
+            f"  D-AIMD is faster than S-AIMD per step here as in the paper (S-AIMD takes {s_over_d:.2f}x D-AIMD's",
+            "  time at 30,000 steps: it draws a uniform per agent and resource on every decrease).",
+        ]
+    else:
+        speed = [
+            f"  D-AIMD is not faster than S-AIMD here (S-AIMD takes {s_over_d:.2f}x D-AIMD's time at 30,000",
+            "  steps): S-AIMD's counter-based draws (SplitMix64, docs/model.md) cost about what D-AIMD's",
+            "  interpolation does, so the paper's difference, a property of its implementation, does not carry over.",
+        ]
     lines += [
         "",
         f"- Speed: S-AIMD's 30,000 steps take {last['seconds_s']:.3g} s here against the paper's 989.6 s "
         f"({ratio_s:,.0f}x); D-AIMD's 10,000 steps {ten['seconds_d']:.3g} s against 50.62 s ({ratio_d:,.0f}x).",
-        "  D-AIMD is faster than S-AIMD per step here as in the paper (S-AIMD draws a random number per",
-        "  agent and resource on every decrease).",
+        *speed,
         "- Events: D-AIMD's counts are close to the paper's (the paper's cost draw is not known, so only",
         "  close, not equal). Our S-AIMD sends about as many events as D-AIMD (S/D ratio of the totals "
         f"{min(per_step):.3f} to {max(per_step):.3f} over the rows), where the paper's sends about a",
