@@ -290,26 +290,47 @@ def _interrupt_after(seconds: float) -> threading.Timer:
     return t
 
 
+class _Watchdog:
+    """A second SIGINT well after the first, so that a first one the run missed ends the test
+    with a failure saying so instead of a hang (a CI run once hung here: the run went on
+    stepping after the first SIGINT). Records what Python's SIGINT handler was when it fired."""
+
+    def __init__(self, seconds: float = 20.0):
+        self.fired: list[str] = []
+        self.timer = threading.Timer(seconds, self._fire)
+        self.timer.start()
+
+    def _fire(self):
+        self.fired.append(repr(signal.getsignal(signal.SIGINT)))
+        os.kill(os.getpid(), signal.SIGINT)
+
+    def check(self):
+        self.timer.cancel()
+        assert not self.fired, f"the first SIGINT did not stop the run (SIGINT handler then: {self.fired[0]})"
+
+
 def test_ctrl_c_interrupts_simulate():
     s = aimd.Scenario(aimd.Resource.paper(), aimd.Agents.tourist(20_000, seed=1))
     start = time.monotonic()
-    timer = _interrupt_after(0.5)
+    timer, watchdog = _interrupt_after(0.5), _Watchdog()
     try:
         with pytest.raises(KeyboardInterrupt):
             aimd.simulate(s, "stochastic", steps=10**9, optimum=False)
     finally:
         timer.cancel()
+        watchdog.check()
     assert time.monotonic() - start < 10
 
 
 def test_ctrl_c_interrupts_engine_step():
     e = aimd.Engine(aimd.Scenario(aimd.Resource.paper(), aimd.Agents.tourist(20_000, seed=1)))
-    timer = _interrupt_after(0.5)
+    timer, watchdog = _interrupt_after(0.5), _Watchdog()
     try:
         with pytest.raises(KeyboardInterrupt):
             e.step(10**9)
     finally:
         timer.cancel()
+        watchdog.check()
     k = e.step_count
     assert 0 < k < 10**9
     assert e.step() == k + 1  # still usable
