@@ -182,37 +182,18 @@ impl AimdError {
     /// assert_eq!(e.to_string(), "runs[0].trace[3] = -1 is out of range: expected an index");
     /// ```
     pub fn within(self, prefix: impl std::fmt::Display) -> Self {
-        let path = |name: String| {
-            if name.starts_with('[') || name.is_empty() {
-                format!("{prefix}{name}")
-            } else {
-                format!("{prefix}.{name}")
-            }
-        };
         match self {
-            Self::InvalidParameter { name, value, expected } => Self::InvalidParameter {
-                name: path(name),
-                value,
-                expected,
-            },
-            Self::Memory {
-                name,
-                value,
-                needed,
-                limit,
-                origin,
-            } => Self::Memory {
-                name: path(name),
-                value,
-                needed,
-                limit,
-                origin,
-            },
             Self::InvalidInput { context, message } => Self::InvalidInput {
                 context: format!("{prefix}: {context}"),
                 message,
             },
-            other => other,
+            keyed => keyed.renamed(|name| {
+                if name.starts_with('[') || name.is_empty() {
+                    format!("{prefix}{name}")
+                } else {
+                    format!("{prefix}.{name}")
+                }
+            }),
         }
     }
 
