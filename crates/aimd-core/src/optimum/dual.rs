@@ -16,7 +16,9 @@
 //! Lawson-Hanson active-set method (finite, exact up to rounding), warm-started from the
 //! agent's previous answer. Every pass over the agents is `O(n m^3)` and runs on rayon in
 //! fixed chunks whose partial sums are added in chunk order, so the answer does not depend
-//! on the number of threads.
+//! on the number of threads. The price search (`price_search`) is shared with the custom
+//! costs' dual method (`dual_custom.rs`), which solves each agent's problem by Newton steps
+//! on its cost and gradient instead.
 
 use super::Candidate;
 use crate::cost::CoupledQuadratic;
@@ -25,7 +27,7 @@ use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
 /// Agents per parallel work item (fixed, so reductions do not depend on the thread count).
-const CHUNK: usize = 1024;
+pub(super) const CHUNK: usize = 1024;
 /// The search stops when `|sum_i x_ij - C_j| <= DEMAND_TOL * C_j` for every `j`.
 const DEMAND_TOL: f64 = 1e-14;
 /// A capacity residual at which a stalled search is at rounding level (no note).
@@ -35,9 +37,9 @@ const MAX_OUTER: u32 = 100;
 /// Halvings of one Newton step before the search gives up improving.
 const MAX_HALVINGS: u32 = 60;
 /// Armijo's sufficient-increase fraction.
-const ARMIJO: f64 = 1e-4;
+pub(super) const ARMIJO: f64 = 1e-4;
 
-fn failure(detail: String) -> AimdError {
+pub(super) fn failure(detail: String) -> AimdError {
     AimdError::Solver {
         method: "dual",
         status: "NoConvergence".into(),
@@ -46,7 +48,7 @@ fn failure(detail: String) -> AimdError {
 }
 
 /// Scratch space of one agent's problem.
-struct Scratch {
+pub(super) struct Scratch {
     m: usize,
     free: Vec<bool>,
     idx: Vec<usize>,
@@ -57,7 +59,7 @@ struct Scratch {
 }
 
 impl Scratch {
-    fn new(m: usize) -> Self {
+    pub(super) fn new(m: usize) -> Self {
         Self {
             m,
             free: vec![false; m],
@@ -117,8 +119,9 @@ impl Scratch {
 
 /// One agent's `argmin_{x >= 0} 0.5 x^T Q x + c^T x` by Lawson-Hanson, warm-started from
 /// `x` (feasible on entry, the answer on exit). Leaves the factor of the final `Q_PP` in
-/// `s`. Errors only on a bug or non-finite arithmetic.
-fn agent_qp(q: &[f64], c: &[f64], x: &mut [f64], s: &mut Scratch) -> std::result::Result<(), ()> {
+/// `s`. Errors only on a bug, a `Q_PP` that is not positive definite, or non-finite
+/// arithmetic.
+pub(super) fn agent_qp(q: &[f64], c: &[f64], x: &mut [f64], s: &mut Scratch) -> std::result::Result<(), ()> {
     let m = s.m;
     for (free, xj) in s.free.iter_mut().zip(x.iter_mut()) {
         *free = *xj > 0.0;
@@ -129,85 +132,12 @@ fn agent_qp(q: &[f64], c: &[f64], x: &mut [f64], s: &mut Scratch) -> std::result
     let mut budget = 8 * m + 16;
     let mut just_added: Option<usize> = None;
     loop {
-        // Optimal on the free set, staying feasible.
-        loop {
-            budget = budget.checked_sub(1).ok_or(())?;
-            s.collect_free();
-            let k = s.idx.len();
-            if k == 0 {
-                break;
-            }
-            if !s.factor(q) {
-                return Err(());
-            }
-            for a in 0..k {
-                s.z[a] = -c[s.idx[a]];
-            }
-            let mut z = std::mem::take(&mut s.z);
-            s.solve_in_place(&mut z[..k]);
-            s.z = z;
-            if s.z[..k].iter().all(|&v| v > 0.0) {
-                for a in 0..k {
-                    x[s.idx[a]] = s.z[a];
-                }
-                break;
-            }
-            // The entry just freed came back non-positive: its reduced gradient was
-            // rounding. Bind it again and stop.
-            if let Some(j) = just_added.take()
-                && let Some(a) = s.idx.iter().position(|&v| v == j)
-                && s.z[a] <= 0.0
-                && x[j] == 0.0
-            {
-                s.free[j] = false;
-                s.collect_free();
-                if !s.idx.is_empty() && !s.factor(q) {
-                    return Err(());
-                }
-                return Ok(());
-            }
-            let mut alpha = f64::INFINITY;
-            for a in 0..k {
-                let (xv, zv) = (x[s.idx[a]], s.z[a]);
-                if zv <= 0.0 {
-                    alpha = alpha.min(xv / (xv - zv));
-                }
-            }
-            for a in 0..k {
-                let j = s.idx[a];
-                let (xv, zv) = (x[j], s.z[a]);
-                let nx = xv + alpha * (zv - xv);
-                if zv <= 0.0 && xv / (xv - zv) <= alpha || nx <= 0.0 {
-                    x[j] = 0.0;
-                    s.free[j] = false;
-                } else {
-                    x[j] = nx;
-                }
-            }
+        if optimise_free_set(q, c, x, s, &mut budget, &mut just_added)? {
+            return Ok(());
         }
-        // The bound entry whose reduced gradient most wants to grow.
-        let mut best: Option<(usize, f64)> = None;
-        for j in 0..m {
-            if s.free[j] {
-                continue;
-            }
-            let mut g = c[j];
-            let mut scale = c[j].abs();
-            for k in 0..m {
-                let t = q[j * m + k] * x[k];
-                g += t;
-                scale += t.abs();
-            }
-            if !g.is_finite() {
-                return Err(());
-            }
-            if -g > 1e-14 * scale && best.is_none_or(|(_, b)| -g > b) {
-                best = Some((j, -g));
-            }
-        }
-        match best {
+        match entering(q, c, x, s)? {
             None => return Ok(()),
-            Some((j, _)) => {
+            Some(j) => {
                 s.free[j] = true;
                 just_added = Some(j);
             }
@@ -215,28 +145,135 @@ fn agent_qp(q: &[f64], c: &[f64], x: &mut [f64], s: &mut Scratch) -> std::result
     }
 }
 
+/// The inner loop of Lawson-Hanson: the optimum on the free set, moving toward it as far
+/// as feasibility allows and binding the entries that hit zero. `Ok(true)` when the entry
+/// just freed came straight back (the search is over), `Ok(false)` when the free set's
+/// optimum is feasible.
+fn optimise_free_set(
+    q: &[f64],
+    c: &[f64],
+    x: &mut [f64],
+    s: &mut Scratch,
+    budget: &mut usize,
+    just_added: &mut Option<usize>,
+) -> std::result::Result<bool, ()> {
+    loop {
+        *budget = budget.checked_sub(1).ok_or(())?;
+        s.collect_free();
+        let k = s.idx.len();
+        if k == 0 {
+            return Ok(false);
+        }
+        if !s.factor(q) {
+            return Err(());
+        }
+        for a in 0..k {
+            s.z[a] = -c[s.idx[a]];
+        }
+        let mut z = std::mem::take(&mut s.z);
+        s.solve_in_place(&mut z[..k]);
+        s.z = z;
+        if s.z[..k].iter().all(|&v| v > 0.0) {
+            for a in 0..k {
+                x[s.idx[a]] = s.z[a];
+            }
+            return Ok(false);
+        }
+        // The entry just freed came back non-positive: its reduced gradient was
+        // rounding. Bind it again and stop.
+        if let Some(j) = just_added.take()
+            && let Some(a) = s.idx.iter().position(|&v| v == j)
+            && s.z[a] <= 0.0
+            && x[j] == 0.0
+        {
+            s.free[j] = false;
+            s.collect_free();
+            if !s.idx.is_empty() && !s.factor(q) {
+                return Err(());
+            }
+            return Ok(true);
+        }
+        step_to_boundary(x, s);
+    }
+}
+
+/// Moves the free entries of `x` toward the free set's optimum `s.z` as far as `x >= 0`
+/// allows, binding the entries that reach zero.
+fn step_to_boundary(x: &mut [f64], s: &mut Scratch) {
+    let k = s.idx.len();
+    let mut alpha = f64::INFINITY;
+    for a in 0..k {
+        let (xv, zv) = (x[s.idx[a]], s.z[a]);
+        if zv <= 0.0 {
+            alpha = alpha.min(xv / (xv - zv));
+        }
+    }
+    for a in 0..k {
+        let j = s.idx[a];
+        let (xv, zv) = (x[j], s.z[a]);
+        let nx = xv + alpha * (zv - xv);
+        if zv <= 0.0 && xv / (xv - zv) <= alpha || nx <= 0.0 {
+            x[j] = 0.0;
+            s.free[j] = false;
+        } else {
+            x[j] = nx;
+        }
+    }
+}
+
+/// The bound entry whose reduced gradient most wants to grow, if any.
+fn entering(q: &[f64], c: &[f64], x: &[f64], s: &Scratch) -> std::result::Result<Option<usize>, ()> {
+    let m = s.m;
+    let mut best: Option<(usize, f64)> = None;
+    for j in 0..m {
+        if s.free[j] {
+            continue;
+        }
+        let mut g = c[j];
+        let mut scale = c[j].abs();
+        for k in 0..m {
+            let t = q[j * m + k] * x[k];
+            g += t;
+            scale += t.abs();
+        }
+        if !g.is_finite() {
+            return Err(());
+        }
+        if -g > 1e-14 * scale && best.is_none_or(|(_, b)| -g > b) {
+            best = Some((j, -g));
+        }
+    }
+    Ok(best.map(|(j, _)| j))
+}
+
 /// What one pass over the agents at prices `mu` gives.
 #[derive(Debug, Clone)]
-struct Pass {
+pub(super) struct Pass {
     /// `sum_i x_ij(mu)`.
-    total: Vec<f64>,
+    pub total: Vec<f64>,
     /// `sum_i E_P Q_PP^{-1} E_P^T`, row-major `m x m`.
-    jac: Vec<f64>,
+    pub jac: Vec<f64>,
     /// `sum_i f_i(x_i) - mu^T x_i`.
-    inner: f64,
+    pub inner: f64,
+    /// Per resource, the demand response if every agent were active on it alone
+    /// (`sum_i 1 / Q_i,jj`): the step used for a resource nobody is active on yet, where
+    /// the Jacobian is singular.
+    pub fill: Vec<f64>,
 }
 
 impl Pass {
-    fn zero(m: usize) -> Self {
+    pub(super) fn zero(m: usize) -> Self {
         Self {
             total: vec![0.0; m],
             jac: vec![0.0; m * m],
             inner: 0.0,
+            fill: vec![0.0; m],
         }
     }
-    fn add(mut self, o: &Self) -> Self {
+    pub(super) fn add(mut self, o: &Self) -> Self {
         self.total.iter_mut().zip(&o.total).for_each(|(a, b)| *a += b);
         self.jac.iter_mut().zip(&o.jac).for_each(|(a, b)| *a += b);
+        self.fill.iter_mut().zip(&o.fill).for_each(|(a, b)| *a += b);
         self.inner += o.inner;
         self
     }
@@ -245,12 +282,28 @@ impl Pass {
         self.inner + mu.iter().zip(caps).map(|(a, b)| a * b).sum::<f64>()
     }
     /// `max_j |sum_i x_ij - C_j| / C_j`.
-    fn residual(&self, caps: &[f64]) -> f64 {
+    pub(super) fn residual(&self, caps: &[f64]) -> f64 {
         self.total
             .iter()
             .zip(caps)
             .map(|(t, c)| (t - c).abs() / c)
             .fold(0.0, f64::max)
+    }
+}
+
+/// Adds `E_P Q_PP^{-1} E_P^T` (the inverse of the factor in `s`, column by column) to the
+/// row-major `m x m` Jacobian `jac`.
+pub(super) fn add_inverse(s: &mut Scratch, jac: &mut [f64]) {
+    let (m, k) = (s.m, s.idx.len());
+    for a in 0..k {
+        s.y[..k].fill(0.0);
+        s.y[a] = 1.0;
+        let mut y = std::mem::take(&mut s.y);
+        s.solve_in_place(&mut y[..k]);
+        for (&row, &v) in s.idx.iter().zip(&y[..k]) {
+            jac[row * m + s.idx[a]] += v;
+        }
+        s.y = y;
     }
 }
 
@@ -278,18 +331,7 @@ fn pass(costs: &CoupledQuadratic, mu: &[f64], xr: &mut [f64]) -> Result<Pass> {
                     h += x[j] * (0.5 * qx + c[j]);
                 }
                 part.inner += h;
-                // The inverse of Q_PP, column by column, into the Jacobian.
-                let k = s.idx.len();
-                for a in 0..k {
-                    s.y[..k].fill(0.0);
-                    s.y[a] = 1.0;
-                    let mut y = std::mem::take(&mut s.y);
-                    s.solve_in_place(&mut y[..k]);
-                    for (&row, &v) in s.idx.iter().zip(&y[..k]) {
-                        part.jac[row * m + s.idx[a]] += v;
-                    }
-                    s.y = y;
-                }
+                add_inverse(&mut s, &mut part.jac);
             }
             Ok(part)
         })
@@ -342,82 +384,139 @@ fn diagonal_price(costs: &CoupledQuadratic, j: usize, capacity: f64) -> f64 {
     mu
 }
 
-/// The solution in the engine's layout: `x` column-major `n x m`, the prices, the number
-/// of passes over the agents, and a note when the search stopped before the capacities
-/// were met to `DEMAND_TOL` (the certificate then judges how far off it is).
-pub(crate) fn solve_quadratic(costs: &CoupledQuadratic, caps: &[f64]) -> Result<Candidate> {
-    let (n, m) = (costs.n_agents(), costs.n_resources());
-    // Per resource, the demand response if every agent were active on it alone: the step
-    // used for a resource nobody is active on yet (where the Jacobian is singular).
-    let fill: Vec<f64> = (0..m)
-        .map(|j| (0..n).map(|i| 1.0 / costs.q_matrix(i)[j * m + j]).sum())
-        .collect();
-    let mut mu: Vec<f64> = (0..m).map(|j| diagonal_price(costs, j, caps[j])).collect();
-    let mut xr = vec![0.0; n * m];
-    let mut trial_x = vec![0.0; n * m];
-    let mut cur = pass(costs, &mu, &mut xr)?;
-    let mut passes = 1u64;
+/// When the price search stops.
+pub(super) struct Limits {
+    /// Stop when `|sum_i x_ij - C_j| <= demand_tol * C_j` for every `j`.
+    pub demand_tol: f64,
+    /// A capacity residual at which a stalled search is at rounding level (no note).
+    pub rounding_residual: f64,
+    /// Newton steps before the search stops and lets the certificate judge.
+    pub max_outer: u32,
+    /// Halvings of one Newton step before the search gives up improving.
+    pub max_halvings: u32,
+}
+
+/// The limits for coupled quadratics, whose agents' problems are solved exactly.
+const QUADRATIC_LIMITS: Limits = Limits {
+    demand_tol: DEMAND_TOL,
+    rounding_residual: ROUNDING_RESIDUAL,
+    max_outer: MAX_OUTER,
+    max_halvings: MAX_HALVINGS,
+};
+
+/// The Newton direction on the prices at `cur`: the residual `C - sum_i x_i` and the
+/// solution `dmu` of `J dmu = r` (a resource nobody is active on gets `fill` on the
+/// Jacobian's diagonal; a Jacobian that is not positive definite falls back to its
+/// diagonal).
+fn newton_direction(cur: &Pass, caps: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let m = caps.len();
+    let fill = &cur.fill;
+    let r: Vec<f64> = (0..m).map(|j| caps[j] - cur.total[j]).collect();
+    let mut jac = DMatrix::from_row_slice(m, m, &cur.jac);
+    for j in 0..m {
+        if jac[(j, j)] <= 1e-12 * fill[j] {
+            jac[(j, j)] += fill[j];
+        }
+    }
+    let dmu: Vec<f64> = match jac.clone().cholesky() {
+        Some(ch) => ch.solve(&DVector::from_column_slice(&r)).iter().copied().collect(),
+        None => (0..m).map(|j| r[j] / jac[(j, j)].max(fill[j])).collect(),
+    };
+    (r, dmu)
+}
+
+/// Where the price search ended: the prices and a note when it stopped before the
+/// capacities were met to the limits' `demand_tol`.
+pub(super) struct Searched {
+    pub mu: Vec<f64>,
+    pub note: Option<String>,
+}
+
+/// The safeguarded Newton search on the concave dual from `mu`: `pass(mu, state)` gives
+/// every agent's answer at `mu`, warm-started from (and left in) `state`, or `None` when
+/// some agent's demand is unbounded at `mu` (a trial the line search rejects). The state
+/// returned is that of the prices returned.
+pub(super) fn price_search<S: Clone>(
+    caps: &[f64],
+    mut mu: Vec<f64>,
+    limits: &Limits,
+    state: &mut S,
+    mut pass: impl FnMut(&[f64], &mut S) -> Result<Option<Pass>>,
+) -> Result<Searched> {
+    let Some(mut cur) = pass(&mu, state)? else {
+        return Err(failure(format!(
+            "some agent's demand is unbounded at the starting prices {mu:?}"
+        )));
+    };
+    let mut trial_state = state.clone();
     let mut outer = 0;
     let mut note = None;
-    while cur.residual(caps) > DEMAND_TOL {
+    while cur.residual(caps) > limits.demand_tol {
         outer += 1;
-        if outer > MAX_OUTER {
+        if outer > limits.max_outer {
             note = Some(format!(
-                "dual: stopped after {MAX_OUTER} Newton steps at capacity residual {:.1e}",
+                "dual: stopped after {} Newton steps at capacity residual {:.1e}",
+                limits.max_outer,
                 cur.residual(caps)
             ));
             break;
         }
-        let r: Vec<f64> = (0..m).map(|j| caps[j] - cur.total[j]).collect();
-        let mut jac = DMatrix::from_row_slice(m, m, &cur.jac);
-        for j in 0..m {
-            if jac[(j, j)] <= 1e-12 * fill[j] {
-                jac[(j, j)] += fill[j];
-            }
-        }
-        let dmu: Vec<f64> = match jac.clone().cholesky() {
-            Some(ch) => ch.solve(&DVector::from_column_slice(&r)).iter().copied().collect(),
-            None => (0..m).map(|j| r[j] / jac[(j, j)].max(fill[j])).collect(),
-        };
+        let (r, dmu) = newton_direction(&cur, caps);
         let slope: f64 = r.iter().zip(&dmu).map(|(a, b)| a * b).sum();
         let d0 = cur.dual(&mu, caps);
         let res0 = cur.residual(caps);
         let mut t = 1.0;
         let mut accepted = None;
-        for _ in 0..=MAX_HALVINGS {
+        for _ in 0..=limits.max_halvings {
             let trial: Vec<f64> = mu.iter().zip(&dmu).map(|(a, b)| a + t * b).collect();
-            trial_x.copy_from_slice(&xr);
-            let p = pass(costs, &trial, &mut trial_x)?;
-            passes += 1;
+            trial_state.clone_from(state);
             // Armijo on the concave dual, or (where its increase drowns in rounding) a
             // clear fall of the capacity residual.
-            if p.dual(&trial, caps) >= d0 + ARMIJO * t * slope || p.residual(caps) < 0.5 * res0 {
+            if let Some(p) = pass(&trial, &mut trial_state)?
+                && (p.dual(&trial, caps) >= d0 + ARMIJO * t * slope || p.residual(caps) < 0.5 * res0)
+            {
                 accepted = Some((trial, p));
                 break;
             }
             t *= 0.5;
         }
-        match accepted {
-            Some((trial, p)) => {
-                mu = trial;
-                std::mem::swap(&mut xr, &mut trial_x);
-                cur = p;
-            }
+        let Some((trial, p)) = accepted else {
             // No step improves: the prices are as good as rounding allows; the
             // certificate judges the answer.
-            None => {
-                note = Some(format!(
-                    "dual: no Newton step improved the dual after {outer} steps, at capacity residual {:.1e}",
-                    cur.residual(caps)
-                ));
-                break;
-            }
-        }
+            note = Some(format!(
+                "dual: no Newton step improved the dual after {outer} steps, at capacity residual {:.1e}",
+                cur.residual(caps)
+            ));
+            break;
+        };
+        mu = trial;
+        std::mem::swap(state, &mut trial_state);
+        cur = p;
     }
     // At rounding level the stop is no news.
-    if cur.residual(caps) <= ROUNDING_RESIDUAL {
+    if cur.residual(caps) <= limits.rounding_residual {
         note = None;
     }
+    Ok(Searched { mu, note })
+}
+
+/// The solution in the engine's layout: `x` column-major `n x m`, the prices, the number
+/// of passes over the agents, and a note when the search stopped before the capacities
+/// were met to `DEMAND_TOL` (the certificate then judges how far off it is).
+pub(crate) fn solve_quadratic(costs: &CoupledQuadratic, caps: &[f64]) -> Result<Candidate> {
+    let (n, m) = (costs.n_agents(), costs.n_resources());
+    let fill: Vec<f64> = (0..m)
+        .map(|j| (0..n).map(|i| 1.0 / costs.q_matrix(i)[j * m + j]).sum())
+        .collect();
+    let mu: Vec<f64> = (0..m).map(|j| diagonal_price(costs, j, caps[j])).collect();
+    let mut xr = vec![0.0; n * m];
+    let mut passes = 0u64;
+    let searched = price_search(caps, mu, &QUADRATIC_LIMITS, &mut xr, |mu, xr| {
+        passes += 1;
+        let mut p = pass(costs, mu, xr)?;
+        p.fill.clone_from(&fill);
+        Ok(Some(p))
+    })?;
     let mut x = vec![0.0; n * m];
     for i in 0..n {
         for j in 0..m {
@@ -426,9 +525,9 @@ pub(crate) fn solve_quadratic(costs: &CoupledQuadratic, caps: &[f64]) -> Result<
     }
     Ok(Candidate {
         x,
-        prices: mu,
+        prices: searched.mu,
         iterations: passes,
-        note,
+        note: searched.note,
     })
 }
 
