@@ -7,7 +7,8 @@ The engine calls the two functions once per step with an event (and per recorded
 the whole population at once, through the same block trait as the native cost families. The
 same costs are also expressible natively (separable terms with power 2), so the example solves
 x* on that twin and checks that D-AIMD's averages under the Python cost approach it: with
-these weights x*_ij is proportional to 1 / w_i.
+these weights x*_ij is proportional to 1 / w_i. The Python cost's own optimum (the dual
+method, which needs only the two functions) agrees with the twin's.
 """
 
 from __future__ import annotations
@@ -50,6 +51,9 @@ def main() -> None:
     print("relative distance to x* per resource:", rel.round(4))
     print("cost ratio:", round(float(r.timeseries["cost_ratio"][-1]), 5))
     print("x* of agents 0, 1, 59 (RAM):", reference.x[[0, 1, 59], 0].round(4), "(proportional to 1/w)")
+    own = aimd.optimum(custom)  # the dual method on the Python functions themselves
+    gap = float(np.abs(own.x - reference.x).max() / reference.x.max())
+    print(f"x* of the Python cost ({own.method}, {own.status}): relative difference from the twin's {gap:.1e}")
 
 
 if __name__ == "__main__":

@@ -502,11 +502,18 @@ fn error_paths() {
         Agents::custom(Arc::new(Squares { n: 3 })).unwrap(),
     )
     .unwrap();
-    for method in [OptimumMethod::Auto, OptimumMethod::Clarabel, OptimumMethod::Separable] {
-        let e = optimum::solve(&custom, method).unwrap_err();
-        assert!(e.is_input_error(), "{e}");
-        assert!(e.to_string().contains("no conic form"), "{e}");
-    }
+    // Custom costs have no conic form and no structure the price search can see; the dual
+    // method (their default) solves them: three equal squares share the capacity 2.
+    let e = optimum::solve(&custom, OptimumMethod::Clarabel).unwrap_err();
+    assert!(e.is_input_error() && e.to_string().contains("no conic form"), "{e}");
+    let e = optimum::solve(&custom, OptimumMethod::Separable).unwrap_err();
+    assert!(matches!(e, AimdError::InvalidParameter { .. }), "{e}");
+    let o = optimum::solve(&custom, OptimumMethod::Auto).unwrap();
+    assert_eq!(o.method, SolvedBy::Dual);
+    assert!(
+        rel_inf(&o.x, &[2.0 / 3.0; 3]) <= 1e-12 && (o.prices[0] - 4.0 / 3.0).abs() <= 1e-12,
+        "{o:?}"
+    );
     let quad = random_quadratic(5, 2, 1);
     let e = optimum::solve(&quad, OptimumMethod::Separable).unwrap_err();
     assert!(matches!(e, AimdError::InvalidParameter { .. }), "{e}");

@@ -209,8 +209,12 @@ pub fn optimum_arg(py: Python<'_>, v: Option<&Bound<'_, PyAny>>, n: usize, m: us
 ///     scenario: the scenario.
 ///     method: ``"auto"`` (the exact separable price search when every cost is separable,
 ///         the dual decomposition for coupled quadratics, clarabel where that does not
-///         certify), ``"clarabel"`` (the conic program), ``"separable"`` or ``"dual"`` (the
-///         dual decomposition over agents, coupled quadratic costs only).
+///         certify, and the dual decomposition for custom costs), ``"clarabel"`` (the conic
+///         program; not for custom costs), ``"separable"`` or ``"dual"`` (the dual
+///         decomposition over agents, for coupled quadratic and custom costs: a custom
+///         cost's agents are solved by Newton steps on its ``cost`` and ``gradient``, the
+///         Hessian by finite differences of the gradient, every call over the whole
+///         population; it must be convex and finite at every ``x >= 0``).
 ///     tolerance: clarabel's gap and feasibility tolerance in ``[1e-14, 1e-3]`` (default 1e-12).
 ///     max_iter: clarabel's iteration limit ``>= 1`` (default 500).
 ///     verbose: print clarabel's iteration log.
@@ -222,7 +226,9 @@ pub fn optimum_arg(py: Python<'_>, v: Option<&Bound<'_, PyAny>>, n: usize, m: us
 ///
 /// Raises:
 ///     SolverError: the solver failed, or its answer fails the KKT certificate (the status
-///         and the residuals are in the message).
+///         and the residuals are in the message), or a custom cost or gradient is not
+///         finite at a point the solve tried (the message names the agent and the point).
+///     CustomCostError: a Python cost function failed.
 ///
 /// Example:
 ///     >>> opt = aimd.optimum(aimd.Scenario.paper(seed=1), method="clarabel")

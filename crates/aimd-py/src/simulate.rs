@@ -478,9 +478,10 @@ pub fn convert(
 ///         (default ``max(1, steps // 1000)``).
 ///     trace: agents whose every step is kept (default none).
 ///     threads: worker threads (default ``None``: all cores).
-///     optimum: ``True`` (``"auto"``; the default, except for custom costs, which have no
-///         reference optimum and default to ``False``), ``False``, ``"auto"``, ``"clarabel"``,
-///         ``"separable"``, ``"dual"``, or an ``aimd.Optimum`` computed earlier for this scenario.
+///     optimum: ``True`` (``"auto"``; the default, except for custom costs, whose optimum
+///         (the dual method) calls the Python cost tens to hundreds of times, so they default to
+///         ``False``), ``False``, ``"auto"``, ``"clarabel"``, ``"separable"``, ``"dual"``, or an
+///         ``aimd.Optimum`` computed earlier for this scenario.
 ///     run: the name of one of ``scenario.runs`` (or an ``aimd.Run``) to start from.
 ///     population: agents that come and go, as ``(step, agent, "join" | "leave")`` tuples;
 ///         an agent whose first change is a join is absent from step 0 until it joins. A
@@ -582,8 +583,8 @@ pub fn simulate(
         averaging: averaging.as_ref(),
     };
     let mut config = args.build(py, base, n)?;
-    // A named run keeps its own optimum setting; custom costs have no reference optimum:
-    // off unless asked for.
+    // A named run keeps its own optimum setting; for custom costs (whose optimum calls the
+    // Python cost tens to hundreds of times) it is off unless asked for.
     let default = (!from_run).then(|| scenario.custom.is_none().then_some(OptimumMethod::Auto));
     let given = optimum_arg(py, optimum.as_ref(), n, m)?.apply(&mut config.optimum, default);
     let steps_to_run = config.steps;

@@ -300,7 +300,7 @@ impl Report {
 ///     algorithm, steps, delay, record_every, population, control, channel, averaging:
 ///         the base run, as in ``aimd.simulate`` (``record_every=steps`` keeps one record
 ///         per run, at its last step).
-///     optimum: ``True`` (default; off for custom costs), ``False``, a method name or an
+///     optimum: ``True`` (default; off for custom costs unless asked for), ``False``, a method name or an
 ///         ``aimd.Optimum``: solved once and shared by every run (a sweep changes neither
 ///         costs nor capacities).
 ///     threads: worker threads (default: all cores); each run is single-threaded, the
@@ -356,7 +356,8 @@ pub fn sweep(
     };
     let mut base: RunConfig = args.build(py, None, n)?;
     let m = scenario.inner.n_resources();
-    // Custom costs have no reference optimum: off unless asked for.
+    // Custom costs (whose optimum calls the Python cost tens to hundreds of times): off unless
+    // asked for.
     let default = Some(scenario.custom.is_none().then_some(OptimumMethod::Auto));
     let given = optimum_arg(py, optimum.as_ref(), n, m)?.apply(&mut base.optimum, default);
     if given.is_some() {

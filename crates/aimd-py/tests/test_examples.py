@@ -42,3 +42,5 @@ def test_custom_cost(repo: Path) -> None:
     x0, x1, x59 = np.array(x.group(1).split(), dtype=float)
     # x*_ij is proportional to 1 / w_i, w_i = i + 1 (4 significant digits printed).
     assert abs(x0 / x1 - 2.0) < 1e-3 and abs(x0 / x59 - 60.0) < 0.1
+    own = re.search(r"x\* of the Python cost \(dual, optimal\): relative difference from the twin's (\S+)", out)
+    assert own and float(own.group(1)) < 1e-6, out

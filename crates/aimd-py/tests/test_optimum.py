@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import aimd
+from conftest import quartic_terms
 
 
 def test_methods_agree_and_satisfy_kkt(paper):
@@ -110,3 +111,91 @@ def test_an_optimum_of_another_scenario_is_refused():
 
     own = pickle.loads(pickle.dumps(aimd.optimum(s1)))
     assert aimd.simulate(s1, steps=50, optimum=own).optimum_status == "optimal"
+
+
+# --- custom costs: the dual method ---------------------------------------------------------
+
+
+def _python_quadratic(Q, q, calls):
+    """0.5 x^T Q_i x + q_i^T x in numpy, counting the calls and the rows of each."""
+
+    def gradient(x, agents):
+        calls.append(x.shape[0])
+        return np.einsum("ijk,ik->ij", Q[agents], x) + q[agents]
+
+    def cost(x, agents):
+        calls.append(x.shape[0])
+        return 0.5 * np.einsum("ij,ijk,ik->i", x, Q[agents], x) + (q[agents] * x).sum(axis=1)
+
+    return gradient, cost
+
+
+def _random_quadratic(n, m, seed):
+    rng = np.random.default_rng(seed)
+    L = rng.uniform(-0.6, 0.6, size=(n, m, m))
+    Q = np.einsum("nij,nkj->nik", L, L) + rng.uniform(0.5, 2.0, size=(n, 1, 1)) * np.eye(m)
+    Q = 0.5 * (Q + Q.transpose(0, 2, 1))
+    q = np.where(rng.random((n, m)) < 0.1, rng.uniform(5, 20, size=(n, m)), rng.uniform(0, 1, size=(n, m)))
+    return Q, q
+
+
+def test_a_python_cost_is_solved_by_the_dual_method():
+    n, m = 50, 3
+    Q, q = _random_quadratic(n, m, seed=4)
+    res = [aimd.Resource(f"R{j}", c, 0.01, 0.5, 0.1) for j, c in enumerate([40.0, 55.0, 70.0])]
+    calls = []
+    gradient, cost = _python_quadratic(Q, q, calls)
+    custom = aimd.Scenario(res, aimd.Agents.custom(n, m, gradient=gradient, cost=cost))
+    o = aimd.optimum(custom)
+    assert (o.method, o.status, o.success) == ("dual", "optimal", True), o.kkt
+    assert o.kkt["max_violation"] <= 1e-9
+    # The same problem as native coupled quadratics, solved exactly.
+    want = aimd.optimum(aimd.Scenario(res, aimd.Agents.quadratic(Q, q)), "dual")
+    np.testing.assert_allclose(o.x, want.x, rtol=0, atol=1e-6 * want.x.max())
+    np.testing.assert_allclose(o.prices, want.prices, rtol=1e-6)
+    assert o.objective == pytest.approx(want.objective, rel=1e-9)
+    # Every call took the whole population: Python is called per block, never per agent,
+    # except for line-search trials over the agents still searching.
+    assert calls and max(calls) == n
+    assert o.iterations <= len(calls) < 3000
+    assert aimd.optimum(custom, "dual").x.tolist() == o.x.tolist()
+    with pytest.raises(aimd.ScenarioError, match="no conic form"):
+        aimd.optimum(custom, "clarabel")
+    with pytest.raises(aimd.ScenarioError, match='"auto" or "dual" for custom costs'):
+        aimd.optimum(custom, "separable")
+
+
+def test_a_run_with_a_python_cost_measures_against_its_own_optimum(small_resources):
+    n, m = 30, 2
+    a, b, terms = quartic_terms(n, m, seed=5)
+    custom = aimd.Agents.custom(
+        n,
+        m,
+        gradient=lambda x, s: 2.0 * a[s] * x + 4.0 * b[s] * x**3,
+        cost=lambda x, s: (a[s] * x**2 + b[s] * x**4).sum(axis=1),
+    )
+    s = aimd.Scenario(small_resources, custom)
+    native = aimd.Scenario(small_resources, aimd.Agents.from_terms(*terms))
+    o, want = aimd.optimum(s), aimd.optimum(native)
+    assert o.method == "dual" and o.success
+    np.testing.assert_allclose(o.x, want.x, rtol=1e-6, atol=1e-9)
+    r = aimd.simulate(s, steps=400, optimum=True)
+    assert r.optimum_status == "optimal" and r.reference.method == "dual"
+    ref = aimd.simulate(native, steps=400)
+    np.testing.assert_allclose(r.timeseries["cost_ratio"], ref.timeseries["cost_ratio"], rtol=1e-6)
+
+
+def test_a_python_cost_returning_nan_is_an_error_naming_the_agent():
+    n, m = 8, 2
+
+    def gradient(x, agents):
+        g = 2.0 * x
+        g[5 - agents.start, 1] = np.nan  # agent 5
+        return g
+
+    s = aimd.Scenario(
+        [aimd.Resource("A", 4.0, 0.01, 0.5, 0.1), aimd.Resource("B", 4.0, 0.01, 0.5, 0.1)],
+        aimd.Agents.custom(n, m, gradient=gradient, cost=lambda x, a: (x * x).sum(axis=1)),
+    )
+    with pytest.raises(aimd.SolverError, match=r"gradient along resource 1 of agent 5 at x = \[0\.5, 0\.5\] is NaN"):
+        aimd.optimum(s)

@@ -269,7 +269,7 @@ def test_custom_cost_failures(small_resources):
 
     s = aimd.Scenario(small_resources, aimd.Agents.custom(n, m, gradient=good, cost=cost))
     with pytest.raises(aimd.ScenarioError, match="custom cost functions have no conic form"):
-        aimd.simulate(s, steps=10, optimum=True)
+        aimd.simulate(s, steps=10, optimum="clarabel")
     assert aimd.simulate(s, steps=2000).complete
 
 

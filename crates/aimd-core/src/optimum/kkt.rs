@@ -131,6 +131,16 @@ fn check_inputs(n: usize, m: usize, x_len: usize, prices_len: usize, relative_th
     Ok(())
 }
 
+/// Agents per block of cost and gradient calls: the whole population for custom costs
+/// (a Python cost is called once per block).
+pub(crate) fn block_size(cost: &CostModel) -> usize {
+    if cost.is_thread_safe() {
+        4096
+    } else {
+        cost.n_agents().max(1)
+    }
+}
+
 /// The residuals of `(x, prices)` with objective `objective` for `cost` and `capacities`.
 pub(crate) fn measure(
     cost: &CostModel,
@@ -142,7 +152,7 @@ pub(crate) fn measure(
 ) -> Result<KktReport> {
     let (n, m) = (cost.n_agents(), caps.len());
     check_inputs(n, m, x_all.len(), prices.len(), relative_threshold)?;
-    let grad = metrics::gradient_matrix(cost, x_all, 0..n, 4096)?;
+    let grad = metrics::gradient_matrix(cost, x_all, 0..n, block_size(cost))?;
     let mut r = KktReport {
         capacity: 0.0,
         negativity: 0.0,

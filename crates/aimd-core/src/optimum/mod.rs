@@ -10,13 +10,16 @@
 //!   `mu_j` at which the agents' demands `x_ij(mu_j)` (the root of `f_ij'(x) = mu_j`, or `0`
 //!   where `f_ij'(0) >= mu_j`) add up to `C_j`. It runs in parallel over agents and handles
 //!   millions of agents in a fraction of a second;
-//! - **dual**: for coupled quadratic costs, the dual decomposition: the capacity rows are
-//!   the only coupling between agents, so for given prices every agent solves its own
-//!   `m`-variable problem exactly (an active-set method), and a safeguarded Newton search
-//!   on the concave dual finds the prices, with `O(n)` work per iteration.
+//! - **dual**: for coupled quadratic and custom costs, the dual decomposition: the
+//!   capacity rows are the only coupling between agents, so for given prices every agent
+//!   solves its own `m`-variable problem (exactly by an active-set method for quadratics;
+//!   by projected Newton steps on its cost and gradient, the Hessian by finite differences
+//!   of the gradient, for custom costs), and a safeguarded Newton search on the concave
+//!   dual finds the prices, with `O(n)` work per iteration.
 //!
-//! [`solve`] picks the separable method for separable costs and the dual method (clarabel
-//! if its answer does not certify) for coupled quadratics;
+//! [`solve`] picks the separable method for separable costs, the dual method (clarabel
+//! if its answer does not certify) for coupled quadratics and the dual method for custom
+//! costs (which have no conic form);
 //! [`kkt_report`] checks any answer against the optimality conditions.
 //!
 //! ```
@@ -34,6 +37,7 @@
 
 mod conic;
 mod dual;
+mod dual_custom;
 mod fingerprint;
 mod kkt;
 mod separable;
@@ -57,7 +61,7 @@ pub enum SolvedBy {
     Clarabel,
     /// The exact separable price search.
     Separable,
-    /// The dual decomposition over agents (coupled quadratic costs).
+    /// The dual decomposition over agents (coupled quadratic and custom costs).
     Dual,
 }
 
@@ -184,7 +188,8 @@ pub struct Optimum {
     pub fingerprint: u64,
     /// Iterations of the solver: clarabel's interior-point iterations (of the attempt
     /// returned), the price search's price iterations summed over resources, or the dual
-    /// method's passes over the agents (Newton steps and line-search trials).
+    /// method's passes over the agents (Newton steps and line-search trials); for custom
+    /// costs, the calls of their cost and gradient (each a block of agents).
     pub iterations: u64,
     /// Wall time of the solve (certificate included).
     pub seconds: f64,
@@ -204,9 +209,10 @@ impl Optimum {
     pub fn belongs_to(&self, scenario: &Scenario) -> bool {
         let shaped =
             self.x.len() == scenario.n_agents() * scenario.n_resources() && self.prices.len() == scenario.n_resources();
-        // Costs written by the user (Python callbacks) cannot be fingerprinted and have no
-        // optimum of their own: the documented way to measure them is an optimum solved for
-        // an equivalent native scenario, so only its shape can be checked.
+        // Costs written by the user (Python callbacks) cannot be fingerprinted by their
+        // data (their fingerprint names the cost object), and an optimum solved for an
+        // equivalent native scenario is a documented way to measure them, so only its shape
+        // can be checked.
         if matches!(scenario.agents().cost(), CostModel::Custom(_)) {
             return shaped;
         }
@@ -233,7 +239,7 @@ pub(crate) struct Judged {
 
 /// The objective and certificate of `c` in the user's units.
 fn judge(cost: &CostModel, caps: &[f64], by: SolvedBy, c: Candidate) -> Result<Judged> {
-    let objective = metrics::social_cost(cost, &c.x, 0..cost.n_agents(), 4096)?;
+    let objective = metrics::social_cost(cost, &c.x, 0..cost.n_agents(), kkt::block_size(cost))?;
     if !objective.is_finite() {
         return Err(AimdError::Solver {
             method: by.name(),
@@ -253,15 +259,17 @@ fn judge(cost: &CostModel, caps: &[f64], by: SolvedBy, c: Candidate) -> Result<J
 ///
 /// `Auto` uses the separable price search for separable costs and the dual decomposition
 /// for coupled quadratics, where an answer of the dual method that is not certified
-/// `optimal` is replaced by clarabel's (the warning says so).
+/// `optimal` is replaced by clarabel's (the warning says so), and for custom costs (the
+/// only method for them: it needs just their cost and gradient blocks, convex costs and
+/// agents' problems `min_{x >= 0} f_i(x) - mu^T x` that have a minimiser).
 /// Every answer carries its KKT certificate ([`Optimum::kkt`]) and the status it earns
 /// ([`Optimum::status`]); an answer whose residuals exceed
 /// [`SolveOptions::inaccurate_tolerance`] is an error, never an `Optimum`.
 ///
-/// Errors: `Separable` forced on costs that are not separable, `Dual` on costs that are not
-/// coupled quadratics, any method on custom costs
-/// (they have no conic form and no separable structure the engine can see), a clarabel
-/// failure that no retry repairs, and any answer that fails its certificate.
+/// Errors: `Separable` forced on costs that are not separable, `Dual` on separable costs,
+/// `Clarabel` on custom costs (they have no conic form), a clarabel failure that no retry
+/// repairs, a custom cost or gradient that is not finite at some point `x >= 0` (the error
+/// names the agent and the point), and any answer that fails its certificate.
 ///
 /// ```
 /// use aimd_core::{Agents, CoupledQuadratic, OptimumMethod, OptimumStatus, Resource, Scenario, SolvedBy, optimum};
@@ -295,14 +303,6 @@ pub fn solve_with(scenario: &Scenario, method: OptimumMethod, options: &SolveOpt
     let mut by_clarabel = |c: Candidate| judge(cost, &caps, SolvedBy::Clarabel, c);
     let print = fingerprint(cost, &caps);
     let (judged, by) = match (method, cost) {
-        (_, CostModel::Custom(_)) => {
-            return Err(AimdError::input(
-                "optimum",
-                "custom cost functions have no conic form and no separable structure the engine can \
-                 use, so the reference optimum cannot be computed: switch it off (RunConfig.optimum \
-                 = None) or express the costs as separable polynomials or coupled quadratics",
-            ));
-        }
         (OptimumMethod::Auto | OptimumMethod::Separable, CostModel::Separable(c)) => {
             let (x, prices, iterations) = separable::solve(c, &caps)?;
             let candidate = Candidate {
@@ -313,53 +313,15 @@ pub fn solve_with(scenario: &Scenario, method: OptimumMethod, options: &SolveOpt
             };
             (judge(cost, &caps, SolvedBy::Separable, candidate)?, SolvedBy::Separable)
         }
-        (OptimumMethod::Separable, other) => {
-            return Err(AimdError::parameter(
-                "optimum method",
-                "separable",
-                format!(
-                    "\"auto\", \"clarabel\" or \"dual\" for {} costs (the separable price search \
-                     needs costs that are a sum of one-variable pieces)",
-                    other.kind()
-                ),
-            ));
-        }
         (OptimumMethod::Dual, CostModel::Quadratic(c)) => (
             judge(cost, &caps, SolvedBy::Dual, dual::solve_quadratic(c, &caps)?)?,
             SolvedBy::Dual,
         ),
-        (OptimumMethod::Dual, other) => {
-            return Err(AimdError::parameter(
-                "optimum method",
-                "dual",
-                format!(
-                    "\"auto\", \"clarabel\" or \"separable\" for {} costs (the dual decomposition \
-                     is implemented for coupled quadratic costs; separable costs have the exact \
-                     separable price search)",
-                    other.kind()
-                ),
-            ));
-        }
-        (OptimumMethod::Auto, CostModel::Quadratic(c)) => {
-            // The dual method when it certifies, clarabel otherwise (saying why).
-            let why = match dual::solve_quadratic(c, &caps) {
-                Ok(candidate) => match judge(cost, &caps, SolvedBy::Dual, candidate) {
-                    Ok(j) if j.kkt.holds(options.kkt_tolerance) => {
-                        return finish(j, SolvedBy::Dual, options, print, start);
-                    }
-                    Ok(j) => format!("its residuals are {}", j.kkt.summary()),
-                    Err(e) => e.to_string(),
-                },
-                Err(e) => e.to_string(),
-            };
-            let mut j = conic::solve_quadratic(c, &caps, options, &mut by_clarabel)?;
-            let note = format!("the dual method's answer was not certified ({why}), so clarabel solved it");
-            j.candidate.note = Some(match j.candidate.note.take() {
-                Some(n) => format!("{note}; {n}"),
-                None => note,
-            });
-            (j, SolvedBy::Clarabel)
-        }
+        (OptimumMethod::Auto | OptimumMethod::Dual, CostModel::Custom(c)) => (
+            judge(cost, &caps, SolvedBy::Dual, dual_custom::solve(c.as_ref(), &caps)?)?,
+            SolvedBy::Dual,
+        ),
+        (OptimumMethod::Auto, CostModel::Quadratic(c)) => auto_quadratic(c, cost, &caps, options)?,
         (OptimumMethod::Clarabel, CostModel::Quadratic(c)) => (
             conic::solve_quadratic(c, &caps, options, &mut by_clarabel)?,
             SolvedBy::Clarabel,
@@ -368,8 +330,72 @@ pub fn solve_with(scenario: &Scenario, method: OptimumMethod, options: &SolveOpt
             conic::solve_separable(c, &caps, options, &mut by_clarabel)?,
             SolvedBy::Clarabel,
         ),
+        (method, other) => return Err(refusal(method, other)),
     };
     finish(judged, by, options, print, start)
+}
+
+/// `Auto` on coupled quadratics: the dual method when it certifies, clarabel otherwise
+/// (its note saying why).
+fn auto_quadratic(
+    c: &crate::cost::CoupledQuadratic,
+    cost: &CostModel,
+    caps: &[f64],
+    options: &SolveOptions,
+) -> Result<(Judged, SolvedBy)> {
+    let why = match dual::solve_quadratic(c, caps) {
+        Ok(candidate) => match judge(cost, caps, SolvedBy::Dual, candidate) {
+            Ok(j) if j.kkt.holds(options.kkt_tolerance) => return Ok((j, SolvedBy::Dual)),
+            Ok(j) => format!("its residuals are {}", j.kkt.summary()),
+            Err(e) => e.to_string(),
+        },
+        Err(e) => e.to_string(),
+    };
+    let mut by_clarabel = |c: Candidate| judge(cost, caps, SolvedBy::Clarabel, c);
+    let mut j = conic::solve_quadratic(c, caps, options, &mut by_clarabel)?;
+    let note = format!("the dual method's answer was not certified ({why}), so clarabel solved it");
+    j.candidate.note = Some(match j.candidate.note.take() {
+        Some(n) => format!("{note}; {n}"),
+        None => note,
+    });
+    Ok((j, SolvedBy::Clarabel))
+}
+
+/// Why `method` cannot solve `cost` (the combinations [`solve_with`] does not handle).
+fn refusal(method: OptimumMethod, cost: &CostModel) -> AimdError {
+    match (method, cost) {
+        (OptimumMethod::Clarabel, CostModel::Custom(_)) => AimdError::input(
+            "optimum",
+            "custom cost functions have no conic form, so clarabel cannot solve them: use the method \
+             \"dual\" (or \"auto\"), which needs only their costs and gradients",
+        ),
+        (OptimumMethod::Separable, other) => {
+            let others = if matches!(other, CostModel::Custom(_)) {
+                "\"auto\" or \"dual\""
+            } else {
+                "\"auto\", \"clarabel\" or \"dual\""
+            };
+            AimdError::parameter(
+                "optimum method",
+                "separable",
+                format!(
+                    "{others} for {} costs (the separable price search needs costs that are a sum of \
+                     one-variable pieces)",
+                    other.kind()
+                ),
+            )
+        }
+        (_, other) => AimdError::parameter(
+            "optimum method",
+            "dual",
+            format!(
+                "\"auto\", \"clarabel\" or \"separable\" for {} costs (the dual decomposition is \
+                 implemented for coupled quadratic and custom costs; separable costs have the exact \
+                 separable price search)",
+                other.kind()
+            ),
+        ),
+    }
 }
 
 /// Turns a judged answer into an `Optimum` with the status its certificate earns, or the
