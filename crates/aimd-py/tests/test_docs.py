@@ -42,6 +42,7 @@ SKIPPED = {
     "bash scripts/reproduce-paper.sh": "regenerates docs/paper in its own venv with a release build (minutes)",
     "bash scripts/beyond.sh": "regenerates docs/beyond in its own venv with a release build (minutes)",
     "bash benches/compare.sh": "benchmarks, minutes",
+    "bash scripts/build-wheel.sh": "builds the release manylinux2014 wheel with zig (minutes)",
     "python3 -m venv": "makes a virtual environment; scripts/test.sh does, then installs the package into it",
     "pip install": "installs or builds the package; scripts/test.sh does the same from this checkout",
     "maturin": "builds the extension module (minutes); scripts/test.sh builds the wheel the suite tests",
