@@ -26,6 +26,7 @@
 mod averaging;
 pub mod bounded;
 mod channel;
+mod chunk;
 mod columns;
 mod config;
 mod control;
@@ -36,6 +37,7 @@ mod error;
 mod events;
 mod footprint;
 mod kernel;
+mod lambda;
 pub mod memory;
 mod metrics;
 pub mod optimum;
@@ -49,6 +51,7 @@ mod simulate;
 mod sweep;
 mod timeseries;
 mod window;
+mod workers;
 
 pub use averaging::{Averaging, MAX_WINDOW};
 pub use channel::{Channel, ExtraDelay, Loss, MAX_EXTRA_DELAY};

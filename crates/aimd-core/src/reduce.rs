@@ -13,6 +13,8 @@
 //! engine computes its own chunks and hands its integer partials to a [`Combine`], which
 //! sums them over all shards of the run and hands every shard the same total.
 
+use crate::error::AimdError;
+use crate::kernel::{ChunkOut, lane_sum};
 use std::ops::Range;
 use std::sync::{Arc, Barrier, Mutex};
 
@@ -412,6 +414,169 @@ impl Combine for ThreadGroup {
                 *a = b;
             }
         });
+    }
+}
+
+/// The reduction stage of an engine's step: the partial sums of its chunks in, the totals
+/// the control unit observes next out, combined exactly, and with the other shards'
+/// through the [`Combine`] of a sharded engine.
+pub(crate) struct StepReduction {
+    m: usize,
+    /// Chunks per resource column.
+    chunks: usize,
+    /// Combines the partials with the other shards' (`None`: the engine runs every agent).
+    group: Option<Arc<dyn Combine>>,
+    /// What each chunk of the column being updated reported.
+    partials: Vec<ChunkOut>,
+    /// This step's demand sum of every chunk, `[j * chunks + c]`: the partials the exact
+    /// reduction combines into the totals.
+    chunk_sums: Vec<f64>,
+    sums: Vec<ExactSum>,
+    /// This step's clamped evaluations and lost bits per resource (before combining).
+    step_clamped: Vec<u64>,
+    step_lost: Vec<u64>,
+    /// The integer buffer a sharded step combines.
+    buf: Vec<i64>,
+    /// A stop asked for here, and whether any shard has asked.
+    stop_requested: bool,
+    stop_agreed: bool,
+}
+
+impl StepReduction {
+    /// The reduction of an engine of `n` agents and `m` resources.
+    pub fn new(n: usize, m: usize, group: Option<Arc<dyn Combine>>) -> Self {
+        let chunks = n.div_ceil(CHUNK_AGENTS);
+        Self {
+            m,
+            chunks,
+            group,
+            partials: vec![ChunkOut::default(); chunks],
+            chunk_sums: vec![0.0; m * chunks],
+            sums: vec![ExactSum::new(); m],
+            step_clamped: vec![0; m],
+            step_lost: vec![0; m],
+            buf: Vec::new(),
+            stop_requested: false,
+            stop_agreed: false,
+        }
+    }
+
+    /// Where the chunks of one column report.
+    pub fn partials_mut(&mut self) -> &mut [ChunkOut] {
+        &mut self.partials
+    }
+
+    /// Takes in the partials of resource `j`'s column just updated in the step to `next`
+    /// (the engine's agents start at global `offset`): the first non-finite value any chunk
+    /// found is the step's error.
+    pub fn collect(&mut self, j: usize, next: u64, offset: usize) -> crate::Result<()> {
+        let chunks = self.chunks;
+        let (mut clamped, mut lost) = (0, 0);
+        for (c, p) in self.partials.iter().enumerate() {
+            if let Some((off, quantity, value)) = p.bad {
+                return Err(AimdError::NonFinite {
+                    quantity,
+                    value,
+                    step: next,
+                    agent: offset + c * CHUNK_AGENTS + off,
+                    resource: j,
+                });
+            }
+            self.chunk_sums[j * chunks + c] = p.sum_x;
+            clamped += p.clamped;
+            lost += p.lost;
+        }
+        self.step_clamped[j] = clamped;
+        self.step_lost[j] = lost;
+        Ok(())
+    }
+
+    /// Recomputes the chunk sums from the `n x m` column-major `demand` after joins and
+    /// leaves changed it: the same chunk sums the kernels produce.
+    pub fn resum(&mut self, demand: &[f64], n: usize) {
+        for (s, x) in self
+            .chunk_sums
+            .iter_mut()
+            .zip(demand.chunks(n.max(1)).flat_map(|col| col.chunks(CHUNK_AGENTS)))
+        {
+            *s = lane_sum(x);
+        }
+    }
+
+    /// Combines the chunk partials of the step (`local`: how the shard-local part of step
+    /// `step` went) into the `totals` the control unit observes next, and adds the step's
+    /// counts to `clamped` and `lost`: exactly, so the totals do not depend on how agents
+    /// are split into chunks, threads or shards. A sharded engine also learns here whether
+    /// any shard failed or asked to stop.
+    pub fn combine(
+        &mut self,
+        local: crate::Result<()>,
+        step: u64,
+        totals: &mut [f64],
+        clamped: &mut [u64],
+        lost: &mut [u64],
+    ) -> crate::Result<()> {
+        let (m, chunks) = (self.m, self.chunks);
+        let Some(group) = self.group.clone() else {
+            local?;
+            for j in 0..m {
+                let s = &mut self.sums[j];
+                s.clear();
+                s.add_all(&self.chunk_sums[j * chunks..(j + 1) * chunks]);
+                totals[j] = s.value();
+                clamped[j] += self.step_clamped[j];
+                lost[j] += self.step_lost[j];
+            }
+            return Ok(());
+        };
+        let buf = &mut self.buf;
+        buf.clear();
+        for j in 0..m {
+            let s = &mut self.sums[j];
+            s.clear();
+            if local.is_ok() {
+                s.add_all(&self.chunk_sums[j * chunks..(j + 1) * chunks]);
+            }
+            buf.extend_from_slice(s.limbs());
+        }
+        buf.extend(self.step_clamped.iter().chain(&self.step_lost).map(|&c| c as i64));
+        buf.push(i64::from(self.stop_requested));
+        buf.push(i64::from(local.is_err()));
+        group.sum_i64(buf);
+        self.stop_agreed = buf[buf.len() - 2] > 0;
+        if buf[buf.len() - 1] > 0 {
+            local?;
+            return Err(AimdError::input(
+                "shard",
+                format!("another shard failed at step {step}; its error ends the run"),
+            ));
+        }
+        for j in 0..m {
+            let limbs: &[i64; LIMBS] = buf[j * LIMBS..(j + 1) * LIMBS].try_into().expect("LIMBS per resource");
+            totals[j] = ExactSum::from_limbs(limbs).value();
+            clamped[j] += buf[m * LIMBS + j] as u64;
+            lost[j] += buf[m * LIMBS + m + j] as u64;
+        }
+        Ok(())
+    }
+
+    /// Asks to stop: a shard passes the request on with its next step; an engine that is
+    /// not sharded agrees at once.
+    pub fn request_stop(&mut self) {
+        self.stop_requested = true;
+        if self.group.is_none() {
+            self.stop_agreed = true;
+        }
+    }
+
+    /// Whether a stop was requested here or, for a shard, by any shard by the last step.
+    pub fn stop_agreed(&self) -> bool {
+        self.stop_agreed
+    }
+
+    /// The group of a sharded engine.
+    pub fn group(&self) -> Option<&dyn Combine> {
+        self.group.as_deref()
     }
 }
 

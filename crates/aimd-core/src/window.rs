@@ -21,7 +21,10 @@
 //! Agents that join late have fewer samples (their own life, `x(born) = 0` first): slots
 //! from before their birth are skipped at the anchor.
 
-use crate::kernel::{CHUNK, Clock};
+use crate::kernel::{CHUNK, Clock, Shared};
+use crate::population::Churn;
+use crate::workers::Workers;
+use rayon::prelude::*;
 
 /// The mean of two groups of samples from their means `ma`, `mb` and sizes `na`, `nb`:
 /// `ma + (mb - ma) nb/(na + nb)`, kept between `ma` and `mb` (the rounding of the
@@ -94,6 +97,45 @@ impl WindowState {
             }
         } else {
             self.hist[block + slot * len + i % CHUNK] = 0.0;
+        }
+    }
+}
+
+impl WindowState {
+    /// Sets the sliding-window averages `xbar` of resource `j` (the engine's `n` agents) from
+    /// the demands `x` just computed in the step from `k` to `k + 1`, chunk by chunk.
+    pub fn pass(&mut self, j: usize, k: u64, x: &[f64], xbar: &mut [f64], churn: Option<&Churn>, workers: &Workers) {
+        let n = x.len();
+        let w = self.len();
+        let slot = ((k + 1) % w as u64) as usize;
+        let (hist, back) = self.column(j);
+        let clock = Shared::at_step(k);
+        let one = |c: usize, x: &[f64], xbar: &mut [f64], back: &mut [f64], hist: &mut [f64]| match churn {
+            None => update(x, xbar, back, hist, w, slot, clock),
+            Some(ch) => update(x, xbar, back, hist, w, slot, ch.clock(k, c * CHUNK, x.len())),
+        };
+        // A chunk's whole window is one contiguous block of its history.
+        let block = CHUNK * w;
+        let work = || {
+            x.par_chunks(CHUNK)
+                .zip(xbar.par_chunks_mut(CHUNK))
+                .zip(back.par_chunks_mut(CHUNK))
+                .zip(hist.par_chunks_mut(block))
+                .enumerate()
+                .for_each(|(c, (((x, a), b), h))| one(c, x, a, b, h));
+        };
+        if Workers::parallel(n) {
+            workers.install(work)
+        } else {
+            for (c, (((x, a), b), h)) in x
+                .chunks(CHUNK)
+                .zip(xbar.chunks_mut(CHUNK))
+                .zip(back.chunks_mut(CHUNK))
+                .zip(hist.chunks_mut(block))
+                .enumerate()
+            {
+                one(c, x, a, b, h);
+            }
         }
     }
 }

@@ -1,0 +1,210 @@
+//! The shard-local update of one resource column: the one dispatch from a run's settings
+//! (algorithm, per-agent or common parameters, perfect or faulty channel, population,
+//! averaging) to the generic [`kernel::update`], chunk by chunk.
+//!
+//! Everything that varies per run is resolved here once per chunk into the kernel's type
+//! parameters ([`Heard`], [`Param`], [`Decrease`](kernel::Decrease), [`Clock`]), so the
+//! loops over agents are monomorphic: no per-agent dispatch, and no allocation (the
+//! per-thread scratch is allocated on a thread's first chunk and reused).
+
+use crate::averaging::Averaging;
+use crate::channel::ChannelView;
+use crate::config::Algorithm;
+use crate::cost::{SeparableCost, SeparablePolynomial};
+use crate::draws::Draws;
+use crate::kernel::{
+    self, CHUNK, ChunkOut, Clock, Column, Everyone, Ewma, Heard, Held, Param, Shared, first_non_finite, lane_sum,
+};
+use crate::lambda::LambdaColumn;
+use crate::population::Churn;
+use crate::workers::Workers;
+use rayon::prelude::*;
+
+thread_local! {
+    /// Which agents of a chunk heard an event (faulty channel only).
+    static EVENTS: std::cell::RefCell<Vec<bool>> = const { std::cell::RefCell::new(Vec::new()) };
+    /// Per-thread chunk scratch (scaling factors, uniform draws): allocated on a thread's
+    /// first decrease and reused for every chunk after, so steps never allocate and the
+    /// scratch stays hot in L1/L2.
+    static SCRATCH: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Everything a chunk needs to update one resource column; shared read-only by all chunks.
+pub(crate) struct ColumnJob<'a> {
+    /// Global index of the engine's first agent: costs, parameters and draws are keyed by
+    /// global agent.
+    pub offset: usize,
+    pub algorithm: Algorithm,
+    pub event: bool,
+    pub j: usize,
+    pub step: u64,
+    /// The averages' clock of a fixed population (its reciprocal computed once per step).
+    pub clock: Shared,
+    pub churn: Option<&'a Churn>,
+    pub alpha: f64,
+    pub beta: f64,
+    pub gamma_norm: f64,
+    pub alpha_col: Option<&'a [f64]>,
+    pub beta_col: Option<&'a [f64]>,
+    pub separable: Option<&'a SeparablePolynomial>,
+    pub lambda_col: Option<LambdaColumn<'a>>,
+    pub draws: &'a Draws,
+    /// Set when the channel is not perfect: agents may hear different bits.
+    pub channel: Option<ChannelView<'a>>,
+    pub averaging: Averaging,
+}
+
+impl ColumnJob<'_> {
+    /// Updates the column `x`, `xbar` (the engine's agents) chunk by chunk, each chunk's
+    /// partial sums into `parts`, on the calling thread or on `workers`.
+    pub fn run(&self, x: &mut [f64], xbar: &mut [f64], parts: &mut [ChunkOut], workers: &Workers) {
+        if Workers::parallel(x.len()) {
+            let work = || {
+                x.par_chunks_mut(CHUNK)
+                    .zip(xbar.par_chunks_mut(CHUNK))
+                    .zip(parts.par_iter_mut())
+                    .enumerate()
+                    .for_each(|(c, ((x, a), out))| *out = self.chunk(c, x, a));
+            };
+            workers.install(work)
+        } else {
+            for (c, ((x, a), out)) in x
+                .chunks_mut(CHUNK)
+                .zip(xbar.chunks_mut(CHUNK))
+                .zip(parts.iter_mut())
+                .enumerate()
+            {
+                *out = self.chunk(c, x, a);
+            }
+        }
+    }
+
+    fn chunk(&self, c: usize, x: &mut [f64], xbar: &mut [f64]) -> ChunkOut {
+        match self.churn {
+            None => self.chunk_averaged(c, x, xbar, self.clock),
+            Some(ch) => self.chunk_averaged(c, x, xbar, ch.clock(self.step, c * CHUNK, x.len())),
+        }
+    }
+
+    #[inline(always)]
+    fn chunk_averaged<C: Clock>(&self, c: usize, x: &mut [f64], xbar: &mut [f64], clock: C) -> ChunkOut {
+        match self.averaging {
+            Averaging::Full => self.chunk_with(c, x, xbar, clock),
+            Averaging::Exponential { weight } => self.chunk_with(c, x, xbar, Ewma { inner: clock, weight }),
+            // The window pass sets the averages once the demands have moved.
+            Averaging::Window { .. } => self.chunk_with(c, x, xbar, Held { inner: clock }),
+        }
+    }
+
+    /// The raw scaling factors of the chunk's agents at their current averages: computed into
+    /// `buf` for separable costs, read from the precomputed buffer otherwise.
+    #[inline(always)]
+    fn lambdas<'s>(&'s self, lo: usize, xbar: &[f64], buf: &'s mut [f64]) -> Result<&'s [f64], ChunkOut> {
+        let len = buf.len();
+        match (self.separable, self.lambda_col) {
+            (Some(sep), _) => {
+                let g = self.offset + lo;
+                // f'(x)/x straight from the polynomial where the powers allow (no division
+                // and no special case at x = 0), else the gradient divided by the average.
+                let ratio = sep.ratio_column(self.j, g..g + len, xbar, buf);
+                if !ratio {
+                    sep.partial_column(self.j, g..g + len, xbar, buf);
+                }
+                if !lane_sum(buf).is_finite() {
+                    return Err(ChunkOut {
+                        bad: first_non_finite(buf, "gradient"),
+                        ..ChunkOut::default()
+                    });
+                }
+                if ratio {
+                    kernel::scale(self.gamma_norm, buf);
+                } else {
+                    kernel::scaling_factors(self.gamma_norm, xbar, buf, |i| sep.piece_ratio_at_zero(g + i, self.j));
+                }
+                Ok(buf)
+            }
+            (None, Some(col)) => Ok(col.chunk(lo, len)),
+            (None, None) => unreachable!("scaling factors are precomputed for non-separable costs"),
+        }
+    }
+
+    /// The one dispatch of a chunk: who heard an event (nobody, everyone on a perfect
+    /// channel, each agent its own bit behind a faulty one), then [`kernel::update`] with
+    /// the algorithm's [`Decrease`](kernel::Decrease) rule. Common parameters stay scalars
+    /// on a perfect channel so the loops vectorise.
+    fn chunk_with<C: Clock>(&self, c: usize, x: &mut [f64], xbar: &mut [f64], clock: C) -> ChunkOut {
+        let lo = c * CHUNK;
+        let len = x.len();
+        SCRATCH.with_borrow_mut(|scratch| {
+            if scratch.len() < 2 * CHUNK {
+                scratch.resize(2 * CHUNK, 0.0); // once per thread, never again
+            }
+            let (lambda, u) = scratch.split_at_mut(CHUNK);
+            let (lambda, u) = (&mut lambda[..len], &mut u[..len]);
+            let Some(ch) = self.channel else {
+                return match (self.event, self.alpha_col, self.beta_col) {
+                    (false, None, _) => kernel::increase(x, xbar, self.alpha, clock),
+                    (false, Some(a), _) => kernel::increase(x, xbar, &a[lo..lo + len], clock),
+                    (true, _, None) => self.back_off(lo, x, xbar, Everyone, 0.0, self.beta, clock, lambda, u),
+                    (true, _, Some(b)) => self.back_off(lo, x, xbar, Everyone, 0.0, &b[lo..lo + len], clock, lambda, u),
+                };
+            };
+            EVENTS.with_borrow_mut(|events| {
+                if events.len() < CHUNK {
+                    events.resize(CHUNK, false); // once per thread
+                }
+                let events = &mut events[..len];
+                let lost = ch.hear(self.j, self.step, lo, clock, events, u);
+                let alpha = self
+                    .alpha_col
+                    .map_or(Column::Common(self.alpha), |a| Column::PerAgent(&a[lo..lo + len]));
+                let mut out = if events.iter().any(|&e| e) {
+                    let beta = self
+                        .beta_col
+                        .map_or(Column::Common(self.beta), |b| Column::PerAgent(&b[lo..lo + len]));
+                    self.back_off(lo, x, xbar, &events[..], alpha, beta, clock, lambda, u)
+                } else {
+                    kernel::increase(x, xbar, alpha, clock)
+                };
+                out.lost = lost;
+                out
+            })
+        })
+    }
+
+    /// A chunk in which the agents `heard` back off by the algorithm's rule (scaling factors
+    /// into `lambda`, S-AIMD's draws into `u`) and the others add `alpha`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn back_off<H: Heard, A: Param, B: Param, C: Clock>(
+        &self,
+        lo: usize,
+        x: &mut [f64],
+        xbar: &mut [f64],
+        heard: H,
+        alpha: A,
+        beta: B,
+        clock: C,
+        lambda: &mut [f64],
+        u: &mut [f64],
+    ) -> ChunkOut {
+        if self.algorithm == Algorithm::Classic {
+            return kernel::update(x, xbar, heard, alpha, kernel::Classic { beta }, clock);
+        }
+        let lambda = match self.lambdas(lo, xbar, lambda) {
+            Ok(l) => l,
+            Err(bad) => return bad,
+        };
+        if self.algorithm == Algorithm::Deterministic {
+            kernel::update(x, xbar, heard, alpha, kernel::Deterministic { lambda, beta }, clock)
+        } else {
+            self.draws.fill_uniform(self.step, self.j, self.offset + lo, u);
+            let rule = kernel::Stochastic {
+                lambda,
+                uniform: u,
+                beta,
+            };
+            kernel::update(x, xbar, heard, alpha, rule, clock)
+        }
+    }
+}
