@@ -324,50 +324,12 @@ where
     T: Into<OsString> + Clone,
 {
     let args: Vec<OsString> = args.into_iter().map(Into::into).collect();
-    let command = match cluster {
-        None => Cli::command(),
-        Some(_) => Cli::command()
-            .name("aimd-mpi")
-            .bin_name("aimd-mpi")
-            .about("aimd-cli's `run` sharded over MPI ranks: mpirun -np N aimd-mpi run scenario.toml --out DIR")
-            .long_about(
-                "aimd-cli's `run` sharded over MPI ranks, bit-identical to `aimd-cli run` on any number of \
-                 ranks (wall times aside): mpirun -np N aimd-mpi run scenario.toml --out DIR. The same \
-                 arguments, scenario format and output layout as `aimd-cli run` (below); rank 0 writes the \
-                 results. See docs/scale-out.md.",
-            ),
-    };
-    let parsed = command
+    let parsed = command(cluster)
         .try_get_matches_from(&args)
         .and_then(|m| Cli::from_arg_matches(&m));
     if let Some(c) = cluster {
-        // Every rank parses; all go on only if all parsed them (whether all have the same
-        // arguments is checked with the scenario, so that a file one rank cannot read is
-        // named as such).
-        let verdict = match &parsed {
-            Ok(Cli {
-                command: Command::Run { .. },
-            }) => Ok(()),
-            Ok(_) => Err(Failure::Input(
-                "aimd-mpi runs `run` only; use aimd-cli for optimum, validate and init".into(),
-            )),
-            // Help and version: rank 0 prints them below.
-            Err(e) if e.exit_code() == 0 => Ok(()),
-            Err(e) => {
-                let text = e.render().to_string();
-                Err(Failure::Input(
-                    text.trim_start_matches("error: ").trim_end().to_string(),
-                ))
-            }
-        };
-        match c.agree("reading the arguments", verdict, 0) {
-            Ok(()) if parsed.is_err() && !c.is_root() => return 0,
-            Ok(()) => {}
-            Err(Failure::Input(m) | Failure::Run(m)) => {
-                error_line(&format!("error: {m}"));
-                return 2;
-            }
-            Err(other) => return other.status(),
+        if let Some(status) = agree_on_arguments(c, &parsed) {
+            return status;
         }
     }
     let cli = match parsed {
@@ -379,7 +341,77 @@ where
         }
     };
     let argv: Vec<&[u8]> = args.iter().skip(1).map(|a| a.as_encoded_bytes()).collect();
-    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(move || match cli.command {
+    let argv = cluster::fingerprint(&argv);
+    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(move || {
+        execute(cli.command, cluster, argv)
+    }));
+    match outcome {
+        Ok(Ok(())) => 0,
+        Ok(Err(Failure::Input(msg))) => {
+            error_line(&format!("error: {msg}"));
+            2
+        }
+        Ok(Err(Failure::Run(msg))) => {
+            error_line(&format!("error: {msg}"));
+            1
+        }
+        Ok(Err(Failure::Interrupted)) => progress::interrupted_status(),
+        Ok(Err(Failure::Quiet(status))) => status,
+        Err(_) => 1,
+    }
+}
+
+/// The parser: `aimd-cli`'s, named and described as `aimd-mpi` for a sharded job.
+fn command(cluster: Option<&Cluster>) -> clap::Command {
+    match cluster {
+        None => Cli::command(),
+        Some(_) => Cli::command()
+            .name("aimd-mpi")
+            .bin_name("aimd-mpi")
+            .about("aimd-cli's `run` sharded over MPI ranks: mpirun -np N aimd-mpi run scenario.toml --out DIR")
+            .long_about(
+                "aimd-cli's `run` sharded over MPI ranks, bit-identical to `aimd-cli run` on any number of \
+                 ranks (wall times aside): mpirun -np N aimd-mpi run scenario.toml --out DIR. The same \
+                 arguments, scenario format and output layout as `aimd-cli run` (below); rank 0 writes the \
+                 results. See docs/scale-out.md.",
+            ),
+    }
+}
+
+/// Every rank of a sharded job parses; all go on only if all parsed them (whether all have
+/// the same arguments is checked with the scenario, so that a file one rank cannot read is
+/// named as such). Returns the exit status of a rank that stops here.
+fn agree_on_arguments(c: &Cluster, parsed: &Result<Cli, clap::Error>) -> Option<u8> {
+    let verdict = match parsed {
+        Ok(Cli {
+            command: Command::Run { .. },
+        }) => Ok(()),
+        Ok(_) => Err(Failure::Input(
+            "aimd-mpi runs `run` only; use aimd-cli for optimum, validate and init".into(),
+        )),
+        // Help and version: rank 0 prints them.
+        Err(e) if e.exit_code() == 0 => Ok(()),
+        Err(e) => {
+            let text = e.render().to_string();
+            Err(Failure::Input(
+                text.trim_start_matches("error: ").trim_end().to_string(),
+            ))
+        }
+    };
+    match c.agree("reading the arguments", verdict, 0) {
+        Ok(()) if parsed.is_err() && !c.is_root() => Some(0),
+        Ok(()) => None,
+        Err(Failure::Input(m) | Failure::Run(m)) => {
+            error_line(&format!("error: {m}"));
+            Some(2)
+        }
+        Err(other) => Some(other.status()),
+    }
+}
+
+/// Carries out one parsed command (`argv`: the command line's fingerprint).
+fn execute(command: Command, cluster: Option<&Cluster>, argv: u64) -> Result<(), Failure> {
+    match command {
         Command::Run {
             scenario,
             out,
@@ -403,7 +435,7 @@ where
                     format,
                     json,
                     quiet,
-                    argv: cluster::fingerprint(&argv),
+                    argv,
                 },
                 cluster,
             )
@@ -416,20 +448,6 @@ where
         } => optimum(&scenario, method.into(), out.as_deref(), json),
         Command::Validate { scenario, max_memory } => with_limit(max_memory.as_deref(), || validate(&scenario)),
         Command::Init { file, force } => init(&file, force),
-    }));
-    match outcome {
-        Ok(Ok(())) => 0,
-        Ok(Err(Failure::Input(msg))) => {
-            error_line(&format!("error: {msg}"));
-            2
-        }
-        Ok(Err(Failure::Run(msg))) => {
-            error_line(&format!("error: {msg}"));
-            1
-        }
-        Ok(Err(Failure::Interrupted)) => progress::interrupted_status(),
-        Ok(Err(Failure::Quiet(status))) => status,
-        Err(_) => 1,
     }
 }
 
@@ -571,12 +589,62 @@ fn run(args: &RunArgs, cluster: Option<&Cluster>) -> Result<(), Failure> {
         }
         _ => args,
     };
-    let root = cluster.is_none_or(Cluster::is_root);
-    // Every stage that can fail on one rank only ends with all ranks agreeing (`agreed`).
-    let agreed = |stage: &str, r: Result<(), Failure>| match cluster {
-        None => r,
-        Some(c) => c.agree(stage, r, 0),
+    let (file, prepared) = load_runs(args, cluster)?;
+    let (configs, sims): (Vec<NamedRun>, Vec<Simulation>) = prepared.into_iter().unzip();
+    let out_dir = out_dir(args);
+    if let Some(spec) = &file.sweep {
+        return sweep_cmd::run_sweep(args, &file, spec, configs[0].config.clone(), &out_dir);
+    }
+    let job = Job {
+        args,
+        cluster,
+        root: cluster.is_none_or(Cluster::is_root),
+        file: &file,
+        out_dir: &out_dir,
+        mode: Mode::pick(args.quiet),
     };
+    let made = configs.iter().filter(|_| job.root).try_for_each(|run| {
+        let dir = out_dir.join(&run.name);
+        create_out_dir(&dir)?;
+        // What a run killed while writing left behind.
+        output::remove_stale_temporaries(&dir);
+        Ok(())
+    });
+    job.agreed("creating the output directories", made)?;
+    job.announce(configs.len());
+    let optima = job.solve_optima(&configs)?;
+    let mut table = table::Table::new(args.json);
+    let mut failures = Vec::new();
+    for (run, sim) in configs.iter().zip(sims) {
+        if job.interrupted() {
+            break;
+        }
+        job.run_one(run, sim, &optima, &mut table, &mut failures)?;
+    }
+    if job.root {
+        table.finish();
+    }
+    if job.interrupted() {
+        return Err(Failure::Interrupted);
+    }
+    if !failures.is_empty() {
+        let msg = format!(
+            "{} of {} runs failed: {}",
+            failures.len(),
+            configs.len(),
+            failures.join(", ")
+        );
+        return Err(if job.root { Failure::Run(msg) } else { Failure::Quiet(1) });
+    }
+    Ok(())
+}
+
+/// Loads the scenario file and prepares its runs; in a sharded job every rank must have
+/// read the same file with the same arguments, and all go on only if all did.
+fn load_runs(
+    args: &RunArgs,
+    cluster: Option<&Cluster>,
+) -> Result<(ScenarioFile, Vec<(NamedRun, Simulation)>), Failure> {
     let loaded = load(&args.scenario).and_then(|file| {
         let prepared = prepare(&file, args, cluster)?;
         if cluster.is_some() {
@@ -590,8 +658,8 @@ fn run(args: &RunArgs, cluster: Option<&Cluster>) -> Result<(), Failure> {
         }
         Ok((file, prepared))
     });
-    let (file, prepared) = match cluster {
-        None => loaded?,
+    match cluster {
+        None => loaded,
         Some(c) => {
             // The scenario's text is part of the agreement: every rank must read the same.
             let text = std::fs::read(&args.scenario).unwrap_or_default();
@@ -599,11 +667,14 @@ fn run(args: &RunArgs, cluster: Option<&Cluster>) -> Result<(), Failure> {
                 "reading the scenario",
                 loaded,
                 cluster::fingerprint(&[&text, &args.argv.to_le_bytes()]),
-            )?
+            )
         }
-    };
-    let (configs, sims): (Vec<NamedRun>, Vec<Simulation>) = prepared.into_iter().unzip();
-    let out_dir = match &args.out {
+    }
+}
+
+/// `--out`, or `out/<the scenario file's stem>` (`out/stdin` for a scenario on standard input).
+fn out_dir(args: &RunArgs) -> PathBuf {
+    match &args.out {
         Some(d) => d.clone(),
         None if args.scenario.as_os_str() == "-" => Path::new("out").join("stdin"),
         None => {
@@ -613,83 +684,107 @@ fn run(args: &RunArgs, cluster: Option<&Cluster>) -> Result<(), Failure> {
                 .map_or("scenario".into(), |s| s.to_string_lossy());
             Path::new("out").join(stem.as_ref())
         }
-    };
-    if let Some(spec) = &file.sweep {
-        return sweep_cmd::run_sweep(args, &file, spec, configs[0].config.clone(), &out_dir);
     }
-    let made = configs.iter().filter(|_| root).try_for_each(|run| {
-        let dir = out_dir.join(&run.name);
-        create_out_dir(&dir)?;
-        // What a run killed while writing left behind.
-        output::remove_stale_temporaries(&dir);
-        Ok(())
-    });
-    agreed("creating the output directories", made)?;
-    let interrupted = || match cluster {
-        None => progress::interrupted(),
-        Some(c) => c.any(progress::interrupted()),
-    };
-    let mode = Mode::pick(args.quiet);
-    let say = |msg: &str| {
-        if !args.quiet {
+}
+
+/// The runs of one `run` command: what every stage of it needs to know.
+struct Job<'a> {
+    args: &'a RunArgs,
+    cluster: Option<&'a Cluster>,
+    /// Whether this process reports and writes (always, unless a rank other than 0).
+    root: bool,
+    file: &'a ScenarioFile,
+    out_dir: &'a Path,
+    /// How each run reports its progress.
+    mode: Mode,
+}
+
+impl Job<'_> {
+    /// Every stage that can fail on one rank only ends with all ranks agreeing.
+    fn agreed<T>(&self, stage: &str, r: Result<T, Failure>) -> Result<T, Failure> {
+        match self.cluster {
+            None => r,
+            Some(c) => c.agree(stage, r, 0),
+        }
+    }
+
+    /// Whether a signal asked to stop (on any rank).
+    fn interrupted(&self) -> bool {
+        match self.cluster {
+            None => progress::interrupted(),
+            Some(c) => c.any(progress::interrupted()),
+        }
+    }
+
+    fn say(&self, msg: &str) {
+        if !self.args.quiet {
             eprintln!("{msg}");
         }
-    };
-    say(&format!(
-        "{}: {} agents, {} resources ({}), {} run(s) -> {}{}",
-        shown(&args.scenario),
-        file.scenario.n_agents(),
-        file.scenario.n_resources(),
-        file.scenario
-            .resources()
-            .iter()
-            .map(|r| r.name.as_str())
-            .collect::<Vec<_>>()
-            .join(", "),
-        configs.len(),
-        out_dir.display(),
-        cluster.map_or(String::new(), |c| format!(", sharded over {} ranks", c.size))
-    ));
+    }
 
-    // One optimum per method, shared by every run that asks for it (in a sharded job every
-    // rank solves it: the same bits everywhere, and the records need it on every shard).
-    let mut optima: HashMap<OptimumMethod, Arc<aimd_core::Optimum>> = HashMap::new();
-    for run in &configs {
-        if let Some(method) = run.config.optimum {
+    /// The line that says what is about to run.
+    fn announce(&self, runs: usize) {
+        let scenario = &self.file.scenario;
+        self.say(&format!(
+            "{}: {} agents, {} resources ({}), {} run(s) -> {}{}",
+            shown(&self.args.scenario),
+            scenario.n_agents(),
+            scenario.n_resources(),
+            scenario
+                .resources()
+                .iter()
+                .map(|r| r.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
+            runs,
+            self.out_dir.display(),
+            self.cluster
+                .map_or(String::new(), |c| format!(", sharded over {} ranks", c.size))
+        ));
+    }
+
+    /// One optimum per method, shared by every run that asks for it (in a sharded job every
+    /// rank solves it: the same bits everywhere, and the records need it on every shard).
+    fn solve_optima(&self, configs: &[NamedRun]) -> Result<HashMap<OptimumMethod, Arc<aimd_core::Optimum>>, Failure> {
+        let mut optima = HashMap::new();
+        for run in configs {
+            let Some(method) = run.config.optimum else { continue };
             if optima.contains_key(&method) {
                 continue;
             }
-            say(&format!(
+            self.say(&format!(
                 "computing the reference optimum ({})...",
                 output::method_name(method)
             ));
-            let o = solve_reported(&file, method, &say, root);
-            let o = match cluster {
-                None => o?,
-                Some(c) => c.agree("solving the reference optimum", o, 0)?,
-            };
+            let o = solve_reported(self.file, method, &|m: &str| self.say(m), self.root);
+            let o = self.agreed("solving the reference optimum", o)?;
             optima.insert(method, Arc::new(o));
-            if interrupted() {
+            if self.interrupted() {
                 return Err(Failure::Interrupted);
             }
         }
+        Ok(optima)
     }
 
-    let mut table = table::Table::new(args.json);
-    let mut failures = Vec::new();
-    for (run, sim) in configs.iter().zip(sims) {
-        if interrupted() {
-            break;
-        }
+    /// Carries out one run and writes its results; a run that fails is reported and named
+    /// in `failures`, a failure to write ends the command.
+    fn run_one(
+        &self,
+        run: &NamedRun,
+        sim: Simulation,
+        optima: &HashMap<OptimumMethod, Arc<aimd_core::Optimum>>,
+        table: &mut table::Table,
+        failures: &mut Vec<String>,
+    ) -> Result<(), Failure> {
         let sim = match run.config.optimum.and_then(|m| optima.get(&m)) {
             Some(o) => sim.with_optimum(o.clone()),
             None => sim,
         };
         let started = Instant::now();
-        let mut observer = Progress::new(&run.name, mode);
+        let mut observer = Progress::new(&run.name, self.mode);
         let result = sim.run(&mut observer);
         observer.finish();
-        let result = match cluster {
+        let result = match self.cluster {
             None => result,
             Some(c) => {
                 // Errors inside the steps are agreed by the engine; one at the very end
@@ -701,7 +796,7 @@ fn run(args: &RunArgs, cluster: Option<&Cluster>) -> Result<(), Failure> {
                         "shard",
                         "another rank's run failed; its error ends the run",
                     )),
-                    Ok(r) => Ok(c.gather(r, &run.config.trace, file.scenario.n_resources())),
+                    Ok(r) => Ok(c.gather(r, &run.config.trace, self.file.scenario.n_resources())),
                     Err(e) => Err(e),
                 }
             }
@@ -709,15 +804,17 @@ fn run(args: &RunArgs, cluster: Option<&Cluster>) -> Result<(), Failure> {
         let result = match result {
             Ok(r) => r,
             Err(e) => {
-                let who = cluster.map_or(String::new(), |c| format!("rank {} of {}: ", c.rank, c.size));
+                let who = self
+                    .cluster
+                    .map_or(String::new(), |c| format!("rank {} of {}: ", c.rank, c.size));
                 error_line(&format!("error: {who}run {:?} failed: {e}", run.name));
                 failures.push(run.name.clone());
-                continue;
+                return Ok(());
             }
         };
-        let dir = out_dir.join(&run.name);
-        let written = match root {
-            true => write_run(&dir, &args.scenario, &file, run, &result, args.format).map_err(|e| {
+        let dir = self.out_dir.join(&run.name);
+        let written = match self.root {
+            true => write_run(&dir, &self.args.scenario, self.file, run, &result, self.args.format).map_err(|e| {
                 Failure::Run(format!(
                     "cannot write the results of run {:?} to {}: {e}",
                     run.name,
@@ -726,12 +823,12 @@ fn run(args: &RunArgs, cluster: Option<&Cluster>) -> Result<(), Failure> {
             }),
             false => Ok(()),
         };
-        agreed("writing the results", written)?;
+        self.agreed("writing the results", written)?;
         let total = started.elapsed().as_secs_f64();
-        if !args.quiet || args.json {
+        if !self.args.quiet || self.args.json {
             table.row(run, &result, total, &dir);
         }
-        if !result.complete && root {
+        if !result.complete && self.root {
             eprintln!(
                 "run {:?} interrupted at step {} of {}: results written to {} with \"complete\": false",
                 run.name,
@@ -740,23 +837,8 @@ fn run(args: &RunArgs, cluster: Option<&Cluster>) -> Result<(), Failure> {
                 dir.display()
             );
         }
+        Ok(())
     }
-    if root {
-        table.finish();
-    }
-    if interrupted() {
-        return Err(Failure::Interrupted);
-    }
-    if !failures.is_empty() {
-        let msg = format!(
-            "{} of {} runs failed: {}",
-            failures.len(),
-            configs.len(),
-            failures.join(", ")
-        );
-        return Err(if root { Failure::Run(msg) } else { Failure::Quiet(1) });
-    }
-    Ok(())
 }
 
 /// Creates an output directory. A path that cannot be a directory (a file is in the way,

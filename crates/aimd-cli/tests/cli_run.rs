@@ -18,9 +18,22 @@ fn in_process(file: &ScenarioFile, run: usize, steps: Option<u64>) -> RunResult 
 
 /// Checks every output file of one run against the in-process result.
 fn check_run(dir: &Path, file: &ScenarioFile, run: usize, r: &RunResult) {
+    check_summary(dir, file, run, r);
+    check_agents(dir, file, r);
+    check_timeseries(dir, file, run, r);
+    check_traces(dir, file, run, r);
+}
+
+/// The resource names and `(n, m)` of the run's scenario.
+fn shape(file: &ScenarioFile) -> (Vec<String>, usize, usize) {
     let names: Vec<String> = file.scenario.resources().iter().map(|x| x.name.clone()).collect();
     let (n, m) = (file.scenario.n_agents(), names.len());
+    (names, n, m)
+}
 
+/// summary.json: the run's counts, final record, optimum and predicted events.
+fn check_summary(dir: &Path, file: &ScenarioFile, run: usize, r: &RunResult) {
+    let (names, n, _) = shape(file);
     let s = summary(dir);
     assert_eq!(s["run"], file.runs[run].name.as_str());
     assert_eq!(s["algorithm"], r.algorithm.name());
@@ -76,8 +89,11 @@ fn check_run(dir: &Path, file: &ScenarioFile, run: usize, r: &RunResult) {
         }
         Err(_) => assert!(s["predicted_events"].is_null(), "{}", s["predicted_events"]),
     }
+}
 
-    // agents.csv: one row per agent and resource, agent-major.
+/// agents.csv: one row per agent and resource, agent-major.
+fn check_agents(dir: &Path, file: &ScenarioFile, r: &RunResult) {
+    let (names, n, m) = shape(file);
     let a = Csv::read(&dir.join("agents.csv"));
     assert_eq!(
         a.header,
@@ -99,8 +115,11 @@ fn check_run(dir: &Path, file: &ScenarioFile, run: usize, r: &RunResult) {
             }
         }
     }
+}
 
-    // timeseries.csv: the core's long format, resources by name.
+/// timeseries.csv: the core's long format, resources by name.
+fn check_timeseries(dir: &Path, file: &ScenarioFile, run: usize, r: &RunResult) {
+    let (names, _, m) = shape(file);
     let t = Csv::read(&dir.join("timeseries.csv"));
     assert_eq!(t.header, TIMESERIES_COLUMNS);
     let ts = Timeseries::from_records(&r.records);
@@ -141,8 +160,11 @@ fn check_run(dir: &Path, file: &ScenarioFile, run: usize, r: &RunResult) {
             }
         }
     }
+}
 
-    // traces.csv: every step 0..=K of every traced agent.
+/// traces.csv: every step 0..=K of every traced agent.
+fn check_traces(dir: &Path, file: &ScenarioFile, run: usize, r: &RunResult) {
+    let (names, n, m) = shape(file);
     let traced = &file.runs[run].config.trace;
     if traced.is_empty() {
         assert!(!dir.join("traces.csv").exists());

@@ -1050,7 +1050,10 @@ gamma_norm = 0.011111111111111112
         let plain = parse(&with_agents("")).unwrap();
         assert_eq!(plain.runs[0].config.channel, Channel::default());
         assert_eq!(plain.runs[0].config.averaging, Averaging::Full);
+    }
 
+    #[test]
+    fn population_channel_and_averaging_errors_name_the_key() {
         let e = err(&with_agents(
             "[[runs]]\npopulation = { leave = [{ step = 5, agents = [60] }] }\n",
         ));

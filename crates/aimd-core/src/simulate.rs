@@ -98,33 +98,12 @@ impl Simulation {
             population: population.clone(),
             ..self.config.clone()
         };
-        let mut engine = match &self.shard {
-            None => Engine::new(self.scenario.clone(), &config)?,
-            Some(shard) => {
-                // Every shard learns whether all started: one that failed (its memory limit,
-                // a bad range) would otherwise leave the others waiting at the first step.
-                let engine = Engine::new_shard(self.scenario.clone(), &config, shard.clone());
-                let mut failed = [i64::from(engine.is_err())];
-                shard.group.sum_i64(&mut failed);
-                match engine {
-                    Err(e) => return Err(e),
-                    Ok(_) if failed[0] > 0 => {
-                        return Err(AimdError::input(
-                            "shard",
-                            "another shard could not start the run; its error ends the run",
-                        ));
-                    }
-                    Ok(e) => e,
-                }
-            }
-        };
-        let (n, m) = (self.scenario.n_agents(), self.scenario.n_resources());
-        let own = engine.agents();
+        let mut engine = self.start_engine(&config)?;
         let method = self
             .config
             .optimum
             .or(self.optimum.as_ref().map(|_| OptimumMethod::Auto));
-        let mut tracker = match (method, &self.optimum) {
+        let tracker = match (method, &self.optimum) {
             (None, _) => None,
             // A shared optimum is for the whole population: usable while everyone is present.
             (Some(_), Some(o)) if population.absent_at_start.is_empty() => {
@@ -135,11 +114,115 @@ impl Simulation {
                 solve_for_active(&engine, &config, method)?,
             )?),
         };
-        let steps = self.config.steps;
-        let every = self.config.record_every;
         let start = Instant::now();
-        let mut traces: Vec<Trace> = self
-            .config
+        let mut recorder = Recorder::new(&config, tracker, method, &engine);
+        recorder.take_traces(&engine)?;
+        let complete = step_to_end(&mut engine, &mut recorder, observer)?;
+        let k = engine.current_step();
+        if recorder.records.last().map(|r| r.step) != Some(k) && k > 0 {
+            recorder.record(&engine)?;
+        }
+        let gradient = engine.in_pool(|| engine.gradient_at_average())?;
+        let wall_seconds = start.elapsed().as_secs_f64();
+        let (optimum, optimum_cost) = match recorder.tracker {
+            Some(OptimumTracker {
+                optimum: Some(o), cost, ..
+            }) => (Some(o), Some(cost)),
+            Some(_) | None => (None, None),
+        };
+        let (events, lambda_clamped, bits_lost) = (
+            engine.events().to_vec(),
+            engine.lambda_clamped().to_vec(),
+            engine.bits_lost().to_vec(),
+        );
+        // The final state moves into the result: no copy of the n x m arrays.
+        let (demand, average) = engine.into_state();
+        Ok(RunResult {
+            algorithm: self.config.algorithm,
+            requested_steps: self.config.steps,
+            steps: k,
+            complete,
+            n_agents: self.scenario.n_agents(),
+            resources: self.scenario.resources().iter().map(|r| r.name.clone()).collect(),
+            events,
+            lambda_clamped,
+            bits_lost,
+            records: recorder.records,
+            traces: recorder.traces,
+            demand,
+            average,
+            gradient,
+            optimum,
+            optimum_cost,
+            wall_seconds,
+            population,
+        })
+    }
+
+    /// The engine of the run (`config`: with its churn drawn), of the whole population or
+    /// of this simulation's shard.
+    fn start_engine(&self, config: &RunConfig) -> Result<Engine> {
+        let Some(shard) = &self.shard else {
+            return Engine::new(self.scenario.clone(), config);
+        };
+        // Every shard learns whether all started: one that failed (its memory limit, a bad
+        // range) would otherwise leave the others waiting at the first step.
+        let engine = Engine::new_shard(self.scenario.clone(), config, shard.clone());
+        let mut failed = [i64::from(engine.is_err())];
+        shard.group.sum_i64(&mut failed);
+        match engine {
+            Err(e) => Err(e),
+            Ok(_) if failed[0] > 0 => Err(AimdError::input(
+                "shard",
+                "another shard could not start the run; its error ends the run",
+            )),
+            Ok(e) => Ok(e),
+        }
+    }
+}
+
+/// Steps `engine` to the run's end, taking traces and records on the way; returns whether
+/// the run completed (`false`: an observer asked to stop, and every shard agreed).
+fn step_to_end(engine: &mut Engine, recorder: &mut Recorder<'_>, observer: &mut dyn Observer) -> Result<bool> {
+    let (steps, every) = (recorder.config.steps, recorder.config.record_every);
+    while engine.current_step() < steps {
+        engine.step()?;
+        let k = engine.current_step();
+        recorder.take_traces(engine)?;
+        if k % every == 0 || k == steps {
+            recorder.record(engine)?;
+        }
+        if k < steps && observer.on_step(k, steps).is_break() {
+            engine.request_stop();
+        }
+        if k < steps && engine.stop_agreed() {
+            return Ok(false);
+        }
+    }
+    Ok(true)
+}
+
+/// What a run keeps of its steps: the traces of the traced agents this engine owns, and
+/// the records with the optimum they are measured against.
+struct Recorder<'a> {
+    config: &'a RunConfig,
+    tracker: Option<OptimumTracker>,
+    method: Option<OptimumMethod>,
+    traces: Vec<Trace>,
+    records: Vec<Record>,
+    /// One agent's gradient (scratch for the traces).
+    grad: Vec<f64>,
+}
+
+impl<'a> Recorder<'a> {
+    fn new(
+        config: &'a RunConfig,
+        tracker: Option<OptimumTracker>,
+        method: Option<OptimumMethod>,
+        engine: &Engine,
+    ) -> Self {
+        let (steps, m, own) = (config.steps, engine.scenario().n_resources(), engine.agents());
+        let traces = config
             .trace
             .iter()
             .filter(|a| own.contains(a))
@@ -153,78 +236,37 @@ impl Simulation {
                 }
             })
             .collect();
-        let mut records = Vec::with_capacity((steps / every) as usize + 2);
-        let mut grad = vec![0.0; m];
-        let take_traces = |engine: &Engine, traces: &mut [Trace], grad: &mut [f64]| -> Result<()> {
-            let (lo, len) = (engine.agents().start, engine.agents().len());
-            for t in traces.iter_mut() {
-                let i = t.agent;
-                engine.agent_gradient(i, grad)?;
-                for j in 0..m {
-                    t.demand.push(engine.demand()[j * len + i - lo]);
-                    t.average.push(engine.average()[j * len + i - lo]);
-                }
-                t.gradient.extend_from_slice(grad);
-            }
-            Ok(())
-        };
-        take_traces(&engine, &mut traces, &mut grad)?;
-        let mut complete = true;
-        while engine.current_step() < steps {
-            engine.step()?;
-            let k = engine.current_step();
-            take_traces(&engine, &mut traces, &mut grad)?;
-            if k % every == 0 || k == steps {
-                records.push(record_tracked(&engine, &config, tracker.as_mut(), method)?);
-            }
-            if k < steps && observer.on_step(k, steps).is_break() {
-                engine.request_stop();
-            }
-            if k < steps && engine.stop_agreed() {
-                complete = false;
-                break;
-            }
-        }
-        let k = engine.current_step();
-        if records.last().map(|r| r.step) != Some(k) && k > 0 {
-            records.push(record_tracked(&engine, &config, tracker.as_mut(), method)?);
-        }
-        let (optimum, optimum_cost) = match tracker {
-            Some(OptimumTracker {
-                optimum: Some(o), cost, ..
-            }) => (Some(o), Some(cost)),
-            Some(_) => (None, None),
-            None => (None, None),
-        };
-        let gradient = engine.in_pool(|| engine.gradient_at_average())?;
-        let wall_seconds = start.elapsed().as_secs_f64();
-        let (events, lambda_clamped, bits_lost) = (
-            engine.events().to_vec(),
-            engine.lambda_clamped().to_vec(),
-            engine.bits_lost().to_vec(),
-        );
-        // The final state moves into the result: no copy of the n x m arrays.
-        let (demand, average) = engine.into_state();
-        Ok(RunResult {
-            algorithm: self.config.algorithm,
-            requested_steps: steps,
-            steps: k,
-            complete,
-            n_agents: n,
-            resources: self.scenario.resources().iter().map(|r| r.name.clone()).collect(),
-            events,
-            lambda_clamped,
-            bits_lost,
-            records,
+        Self {
+            config,
+            tracker,
+            method,
             traces,
-            demand,
-            average,
-            gradient,
-            optimum,
-            optimum_cost,
-            wall_seconds,
-            population,
-        })
+            records: Vec::with_capacity((steps / config.record_every) as usize + 2),
+            grad: vec![0.0; m],
+        }
+    }
+
+    /// Appends the current state of every traced agent.
+    fn take_traces(&mut self, engine: &Engine) -> Result<()> {
+        let (lo, len) = (engine.agents().start, engine.agents().len());
+        let m = self.grad.len();
+        for t in &mut self.traces {
+            let i = t.agent;
+            engine.agent_gradient(i, &mut self.grad)?;
+            for j in 0..m {
+                t.demand.push(engine.demand()[j * len + i - lo]);
+                t.average.push(engine.average()[j * len + i - lo]);
+            }
+            t.gradient.extend_from_slice(&self.grad);
+        }
+        Ok(())
+    }
+
+    /// Appends the record of the current step.
+    fn record(&mut self, engine: &Engine) -> Result<()> {
+        let r = record_tracked(engine, self.config, self.tracker.as_mut(), self.method)?;
+        self.records.push(r);
+        Ok(())
     }
 }
 

@@ -77,47 +77,13 @@ impl Reference<'_> {
                     vec![false; m]
                 };
                 for j in 0..m {
-                    let xn = if !acting[j] {
-                        x[i][j] + self.alpha[i][j]
+                    let xn = if acting[j] {
+                        self.back_off(i, j, x[i][j], old_xbar[i][j])
                     } else {
-                        match self.algorithm {
-                            Algorithm::Classic => self.beta[i][j] * x[i][j],
-                            _ => {
-                                let g = self.f.piece_derivative(i, j, old_xbar[i][j]);
-                                // Separable costs whose powers are integers >= 2 take f'(x)/x
-                                // as a polynomial, without the division (and its rounding).
-                                let ratio = (!self.hidden)
-                                    .then(|| self.f.piece_ratio(i, j, old_xbar[i][j]))
-                                    .flatten();
-                                let raw = if let Some(r) = ratio {
-                                    self.res[j].gamma_norm * r
-                                } else if old_xbar[i][j] > 0.0 {
-                                    self.res[j].gamma_norm * g / old_xbar[i][j]
-                                } else {
-                                    self.f
-                                        .piece_ratio_at_zero(i, j)
-                                        .map_or(1.0, |r| self.res[j].gamma_norm * r)
-                                };
-                                let lam = raw.clamp(0.0, 1.0);
-                                (lam * self.beta[i][j] + 1.0 - lam) * x[i][j]
-                            }
-                        }
+                        x[i][j] + self.alpha[i][j]
                     };
                     x[i][j] = xn;
-                    xbar[i][j] = match self.averaging {
-                        // Times the reciprocal of age + 2, as the engine rounds (it computes
-                        // the reciprocal once per step instead of dividing every element).
-                        Averaging::Full => ((age + 1.0) * old_xbar[i][j] + xn) * (1.0 / (age + 2.0)),
-                        Averaging::Exponential { weight } => {
-                            let w = weight.max(1.0 / (age + 2.0));
-                            old_xbar[i][j] + w * (xn - old_xbar[i][j])
-                        }
-                        Averaging::Window { steps } => {
-                            life[i][j].push(xn);
-                            window_mean(&life[i][j], steps, (k + 1) % steps)
-                        }
-                        _ => unreachable!(),
-                    };
+                    xbar[i][j] = self.average(age, old_xbar[i][j], xn, &mut life[i][j], k);
                 }
             }
             // Joins and leaves of step k+1 act on x(k+1), before anyone sees it.
@@ -135,6 +101,50 @@ impl Reference<'_> {
             hxbar.push(xbar.clone());
         }
         (hx, hxbar, events)
+    }
+
+    /// Agent `i`'s demand `x` of resource `j` after it heard an event, at its average `xbar`
+    /// of the step before.
+    fn back_off(&self, i: usize, j: usize, x: f64, xbar: f64) -> f64 {
+        match self.algorithm {
+            Algorithm::Classic => self.beta[i][j] * x,
+            _ => {
+                let g = self.f.piece_derivative(i, j, xbar);
+                // Separable costs whose powers are integers >= 2 take f'(x)/x
+                // as a polynomial, without the division (and its rounding).
+                let ratio = (!self.hidden).then(|| self.f.piece_ratio(i, j, xbar)).flatten();
+                let raw = if let Some(r) = ratio {
+                    self.res[j].gamma_norm * r
+                } else if xbar > 0.0 {
+                    self.res[j].gamma_norm * g / xbar
+                } else {
+                    self.f
+                        .piece_ratio_at_zero(i, j)
+                        .map_or(1.0, |r| self.res[j].gamma_norm * r)
+                };
+                let lam = raw.clamp(0.0, 1.0);
+                (lam * self.beta[i][j] + 1.0 - lam) * x
+            }
+        }
+    }
+
+    /// The new average of an agent of age `age` from its old average `old` and new demand
+    /// `xn` in the step from `k` to `k + 1` (`life`: its own demands so far, for the window).
+    fn average(&self, age: f64, old: f64, xn: f64, life: &mut Vec<f64>, k: usize) -> f64 {
+        match self.averaging {
+            // Times the reciprocal of age + 2, as the engine rounds (it computes
+            // the reciprocal once per step instead of dividing every element).
+            Averaging::Full => ((age + 1.0) * old + xn) * (1.0 / (age + 2.0)),
+            Averaging::Exponential { weight } => {
+                let w = weight.max(1.0 / (age + 2.0));
+                old + w * (xn - old)
+            }
+            Averaging::Window { steps } => {
+                life.push(xn);
+                window_mean(life, steps, (k + 1) % steps)
+            }
+            _ => unreachable!(),
+        }
     }
 }
 
