@@ -5,7 +5,7 @@
 //! `ScenarioTypeError` (also a `TypeError`). pyo3's own conversions would raise a bare
 //! `OverflowError` or a `TypeError` that does not say which argument it was.
 
-use crate::errors::{param_err, type_err};
+use crate::errors::{PyRes, param_err, type_err};
 use aimd_core::MemoryLimit;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyFloat, PyInt, PyString};
@@ -185,21 +185,19 @@ const MAX_MEMORY_EXPECTED: &str =
 
 /// `max_memory=`: `None` (the memory available on the machine), an integer number of bytes
 /// or a size string (`"512M"`, `"8G"`), read by the core's [`MemoryLimit::parse`].
-pub fn max_memory(py: Python<'_>, v: Option<&Bound<'_, PyAny>>) -> PyResult<Option<MemoryLimit>> {
+pub fn max_memory(py: Python<'_>, v: Option<&Bound<'_, PyAny>>) -> PyRes<Option<MemoryLimit>> {
     let Some(v) = v.filter(|v| !v.is_none()) else {
         return Ok(None);
     };
     if v.is_instance_of::<PyString>() {
         let text: String = v.extract()?;
-        return MemoryLimit::parse("max_memory", &text)
-            .map(Some)
-            .map_err(|e| crate::errors::to_py(py, e, None));
+        return Ok(Some(MemoryLimit::parse("max_memory", &text)?));
     }
     let is_int = !v.is_instance_of::<PyBool>()
         && (v.is_instance_of::<PyInt>() || v.hasattr("__index__").unwrap_or(false))
         && !is_numpy_bool(v);
     if !is_int {
-        return Err(wrong_type(py, "max_memory", v, MAX_MEMORY_EXPECTED));
+        return Err(wrong_type(py, "max_memory", v, MAX_MEMORY_EXPECTED).into());
     }
     let bytes = int_in(py, v, "max_memory", 1, i128::from(u64::MAX))?;
     Ok(Some(MemoryLimit::bytes(

@@ -1,6 +1,6 @@
 //! numpy in and out: validated input arrays and read-only output arrays.
 
-use crate::errors::scenario_err;
+use crate::errors::{PyRes, scenario_err};
 use numpy::npyffi::NPY_ORDER;
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -119,7 +119,7 @@ pub fn broadcast_float_array<'py>(
     shape: &[usize],
     axes: &[&str],
     finite: bool,
-) -> PyResult<FloatArray> {
+) -> PyRes<FloatArray> {
     let arr = as_array(py, obj, name, "iuf")?;
     // The full array is copied (and reordered) from the broadcast view: a scalar alpha for
     // 10^12 custom agents must fail fast, not abort.
@@ -128,8 +128,7 @@ pub fn broadcast_float_array<'py>(
         name,
         format!("an array of shape {}", shape_text(shape)),
         aimd_core::memory::product(&[cells, 8, 3]),
-    )
-    .map_err(|e| crate::errors::to_py(py, e, None))?;
+    )?;
     let np = py.import("numpy")?;
     let wide = np.call_method1("broadcast_to", (&arr, shape.to_vec())).map_err(|_| {
         let given: Vec<usize> = arr.getattr("shape").and_then(|s| s.extract()).unwrap_or_default();
@@ -145,7 +144,7 @@ pub fn broadcast_float_array<'py>(
         )
     })?;
     let want: Vec<Option<usize>> = shape.iter().map(|&s| Some(s)).collect();
-    float_array(py, &wide, name, &want, axes, finite)
+    Ok(float_array(py, &wide, name, &want, axes, finite)?)
 }
 
 /// Reads a 1-d array of non-negative integers (indices). Signed and unsigned numpy

@@ -3,7 +3,7 @@
 //! numpy arrays.
 
 use crate::arrays;
-use crate::errors::{Failure, guard, param_err, scenario_err, to_py};
+use crate::errors::{Failure, PyRes, guard, param_err, scenario_err};
 use crate::optimum::{PyOptimum, optimum_arg};
 use crate::scenario::PyScenario;
 use crate::simulate::ConfigArgs;
@@ -401,15 +401,15 @@ fn build_sweep(
     grid: Option<Bound<'_, PyAny>>,
     points: Option<Bound<'_, PyAny>>,
     seeds: Option<Bound<'_, PyAny>>,
-) -> PyResult<Sweep> {
+) -> PyRes<Sweep> {
     let seeds = match seeds.as_ref().filter(|s| !s.is_none()) {
         Some(s) => Some(self::seeds(py, s)?),
         None => None,
     };
     let grid = grid.filter(|g| !g.is_none());
     let points = points.filter(|p| !p.is_none());
-    match (grid, points) {
-        (Some(_), Some(_)) => return Err(scenario_err(py, "give either grid or points, not both")),
+    let sweep = match (grid, points) {
+        (Some(_), Some(_)) => return Err(scenario_err(py, "give either grid or points, not both").into()),
         (Some(g), None) => {
             let d = g
                 .cast::<PyDict>()
@@ -445,7 +445,8 @@ fn build_sweep(
                         format!(
                             "points[{k}] sets {keys:?}: every point sets the same settings as the first ({columns:?})"
                         ),
-                    ));
+                    )
+                    .into());
                 }
                 let mut row = Vec::with_capacity(columns.len());
                 for c in &columns {
@@ -460,10 +461,10 @@ fn build_sweep(
         }
         (None, None) => match seeds {
             Some(s) => Sweep::grid(scenario.clone(), base, Vec::new(), Some(s)),
-            None => return Err(scenario_err(py, "nothing to sweep: give grid, points or seeds")),
+            None => return Err(scenario_err(py, "nothing to sweep: give grid, points or seeds").into()),
         },
-    }
-    .map_err(|e| to_py(py, e, None))
+    }?;
+    Ok(sweep)
 }
 
 /// `threads=`: `None` (the global pool, all cores) or a pool of 1 to 4096 worker threads.
