@@ -430,6 +430,20 @@ fn a_coupled_quartic_satisfies_an_independent_kkt_check() {
 }
 
 #[test]
+fn a_coupled_quartic_is_solved_in_any_units() {
+    // Capacities from 1e-3 to 1e3 times the quartic's natural scale: its terms weigh
+    // differently at each (no rescaling), and every answer must still certify.
+    for (k, scale) in [1e-3, 1.0, 1e3].into_iter().enumerate() {
+        let (n, m) = (60, 3);
+        let f = Quartic::random(n, m, 300 + k as u64);
+        let caps: Vec<f64> = (0..m).map(|j| scale * n as f64 * (0.3 + 0.4 * j as f64)).collect();
+        let s = quartic_scenario(f, &caps);
+        let o = optimum::solve(&s, OptimumMethod::Auto).unwrap();
+        assert_certified(&format!("quartic at scale {scale:e}"), &s, &o, 1e-9);
+    }
+}
+
+#[test]
 fn the_dual_method_on_custom_costs_is_independent_of_the_thread_count() {
     // More agents than one parallel chunk, so partial sums are combined.
     let native = random_quadratic(2500, 3, 5, 1.0);

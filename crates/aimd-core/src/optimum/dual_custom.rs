@@ -5,17 +5,17 @@
 //!
 //! A Newton iteration works on all agents at once. It has the gradient `g` at the current
 //! points and the Hessian `H` by forward differences of the gradient (`m` more gradient
-//! calls, the point moved by `2^-26 max(x_ij, C_j / n)` along one resource, so never below
+//! calls, the point moved along one resource by `2^-26` times `fd_scale`, never below
 //! zero), symmetrised and given a ridge of `1e-12` of its scale. Each agent's quadratic
 //! model `min_{y >= 0} (g - mu)^T (y - x) + 0.5 (y - x)^T H (y - x)` is solved exactly by
-//! the active-set method of the coupled quadratics, and a backtracking (Armijo) line search
-//! on `f_i(x) - mu^T x` along `y - x` (one cost call per trial) gives the agent's next
-//! point, which stays `>= 0`. An agent is done when its Newton step is below `1e-13 max(x_ij,
-//! C_j / n)` on every resource, when a full step changed its objective by rounding only (the
-//! step before was already at rounding level in the objective, so after it the point is at
-//! rounding level too), or when its line search finds no decrease in 40 halvings. The
-//! prices' Newton system takes its Jacobian from the same Hessians on the agents' free
-//! sets, as for quadratics.
+//! the active-set method of the coupled quadratics, the step `y - x` is cut to `TRUST`
+//! times the point, and a backtracking (Armijo) line search on `f_i(x) - mu^T x` along it
+//! (one cost call per trial) gives the agent's next point, which stays `>= 0`. An agent is
+//! done when its Newton step is below `STEP_TOL` relative to its demand, when a full step
+//! changed its objective by rounding only (the step before was already at rounding level
+//! in the objective, so after it the point is at rounding level too), or when its line
+//! search finds no decrease in 40 halvings. The prices' Newton system takes its Jacobian
+//! from the same Hessians on the agents' free sets, as for quadratics.
 //!
 //! Every call of the cost goes to the whole population (a line search trial to the range
 //! of agents still searching) in one block, one call at a time: a Python cost is called per
@@ -33,12 +33,23 @@ use std::ops::Range;
 /// The forward-difference step relative to `max(x_ij, C_j / n)`: `2^-26`, about the square
 /// root of the machine epsilon.
 const FD_STEP: f64 = 1.0 / 67_108_864.0;
+/// The scale of the finite-difference step at `x` (the step is `FD_STEP` times it): `x`
+/// itself, so that a small positive demand (a steep cost like `x^1.5` near 0) gets an
+/// accurate Hessian, but at least `1e-20 C_j / n`, and `C_j / n` at `x = 0`.
+fn fd_scale(x: f64, share: f64) -> f64 {
+    if x > 0.0 { x.max(1e-20 * share) } else { share }
+}
+
 /// Newton iterations of one agent problem before the pass is taken as it is.
 const MAX_NEWTON: u32 = 60;
 /// Halvings of one agent's Newton step before it counts as converged to rounding.
 const MAX_HALVINGS: u32 = 40;
-/// An agent is done when every `|step_j| <= STEP_TOL * max(x_ij, C_j / n)`.
+/// An agent is done when every `|step_j| <= STEP_TOL * x_ij` (`STEP_TOL * C_j / n` where
+/// `x_ij = 0`): relative to the demand itself, since the certificate asks a small demand of a
+/// steep cost to be right relative to itself.
 const STEP_TOL: f64 = 1e-13;
+/// A Newton step moves an agent by at most `TRUST * max(x_ij, C_j / n)` along each resource.
+const TRUST: f64 = 8.0;
 /// A demand above `BLOWUP * C_j` means that the agent's problem is unbounded at these prices.
 const BLOWUP: f64 = 1e3;
 /// Ridges (relative to the Hessian's scale) tried in turn until the model is positive
@@ -127,7 +138,7 @@ impl Oracle<'_> {
             let col = k * n..(k + 1) * n;
             for i in 0..n {
                 let x = st.x[k * n + i];
-                moved[k * n + i] = x + FD_STEP * x.max(self.share[k]);
+                moved[k * n + i] = x + FD_STEP * fd_scale(x, self.share[k]);
             }
             self.gradients(&moved, &mut gk)?;
             for i in 0..n {
@@ -226,16 +237,19 @@ fn newton_steps(st: &State, mu: &[f64], share: &[f64], settled: &[bool]) -> Resu
             for (r, (di, fin)) in ds.chunks_mut(m).zip(dn.iter_mut()).enumerate() {
                 let i = b * CHUNK + r;
                 model.solve(st, mu, share, i, &mut s).map_err(|()| i)?;
-                let mut small = true;
+                let (mut small, mut reach) = (true, 1.0f64);
                 let mut phi = st.f[i];
                 for j in 0..m {
                     let xj = st.x[j * n + i];
                     di[j] = model.y[j] - xj;
-                    small &= di[j].abs() <= STEP_TOL * xj.max(share[j]);
+                    small &= di[j].abs() <= STEP_TOL * if xj > 0.0 { xj } else { share[j] };
+                    reach = reach.max(di[j].abs() / (TRUST * xj.max(share[j])));
                     part.total[j] += xj;
-                    part.fill[j] += 1.0 / model.q[j * m + j];
                     phi -= mu[j] * xj;
                 }
+                // A model that is nearly flat along some resource (a Hessian near 0 at
+                // x = 0) proposes a huge step: at most TRUST times the point per iteration.
+                di.iter_mut().for_each(|v| *v /= reach);
                 part.inner += phi;
                 *fin = small || settled[i];
                 add_inverse(&mut s, &mut part.jac);
@@ -268,13 +282,15 @@ fn accepts(st: &State, mu: &[f64], steps: &Steps, trial: (&[f64], &[f64]), i: us
     let (xt, ft) = trial;
     let (n, m) = (st.f.len(), mu.len());
     let (mut phi0, mut phit, mut slope) = (st.f[i], ft[i], 0.0);
-    let mut size = st.f[i].abs() + ft[i].abs();
+    // The rounding scale of the objective at the current point (not at the trial, whose
+    // cost may be huge).
+    let mut size = st.f[i].abs();
     for j in 0..m {
         let (x, y) = (st.x[j * n + i], xt[j * n + i]);
         phi0 -= mu[j] * x;
         phit -= mu[j] * y;
         slope += (st.g[j * n + i] - mu[j]) * steps.d[i * m + j];
-        size += mu[j].abs() * (x.abs() + y.abs());
+        size += mu[j].abs() * x.abs();
     }
     let slack = 4.0 * f64::EPSILON * size;
     (phit <= phi0 + ARMIJO * t * slope + slack).then_some(t == 1.0 && (phi0 - phit).abs() <= slack)
@@ -344,17 +360,29 @@ fn agents_at(o: &mut Oracle<'_>, mu: &[f64], st: &mut State, caps: &[f64]) -> Re
     Ok(Some(newton_steps(st, mu, &o.share, &settled)?.pass))
 }
 
-/// The median of `v`.
-fn median(v: &[f64]) -> f64 {
-    let mut v = v.to_vec();
-    let k = v.len() / 2;
-    v.select_nth_unstable_by(k, f64::total_cmp);
-    v[k]
+/// Per resource, the demand response `sum_i 1 / H_i,jj` at the equal shares of `st` (the
+/// step of a resource nobody is active on: a Hessian at `x = 0` can be 0 or huge, the one
+/// at a share is of the size that matters), each diagonal with the ridge of the models.
+fn fill_at(st: &State, share: &[f64]) -> Vec<f64> {
+    let (n, m) = (st.f.len(), share.len());
+    (0..m)
+        .map(|j| {
+            (0..n)
+                .map(|i| {
+                    let h = st.h[(i * m + j) * m + j];
+                    let scale = h.abs().max(st.g[j * n + i].abs() / share[j]);
+                    1.0 / (h.max(0.0) + RIDGES[0] * scale)
+                })
+                .filter(|v| v.is_finite())
+                .sum()
+        })
+        .collect()
 }
 
-/// The optimum of a custom cost by the dual method, from equal shares `C_j / n` and the
-/// median marginal cost there as the starting prices. `iterations` counts the calls of
-/// the cost and the gradient.
+/// The optimum of a custom cost by the dual method, from equal shares `C_j / n` and, as
+/// the starting prices, the smallest marginal cost there (for separable costs every agent
+/// then wants at most its share, so no demand is unbounded at the start). `iterations`
+/// counts the calls of the cost and the gradient.
 pub(crate) fn solve(cost: &dyn CustomCost, caps: &[f64]) -> Result<Candidate> {
     let (n, m) = (cost.n_agents(), cost.n_resources());
     let share: Vec<f64> = caps.iter().map(|c| c / n as f64).collect();
@@ -373,8 +401,17 @@ pub(crate) fn solve(cost: &dyn CustomCost, caps: &[f64]) -> Result<Candidate> {
     };
     o.costs(&st.x, 0..n, &mut st.f)?;
     o.evaluate(&mut st)?;
-    let mu: Vec<f64> = (0..m).map(|j| median(&st.g[j * n..(j + 1) * n])).collect();
-    let searched = price_search(caps, mu, &LIMITS, &mut st, |mu, st| agents_at(&mut o, mu, st, caps))?;
+    let fill = fill_at(&st, &o.share);
+    let mu: Vec<f64> = (0..m)
+        .map(|j| st.g[j * n..(j + 1) * n].iter().copied().fold(f64::INFINITY, f64::min))
+        .collect();
+    let searched = price_search(caps, mu, &LIMITS, &mut st, |mu, st| {
+        let pass = agents_at(&mut o, mu, st, caps)?;
+        Ok(pass.map(|mut p| {
+            p.fill.clone_from(&fill);
+            p
+        }))
+    })?;
     Ok(Candidate {
         x: st.x,
         prices: searched.mu,
