@@ -53,7 +53,7 @@ impl Cluster {
 
     /// The agents of this rank, of `n`.
     pub(crate) fn agents(&self, n: usize) -> Range<usize> {
-        shard_ranges(n, self.size)[self.rank].clone()
+        self.agents_of(n, self.rank)
     }
 
     /// This rank's shard of `n` agents.
@@ -126,53 +126,82 @@ impl Cluster {
         }
     }
 
-    /// The whole run's result from every rank's shard of it (on every rank): the final
-    /// arrays and the traces of all agents, bit for bit. Each value's bits come from its one
-    /// owner, the others add 0, so an integer sum is a gather.
+    /// The whole run's result from every rank's shard of it, on rank 0: the final arrays,
+    /// the optimum's `x*` and the traces of all agents, bit for bit, each sent by its owner
+    /// to rank 0 (one message per column, in rank order). The other ranks keep the records and counters
+    /// and drop their arrays: they write nothing, and so never hold more than their shard.
     pub(crate) fn gather(&self, mut r: RunResult, traced: &[usize], m: usize) -> RunResult {
         let n = r.n_agents;
-        let mine = self.agents(n);
-        r.demand = self.gather_columns(&r.demand, n, m, &mine);
-        r.average = self.gather_columns(&r.average, n, m, &mine);
-        r.gradient = self.gather_columns(&r.gradient, n, m, &mine);
+        let counts: Vec<usize> = shard_ranges(n, self.size).iter().map(Range::len).collect();
+        r.demand = self.gather_columns(&std::mem::take(&mut r.demand), m, &counts);
+        r.average = self.gather_columns(&std::mem::take(&mut r.average), m, &counts);
+        r.gradient = self.gather_columns(&std::mem::take(&mut r.gradient), m, &counts);
+        // The optimum of `optimum::solve_shard` holds each rank's part of x* (one re-solved
+        // for a changing population is whole on every rank): rank 0 gathers it to write it.
+        if let Some(o) = r.optimum.take() {
+            let parts = self.any(o.x.len() != n * m);
+            r.optimum = match parts {
+                false => Some(o),
+                true => match self.gather_columns(&o.x, m, &counts) {
+                    x if self.is_root() => Some(Arc::new(aimd_core::Optimum { x, ..(*o).clone() })),
+                    _ => Some(o),
+                },
+            };
+        }
         let len = (r.steps as usize + 1) * m;
         let own = std::mem::take(&mut r.traces);
-        let mut buf = vec![0i64; 3 * len];
-        r.traces = traced
-            .iter()
-            .map(|&agent| {
-                buf.fill(0);
-                if let Some(t) = own.iter().find(|t| t.agent == agent) {
-                    for (b, v) in buf.iter_mut().zip(t.demand.iter().chain(&t.average).chain(&t.gradient)) {
-                        *b = v.to_bits() as i64;
-                    }
-                }
-                self.group.sum_i64(&mut buf);
-                let f = |s: &[i64]| s.iter().map(|&b| f64::from_bits(b as u64)).collect::<Vec<f64>>();
-                Trace {
+        let mut traces = Vec::with_capacity(traced.len());
+        for &agent in traced {
+            // The owner sends the trace, the others nothing.
+            // (The run checked that every traced agent is one of the `n`.)
+            let Some(owner) = (0..self.size).find(|&k| self.agents_of(n, k).contains(&agent)) else {
+                continue;
+            };
+            let mut counts = vec![0; self.size];
+            counts[owner] = 3 * len;
+            let mut local = Vec::new();
+            if owner == self.rank {
+                let t = own
+                    .iter()
+                    .find(|t| t.agent == agent)
+                    .expect("the owner traced its agent");
+                local.reserve(3 * len);
+                local.extend(t.demand.iter().chain(&t.average).chain(&t.gradient));
+            }
+            if let Some(all) = self.group.gather_f64(self.rank, &local, &counts) {
+                traces.push(Trace {
                     agent,
-                    demand: f(&buf[..len]),
-                    average: f(&buf[len..2 * len]),
-                    gradient: f(&buf[2 * len..]),
-                }
-            })
-            .collect();
+                    demand: all[..len].to_vec(),
+                    average: all[len..2 * len].to_vec(),
+                    gradient: all[2 * len..].to_vec(),
+                });
+            }
+        }
+        r.traces = traces;
         r
     }
 
-    /// Column-major `n x m` from every rank's rows `mine` (column-major over them), one
-    /// column at a time.
-    fn gather_columns(&self, local: &[f64], n: usize, m: usize, mine: &Range<usize>) -> Vec<f64> {
-        let rows = mine.len();
-        let mut out = Vec::with_capacity(n * m);
-        let mut buf = vec![0i64; n];
+    /// The agents of rank `rank`, of `n`.
+    fn agents_of(&self, n: usize, rank: usize) -> Range<usize> {
+        shard_ranges(n, self.size)[rank].clone()
+    }
+
+    /// Column-major `n x m` on rank 0 from every rank's rows (column-major over its own
+    /// `counts[rank]` agents), one column at a time; empty on the other ranks.
+    fn gather_columns(&self, local: &[f64], m: usize, counts: &[usize]) -> Vec<f64> {
+        let rows = counts[self.rank];
+        let n: usize = counts.iter().sum();
+        let mut out = Vec::new();
         for j in 0..m {
-            buf.fill(0);
-            for (b, v) in buf[mine.clone()].iter_mut().zip(&local[j * rows..(j + 1) * rows]) {
-                *b = v.to_bits() as i64;
+            let col = self
+                .group
+                .gather_f64(self.rank, &local[j * rows..(j + 1) * rows], counts);
+            if let Some(col) = col {
+                if out.is_empty() {
+                    out.reserve_exact(n * m);
+                }
+                out.extend_from_slice(&col);
             }
-            self.group.sum_i64(&mut buf);
-            out.extend(buf.iter().map(|&b| f64::from_bits(b as u64)));
         }
         out
     }

@@ -313,6 +313,7 @@ where
     I: IntoIterator<Item = T>,
     T: Into<OsString> + Clone,
 {
+    progress::set_program(format!("aimd-mpi: rank {} of {}", cluster.rank, cluster.size));
     let status = dispatch(args, Some(&cluster));
     let _ = std::io::stdout().flush();
     status
@@ -470,6 +471,35 @@ fn with_limit(max_memory: Option<&str>, f: impl FnOnce() -> Result<(), Failure>)
 /// Loads a scenario file (`-`: standard input, an agents CSV then relative to the current
 /// directory); errors name the file.
 fn load(path: &Path) -> Result<ScenarioFile, Failure> {
+    load_window(path, None)
+}
+
+/// The scenario as a rank of a sharded job needs it: holding its own agents' costs only
+/// (drawn or read for them alone, `ScenarioFile::from_path_window`) when every run can do
+/// with them, which is when each run's optimum is off or the separable price search over a
+/// fixed population (solved distributed); otherwise (the conic or dual method, an optimum
+/// re-solved as agents come and go, a sweep, standard input) every agent's.
+fn load_for(path: &Path, args: &RunArgs, cluster: Option<&Cluster>) -> Result<ScenarioFile, Failure> {
+    let Some(c) = cluster.filter(|_| path.as_os_str() != "-") else {
+        return load(path);
+    };
+    let window = |n: usize| c.agents(n);
+    let file = load_window(path, Some(&window))?;
+    let separable = file.scenario.agents().cost().as_separable().is_some();
+    let suffices = file.sweep.is_none()
+        && file.runs.iter().all(|r| {
+            let method = if args.no_optimum { None } else { r.config.optimum };
+            match method {
+                None => true,
+                Some(OptimumMethod::Auto | OptimumMethod::Separable) => separable && r.config.population.is_fixed(),
+                Some(_) => false,
+            }
+        });
+    if suffices { Ok(file) } else { load(path) }
+}
+
+/// [`load`], holding a window of the agents' costs when `window` is given.
+fn load_window(path: &Path, window: Option<&dyn Fn(usize) -> std::ops::Range<usize>>) -> Result<ScenarioFile, Failure> {
     let parsed = if path.as_os_str() == "-" {
         let mut text = String::new();
         let max = bounded::max_scenario_bytes();
@@ -480,7 +510,7 @@ fn load(path: &Path) -> Result<ScenarioFile, Failure> {
             })?;
         ScenarioFile::from_toml_str(&text, Path::new("."), "<stdin>")
     } else {
-        ScenarioFile::from_path(path)
+        ScenarioFile::from_path_window(path, window)
     };
     parsed.map_err(|e| {
         let origin = shown(path);
@@ -645,7 +675,7 @@ fn load_runs(
     args: &RunArgs,
     cluster: Option<&Cluster>,
 ) -> Result<(ScenarioFile, Vec<(NamedRun, Simulation)>), Failure> {
-    let loaded = load(&args.scenario).and_then(|file| {
+    let loaded = load_for(&args.scenario, args, cluster).and_then(|file| {
         let prepared = prepare(&file, args, cluster)?;
         if cluster.is_some() {
             if file.sweep.is_some() {
@@ -756,7 +786,8 @@ impl Job<'_> {
                 "computing the reference optimum ({})...",
                 output::method_name(method)
             ));
-            let o = solve_reported(self.file, method, &|m: &str| self.say(m), self.root);
+            let shard = self.cluster.map(|c| c.shard(self.file.scenario.n_agents()));
+            let o = solve_reported(self.file, method, &|m: &str| self.say(m), self.root, shard.as_ref());
             let o = self.agreed("solving the reference optimum", o)?;
             optima.insert(method, Arc::new(o));
             if self.interrupted() {
@@ -897,14 +928,20 @@ fn write_run(
 
 /// Solves the reference optimum of `file` for a run or a sweep and reports it through `say`:
 /// the one place a solver failure gets its `--no-optimum` hint and the answer's certificate is
-/// shown.
+/// shown. A rank of a sharded job solves it with the other ranks and keeps its own part of
+/// `x*` (`optimum::solve_shard`).
 fn solve_reported(
     file: &ScenarioFile,
     method: OptimumMethod,
     say: &dyn Fn(&str),
     warn: bool,
+    shard: Option<&aimd_core::Shard>,
 ) -> Result<aimd_core::Optimum, Failure> {
-    let o = solve(&file.scenario, method).map_err(|e| {
+    let solved = match shard {
+        None => solve(&file.scenario, method),
+        Some(s) => aimd_core::optimum::solve_shard(&file.scenario, method, s),
+    };
+    let o = solved.map_err(|e| {
         let hint = " (use --no-optimum to run without the distance metrics)";
         match Failure::from_core(e) {
             Failure::Run(m) => Failure::Run(format!("{m}{hint}")),

@@ -27,6 +27,18 @@ pub fn interrupt_flag() -> Arc<AtomicBool> {
 /// The first signal received (0: none yet).
 static SIGNAL: AtomicI32 = AtomicI32::new(0);
 
+/// Who the signal messages name: `aimd-cli`, or `aimd-mpi: rank R of N` in a sharded job.
+static PROGRAM: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+
+/// Names the program in the signal messages (once per process, before the handler runs).
+pub(crate) fn set_program(name: String) {
+    let _ = PROGRAM.set(name);
+}
+
+fn program() -> &'static str {
+    PROGRAM.get().map_or("aimd-cli", String::as_str)
+}
+
 /// The signals that stop a run: SIGINT (Ctrl-C), SIGTERM (`kill`, a batch system's time
 /// limit) and SIGHUP (the terminal went away).
 #[cfg(unix)]
@@ -65,13 +77,15 @@ fn install() {
                         flag.store(true, Ordering::SeqCst);
                         match first {
                             Ok(_) => eprintln!(
-                                "\naimd-cli: {} received: stopping at the next step, writing what was computed \
+                                "\n{}: {} received: stopping at the next step, writing what was computed \
                                  (again to quit at once)",
+                                program(),
                                 signal_name(signal)
                             ),
                             Err(_) => {
                                 eprintln!(
-                                    "\naimd-cli: {} received again, exiting without writing",
+                                    "\n{}: {} received again, exiting without writing",
+                                    program(),
                                     signal_name(signal)
                                 );
                                 std::process::exit(128 + signal);
@@ -81,8 +95,9 @@ fn install() {
                 });
             }
             Err(e) => eprintln!(
-                "aimd-cli: warning: cannot install the signal handler ({e}); Ctrl-C and SIGTERM will not save \
-                 partial results"
+                "{}: warning: cannot install the signal handler ({e}); Ctrl-C and SIGTERM will not save \
+                 partial results",
+                program()
             ),
         }
     }

@@ -87,7 +87,7 @@ pub fn run_sweep(
                 "computing the reference optimum once for every run ({})...",
                 output::method_name(method)
             ));
-            let o = solve_reported(file, method, &say, true)?;
+            let o = solve_reported(file, method, &say, true, None)?;
             sweep.with_optimum(Arc::new(o))
         }
         None => sweep,

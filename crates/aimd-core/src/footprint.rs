@@ -42,7 +42,7 @@ pub(crate) fn check_engine(scenario: &Scenario, config: &RunConfig) -> Result<()
 /// Checks that a whole run (state, optimum, traces, records) fits the limit in force.
 pub(crate) fn check_run(scenario: &Scenario, config: &RunConfig) -> Result<()> {
     let mut parts = engine_parts(scenario, config);
-    parts.extend(kept_parts(scenario, config));
+    parts.extend(kept_parts(scenario, config, scenario.n_agents()));
     check_parts(parts)
 }
 
@@ -53,18 +53,26 @@ pub(crate) fn check_shard_engine(scenario: &Scenario, config: &RunConfig, agents
 }
 
 /// Checks that one shard's run fits the limit in force: its engine for its `agents`, what
-/// the whole run keeps (every shard solves the optimum and keeps the records), and the
-/// whole population's final arrays (demand, average and gradient, `n x m` each, and a
-/// column of integers to gather them), which a front end gathers to write them.
-pub(crate) fn check_shard_run(scenario: &Scenario, config: &RunConfig, agents: usize) -> Result<()> {
+/// the whole run keeps (the records; the optimum, solved distributed for the shard's agents
+/// when it is the separable price search over a fixed population, else whole), and, on the
+/// `first` shard (the one starting at agent 0, which a front end gathers the results on to
+/// write them), the whole population's final arrays (demand, average, gradient and `x*`,
+/// `n x m` each, and a column in transit).
+pub(crate) fn check_shard_run(scenario: &Scenario, config: &RunConfig, agents: usize, first: bool) -> Result<()> {
     let mut parts = engine_parts_of(scenario, config, agents);
-    parts.extend(kept_parts(scenario, config));
-    let (n, m) = (scenario.n_agents() as u128, scenario.n_resources() as u128);
-    parts.push(Part {
-        key: "agents",
-        value: format!("{n} agents x {m} resources (the final state, gathered on every shard)"),
-        bytes: product(&[n, m, 3 * 8]).saturating_add(product(&[n, 8])),
-    });
+    let distributed = config.population.is_fixed()
+        && scenario.agents().cost().as_separable().is_some()
+        && matches!(config.optimum, Some(OptimumMethod::Auto | OptimumMethod::Separable));
+    let optimum_agents = if distributed { agents } else { scenario.n_agents() };
+    parts.extend(kept_parts(scenario, config, optimum_agents));
+    if first {
+        let (n, m) = (scenario.n_agents() as u128, scenario.n_resources() as u128);
+        parts.push(Part {
+            key: "agents",
+            value: format!("{n} agents x {m} resources (the final state, gathered on the first shard)"),
+            bytes: product(&[n, m, 4 * 8]).saturating_add(product(&[n, 8])),
+        });
+    }
     check_parts(parts)
 }
 
@@ -124,8 +132,11 @@ fn engine_parts_of(scenario: &Scenario, config: &RunConfig, agents: usize) -> Ve
     parts
 }
 
-fn kept_parts(scenario: &Scenario, config: &RunConfig) -> Vec<Part> {
-    let (n, m) = (scenario.n_agents() as u128, scenario.n_resources() as u128);
+/// What a run keeps besides its engine; the optimum is solved for `optimum_agents` agents
+/// here (all of them, or a shard's when the price search runs distributed).
+fn kept_parts(scenario: &Scenario, config: &RunConfig, optimum_agents: usize) -> Vec<Part> {
+    let m = scenario.n_resources() as u128;
+    let n = optimum_agents as u128;
     let steps = u128::from(config.steps);
     let mut parts = Vec::new();
     let traced = config.trace.len() as u128;

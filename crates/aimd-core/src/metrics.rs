@@ -412,6 +412,12 @@ pub(crate) fn record(
 /// `sum_i f_i(x_i)` over the global agents `agents` (`x` is theirs, `n x m`), from fixed
 /// blocks combined exactly.
 pub(crate) fn social_cost(cost: &CostModel, x: &[f64], agents: Range<usize>, block: usize) -> Result<f64> {
+    Ok(social_cost_exact(cost, x, agents, block)?.value())
+}
+
+/// [`social_cost`] before its one rounding: the exact sum of the blocks' costs, to be
+/// combined with other shards' (blocks start at `agents.start`).
+pub(crate) fn social_cost_exact(cost: &CostModel, x: &[f64], agents: Range<usize>, block: usize) -> Result<ExactSum> {
     let n = agents.len();
     let blocks = n.div_ceil(block);
     let one = |b: usize| -> Result<f64> {
@@ -429,7 +435,7 @@ pub(crate) fn social_cost(cost: &CostModel, x: &[f64], agents: Range<usize>, blo
     };
     let mut s = ExactSum::new();
     s.add_all(&parts);
-    Ok(s.value())
+    Ok(s)
 }
 
 /// Gradients of the global agents `agents` at `x` (theirs, `n x m`), column-major.

@@ -311,6 +311,44 @@ pub trait Combine: Send + Sync {
     fn sum_i64(&self, buf: &mut [i64]);
     /// Element-wise maximum over all shards, in place (`MPI_MAX` on `f64`; NaN wins).
     fn max_f64(&self, buf: &mut [f64]);
+
+    /// Every shard's `local` values, concatenated in shard order, on shard 0 (`Some`; the
+    /// others get `None`): `MPI_Gatherv` to rank 0. `shard` is the caller's index and
+    /// `counts[s]` the number of values shard `s` gives (the same `counts` on every shard,
+    /// `local.len() == counts[shard]`). The bits arrive unchanged.
+    ///
+    /// The default sends the values through [`sum_i64`](Self::sum_i64) (each value's bit
+    /// pattern from its owner, zeros from the others), so every shard holds a buffer of the
+    /// total length for the call; an MPI communicator overrides it with point-to-point
+    /// messages to rank 0, so a shard other than 0 never holds more than its own values.
+    fn gather_f64(&self, shard: usize, local: &[f64], counts: &[usize]) -> Option<Vec<f64>> {
+        let total: usize = counts.iter().sum();
+        let start: usize = counts[..shard].iter().sum();
+        let mut buf = vec![0i64; total];
+        for (b, v) in buf[start..start + local.len()].iter_mut().zip(local) {
+            *b = v.to_bits() as i64;
+        }
+        self.sum_i64(&mut buf);
+        (shard == 0).then(|| buf.into_iter().map(|b| f64::from_bits(b as u64)).collect())
+    }
+}
+
+/// The exact totals of `sums` and of the integer `counts` over every shard of `group`
+/// (this process's own when `None`), in place: `sums` then hold the totals.
+pub(crate) fn combine_exact(sums: &mut [ExactSum], counts: &mut [i64], group: Option<&dyn Combine>) -> Vec<f64> {
+    if let Some(g) = group {
+        let mut buf = Vec::with_capacity(sums.len() * LIMBS + counts.len());
+        for s in sums.iter_mut() {
+            buf.extend_from_slice(s.limbs());
+        }
+        buf.extend_from_slice(counts);
+        g.sum_i64(&mut buf);
+        for (k, s) in sums.iter_mut().enumerate() {
+            *s = ExactSum::from_limbs(buf[k * LIMBS..(k + 1) * LIMBS].try_into().expect("LIMBS per sum"));
+        }
+        counts.copy_from_slice(&buf[sums.len() * LIMBS..]);
+    }
+    sums.iter().map(ExactSum::value).collect()
 }
 
 /// A contiguous range of the global agents run by one engine, with the group that combines
@@ -788,5 +826,35 @@ mod tests {
             assert_eq!(a, vec![3 + 3 * 49, 3]);
             assert_eq!(b, vec![2.0, -49.0]);
         }
+    }
+
+    #[test]
+    fn gather_puts_every_shards_bits_in_shard_order_on_shard_0() {
+        let g = ThreadGroup::new(3);
+        // Uneven counts, an empty shard, and values whose bits must survive (-0.0, NaN payload).
+        let counts = [2usize, 0, 3];
+        let values = [
+            -0.0,
+            1.5,
+            f64::from_bits(0x7ff8_0000_0000_0001),
+            f64::MIN_POSITIVE,
+            -7.25,
+        ];
+        let out: Vec<Option<Vec<f64>>> = std::thread::scope(|s| {
+            let hs: Vec<_> = (0..3)
+                .map(|p| {
+                    let g = g.clone();
+                    s.spawn(move || {
+                        let start: usize = counts[..p].iter().sum();
+                        g.gather_f64(p, &values[start..start + counts[p]], &counts)
+                    })
+                })
+                .collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        let first = out[0].as_ref().expect("shard 0 gets the values");
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<u64>>();
+        assert_eq!(bits(first), bits(&values));
+        assert!(out[1].is_none() && out[2].is_none());
     }
 }

@@ -35,6 +35,12 @@ impl Agents {
         Ok(Self::separable(Tourist::generate(n, seed)?.costs()?))
     }
 
+    /// The tourist population of `n` agents drawn from `seed` holding the costs of the
+    /// global agents `agents` only ([`Tourist::costs_window`]): one rank of a sharded run.
+    pub fn tourist_window(n: usize, seed: u64, agents: std::ops::Range<usize>) -> Result<Self> {
+        Ok(Self::separable(Tourist::costs_window(n, seed, agents)?))
+    }
+
     /// Agents with separable polynomial costs.
     pub fn separable(costs: SeparablePolynomial) -> Self {
         Self::new(CostModel::Separable(Arc::new(costs)))

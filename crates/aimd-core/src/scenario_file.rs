@@ -116,13 +116,25 @@ impl ScenarioFile {
     /// Reads and validates the scenario file at `path`; an agents CSV is looked up relative
     /// to the file's directory.
     pub fn from_path(path: &Path) -> Result<ScenarioFile> {
+        Self::from_path_window(path, None)
+    }
+
+    /// [`from_path`](Self::from_path) holding the costs of a window of the agents only (one
+    /// rank of a sharded run): `window(n)` gives the global agents to keep of the file's
+    /// `n`. Tourist costs are drawn for the window alone (the same draws,
+    /// [`Tourist::costs_window`](crate::Tourist::costs_window)); a terms CSV is read whole and
+    /// then cut to the window. Separable costs only (both sources are).
+    pub fn from_path_window(
+        path: &Path,
+        window: Option<&dyn Fn(usize) -> std::ops::Range<usize>>,
+    ) -> Result<ScenarioFile> {
         // Bounded, so that a file that never ends fails fast.
         let text = read_text(path, max_scenario_bytes())?;
         let base = match path.parent() {
             Some(p) if !p.as_os_str().is_empty() => p,
             _ => Path::new("."),
         };
-        Self::from_toml_str(&text, base, &path.display().to_string())
+        Self::parse(&text, base, &path.display().to_string(), window)
     }
 
     /// Parses and validates scenario text. `base_dir` resolves a relative agents CSV path;
@@ -139,8 +151,17 @@ impl ScenarioFile {
     /// # Ok::<(), aimd_core::AimdError>(())
     /// ```
     pub fn from_toml_str(text: &str, base_dir: &Path, origin: &str) -> Result<ScenarioFile> {
+        Self::parse(text, base_dir, origin, None)
+    }
+
+    fn parse(
+        text: &str,
+        base_dir: &Path,
+        origin: &str,
+        window: Option<&dyn Fn(usize) -> std::ops::Range<usize>>,
+    ) -> Result<ScenarioFile> {
         let raw: RawFile = toml::from_str(text).map_err(|e| AimdError::input(origin, e.to_string().trim_end()))?;
-        let (agents, source) = raw.agents.load(base_dir)?;
+        let (agents, source) = raw.agents.load(base_dir, window)?;
         let resources: Vec<Resource> = raw.resources.into_iter().map(RawResource::into_resource).collect();
         let scenario = Arc::new(Scenario::new(resources, agents)?);
         let mut runs = Vec::new();
@@ -430,10 +451,20 @@ struct RawTourist {
 }
 
 impl RawAgents {
-    fn load(&self, base_dir: &Path) -> Result<(Agents, AgentSource)> {
+    fn load(
+        &self,
+        base_dir: &Path,
+        window: Option<&dyn Fn(usize) -> std::ops::Range<usize>>,
+    ) -> Result<(Agents, AgentSource)> {
         match (&self.tourist, &self.csv) {
             (Some(t), None) => {
-                let agents = Agents::tourist(t.count, t.seed).map_err(|e| {
+                let agents = match window {
+                    None => Agents::tourist(t.count, t.seed),
+                    // A count of 0 is refused by the draw, before any window is asked for.
+                    Some(w) if t.count > 0 => Agents::tourist_window(t.count, t.seed, w(t.count)),
+                    Some(_) => Agents::tourist(t.count, t.seed),
+                };
+                let agents = agents.map_err(|e| {
                     rename(e, |name| match name {
                         "agents.count" => "agents.tourist.count".into(),
                         other => format!("agents.tourist.{other}"),
@@ -457,6 +488,10 @@ impl RawAgents {
                 }
                 let path = base_dir.join(csv);
                 let costs = read_terms_csv(&path)?;
+                let costs = match window {
+                    None => costs,
+                    Some(w) => costs.window(w(costs.n_agents()))?,
+                };
                 Ok((Agents::separable(costs), AgentSource::Csv(path)))
             }
             _ => Err(AimdError::input(

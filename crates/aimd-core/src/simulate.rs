@@ -51,10 +51,12 @@ impl Simulation {
 
     /// [`Simulation::new`] for one shard of the population: the memory check is of this
     /// shard ([`Engine::new_shard`]'s state for `shard.agents`), plus what every shard keeps
-    /// of the whole run (optimum, traces, records) and the whole population's final arrays,
-    /// which a front end gathers to write them (see [`with_shard`](Self::with_shard)).
+    /// of the whole run (optimum, traces, records) and, on the first shard (agents from 0),
+    /// the whole population's final arrays, which a front end gathers there to write them
+    /// (see [`with_shard`](Self::with_shard)).
     pub fn new_shard(scenario: Arc<Scenario>, config: RunConfig, shard: Shard) -> Result<Self> {
-        crate::footprint::check_shard_run(&scenario, &config, shard.agents.len())?;
+        let first = shard.agents.start == 0;
+        crate::footprint::check_shard_run(&scenario, &config, shard.agents.len(), first)?;
         config.validate(&scenario)?;
         Ok(Self {
             scenario,
@@ -86,7 +88,8 @@ impl Simulation {
     /// Carries out the run.
     pub fn run(&self, observer: &mut dyn Observer) -> Result<RunResult> {
         if let Some(o) = &self.optimum {
-            check_belongs(o, &self.scenario)?;
+            let own = self.shard.as_ref().map(|s| s.agents.len());
+            check_belongs(o, &self.scenario, own)?;
         }
         // A random churn is drawn here, over the steps this run carries out.
         let population = self
@@ -271,9 +274,10 @@ impl<'a> Recorder<'a> {
 }
 
 /// An optimum handed to a run must be the scenario's own: measuring a run against the
-/// `x*` of other costs gives plausible-looking, meaningless distances and cost ratios.
-fn check_belongs(o: &Optimum, scenario: &Scenario) -> Result<()> {
-    if o.belongs_to(scenario) {
+/// `x*` of other costs gives plausible-looking, meaningless distances and cost ratios. A
+/// shard of `own` agents also takes its own part of `x*` ([`optimum::solve_shard`]).
+fn check_belongs(o: &Optimum, scenario: &Scenario, own: Option<usize>) -> Result<()> {
+    if o.belongs_to(scenario) || own.is_some_and(|k| o.belongs_to_shard(scenario, k)) {
         return Ok(());
     }
     Err(AimdError::parameter(
@@ -305,7 +309,16 @@ struct OptimumTracker {
 impl OptimumTracker {
     fn new(engine: &Engine, optimum: Option<Arc<Optimum>>) -> Result<Self> {
         let s = engine.scenario();
+        let own = engine.agents();
         let cost = match &optimum {
+            // A shard: the cost of its own part of x*, combined exactly with the other
+            // shards' (the same blocks as one process, so the same bits).
+            Some(o) if engine.group().is_some() => {
+                let x = own_part(o, s.n_agents(), own.clone(), s.n_resources());
+                let part = engine
+                    .in_pool(|| metrics::social_cost_exact(s.agents().cost(), &x, own.clone(), engine.block_size()))?;
+                crate::reduce::combine_exact(&mut [part], &mut [], engine.group())[0]
+            }
             Some(o) => engine
                 .in_pool(|| metrics::social_cost(s.agents().cost(), &o.x, 0..s.n_agents(), engine.block_size()))?,
             None => 0.0,
@@ -385,18 +398,7 @@ fn record_tracked(
 pub fn record(engine: &Engine, optimum: Option<&Optimum>, optimum_cost: Option<f64>) -> Result<Record> {
     let scenario = engine.scenario();
     let (n_all, agents) = (scenario.n_agents(), engine.agents());
-    // The optimum of this engine's own agents, column-major like its state.
-    let own: Option<std::borrow::Cow<'_, [f64]>> = optimum.map(|o| {
-        if agents.len() == n_all {
-            o.x.as_slice().into()
-        } else {
-            o.x.chunks(n_all.max(1))
-                .flat_map(|col| &col[agents.clone()])
-                .copied()
-                .collect::<Vec<f64>>()
-                .into()
-        }
-    });
+    let own = optimum.map(|o| own_part(o, n_all, agents.clone(), scenario.n_resources()));
     let inp = RecordInput {
         cost: scenario.agents().cost(),
         offset: agents.start,
@@ -419,6 +421,21 @@ pub fn record(engine: &Engine, optimum: Option<&Optimum>, optimum_cost: Option<f
             engine.thresholds(),
         )
     })
+}
+
+/// The part of `o.x` of the global `agents` of `n_all`, column-major like an engine's state:
+/// all of it when it holds only them already (a shard's optimum, `optimum::solve_shard`,
+/// or the whole population's when `agents` are all of it), else their rows of each column.
+fn own_part(o: &Optimum, n_all: usize, agents: std::ops::Range<usize>, m: usize) -> std::borrow::Cow<'_, [f64]> {
+    if agents.len() == n_all || o.x.len() == agents.len() * m {
+        o.x.as_slice().into()
+    } else {
+        o.x.chunks(n_all.max(1))
+            .flat_map(|col| &col[agents.clone()])
+            .copied()
+            .collect::<Vec<f64>>()
+            .into()
+    }
 }
 
 /// Runs `config` on `scenario` to the end.

@@ -6,7 +6,8 @@
 
 use aimd_core::{
     Agents, Algorithm, Averaging, Channel, ControlPolicy, CostModel, CoupledQuadratic, Engine, ExactSum, ExtraDelay,
-    Loss, PopulationSchedule, Record, Resource, RunConfig, Scenario, Shard, ThreadGroup, record, shard_ranges,
+    Loss, OptimumMethod, PopulationSchedule, Record, Resource, RunConfig, Scenario, SeparablePolynomial, Shard, Term,
+    ThreadGroup, optimum, record, shard_ranges,
 };
 use std::sync::Arc;
 
@@ -356,4 +357,95 @@ fn a_shard_that_cannot_start_stops_every_shard() {
         hs.into_iter().map(|h| h.join().unwrap()).collect::<Vec<bool>>()
     });
     assert_eq!(ok, vec![true; 3]);
+}
+
+/// `optimum::solve_shard` on every shard of `parts`, each on its own thread.
+fn optimum_in_shards(s: &Scenario, parts: usize) -> Vec<aimd_core::Optimum> {
+    let g = ThreadGroup::new(parts);
+    std::thread::scope(|scope| {
+        let hs: Vec<_> = shard_ranges(s.n_agents(), parts)
+            .into_iter()
+            .map(|agents| {
+                let shard = Shard {
+                    agents,
+                    group: g.clone(),
+                };
+                scope.spawn(move || aimd_core::optimum::solve_shard(s, OptimumMethod::Separable, &shard).unwrap())
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    })
+}
+
+/// Separable costs with linear terms, a non-integer power and agents without the cubic
+/// term: the price search's other paths (a bracket from the linear terms, real powers).
+fn mixed_costs(n: usize) -> Scenario {
+    let mut terms = Vec::new();
+    for i in 0..n {
+        for j in 0..2 {
+            let k = (i * 7 + j * 3) % 11;
+            let t = |coef: f64, power: f64| Term {
+                agent: i,
+                resource: j,
+                coef,
+                power,
+            };
+            terms.push(t(0.5 + k as f64, 1.0));
+            terms.push(t(1.0 + (k % 4) as f64, 2.0));
+            if k % 3 != 0 {
+                terms.push(t(0.25 * k as f64, 3.5));
+            }
+        }
+    }
+    let costs = SeparablePolynomial::from_terms(n, 2, &terms).unwrap();
+    let r = |name: &str, c: f64| Resource::new(name, c, 0.01, 0.5, 0.1).unwrap();
+    Scenario::new(
+        vec![r("A", 0.8 * n as f64), r("B", 1.5 * n as f64)],
+        Agents::separable(costs),
+    )
+    .unwrap()
+}
+
+/// The separable optimum solved distributed (every pass over each shard's own agents, the
+/// exact partials, extremes and flags combined) is bit for bit the single-process one:
+/// prices, objective, certificate and iterations on every shard, and the shards' parts of
+/// `x*` put together are the whole `x*`. 70,000 tourist agents take the sampled first price
+/// (more than 8 x 8,192 agents), which the shards gather from the sample's owners.
+#[test]
+fn the_distributed_separable_optimum_is_the_single_process_one() {
+    let cases = [
+        (Scenario::paper_scaled(70_000, 5).unwrap(), vec![2, 3]),
+        (mixed_costs(9_000), vec![1, 2, 3, 7]),
+    ];
+    for (s, splits) in &cases {
+        let whole = optimum::solve(s, OptimumMethod::Separable).unwrap();
+        let (n, m) = (s.n_agents(), s.n_resources());
+        for &parts in splits {
+            let got = optimum_in_shards(s, parts);
+            let what = format!("{n} agents in {parts} shards");
+            for o in &got {
+                assert_eq!(bits(&o.prices), bits(&whole.prices), "{what}: prices");
+                assert_eq!(o.objective.to_bits(), whole.objective.to_bits(), "{what}: objective");
+                assert_eq!(
+                    format!("{:?}", o.kkt),
+                    format!("{:?}", whole.kkt),
+                    "{what}: certificate"
+                );
+                assert_eq!(
+                    (o.iterations, o.status, o.fingerprint),
+                    (whole.iterations, whole.status, whole.fingerprint),
+                    "{what}"
+                );
+            }
+            let ranges = shard_ranges(n, parts);
+            let mut x = Vec::with_capacity(n * m);
+            for j in 0..m {
+                for (o, r) in got.iter().zip(&ranges) {
+                    assert_eq!(o.x.len(), r.len() * m, "{what}: a shard holds its own part of x*");
+                    x.extend_from_slice(&o.x[j * r.len()..(j + 1) * r.len()]);
+                }
+            }
+            assert_eq!(bits(&x), bits(&whole.x), "{what}: x*");
+        }
+    }
 }

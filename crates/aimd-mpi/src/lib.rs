@@ -55,6 +55,34 @@ impl Combine for World {
         send.extend_from_slice(buf);
         self.comm.all_reduce_into(&send[..], buf, SystemOperation::max());
     }
+
+    /// Point-to-point to rank 0, one message per rank received in rank order straight into
+    /// its place: no rank but 0 holds more than its own values.
+    fn gather_f64(&self, shard: usize, local: &[f64], counts: &[usize]) -> Option<Vec<f64>> {
+        // The same lock as `max_f64`: MPI calls never overlap.
+        let _serial = self.floats.lock().unwrap_or_else(|e| e.into_inner());
+        self.tick();
+        const TAG: i32 = 15;
+        if shard != 0 {
+            if !local.is_empty() {
+                self.comm.process_at_rank(0).send_with_tag(local, TAG);
+            }
+            return None;
+        }
+        let total: usize = counts.iter().sum();
+        let mut out = vec![0.0; total];
+        out[..local.len()].copy_from_slice(local);
+        let mut at = counts[0];
+        for (rank, &c) in counts.iter().enumerate().skip(1) {
+            if c > 0 {
+                self.comm
+                    .process_at_rank(rank as i32)
+                    .receive_into_with_tag(&mut out[at..at + c], TAG);
+            }
+            at += c;
+        }
+        Some(out)
+    }
 }
 
 /// `AIMD_MPI_INJECT_PANIC=RANK:CALL` (tests): panic on rank RANK at its CALL-th reduction.

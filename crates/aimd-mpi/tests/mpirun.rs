@@ -211,6 +211,55 @@ fn three_chunks(dir: &Path) -> PathBuf {
     p
 }
 
+/// Every rank owns agents: the separable optimum is solved distributed (each rank its own
+/// part of `x*`, the price search's sums combined exactly) and gathered to rank 0 with the
+/// final state and the traces; the prices, objective and certificate in `summary.json` and
+/// the `optimum` column of `agents.csv` are byte for byte those of `aimd-cli run`.
+#[test]
+fn distributed_optimum_and_gather_are_bit_identical_on_1_2_3_ranks() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = three_chunks(tmp.path());
+    // `optimum = "auto"` on tourist costs: the separable price search (summary.json says
+    // `"method": "separable"`, compared with aimd-cli's like every field).
+    assert!(std::fs::read_to_string(&s).unwrap().contains("optimum = \"auto\""));
+    check_identical(&s, &["--steps", "300", "-q", "-j", "1"]);
+}
+
+/// A rank other than 0 holds only its shard: under a memory limit that rank 0 (which
+/// gathers the whole population's final state and `x*` to write them) does not fit, every
+/// other rank's own estimate (its engine and its part of the optimum) does, so the job
+/// fails on rank 0 alone. Before the gather went to rank 0 only, every rank estimated (and
+/// held) the whole population's arrays and all of them failed.
+#[test]
+fn only_rank_0_holds_the_whole_population() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(PAPER)
+        .unwrap()
+        .replace("count = 60", "count = 200000");
+    let s = tmp.path().join("big.toml");
+    std::fs::write(&s, text).unwrap();
+    let out = tmp.path().join("out");
+    let args = [
+        "run",
+        s.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--steps",
+        "2",
+        "-q",
+        "--max-memory",
+        "30M",
+    ];
+    let o = mpirun(2, &args, &[]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    // Only some ranks failed, so the failing one names itself (when all fail, rank 0
+    // reports the error alone, without a rank).
+    assert!(err.contains("error: rank 0 of 2: "), "{err}");
+    assert!(!err.contains("rank 1 of 2"), "{err}");
+    assert!(err.contains("gathered on the first shard"), "{err}");
+}
+
 #[test]
 fn a_panicking_rank_aborts_the_job_naming_it() {
     let tmp = tempfile::tempdir().unwrap();
@@ -353,6 +402,9 @@ fn sigterm_writes_partial_results() {
     };
     let err = stderr(&child.wait_with_output().unwrap());
     assert!(!status.success(), "{err}");
+    // Each rank says it stopped, naming itself (not aimd-cli).
+    assert!(err.contains("aimd-mpi: rank 1 of 2: SIGTERM received"), "{err}");
+    assert!(!err.contains("aimd-cli:"), "{err}");
     let summary: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("d-aimd").join("summary.json")).expect(&err)).unwrap();
     assert_eq!(summary["complete"], serde_json::Value::Bool(false), "{summary}");

@@ -163,6 +163,20 @@ impl CostModel {
         }
     }
 
+    /// The global agents whose costs are held: all `0..n`, or a window of them (one rank's
+    /// agents in a sharded run, [`SeparablePolynomial::window`]).
+    pub fn stored(&self) -> std::ops::Range<usize> {
+        match self {
+            Self::Separable(c) => c.stored(),
+            _ => 0..self.n_agents(),
+        }
+    }
+
+    /// Whether every agent's costs are held (not a window).
+    pub fn holds_all(&self) -> bool {
+        self.stored() == (0..self.n_agents())
+    }
+
     /// Whether blocks may be evaluated on several threads at once (user code may not).
     pub fn is_thread_safe(&self) -> bool {
         !matches!(self, Self::Custom(_))

@@ -40,16 +40,38 @@ struct Slot {
     coef: Vec<f64>,
 }
 
+impl Slot {
+    /// The slot's power and exponents, without coefficients.
+    fn clone_without_coef(&self) -> Self {
+        Self {
+            power: self.power,
+            cost_exp: self.cost_exp,
+            grad_exp: self.grad_exp,
+            hess_exp: self.hess_exp,
+            ratio_exp: self.ratio_exp,
+            coef: Vec::new(),
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 struct ResourcePolys {
     slots: Vec<Slot>,
 }
 
 /// Separable polynomial costs for `n` agents and `m` resources.
+///
+/// A family may hold the coefficients of a window of its agents only (`stored()`, see
+/// [`window`](Self::window)): one rank of a sharded run keeps its own agents' costs. It is
+/// then evaluated for those agents only (indices stay global); asking for any other agent
+/// is a bug and panics.
 #[derive(Debug, Clone)]
 pub struct SeparablePolynomial {
     n: usize,
     m: usize,
+    /// The coefficients held are those of the global agents `first..first + len`.
+    first: usize,
+    len: usize,
     per_resource: Vec<ResourcePolys>,
 }
 
@@ -144,7 +166,18 @@ impl SeparablePolynomial {
                 .expect("every power has a slot");
             s.coef[t.agent] += t.coef;
         }
-        let f = Self { n, m, per_resource };
+        Self::checked(n, m, 0..n, per_resource)
+    }
+
+    /// The family of the global agents `held` of `n`, checked to be strictly convex.
+    fn checked(n: usize, m: usize, held: Range<usize>, per_resource: Vec<ResourcePolys>) -> Result<Self> {
+        let f = Self {
+            n,
+            m,
+            first: held.start,
+            len: held.len(),
+            per_resource,
+        };
         f.check_strictly_convex()?;
         Ok(f)
     }
@@ -165,7 +198,34 @@ impl SeparablePolynomial {
     /// # Ok::<(), aimd_core::AimdError>(())
     /// ```
     pub fn from_slots(n: usize, slots: Vec<Vec<(f64, Vec<f64>)>>) -> Result<Self> {
+        Self::from_slots_window(n, 0..n, slots)
+    }
+
+    /// [`from_slots`](Self::from_slots) holding the global agents `agents` of `n` only: each
+    /// slot has one coefficient per agent of `agents`, and the slots are those of the whole
+    /// population (the same powers in every window, so every window computes as the whole
+    /// family would). Checks are of the window's agents (errors name global agents).
+    ///
+    /// ```
+    /// # use aimd_core::{SeparableCost, SeparablePolynomial};
+    /// // Agents 2 and 3 of 4, one resource: 3 x^2 and x^2.
+    /// let f = SeparablePolynomial::from_slots_window(4, 2..4, vec![vec![(2.0, vec![3.0, 1.0])]])?;
+    /// assert_eq!((f.n_agents(), f.stored()), (4, 2..4));
+    /// assert_eq!(f.piece_derivative(2, 0, 1.0), 6.0);
+    /// # Ok::<(), aimd_core::AimdError>(())
+    /// ```
+    pub fn from_slots_window(n: usize, agents: Range<usize>, slots: Vec<Vec<(f64, Vec<f64>)>>) -> Result<Self> {
         let m = slots.len();
+        if agents.start > agents.end || agents.end > n {
+            return Err(AimdError::input(
+                "separable polynomial costs",
+                format!(
+                    "the window {}..{} is not a range of the {n} agents",
+                    agents.start, agents.end
+                ),
+            ));
+        }
+        let held = agents.len();
         if n == 0 || m == 0 {
             return Err(AimdError::input(
                 "separable polynomial costs",
@@ -180,16 +240,16 @@ impl SeparablePolynomial {
                 if !(power.is_finite() && power >= 1.0) {
                     return Err(AimdError::parameter(name("power"), power, "a finite number >= 1"));
                 }
-                if coef.len() != n {
+                if coef.len() != held {
                     return Err(AimdError::parameter(
                         name("coefficients"),
                         format!("{} values", coef.len()),
-                        format!("one per agent ({n})"),
+                        format!("one per agent ({held})"),
                     ));
                 }
                 if let Some(i) = coef.iter().position(|c| !(c.is_finite() && *c >= 0.0)) {
                     return Err(AimdError::parameter(
-                        format!("slots[{j}][{s}].coefficients[{i}]"),
+                        format!("slots[{j}][{s}].coefficients[{}]", agents.start + i),
                         coef[i],
                         "a finite number >= 0",
                     ));
@@ -218,19 +278,73 @@ impl SeparablePolynomial {
             merged.sort_by(|a, b| a.power.total_cmp(&b.power));
             per_resource.push(ResourcePolys { slots: merged });
         }
-        let f = Self { n, m, per_resource };
-        f.check_strictly_convex()?;
-        Ok(f)
+        Self::checked(n, m, agents, per_resource)
+    }
+
+    /// The same family holding the coefficients of the global agents `agents` only (within
+    /// [`stored`](Self::stored)); the slots (powers) stay those of the whole family.
+    pub fn window(&self, agents: Range<usize>) -> Result<Self> {
+        let held = self.stored();
+        if agents.start > agents.end || agents.start < held.start || agents.end > held.end {
+            return Err(AimdError::input(
+                "separable polynomial costs",
+                format!(
+                    "the window {}..{} is not within the agents held, {}..{}",
+                    agents.start, agents.end, held.start, held.end
+                ),
+            ));
+        }
+        let local = self.local(agents.clone());
+        let per_resource = self
+            .per_resource
+            .iter()
+            .map(|r| ResourcePolys {
+                slots: r
+                    .slots
+                    .iter()
+                    .map(|s| Slot {
+                        coef: s.coef[local.clone()].to_vec(),
+                        ..s.clone_without_coef()
+                    })
+                    .collect(),
+            })
+            .collect();
+        Ok(Self {
+            n: self.n,
+            m: self.m,
+            first: agents.start,
+            len: agents.len(),
+            per_resource,
+        })
+    }
+
+    /// The global agents whose coefficients this family holds (all `0..n` unless it is a
+    /// [`window`](Self::window)).
+    pub fn stored(&self) -> Range<usize> {
+        self.first..self.first + self.len
+    }
+
+    /// Where the global `agents` are in the coefficient vectors.
+    #[inline]
+    fn local(&self, agents: Range<usize>) -> Range<usize> {
+        agents.start - self.first..agents.end - self.first
+    }
+
+    /// Where global agent `agent` is in the coefficient vectors.
+    #[inline]
+    fn at(&self, agent: usize) -> usize {
+        agent - self.first
     }
 
     fn check_strictly_convex(&self) -> Result<()> {
         for j in 0..self.m {
-            for i in 0..self.n {
-                let has_terms = self.per_resource[j].slots.iter().any(|s| s.coef[i] > 0.0);
+            for i in self.stored() {
+                let i_at = self.at(i);
+                let has_terms = self.per_resource[j].slots.iter().any(|s| s.coef[i_at] > 0.0);
                 let strict = self.per_resource[j]
                     .slots
                     .iter()
-                    .any(|s| s.power > 1.0 && s.coef[i] > 0.0);
+                    .any(|s| s.power > 1.0 && s.coef[i_at] > 0.0);
                 if !strict {
                     let why = if has_terms {
                         "has no term with coef > 0 and power > 1, so its cost is not strictly convex and the optimum is not unique"
@@ -268,6 +382,15 @@ impl SeparablePolynomial {
                     format!("an agent index in 0..{}", self.n),
                 ));
             }
+            if !self.stored().contains(&i) {
+                return Err(AimdError::input(
+                    "agents",
+                    format!(
+                        "agent {i} is not among the agents whose costs are held here ({:?}, a window)",
+                        self.stored()
+                    ),
+                ));
+            }
             for j in 0..self.m {
                 terms.extend(self.piece_terms(i, j).map(|(coef, power)| Term {
                     agent: new,
@@ -280,7 +403,7 @@ impl SeparablePolynomial {
         Self::from_terms(agents.len(), self.m, &terms)
     }
 
-    /// All non-zero terms, ordered by resource, power, agent.
+    /// All non-zero terms (of the agents held), ordered by resource, power, agent.
     pub fn terms(&self) -> Vec<Term> {
         let mut out = Vec::new();
         for (j, r) in self.per_resource.iter().enumerate() {
@@ -288,7 +411,7 @@ impl SeparablePolynomial {
                 for (i, &c) in s.coef.iter().enumerate() {
                     if c != 0.0 {
                         out.push(Term {
-                            agent: i,
+                            agent: self.first + i,
                             resource: j,
                             coef: c,
                             power: s.power,
@@ -302,10 +425,11 @@ impl SeparablePolynomial {
 
     /// The terms `(coef, power)` of one agent in one resource (zero coefficients skipped).
     pub fn piece_terms(&self, agent: usize, resource: usize) -> impl Iterator<Item = (f64, f64)> + '_ {
+        let at = self.at(agent);
         self.per_resource[resource]
             .slots
             .iter()
-            .map(move |s| (s.coef[agent], s.power))
+            .map(move |s| (s.coef[at], s.power))
             .filter(|&(c, _)| c != 0.0)
     }
 
@@ -314,13 +438,20 @@ impl SeparablePolynomial {
         self.per_resource[resource].slots.iter().map(|s| s.power).collect()
     }
 
-    /// The per-agent coefficients of `power` in `resource` (`None` if no agent uses it).
+    /// The per-agent coefficients of `power` in `resource` (`None` if no agent uses it), of
+    /// the agents held ([`stored`](Self::stored)), from the first of them.
     pub fn coefficients(&self, resource: usize, power: f64) -> Option<&[f64]> {
         self.per_resource[resource]
             .slots
             .iter()
             .find(|s| s.power == power)
             .map(|s| s.coef.as_slice())
+    }
+
+    /// [`coefficients`](Self::coefficients) of the global `agents` (within the agents held).
+    pub(crate) fn coefficients_of(&self, resource: usize, power: f64, agents: Range<usize>) -> Option<&[f64]> {
+        let local = self.local(agents);
+        self.coefficients(resource, power).map(|c| &c[local])
     }
 
     /// Whether `f'_ij(x) / x` of `resource` is a polynomial (every power an integer >= 2),
@@ -337,11 +468,12 @@ impl SeparablePolynomial {
     /// is not an integer >= 2. At `x = 0` it is the limit of SPEC.md section 4, twice the
     /// quadratic coefficient ([`piece_ratio_at_zero`](SeparableCost::piece_ratio_at_zero)).
     pub fn piece_ratio(&self, agent: usize, resource: usize, x: f64) -> Option<f64> {
+        let at = self.at(agent);
         self.ratio_is_polynomial(resource).then(|| {
             self.per_resource[resource]
                 .slots
                 .iter()
-                .map(|s| s.power * s.coef[agent] * s.ratio_exp.pow(x))
+                .map(|s| s.power * s.coef[at] * s.ratio_exp.pow(x))
                 .sum()
         })
     }
@@ -353,6 +485,7 @@ impl SeparablePolynomial {
             return false;
         }
         let slots = &self.per_resource[resource].slots;
+        let agents = self.local(agents);
         match slots.split_first() {
             None => out.fill(0.0),
             Some((first, rest)) => {
@@ -374,24 +507,27 @@ impl SeparablePolynomial {
 impl SeparableCost for SeparablePolynomial {
     fn partial_column(&self, resource: usize, agents: Range<usize>, x: &[f64], out: &mut [f64]) {
         out.fill(0.0);
+        let agents = self.local(agents);
         for s in &self.per_resource[resource].slots {
             add_scaled_powers(s.grad_exp, s.power, &s.coef[agents.clone()], x, out);
         }
     }
 
     fn piece_cost(&self, agent: usize, resource: usize, x: f64) -> f64 {
+        let at = self.at(agent);
         self.per_resource[resource]
             .slots
             .iter()
-            .map(|s| s.coef[agent] * s.cost_exp.pow(x))
+            .map(|s| s.coef[at] * s.cost_exp.pow(x))
             .sum()
     }
 
     fn piece_derivative(&self, agent: usize, resource: usize, x: f64) -> f64 {
+        let at = self.at(agent);
         self.per_resource[resource]
             .slots
             .iter()
-            .map(|s| s.power * s.coef[agent] * s.grad_exp.pow(x))
+            .map(|s| s.power * s.coef[at] * s.grad_exp.pow(x))
             .sum()
     }
 
@@ -400,7 +536,7 @@ impl SeparableCost for SeparablePolynomial {
             .slots
             .iter()
             .filter(|s| s.power != 1.0)
-            .map(|s| s.power * (s.power - 1.0) * s.coef[agent] * s.hess_exp.pow(x))
+            .map(|s| s.power * (s.power - 1.0) * s.coef[self.at(agent)] * s.hess_exp.pow(x))
             .sum()
     }
 
@@ -408,8 +544,9 @@ impl SeparableCost for SeparablePolynomial {
         // f'(x)/x = sum c p x^(p-2): finite at 0+ only if no term has p < 2;
         // the p = 2 terms contribute 2c, the p > 2 terms vanish.
         let mut limit = 0.0;
+        let at = self.at(agent);
         for s in &self.per_resource[resource].slots {
-            let c = s.coef[agent];
+            let c = s.coef[at];
             if c == 0.0 {
                 continue;
             }
@@ -427,6 +564,7 @@ impl SeparableCost for SeparablePolynomial {
 impl Cost for SeparablePolynomial {
     fn cost_block(&self, agents: Range<usize>, x: Columns<'_>, out: &mut [f64]) -> Result<()> {
         out.fill(0.0);
+        let agents = self.local(agents);
         for (j, r) in self.per_resource.iter().enumerate() {
             let xj = x.column(j);
             for s in &r.slots {

@@ -2,9 +2,11 @@
 //! certificate every [`Optimum`] carries.
 
 use super::Optimum;
+use super::separable::Span;
 use crate::cost::CostModel;
 use crate::error::{AimdError, Result};
 use crate::metrics;
+use crate::reduce::{CHUNK_AGENTS, ExactSum, combine_exact};
 use crate::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 
@@ -135,7 +137,9 @@ fn check_inputs(n: usize, m: usize, x_len: usize, prices_len: usize, relative_th
 /// (a Python cost is called once per block).
 pub(crate) fn block_size(cost: &CostModel) -> usize {
     if cost.is_thread_safe() {
-        4096
+        // The chunks of a shard (which starts on a multiple of them): sums over blocks are
+        // then the same in one process and in shards.
+        CHUNK_AGENTS
     } else {
         cost.n_agents().max(1)
     }
@@ -150,9 +154,33 @@ pub(crate) fn measure(
     objective: f64,
     relative_threshold: f64,
 ) -> Result<KktReport> {
+    if !cost.holds_all() {
+        return Err(AimdError::input(
+            "KKT check",
+            "the costs held here are a window of the agents (one rank of a sharded run): the certificate \
+             of the whole population needs every agent's costs",
+        ));
+    }
+    let span = Span::all(cost.n_agents());
+    measure_span(cost, caps, x_all, prices, objective, relative_threshold, &span)
+}
+
+/// [`measure`] of the span's part of `x` (`x_span` holds its agents, column-major), every
+/// sum (per chunk of agents, added exactly), count and extreme combined with the other
+/// shards': the same report on every shard, bit for bit that of one process.
+pub(crate) fn measure_span(
+    cost: &CostModel,
+    caps: &[f64],
+    x_span: &[f64],
+    prices: &[f64],
+    objective: f64,
+    relative_threshold: f64,
+    span: &Span<'_>,
+) -> Result<KktReport> {
     let (n, m) = (cost.n_agents(), caps.len());
-    check_inputs(n, m, x_all.len(), prices.len(), relative_threshold)?;
-    let grad = metrics::gradient_matrix(cost, x_all, 0..n, block_size(cost))?;
+    let rows = span.agents.len();
+    check_inputs(rows, m, x_span.len(), prices.len(), relative_threshold)?;
+    let grad = metrics::gradient_matrix(cost, x_span, span.agents.clone(), block_size(cost))?;
     let mut r = KktReport {
         capacity: 0.0,
         negativity: 0.0,
@@ -163,33 +191,56 @@ pub(crate) fn measure(
         active: vec![0; m],
         threshold: vec![0.0; m],
     };
-    let (mut gap, mut price_scale) = (0.0, 0.0);
+    // Per resource: the sums of x and of g x (exact sums of chunk sums) and the active
+    // count, and the extremes (the smallest derivative as the largest -g), all combined
+    // over the shards before they are used.
+    let mut sums = vec![ExactSum::new(); 2 * m];
+    let mut active = vec![0i64; m];
+    let mut extremes = vec![0.0; 4 + m];
     for j in 0..m {
         let share = caps[j] / n as f64;
         let thr = relative_threshold * share;
         r.threshold[j] = thr;
         let mu = prices[j];
         let scale = if mu != 0.0 { mu.abs() } else { 1.0 };
-        let x = &x_all[j * n..(j + 1) * n];
-        let g = &grad[j * n..(j + 1) * n];
-        let total: f64 = x.iter().sum();
-        r.capacity = r.capacity.max((total - caps[j]).abs() / caps[j]);
-        let (mut gx, mut gmin) = (0.0, f64::INFINITY);
-        for (&xi, &gi) in x.iter().zip(g) {
-            let dev = (gi - mu) / scale;
-            r.negativity = r.negativity.max(-xi / share);
-            if xi > thr {
-                r.active[j] += 1;
-                r.stationarity = r.stationarity.max(dev.abs());
-            } else {
-                r.dual_feasibility = r.dual_feasibility.max(-dev);
+        let x = &x_span[j * rows..(j + 1) * rows];
+        let g = &grad[j * rows..(j + 1) * rows];
+        let mut gmin = f64::INFINITY;
+        for (xc, gc) in x.chunks(CHUNK_AGENTS).zip(g.chunks(CHUNK_AGENTS)) {
+            let (mut total, mut gx) = (0.0, 0.0);
+            for (&xi, &gi) in xc.iter().zip(gc) {
+                let dev = (gi - mu) / scale;
+                r.negativity = r.negativity.max(-xi / share);
+                if xi > thr {
+                    active[j] += 1;
+                    r.stationarity = r.stationarity.max(dev.abs());
+                } else {
+                    r.dual_feasibility = r.dual_feasibility.max(-dev);
+                }
+                r.complementarity = r.complementarity.max((xi / share).min(dev).abs());
+                total += xi;
+                gx += gi * xi;
+                gmin = gmin.min(gi);
             }
-            r.complementarity = r.complementarity.max((xi / share).min(dev).abs());
-            gx += gi * xi;
-            gmin = gmin.min(gi);
+            sums[2 * j].add(total);
+            sums[2 * j + 1].add(gx);
         }
+        extremes[4 + j] = -gmin;
+    }
+    extremes[..4].copy_from_slice(&[r.negativity, r.stationarity, r.dual_feasibility, r.complementarity]);
+    span.max_of(&mut extremes);
+    let totals = combine_exact(&mut sums, &mut active, span.group);
+    r.negativity = extremes[0];
+    r.stationarity = extremes[1];
+    r.dual_feasibility = extremes[2];
+    r.complementarity = extremes[3];
+    let (mut gap, mut price_scale) = (0.0, 0.0);
+    for j in 0..m {
+        let (total, gx, gmin) = (totals[2 * j], totals[2 * j + 1], -extremes[4 + j]);
+        r.active[j] = active[j] as usize;
+        r.capacity = r.capacity.max((total - caps[j]).abs() / caps[j]);
         gap += gx - caps[j] * gmin;
-        price_scale += mu.abs() * caps[j];
+        price_scale += prices[j].abs() * caps[j];
     }
     // A positive gap over a zero scale is infinite (reported below), no gap is no gap.
     r.objective_gap = if gap > 0.0 {
@@ -197,6 +248,11 @@ pub(crate) fn measure(
     } else {
         0.0
     };
+    finite(r)
+}
+
+/// The report, or the error of its first residual that is not finite.
+fn finite(r: KktReport) -> Result<KktReport> {
     let residuals = [
         r.capacity,
         r.negativity,

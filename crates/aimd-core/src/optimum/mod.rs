@@ -49,7 +49,9 @@ use crate::config::OptimumMethod;
 use crate::cost::CostModel;
 use crate::error::{AimdError, Result};
 use crate::metrics;
+use crate::reduce::{Shard, combine_exact};
 use crate::scenario::Scenario;
+use separable::Span;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
@@ -171,7 +173,8 @@ impl SolveOptions {
 /// The centralized optimum `x*`, its prices and its certificate.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Optimum {
-    /// `x*`, column-major `n x m` (resource `j` at `[j*n .. (j+1)*n]`).
+    /// `x*`, column-major `n x m` (resource `j` at `[j*n .. (j+1)*n]`); from
+    /// [`solve_shard`], the shard's agents only (column-major over them).
     pub x: Vec<f64>,
     /// The price `mu_j` of each resource (KKT multiplier of its capacity constraint).
     pub prices: Vec<f64>,
@@ -218,6 +221,15 @@ impl Optimum {
         }
         shaped && self.fingerprint == fingerprint(scenario.agents().cost(), &scenario.capacities())
     }
+
+    /// Whether this is a shard's optimum ([`solve_shard`]) for `scenario`: solved for its
+    /// costs and capacities, with `x*` of `agents` agents.
+    pub fn belongs_to_shard(&self, scenario: &Scenario, agents: usize) -> bool {
+        !matches!(scenario.agents().cost(), CostModel::Custom(_))
+            && self.x.len() == agents * scenario.n_resources()
+            && self.prices.len() == scenario.n_resources()
+            && self.fingerprint == fingerprint(scenario.agents().cost(), &scenario.capacities())
+    }
 }
 
 /// A point proposed by a method, before the certificate.
@@ -239,7 +251,20 @@ pub(crate) struct Judged {
 
 /// The objective and certificate of `c` in the user's units.
 fn judge(cost: &CostModel, caps: &[f64], by: SolvedBy, c: Candidate) -> Result<Judged> {
-    let objective = metrics::social_cost(cost, &c.x, 0..cost.n_agents(), kkt::block_size(cost))?;
+    judge_span(cost, caps, by, c, &Span::all(cost.n_agents()))
+}
+
+/// [`judge`] of the span's part of `x*` (`c.x` holds its agents), every sum and extreme
+/// combined with the other shards': the same objective and certificate on every shard, bit
+/// for bit those of one process (the same chunks, added exactly).
+fn judge_span(cost: &CostModel, caps: &[f64], by: SolvedBy, c: Candidate, span: &Span<'_>) -> Result<Judged> {
+    let mut objective = [metrics::social_cost_exact(
+        cost,
+        &c.x,
+        span.agents.clone(),
+        kkt::block_size(cost),
+    )?];
+    let objective = combine_exact(&mut objective, &mut [], span.group)[0];
     if !objective.is_finite() {
         return Err(AimdError::Solver {
             method: by.name(),
@@ -247,7 +272,7 @@ fn judge(cost: &CostModel, caps: &[f64], by: SolvedBy, c: Candidate) -> Result<J
             detail: format!("the social cost at the computed optimum is {objective}"),
         });
     }
-    let kkt = kkt::measure(cost, caps, &c.x, &c.prices, objective, ACTIVITY_THRESHOLD)?;
+    let kkt = kkt::measure_span(cost, caps, &c.x, &c.prices, objective, ACTIVITY_THRESHOLD, span)?;
     Ok(Judged {
         candidate: c,
         objective,
@@ -299,12 +324,15 @@ pub fn solve_with(scenario: &Scenario, method: OptimumMethod, options: &SolveOpt
     options.validate()?;
     let start = Instant::now();
     let cost = scenario.agents().cost();
+    if !cost.holds_all() {
+        return Err(windowed(cost));
+    }
     let caps = scenario.capacities();
     let mut by_clarabel = |c: Candidate| judge(cost, &caps, SolvedBy::Clarabel, c);
     let print = fingerprint(cost, &caps);
     let (judged, by) = match (method, cost) {
         (OptimumMethod::Auto | OptimumMethod::Separable, CostModel::Separable(c)) => {
-            let (x, prices, iterations) = separable::solve(c, &caps)?;
+            let (x, prices, iterations) = separable::solve(c, &caps, &Span::all(c.n_agents()))?;
             let candidate = Candidate {
                 x,
                 prices,
@@ -396,6 +424,98 @@ fn refusal(method: OptimumMethod, cost: &CostModel) -> AimdError {
             ),
         ),
     }
+}
+
+/// [`solve`] as one shard of a sharded run (`aimd-mpi`): the same optimum, bit for bit, with
+/// `x` holding only `x*` of the shard's agents (column-major over `shard.agents`). Every
+/// shard of the run calls it together with the same scenario and method.
+///
+/// The separable price search is solved distributed: every pass over the agents runs on
+/// each shard's own agents, and the exact partial sums, extremes and failure flags are
+/// combined through `shard.group`, so no shard holds more than its own demands and all find
+/// the same prices, objective and certificate as one process. The other methods (clarabel,
+/// the dual decomposition) are solved whole on every shard (deterministic, so the same bits
+/// everywhere), and each keeps its own part of `x*`. Failures are the same on every shard.
+///
+/// ```
+/// # use aimd_core::{OptimumMethod, Scenario, Shard, ThreadGroup, optimum, shard_ranges};
+/// let s = Scenario::paper_scaled(5_000, 1)?;
+/// let whole = optimum::solve(&s, OptimumMethod::Separable)?;
+/// let group = ThreadGroup::new(2);
+/// let parts: Vec<_> = std::thread::scope(|t| {
+///     let hs: Vec<_> = shard_ranges(5_000, 2)
+///         .into_iter()
+///         .map(|agents| {
+///             let shard = Shard { agents, group: group.clone() };
+///             let s = &s;
+///             t.spawn(move || optimum::solve_shard(s, OptimumMethod::Separable, &shard))
+///         })
+///         .collect();
+///     hs.into_iter().map(|h| h.join().unwrap()).collect()
+/// });
+/// let (a, b) = (parts[0].as_ref().unwrap(), parts[1].as_ref().unwrap());
+/// assert_eq!((a.prices.clone(), a.objective, a.kkt.clone()), (whole.prices.clone(), whole.objective, whole.kkt.clone()));
+/// assert_eq!(a.x.len() + b.x.len(), whole.x.len());
+/// # Ok::<(), aimd_core::AimdError>(())
+/// ```
+pub fn solve_shard(scenario: &Scenario, method: OptimumMethod, shard: &Shard) -> Result<Optimum> {
+    let options = SolveOptions::default();
+    let start = Instant::now();
+    let cost = scenario.agents().cost();
+    let caps = scenario.capacities();
+    let agents = shard.agents.clone();
+    let held = cost.stored();
+    if agents.start < held.start || agents.end > held.end {
+        return Err(AimdError::input(
+            "shard.agents",
+            format!(
+                "{}..{} are not among the agents whose costs are held here, {}..{}",
+                agents.start, agents.end, held.start, held.end
+            ),
+        ));
+    }
+    match (method, cost) {
+        (OptimumMethod::Auto | OptimumMethod::Separable, CostModel::Separable(c)) => {
+            let span = Span {
+                agents,
+                group: Some(&*shard.group),
+            };
+            let (x, prices, iterations) = separable::solve(c, &caps, &span)?;
+            let candidate = Candidate {
+                x,
+                prices,
+                iterations,
+                note: None,
+            };
+            let judged = judge_span(cost, &caps, SolvedBy::Separable, candidate, &span)?;
+            finish(judged, SolvedBy::Separable, &options, fingerprint(cost, &caps), start)
+        }
+        _ => {
+            let mut o = solve_with(scenario, method, &options)?;
+            let n = scenario.n_agents();
+            o.x =
+                o.x.chunks(n.max(1))
+                    .flat_map(|col| &col[agents.clone()])
+                    .copied()
+                    .collect();
+            Ok(o)
+        }
+    }
+}
+
+/// The error of a solve that needs every agent's costs on costs that hold a window of them.
+fn windowed(cost: &CostModel) -> AimdError {
+    let held = cost.stored();
+    AimdError::input(
+        "optimum",
+        format!(
+            "the costs held here are those of agents {}..{} of {} only (one rank of a sharded run): only the \
+             separable price search can be solved from them, distributed (optimum::solve_shard)",
+            held.start,
+            held.end,
+            cost.n_agents()
+        ),
+    )
 }
 
 /// Turns a judged answer into an `Optimum` with the status its certificate earns, or the

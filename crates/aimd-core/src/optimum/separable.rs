@@ -24,16 +24,51 @@
 //! - once the demand residual is below `1e-8`, the last price step moves every demand to
 //!   first order instead of solving again (the error left is of order `(dmu / mu)^2`).
 //!
-//! The passes run on rayon in fixed chunks whose partial sums are added in chunk order,
-//! so the answer does not depend on the number of threads.
+//! The passes run on rayon in fixed chunks whose partial sums are added exactly
+//! ([`ExactSum`]), so the answer does not depend on the number of threads; nor on the
+//! number of shards: a sharded search ([`Span`] with a group) runs every pass over its own
+//! agents and combines the exact partials, the extrema and the flags of every pass with the
+//! other shards', so all shards take the same steps and find the same prices, bit for bit
+//! those of one process, while each holds only its own agents' demands.
 
 use crate::cost::powers::powi;
 use crate::cost::{SeparablePolynomial, Term};
 use crate::error::{AimdError, Result};
+use crate::reduce::{CHUNK_AGENTS, Combine, ExactSum, combine_exact};
 use rayon::prelude::*;
+use std::ops::Range;
 
-/// Agents per parallel work item (fixed, so reductions do not depend on the thread count).
-const CHUNK: usize = 2048;
+/// Agents per parallel work item (fixed, so reductions do not depend on the thread count;
+/// shards start on multiples of it, so a shard's chunks are the chunks of one process).
+const CHUNK: usize = CHUNK_AGENTS;
+
+/// The agents a price search runs over in this process: all of them, or one shard (on a
+/// chunk boundary) whose sums are combined with the other shards' through `group`.
+#[derive(Clone)]
+pub(crate) struct Span<'a> {
+    /// The global agents of this process.
+    pub agents: Range<usize>,
+    /// Combines with the other shards (`None`: these are all the agents).
+    pub group: Option<&'a dyn Combine>,
+}
+
+impl Span<'_> {
+    /// All `n` agents, in this process.
+    pub fn all(n: usize) -> Self {
+        Self {
+            agents: 0..n,
+            group: None,
+        }
+    }
+
+    /// The largest of every shard's `v`, in place (a minimum as the largest `-v`).
+    pub fn max_of(&self, v: &mut [f64]) {
+        if let Some(g) = self.group {
+            g.max_f64(v);
+        }
+    }
+}
+
 /// The price search stops when `|D(mu) - C| <= DEMAND_TOL * C`.
 const DEMAND_TOL: f64 = 1e-13;
 /// Per-agent Newton stops once the step is below a fraction `tau` of `x`: the quadratic
@@ -75,7 +110,7 @@ struct Slot<'a> {
     curv: Curv,
 }
 
-/// The pieces `f_ij` of one resource `j` for all agents.
+/// The pieces `f_ij` of one resource `j` for the agents of a [`Span`] (indexed from 0).
 #[derive(Debug, Clone)]
 struct Piece<'a> {
     /// Coefficients of the linear terms (`f_ij'(0)`), if any agent has one.
@@ -83,7 +118,8 @@ struct Piece<'a> {
     slots: Vec<Slot<'a>>,
 }
 
-/// Why a per-agent solve failed (only on bugs or non-finite arithmetic).
+/// Why a per-agent solve failed (only on bugs or non-finite arithmetic); `agent` counts
+/// from the span's first agent.
 #[derive(Debug, Clone, Copy)]
 struct AgentFailure {
     agent: usize,
@@ -92,11 +128,13 @@ struct AgentFailure {
 }
 
 impl<'a> Piece<'a> {
-    fn new(costs: &'a SeparablePolynomial, j: usize) -> Self {
+    fn new(costs: &'a SeparablePolynomial, j: usize, agents: Range<usize>) -> Self {
         let mut lin = None;
         let mut slots = Vec::new();
         for p in costs.powers(j) {
-            let coef = costs.coefficients(j, p).expect("every listed power has coefficients");
+            let coef = costs
+                .coefficients_of(j, p, agents.clone())
+                .expect("every listed power has coefficients");
             if p == 1.0 {
                 lin = Some(coef);
                 continue;
@@ -189,9 +227,11 @@ impl<'a> Piece<'a> {
         Err(AgentFailure { agent: i, x, mu })
     }
 
-    /// `(D(mu), D'(mu))`, updating the demands `x` and their `1 / f''` in `ih` in place.
-    /// The warm start of an agent is its demand at the previous price `mu - dmu` moved to
-    /// first order, `x + dmu / f''`; `start` replaces a previous `0`.
+    /// `(D(mu), D'(mu))` over every shard of `group`, updating the demands `x` and their
+    /// `1 / f''` in `ih` in place. The warm start of an agent is its demand at the previous
+    /// price `mu - dmu` moved to first order, `x + dmu / f''`; `start` replaces a previous
+    /// `0`. The error is this shard's first failure, `None` when another shard failed.
+    #[allow(clippy::too_many_arguments)]
     fn total_demand(
         &self,
         mu: f64,
@@ -200,7 +240,8 @@ impl<'a> Piece<'a> {
         ih: &mut [f64],
         start: f64,
         step_tol: f64,
-    ) -> Result<(f64, f64), AgentFailure> {
+        group: Option<&dyn Combine>,
+    ) -> Result<(f64, f64), Option<AgentFailure>> {
         let parts: Vec<Result<(f64, f64), AgentFailure>> = x
             .par_chunks_mut(CHUNK)
             .zip(ih.par_chunks_mut(CHUNK))
@@ -224,19 +265,33 @@ impl<'a> Piece<'a> {
                 Ok((d, dd))
             })
             .collect();
-        let (mut d, mut dd) = (0.0, 0.0);
+        let mut sums = [ExactSum::new(), ExactSum::new()];
+        let mut failed = None;
         for p in parts {
-            let (a, b) = p?;
-            d += a;
-            dd += b;
+            match p {
+                Ok((a, b)) => {
+                    sums[0].add(a);
+                    sums[1].add(b);
+                }
+                Err(e) => {
+                    failed.get_or_insert(e);
+                }
+            }
         }
-        Ok((d, dd))
+        let mut flags = [i64::from(failed.is_some())];
+        let v = combine_exact(&mut sums, &mut flags, group);
+        match failed {
+            Some(e) => Err(Some(e)),
+            None if flags[0] > 0 => Err(None),
+            None => Ok((v[0], v[1])),
+        }
     }
 
     /// Moves every active demand to first order in the price change, `x += dmu / f''`, and
-    /// returns the new total, or `None` if an agent would enter or leave the active set
-    /// (then a full pass is needed; `x` is still a good warm start).
-    fn linear_update(&self, mu: f64, dmu: f64, x: &mut [f64], ih: &[f64]) -> Option<f64> {
+    /// returns the new total over every shard of `group`, or `None` if an agent of any shard
+    /// would enter or leave the active set (then a full pass is needed; `x` is still a good
+    /// warm start).
+    fn linear_update(&self, mu: f64, dmu: f64, x: &mut [f64], ih: &[f64], group: Option<&dyn Combine>) -> Option<f64> {
         let parts: Vec<Option<f64>> = x
             .par_chunks_mut(CHUNK)
             .zip(ih.par_chunks(CHUNK))
@@ -258,12 +313,22 @@ impl<'a> Piece<'a> {
                 ok.then_some(d)
             })
             .collect();
-        parts.into_iter().sum()
+        let mut sum = [ExactSum::new()];
+        let mut off = [0i64];
+        for p in parts {
+            match p {
+                Some(d) => sum[0].add(d),
+                None => off[0] = 1,
+            }
+        }
+        let v = combine_exact(&mut sum, &mut off, group);
+        (off[0] == 0).then_some(v[0])
     }
 
-    /// `(min_i f_ij'(0), max_i f_ij'(s), mean_i f_ij'(s))`: a price at which nobody
-    /// demands anything, one at which everybody demands at least `s`, and a first guess.
-    fn price_bracket(&self, n: usize, s: f64) -> (f64, f64, f64) {
+    /// `(min_i f_ij'(0), max_i f_ij'(s), mean_i f_ij'(s))` over the span's `n` agents and
+    /// every shard's (`n_all` in all): a price at which nobody demands anything, one at
+    /// which everybody demands at least `s`, and a first guess.
+    fn price_bracket(&self, n: usize, s: f64, n_all: usize, span: &Span<'_>) -> (f64, f64, f64) {
         let parts: Vec<(f64, f64, f64)> = (0..n.div_ceil(CHUNK))
             .into_par_iter()
             .map(|c| {
@@ -278,12 +343,16 @@ impl<'a> Piece<'a> {
                 (lo, hi, sum)
             })
             .collect();
-        let (lo, hi, sum) = parts
-            .into_iter()
-            .fold((f64::INFINITY, 0.0f64, 0.0), |(a, b, s), (c, d, t)| {
-                (a.min(c), b.max(d), s + t)
-            });
-        (lo, hi, sum / n as f64)
+        let (mut lo, mut hi, mut sum) = (f64::INFINITY, 0.0f64, [ExactSum::new()]);
+        for (c, d, t) in parts {
+            lo = lo.min(c);
+            hi = hi.max(d);
+            sum[0].add(t);
+        }
+        let mut ends = [-lo, hi];
+        span.max_of(&mut ends);
+        let total = combine_exact(&mut sum, &mut [], span.group)[0];
+        (-ends[0], ends[1], total / n_all as f64)
     }
 }
 
@@ -305,27 +374,36 @@ fn failure(j: usize, what: String) -> AimdError {
     }
 }
 
-/// Solves resource `j` in place: `x` is its column of `x*` (length `n`, any content on
-/// entry).
+/// Solves resource `j` in place: `x` is its column of `x*` for the span's agents (any
+/// content on entry). Every shard of a sharded span must call it together.
 pub(crate) fn solve_resource(
     costs: &SeparablePolynomial,
     j: usize,
     capacity: f64,
     x: &mut [f64],
+    span: &Span<'_>,
 ) -> Result<ResourceSolution> {
     let n = costs.n_agents();
-    let piece = Piece::new(costs, j);
+    let local = span.agents.len();
+    debug_assert_eq!(x.len(), local);
+    let group = span.group;
+    let piece = Piece::new(costs, j, span.agents.clone());
     let share = capacity / n as f64;
     // The bracket D(mu_lo) = 0 < C <= D(mu_hi), mu_lo = min_i f_ij'(0), mu_hi = max_i
     // f_ij'(C / n); the upper end costs a pass over the agents, so with a sample price to
     // start from it is only computed if a bisection step needs it.
-    let mut mu_lo = piece
-        .lin
-        .map_or(0.0, |l| l.iter().copied().fold(f64::INFINITY, f64::min));
+    let mut mu_lo = match piece.lin {
+        None => 0.0,
+        Some(l) => {
+            let mut v = [-l.iter().copied().fold(f64::INFINITY, f64::min)];
+            span.max_of(&mut v);
+            -v[0]
+        }
+    };
     let base = mu_lo;
-    let sample = sample_price(costs, j, capacity).filter(|&p| p > mu_lo && p.is_finite());
+    let sample = sample_price(costs, j, capacity, span).filter(|&p| p > mu_lo && p.is_finite());
     let upper = |mu_lo: f64| -> Result<(f64, f64)> {
-        let (_, hi, mean) = piece.price_bracket(n, share);
+        let (_, hi, mean) = piece.price_bracket(local, share, n, span);
         if !(hi.is_finite() && hi > mu_lo) {
             return Err(failure(
                 j,
@@ -343,14 +421,17 @@ pub(crate) fn solve_resource(
         }
     };
     x.fill(share);
-    let mut ih = vec![0.0; n];
+    let mut ih = vec![0.0; local];
     let (mut rho, mut prev_mu) = (1.0f64, mu);
     for it in 1..=MAX_OUTER {
         let done = |price: f64| Ok(ResourceSolution { price, iterations: it });
         let step_tol = (STEP_TOL_FACTOR * rho).clamp(STEP_TOL, STEP_TOL_FACTOR);
         let (d, dd) = piece
-            .total_demand(mu, mu - prev_mu, x, &mut ih, share, step_tol)
-            .map_err(|e| agent_failure(j, &e))?;
+            .total_demand(mu, mu - prev_mu, x, &mut ih, share, step_tol, group)
+            .map_err(|e| match e {
+                Some(e) => agent_failure(j, &e, span.agents.start),
+                None => failure(j, "an agent of another shard has no finite demand at a price".into()),
+            })?;
         prev_mu = mu;
         let r = d - capacity;
         rho = r.abs() / capacity;
@@ -374,7 +455,7 @@ pub(crate) fn solve_resource(
             mn = 0.5 * (mu_lo + mu_hi);
         } else if rho <= LINEAR_BELOW {
             // The end game: one first-order move instead of a full pass.
-            let d = piece.linear_update(mn, mn - mu, x, &ih);
+            let d = piece.linear_update(mn, mn - mu, x, &ih, group);
             prev_mu = mn;
             if d.is_some_and(|d| (d - capacity).abs() <= DEMAND_TOL * capacity) {
                 return done(mn);
@@ -404,49 +485,100 @@ fn next_price(mu: f64, base: f64, d: f64, dd: f64, capacity: f64) -> f64 {
     }
 }
 
-/// The error of resource `j` when an agent has no finite demand at a price.
-fn agent_failure(j: usize, e: &AgentFailure) -> AimdError {
+/// The error of resource `j` when an agent (`first + e.agent`) has no finite demand at a
+/// price.
+fn agent_failure(j: usize, e: &AgentFailure, first: usize) -> AimdError {
     failure(
         j,
         format!(
             "agent {} has no finite demand at price {:e} (last iterate {:e})",
-            e.agent, e.mu, e.x
+            first + e.agent,
+            e.mu,
+            e.x
         ),
     )
 }
 
 /// The price of resource `j` for a stride sample of `SAMPLE` agents sharing the same
-/// fraction of the capacity (`None` for small populations or if the sample fails).
-fn sample_price(costs: &SeparablePolynomial, j: usize, capacity: f64) -> Option<f64> {
+/// fraction of the capacity (`None` for small populations or if the sample fails). A
+/// sharded span first gathers the sample's coefficients on every shard (each from its
+/// owner), so every shard solves the same sample.
+fn sample_price(costs: &SeparablePolynomial, j: usize, capacity: f64, span: &Span<'_>) -> Option<f64> {
     let n = costs.n_agents();
     if n < 8 * SAMPLE {
         return None;
     }
     let stride = n / SAMPLE;
+    let at = |k: usize| k * stride + stride / 2;
     let mut terms = Vec::with_capacity(3 * SAMPLE);
-    for k in 0..SAMPLE {
-        let i = k * stride + stride / 2;
-        terms.extend(costs.piece_terms(i, j).map(|(coef, power)| Term {
-            agent: k,
-            resource: 0,
-            coef,
-            power,
-        }));
+    match span.group {
+        None => {
+            for k in 0..SAMPLE {
+                terms.extend(costs.piece_terms(at(k), j).map(|(coef, power)| Term {
+                    agent: k,
+                    resource: 0,
+                    coef,
+                    power,
+                }));
+            }
+        }
+        Some(g) => {
+            // The sampled agents' coefficients, slot by slot, as an integer sum of bit
+            // patterns in which only the owner of an agent gives it.
+            let powers = costs.powers(j);
+            let slots: Vec<&[f64]> = powers
+                .iter()
+                .map(|&p| {
+                    costs
+                        .coefficients_of(j, p, span.agents.clone())
+                        .expect("every listed power has coefficients")
+                })
+                .collect();
+            let mut buf = vec![0i64; SAMPLE * slots.len()];
+            for k in (0..SAMPLE).filter(|&k| span.agents.contains(&at(k))) {
+                for (s, coef) in slots.iter().enumerate() {
+                    buf[k * slots.len() + s] = coef[at(k) - span.agents.start].to_bits() as i64;
+                }
+            }
+            g.sum_i64(&mut buf);
+            for (k, row) in buf.chunks(slots.len().max(1)).enumerate().take(SAMPLE) {
+                // The terms in the order `piece_terms` gives them: by power, zeros left out.
+                for (&b, &power) in row.iter().zip(&powers) {
+                    let coef = f64::from_bits(b as u64);
+                    if coef != 0.0 {
+                        terms.push(Term {
+                            agent: k,
+                            resource: 0,
+                            coef,
+                            power,
+                        });
+                    }
+                }
+            }
+        }
     }
     let sub = SeparablePolynomial::from_terms(SAMPLE, 1, &terms).ok()?;
     let mut xs = vec![0.0; SAMPLE];
     let cap = capacity * SAMPLE as f64 / n as f64;
-    solve_resource(&sub, 0, cap, &mut xs).ok().map(|r| r.price)
+    solve_resource(&sub, 0, cap, &mut xs, &Span::all(SAMPLE))
+        .ok()
+        .map(|r| r.price)
 }
 
-/// Solves every resource: `x*` column-major, the prices and the total iterations.
-pub(crate) fn solve(costs: &SeparablePolynomial, capacities: &[f64]) -> Result<(Vec<f64>, Vec<f64>, u64)> {
-    let n = costs.n_agents();
+/// Solves every resource for the span's agents: their `x*` column-major (`span.agents.len()`
+/// rows), the prices and the total iterations (the same on every shard).
+pub(crate) fn solve(
+    costs: &SeparablePolynomial,
+    capacities: &[f64],
+    span: &Span<'_>,
+) -> Result<(Vec<f64>, Vec<f64>, u64)> {
+    let n = span.agents.len();
     let mut x = vec![0.0; n * capacities.len()];
     let mut prices = Vec::with_capacity(capacities.len());
     let mut iterations = 0u64;
-    for (j, (&c, col)) in capacities.iter().zip(x.chunks_mut(n)).enumerate() {
-        let s = solve_resource(costs, j, c, col)?;
+    for (j, &c) in capacities.iter().enumerate() {
+        let col = &mut x[j * n..(j + 1) * n];
+        let s = solve_resource(costs, j, c, col, span)?;
         prices.push(s.price);
         iterations += u64::from(s.iterations);
     }
