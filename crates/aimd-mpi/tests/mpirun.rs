@@ -258,6 +258,21 @@ fn only_rank_0_holds_the_whole_population() {
     assert!(err.contains("error: rank 0 of 2: "), "{err}");
     assert!(!err.contains("rank 1 of 2"), "{err}");
     assert!(err.contains("gathered on the first shard"), "{err}");
+    // Each rank draws its own agents' costs only: under a limit below the whole
+    // population's draw (96 bytes per agent, 19.2 MB) rank 1 still starts (its half of the
+    // draw and its engine fit); drawn whole, every rank would fail reading the scenario.
+    let mut args = args.to_vec();
+    args[8] = "18M";
+    args.push("--no-optimum");
+    let o = mpirun(2, &args, &[]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("error: rank 0 of 2: "), "{err}");
+    assert!(
+        !err.contains("rank 1 of 2") && !err.contains("agents.tourist.count"),
+        "{err}"
+    );
+    assert!(err.contains("gathered on the first shard"), "{err}");
 }
 
 #[test]
