@@ -102,7 +102,20 @@ impl OptimumMethod {
 pub const MAX_DELAY: usize = 1_000_000;
 
 /// One run over a [`Scenario`](crate::Scenario).
+///
+/// Build one with [`RunConfig::new`] (every default is declared there once) and set the
+/// fields that differ; the struct is `#[non_exhaustive]`, so a field added later (a new
+/// stage's settings) breaks no caller.
+///
+/// ```
+/// # use aimd_core::{Algorithm, RunConfig};
+/// let mut c = RunConfig::new(Algorithm::Stochastic, 10_000);
+/// c.seed = 7;
+/// c.optimum = None;
+/// assert_eq!((c.delay, c.record_every), (1, 10));
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub struct RunConfig {
     /// The agents' algorithm.
     pub algorithm: Algorithm,
