@@ -216,15 +216,7 @@ impl SeparablePolynomial {
     /// ```
     pub fn from_slots_window(n: usize, agents: Range<usize>, slots: Vec<Vec<(f64, Vec<f64>)>>) -> Result<Self> {
         let m = slots.len();
-        if agents.start > agents.end || agents.end > n {
-            return Err(AimdError::input(
-                "separable polynomial costs",
-                format!(
-                    "the window {}..{} is not a range of the {n} agents",
-                    agents.start, agents.end
-                ),
-            ));
-        }
+        check_window("separable polynomial costs", n, &agents)?;
         let held = agents.len();
         if n == 0 || m == 0 {
             return Err(AimdError::input(
@@ -586,6 +578,21 @@ impl Gradient for SeparablePolynomial {
     fn gradient_ratio_at_zero(&self, agent: usize, resource: usize, _x: Columns<'_>) -> Option<f64> {
         self.piece_ratio_at_zero(agent, resource)
     }
+}
+
+/// That `agents` is a range of the `n` agents, the window a cost family may hold
+/// (`context` names the input in the error).
+pub(crate) fn check_window(context: &str, n: usize, agents: &Range<usize>) -> Result<()> {
+    if agents.start > agents.end || agents.end > n {
+        return Err(AimdError::input(
+            context,
+            format!(
+                "the window {}..{} is not a range of the {n} agents",
+                agents.start, agents.end
+            ),
+        ));
+    }
+    Ok(())
 }
 
 #[cfg(test)]

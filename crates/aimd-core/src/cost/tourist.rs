@@ -105,15 +105,7 @@ impl Tourist {
         if n == 0 {
             return Err(AimdError::parameter("agents.count", n, "an integer >= 1"));
         }
-        if agents.start > agents.end || agents.end > n {
-            return Err(AimdError::input(
-                "agents",
-                format!(
-                    "the window {}..{} is not a range of the {n} agents",
-                    agents.start, agents.end
-                ),
-            ));
-        }
+        super::polynomial::check_window("agents", n, &agents)?;
         let held = agents.len();
         crate::memory::check("agents.count", n, (held as u128).saturating_mul(BYTES_PER_AGENT))?;
         let mut slots: Vec<Vec<(f64, Vec<f64>)>> = POWERS

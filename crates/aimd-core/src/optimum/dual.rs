@@ -270,6 +270,14 @@ impl Pass {
             fill: vec![0.0; m],
         }
     }
+    /// The chunks' partials added in chunk order (which makes the sums the same on any
+    /// number of threads), or the first agent, in that order, whose own problem failed.
+    pub(super) fn sum_in_order(
+        parts: Vec<std::result::Result<Self, usize>>,
+        m: usize,
+    ) -> std::result::Result<Self, usize> {
+        parts.into_iter().try_fold(Self::zero(m), |total, p| Ok(total.add(&p?)))
+    }
     pub(super) fn add(mut self, o: &Self) -> Self {
         self.total.iter_mut().zip(&o.total).for_each(|(a, b)| *a += b);
         self.jac.iter_mut().zip(&o.jac).for_each(|(a, b)| *a += b);
@@ -336,18 +344,12 @@ fn pass(costs: &CoupledQuadratic, mu: &[f64], xr: &mut [f64]) -> Result<Pass> {
             Ok(part)
         })
         .collect();
-    let mut total = Pass::zero(m);
-    for p in parts {
-        match p {
-            Ok(p) => total = total.add(&p),
-            Err(i) => {
-                return Err(failure(format!(
-                    "agent {i}'s own problem at prices {mu:?} did not solve (its active-set method met \
-                     non-finite values or ran out of its iteration budget)"
-                )));
-            }
-        }
-    }
+    let total = Pass::sum_in_order(parts, m).map_err(|i| {
+        failure(format!(
+            "agent {i}'s own problem at prices {mu:?} did not solve (its active-set method met \
+             non-finite values or ran out of its iteration budget)"
+        ))
+    })?;
     if !(total.inner.is_finite() && total.total.iter().all(|v| v.is_finite())) {
         return Err(failure(format!("the agents' demands at prices {mu:?} are not finite")));
     }

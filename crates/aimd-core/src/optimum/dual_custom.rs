@@ -257,19 +257,13 @@ fn newton_steps(st: &State, mu: &[f64], share: &[f64], settled: &[bool]) -> Resu
             Ok(part)
         })
         .collect();
-    let mut pass = Pass::zero(m);
-    for p in parts {
-        match p {
-            Ok(p) => pass = pass.add(&p),
-            Err(i) => {
-                let x: Vec<f64> = (0..m).map(|j| st.x[j * n + i]).collect();
-                return Err(failure(format!(
-                    "agent {i}'s Hessian (by finite differences of its gradient at x = {x:?}) is not positive \
-                     definite even with a ridge: the dual method needs convex costs"
-                )));
-            }
-        }
-    }
+    let pass = Pass::sum_in_order(parts, m).map_err(|i| {
+        let x: Vec<f64> = (0..m).map(|j| st.x[j * n + i]).collect();
+        failure(format!(
+            "agent {i}'s Hessian (by finite differences of its gradient at x = {x:?}) is not positive \
+             definite even with a ridge: the dual method needs convex costs"
+        ))
+    })?;
     Ok(Steps { d, done, pass })
 }
 
