@@ -382,13 +382,7 @@ fn the_price_search_is_independent_of_the_thread_count() {
         Agents::tourist(20_000, 4).unwrap(),
     )
     .unwrap();
-    let run = |threads| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(|| optimum::solve(&s, OptimumMethod::Separable).unwrap())
-    };
+    let run = |threads| common::on_threads(threads, || optimum::solve(&s, OptimumMethod::Separable).unwrap());
     let (a, b) = (run(1), run(2));
     assert_eq!(a.x, b.x);
     assert_eq!(a.prices, b.prices);
@@ -408,11 +402,7 @@ fn a_large_mixed_population_satisfies_kkt_exactly() {
     let zeros = o.x.iter().filter(|&&v| v == 0.0).count();
     assert!(zeros > 0, "some agents should be priced out");
     // The same answer on one thread.
-    let one = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .unwrap()
-        .install(|| optimum::solve(&s, OptimumMethod::Separable).unwrap());
+    let one = common::on_threads(1, || optimum::solve(&s, OptimumMethod::Separable).unwrap());
     assert_eq!(one.x, o.x);
 }
 
@@ -1001,13 +991,7 @@ fn the_dual_method_is_unit_free_on_coupled_quadratics() {
 fn the_dual_method_is_independent_of_the_thread_count() {
     // More agents than one parallel chunk, so the partial sums are combined.
     let s = random_quadratic(5000, 3, 11);
-    let run = |threads| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(|| optimum::solve(&s, OptimumMethod::Dual).unwrap())
-    };
+    let run = |threads| common::on_threads(threads, || optimum::solve(&s, OptimumMethod::Dual).unwrap());
     let (a, b) = (run(1), run(2));
     assert_eq!(a.x, b.x);
     assert_eq!(a.prices, b.prices);

@@ -122,6 +122,21 @@ fn assert_certified(what: &str, s: &Scenario, o: &Optimum, tol: f64) {
     assert!(o.x.iter().all(|v| v.is_finite() && *v >= 0.0), "{what}");
 }
 
+/// `o` is `want`'s answer: `x*` and the prices to 1e-6 relative.
+fn assert_agrees(what: &str, o: &Optimum, want: &Optimum) {
+    assert!(
+        rel_inf(&o.x, &want.x) <= 1e-6,
+        "{what}: x* off by {:e}",
+        rel_inf(&o.x, &want.x)
+    );
+    assert!(
+        rel_inf(&o.prices, &want.prices) <= 1e-6,
+        "{what}: {:?} vs {:?}",
+        o.prices,
+        want.prices
+    );
+}
+
 #[test]
 fn a_custom_coupled_quadratic_matches_the_quadratic_methods() {
     for seed in common::seeds("optimum_dual_custom", 6) {
@@ -133,17 +148,7 @@ fn a_custom_coupled_quadratic_matches_the_quadratic_methods() {
         let o = optimum::solve(&custom, OptimumMethod::Auto).unwrap();
         assert_certified(&what, &custom, &o, 1e-9);
         let want = optimum::solve(&native, OptimumMethod::Dual).unwrap();
-        assert!(
-            rel_inf(&o.x, &want.x) <= 1e-6,
-            "{what}: x* off by {:e}",
-            rel_inf(&o.x, &want.x)
-        );
-        assert!(
-            rel_inf(&o.prices, &want.prices) <= 1e-6,
-            "{what}: {:?} vs {:?}",
-            o.prices,
-            want.prices
-        );
+        assert_agrees(&what, &o, &want);
         assert!((o.objective / want.objective - 1.0).abs() <= 1e-9, "{what}");
         let conic = optimum::solve(&native, OptimumMethod::Clarabel).unwrap();
         assert!(
@@ -207,17 +212,7 @@ fn a_custom_separable_polynomial_matches_the_price_search() {
         let o = optimum::solve(&custom, OptimumMethod::Auto).unwrap();
         assert_certified(&what, &custom, &o, 1e-8);
         let want = optimum::solve(&native, OptimumMethod::Separable).unwrap();
-        assert!(
-            rel_inf(&o.x, &want.x) <= 1e-6,
-            "{what}: x* off by {:e}",
-            rel_inf(&o.x, &want.x)
-        );
-        assert!(
-            rel_inf(&o.prices, &want.prices) <= 1e-6,
-            "{what}: {:?} vs {:?}",
-            o.prices,
-            want.prices
-        );
+        assert_agrees(&what, &o, &want);
         assert!((o.objective / want.objective - 1.0).abs() <= 1e-9, "{what}");
         // Some agents are priced out, exactly.
         let zeros = want.x.iter().filter(|&&v| v == 0.0).count();
@@ -235,17 +230,7 @@ fn a_custom_quadratic_is_solved_in_any_units() {
         let o = optimum::solve(&custom, OptimumMethod::Auto).unwrap();
         assert_certified(&what, &custom, &o, 1e-9);
         let want = optimum::solve(&native, OptimumMethod::Dual).unwrap();
-        assert!(
-            rel_inf(&o.x, &want.x) <= 1e-6,
-            "{what}: x* off by {:e}",
-            rel_inf(&o.x, &want.x)
-        );
-        assert!(
-            rel_inf(&o.prices, &want.prices) <= 1e-6,
-            "{what}: {:?} vs {:?}",
-            o.prices,
-            want.prices
-        );
+        assert_agrees(&what, &o, &want);
     }
 }
 
@@ -448,13 +433,7 @@ fn the_dual_method_on_custom_costs_is_independent_of_the_thread_count() {
     // More agents than one parallel chunk, so partial sums are combined.
     let native = random_quadratic(2500, 3, 5, 1.0);
     let (s, _) = hidden(&native);
-    let run = |threads| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(|| optimum::solve(&s, OptimumMethod::Dual).unwrap())
-    };
+    let run = |threads| common::on_threads(threads, || optimum::solve(&s, OptimumMethod::Dual).unwrap());
     let (a, b) = (run(1), run(2));
     assert_eq!((&a.x, &a.prices, a.objective), (&b.x, &b.prices, b.objective));
     assert_certified("2500 custom quadratics", &s, &a, 1e-9);

@@ -78,3 +78,14 @@ pub fn hold_out_seeds(key: u64, count: usize) -> Vec<u64> {
         })
         .collect()
 }
+
+/// `f` on a pool of its own with `threads` worker threads: the thread-count independence
+/// tests compare answers computed this way on 1 and 2 threads.
+#[allow(dead_code)]
+pub fn on_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> R {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("a thread pool")
+        .install(f)
+}
