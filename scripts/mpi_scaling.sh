@@ -31,7 +31,7 @@ for r in rows:
     base.setdefault(kind, (t, r["ranks"]))
     t1, p1 = base[kind]
     eff = t1 / t if kind == "weak" else t1 * p1 / (t * r["ranks"])
-    print(f"| {kind} | {r[\"ranks\"]} | {r[\"agents\"]:,} | {r[\"agents_per_rank\"]:,} | {t*1e3:.2f} | "
-          f"{r[\"reduce_wait_seconds\"]*1e6:.1f} | {r[\"allreduce_latency_seconds\"]*1e6:.2f} | "
-          f"{r[\"ns_per_agent_step\"]:.2f} | {eff:.0%} |")
+    print("| {} | {} | {:,} | {:,} | {:.2f} | {:.1f} | {:.2f} | {:.2f} | {:.0%} |".format(
+        kind, r["ranks"], r["agents"], r["agents_per_rank"], t * 1e3, r["reduce_wait_seconds"] * 1e6,
+        r["allreduce_latency_seconds"] * 1e6, r["ns_per_agent_step"], eff))
 '
