@@ -9,7 +9,9 @@
 //! all stop.
 
 use super::Failure;
-use aimd_core::{Combine, RunResult, Shard, Trace, shard_ranges};
+use crate::output::AgentPart;
+use aimd_core::{Combine, RunResult, Scenario, Shard, Trace, shard_ranges};
+use std::borrow::Cow;
 use std::hash::{Hash, Hasher};
 use std::ops::Range;
 use std::sync::Arc;
@@ -126,30 +128,35 @@ impl Cluster {
         }
     }
 
-    /// The whole run's result from every rank's shard of it, on rank 0: the final arrays,
-    /// the optimum's `x*` and the traces of all agents, bit for bit, each sent by its owner
-    /// to rank 0 (one message per column, in rank order). The other ranks keep the records and counters
-    /// and drop their arrays: they write nothing, and so never hold more than their shard.
-    pub(crate) fn gather(&self, mut r: RunResult, traced: &[usize], m: usize) -> RunResult {
-        let n = r.n_agents;
-        let counts: Vec<usize> = shard_ranges(n, self.size).iter().map(Range::len).collect();
-        r.demand = self.gather_columns(&std::mem::take(&mut r.demand), m, &counts);
-        r.average = self.gather_columns(&std::mem::take(&mut r.average), m, &counts);
-        r.gradient = self.gather_columns(&std::mem::take(&mut r.gradient), m, &counts);
+    /// What rank 0 needs besides its own shard to write a sharded run, agreed by every rank:
+    /// the traces of all traced agents (each sent by its owner to rank 0, one at a time),
+    /// how `x*` is held (each rank's part, or whole on every rank) and the totals of
+    /// [`aimd_core::caveat_counts`] over all agents for the summary's predicted events. The
+    /// final arrays stay with their ranks: rank 0 receives them one rank at a time as it
+    /// writes the agents table ([`Cluster::agent_parts`], [`Cluster::send_agents`]).
+    pub(crate) fn finish(&self, mut r: RunResult, traced: &[usize], scenario: &Scenario) -> (RunResult, Spread) {
+        let (n, m) = (r.n_agents, scenario.n_resources());
         // The optimum of `optimum::solve_shard` holds each rank's part of x* (one re-solved
-        // for a changing population is whole on every rank): rank 0 gathers it to write it.
-        if let Some(o) = r.optimum.take() {
-            let parts = self.any(o.x.len() != n * m);
-            r.optimum = match parts {
-                false => Some(o),
-                true => match self.gather_columns(&o.x, m, &counts) {
-                    x if self.is_root() => Some(Arc::new(aimd_core::Optimum { x, ..(*o).clone() })),
-                    _ => Some(o),
-                },
-            };
-        }
-        let len = (r.steps as usize + 1) * m;
-        let own = std::mem::take(&mut r.traces);
+        // for a changing population is whole on every rank).
+        let parts = r.optimum.as_ref().is_some_and(|o| self.any(o.x.len() != n * m));
+        let own = self.agents(n);
+        let caveats = r.optimum.as_ref().map(|o| {
+            let x = own_x(&o.x, parts, own.clone(), n, m);
+            let mut buf: Vec<i64> = aimd_core::caveat_counts(scenario, &o.prices, &x)
+                .iter()
+                .flatten()
+                .map(|&c| c as i64)
+                .collect();
+            self.group.sum_i64(&mut buf);
+            buf.chunks(2).map(|c| [c[0] as u64, c[1] as u64]).collect()
+        });
+        r.traces = self.gather_traces(std::mem::take(&mut r.traces), traced, r.steps, n, m);
+        (r, Spread { parts, caveats })
+    }
+
+    /// The traces of `traced`, each sent by its owner to rank 0, on rank 0 (in order).
+    fn gather_traces(&self, own: Vec<Trace>, traced: &[usize], steps: u64, n: usize, m: usize) -> Vec<Trace> {
+        let len = (steps as usize + 1) * m;
         let mut traces = Vec::with_capacity(traced.len());
         for &agent in traced {
             // The owner sends the trace, the others nothing.
@@ -177,32 +184,141 @@ impl Cluster {
                 });
             }
         }
-        r.traces = traces;
-        r
+        traces
+    }
+
+    /// On rank 0: the final state of every rank's agents in rank order (so in agent order),
+    /// its own first, then each other rank's as it is received, one at a time. Every other
+    /// rank calls [`send_agents`](Self::send_agents) meanwhile; rank 0 must take every part
+    /// (drop the rest after a failed write) or the senders wait for it forever.
+    pub(crate) fn agent_parts<'a>(&'a self, r: &'a RunResult, spread: &'a Spread) -> AgentParts<'a> {
+        AgentParts {
+            cluster: self,
+            r,
+            spread,
+            ranges: shard_ranges(r.n_agents, self.size),
+            next: 0,
+        }
+    }
+
+    /// On every rank but 0: sends this rank's final state to rank 0 when its turn comes in
+    /// [`agent_parts`](Self::agent_parts) (the same calls in the same order on every rank).
+    pub(crate) fn send_agents(&self, r: &RunResult, spread: &Spread) {
+        let (n, m) = (r.n_agents, r.resources.len());
+        let ranges = shard_ranges(n, self.size);
+        let own = &ranges[self.rank];
+        let x = r.optimum.as_ref().map(|o| o.x.as_slice());
+        for (s, range) in ranges.iter().enumerate().skip(1) {
+            let counts = only(self.size, s, range.len());
+            for k in 0..arrays(x.is_some()) {
+                for j in 0..m {
+                    let local: &[f64] = match (s == self.rank, k) {
+                        (false, _) => &[],
+                        (true, 0) => column(&r.demand, j, own.len()),
+                        (true, 1) => column(&r.average, j, own.len()),
+                        (true, 2) => column(&r.gradient, j, own.len()),
+                        (true, _) => match (x, spread.parts) {
+                            (Some(x), true) => column(x, j, own.len()),
+                            (Some(x), false) => &x[j * n + own.start..j * n + own.end],
+                            (None, _) => &[],
+                        },
+                    };
+                    self.group.gather_f64(self.rank, local, &counts);
+                }
+            }
+        }
     }
 
     /// The agents of rank `rank`, of `n`.
     fn agents_of(&self, n: usize, rank: usize) -> Range<usize> {
         shard_ranges(n, self.size)[rank].clone()
     }
+}
 
-    /// Column-major `n x m` on rank 0 from every rank's rows (column-major over its own
-    /// `counts[rank]` agents), one column at a time; empty on the other ranks.
-    fn gather_columns(&self, local: &[f64], m: usize, counts: &[usize]) -> Vec<f64> {
-        let rows = counts[self.rank];
-        let n: usize = counts.iter().sum();
-        let mut out = Vec::new();
-        for j in 0..m {
-            let col = self
-                .group
-                .gather_f64(self.rank, &local[j * rows..(j + 1) * rows], counts);
-            if let Some(col) = col {
-                if out.is_empty() {
-                    out.reserve_exact(n * m);
-                }
-                out.extend_from_slice(&col);
-            }
+/// How a sharded run's `x*` is held, and what the summary needs of it (see [`Cluster::finish`]).
+pub(crate) struct Spread {
+    /// Each rank holds its own part of `x*` (else every rank holds all of it).
+    parts: bool,
+    /// Per resource, the totals over all agents of [`aimd_core::caveat_counts`].
+    pub(crate) caveats: Option<Vec<[u64; 2]>>,
+}
+
+/// The final arrays of a run a rank holds: demand, average, gradient and `x*` when the run
+/// has an optimum.
+fn arrays(optimum: bool) -> usize {
+    if optimum { 4 } else { 3 }
+}
+
+/// Column `j` of a column-major array over `rows` agents.
+fn column(a: &[f64], j: usize, rows: usize) -> &[f64] {
+    &a[j * rows..(j + 1) * rows]
+}
+
+/// `counts` of a gather in which rank `s` alone sends `len` values.
+fn only(size: usize, s: usize, len: usize) -> Vec<usize> {
+    let mut counts = vec![0; size];
+    counts[s] = len;
+    counts
+}
+
+/// This rank's part of `x*` (agents `own` of `n`), column-major over them: `x` itself when
+/// the ranks hold parts, else cut from the whole.
+fn own_x(x: &[f64], parts: bool, own: Range<usize>, n: usize, m: usize) -> Cow<'_, [f64]> {
+    if parts {
+        return Cow::Borrowed(x);
+    }
+    Cow::Owned(
+        (0..m)
+            .flat_map(|j| x[j * n + own.start..j * n + own.end].iter().copied())
+            .collect(),
+    )
+}
+
+/// Every rank's final state on rank 0, one rank's part at a time ([`Cluster::agent_parts`]).
+pub(crate) struct AgentParts<'a> {
+    cluster: &'a Cluster,
+    r: &'a RunResult,
+    spread: &'a Spread,
+    ranges: Vec<Range<usize>>,
+    /// The next rank.
+    next: usize,
+}
+
+impl<'a> Iterator for AgentParts<'a> {
+    type Item = AgentPart<'a>;
+
+    fn next(&mut self) -> Option<AgentPart<'a>> {
+        let s = self.next;
+        let range = self.ranges.get(s)?.clone();
+        self.next += 1;
+        let (r, c) = (self.r, self.cluster);
+        let (n, m) = (r.n_agents, r.resources.len());
+        if s == 0 {
+            let x = r
+                .optimum
+                .as_ref()
+                .map(|o| own_x(&o.x, self.spread.parts, range.clone(), n, m));
+            return Some(AgentPart {
+                optimum: x,
+                ..AgentPart::of(r, 0, None)
+            });
         }
-        out
+        let counts = only(c.size, s, range.len());
+        let mut received = (0..arrays(r.optimum.is_some())).map(|_| {
+            let mut a = Vec::with_capacity(range.len() * m);
+            for _ in 0..m {
+                a.extend(c.group.gather_f64(c.rank, &[], &counts).unwrap_or_default());
+            }
+            Cow::Owned(a)
+        });
+        let (demand, average, gradient) = (received.next()?, received.next()?, received.next()?);
+        Some(AgentPart {
+            first: range.start,
+            rows: range.len(),
+            demand,
+            average,
+            gradient,
+            optimum: received.next(),
+        })
     }
 }

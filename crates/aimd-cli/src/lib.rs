@@ -21,6 +21,7 @@ use aimd_core::{
 };
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand, ValueEnum};
 pub use cluster::{Cluster, MAX_CONIC_AGENTS};
+use output::AgentPart;
 use progress::{Mode, Progress};
 use std::collections::HashMap;
 use std::ffi::OsString;
@@ -816,7 +817,7 @@ impl Job<'_> {
         let result = sim.run(&mut observer);
         observer.finish();
         let result = match self.cluster {
-            None => result,
+            None => result.map(|r| (r, None)),
             Some(c) => {
                 // Errors inside the steps are agreed by the engine; one at the very end
                 // (the final gradients) is not.
@@ -827,12 +828,13 @@ impl Job<'_> {
                         "shard",
                         "another rank's run failed; its error ends the run",
                     )),
-                    Ok(r) => Ok(c.gather(r, &run.config.trace, self.file.scenario.n_resources())),
+                    Ok(r) => Ok(c.finish(r, &run.config.trace, &self.file.scenario)),
                     Err(e) => Err(e),
                 }
+                .map(|(r, spread)| (r, Some(spread)))
             }
         };
-        let result = match result {
+        let (result, spread) = match result {
             Ok(r) => r,
             Err(e) => {
                 let who = self
@@ -844,16 +846,13 @@ impl Job<'_> {
             }
         };
         let dir = self.out_dir.join(&run.name);
-        let written = match self.root {
-            true => write_run(&dir, &self.args.scenario, self.file, run, &result, self.args.format).map_err(|e| {
-                Failure::Run(format!(
-                    "cannot write the results of run {:?} to {}: {e}",
-                    run.name,
-                    dir.display()
-                ))
-            }),
-            false => Ok(()),
-        };
+        let written = self.write(&dir, run, &result, spread.as_ref()).map_err(|e| {
+            Failure::Run(format!(
+                "cannot write the results of run {:?} to {}: {e}",
+                run.name,
+                dir.display()
+            ))
+        });
         self.agreed("writing the results", written)?;
         let total = started.elapsed().as_secs_f64();
         if !self.args.quiet || self.args.json {
@@ -872,6 +871,44 @@ impl Job<'_> {
     }
 }
 
+impl Job<'_> {
+    /// Writes a run's results (rank 0 of a sharded job, from the parts every other rank
+    /// sends it in turn; the other ranks send theirs and write nothing).
+    fn write(
+        &self,
+        dir: &Path,
+        run: &NamedRun,
+        r: &RunResult,
+        spread: Option<&cluster::Spread>,
+    ) -> std::io::Result<()> {
+        let (scenario, format) = (&self.args.scenario, self.args.format);
+        match (self.cluster, spread) {
+            (Some(c), Some(spread)) if c.is_root() => {
+                let mut parts = c.agent_parts(r, spread);
+                let counts = spread.caveats.as_deref();
+                let written = write_run(dir, scenario, self.file, run, r, format, &mut parts, counts);
+                // Every part not written (after a failure) is still taken: its rank waits.
+                parts.for_each(drop);
+                written
+            }
+            (Some(c), Some(spread)) => {
+                c.send_agents(r, spread);
+                Ok(())
+            }
+            _ => write_run(
+                dir,
+                scenario,
+                self.file,
+                run,
+                r,
+                format,
+                &mut std::iter::once(AgentPart::whole(r)),
+                None,
+            ),
+        }
+    }
+}
+
 /// Creates an output directory. A path that cannot be a directory (a file is in the way,
 /// an empty or invalid name) is bad input (exit status 2); a file system that refuses
 /// (read-only, full, no permission) is a failure to write the results (exit status 1).
@@ -886,13 +923,20 @@ pub(crate) fn create_out_dir(dir: &Path) -> Result<(), Failure> {
     })
 }
 
-fn write_run(
+/// Writes the results of run `run`: the final state from `parts` (in agent order: one
+/// [`AgentPart::whole`], or a sharded run's parts as they arrive) and, for the summary's
+/// predicted events, the totals of `aimd_core::caveat_counts` over all agents when `r`'s
+/// optimum holds only a part of `x*` (`None`: counted from it).
+#[allow(clippy::too_many_arguments)]
+fn write_run<'a>(
     dir: &Path,
     scenario_path: &Path,
     file: &ScenarioFile,
     run: &NamedRun,
     r: &RunResult,
     format: Format,
+    parts: &mut dyn Iterator<Item = AgentPart<'a>>,
+    caveats: Option<&[[u64; 2]]>,
 ) -> std::io::Result<()> {
     // An earlier run's summary first, then its tables of either format: the new summary,
     // written last, then describes exactly the files beside it (docs/cli.md, "Guarantees").
@@ -907,19 +951,23 @@ fn write_run(
             if !r.traces.is_empty() {
                 output::write_atomic(&file_of("traces"), |w| output::write_traces(w, r))?;
             }
-            output::write_atomic(&file_of("agents"), |w| output::write_agents(w, r))?;
+            output::write_atomic(&file_of("agents"), |w| {
+                output::write_agents(w, r.n_agents, &r.resources, parts)
+            })?;
             output::write_atomic(&file_of("timeseries"), |w| output::write_timeseries(w, r))?;
         }
         Format::Parquet => {
             if !r.traces.is_empty() {
                 output::write_atomic(&file_of("traces"), |w| parquet_out::write_traces(w, r))?;
             }
-            output::write_atomic(&file_of("agents"), |w| parquet_out::write_agents(w, r))?;
+            output::write_atomic(&file_of("agents"), |w| {
+                parquet_out::write_agents(w, r.n_agents, &r.resources, parts)
+            })?;
             output::write_atomic(&file_of("timeseries"), |w| parquet_out::write_timeseries(w, r))?;
         }
     }
     // The summary last: its presence means the other files are complete.
-    let summary = output::Summary::new(scenario_path, &file.agents, &file.scenario, run, r);
+    let summary = output::Summary::new(scenario_path, &file.agents, &file.scenario, run, r, caveats);
     output::write_atomic(&dir.join("summary.json"), |w| {
         serde_json::to_writer_pretty(&mut *w, &summary)?;
         w.write_all(b"\n")

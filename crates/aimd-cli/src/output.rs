@@ -5,6 +5,7 @@ use aimd_core::{
     TIMESERIES_COLUMNS, Timeseries,
 };
 use serde::Serialize;
+use std::borrow::Cow;
 use std::fmt::Write as _;
 use std::io::{self, BufWriter, Write};
 use std::path::Path;
@@ -201,22 +202,106 @@ pub fn write_sweep(w: &mut dyn Write, t: &SweepTable, resources: &[String]) -> i
 /// Columns of `agents.csv`.
 pub const AGENTS_COLUMNS: [&str; 6] = ["agent", "resource", "demand", "average", "gradient", "optimum"];
 
-/// `agents.csv`: one row per agent and resource (agent-major) with the final state.
-pub fn write_agents(w: &mut dyn Write, result: &RunResult) -> io::Result<()> {
-    let (n, m) = (result.n_agents, result.resources.len());
-    let mut row = Row::new(w, &AGENTS_COLUMNS)?;
-    let x = result.optimum.as_ref().map(|o| o.x.as_slice());
-    for i in 0..n {
-        for j in 0..m {
-            let k = j * n + i;
-            row.int(i as u64)?;
-            row.s(&result.resources[j])?;
-            row.f(result.demand[k])?;
-            row.f(result.average[k])?;
-            row.f(result.gradient[k])?;
-            row.opt(x.map(|x| x[k]))?;
-            row.end()?;
+/// The final state of a contiguous range of agents, `rows` of them from agent `first`: each
+/// array column-major over them (`rows x m`), as a run's result holds it for all its agents
+/// and a shard's for its own. `agents.csv` is written from such parts in agent order, so
+/// that a sharded job writes each rank's part as it arrives and never holds them all.
+pub struct AgentPart<'a> {
+    /// The first agent of the part.
+    pub first: usize,
+    /// Its number of agents.
+    pub rows: usize,
+    /// Final demands `x(K)`.
+    pub demand: Cow<'a, [f64]>,
+    /// Final averages.
+    pub average: Cow<'a, [f64]>,
+    /// Final derivatives.
+    pub gradient: Cow<'a, [f64]>,
+    /// `x*` of the part, when the run has an optimum.
+    pub optimum: Option<Cow<'a, [f64]>>,
+}
+
+impl<'a> AgentPart<'a> {
+    /// All agents of a run that is not sharded (or a shard's own, when `first` is its first
+    /// agent and `x` its part of `x*`), borrowed.
+    pub fn of(r: &'a RunResult, first: usize, x: Option<&'a [f64]>) -> Self {
+        let m = r.resources.len().max(1);
+        Self {
+            first,
+            rows: r.demand.len() / m,
+            demand: Cow::Borrowed(&r.demand),
+            average: Cow::Borrowed(&r.average),
+            gradient: Cow::Borrowed(&r.gradient),
+            optimum: x.map(Cow::Borrowed),
         }
+    }
+
+    /// The one part of a run's result with every agent in it.
+    pub fn whole(r: &'a RunResult) -> Self {
+        Self::of(r, 0, r.optimum.as_ref().map(|o| o.x.as_slice()))
+    }
+
+    /// The agents after the part's last.
+    pub fn end(&self) -> usize {
+        self.first + self.rows
+    }
+
+    /// Cell `(i, j)` of the part (its `i`-th agent): demand, average, gradient, `x*`.
+    pub(crate) fn cell(&self, i: usize, j: usize) -> [Option<f64>; 4] {
+        let k = j * self.rows + i;
+        [
+            Some(self.demand[k]),
+            Some(self.average[k]),
+            Some(self.gradient[k]),
+            self.optimum.as_ref().map(|x| x[k]),
+        ]
+    }
+}
+
+/// Agent parts that are not in agent order, from 0 without gaps, are a bug of the caller.
+pub(crate) fn out_of_order(expected: usize, got: usize) -> io::Error {
+    io::Error::other(format!(
+        "internal error: agents {got}.. arrived where agents {expected}.. were due"
+    ))
+}
+
+/// Agent parts that end before agent `to` (at `from`) are a bug of the caller.
+pub(crate) fn missing(from: usize, to: usize) -> io::Error {
+    io::Error::other(format!(
+        "internal error: the final state of agents {from}..{to} never arrived"
+    ))
+}
+
+/// `agents.csv`: one row per agent and resource (agent-major) with the final state, from
+/// `parts` in agent order (one [`AgentPart::whole`], or a sharded run's parts).
+pub fn write_agents<'a>(
+    w: &mut dyn Write,
+    n: usize,
+    resources: &[String],
+    parts: &mut dyn Iterator<Item = AgentPart<'a>>,
+) -> io::Result<()> {
+    let mut row = Row::new(w, &AGENTS_COLUMNS)?;
+    let mut next = 0;
+    for p in parts {
+        if p.first != next {
+            return Err(out_of_order(next, p.first));
+        }
+        for i in 0..p.rows {
+            for (j, name) in resources.iter().enumerate() {
+                let [d, a, g, x] = p.cell(i, j);
+                row.int((p.first + i) as u64)?;
+                row.s(name)?;
+                row.opt(d)?;
+                row.opt(a)?;
+                row.opt(g)?;
+                row.opt(x)?;
+                row.end()?;
+            }
+        }
+        next = p.end();
+    }
+    if next != n {
+        return Err(missing(next, n));
     }
     row.finish()
 }
@@ -352,7 +437,23 @@ impl PredictionSummary {
     ) -> Option<Self> {
         let mut c = config.clone();
         c.steps = steps.max(1);
-        let p = aimd_core::predict_events(scenario, &c, optimum).ok()?;
+        Self::of(aimd_core::predict_events(scenario, &c, optimum).ok()?)
+    }
+
+    /// [`PredictionSummary::new`] from the optimum's prices and the totals over all agents of
+    /// [`aimd_core::caveat_counts`] (a sharded run, whose ranks each hold a part of `x*`).
+    pub fn counted(
+        scenario: &Scenario,
+        config: &aimd_core::RunConfig,
+        steps: u64,
+        optimum: Option<(&[f64], &[[u64; 2]])>,
+    ) -> Option<Self> {
+        let mut c = config.clone();
+        c.steps = steps.max(1);
+        Self::of(aimd_core::predict_events_counted(scenario, &c, optimum).ok()?)
+    }
+
+    fn of(p: aimd_core::EventPrediction) -> Option<Self> {
         Some(Self {
             law: p.law.name(),
             rate: fins(&p.rate),
@@ -425,8 +526,17 @@ pub struct Summary {
 }
 
 impl Summary {
-    /// Gathers the summary of run `run` with result `r`.
-    pub fn new(scenario_path: &Path, source: &AgentSource, scenario: &Scenario, run: &NamedRun, r: &RunResult) -> Self {
+    /// Gathers the summary of run `run` with result `r`; `caveats`: the totals over all
+    /// agents of [`aimd_core::caveat_counts`] when `r`'s optimum holds only a shard's part
+    /// of `x*` (`None`: counted from it).
+    pub fn new(
+        scenario_path: &Path,
+        source: &AgentSource,
+        scenario: &Scenario,
+        run: &NamedRun,
+        r: &RunResult,
+        caveats: Option<&[[u64; 2]]>,
+    ) -> Self {
         let last = r.last_record();
         let distance = last.and_then(|l| l.distance.as_ref());
         let c = &run.config;
@@ -440,7 +550,13 @@ impl Summary {
             resources: r.resources.clone(),
             capacities: fins(&scenario.capacities()),
             events: r.events.clone(),
-            predicted_events: PredictionSummary::new(scenario, c, r.steps, r.optimum.as_deref()),
+            predicted_events: match caveats {
+                None => PredictionSummary::new(scenario, c, r.steps, r.optimum.as_deref()),
+                Some(counts) => {
+                    let prices = r.optimum.as_ref().map(|o| o.prices.as_slice());
+                    PredictionSummary::counted(scenario, c, r.steps, prices.map(|p| (p, counts)))
+                }
+            },
             lambda_clamped: r.lambda_clamped.clone(),
             bits_lost: r.bits_lost.clone(),
             wall_seconds: fin(r.wall_seconds),
@@ -487,9 +603,101 @@ pub fn method_name(m: OptimumMethod) -> String {
     m.name().to_string()
 }
 
+/// Made-up final state of `n` agents x `m` resources (demand, average, gradient, `x*`, each
+/// column-major; every value distinct, some non-finite), for the tests of the agent tables.
+#[cfg(test)]
+pub(crate) fn made_up_state(n: usize, m: usize) -> [Vec<f64>; 4] {
+    std::array::from_fn(|k| {
+        (0..n * m)
+            .map(|c| match c % 97 {
+                5 if k == 2 => f64::NAN,
+                7 if k == 3 => f64::INFINITY,
+                _ => (c as f64 + 0.25 * k as f64) / 7.0,
+            })
+            .collect()
+    })
+}
+
+/// `state` of `n` agents cut into parts at the agents `cuts` (ascending; a repeated cut
+/// makes an empty part), each part column-major over its own agents, as the ranks hold it.
+#[cfg(test)]
+pub(crate) fn cut(state: &[Vec<f64>; 4], n: usize, m: usize, cuts: &[usize]) -> Vec<AgentPart<'static>> {
+    let mut bounds = vec![0];
+    bounds.extend_from_slice(cuts);
+    bounds.push(n);
+    bounds
+        .windows(2)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            let part = |k: usize| -> Cow<'static, [f64]> {
+                Cow::Owned((0..m).flat_map(|j| state[k][j * n + a..j * n + b].to_vec()).collect())
+            };
+            AgentPart {
+                first: a,
+                rows: b - a,
+                demand: part(0),
+                average: part(1),
+                gradient: part(2),
+                optimum: Some(part(3)),
+            }
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn agents_csv(n: usize, m: usize, parts: Vec<AgentPart<'static>>) -> io::Result<Vec<u8>> {
+        let resources: Vec<String> = (0..m).map(|j| format!("r{j}")).collect();
+        let mut out = Vec::new();
+        write_agents(&mut out, n, &resources, &mut parts.into_iter())?;
+        Ok(out)
+    }
+
+    /// A sharded run's parts (uneven, one empty) make the same bytes as one whole part, and
+    /// the rows are agent-major with the right cells.
+    #[test]
+    fn agents_csv_from_parts_is_the_whole_table() {
+        let (n, m) = (5_000, 3);
+        let state = made_up_state(n, m);
+        let whole = agents_csv(n, m, cut(&state, n, m, &[])).unwrap();
+        let parts = agents_csv(n, m, cut(&state, n, m, &[2048, 2048, 4096, 4999])).unwrap();
+        assert!(whole == parts, "{} vs {} bytes", whole.len(), parts.len());
+        let text = String::from_utf8(whole).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 1 + n * m);
+        assert_eq!(lines[0], "agent,resource,demand,average,gradient,optimum");
+        // Agent 4997, resource 1: cell 1 * n + 4997 of each array.
+        let c = (n + 4997) as f64;
+        let mut want = String::from("4997,r1");
+        for k in 0..4 {
+            want.push(',');
+            num(&mut want, (c + 0.25 * k as f64) / 7.0);
+        }
+        assert_eq!(lines[1 + 4997 * m + 1], want);
+        // Non-finite values are empty cells: agent 5 resource 0 (cell 5) has a NaN gradient,
+        // agent 7 resource 0 (cell 7) an infinite x*.
+        let cells = |agent: usize| lines[1 + agent * m].split(',').map(str::to_string).collect::<Vec<_>>();
+        let (five, seven) = (cells(5), cells(7));
+        assert_eq!((five.len(), five[4].as_str()), (6, ""), "{five:?}");
+        assert!(!five[3].is_empty() && !five[5].is_empty(), "{five:?}");
+        assert_eq!((seven.len(), seven[5].as_str()), (6, ""), "{seven:?}");
+    }
+
+    #[test]
+    fn agent_parts_out_of_order_or_missing_are_an_error() {
+        let (n, m) = (300, 2);
+        let state = made_up_state(n, m);
+        let mut parts = cut(&state, n, m, &[100, 200]);
+        parts.swap(1, 2);
+        let e = agents_csv(n, m, parts).unwrap_err().to_string();
+        assert!(e.contains("agents 200.. arrived where agents 100.. were due"), "{e}");
+        let mut parts = cut(&state, n, m, &[100, 200]);
+        parts.pop();
+        let e = agents_csv(n, m, parts).unwrap_err().to_string();
+        assert!(e.contains("the final state of agents 200..300 never arrived"), "{e}");
+    }
 
     #[test]
     fn numbers_read_back_exactly_and_never_as_nan() {

@@ -9,11 +9,12 @@ use arrow_schema::{DataType, Field, Schema};
 use parquet::arrow::ArrowWriter;
 use parquet::basic::Compression;
 use parquet::file::properties::WriterProperties;
+use std::collections::VecDeque;
 use std::io::{self, Write};
 use std::ops::Range;
 use std::sync::Arc;
 
-use crate::output::{AGENTS_COLUMNS, TRACES_COLUMNS};
+use crate::output::{AGENTS_COLUMNS, AgentPart, TRACES_COLUMNS, missing, out_of_order};
 
 /// Rows per batch handed to the Parquet writer.
 const BATCH_ROWS: usize = 1 << 16;
@@ -47,7 +48,7 @@ fn write_table(
     w: &mut dyn Write,
     fields: &[(String, Kind)],
     rows: usize,
-    column: impl Fn(usize, Range<usize>) -> Values,
+    mut column: impl FnMut(usize, Range<usize>) -> io::Result<Values>,
 ) -> io::Result<()> {
     let schema = Arc::new(Schema::new(
         fields
@@ -69,15 +70,15 @@ fn write_table(
     let mut start = 0;
     loop {
         let end = (start + BATCH_ROWS).min(rows);
-        let arrays: Vec<ArrayRef> = (0..fields.len())
-            .map(|c| -> ArrayRef {
-                match column(c, start..end) {
+        let arrays = (0..fields.len())
+            .map(|c| -> io::Result<ArrayRef> {
+                Ok(match column(c, start..end)? {
                     Values::U64(v) => Arc::new(UInt64Array::from(v)),
                     Values::F64(v) => Arc::new(Float64Array::from(v)),
                     Values::Str(v) => Arc::new(StringArray::from(v)),
-                }
+                })
             })
-            .collect();
+            .collect::<io::Result<Vec<_>>>()?;
         let batch = RecordBatch::try_new(schema.clone(), arrays).map_err(to_io)?;
         writer.write(&batch).map_err(to_io)?;
         let buf = writer.inner_mut();
@@ -96,23 +97,77 @@ fn fields(names: &[&str], kind: impl Fn(&str) -> Kind) -> Vec<(String, Kind)> {
     names.iter().map(|n| (n.to_string(), kind(n))).collect()
 }
 
-/// `agents.parquet`: the columns of `agents.csv`.
-pub fn write_agents(w: &mut dyn Write, r: &RunResult) -> io::Result<()> {
-    let (n, m) = (r.n_agents, r.resources.len());
+/// The agent parts that hold the rows of the batch being written, fetched in agent order as
+/// the batches advance and dropped once behind them: a sharded run's parts arrive one at a
+/// time and only those a batch spans are held.
+struct Held<'a, 'p> {
+    parts: &'p mut dyn Iterator<Item = AgentPart<'a>>,
+    held: VecDeque<AgentPart<'a>>,
+    /// The first agent not fetched yet.
+    next: usize,
+}
+
+impl<'a> Held<'a, '_> {
+    /// Holds the parts of `agents`, dropping those before them.
+    fn cover(&mut self, agents: Range<usize>) -> io::Result<()> {
+        while self.held.front().is_some_and(|p| p.end() <= agents.start) {
+            self.held.pop_front();
+        }
+        while self.next < agents.end {
+            let p = self.parts.next().ok_or_else(|| missing(self.next, agents.end))?;
+            if p.first != self.next {
+                return Err(out_of_order(self.next, p.first));
+            }
+            self.next = p.end();
+            self.held.push_back(p);
+        }
+        Ok(())
+    }
+
+    /// Demand, average, gradient and `x*` of agent `i` (held), resource `j`.
+    fn cell(&self, i: usize, j: usize) -> [Option<f64>; 4] {
+        self.held
+            .iter()
+            .find(|p| p.end() > i)
+            .map_or([None; 4], |p| p.cell(i - p.first, j))
+    }
+}
+
+/// `agents.parquet`: the columns of `agents.csv`, from `parts` in agent order.
+pub fn write_agents<'a>(
+    w: &mut dyn Write,
+    n: usize,
+    resources: &[String],
+    parts: &mut dyn Iterator<Item = AgentPart<'a>>,
+) -> io::Result<()> {
+    let m = resources.len();
     let f = fields(&AGENTS_COLUMNS, |c| match c {
         "agent" => Kind::U64,
         "resource" => Kind::Str,
         _ => Kind::F64,
     });
-    let x = r.optimum.as_ref().map(|o| o.x.as_slice());
-    let at = |row: usize| (row % m) * n + row / m;
-    write_table(w, &f, n * m, |c, rows| match AGENTS_COLUMNS[c] {
-        "agent" => Values::U64(rows.map(|row| (row / m) as u64).collect()),
-        "resource" => Values::Str(rows.map(|row| r.resources[row % m].clone()).collect()),
-        "demand" => Values::F64(rows.map(|row| finite(r.demand[at(row)])).collect()),
-        "average" => Values::F64(rows.map(|row| finite(r.average[at(row)])).collect()),
-        "gradient" => Values::F64(rows.map(|row| finite(r.gradient[at(row)])).collect()),
-        _ => Values::F64(rows.map(|row| x.and_then(|x| finite(x[at(row)]))).collect()),
+    let mut held = Held {
+        parts,
+        held: VecDeque::new(),
+        next: 0,
+    };
+    write_table(w, &f, n * m, |c, rows| {
+        if c == 0 && !rows.is_empty() {
+            held.cover(rows.start / m..(rows.end - 1) / m + 1)?;
+        }
+        let value = |k: usize| {
+            rows.clone()
+                .map(|row| held.cell(row / m, row % m)[k].and_then(finite))
+                .collect()
+        };
+        Ok(match AGENTS_COLUMNS[c] {
+            "agent" => Values::U64(rows.map(|row| (row / m) as u64).collect()),
+            "resource" => Values::Str(rows.map(|row| resources[row % m].clone()).collect()),
+            "demand" => Values::F64(value(0)),
+            "average" => Values::F64(value(1)),
+            "gradient" => Values::F64(value(2)),
+            _ => Values::F64(value(3)),
+        })
     })
 }
 
@@ -139,13 +194,15 @@ pub fn write_traces(w: &mut dyn Write, r: &RunResult) -> io::Result<()> {
         let (t, at) = locate(row);
         finite(pick(&r.traces[t])[at])
     };
-    write_table(w, &f, rows, |c, range| match TRACES_COLUMNS[c] {
-        "step" => Values::U64(range.map(|row| (locate(row).1 / m) as u64).collect()),
-        "agent" => Values::U64(range.map(|row| r.traces[locate(row).0].agent as u64).collect()),
-        "resource" => Values::Str(range.map(|row| r.resources[locate(row).1 % m].clone()).collect()),
-        "demand" => Values::F64(range.map(|row| value(row, |t| &t.demand)).collect()),
-        "average" => Values::F64(range.map(|row| value(row, |t| &t.average)).collect()),
-        _ => Values::F64(range.map(|row| value(row, |t| &t.gradient)).collect()),
+    write_table(w, &f, rows, |c, range| {
+        Ok(match TRACES_COLUMNS[c] {
+            "step" => Values::U64(range.map(|row| (locate(row).1 / m) as u64).collect()),
+            "agent" => Values::U64(range.map(|row| r.traces[locate(row).0].agent as u64).collect()),
+            "resource" => Values::Str(range.map(|row| r.resources[locate(row).1 % m].clone()).collect()),
+            "demand" => Values::F64(range.map(|row| value(row, |t| &t.demand)).collect()),
+            "average" => Values::F64(range.map(|row| value(row, |t| &t.average)).collect()),
+            _ => Values::F64(range.map(|row| value(row, |t| &t.gradient)).collect()),
+        })
     })
 }
 
@@ -179,7 +236,9 @@ fn timeseries_values(ts: &Timeseries, resources: &[String], c: usize, rows: Rang
 pub fn write_timeseries(w: &mut dyn Write, r: &RunResult) -> io::Result<()> {
     let ts = Timeseries::from_records(&r.records);
     let f = timeseries_fields(&ts);
-    write_table(w, &f, ts.len(), |c, rows| timeseries_values(&ts, &r.resources, c, rows))
+    write_table(w, &f, ts.len(), |c, rows| {
+        Ok(timeseries_values(&ts, &r.resources, c, rows))
+    })
 }
 
 /// `sweep.parquet`: `run`, the swept settings, then the timeseries columns.
@@ -195,14 +254,16 @@ pub fn write_sweep(w: &mut dyn Write, t: &SweepTable, resources: &[String]) -> i
     }
     let grid = t.columns.len();
     f.extend(timeseries_fields(&t.series));
-    write_table(w, &f, t.run.len(), |c, rows| match c {
-        0 => Values::U64(t.run[rows].to_vec()),
-        c if c <= grid => match &t.columns[c - 1].1 {
-            SweepColumn::Int(v) => Values::U64(v[rows].to_vec()),
-            SweepColumn::Float(v) => Values::F64(v[rows].iter().map(|&x| finite(x)).collect()),
-            SweepColumn::Text(v) => Values::Str(v[rows].to_vec()),
-        },
-        c => timeseries_values(&t.series, resources, c - 1 - grid, rows),
+    write_table(w, &f, t.run.len(), |c, rows| {
+        Ok(match c {
+            0 => Values::U64(t.run[rows].to_vec()),
+            c if c <= grid => match &t.columns[c - 1].1 {
+                SweepColumn::Int(v) => Values::U64(v[rows].to_vec()),
+                SweepColumn::Float(v) => Values::F64(v[rows].iter().map(|&x| finite(x)).collect()),
+                SweepColumn::Text(v) => Values::Str(v[rows].to_vec()),
+            },
+            c => timeseries_values(&t.series, resources, c - 1 - grid, rows),
+        })
     })
 }
 
@@ -221,6 +282,54 @@ mod tests {
         reader.map(|b| b.unwrap()).collect()
     }
 
+    /// A sharded run's parts (uneven, one empty, batches of rows spanning several parts and
+    /// parts spanning several batches) make the same bytes as one whole part, with the rows
+    /// in agent order; out-of-order or missing parts are an error.
+    #[test]
+    fn agents_parquet_from_parts_is_the_whole_table() {
+        use crate::output::{cut, made_up_state};
+        let (n, m) = (30_000, 3);
+        let resources: Vec<String> = (0..m).map(|j| format!("r{j}")).collect();
+        let state = made_up_state(n, m);
+        let write = |parts: Vec<AgentPart<'static>>| -> io::Result<Vec<u8>> {
+            let mut out = Vec::new();
+            write_agents(&mut out, n, &resources, &mut parts.into_iter())?;
+            Ok(out)
+        };
+        let whole = write(cut(&state, n, m, &[])).unwrap();
+        let cuts = [2048, 2048, 4096, 6144, 28_000, 29_999];
+        let parts = write(cut(&state, n, m, &cuts)).unwrap();
+        assert!(whole == parts, "{} vs {} bytes", whole.len(), parts.len());
+        let batches = read(whole);
+        assert_eq!(batches.iter().map(|b| b.num_rows()).sum::<usize>(), n * m);
+        let mut row = 0;
+        for b in &batches {
+            let agent = b.column(0).as_primitive::<UInt64Type>();
+            let x = b.column(5).as_primitive::<Float64Type>();
+            for r in 0..b.num_rows() {
+                let (i, j) = (row / m, row % m);
+                assert_eq!(agent.value(r), i as u64);
+                let want = state[3][j * n + i];
+                match want.is_finite() {
+                    true => assert_eq!(x.value(r).to_bits(), want.to_bits(), "row {row}"),
+                    false => assert!(x.is_null(r), "row {row}"),
+                }
+                row += 1;
+            }
+        }
+        let mut swapped = cut(&state, n, m, &cuts);
+        swapped.swap(3, 4);
+        let e = write(swapped).unwrap_err().to_string();
+        assert!(e.contains("agents 6144.. arrived where agents 4096.. were due"), "{e}");
+        let mut short = cut(&state, n, m, &cuts);
+        short.pop();
+        let e = write(short).unwrap_err().to_string();
+        assert!(
+            e.contains("the final state of agents 29999..30000 never arrived"),
+            "{e}"
+        );
+    }
+
     #[test]
     fn a_table_reads_back_with_its_types_nulls_and_every_batch() {
         let rows = BATCH_ROWS * 2 + 7;
@@ -230,13 +339,15 @@ mod tests {
             ("s".to_string(), Kind::Str),
         ];
         let mut out = Vec::new();
-        write_table(&mut out, &f, rows, |c, r| match c {
-            0 => Values::U64(r.map(|i| i as u64).collect()),
-            1 => Values::F64(
-                r.map(|i| finite(if i % 5 == 0 { f64::NAN } else { i as f64 / 3.0 }))
-                    .collect(),
-            ),
-            _ => Values::Str(r.map(|i| format!("r{}", i % 3)).collect()),
+        write_table(&mut out, &f, rows, |c, r| {
+            Ok(match c {
+                0 => Values::U64(r.map(|i| i as u64).collect()),
+                1 => Values::F64(
+                    r.map(|i| finite(if i % 5 == 0 { f64::NAN } else { i as f64 / 3.0 }))
+                        .collect(),
+                ),
+                _ => Values::Str(r.map(|i| format!("r{}", i % 3)).collect()),
+            })
         })
         .unwrap();
         let batches = read(out);

@@ -109,6 +109,54 @@ pub fn predict_events(scenario: &Scenario, config: &RunConfig, optimum: Option<&
             ),
         ));
     }
+    let counts = optimum.map(|o| caveat_counts(scenario, &o.prices, &o.x));
+    let prices = optimum.map(|o| o.prices.as_slice());
+    predict_events_counted(scenario, config, prices.zip(counts.as_deref()))
+}
+
+/// Per resource `j`, of the agents whose `x*` is in `x` (column-major, `x.len() / m` agents
+/// by the scenario's `m` resources: the whole `x*` or one shard's part of it): how many have
+/// `x*_ij <= 0`, and how many have `Gamma_j mu_j > x*_ij > 0` (`lambda` clamped at 1), with
+/// `prices` the optimum's `mu`. These are the counts behind [`predict_events`]' caveats: a
+/// sharded run adds them up over its shards and hands the totals to
+/// [`predict_events_counted`], so that no process needs all of `x*`.
+pub fn caveat_counts(scenario: &Scenario, prices: &[f64], x: &[f64]) -> Vec<[u64; 2]> {
+    let m = scenario.n_resources().max(1);
+    let rows = x.len() / m;
+    scenario
+        .resources()
+        .iter()
+        .zip(prices)
+        .enumerate()
+        .map(|(j, (r, &mu))| {
+            let column = &x[j * rows..(j + 1) * rows];
+            let zero = column.iter().filter(|&&x| x <= 0.0).count() as u64;
+            let clamped = column.iter().filter(|&&x| x > 0.0 && r.gamma_norm * mu > x).count() as u64;
+            [zero, clamped]
+        })
+        .collect()
+}
+
+/// [`predict_events`] from what it needs of the optimum: its prices `mu` and, per resource,
+/// the totals over all agents of [`caveat_counts`] (`(prices, counts)`, `None` without an
+/// optimum). The same prediction, bit for bit, as [`predict_events`] with that optimum.
+pub fn predict_events_counted(
+    scenario: &Scenario,
+    config: &RunConfig,
+    optimum: Option<(&[f64], &[[u64; 2]])>,
+) -> Result<EventPrediction> {
+    let n = scenario.n_agents();
+    let m = scenario.n_resources();
+    if let Some((prices, counts)) = optimum.filter(|(p, c)| p.len() != m || c.len() != m) {
+        return Err(AimdError::input(
+            "optimum",
+            format!(
+                "computed for {} prices and counts of {} resources, but the scenario has m = {m}, n = {n}",
+                prices.len(),
+                counts.len()
+            ),
+        ));
+    }
     config.validate(scenario)?;
     let resources = scenario.resources();
     let first_event: Vec<u64> = resources
@@ -133,7 +181,7 @@ pub fn predict_events(scenario: &Scenario, config: &RunConfig, optimum: Option<&
             })?;
             let rate: Vec<f64> = resources
                 .iter()
-                .zip(&optimum.prices)
+                .zip(optimum.0)
                 .map(|(r, &mu)| r.alpha / (r.alpha + (1.0 - r.beta) * r.gamma_norm * mu.max(0.0)))
                 .collect();
             let events = rate
@@ -192,7 +240,7 @@ fn sawtooth_events(scenario: &Scenario, config: &RunConfig) -> Vec<u64> {
 }
 
 /// What puts `config` on `scenario` outside the derivations of the [module](self).
-fn caveats(scenario: &Scenario, config: &RunConfig, optimum: Option<&Optimum>) -> Vec<String> {
+fn caveats(scenario: &Scenario, config: &RunConfig, optimum: Option<(&[f64], &[[u64; 2]])>) -> Vec<String> {
     let mut out = Vec::new();
     let agents = scenario.agents();
     if agents.alpha().is_some() || agents.beta().is_some() {
@@ -208,27 +256,23 @@ fn caveats(scenario: &Scenario, config: &RunConfig, optimum: Option<&Optimum>) -
     if !config.population.is_fixed() {
         out.push("agents come and go: n and the optimum change during the run".to_string());
     }
-    let Some(optimum) = optimum.filter(|_| config.algorithm != Algorithm::Classic) else {
+    let Some((_, counts)) = optimum.filter(|_| config.algorithm != Algorithm::Classic) else {
         return out;
     };
     let n = scenario.n_agents();
-    for (j, r) in scenario.resources().iter().enumerate() {
+    for (r, &[zero, clamped]) in scenario.resources().iter().zip(counts) {
         if r.threshold < 1.0 && config.control == ControlPolicy::Fixed {
             out.push(format!(
                 "{}: threshold {} < 1: the averages settle below capacity, at a lower price than mu_j",
                 r.name, r.threshold
             ));
         }
-        let mu = optimum.prices[j];
-        let column = &optimum.x[j * n..(j + 1) * n];
-        let zero = column.iter().filter(|&&x| x <= 0.0).count();
         if zero > 0 {
             out.push(format!(
                 "{}: {zero} of {n} agents have x* = 0: they do not settle at x* and the balance is that of the others",
                 r.name
             ));
         }
-        let clamped = column.iter().filter(|&&x| x > 0.0 && r.gamma_norm * mu > x).count();
         if clamped > 0 {
             out.push(format!(
                 "{}: lambda = Gamma mu / x* exceeds 1 for {clamped} of {n} agents: their decrease is clamped",

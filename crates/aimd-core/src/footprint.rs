@@ -55,9 +55,11 @@ pub(crate) fn check_shard_engine(scenario: &Scenario, config: &RunConfig, agents
 /// Checks that one shard's run fits the limit in force: its engine for its `agents`, what
 /// the whole run keeps (the records; the optimum, solved distributed for the shard's agents
 /// when it is the separable price search over a fixed population, else whole), and, on the
-/// `first` shard (the one starting at agent 0, which a front end gathers the results on to
-/// write them), the whole population's final arrays (demand, average, gradient and `x*`,
-/// `n x m` each, and a column in transit).
+/// `first` shard (the one starting at agent 0, which a front end writes the results on),
+/// one other shard's final arrays at a time as they arrive to be written (demand, average,
+/// gradient and `x*`, `m` values each per agent, for a shard of up to one chunk more than
+/// this one's: shards on chunk boundaries differ by at most a chunk; the traces are counted
+/// with the records).
 pub(crate) fn check_shard_run(scenario: &Scenario, config: &RunConfig, agents: usize, first: bool) -> Result<()> {
     let mut parts = engine_parts_of(scenario, config, agents);
     let distributed = config.population.is_fixed()
@@ -65,12 +67,17 @@ pub(crate) fn check_shard_run(scenario: &Scenario, config: &RunConfig, agents: u
         && matches!(config.optimum, Some(OptimumMethod::Auto | OptimumMethod::Separable));
     let optimum_agents = if distributed { agents } else { scenario.n_agents() };
     parts.extend(kept_parts(scenario, config, optimum_agents));
-    if first {
-        let (n, m) = (scenario.n_agents() as u128, scenario.n_resources() as u128);
+    // (A shard of all agents is the whole run: nothing arrives.)
+    if first && agents < scenario.n_agents() {
+        let other = (agents + crate::reduce::CHUNK_AGENTS).min(scenario.n_agents()) as u128;
+        let m = scenario.n_resources() as u128;
         parts.push(Part {
             key: "agents",
-            value: format!("{n} agents x {m} resources (the final state, gathered on the first shard)"),
-            bytes: product(&[n, m, 4 * 8]).saturating_add(product(&[n, 8])),
+            value: format!(
+                "{other} agents x {m} resources (another shard's final state, received by the first shard to \
+                 write it)"
+            ),
+            bytes: product(&[other, m, 4 * 8]),
         });
     }
     check_parts(parts)

@@ -64,7 +64,7 @@ pub use cost::{
 };
 pub use engine::Engine;
 pub use error::{AimdError, Result};
-pub use events::{EventLaw, EventPrediction, predict_events};
+pub use events::{EventLaw, EventPrediction, caveat_counts, predict_events, predict_events_counted};
 pub use memory::MemoryLimit;
 pub use metrics::{Distance, GradientStats, Record};
 pub use optimum::{Optimum, OptimumStatus, SolveOptions, SolvedBy};

@@ -52,8 +52,8 @@ impl Simulation {
     /// [`Simulation::new`] for one shard of the population: the memory check is of this
     /// shard ([`Engine::new_shard`]'s state for `shard.agents`), plus what every shard keeps
     /// of the whole run (optimum, traces, records) and, on the first shard (agents from 0),
-    /// the whole population's final arrays, which a front end gathers there to write them
-    /// (see [`with_shard`](Self::with_shard)).
+    /// another shard's final arrays, which a front end receives there one shard at a time to
+    /// write them (see [`with_shard`](Self::with_shard)).
     pub fn new_shard(scenario: Arc<Scenario>, config: RunConfig, shard: Shard) -> Result<Self> {
         let first = shard.agents.start == 0;
         crate::footprint::check_shard_run(&scenario, &config, shard.agents.len(), first)?;

@@ -5,7 +5,7 @@
 
 use aimd_core::{
     Agents, Algorithm, Channel, ControlPolicy, EventLaw, Loss, OptimumMethod, Resource, RunConfig, RunResult, Scenario,
-    SeparablePolynomial, Term, optimum, predict_events, simulate,
+    SeparablePolynomial, Term, caveat_counts, optimum, predict_events, predict_events_counted, simulate,
 };
 use std::sync::Arc;
 
@@ -178,6 +178,62 @@ fn caveats_name_what_puts_a_run_outside_the_law() {
     assert_eq!(oz.x[0], 0.0);
     let p = predict_events(&zero, &d, Some(&oz)).unwrap();
     assert!(has(&p, "r: 1 of 10 agents have x* = 0"), "{:?}", p.caveats);
+    // A sharded run adds up the counts of its parts of x* (here agents 0..4 and 4..10):
+    // the same prediction, caveats included.
+    let parts = [&oz.x[..4], &oz.x[4..]].map(|x| caveat_counts(&zero, &oz.prices, x));
+    assert_eq!(parts[0], vec![[1, 0]]);
+    let total = vec![[parts[0][0][0] + parts[1][0][0], parts[0][0][1] + parts[1][0][1]]];
+    assert_eq!(total, caveat_counts(&zero, &oz.prices, &oz.x));
+    assert_eq!(
+        predict_events_counted(&zero, &d, Some((&oz.prices, &total))).unwrap(),
+        p
+    );
+}
+
+/// The counts of a clamped decrease (`Gamma mu > x* > 0`) split over parts of `x*` of
+/// several resources, column-major: the paper's optimum with `gamma_norm` raised so that some
+/// agents are clamped, counted whole and as two parts of 25 and 35 agents.
+#[test]
+fn caveat_counts_of_parts_add_up_to_the_whole() {
+    let s = Scenario::paper(1).unwrap();
+    let o = optimum::solve(&s, OptimumMethod::Auto).unwrap();
+    let raised: Vec<Resource> = Resource::paper()
+        .into_iter()
+        .enumerate()
+        .map(|(j, r)| {
+            // Gamma mu at the median x* of the resource: about half the agents clamped.
+            let mu = o.prices[j];
+            let mut col = o.x[j * 60..(j + 1) * 60].to_vec();
+            col.sort_by(f64::total_cmp);
+            Resource::new(&r.name, r.capacity, r.alpha, r.beta, col[30] / mu).unwrap()
+        })
+        .collect();
+    let s2 = Scenario::new(raised, s.agents().clone()).unwrap();
+    let whole = caveat_counts(&s2, &o.prices, &o.x);
+    assert!(whole.iter().all(|c| c[1] > 0 && c[1] < 60), "{whole:?}");
+    let part = |range: std::ops::Range<usize>| -> Vec<f64> {
+        (0..3)
+            .flat_map(|j| o.x[j * 60 + range.start..j * 60 + range.end].to_vec())
+            .collect()
+    };
+    let (a, b) = (
+        caveat_counts(&s2, &o.prices, &part(0..25)),
+        caveat_counts(&s2, &o.prices, &part(25..60)),
+    );
+    let sum: Vec<[u64; 2]> = a.iter().zip(&b).map(|(x, y)| [x[0] + y[0], x[1] + y[1]]).collect();
+    assert_eq!(sum, whole);
+    let d = config(Algorithm::Deterministic, 1_000, 1_000);
+    let p = predict_events(&s2, &d, Some(&o)).unwrap();
+    assert!(
+        p.caveats.iter().any(|c| c.contains("their decrease is clamped")),
+        "{:?}",
+        p.caveats
+    );
+    assert_eq!(predict_events_counted(&s2, &d, Some((&o.prices, &sum))).unwrap(), p);
+    let e = predict_events_counted(&s2, &d, Some((&o.prices, &sum[..2])))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("counts of 2 resources"), "{e}");
 }
 
 #[test]

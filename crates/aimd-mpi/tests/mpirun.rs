@@ -151,8 +151,10 @@ fn summary_less_times(p: &Path) -> serde_json::Value {
 fn assert_same_outputs(want: &Path, got: &Path, what: &str) {
     let (a, b) = (files(want), files(got));
     assert_eq!(a, b, "{what}: the same files");
-    assert!(a.iter().any(|f| f.ends_with("agents.csv")), "{what}: {a:?}");
-    assert!(a.iter().any(|f| f.ends_with("traces.csv")), "{what}: {a:?}");
+    for table in ["agents", "traces"] {
+        let named = |f: &PathBuf| f.ends_with(format!("{table}.csv")) || f.ends_with(format!("{table}.parquet"));
+        assert!(a.iter().any(named), "{what}: {a:?}");
+    }
     for f in &a {
         let (x, y) = (want.join(f), got.join(f));
         if f.ends_with("summary.json") {
@@ -225,13 +227,49 @@ fn distributed_optimum_and_gather_are_bit_identical_on_1_2_3_ranks() {
     check_identical(&s, &["--steps", "300", "-q", "-j", "1"]);
 }
 
-/// A rank other than 0 holds only its shard: under a memory limit that rank 0 (which
-/// gathers the whole population's final state and `x*` to write them) does not fit, every
-/// other rank's own estimate (its engine and its part of the optimum) does, so the job
-/// fails on rank 0 alone. Before the gather went to rank 0 only, every rank estimated (and
-/// held) the whole population's arrays and all of them failed.
+/// The Parquet tables (`--format parquet`) too: rank 0 writes `agents.parquet` in the same
+/// batches of rows as `aimd-cli` while the other ranks' parts arrive (batches span parts).
 #[test]
-fn only_rank_0_holds_the_whole_population() {
+fn parquet_tables_are_bit_identical_on_1_2_3_ranks() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = three_chunks(tmp.path());
+    check_identical(&s, &["--steps", "100", "-q", "-j", "1", "--format", "parquet"]);
+}
+
+/// Rank 0 failing to write (a directory where `agents.csv` goes) still takes every other
+/// rank's part, so the job ends with the write error, within the timeout, and leaves no
+/// summary beside a partial table.
+#[test]
+fn a_write_failure_on_rank_0_ends_the_job() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = three_chunks(tmp.path());
+    let out = tmp.path().join("out");
+    std::fs::create_dir_all(out.join("d-aimd").join("agents.csv").join("in-the-way")).unwrap();
+    let args = [
+        "run",
+        s.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--steps",
+        "20",
+        "-q",
+    ];
+    let o = mpirun(3, &args, &[]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("cannot write the results of run \"d-aimd\""), "{err}");
+    assert!(!out.join("d-aimd").join("summary.json").exists(), "{err}");
+}
+
+/// A rank other than 0 holds only its shard, and rank 0 its shard and one other rank's
+/// final state at a time while it writes `agents.csv`: at 200,000 agents on 2 ranks (shards
+/// of 100,352 and 99,648) rank 0's estimate is about 35.7 MB (its engine, its part of the
+/// optimum, the records, and 9.8 MB for the other rank's demand, average, gradient and
+/// `x*`), rank 1's about 25.9 MB. Under 30 MB the job fails on rank 0 alone; under 40 MB it
+/// runs, where rank 0 gathering the whole population's final state and `x*` (20.8 MB
+/// instead of 9.8) would not fit.
+#[test]
+fn rank_0_holds_one_other_shard_at_a_time() {
     let tmp = tempfile::tempdir().unwrap();
     let text = std::fs::read_to_string(PAPER)
         .unwrap()
@@ -239,7 +277,7 @@ fn only_rank_0_holds_the_whole_population() {
     let s = tmp.path().join("big.toml");
     std::fs::write(&s, text).unwrap();
     let out = tmp.path().join("out");
-    let args = [
+    let mut args = vec![
         "run",
         s.to_str().unwrap(),
         "--out",
@@ -248,8 +286,17 @@ fn only_rank_0_holds_the_whole_population() {
         "2",
         "-q",
         "--max-memory",
-        "30M",
+        "40M",
     ];
+    let o = mpirun(2, &args, &[]);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    let lines = std::fs::read_to_string(out.join("d-aimd").join("agents.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    assert_eq!(lines, 1 + 200_000 * 3);
+    args[8] = "30M";
     let o = mpirun(2, &args, &[]);
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{err}");
@@ -257,11 +304,10 @@ fn only_rank_0_holds_the_whole_population() {
     // reports the error alone, without a rank).
     assert!(err.contains("error: rank 0 of 2: "), "{err}");
     assert!(!err.contains("rank 1 of 2"), "{err}");
-    assert!(err.contains("gathered on the first shard"), "{err}");
+    assert!(err.contains("100352 agents x 3 resources"), "{err}");
     // Each rank draws its own agents' costs only: under a limit below the whole
     // population's draw (96 bytes per agent, 19.2 MB) rank 1 still starts (its half of the
     // draw and its engine fit); drawn whole, every rank would fail reading the scenario.
-    let mut args = args.to_vec();
     args[8] = "18M";
     args.push("--no-optimum");
     let o = mpirun(2, &args, &[]);
@@ -272,7 +318,7 @@ fn only_rank_0_holds_the_whole_population() {
         !err.contains("rank 1 of 2") && !err.contains("agents.tourist.count"),
         "{err}"
     );
-    assert!(err.contains("gathered on the first shard"), "{err}");
+    assert!(err.contains("100352 agents x 3 resources"), "{err}");
 }
 
 #[test]
