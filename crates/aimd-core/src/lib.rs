@@ -60,7 +60,7 @@ pub use config::{Algorithm, MAX_DELAY, OptimumMethod, RunConfig};
 pub use control::{ControlPolicy, ControlUnit, MAX_ADAPTIVE_THRESHOLD, SignalPath};
 pub use cost::{
     Cost, CostModel, CoupledQuadratic, CustomCost, Gradient, SeparableCost, SeparablePolynomial, Term, Tourist,
-    TouristType, read_terms_csv, write_terms_csv,
+    TouristType, read_terms_csv, read_terms_csv_window, write_terms_csv,
 };
 pub use engine::Engine;
 pub use error::{AimdError, Result};

@@ -31,7 +31,7 @@ use crate::bounded::{max_scenario_bytes, read_text};
 use crate::channel::Channel;
 use crate::config::{Algorithm, OptimumMethod, RunConfig};
 use crate::control::ControlPolicy;
-use crate::cost::read_terms_csv;
+use crate::cost::{read_terms_csv, read_terms_csv_window};
 use crate::error::{AimdError, Result};
 use crate::population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChurn};
 use crate::resource::{MAX_NAME_CHARS, Resource};
@@ -122,8 +122,9 @@ impl ScenarioFile {
     /// [`from_path`](Self::from_path) holding the costs of a window of the agents only (one
     /// rank of a sharded run): `window(n)` gives the global agents to keep of the file's
     /// `n`. Tourist costs are drawn for the window alone (the same draws,
-    /// [`Tourist::costs_window`](crate::Tourist::costs_window)); a terms CSV is read whole and
-    /// then cut to the window. Separable costs only (both sources are).
+    /// [`Tourist::costs_window`](crate::Tourist::costs_window)); a terms CSV is streamed and
+    /// only the window's terms kept ([`read_terms_csv_window`]). Separable costs only (both
+    /// sources are).
     pub fn from_path_window(
         path: &Path,
         window: Option<&dyn Fn(usize) -> std::ops::Range<usize>>,
@@ -487,10 +488,10 @@ impl RawAgents {
                     ));
                 }
                 let path = base_dir.join(csv);
-                let costs = read_terms_csv(&path)?;
                 let costs = match window {
-                    None => costs,
-                    Some(w) => costs.window(w(costs.n_agents()))?,
+                    None => read_terms_csv(&path)?,
+                    // Streamed: a rank holds its window's terms only, never the whole file.
+                    Some(w) => read_terms_csv_window(&path, w)?,
                 };
                 Ok((Agents::separable(costs), AgentSource::Csv(path)))
             }

@@ -227,6 +227,30 @@ fn distributed_optimum_and_gather_are_bit_identical_on_1_2_3_ranks() {
     check_identical(&s, &["--steps", "300", "-q", "-j", "1"]);
 }
 
+/// Agents from a terms CSV: every rank streams the file and keeps its own agents' terms
+/// (`read_terms_csv_window`), and the results are those of `aimd-cli`, which reads it whole.
+#[test]
+fn terms_csv_agents_are_bit_identical_on_1_2_3_ranks() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut terms = String::from("agent,resource,coef,power\n");
+    for i in 0..5000usize {
+        for j in 0..3 {
+            terms.push_str(&format!("{i},{j},{},2\n", 1.0 + ((i * 7 + j) % 13) as f64 / 5.0));
+            if (i + j) % 4 == 0 {
+                terms.push_str(&format!("{i},{j},{},{}\n", 0.25 + (i % 3) as f64, [1.5, 3.0][i % 2]));
+            }
+        }
+    }
+    std::fs::write(tmp.path().join("terms.csv"), terms).unwrap();
+    let text = std::fs::read_to_string(PAPER)
+        .unwrap()
+        .replace("tourist = { count = 60, seed = 1 }", "csv = \"terms.csv\"");
+    assert!(text.contains("csv = \"terms.csv\""));
+    let s = tmp.path().join("csv.toml");
+    std::fs::write(&s, text).unwrap();
+    check_identical(&s, &["--steps", "200", "-q", "-j", "1"]);
+}
+
 /// The Parquet tables (`--format parquet`) too: rank 0 writes `agents.parquet` in the same
 /// batches of rows as `aimd-cli` while the other ranks' parts arrive (batches span parts).
 #[test]

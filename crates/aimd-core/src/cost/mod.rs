@@ -16,7 +16,7 @@ mod tourist;
 pub use custom::CustomCost;
 pub use polynomial::{MAX_POWERS_PER_RESOURCE, SeparablePolynomial, Term};
 pub use quadratic::CoupledQuadratic;
-pub use terms_csv::{read_terms_csv, write_terms_csv};
+pub use terms_csv::{read_terms_csv, read_terms_csv_window, write_terms_csv};
 pub use tourist::{Tourist, TouristType};
 
 use crate::columns::{Columns, ColumnsMut};

@@ -1,10 +1,11 @@
 //! Separable agents in long format: a CSV with header `agent,resource,coef,power`, one row
 //! per term, agents and resources numbered from 0.
 
-use super::polynomial::{SeparablePolynomial, Term};
+use super::polynomial::{MAX_POWERS_PER_RESOURCE, SeparablePolynomial, Term, check_window};
 use crate::bounded::{self, Bounded, Exceeded, MAX_CSV_LINE};
 use crate::error::{AimdError, Result};
 use crate::memory::{self, MemoryLimit};
+use std::ops::Range;
 use std::path::Path;
 
 /// Peak bytes of memory per byte of a terms CSV while it is read.
@@ -33,17 +34,7 @@ const HEADER: [&str; 4] = ["agent", "resource", "coef", "power"];
 pub fn read_terms_csv(path: impl AsRef<Path>) -> Result<SeparablePolynomial> {
     let path = path.as_ref();
     let mut reader = open(path)?;
-    let header = reader.headers().map_err(|e| csv_error(path, e, 1))?.clone();
-    if header.iter().collect::<Vec<_>>() != HEADER {
-        return Err(AimdError::parse(
-            path,
-            1,
-            format!(
-                "header is {:?}, expected \"agent,resource,coef,power\"",
-                header.iter().collect::<Vec<_>>().join(",")
-            ),
-        ));
-    }
+    check_header(path, &mut reader)?;
     let mut terms = Vec::new();
     let (mut n, mut m) = (0usize, 0usize);
     for rec in reader.records() {
@@ -55,7 +46,127 @@ pub fn read_terms_csv(path: impl AsRef<Path>) -> Result<SeparablePolynomial> {
     if terms.is_empty() {
         return Err(AimdError::parse(path, 1, "no terms: the file has a header but no rows"));
     }
-    SeparablePolynomial::from_terms(n, m, &terms).map_err(|e| match e {
+    SeparablePolynomial::from_terms(n, m, &terms).map_err(|e| renamed(path, e))
+}
+
+/// [`read_terms_csv`] keeping the costs of a window of the agents only (one rank of a
+/// sharded run): `window(n)` gives the global agents to keep of the file's `n` (see
+/// [`SeparablePolynomial::window`]). The file is streamed twice: once for the number of
+/// agents and resources and the powers each resource uses (every row checked as
+/// [`read_terms_csv`] checks it), then for the window's terms, so that what is held is the
+/// window's coefficients whatever the file's size (its lines are still bounded by
+/// [`MAX_CSV_LINE`](crate::bounded::MAX_CSV_LINE)). The same costs, bit for bit, as
+/// `read_terms_csv(path)?.window(window(n))`; the convexity check is of the window's agents.
+///
+/// ```
+/// # use aimd_core::{read_terms_csv, read_terms_csv_window};
+/// let dir = std::env::temp_dir().join(format!("aimd-doc-window-{}", std::process::id()));
+/// std::fs::create_dir_all(&dir).unwrap();
+/// let path = dir.join("agents.csv");
+/// std::fs::write(&path, "agent,resource,coef,power\n0,0,1.0,2\n1,0,2.5,1.5\n2,0,3,2\n").unwrap();
+/// let f = read_terms_csv_window(&path, &|n| n - 2..n)?;
+/// assert_eq!((f.n_agents(), f.stored()), (3, 1..3));
+/// assert_eq!(f.terms(), read_terms_csv(&path)?.window(1..3)?.terms());
+/// # Ok::<(), aimd_core::AimdError>(())
+/// ```
+pub fn read_terms_csv_window(
+    path: impl AsRef<Path>,
+    window: &dyn Fn(usize) -> Range<usize>,
+) -> Result<SeparablePolynomial> {
+    let path = path.as_ref();
+    let mut reader = stream(path)?;
+    check_header(path, &mut reader)?;
+    let (mut n, mut rows) = (0usize, 0u64);
+    // Per resource, its distinct powers in order of appearance.
+    let mut powers: Vec<Vec<f64>> = Vec::new();
+    for rec in reader.records() {
+        let t = term(path, &rec.map_err(|e| csv_error(path, e, 0))?)?;
+        n = n.max(t.agent + 1);
+        if t.resource >= powers.len() {
+            let m = t.resource as u128 + 1;
+            memory::check("m", t.resource + 1, m.saturating_mul(48)).map_err(|e| renamed(path, e))?;
+            powers.resize(t.resource + 1, Vec::new());
+        }
+        let ps = &mut powers[t.resource];
+        if !ps.contains(&t.power) {
+            if ps.len() == MAX_POWERS_PER_RESOURCE {
+                return Err(AimdError::input(
+                    path.display().to_string(),
+                    format!(
+                        "resource {} uses more than {MAX_POWERS_PER_RESOURCE} distinct powers; at most \
+                         {MAX_POWERS_PER_RESOURCE} are supported",
+                        t.resource
+                    ),
+                ));
+            }
+            ps.push(t.power);
+        }
+        rows += 1;
+    }
+    if rows == 0 {
+        return Err(AimdError::parse(path, 1, "no terms: the file has a header but no rows"));
+    }
+    let agents = window(n);
+    check_window(&path.display().to_string(), n, &agents)?;
+    for ps in &mut powers {
+        ps.sort_by(f64::total_cmp);
+    }
+    let slots: usize = powers.iter().map(Vec::len).sum();
+    let cells = memory::product(&[agents.len() as u128, slots as u128, 8]);
+    memory::check("n", agents.len(), cells).map_err(|e| renamed(path, e))?;
+    let mut coefs: Vec<Vec<Vec<f64>>> = powers
+        .iter()
+        .map(|ps| vec![vec![0.0; agents.len()]; ps.len()])
+        .collect();
+    let mut reader = stream(path)?;
+    check_header(path, &mut reader)?;
+    for rec in reader.records() {
+        let t = term(path, &rec.map_err(|e| csv_error(path, e, 0))?)?;
+        if !agents.contains(&t.agent) {
+            continue;
+        }
+        // The file has not changed between the passes unless a power is new here.
+        let slot = powers
+            .get(t.resource)
+            .and_then(|ps| ps.iter().position(|&p| p == t.power))
+            .ok_or_else(|| changed(path))?;
+        coefs[t.resource][slot][t.agent - agents.start] += t.coef;
+    }
+    let slots = powers
+        .into_iter()
+        .zip(coefs)
+        .map(|(ps, cs)| ps.into_iter().zip(cs).collect())
+        .collect();
+    SeparablePolynomial::from_slots_window(n, agents, slots).map_err(|e| renamed(path, e))
+}
+
+/// The file changed while it was read twice.
+fn changed(path: &Path) -> AimdError {
+    AimdError::input(
+        path.display().to_string(),
+        "the file changed while it was read (a power that its first reading did not see)",
+    )
+}
+
+/// Checks the header row.
+fn check_header<R: std::io::Read>(path: &Path, reader: &mut csv::Reader<R>) -> Result<()> {
+    let header = reader.headers().map_err(|e| csv_error(path, e, 1))?.clone();
+    if header.iter().collect::<Vec<_>>() != HEADER {
+        return Err(AimdError::parse(
+            path,
+            1,
+            format!(
+                "header is {:?}, expected \"agent,resource,coef,power\"",
+                header.iter().collect::<Vec<_>>().join(",")
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// An error of the costs built from `path`, named by the file.
+fn renamed(path: &Path, e: AimdError) -> AimdError {
+    match e {
         AimdError::InvalidInput { message, .. } => AimdError::input(path.display().to_string(), message),
         other => other.renamed(|name| match name {
             "n" => format!("{}: agents (one more than the largest agent index)", path.display()),
@@ -65,7 +176,21 @@ pub fn read_terms_csv(path: impl AsRef<Path>) -> Result<SeparablePolynomial> {
             ),
             other => other.to_string(),
         }),
-    })
+    }
+}
+
+/// A CSV reader of the file at `path` for a streamed read (nothing of it is kept): lines of
+/// at most [`MAX_CSV_LINE`] bytes, any size.
+fn stream(path: &Path) -> Result<csv::Reader<Bounded<std::io::BufReader<std::fs::File>>>> {
+    let file = std::fs::File::open(path).map_err(|source| AimdError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    Ok(csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(Bounded::new(
+        std::io::BufReader::new(file),
+        u64::MAX,
+        MAX_CSV_LINE,
+    )))
 }
 
 /// A CSV reader of the file at `path`, after checking its size against the memory limit in
