@@ -50,8 +50,9 @@ fn max_memory_lowers_and_raises_the_limit() {
         "tourist = { count = 200000 }",
         "[defaults]\nsteps = 10\noptimum = false\n",
     );
-    let e = refused(&["validate", &s, "--max-memory", "16M"], "agents.tourist.count");
-    assert!(e.contains("16777216 bytes, the limit given"), "{e}");
+    // Tourist costs take 4 bytes per agent: 800 KB here.
+    let e = refused(&["validate", &s, "--max-memory", "512K"], "agents.tourist.count");
+    assert!(e.contains("524288 bytes, the limit given"), "{e}");
     cli().args(["validate", &s, "--max-memory", "1G"]).assert().success();
     for bad in ["lots", "0", "-1G", "12Q"] {
         let a = cli()

@@ -59,8 +59,8 @@ pub use columns::{Columns, ColumnsMut};
 pub use config::{Algorithm, MAX_DELAY, OptimumMethod, RunConfig};
 pub use control::{ControlPolicy, ControlUnit, MAX_ADAPTIVE_THRESHOLD, SignalPath};
 pub use cost::{
-    Cost, CostModel, CoupledQuadratic, CustomCost, Gradient, SeparableCost, SeparablePolynomial, Term, Tourist,
-    TouristType, read_terms_csv, read_terms_csv_window, write_terms_csv,
+    Coefficients, Cost, CostModel, CoupledQuadratic, CustomCost, Gradient, SeparableCost, SeparablePolynomial, Term,
+    Tourist, TouristType, read_terms_csv, read_terms_csv_window, write_terms_csv,
 };
 pub use engine::Engine;
 pub use error::{AimdError, Result};

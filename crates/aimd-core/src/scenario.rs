@@ -32,7 +32,9 @@ impl Agents {
     /// # Ok::<(), aimd_core::AimdError>(())
     /// ```
     pub fn tourist(n: usize, seed: u64) -> Result<Self> {
-        Ok(Self::separable(Tourist::generate(n, seed)?.costs()?))
+        // Streamed from the draws: the population is never held as types and coefficients
+        // besides its 4-byte codes (the same costs as `Tourist::generate(n, seed)?.costs()`).
+        Self::tourist_window(n, seed, 0..n)
     }
 
     /// The tourist population of `n` agents drawn from `seed` holding the costs of the

@@ -67,7 +67,8 @@ fn tourist_counts_beyond_memory_are_errors() {
     assert_memory(Agents::tourist(1_000_000_000_000, 1).unwrap_err(), "agents.count");
     assert_memory(Agents::tourist(usize::MAX, 1).unwrap_err(), "agents.count");
     // A lowered limit applies to ordinary sizes, a raised one lets them through.
-    let small = MemoryLimit::bytes(1 << 20);
+    // Tourist costs take 4 bytes per agent: 400 KB here.
+    let small = MemoryLimit::bytes(1 << 18);
     assert_memory(small.scope(|| Agents::tourist(100_000, 1)).unwrap_err(), "agents.count");
     assert!(MemoryLimit::bytes(1 << 30).scope(|| Agents::tourist(10_000, 1)).is_ok());
 }

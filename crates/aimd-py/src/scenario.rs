@@ -196,7 +196,9 @@ impl PyAgents {
 impl PyAgents {
     /// The paper's "tourist attraction" population (docs/model.md section 5): ``n`` agents with
     /// random separable polynomial costs over RAM, CPU and disk, drawn from ``seed``
-    /// (default 0, as ``tourist = { count = n }`` in a scenario file). A population that
+    /// (default 0, as ``tourist = { count = n }`` in a scenario file), held in 4 bytes per
+    /// agent (a code of its type and coefficients; the numbers are those of the same costs
+    /// given as terms, bit for bit). A population that
     /// would not fit ``max_memory`` (bytes, or a size such as ``"512M"``; default: the memory
     /// available on the machine) raises ``ScenarioError`` naming the bytes needed and the limit.
     ///

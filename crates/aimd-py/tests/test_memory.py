@@ -75,8 +75,9 @@ def test_random_churn_is_drawn_over_the_steps_that_run():
 
 
 def test_max_memory_lowers_and_raises_the_limit():
-    msg = refused(lambda: aimd.Agents.tourist(100_000, max_memory="1M"), "agents.count")
-    assert "(1048576 bytes, the limit given)" in msg
+    # Tourist costs take 4 bytes per agent: 400 KB here.
+    msg = refused(lambda: aimd.Agents.tourist(100_000, max_memory="256K"), "agents.count")
+    assert "(262144 bytes, the limit given)" in msg
     assert aimd.Agents.tourist(1000, max_memory=1 << 30).n == 1000
     refused(lambda: aimd.simulate(S, steps=100_000, record_every=1, optimum=False, max_memory="16M"), "record_every")
     r = aimd.simulate(S, steps=100, optimum=False, max_memory="64M")
@@ -113,7 +114,7 @@ def test_scenario_files_are_checked(tmp_path: pathlib.Path):
     text = aimd.example_scenario().replace("count = 60", "count = 1000000000000")
     assert "count = 1000000000000" in text
     refused(lambda: aimd.Scenario.from_toml_str(text), "agents.tourist.count")
-    msg = refused(lambda: aimd.Scenario.from_toml_str(aimd.example_scenario(), max_memory="4K"), "agents.tourist.count")
+    msg = refused(lambda: aimd.Scenario.from_toml_str(aimd.example_scenario(), max_memory=200), "agents.tourist.count")
     assert "the limit given" in msg
 
 

@@ -14,7 +14,7 @@ mod terms_csv;
 mod tourist;
 
 pub use custom::CustomCost;
-pub use polynomial::{MAX_POWERS_PER_RESOURCE, SeparablePolynomial, Term};
+pub use polynomial::{Coefficients, MAX_POWERS_PER_RESOURCE, SeparablePolynomial, Term};
 pub use quadratic::CoupledQuadratic;
 pub use terms_csv::{read_terms_csv, read_terms_csv_window, write_terms_csv};
 pub use tourist::{Tourist, TouristType};

@@ -5,12 +5,18 @@
 //! the slots; slot `s` stores one coefficient per agent, contiguous (`coef[s*n + i]`, zero
 //! where the agent has no such term). The gradient of a block is then one vectorisable
 //! loop per slot, with the exponent fixed for the whole loop.
+//!
+//! A family may instead hold one compact code per agent (the tourist population,
+//! [`Tourist::costs`](crate::Tourist::costs)): every slot then looks its agent's coefficient
+//! up in a small table by a field of that code, the very `f64` it would have stored, so the
+//! two storages compute bit for bit the same (4 bytes per agent instead of 8 per slot).
 
-use super::powers::{Exponent, add_scaled_powers, set_scaled_powers};
+use super::powers::{CODE_TABLE, Coded, CoefView, Exponent, add_scaled_powers, set_scaled_powers};
 use super::{Cost, Gradient, SeparableCost};
 use crate::columns::{Columns, ColumnsMut};
 use crate::error::{AimdError, Result};
 use std::ops::Range;
+use std::sync::Arc;
 
 /// Upper bound on distinct powers per resource (dense slots cost `n` coefficients each).
 pub const MAX_POWERS_PER_RESOURCE: usize = 32;
@@ -28,6 +34,24 @@ pub struct Term {
     pub power: f64,
 }
 
+/// Where a slot's per-agent coefficients are.
+#[derive(Debug, Clone)]
+enum Coefs {
+    /// One per agent held.
+    Dense(Vec<f64>),
+    /// Agent `i`'s coefficient is `table[(codes[i] >> shift) & mask]`, `codes` the family's.
+    Coded(CodeField),
+}
+
+/// One slot's field of a compact family's per-agent codes and the coefficients it stands
+/// for (see [`SeparablePolynomial::from_codes`]).
+#[derive(Debug, Clone)]
+pub(crate) struct CodeField {
+    pub shift: u32,
+    pub mask: u32,
+    pub table: Arc<[f64; CODE_TABLE]>,
+}
+
 #[derive(Debug, Clone)]
 struct Slot {
     power: f64,
@@ -36,11 +60,22 @@ struct Slot {
     hess_exp: Exponent,
     /// Exponent of `f'(x) / x`: `power - 2`.
     ratio_exp: Exponent,
-    /// `n` coefficients, one per agent.
-    coef: Vec<f64>,
+    /// The coefficients of the agents held.
+    coef: Coefs,
 }
 
 impl Slot {
+    fn new(power: f64, coef: Coefs) -> Self {
+        Self {
+            power,
+            cost_exp: Exponent::of(power),
+            grad_exp: Exponent::of(power - 1.0),
+            hess_exp: Exponent::of(power - 2.0),
+            ratio_exp: Exponent::of(power - 2.0),
+            coef,
+        }
+    }
+
     /// The slot's power and exponents, without coefficients.
     fn clone_without_coef(&self) -> Self {
         Self {
@@ -49,7 +84,7 @@ impl Slot {
             grad_exp: self.grad_exp,
             hess_exp: self.hess_exp,
             ratio_exp: self.ratio_exp,
-            coef: Vec::new(),
+            coef: Coefs::Dense(Vec::new()),
         }
     }
 }
@@ -57,6 +92,51 @@ impl Slot {
 #[derive(Debug, Clone)]
 struct ResourcePolys {
     slots: Vec<Slot>,
+    /// `f'(x) / x` in one pass, when the resource has three coded slots of one field.
+    fused: Option<FusedRatio>,
+}
+
+/// `f'(x) / x` of a resource whose three slots are coded by one field (the tourist costs):
+/// each agent's three `power * coefficient` products in one row, so that one pass per chunk
+/// reads the agent's code once, where a loop per slot reads it three times. Row `r` holds
+/// `power_s * table_s[r]`, the product the loop per slot forms first, and the sum runs in
+/// slot order: the same operations on the same values, so the same bits.
+#[derive(Debug, Clone)]
+struct FusedRatio {
+    shift: u32,
+    mask: u32,
+    /// The ratio exponents `power_s - 2` of the three slots.
+    exps: [u32; 3],
+    rows: Arc<[[f64; 4]; CODE_TABLE]>,
+}
+
+impl FusedRatio {
+    /// The fused form of `slots`, if they are three coded slots of one field whose ratio
+    /// exponents have a kernel ([`fused_ratio`](super::powers::fused_ratio)).
+    fn of(slots: &[Slot]) -> Option<Self> {
+        let [a, b, c] = slots else { return None };
+        fn field(s: &Slot) -> Option<(&CodeField, u32)> {
+            match (&s.coef, s.ratio_exp) {
+                (Coefs::Coded(f), Exponent::Int(e)) => Some((f, e)),
+                _ => None,
+            }
+        }
+        let ((fa, ea), (fb, eb), (fc, ec)) = (field(a)?, field(b)?, field(c)?);
+        let one_field = (fa.shift, fa.mask) == (fb.shift, fb.mask) && (fa.shift, fa.mask) == (fc.shift, fc.mask);
+        if !(one_field && super::powers::has_fused_ratio([ea, eb, ec])) {
+            return None;
+        }
+        let mut rows = [[0.0; 4]; CODE_TABLE];
+        for (r, row) in rows.iter_mut().enumerate() {
+            *row = [a.power * fa.table[r], b.power * fb.table[r], c.power * fc.table[r], 0.0];
+        }
+        Some(Self {
+            shift: fa.shift,
+            mask: fa.mask,
+            exps: [ea, eb, ec],
+            rows: Arc::new(rows),
+        })
+    }
 }
 
 /// Separable polynomial costs for `n` agents and `m` resources.
@@ -72,6 +152,8 @@ pub struct SeparablePolynomial {
     /// The coefficients held are those of the global agents `first..first + len`.
     first: usize,
     len: usize,
+    /// One code per agent held when some slot is [`Coefs::Coded`], else empty.
+    codes: Vec<u32>,
     per_resource: Vec<ResourcePolys>,
 }
 
@@ -152,10 +234,10 @@ impl SeparablePolynomial {
                     grad_exp: Exponent::of(p - 1.0),
                     hess_exp: Exponent::of(p - 2.0),
                     ratio_exp: Exponent::of(p - 2.0),
-                    coef: vec![0.0; n],
+                    coef: Coefs::Dense(vec![0.0; n]),
                 })
                 .collect();
-            per_resource.push(ResourcePolys { slots });
+            per_resource.push(ResourcePolys { slots, fused: None });
         }
         for t in terms {
             let r = &mut per_resource[t.resource];
@@ -164,18 +246,27 @@ impl SeparablePolynomial {
                 .iter_mut()
                 .find(|s| s.power == t.power)
                 .expect("every power has a slot");
-            s.coef[t.agent] += t.coef;
+            if let Coefs::Dense(c) = &mut s.coef {
+                c[t.agent] += t.coef;
+            }
         }
-        Self::checked(n, m, 0..n, per_resource)
+        Self::checked(n, m, 0..n, Vec::new(), per_resource)
     }
 
     /// The family of the global agents `held` of `n`, checked to be strictly convex.
-    fn checked(n: usize, m: usize, held: Range<usize>, per_resource: Vec<ResourcePolys>) -> Result<Self> {
+    fn checked(
+        n: usize,
+        m: usize,
+        held: Range<usize>,
+        codes: Vec<u32>,
+        per_resource: Vec<ResourcePolys>,
+    ) -> Result<Self> {
         let f = Self {
             n,
             m,
             first: held.start,
             len: held.len(),
+            codes,
             per_resource,
         };
         f.check_strictly_convex()?;
@@ -247,15 +338,11 @@ impl SeparablePolynomial {
                     ));
                 }
                 match merged.iter_mut().find(|t| t.power == power) {
-                    Some(t) => t.coef.iter_mut().zip(&coef).for_each(|(a, b)| *a += b),
-                    None => merged.push(Slot {
-                        power,
-                        cost_exp: Exponent::of(power),
-                        grad_exp: Exponent::of(power - 1.0),
-                        hess_exp: Exponent::of(power - 2.0),
-                        ratio_exp: Exponent::of(power - 2.0),
-                        coef,
-                    }),
+                    Some(Slot {
+                        coef: Coefs::Dense(t), ..
+                    }) => t.iter_mut().zip(&coef).for_each(|(a, b)| *a += b),
+                    Some(_) => unreachable!("slots built here are dense"),
+                    None => merged.push(Slot::new(power, Coefs::Dense(coef))),
                 }
             }
             if merged.len() > MAX_POWERS_PER_RESOURCE {
@@ -268,9 +355,131 @@ impl SeparablePolynomial {
                 ));
             }
             merged.sort_by(|a, b| a.power.total_cmp(&b.power));
-            per_resource.push(ResourcePolys { slots: merged });
+            per_resource.push(ResourcePolys {
+                slots: merged,
+                fused: None,
+            });
         }
-        Self::checked(n, m, agents, per_resource)
+        Self::checked(n, m, agents, Vec::new(), per_resource)
+    }
+
+    /// A compact family of the global agents `agents` of `n`: one code per agent held, and
+    /// for each resource `j` its slots `(power, field)`, ascending and of distinct powers,
+    /// agent `i`'s coefficient of a slot being `field.table[(codes[i] >> field.shift) &
+    /// field.mask]`. The slots are those of the whole population, as for
+    /// [`from_slots_window`](Self::from_slots_window).
+    ///
+    /// Errors: a window that is not a range of the `n` agents, a code per agent missing, a
+    /// mask wider than the table, a table entry negative or not finite, a power not above 1
+    /// or not finite, powers not ascending, and the checks of `from_terms` (strict convexity
+    /// of every agent held).
+    pub(crate) fn from_codes(
+        n: usize,
+        agents: Range<usize>,
+        codes: Vec<u32>,
+        slots: Vec<Vec<(f64, CodeField)>>,
+    ) -> Result<Self> {
+        const CTX: &str = "separable polynomial costs";
+        check_window(CTX, n, &agents)?;
+        let m = slots.len();
+        if n == 0 || m == 0 {
+            return Err(AimdError::input(
+                CTX,
+                format!("need at least one agent and one resource, got n = {n}, m = {m}"),
+            ));
+        }
+        if codes.len() != agents.len() {
+            return Err(AimdError::parameter(
+                "codes",
+                format!("{} values", codes.len()),
+                format!("one per agent ({})", agents.len()),
+            ));
+        }
+        let mut per_resource = Vec::with_capacity(m);
+        for (j, list) in slots.into_iter().enumerate() {
+            let mut out: Vec<Slot> = Vec::with_capacity(list.len());
+            for (s, (power, field)) in list.into_iter().enumerate() {
+                let name = |f: &str| format!("slots[{j}][{s}].{f}");
+                if !(power.is_finite() && power >= 1.0) {
+                    return Err(AimdError::parameter(name("power"), power, "a finite number >= 1"));
+                }
+                if out.last().is_some_and(|p| p.power >= power) {
+                    return Err(AimdError::parameter(name("power"), power, "above the slot before it"));
+                }
+                if field.mask as usize >= CODE_TABLE || field.shift >= 32 {
+                    return Err(AimdError::parameter(
+                        name("mask"),
+                        format!("{:#x} << {}", field.mask, field.shift),
+                        format!("a field of a u32 code below {CODE_TABLE}"),
+                    ));
+                }
+                if let Some(k) = field.table.iter().position(|c| !(c.is_finite() && *c >= 0.0)) {
+                    return Err(AimdError::parameter(
+                        format!("slots[{j}][{s}].table[{k}]"),
+                        field.table[k],
+                        "a finite number >= 0",
+                    ));
+                }
+                out.push(Slot::new(power, Coefs::Coded(field)));
+            }
+            per_resource.push(ResourcePolys {
+                fused: FusedRatio::of(&out),
+                slots: out,
+            });
+        }
+        Self::checked(n, m, agents, codes, per_resource)
+    }
+
+    /// The coefficients of slot `s` of the agents held at `local` (indices into the held).
+    #[inline]
+    fn view<'a>(&'a self, s: &'a Slot, local: Range<usize>) -> CoefView<'a> {
+        match &s.coef {
+            Coefs::Dense(c) => CoefView::Dense(&c[local]),
+            Coefs::Coded(f) => CoefView::Coded(Coded {
+                codes: &self.codes[local],
+                table: &f.table,
+                shift: f.shift,
+                mask: f.mask,
+            }),
+        }
+    }
+
+    /// The coefficient of slot `s` of the agent held at `at`.
+    #[inline]
+    fn coef_at(&self, s: &Slot, at: usize) -> f64 {
+        self.view(s, at..at + 1).at(0)
+    }
+
+    /// Bytes of per-agent coefficient data held per agent: 8 per dense slot, plus 4 for
+    /// the code of a compact family (a tourist population holds 4, not 72).
+    ///
+    /// ```
+    /// # use aimd_core::Tourist;
+    /// assert_eq!(Tourist::generate(100, 1)?.costs()?.bytes_per_agent(), 4);
+    /// # Ok::<(), aimd_core::AimdError>(())
+    /// ```
+    pub fn bytes_per_agent(&self) -> usize {
+        let dense = self
+            .per_resource
+            .iter()
+            .flat_map(|r| &r.slots)
+            .filter(|s| matches!(s.coef, Coefs::Dense(_)))
+            .count();
+        dense * std::mem::size_of::<f64>()
+            + if self.is_compact() {
+                std::mem::size_of::<u32>()
+            } else {
+                0
+            }
+    }
+
+    /// Whether the family holds one compact code per agent (a tourist population) rather
+    /// than one coefficient per agent and slot.
+    pub fn is_compact(&self) -> bool {
+        self.per_resource
+            .iter()
+            .flat_map(|r| &r.slots)
+            .any(|s| matches!(s.coef, Coefs::Coded(_)))
     }
 
     /// The same family holding the coefficients of the global agents `agents` only (within
@@ -291,21 +500,31 @@ impl SeparablePolynomial {
             .per_resource
             .iter()
             .map(|r| ResourcePolys {
+                fused: r.fused.clone(),
                 slots: r
                     .slots
                     .iter()
                     .map(|s| Slot {
-                        coef: s.coef[local.clone()].to_vec(),
+                        coef: match &s.coef {
+                            Coefs::Dense(c) => Coefs::Dense(c[local.clone()].to_vec()),
+                            Coefs::Coded(f) => Coefs::Coded(f.clone()),
+                        },
                         ..s.clone_without_coef()
                     })
                     .collect(),
             })
             .collect();
+        let codes = if self.codes.is_empty() {
+            Vec::new()
+        } else {
+            self.codes[local].to_vec()
+        };
         Ok(Self {
             n: self.n,
             m: self.m,
             first: agents.start,
             len: agents.len(),
+            codes,
             per_resource,
         })
     }
@@ -332,11 +551,9 @@ impl SeparablePolynomial {
         for j in 0..self.m {
             for i in self.stored() {
                 let i_at = self.at(i);
-                let has_terms = self.per_resource[j].slots.iter().any(|s| s.coef[i_at] > 0.0);
-                let strict = self.per_resource[j]
-                    .slots
-                    .iter()
-                    .any(|s| s.power > 1.0 && s.coef[i_at] > 0.0);
+                let slots = &self.per_resource[j].slots;
+                let has_terms = slots.iter().any(|s| self.coef_at(s, i_at) > 0.0);
+                let strict = slots.iter().any(|s| s.power > 1.0 && self.coef_at(s, i_at) > 0.0);
                 if !strict {
                     let why = if has_terms {
                         "has no term with coef > 0 and power > 1, so its cost is not strictly convex and the optimum is not unique"
@@ -400,7 +617,9 @@ impl SeparablePolynomial {
         let mut out = Vec::new();
         for (j, r) in self.per_resource.iter().enumerate() {
             for s in &r.slots {
-                for (i, &c) in s.coef.iter().enumerate() {
+                let coef = self.view(s, 0..self.len);
+                for i in 0..self.len {
+                    let c = coef.at(i);
                     if c != 0.0 {
                         out.push(Term {
                             agent: self.first + i,
@@ -421,7 +640,7 @@ impl SeparablePolynomial {
         self.per_resource[resource]
             .slots
             .iter()
-            .map(move |s| (s.coef[at], s.power))
+            .map(move |s| (self.coef_at(s, at), s.power))
             .filter(|&(c, _)| c != 0.0)
     }
 
@@ -431,19 +650,34 @@ impl SeparablePolynomial {
     }
 
     /// The per-agent coefficients of `power` in `resource` (`None` if no agent uses it), of
-    /// the agents held ([`stored`](Self::stored)), from the first of them.
-    pub fn coefficients(&self, resource: usize, power: f64) -> Option<&[f64]> {
+    /// the agents held ([`stored`](Self::stored)), from the first of them; stored or looked
+    /// up from the agents' codes ([`is_compact`](Self::is_compact)), the same values.
+    ///
+    /// ```
+    /// # use aimd_core::Tourist;
+    /// let t = Tourist::generate(3, 1)?;
+    /// let f = t.costs()?;
+    /// let a: Vec<f64> = f.coefficients(0, 2.0).unwrap().iter().collect();
+    /// assert_eq!(a.len(), 3); // agents of type 3 have no x1^2 term: a zero there
+    /// # Ok::<(), aimd_core::AimdError>(())
+    /// ```
+    pub fn coefficients(&self, resource: usize, power: f64) -> Option<Coefficients<'_>> {
+        self.coefficients_of(resource, power, self.stored())
+    }
+
+    /// [`coefficients`](Self::coefficients) of the global `agents` (within the agents held).
+    pub(crate) fn coefficients_of(
+        &self,
+        resource: usize,
+        power: f64,
+        agents: Range<usize>,
+    ) -> Option<Coefficients<'_>> {
+        let local = self.local(agents);
         self.per_resource[resource]
             .slots
             .iter()
             .find(|s| s.power == power)
-            .map(|s| s.coef.as_slice())
-    }
-
-    /// [`coefficients`](Self::coefficients) of the global `agents` (within the agents held).
-    pub(crate) fn coefficients_of(&self, resource: usize, power: f64, agents: Range<usize>) -> Option<&[f64]> {
-        let local = self.local(agents);
-        self.coefficients(resource, power).map(|c| &c[local])
+            .map(|s| Coefficients(self.view(s, local)))
     }
 
     /// Whether `f'_ij(x) / x` of `resource` is a polynomial (every power an integer >= 2),
@@ -465,7 +699,7 @@ impl SeparablePolynomial {
             self.per_resource[resource]
                 .slots
                 .iter()
-                .map(|s| s.power * s.coef[at] * s.ratio_exp.pow(x))
+                .map(|s| s.power * self.coef_at(s, at) * s.ratio_exp.pow(x))
                 .sum()
         })
     }
@@ -478,21 +712,31 @@ impl SeparablePolynomial {
         }
         let slots = &self.per_resource[resource].slots;
         let agents = self.local(agents);
+        if let Some(f) = &self.per_resource[resource].fused {
+            let codes = &self.codes[agents];
+            super::powers::fused_ratio(f.exps, codes, &f.rows, f.shift, f.mask, x, out);
+            return true;
+        }
         match slots.split_first() {
             None => out.fill(0.0),
             Some((first, rest)) => {
-                set_scaled_powers(first.ratio_exp, first.power, &first.coef[agents.clone()], x, out);
+                set_scaled_powers(first.ratio_exp, first.power, self.view(first, agents.clone()), x, out);
                 for s in rest {
-                    add_scaled_powers(s.ratio_exp, s.power, &s.coef[agents.clone()], x, out);
+                    add_scaled_powers(s.ratio_exp, s.power, self.view(s, agents.clone()), x, out);
                 }
             }
         }
         true
     }
 
-    /// Bytes of coefficient data read per agent when the gradient of `resource` is evaluated.
+    /// Bytes of coefficient data read per agent when the gradient of `resource` is evaluated:
+    /// 8 per dense slot, and the agent's 4-byte code for a compact family (each slot's loop
+    /// reads it again, but from L1: a chunk's codes are 8 KB).
     pub fn gradient_bytes_per_agent(&self, resource: usize) -> usize {
-        self.per_resource[resource].slots.len() * std::mem::size_of::<f64>()
+        let slots = &self.per_resource[resource].slots;
+        let dense = slots.iter().filter(|s| matches!(s.coef, Coefs::Dense(_))).count();
+        let coded = slots.iter().any(|s| matches!(s.coef, Coefs::Coded(_)));
+        dense * std::mem::size_of::<f64>() + if coded { std::mem::size_of::<u32>() } else { 0 }
     }
 }
 
@@ -501,7 +745,7 @@ impl SeparableCost for SeparablePolynomial {
         out.fill(0.0);
         let agents = self.local(agents);
         for s in &self.per_resource[resource].slots {
-            add_scaled_powers(s.grad_exp, s.power, &s.coef[agents.clone()], x, out);
+            add_scaled_powers(s.grad_exp, s.power, self.view(s, agents.clone()), x, out);
         }
     }
 
@@ -510,7 +754,7 @@ impl SeparableCost for SeparablePolynomial {
         self.per_resource[resource]
             .slots
             .iter()
-            .map(|s| s.coef[at] * s.cost_exp.pow(x))
+            .map(|s| self.coef_at(s, at) * s.cost_exp.pow(x))
             .sum()
     }
 
@@ -519,7 +763,7 @@ impl SeparableCost for SeparablePolynomial {
         self.per_resource[resource]
             .slots
             .iter()
-            .map(|s| s.power * s.coef[at] * s.grad_exp.pow(x))
+            .map(|s| s.power * self.coef_at(s, at) * s.grad_exp.pow(x))
             .sum()
     }
 
@@ -528,7 +772,7 @@ impl SeparableCost for SeparablePolynomial {
             .slots
             .iter()
             .filter(|s| s.power != 1.0)
-            .map(|s| s.power * (s.power - 1.0) * s.coef[self.at(agent)] * s.hess_exp.pow(x))
+            .map(|s| s.power * (s.power - 1.0) * self.coef_at(s, self.at(agent)) * s.hess_exp.pow(x))
             .sum()
     }
 
@@ -538,7 +782,7 @@ impl SeparableCost for SeparablePolynomial {
         let mut limit = 0.0;
         let at = self.at(agent);
         for s in &self.per_resource[resource].slots {
-            let c = s.coef[at];
+            let c = self.coef_at(s, at);
             if c == 0.0 {
                 continue;
             }
@@ -560,7 +804,7 @@ impl Cost for SeparablePolynomial {
         for (j, r) in self.per_resource.iter().enumerate() {
             let xj = x.column(j);
             for s in &r.slots {
-                add_scaled_powers(s.cost_exp, 1.0, &s.coef[agents.clone()], xj, out);
+                add_scaled_powers(s.cost_exp, 1.0, self.view(s, agents.clone()), xj, out);
             }
         }
         Ok(())
@@ -577,6 +821,47 @@ impl Gradient for SeparablePolynomial {
 
     fn gradient_ratio_at_zero(&self, agent: usize, resource: usize, _x: Columns<'_>) -> Option<f64> {
         self.piece_ratio_at_zero(agent, resource)
+    }
+}
+
+/// The per-agent coefficients of one slot ([`SeparablePolynomial::coefficients`]): stored
+/// one per agent, or looked up from each agent's compact code; read them by index or in order.
+#[derive(Debug, Clone, Copy)]
+pub struct Coefficients<'a>(CoefView<'a>);
+
+impl<'a> Coefficients<'a> {
+    /// Number of agents.
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    /// Whether there are no agents (a window of none).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The coefficient of the `i`-th agent of these (panics when `i >= len()`).
+    #[inline]
+    pub fn get(&self, i: usize) -> f64 {
+        assert!(i < self.len(), "coefficient {i} of {}", self.len());
+        self.0.at(i)
+    }
+
+    /// The coefficients in agent order.
+    pub fn iter(&self) -> impl ExactSizeIterator<Item = f64> + 'a {
+        let v = self.0;
+        (0..v.len()).map(move |i| v.at(i))
+    }
+
+    /// The coefficients as a vector (`8 * len()` bytes).
+    pub fn to_vec(&self) -> Vec<f64> {
+        self.iter().collect()
+    }
+
+    /// [`get`](Self::get) without its own check (the storage's index check stays).
+    #[inline]
+    pub(crate) fn at(&self, i: usize) -> f64 {
+        self.0.at(i)
     }
 }
 
@@ -624,7 +909,7 @@ mod tests {
         )
         .unwrap();
         assert_eq!(f.powers(0), vec![2.0, 4.0]);
-        assert_eq!(f.coefficients(0, 2.0).unwrap(), &[3.0, 0.0]);
+        assert_eq!(f.coefficients(0, 2.0).unwrap().to_vec(), [3.0, 0.0]);
         let x = [2.0, 0.5, 4.0, 2.0]; // agent 0: (2, 4); agent 1: (0.5, 2)
         let mut c = [0.0; 2];
         f.cost_block(0..2, Columns::new(&x, 2), &mut c).unwrap();

@@ -1,17 +1,30 @@
 //! The paper's "tourist attraction" population (docs/model.md section 5).
 
-use super::polynomial::{SeparablePolynomial, Term};
+use super::polynomial::{CodeField, SeparablePolynomial, Term};
+use super::powers::CODE_TABLE;
 use crate::error::{AimdError, Result};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::ops::Range;
+use std::sync::Arc;
 
 /// The powers of the tourist costs per resource: the slots of their polynomials.
 const POWERS: [[f64; 3]; 3] = [[2.0, 4.0, 6.0], [2.0, 4.0, 6.0], [2.0, 4.0, 8.0]];
 
-/// Peak bytes per agent while a population is drawn and turned into costs: type and
-/// coefficients, then 9 power slots of 8 bytes (rounded up).
-const BYTES_PER_AGENT: u128 = 1 + 16 + 9 * 8 + 7;
+/// Bytes per agent of a drawn population ([`Tourist::generate`]): type and coefficients.
+const DRAWN_BYTES_PER_AGENT: u128 = 1 + 16;
+
+/// Bytes per agent of its costs: one compact code (see [`code`]).
+const COST_BYTES_PER_AGENT: u128 = 4;
+
+/// Where resource `j`'s field is in an agent's code, and its width: resource 0 takes 75
+/// values (type, `a`), resource 1 240 (type, `b`, and `d` for type 3), resource 2 315
+/// (type, `c`, and `d` for types 1 and 3); bits 24..28 keep the `d` of a type-2 agent,
+/// which its cost does not use, so that the code is the whole draw.
+const FIELD_SHIFT: [u32; 3] = [0, 7, 15];
+const FIELD_MASK: [u32; 3] = [0x7f, 0xff, 0x1ff];
+const FIELD_VALUES: [u32; 3] = [75, 240, 315];
+const SPARE_SHIFT: u32 = 24;
 
 /// Which of the paper's three cost types an agent drew.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -53,7 +66,7 @@ impl Tourist {
         if n == 0 {
             return Err(AimdError::parameter("agents.count", n, "an integer >= 1"));
         }
-        crate::memory::check("agents.count", n, (n as u128).saturating_mul(BYTES_PER_AGENT))?;
+        crate::memory::check("agents.count", n, (n as u128).saturating_mul(DRAWN_BYTES_PER_AGENT))?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut types = Vec::with_capacity(n);
         let mut coefficients = Vec::with_capacity(n);
@@ -91,7 +104,8 @@ impl Tourist {
     /// without drawing the population into memory: every agent's draws are made in order
     /// (the one ChaCha8 stream) and only the window's kept, so the coefficients are those of
     /// `generate(n, seed)?.costs()?.window(agents)`, bit for bit, in memory for the window
-    /// only (one rank of a sharded run). The memory check is of the window.
+    /// only (one rank of a sharded run; `0..n` is the whole population in 4 bytes per agent,
+    /// without the 17 of [`generate`](Self::generate)). The memory check is of the window.
     ///
     /// ```
     /// # use aimd_core::Tourist;
@@ -107,27 +121,132 @@ impl Tourist {
         }
         super::polynomial::check_window("agents", n, &agents)?;
         let held = agents.len();
-        crate::memory::check("agents.count", n, (held as u128).saturating_mul(BYTES_PER_AGENT))?;
-        let mut slots: Vec<Vec<(f64, Vec<f64>)>> = POWERS
-            .iter()
-            .map(|ps| ps.iter().map(|&p| (p, vec![0.0; held])).collect())
-            .collect();
+        crate::memory::check("agents.count", n, (held as u128).saturating_mul(COST_BYTES_PER_AGENT))?;
+        let mut codes = Vec::with_capacity(held);
         let mut used = [[false; 3]; 3];
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         for i in 0..n {
             let (ty, k) = draw(&mut rng);
-            let mine = agents.contains(&i);
+            mark_used(ty, &mut used);
+            if agents.contains(&i) {
+                codes.push(code(ty, &k));
+            }
+        }
+        compact(n, agents, codes, used)
+    }
+}
+
+/// Marks the slots an agent of type `ty` uses (every coefficient drawn is at least 1, so
+/// each term is non-zero).
+fn mark_used(ty: TouristType, used: &mut [[bool; 3]; 3]) {
+    agent_terms(ty, &[1; 4], |resource, _, power| {
+        used[resource][slot_of(resource, power)] = true
+    });
+}
+
+/// The compact family of the global agents `agents` of `n` from their codes, with the slots
+/// `used` by the whole population, exactly as `from_terms` would build them (ascending
+/// powers; a power no agent drew has no slot).
+fn compact(n: usize, agents: Range<usize>, codes: Vec<u32>, used: [[bool; 3]; 3]) -> Result<SeparablePolynomial> {
+    let tables = tables();
+    let slots = (0..3)
+        .map(|j| {
+            (0..3)
+                .filter(|&s| used[j][s])
+                .map(|s| {
+                    let field = CodeField {
+                        shift: FIELD_SHIFT[j],
+                        mask: FIELD_MASK[j],
+                        table: Arc::clone(&tables[j][s]),
+                    };
+                    (POWERS[j][s], field)
+                })
+                .collect()
+        })
+        .collect();
+    SeparablePolynomial::from_codes(n, agents, codes, slots)
+}
+
+/// Per resource and slot, the coefficient every value of the resource's code field stands
+/// for: the sum of its agent's terms of that power starting from `0.0`, the very operations
+/// by which a slot of one coefficient per agent is filled, so the values are the same `f64`s.
+fn tables() -> [[Arc<[f64; CODE_TABLE]>; 3]; 3] {
+    let mut t = [[[0.0f64; CODE_TABLE]; 3]; 3];
+    for (j, table) in t.iter_mut().enumerate() {
+        for r in 0..FIELD_VALUES[j] {
+            let (ty, k) = field_draw(j, r);
             agent_terms(ty, &k, |resource, coef, power| {
-                let s = slot_of(resource, power);
-                used[resource][s] = true;
-                if mine {
-                    slots[resource][s].1[i - agents.start] += coef;
+                if resource == j {
+                    table[slot_of(j, power)][r as usize] += coef;
                 }
             });
         }
-        retain_used(&mut slots, used);
-        SeparablePolynomial::from_slots_window(n, agents, slots)
     }
+    t.map(|per_slot| per_slot.map(Arc::new))
+}
+
+/// The type and coefficients field `r` of resource `j` stands for (the coefficients its
+/// cost in `j` does not use are 1).
+fn field_draw(j: usize, r: u32) -> (TouristType, [u32; 4]) {
+    let mut k = [1u32; 4];
+    let ty = match j {
+        0 => {
+            k[0] = r % 25 + 1;
+            [TouristType::One, TouristType::Two, TouristType::Three][(r / 25) as usize]
+        }
+        1 if r < 20 => {
+            k[1] = r + 1;
+            TouristType::One
+        }
+        1 if r < 40 => {
+            k[1] = r - 20 + 1;
+            TouristType::Two
+        }
+        1 => {
+            (k[1], k[3]) = ((r - 40) / 10 + 1, (r - 40) % 10 + 1);
+            TouristType::Three
+        }
+        _ if r < 150 => {
+            (k[2], k[3]) = (r / 10 + 1, r % 10 + 1);
+            TouristType::One
+        }
+        _ if r < 165 => {
+            k[2] = r - 150 + 1;
+            TouristType::Two
+        }
+        _ => {
+            (k[2], k[3]) = ((r - 165) / 10 + 1, (r - 165) % 10 + 1);
+            TouristType::Three
+        }
+    };
+    (ty, k)
+}
+
+/// One agent's draw as its compact code: a field per resource naming exactly the
+/// coefficients its cost in that resource uses, `FIELD_SHIFT` / `FIELD_MASK`.
+fn code(ty: TouristType, k: &[u32; 4]) -> u32 {
+    let [a, b, c, d] = k.map(|v| v - 1);
+    let (r0, r1, r2, spare) = match ty {
+        TouristType::One => (a, b, c * 10 + d, 0),
+        TouristType::Two => (25 + a, 20 + b, 150 + c, d),
+        TouristType::Three => (50 + a, 40 + b * 10 + d, 165 + c * 10 + d, 0),
+    };
+    r0 << FIELD_SHIFT[0] | r1 << FIELD_SHIFT[1] | r2 << FIELD_SHIFT[2] | spare << SPARE_SHIFT
+}
+
+/// The draw a [`code`] stands for.
+#[cfg(test)]
+fn decode(code: u32) -> (TouristType, [u32; 4]) {
+    let field = |j: usize| (code >> FIELD_SHIFT[j]) & FIELD_MASK[j];
+    let (ty, [a, ..]) = field_draw(0, field(0));
+    let (_, [_, b, _, d1]) = field_draw(1, field(1));
+    let (_, [_, _, c, d2]) = field_draw(2, field(2));
+    let d = match ty {
+        TouristType::One => d2,
+        TouristType::Two => (code >> SPARE_SHIFT) + 1,
+        TouristType::Three => d1,
+    };
+    (ty, [a, b, c, d])
 }
 
 /// One agent's draws from the stream: `a, b, c, d`, then the type with probability 1/3 each.
@@ -150,17 +269,6 @@ fn slot_of(resource: usize, power: f64) -> usize {
         .iter()
         .position(|&p| p == power)
         .expect("every tourist power has a slot")
-}
-
-/// Drops the slots no agent of the population used, exactly as `from_terms` would build them.
-fn retain_used(slots: &mut [Vec<(f64, Vec<f64>)>], used: [[bool; 3]; 3]) {
-    for (list, used) in slots.iter_mut().zip(used) {
-        let mut s = 0;
-        list.retain(|_| {
-            s += 1;
-            used[s - 1]
-        });
-    }
 }
 
 /// The terms `t(resource, coef, power)` of one agent's cost; resources are RAM (0), CPU (1),
@@ -208,23 +316,52 @@ impl Tourist {
         out
     }
 
-    /// The population as separable polynomial costs over 3 resources, built straight into
-    /// the cost's coefficient slots (no list of terms: 72 bytes per agent, not ~260).
+    /// The population as separable polynomial costs over 3 resources, held compactly: one
+    /// 4-byte code per agent (its type and coefficients), each power slot looking its
+    /// coefficient up by a field of that code in a table of a few KB, the same `f64` a
+    /// coefficient per agent and slot would hold (4 bytes per agent instead of 72, and no
+    /// list of terms, ~260). The family computes bit for bit as
+    /// `SeparablePolynomial::from_terms(n, 3, &self.terms())` does.
+    ///
+    /// Errors: no agents, not one `[a, b, c, d]` per type, or a coefficient outside the
+    /// ranges [`generate`](Self::generate) draws from (`coefficients[i].a` in `1..=25`, `b`
+    /// in `1..=20`, `c` in `1..=15`, `d` in `1..=10`), or more agents than fit the
+    /// [`MemoryLimit`](crate::MemoryLimit) in force.
     pub fn costs(&self) -> Result<SeparablePolynomial> {
         let n = self.len();
-        let mut slots: Vec<Vec<(f64, Vec<f64>)>> = POWERS
-            .iter()
-            .map(|ps| ps.iter().map(|&p| (p, vec![0.0; n])).collect())
-            .collect();
+        if n == 0 {
+            return Err(AimdError::parameter("agents.count", n, "an integer >= 1"));
+        }
+        if self.coefficients.len() != n {
+            return Err(AimdError::parameter(
+                "coefficients",
+                format!("{} agents", self.coefficients.len()),
+                format!("one [a, b, c, d] per agent ({n}, as many as types)"),
+            ));
+        }
+        for (i, k) in self.coefficients.iter().enumerate() {
+            for (q, (name, hi)) in [("a", 25), ("b", 20), ("c", 15), ("d", 10)].into_iter().enumerate() {
+                if !(1..=hi).contains(&k[q]) {
+                    return Err(AimdError::parameter(
+                        format!("coefficients[{i}].{name}"),
+                        k[q],
+                        format!("an integer in 1..={hi}"),
+                    ));
+                }
+            }
+        }
+        crate::memory::check("agents.count", n, (n as u128).saturating_mul(COST_BYTES_PER_AGENT))?;
         let mut used = [[false; 3]; 3];
-        self.for_each_term(|agent, resource, coef, power| {
-            let s = slot_of(resource, power);
-            slots[resource][s].1[agent] += coef;
-            used[resource][s] = true;
-        });
-        // A power no agent drew has no slot, exactly as `from_terms` would build it.
-        retain_used(&mut slots, used);
-        SeparablePolynomial::from_slots(n, slots)
+        let codes = self
+            .types
+            .iter()
+            .zip(&self.coefficients)
+            .map(|(&ty, k)| {
+                mark_used(ty, &mut used);
+                code(ty, k)
+            })
+            .collect();
+        compact(n, 0..n, codes, used)
     }
 }
 
@@ -252,11 +389,122 @@ mod tests {
             let t = Tourist::generate(n, 11).unwrap();
             let direct = t.costs().unwrap();
             let from_terms = SeparablePolynomial::from_terms(n, 3, &t.terms()).unwrap();
+            assert!(direct.is_compact() && !from_terms.is_compact());
+            assert_eq!((direct.bytes_per_agent(), from_terms.bytes_per_agent() % 8), (4, 0));
             assert_eq!(direct.terms(), from_terms.terms(), "n = {n}");
             for j in 0..3 {
                 assert_eq!(direct.powers(j), from_terms.powers(j), "n = {n}, resource {j}");
+                assert_eq!(direct.gradient_bytes_per_agent(j), 4);
+            }
+            assert_same_numbers(&direct, &from_terms, 0..n);
+        }
+    }
+
+    /// Every evaluation of `a` and `b` over `agents` gives the same bits, at points from 0
+    /// to where the powers overflow (`0 * inf` is NaN in both).
+    fn assert_same_numbers(a: &SeparablePolynomial, b: &SeparablePolynomial, agents: Range<usize>) {
+        use crate::columns::{Columns, ColumnsMut};
+        use crate::cost::{Cost, Gradient};
+        let len = agents.len();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for x in [0.0, 1e-3, 0.37, 1.0, 2.5, 1e20, 1e39, 1e50, f64::INFINITY] {
+            let xs: Vec<f64> = (0..len).map(|i| x * (1.0 + i as f64 / 7.0)).collect();
+            let cols: Vec<f64> = xs.iter().chain(&xs).chain(&xs).copied().collect();
+            for j in 0..3 {
+                let (mut ra, mut rb) = (vec![7.0; len], vec![7.0; len]);
+                assert!(a.ratio_column(j, agents.clone(), &xs, &mut ra));
+                assert!(b.ratio_column(j, agents.clone(), &xs, &mut rb));
+                assert_eq!(bits(&ra), bits(&rb), "ratio, resource {j}, x {x}");
+                a.partial_column(j, agents.clone(), &xs, &mut ra);
+                b.partial_column(j, agents.clone(), &xs, &mut rb);
+                assert_eq!(bits(&ra), bits(&rb), "gradient, resource {j}, x {x}");
+                for (k, i) in agents.clone().enumerate() {
+                    let xi = xs[k];
+                    let pa = [
+                        a.piece_cost(i, j, xi),
+                        a.piece_derivative(i, j, xi),
+                        a.piece_second_derivative(i, j, xi),
+                        a.piece_ratio(i, j, xi).unwrap(),
+                    ];
+                    let pb = [
+                        b.piece_cost(i, j, xi),
+                        b.piece_derivative(i, j, xi),
+                        b.piece_second_derivative(i, j, xi),
+                        b.piece_ratio(i, j, xi).unwrap(),
+                    ];
+                    assert_eq!(bits(&pa), bits(&pb), "agent {i}, resource {j}, x {xi}");
+                    assert_eq!(a.piece_ratio_at_zero(i, j), b.piece_ratio_at_zero(i, j));
+                }
+                assert_eq!(a.powers(j), b.powers(j));
+                for p in a.powers(j) {
+                    let ca = a.coefficients_of(j, p, agents.clone()).unwrap();
+                    let cb = b.coefficients_of(j, p, agents.clone()).unwrap();
+                    assert_eq!((ca.len(), bits(&ca.to_vec())), (cb.len(), bits(&cb.to_vec())));
+                }
+            }
+            let (mut ca, mut cb) = (vec![0.0; len], vec![0.0; len]);
+            a.cost_block(agents.clone(), Columns::new(&cols, len), &mut ca).unwrap();
+            b.cost_block(agents.clone(), Columns::new(&cols, len), &mut cb).unwrap();
+            assert_eq!(bits(&ca), bits(&cb), "cost, x {x}");
+            let (mut ga, mut gb) = (vec![0.0; 3 * len], vec![0.0; 3 * len]);
+            a.gradient_block(agents.clone(), Columns::new(&cols, len), ColumnsMut::new(&mut ga, len))
+                .unwrap();
+            b.gradient_block(agents.clone(), Columns::new(&cols, len), ColumnsMut::new(&mut gb, len))
+                .unwrap();
+            assert_eq!(bits(&ga), bits(&gb), "gradient block, x {x}");
+        }
+    }
+
+    /// The claim the compact costs rest on: every draw's code names it whole, and each
+    /// resource's field looks up, for every slot, the very `f64` a slot of one coefficient
+    /// per agent holds (built as `costs` built it before: `0.0 +` each term), over all
+    /// 3 x 25 x 20 x 15 x 10 draws.
+    #[test]
+    fn every_draw_codes_to_its_own_coefficients_bit_for_bit() {
+        let tables = tables();
+        let mut seen = std::collections::HashSet::new();
+        for ty in [TouristType::One, TouristType::Two, TouristType::Three] {
+            for a in 1..=25 {
+                for b in 1..=20 {
+                    for c in 1..=15 {
+                        for d in 1..=10 {
+                            let k = [a, b, c, d];
+                            let code = code(ty, &k);
+                            assert_eq!(decode(code), (ty, k), "{code:#x}");
+                            assert!(seen.insert(code), "{ty:?} {k:?}: code {code:#x} twice");
+                            let mut slot = [[0.0f64; 3]; 3];
+                            agent_terms(ty, &k, |j, coef, power| slot[j][slot_of(j, power)] += coef);
+                            for j in 0..3 {
+                                let field = (code >> FIELD_SHIFT[j]) & FIELD_MASK[j];
+                                assert!(field < FIELD_VALUES[j], "{ty:?} {k:?}, resource {j}");
+                                for s in 0..3 {
+                                    assert_eq!(
+                                        tables[j][s][field as usize].to_bits(),
+                                        slot[j][s].to_bits(),
+                                        "{ty:?} {k:?}, resource {j}, power {}",
+                                        POWERS[j][s]
+                                    );
+                                }
+                            }
+                        }
+                    }
+                }
             }
         }
+        assert_eq!(seen.len(), 3 * 25 * 20 * 15 * 10);
+    }
+
+    #[test]
+    fn coefficients_outside_the_draws_are_errors() {
+        let mut t = Tourist::generate(4, 1).unwrap();
+        t.coefficients[2][1] = 21;
+        let e = t.costs().unwrap_err().to_string();
+        assert!(e.contains("coefficients[2].b = 21") && e.contains("1..=20"), "{e}");
+        t.coefficients[2][1] = 0;
+        assert!(t.costs().unwrap_err().to_string().contains("coefficients[2].b = 0"));
+        t.coefficients.pop();
+        let e = t.costs().unwrap_err().to_string();
+        assert!(e.contains("coefficients = 3 agents"), "{e}");
     }
 
     #[test]
@@ -285,6 +533,10 @@ mod tests {
                         );
                     }
                 }
+                // And computes as the dense family of the window does.
+                let dense = SeparablePolynomial::from_terms(n, 3, &whole.terms()).unwrap();
+                assert_same_numbers(&part, &dense, w.clone());
+                assert_same_numbers(&want, &dense, w.clone());
             }
         }
         assert!(Tourist::costs_window(10, 1, 5..11).is_err());

@@ -162,8 +162,8 @@ fn separable_program(costs: &SeparablePolynomial, capacities: &[f64], zoom: f64)
             let powers = costs.powers(j);
             let curved = powers.iter().any(|&p| p > 1.0);
             ln_max(powers.into_iter().filter(|&p| p > 1.0 || !curved).map(|p| {
-                let coef = costs.coefficients(j, p).unwrap_or(&[]);
-                ln_mean(coef.iter().copied(), n) + p.ln() + p * ln_s[j]
+                let coef = costs.coefficients(j, p).expect("every listed power has coefficients");
+                ln_mean(coef.iter(), n) + p.ln() + p * ln_s[j]
             }))
         })
         .collect();

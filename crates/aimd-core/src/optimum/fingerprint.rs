@@ -18,7 +18,7 @@ impl Fnv {
     fn word(&mut self, w: u64) {
         self.0 = (self.0 ^ w).wrapping_mul(PRIME);
     }
-    fn f64s(&mut self, v: &[f64]) {
+    fn f64s(&mut self, v: impl ExactSizeIterator<Item = f64>) {
         self.word(v.len() as u64);
         for x in v {
             // +0.0 and -0.0 are the same cost.
@@ -33,14 +33,18 @@ impl Fnv {
 pub fn fingerprint(cost: &CostModel, caps: &[f64]) -> u64 {
     let mut h = Fnv(OFFSET);
     h.word(cost.n_agents() as u64);
-    h.f64s(caps);
+    h.f64s(caps.iter().copied());
     match cost {
         CostModel::Separable(c) => {
             h.word(1);
             for j in 0..c.n_resources() {
                 for p in c.powers(j) {
                     h.word(p.to_bits());
-                    h.f64s(c.coefficients(j, p).unwrap_or(&[]));
+                    h.f64s(
+                        c.coefficients(j, p)
+                            .expect("every listed power has coefficients")
+                            .iter(),
+                    );
                 }
                 h.word(u64::MAX);
             }
@@ -48,7 +52,7 @@ pub fn fingerprint(cost: &CostModel, caps: &[f64]) -> u64 {
         CostModel::Quadratic(c) => {
             h.word(2);
             for i in 0..c.n_agents() {
-                h.f64s(c.q_matrix(i));
+                h.f64s(c.q_matrix(i).iter().copied());
             }
             for j in 0..c.n_resources() {
                 for i in 0..c.n_agents() {

@@ -32,7 +32,7 @@
 //! those of one process, while each holds only its own agents' demands.
 
 use crate::cost::powers::powi;
-use crate::cost::{SeparablePolynomial, Term};
+use crate::cost::{Coefficients, SeparablePolynomial, Term};
 use crate::error::{AimdError, Result};
 use crate::reduce::{CHUNK_AGENTS, Combine, ExactSum, combine_exact};
 use rayon::prelude::*;
@@ -102,7 +102,7 @@ enum Curv {
 /// One power `p > 1` of a resource: `coef[i] * x^p` for every agent `i`.
 #[derive(Debug, Clone, Copy)]
 struct Slot<'a> {
-    coef: &'a [f64],
+    coef: Coefficients<'a>,
     /// `p`
     p: f64,
     /// `p * (p - 1)`
@@ -114,7 +114,7 @@ struct Slot<'a> {
 #[derive(Debug, Clone)]
 struct Piece<'a> {
     /// Coefficients of the linear terms (`f_ij'(0)`), if any agent has one.
-    lin: Option<&'a [f64]>,
+    lin: Option<Coefficients<'a>>,
     slots: Vec<Slot<'a>>,
 }
 
@@ -158,7 +158,7 @@ impl<'a> Piece<'a> {
     /// `f_ij'(0)`.
     #[inline]
     fn g0(&self, i: usize) -> f64 {
-        self.lin.map_or(0.0, |l| l[i])
+        self.lin.map_or(0.0, |l| l.at(i))
     }
 
     /// `(f_ij'(x) - f_ij'(0), f_ij''(x))` for `x > 0`.
@@ -166,7 +166,7 @@ impl<'a> Piece<'a> {
     fn eval(&self, i: usize, x: f64) -> (f64, f64) {
         let (mut g, mut h) = (0.0, 0.0);
         for s in &self.slots {
-            let c = s.coef[i];
+            let c = s.coef.at(i);
             // Integer powers are cheaper to compute than a mispredicted branch on `c == 0`
             // (agents of different types use different slots).
             let xe = match s.curv {
@@ -395,7 +395,7 @@ pub(crate) fn solve_resource(
     let mut mu_lo = match piece.lin {
         None => 0.0,
         Some(l) => {
-            let mut v = [-l.iter().copied().fold(f64::INFINITY, f64::min)];
+            let mut v = [-l.iter().fold(f64::INFINITY, f64::min)];
             span.max_of(&mut v);
             -v[0]
         }
@@ -526,7 +526,7 @@ fn sample_price(costs: &SeparablePolynomial, j: usize, capacity: f64, span: &Spa
             // The sampled agents' coefficients, slot by slot, as an integer sum of bit
             // patterns in which only the owner of an agent gives it.
             let powers = costs.powers(j);
-            let slots: Vec<&[f64]> = powers
+            let slots: Vec<Coefficients<'_>> = powers
                 .iter()
                 .map(|&p| {
                     costs
@@ -537,7 +537,7 @@ fn sample_price(costs: &SeparablePolynomial, j: usize, capacity: f64, span: &Spa
             let mut buf = vec![0i64; SAMPLE * slots.len()];
             for k in (0..SAMPLE).filter(|&k| span.agents.contains(&at(k))) {
                 for (s, coef) in slots.iter().enumerate() {
-                    buf[k * slots.len() + s] = coef[at(k) - span.agents.start].to_bits() as i64;
+                    buf[k * slots.len() + s] = coef.at(at(k) - span.agents.start).to_bits() as i64;
                 }
             }
             g.sum_i64(&mut buf);
