@@ -170,38 +170,78 @@ fn a_custom_coupled_quadratic_matches_the_quadratic_methods() {
     }
 }
 
+/// The hard family: per agent and resource 1-3 terms with powers from {1.5, 2,
+/// 2.5, 3, 4, 7} and coefficients in [0.1, 5], and in 15% of the cells a linear term in
+/// [5, 40], so that some agents get nothing.
+fn hard_terms(rng: &mut ChaCha8Rng, n: usize, m: usize) -> Vec<Term> {
+    let powers = [1.5, 2.0, 2.5, 3.0, 4.0, 7.0];
+    let mut terms = Vec::new();
+    for i in 0..n {
+        for j in 0..m {
+            for _ in 0..rng.random_range(1..=3) {
+                let power = powers[rng.random_range(0..powers.len())];
+                let coef = rng.random_range(0.1..5.0);
+                terms.push(Term {
+                    agent: i,
+                    resource: j,
+                    coef,
+                    power,
+                });
+            }
+            if rng.random_bool(0.15) {
+                let coef = rng.random_range(5.0..40.0);
+                terms.push(Term {
+                    agent: i,
+                    resource: j,
+                    coef,
+                    power: 1.0,
+                });
+            }
+        }
+    }
+    terms
+}
+
+/// Draw `seed` of the hard family at the size (`n = 200`, `m = 3`), capacities
+/// `U(0.2, 0.6) n` times a scale `10^k`, `k` uniform in `-9..=9`, in its native separable
+/// form, and the scale.
+fn hard_draw(seed: u64) -> (Scenario, f64) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (n, m) = (200, 3);
+    let terms = hard_terms(&mut rng, n, m);
+    let f = SeparablePolynomial::from_terms(n, m, &terms).unwrap();
+    let scale = 10f64.powi(rng.random_range(-9..10));
+    let res = (0..m)
+        .map(|j| resource(j, scale * n as f64 * rng.random_range(0.2..0.6)))
+        .collect();
+    (Scenario::new(res, Agents::separable(f)).unwrap(), scale)
+}
+
+/// Draw `seed` of the hard family hidden behind the custom trait, solved by the dual
+/// method, against the exact separable price search: `Err` with the reason if the answer
+/// is not certified to `1e-9` or not within `1e-6` of the exact one in `x*` and prices.
+fn hard_draw_agrees(seed: u64) -> Result<(), String> {
+    let (native, scale) = hard_draw(seed);
+    let (custom, _) = hidden(&native);
+    let want = optimum::solve(&native, OptimumMethod::Separable).map_err(|e| e.to_string())?;
+    let o = optimum::solve(&custom, OptimumMethod::Auto).map_err(|e| format!("scale {scale:e}: {e}"))?;
+    let (dx, dp) = (rel_inf(&o.x, &want.x), rel_inf(&o.prices, &want.prices));
+    if o.method != SolvedBy::Dual || !o.kkt.holds(1e-9) || dx > 1e-6 || dp > 1e-6 {
+        return Err(format!(
+            "scale {scale:e}: x* off by {dx:e}, prices by {dp:e}, {:?}",
+            o.kkt
+        ));
+    }
+    Ok(())
+}
+
 #[test]
 fn a_custom_separable_polynomial_matches_the_price_search() {
-    // The hard family in small: powers from {1.5, 2, 2.5, 3, 4, 7}, and linear
-    // terms in [5, 40] in some cells, so that some agents get nothing.
-    let powers = [1.5, 2.0, 2.5, 3.0, 4.0, 7.0];
+    // The hard family in small.
     for seed in 0..4u64 {
         let mut rng = ChaCha8Rng::seed_from_u64(100 + seed);
         let (n, m) = (40 + 20 * seed as usize, 1 + seed as usize % 3);
-        let mut terms = Vec::new();
-        for i in 0..n {
-            for j in 0..m {
-                for _ in 0..rng.random_range(1..=3) {
-                    let power = powers[rng.random_range(0..powers.len())];
-                    let coef = rng.random_range(0.1..5.0);
-                    terms.push(Term {
-                        agent: i,
-                        resource: j,
-                        coef,
-                        power,
-                    });
-                }
-                if rng.random_bool(0.15) {
-                    let coef = rng.random_range(5.0..40.0);
-                    terms.push(Term {
-                        agent: i,
-                        resource: j,
-                        coef,
-                        power: 1.0,
-                    });
-                }
-            }
-        }
+        let terms = hard_terms(&mut rng, n, m);
         let f = SeparablePolynomial::from_terms(n, m, &terms).unwrap();
         let res = (0..m)
             .map(|j| resource(j, n as f64 * rng.random_range(0.2..0.6)))
@@ -232,6 +272,58 @@ fn a_custom_quadratic_is_solved_in_any_units() {
         let want = optimum::solve(&native, OptimumMethod::Dual).unwrap();
         assert_agrees(&what, &o, &want);
     }
+}
+
+#[test]
+fn the_hard_family_is_solved_at_extreme_capacity_scales() {
+    // Draws of the hold-out set (seeds 31000..31060, which played no part in choosing the
+    // method's settings) at capacity scales 1e-9, 1e-3, 1e7 and 1e9, each of which ended
+    // in an uncertified answer before the power and log-space steps.
+    for (seed, scale) in [(31005, 1e-9), (31013, 1e-3), (31020, 1e7), (31022, 1e9)] {
+        assert_eq!(hard_draw(seed).1, scale, "draw {seed}: the family's generator changed");
+        if let Err(e) = hard_draw_agrees(seed) {
+            panic!("hard draw {seed}: {e}");
+        }
+    }
+}
+
+#[test]
+fn explore_the_hard_family_and_coupled_quartics_at_every_scale() {
+    // AIMD_EXPLORE=1 only: the two seeded sets of 60 draws of the hard family (9000.. chose
+    // the settings, 31000.. is the hold-out) and two sets of 40 coupled quartics at
+    // capacities 1e-3 .. 1e3 times their natural scale (7000.., 41000..). Every answer must
+    // certify and, for the hard family, match the separable price search.
+    if !common::explore() {
+        return;
+    }
+    let mut failures = Vec::new();
+    for base in [9000u64, 31000] {
+        for seed in base..base + 60 {
+            if let Err(e) = hard_draw_agrees(seed) {
+                failures.push(format!("hard draw {seed}: {e}"));
+            }
+        }
+    }
+    for base in [7000u64, 41000] {
+        for k in 0..40u64 {
+            let (n, m) = (50 + 7 * k as usize, 1 + k as usize % 4);
+            let caps: Vec<f64> = (0..m)
+                .map(|j| n as f64 * (0.1 + 0.5 * j as f64) * 10f64.powi((k % 7) as i32 - 3))
+                .collect();
+            let s = quartic_scenario(Quartic::random(n, m, base + k), &caps);
+            match optimum::solve(&s, OptimumMethod::Auto) {
+                Ok(o) if o.kkt.holds(1e-9) => {}
+                Ok(o) => failures.push(format!("quartic {}: {:?}", base + k, o.kkt)),
+                Err(e) => failures.push(format!("quartic {}: {e}", base + k)),
+            }
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "{} failures:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
 }
 
 /// `f_i(x) = (a_i . x)^2 + sum_j (b_ij x_j^4 + c_ij x_j)`: coupled, not quadratic, with a

@@ -396,6 +396,9 @@ pub(super) struct Limits {
     pub max_outer: u32,
     /// Halvings of one Newton step before the search gives up improving.
     pub max_halvings: u32,
+    /// Whether to step in log space where every price and total demand is positive
+    /// ([`Direction::at`]).
+    pub log_prices: bool,
 }
 
 /// The limits for coupled quadratics, whose agents' problems are solved exactly.
@@ -404,27 +407,80 @@ const QUADRATIC_LIMITS: Limits = Limits {
     rounding_residual: ROUNDING_RESIDUAL,
     max_outer: MAX_OUTER,
     max_halvings: MAX_HALVINGS,
+    log_prices: false,
 };
 
-/// The Newton direction on the prices at `cur`: the residual `C - sum_i x_i` and the
-/// solution `dmu` of `J dmu = r` (a resource nobody is active on gets `fill` on the
-/// Jacobian's diagonal; a Jacobian that is not positive definite falls back to its
-/// diagonal).
-fn newton_direction(cur: &Pass, caps: &[f64]) -> (Vec<f64>, Vec<f64>) {
-    let m = caps.len();
+/// The Newton direction on the prices at `cur` for the right-hand side `rhs` (the residual
+/// `C - sum_i x_i`, or its log-space form): the solution `dmu` of `J dmu = rhs` (a resource
+/// nobody is active on gets `fill` on the Jacobian's diagonal; a Jacobian that is not
+/// positive definite falls back to its diagonal).
+fn newton_direction(cur: &Pass, rhs: &[f64]) -> Vec<f64> {
+    let m = rhs.len();
     let fill = &cur.fill;
-    let r: Vec<f64> = (0..m).map(|j| caps[j] - cur.total[j]).collect();
     let mut jac = DMatrix::from_row_slice(m, m, &cur.jac);
     for j in 0..m {
         if jac[(j, j)] <= 1e-12 * fill[j] {
             jac[(j, j)] += fill[j];
         }
     }
-    let dmu: Vec<f64> = match jac.clone().cholesky() {
-        Some(ch) => ch.solve(&DVector::from_column_slice(&r)).iter().copied().collect(),
-        None => (0..m).map(|j| r[j] / jac[(j, j)].max(fill[j])).collect(),
-    };
-    (r, dmu)
+    match jac.clone().cholesky() {
+        Some(ch) => ch.solve(&DVector::from_column_slice(rhs)).iter().copied().collect(),
+        None => (0..m).map(|j| rhs[j] / jac[(j, j)].max(fill[j])).collect(),
+    }
+}
+
+/// A step of the price search: `mu + t dmu`, or in log space `mu exp(t dmu / mu)`.
+struct Direction {
+    dmu: Vec<f64>,
+    log: bool,
+}
+
+impl Direction {
+    /// The step at `mu` (capacities `caps`, residual `r = C - sum_i x_i`): in log space where
+    /// the limits ask for it and every price and every total demand is positive, else plain.
+    /// The log-space step solves `J (dmu) = D ln(C / D)` (per resource, `D = sum_i x_ij`):
+    /// where the total demand behaves like a power of the price, `D = a mu^e`, its step
+    /// `mu exp(dmu / mu) = mu (C / D)^(1 / e)` is exact, where a Newton step from below a
+    /// demand as flat as `mu^(1/6)` (a cost `x^7`) gains a factor of at most about 7 per
+    /// step; near the answer `D ln(C / D)` is `C - D` to second order, so it is Newton's
+    /// step there. The dual's slope along `mu exp(t dmu / mu)` at `t = 0` is `r . dmu`, as
+    /// along a straight step; a log-space step without ascent falls back to the plain one.
+    fn at(cur: &Pass, mu: &[f64], caps: &[f64], r: &[f64], limits: &Limits) -> Self {
+        let log = limits.log_prices && mu.iter().all(|&v| v > 0.0) && cur.total.iter().all(|&d| d > 0.0);
+        if log {
+            let rhs: Vec<f64> = cur.total.iter().zip(caps).map(|(d, c)| d * (c / d).ln()).collect();
+            let dmu = newton_direction(cur, &rhs);
+            if r.iter().zip(&dmu).map(|(a, b)| a * b).sum::<f64>() > 0.0 {
+                return Self { dmu, log };
+            }
+        }
+        Self {
+            dmu: newton_direction(cur, r),
+            log: false,
+        }
+    }
+
+    /// Whether a log-space step leaves a resource that had demand without any: its price
+    /// fell below every agent's marginal cost at zero, never the answer, and from there
+    /// only the slow `fill` step would bring it back; the step is shortened instead.
+    fn empties(&self, cur: &Pass, trial: &Pass) -> bool {
+        self.log && cur.total.iter().zip(&trial.total).any(|(&a, &b)| a > 0.0 && b <= 0.0)
+    }
+
+    /// The prices at step length `t` from `mu`.
+    fn trial(&self, mu: &[f64], t: f64) -> Vec<f64> {
+        mu.iter()
+            .zip(&self.dmu)
+            .map(|(a, b)| {
+                if self.log {
+                    // At most a factor e^600 in one step (the line search shortens it).
+                    a * (t * b / a).min(600.0).exp()
+                } else {
+                    a + t * b
+                }
+            })
+            .collect()
+    }
 }
 
 /// Where the price search ended: the prices and a note when it stopped before the
@@ -463,18 +519,20 @@ pub(super) fn price_search<S: Clone>(
             ));
             break;
         }
-        let (r, dmu) = newton_direction(&cur, caps);
-        let slope: f64 = r.iter().zip(&dmu).map(|(a, b)| a * b).sum();
+        let r: Vec<f64> = caps.iter().zip(&cur.total).map(|(c, d)| c - d).collect();
+        let dir = Direction::at(&cur, &mu, caps, &r, limits);
+        let slope: f64 = r.iter().zip(&dir.dmu).map(|(a, b)| a * b).sum();
         let d0 = cur.dual(&mu, caps);
         let res0 = cur.residual(caps);
         let mut t = 1.0;
         let mut accepted = None;
         for _ in 0..=limits.max_halvings {
-            let trial: Vec<f64> = mu.iter().zip(&dmu).map(|(a, b)| a + t * b).collect();
+            let trial = dir.trial(&mu, t);
             trial_state.clone_from(state);
             // Armijo on the concave dual, or (where its increase drowns in rounding) a
             // clear fall of the capacity residual.
             if let Some(p) = pass(&trial, &mut trial_state)?
+                && !dir.empties(&cur, &p)
                 && (p.dual(&trial, caps) >= d0 + ARMIJO * t * slope || p.residual(caps) < 0.5 * res0)
             {
                 accepted = Some((trial, p));

@@ -6,16 +6,20 @@
 //! A Newton iteration works on all agents at once. It has the gradient `g` at the current
 //! points and the Hessian `H` by forward differences of the gradient (`m` more gradient
 //! calls, the point moved along one resource by `2^-26` times `fd_scale`, never below
-//! zero), symmetrised and given a ridge of `1e-12` of its scale. Each agent's quadratic
-//! model `min_{y >= 0} (g - mu)^T (y - x) + 0.5 (y - x)^T H (y - x)` is solved exactly by
-//! the active-set method of the coupled quadratics, the step `y - x` is cut to `TRUST`
-//! times the point, and a backtracking (Armijo) line search on `f_i(x) - mu^T x` along it
-//! (one cost call per trial) gives the agent's next point, which stays `>= 0`. An agent is
-//! done when its Newton step is below `STEP_TOL` relative to its demand, when a full step
-//! changed its objective by rounding only (the step before was already at rounding level
-//! in the objective, so after it the point is at rounding level too), or when its line
-//! search finds no decrease in 40 halvings. The prices' Newton system takes its Jacobian
-//! from the same Hessians on the agents' free sets, as for quadratics.
+//! zero), symmetrised and given a ridge of `1e-12` of each resource's own curvature scale.
+//! Each agent's quadratic model `min_{y >= 0} (g - mu)^T (y - x) + 0.5 (y - x)^T H (y - x)`
+//! is solved exactly by the active-set method of the coupled quadratics and the step
+//! `y - x` is cut to `TRUST` times the point. Where a resource's gradient is far from its
+//! price the agent also has a power point (`power_points`: the gradient taken as a power
+//! of the demand, which moves a demand by orders of magnitude in one step); the first
+//! trial takes it unless it is worse than the Newton point, then a backtracking (Armijo)
+//! line search on `f_i(x) - mu^T x` along the Newton step (one cost call per trial) gives
+//! the agent's next point, which stays `>= 0`. An agent is done when its Newton step is
+//! below `STEP_TOL` relative to its demand, when a full step changed its objective by
+//! rounding only while its gradient was at the prices, or when its line search finds no
+//! decrease in 40 halvings. The prices' Newton system takes its Jacobian from the same
+//! Hessians on the agents' free sets, as for quadratics, and steps in log space
+//! (`Direction` in `dual.rs`).
 //!
 //! Every call of the cost goes to the whole population (a line search trial to the range
 //! of agents still searching) in one block, one call at a time: a Python cost is called per
@@ -34,10 +38,15 @@ use std::ops::Range;
 /// root of the machine epsilon.
 const FD_STEP: f64 = 1.0 / 67_108_864.0;
 /// The scale of the finite-difference step at `x` (the step is `FD_STEP` times it): `x`
-/// itself, so that a small positive demand (a steep cost like `x^1.5` near 0) gets an
-/// accurate Hessian, but at least `1e-20 C_j / n`, and `C_j / n` at `x = 0`.
+/// itself, so that a small positive demand (a steep cost like `x^1.5` near 0, whose demand
+/// can be `1e-100` of its share) gets an accurate Hessian, but at least `1e-200 C_j / n` and
+/// `1e-280` (a step that stays a normal float), and `C_j / n` at `x = 0`.
 fn fd_scale(x: f64, share: f64) -> f64 {
-    if x > 0.0 { x.max(1e-20 * share) } else { share }
+    if x > 0.0 {
+        x.max(1e-200 * share).max(1e-280)
+    } else {
+        share
+    }
 }
 
 /// Newton iterations of one agent problem before the pass is taken as it is.
@@ -61,6 +70,7 @@ const LIMITS: Limits = Limits {
     rounding_residual: 1e-11,
     max_outer: 100,
     max_halvings: 30,
+    log_prices: true,
 };
 
 /// Every agent's point and what its cost says there.
@@ -193,11 +203,15 @@ impl Model {
         let (m, n) = (mu.len(), st.f.len());
         let h = &st.h[i * m * m..(i + 1) * m * m];
         let top = (0..m).map(|j| h[j * m + j].abs()).fold(0.0, f64::max);
-        for ridge in RIDGES {
+        // The curvature scale of each resource: first its own diagonal (the largest of the
+        // agent's would drown the curvature of a resource next to a steep cost at a tiny
+        // demand), then the largest (a finite-difference Hessian at a tiny demand can be
+        // noisy off the diagonal); at least the gradient's size over one share.
+        for (own, ridge) in [true, false].into_iter().flat_map(|own| RIDGES.map(|r| (own, r))) {
             self.q.copy_from_slice(h);
             for j in 0..m {
-                // The curvature scale: the Hessian's, or the gradient's size over one share.
-                let scale = top.max((st.g[j * n + i].abs() + mu[j].abs()) / share[j]);
+                let diag = if own { h[j * m + j].abs() } else { top };
+                let scale = diag.max((st.g[j * n + i].abs() + mu[j].abs()) / share[j]);
                 self.q[j * m + j] += ridge * scale;
             }
             for (j, (c, y)) in self.c.iter_mut().zip(self.y.iter_mut()).enumerate() {
@@ -267,6 +281,52 @@ fn newton_steps(st: &State, mu: &[f64], share: &[f64], settled: &[bool]) -> Resu
     Ok(Steps { d, done, pass })
 }
 
+/// Switch a resource's step from the power step to Newton's once `|g_ij - mu_j| <= FAR
+/// |mu_j|`, as the separable price search does.
+const FAR: f64 = 0.2;
+
+/// The smallest elasticity `x g' / g` at which the gradient counts as a power of `x` (a
+/// cost `x^p` has `p - 1`): below it the gradient is mostly a constant (a linear term, a
+/// coupling through other resources), the power model does not fit, and the Newton point
+/// (which can reach `0` exactly) is taken.
+const MIN_ELASTICITY: f64 = 0.1;
+
+/// Every agent's power point (column-major `n x m`, as `x`) and whether it differs from
+/// the Newton point `x + d`: along each resource where the gradient is far from the price
+/// (`|g - mu| > FAR |mu|`) and `x`, `g`, `mu` and the Hessian's diagonal `h` are positive,
+/// the gradient behaves locally like a power of `x` with elasticity `e = x h / g`, and
+/// `x (mu / g)^(1 / e)` solves that power exactly; elsewhere the Newton point. A demand that
+/// must move by orders of magnitude (a cost `x^7` whose demand falls from its share to
+/// `1e-8` of it, where Newton gains a factor `6/5` per step; a cost `x^1.5` whose demand is
+/// `1e-100` of its share, where Newton overshoots to `0`) gets there in a few steps.
+fn power_points(st: &State, mu: &[f64], share: &[f64], steps: &Steps) -> (Vec<f64>, Vec<bool>) {
+    let (n, m) = (st.f.len(), mu.len());
+    let mut pw = vec![0.0; n * m];
+    let mut differs = vec![false; n];
+    for (i, differs_i) in differs.iter_mut().enumerate() {
+        for j in 0..m {
+            let k = j * n + i;
+            let (x, g, h) = (st.x[k], st.g[k], st.h[(i * m + j) * m + j]);
+            let newton = (x + steps.d[i * m + j]).max(0.0);
+            let far = (g - mu[j]).abs() > FAR * mu[j].abs();
+            let e = x * h / g;
+            let p = if far && x > 0.0 && g > 0.0 && mu[j] > 0.0 && e >= MIN_ELASTICITY {
+                // Up by at most the Newton step's trust region.
+                (x * (mu[j] / g).powf(1.0 / e)).min(x + TRUST * x.max(share[j]))
+            } else {
+                f64::NAN
+            };
+            if p.is_finite() && p != newton && !steps.done[i] {
+                pw[k] = p;
+                *differs_i = true;
+            } else {
+                pw[k] = newton;
+            }
+        }
+    }
+    (pw, differs)
+}
+
 /// Whether agent `i`'s trial point `xt` (cost `ft`, step `t` along its Newton step) passes
 /// Armijo's test on `f_i(x) - mu^T x`, with a slack of a few rounding errors of its terms:
 /// `None` if not, `Some(settled)` if so, `settled` when it was a full step whose change was
@@ -291,15 +351,23 @@ fn accepts(st: &State, mu: &[f64], steps: &Steps, trial: (&[f64], &[f64]), i: us
 }
 
 /// The backtracking line search of every agent not done; accepted points go into `st.x`
-/// and `st.f`. Agents that find no decrease, or whose full step changed their objective by
-/// rounding only, are marked `settled`.
+/// and `st.f`. The first trial is the full Newton step or the power point (`power_points`,
+/// taken where it is not worse, `power_wins`). Agents that find no decrease, or whose full
+/// step changed their objective by rounding only while their gradient was at the prices
+/// (`at_price`), are marked `settled`.
 fn line_search(o: &mut Oracle<'_>, st: &mut State, mu: &[f64], steps: &Steps, settled: &mut [bool]) -> Result<()> {
     let (n, m) = (o.n, o.m);
     let mut t = vec![1.0; n];
     let mut searching: Vec<bool> = steps.done.iter().map(|d| !d).collect();
     let mut xt = st.x.clone();
     let mut ft = vec![0.0; n];
-    for _ in 0..=MAX_HALVINGS {
+    let (pw, differs) = power_points(st, mu, &o.share, steps);
+    let mut fp = vec![0.0; n];
+    if let Some(lo) = differs.iter().position(|&s| s) {
+        let hi = differs.iter().rposition(|&s| s).map_or(lo, |h| h + 1);
+        o.costs(&pw, lo..hi, &mut fp)?;
+    }
+    for trial in 0..=MAX_HALVINGS {
         let Some(lo) = searching.iter().position(|&s| s) else {
             return Ok(());
         };
@@ -314,14 +382,23 @@ fn line_search(o: &mut Oracle<'_>, st: &mut State, mu: &[f64], steps: &Steps, se
             if !searching[i] {
                 continue;
             }
-            match accepts(st, mu, steps, (&xt, &ft), i, t[i]) {
+            let newton = accepts(st, mu, steps, (&xt, &ft), i, t[i]);
+            if trial == 0 && differs[i] && power_wins(st, mu, (&pw, &fp), (&xt, &ft), i, newton.is_some()) {
+                for j in 0..m {
+                    st.x[j * n + i] = pw[j * n + i];
+                }
+                st.f[i] = fp[i];
+                searching[i] = false;
+                continue;
+            }
+            match newton {
                 Some(at_rounding) => {
+                    settled[i] |= at_rounding && at_price(st, mu, i);
                     for j in 0..m {
                         st.x[j * n + i] = xt[j * n + i];
                     }
                     st.f[i] = ft[i];
                     searching[i] = false;
-                    settled[i] |= at_rounding;
                 }
                 None => t[i] *= 0.5,
             }
@@ -333,6 +410,53 @@ fn line_search(o: &mut Oracle<'_>, st: &mut State, mu: &[f64], steps: &Steps, se
         }
     }
     Ok(())
+}
+
+/// Whether agent `i`'s gradient is at the prices at its current point: `|g_ij - mu_j| <=
+/// SETTLE_GAP |mu_j|` where `x_ij > 0`, `g_ij >= mu_j` where `x_ij = 0`. A step whose change
+/// of `f_i(x) - mu^T x` drowns in rounding settles the agent only then: the rounding of
+/// the cost of one resource hides a demand of another that is far below its share (an
+/// `x^1.5` cost at `1e-14` of its share changes the total by `1e-24` of it).
+fn at_price(st: &State, mu: &[f64], i: usize) -> bool {
+    let n = st.f.len();
+    (0..mu.len()).all(|j| {
+        let (x, g) = (st.x[j * n + i], st.g[j * n + i]);
+        let gap = g - mu[j];
+        if x > 0.0 {
+            gap.abs() <= SETTLE_GAP * mu[j].abs()
+        } else {
+            gap >= -SETTLE_GAP * mu[j].abs()
+        }
+    })
+}
+
+/// How close to the price an agent's gradient must be for a step at rounding level in
+/// its objective to settle it.
+const SETTLE_GAP: f64 = 1e-10;
+
+/// Whether agent `i`'s power point (`pw`, cost `fp`) is taken rather than its Newton trial
+/// (`xt`, cost `ft`, which passed Armijo's test if `newton_ok`): unless its `f_i(x) - mu^T x`
+/// is above the current point's or the Newton trial's (if that passed) by more than
+/// rounding. Where the objective cannot tell them apart (a demand far below its share), the
+/// power step is the better model of a gradient far from the price.
+fn power_wins(
+    st: &State,
+    mu: &[f64],
+    power: (&[f64], &[f64]),
+    newton: (&[f64], &[f64]),
+    i: usize,
+    newton_ok: bool,
+) -> bool {
+    let n = st.f.len();
+    let phi = |x: &[f64], f: f64| f - (0..mu.len()).map(|j| mu[j] * x[j * n + i]).sum::<f64>();
+    let (phi0, phip, phin) = (
+        phi(&st.x, st.f[i]),
+        phi(power.0, power.1[i]),
+        phi(newton.0, newton.1[i]),
+    );
+    let size = st.f[i].abs() + (0..mu.len()).map(|j| (mu[j] * st.x[j * n + i]).abs()).sum::<f64>();
+    let slack = 4.0 * f64::EPSILON * size;
+    phip <= phi0 + slack && (!newton_ok || phip <= phin + slack)
 }
 
 /// Every agent's answer at prices `mu`, by projected Newton from `st`; `None` when some
