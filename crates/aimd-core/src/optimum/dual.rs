@@ -440,9 +440,9 @@ impl Direction {
     /// the limits ask for it and every price and every total demand is positive, else plain.
     /// The log-space step solves `J (dmu) = D ln(C / D)` (per resource, `D = sum_i x_ij`):
     /// where the total demand behaves like a power of the price, `D = a mu^e`, its step
-    /// `mu exp(dmu / mu) = mu (C / D)^(1 / e)` is exact, where a Newton step from below a
-    /// demand as flat as `mu^(1/6)` (a cost `x^7`) gains a factor of at most about 7 per
-    /// step; near the answer `D ln(C / D)` is `C - D` to second order, so it is Newton's
+    /// `mu exp(dmu / mu) = mu (C / D)^(1 / e)` is exact, where a Newton step from below on a
+    /// demand as flat as `mu^(1/6)` (a cost `x^7`) closes only about a sixth of the gap
+    /// `ln(C / D)` per step; near the answer `D ln(C / D)` is `C - D` to second order, so it is Newton's
     /// step there. The dual's slope along `mu exp(t dmu / mu)` at `t = 0` is `r . dmu`, as
     /// along a straight step; a log-space step without ascent falls back to the plain one.
     fn at(cur: &Pass, mu: &[f64], caps: &[f64], r: &[f64], limits: &Limits) -> Self {
