@@ -262,9 +262,9 @@ fn only(size: usize, s: usize, len: usize) -> Vec<usize> {
 }
 
 /// This rank's part of `x*` (agents `own` of `n`), column-major over them: `x` itself when
-/// the ranks hold parts, else cut from the whole.
+/// the ranks hold parts or this rank has every agent, else cut from the whole.
 fn own_x(x: &[f64], parts: bool, own: Range<usize>, n: usize, m: usize) -> Cow<'_, [f64]> {
-    if parts {
+    if parts || own.len() == n {
         return Cow::Borrowed(x);
     }
     Cow::Owned(
