@@ -1,14 +1,20 @@
 //! `aimd-mpi-bench`: what one step of a sharded run costs (scripts/mpi_scaling.sh).
 //!
 //! ```text
-//! mpirun -np R aimd-mpi-bench AGENTS STEPS [weak]
+//! mpirun -np R aimd-mpi-bench AGENTS STEPS [weak | single]
 //! ```
 //!
 //! Runs D-AIMD on the paper's costs scaled to AGENTS agents in all (`weak`: AGENTS per rank),
 //! one worker thread per rank, no optimum and no records, and prints one JSON line from rank
 //! 0: the median over steps of the time per step (the slowest rank's), the median time a
 //! rank waits in the step's reduction, and the latency of the reduction alone (the step's
-//! integer allreduce of 3 x 70 + 8 limbs, median of 2,000 after a barrier).
+//! integer allreduce of 3 x 70 + 8 limbs, median of 2,000 after a barrier). The time per step
+//! is `Engine::step` alone (what `aimd-cli run` spends per step between records), timed from
+//! the first step (D-AIMD reaches its first event after about 20 steps).
+//!
+//! `single` (with `-np 1`): the same timing of the unsharded engine (`Engine::new`, no
+//! reductions), what `aimd-cli` runs, so that one rank's step can be set against it in
+//! the same run.
 
 use aimd_core::{Algorithm, Combine, Engine, RunConfig, Scenario, Shard, shard_ranges};
 use aimd_mpi::World;
@@ -49,7 +55,7 @@ fn main() -> ExitCode {
     let world = universe.world();
     let (rank, size) = (world.rank() as usize, world.size() as usize);
     let args: Vec<String> = std::env::args().collect();
-    let usage = "usage: mpirun -np R aimd-mpi-bench AGENTS STEPS [weak]";
+    let usage = "usage: mpirun -np R aimd-mpi-bench AGENTS STEPS [weak | single]";
     let (Some(agents), Some(steps)) = (
         args.get(1).and_then(|a| a.parse::<usize>().ok()),
         args.get(2).and_then(|a| a.parse::<u64>().ok()),
@@ -60,6 +66,13 @@ fn main() -> ExitCode {
         return ExitCode::from(2);
     };
     let weak = args.get(3).is_some_and(|a| a == "weak");
+    let single = args.get(3).is_some_and(|a| a == "single");
+    if single && size != 1 {
+        if rank == 0 {
+            eprintln!("aimd-mpi-bench: single times the unsharded engine: run it with -np 1");
+        }
+        return ExitCode::from(2);
+    }
     let n = if weak { agents * size } else { agents };
     let scenario = Arc::new(Scenario::paper_scaled(n, 1).expect("scenario"));
     let mut config = RunConfig::new(Algorithm::Deterministic, steps);
@@ -73,7 +86,11 @@ fn main() -> ExitCode {
         agents: shard_ranges(n, size)[rank].clone(),
         group: timed.clone(),
     };
-    let mut engine = Engine::new_shard(scenario, &config, shard).expect("engine");
+    let mut engine = match single {
+        true => Engine::new(scenario, &config),
+        false => Engine::new_shard(scenario, &config, shard),
+    }
+    .expect("engine");
     // Latency of the reduction alone: the step's buffer, after a barrier.
     let mut buf = vec![1i64; 3 * aimd_core::ExactSum::new().limbs().len() + 8];
     let mut send = buf.clone();
@@ -106,6 +123,7 @@ fn main() -> ExitCode {
     if rank == 0 {
         println!(
             "{{\"ranks\": {size}, \"agents\": {n}, \"agents_per_rank\": {}, \"steps\": {steps}, \"weak\": {weak}, \
+             \"single\": {single}, \
              \"step_seconds\": {step:e}, \"reduce_wait_seconds\": {wait:e}, \"allreduce_latency_seconds\": \
              {latency:e}, \"ns_per_agent_step\": {:.3}}}",
             n / size,
