@@ -129,12 +129,12 @@ impl Cluster {
     }
 
     /// What rank 0 needs besides its own shard to write a sharded run, agreed by every rank:
-    /// the traces of all traced agents (each sent by its owner to rank 0, one at a time),
-    /// how `x*` is held (each rank's part, or whole on every rank) and the totals of
-    /// [`aimd_core::caveat_counts`] over all agents for the summary's predicted events. The
-    /// final arrays stay with their ranks: rank 0 receives them one rank at a time as it
-    /// writes the agents table ([`Cluster::agent_parts`], [`Cluster::send_agents`]).
-    pub(crate) fn finish(&self, mut r: RunResult, traced: &[usize], scenario: &Scenario) -> (RunResult, Spread) {
+    /// the owner of each traced agent, how `x*` is held (each rank's part, or whole on every
+    /// rank) and the totals of [`aimd_core::caveat_counts`] over all agents for the summary's
+    /// predicted events. The traces and the final arrays stay with their ranks: rank 0
+    /// receives them one at a time as it writes the tables ([`Cluster::trace_parts`],
+    /// [`Cluster::agent_parts`], [`Cluster::send_parts`]).
+    pub(crate) fn finish(&self, r: RunResult, traced: &[usize], scenario: &Scenario) -> (RunResult, Spread) {
         let (n, m) = (r.n_agents, scenario.n_resources());
         // The optimum of `optimum::solve_shard` holds each rank's part of x* (one re-solved
         // for a changing population is whole on every rank).
@@ -150,46 +150,30 @@ impl Cluster {
             self.group.sum_i64(&mut buf);
             buf.chunks(2).map(|c| [c[0] as u64, c[1] as u64]).collect()
         });
-        r.traces = self.gather_traces(std::mem::take(&mut r.traces), traced, r.steps, n, m);
-        (r, Spread { parts, caveats })
+        // (The run checked that every traced agent is one of the `n`.)
+        let traced = traced
+            .iter()
+            .filter_map(|&agent| Some((agent, (0..self.size).find(|&k| self.agents_of(n, k).contains(&agent))?)))
+            .collect();
+        (r, Spread { parts, caveats, traced })
     }
 
-    /// The traces of `traced`, each sent by its owner to rank 0, on rank 0 (in order).
-    fn gather_traces(&self, own: Vec<Trace>, traced: &[usize], steps: u64, n: usize, m: usize) -> Vec<Trace> {
-        let len = (steps as usize + 1) * m;
-        let mut traces = Vec::with_capacity(traced.len());
-        for &agent in traced {
-            // The owner sends the trace, the others nothing.
-            // (The run checked that every traced agent is one of the `n`.)
-            let Some(owner) = (0..self.size).find(|&k| self.agents_of(n, k).contains(&agent)) else {
-                continue;
-            };
-            let mut counts = vec![0; self.size];
-            counts[owner] = 3 * len;
-            let mut local = Vec::new();
-            if owner == self.rank {
-                let t = own
-                    .iter()
-                    .find(|t| t.agent == agent)
-                    .expect("the owner traced its agent");
-                local.reserve(3 * len);
-                local.extend(t.demand.iter().chain(&t.average).chain(&t.gradient));
-            }
-            if let Some(all) = self.group.gather_f64(self.rank, &local, &counts) {
-                traces.push(Trace {
-                    agent,
-                    demand: all[..len].to_vec(),
-                    average: all[len..2 * len].to_vec(),
-                    gradient: all[2 * len..].to_vec(),
-                });
-            }
+    /// On rank 0: the traces of the traced agents in order, its own borrowed, each other one
+    /// received from its owner when its turn comes. Every other rank calls
+    /// [`send_parts`](Self::send_parts) meanwhile; rank 0 must take every trace and then
+    /// every part of [`agent_parts`](Self::agent_parts), in that order.
+    pub(crate) fn trace_parts<'a>(&'a self, r: &'a RunResult, spread: &'a Spread) -> TraceParts<'a> {
+        TraceParts {
+            cluster: self,
+            r,
+            spread,
+            next: 0,
         }
-        traces
     }
 
     /// On rank 0: the final state of every rank's agents in rank order (so in agent order),
     /// its own first, then each other rank's as it is received, one at a time. Every other
-    /// rank calls [`send_agents`](Self::send_agents) meanwhile; rank 0 must take every part
+    /// rank calls [`send_parts`](Self::send_parts) meanwhile; rank 0 must take every part
     /// (drop the rest after a failed write) or the senders wait for it forever.
     pub(crate) fn agent_parts<'a>(&'a self, r: &'a RunResult, spread: &'a Spread) -> AgentParts<'a> {
         AgentParts {
@@ -201,10 +185,26 @@ impl Cluster {
         }
     }
 
-    /// On every rank but 0: sends this rank's final state to rank 0 when its turn comes in
+    /// On every rank but 0: sends this rank's traces and then its final state to rank 0,
+    /// each when its turn comes in [`trace_parts`](Self::trace_parts) and
     /// [`agent_parts`](Self::agent_parts) (the same calls in the same order on every rank).
-    pub(crate) fn send_agents(&self, r: &RunResult, spread: &Spread) {
+    pub(crate) fn send_parts(&self, r: &RunResult, spread: &Spread) {
         let (n, m) = (r.n_agents, r.resources.len());
+        let len = 3 * (r.steps as usize + 1) * m;
+        let mut local = Vec::new();
+        for &(agent, owner) in &spread.traced {
+            local.clear();
+            if owner == self.rank {
+                let t = r
+                    .traces
+                    .iter()
+                    .find(|t| t.agent == agent)
+                    .expect("the owner traced its agent");
+                local.reserve(len);
+                local.extend(t.demand.iter().chain(&t.average).chain(&t.gradient));
+            }
+            self.group.gather_f64(self.rank, &local, &only(self.size, owner, len));
+        }
         let ranges = shard_ranges(n, self.size);
         let own = &ranges[self.rank];
         let x = r.optimum.as_ref().map(|o| o.x.as_slice());
@@ -235,8 +235,11 @@ impl Cluster {
     }
 }
 
-/// How a sharded run's `x*` is held, and what the summary needs of it (see [`Cluster::finish`]).
+/// How a sharded run's `x*` and traces are held, and what the summary needs of `x*` (see
+/// [`Cluster::finish`]).
 pub(crate) struct Spread {
+    /// The traced agents in order, each with the rank that owns (and traced) it.
+    pub(crate) traced: Vec<(usize, usize)>,
     /// Each rank holds its own part of `x*` (else every rank holds all of it).
     parts: bool,
     /// Per resource, the totals over all agents of [`aimd_core::caveat_counts`].
@@ -320,5 +323,35 @@ impl<'a> Iterator for AgentParts<'a> {
             gradient,
             optimum: received.next(),
         })
+    }
+}
+
+/// The traces of every traced agent on rank 0, one at a time ([`Cluster::trace_parts`]).
+pub(crate) struct TraceParts<'a> {
+    cluster: &'a Cluster,
+    r: &'a RunResult,
+    spread: &'a Spread,
+    /// The next of `spread.traced`.
+    next: usize,
+}
+
+impl<'a> Iterator for TraceParts<'a> {
+    type Item = Cow<'a, Trace>;
+
+    fn next(&mut self) -> Option<Cow<'a, Trace>> {
+        let &(agent, owner) = self.spread.traced.get(self.next)?;
+        self.next += 1;
+        let (r, c) = (self.r, self.cluster);
+        if owner == 0 {
+            return r.traces.iter().find(|t| t.agent == agent).map(Cow::Borrowed);
+        }
+        let len = (r.steps as usize + 1) * r.resources.len();
+        let all = c.group.gather_f64(c.rank, &[], &only(c.size, owner, 3 * len))?;
+        Some(Cow::Owned(Trace {
+            agent,
+            demand: all[..len].to_vec(),
+            average: all[len..2 * len].to_vec(),
+            gradient: all[2 * len..].to_vec(),
+        }))
     }
 }

@@ -17,12 +17,13 @@ mod table;
 use aimd_core::bounded;
 use aimd_core::optimum::solve;
 use aimd_core::{
-    AimdError, MemoryLimit, NamedRun, OptimumMethod, RunResult, ScenarioFile, Simulation, example_scenario,
+    AimdError, MemoryLimit, NamedRun, OptimumMethod, RunResult, ScenarioFile, Simulation, Trace, example_scenario,
 };
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand, ValueEnum};
 pub use cluster::{Cluster, MAX_CONIC_AGENTS};
 use output::AgentPart;
 use progress::{Mode, Progress};
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::ffi::OsString;
 use std::io::Write;
@@ -884,29 +885,44 @@ impl Job<'_> {
         let (scenario, format) = (&self.args.scenario, self.args.format);
         match (self.cluster, spread) {
             (Some(c), Some(spread)) if c.is_root() => {
-                let mut parts = c.agent_parts(r, spread);
-                let counts = spread.caveats.as_deref();
-                let written = write_run(dir, scenario, self.file, run, r, format, &mut parts, counts);
-                // Every part not written (after a failure) is still taken: its rank waits.
-                parts.for_each(drop);
+                let (mut traces, mut agents) = (c.trace_parts(r, spread), c.agent_parts(r, spread));
+                let tables = Tables {
+                    traces: (&mut traces, spread.traced.len()),
+                    agents: &mut agents,
+                    caveats: spread.caveats.as_deref(),
+                };
+                let written = write_run(dir, scenario, self.file, run, r, format, tables);
+                // Every trace and part not written (after a failure) is still taken, in
+                // order: its rank waits for it.
+                traces.for_each(drop);
+                agents.for_each(drop);
                 written
             }
             (Some(c), Some(spread)) => {
-                c.send_agents(r, spread);
+                c.send_parts(r, spread);
                 Ok(())
             }
-            _ => write_run(
-                dir,
-                scenario,
-                self.file,
-                run,
-                r,
-                format,
-                &mut std::iter::once(AgentPart::whole(r)),
-                None,
-            ),
+            _ => {
+                let tables = Tables {
+                    traces: (&mut r.traces.iter().map(Cow::Borrowed), r.traces.len()),
+                    agents: &mut std::iter::once(AgentPart::whole(r)),
+                    caveats: None,
+                };
+                write_run(dir, scenario, self.file, run, r, format, tables)
+            }
         }
     }
+}
+
+/// What of a run's results arrives while they are written: the traces (`(traces, how
+/// many)`, in order) and the final state (`agents`, parts in agent order: one
+/// [`AgentPart::whole`], or a sharded run's parts as they arrive), and, for the summary's
+/// predicted events, the totals of `aimd_core::caveat_counts` over all agents when the
+/// result's optimum holds only a part of `x*` (`None`: counted from it).
+struct Tables<'a, 'p> {
+    traces: (&'p mut dyn Iterator<Item = Cow<'a, Trace>>, usize),
+    agents: &'p mut dyn Iterator<Item = AgentPart<'a>>,
+    caveats: Option<&'p [[u64; 2]]>,
 }
 
 /// Creates an output directory. A path that cannot be a directory (a file is in the way,
@@ -923,21 +939,21 @@ pub(crate) fn create_out_dir(dir: &Path) -> Result<(), Failure> {
     })
 }
 
-/// Writes the results of run `run`: the final state from `parts` (in agent order: one
-/// [`AgentPart::whole`], or a sharded run's parts as they arrive) and, for the summary's
-/// predicted events, the totals of `aimd_core::caveat_counts` over all agents when `r`'s
-/// optimum holds only a part of `x*` (`None`: counted from it).
-#[allow(clippy::too_many_arguments)]
-fn write_run<'a>(
+/// Writes the results of run `run` (its traces and final state from `tables`).
+fn write_run(
     dir: &Path,
     scenario_path: &Path,
     file: &ScenarioFile,
     run: &NamedRun,
     r: &RunResult,
     format: Format,
-    parts: &mut dyn Iterator<Item = AgentPart<'a>>,
-    caveats: Option<&[[u64; 2]]>,
+    tables: Tables<'_, '_>,
 ) -> std::io::Result<()> {
+    let Tables {
+        traces: (traces, n_traces),
+        agents: parts,
+        caveats,
+    } = tables;
     // An earlier run's summary first, then its tables of either format: the new summary,
     // written last, then describes exactly the files beside it (docs/cli.md, "Guarantees").
     let tables: Vec<String> = ["agents", "timeseries", "traces"]
@@ -948,8 +964,8 @@ fn write_run<'a>(
     let file_of = |name: &str| dir.join(format!("{name}.{}", format.ext()));
     match format {
         Format::Csv => {
-            if !r.traces.is_empty() {
-                output::write_atomic(&file_of("traces"), |w| output::write_traces(w, r))?;
+            if n_traces > 0 {
+                output::write_atomic(&file_of("traces"), |w| output::write_traces(w, &r.resources, traces))?;
             }
             output::write_atomic(&file_of("agents"), |w| {
                 output::write_agents(w, r.n_agents, &r.resources, parts)
@@ -957,8 +973,13 @@ fn write_run<'a>(
             output::write_atomic(&file_of("timeseries"), |w| output::write_timeseries(w, r))?;
         }
         Format::Parquet => {
-            if !r.traces.is_empty() {
-                output::write_atomic(&file_of("traces"), |w| parquet_out::write_traces(w, r))?;
+            if n_traces > 0 {
+                // Every trace holds the run's steps, 0 to the last carried out.
+                let held = r.traces.first().map(|t| t.len(r.resources.len()));
+                let shape = (n_traces, held.unwrap_or(r.steps as usize + 1));
+                output::write_atomic(&file_of("traces"), |w| {
+                    parquet_out::write_traces(w, &r.resources, shape, traces)
+                })?;
             }
             output::write_atomic(&file_of("agents"), |w| {
                 parquet_out::write_agents(w, r.n_agents, &r.resources, parts)

@@ -2,7 +2,7 @@
 
 use aimd_core::{
     AgentSource, NamedRun, Optimum, OptimumMethod, RunResult, Scenario, SeriesValues, SweepColumn, SweepTable,
-    TIMESERIES_COLUMNS, Timeseries,
+    TIMESERIES_COLUMNS, Timeseries, Trace,
 };
 use serde::Serialize;
 use std::borrow::Cow;
@@ -309,17 +309,22 @@ pub fn write_agents<'a>(
 /// Columns of `traces.csv`.
 pub const TRACES_COLUMNS: [&str; 6] = ["step", "agent", "resource", "demand", "average", "gradient"];
 
-/// `traces.csv`: every step `0..=steps` of every traced agent, per resource.
-pub fn write_traces(w: &mut dyn Write, result: &RunResult) -> io::Result<()> {
-    let m = result.resources.len();
+/// `traces.csv`: every step `0..=steps` of every traced agent, per resource, from `traces`
+/// in order (a run's own, or a sharded run's as each arrives from its owner).
+pub fn write_traces<'a>(
+    w: &mut dyn Write,
+    resources: &[String],
+    traces: &mut dyn Iterator<Item = Cow<'a, Trace>>,
+) -> io::Result<()> {
+    let m = resources.len();
     let mut row = Row::new(w, &TRACES_COLUMNS)?;
-    for t in &result.traces {
+    for t in traces {
         for k in 0..t.len(m) {
-            for j in 0..m {
+            for (j, name) in resources.iter().enumerate() {
                 let at = k * m + j;
                 row.int(k as u64)?;
                 row.int(t.agent as u64)?;
-                row.s(&result.resources[j])?;
+                row.s(name)?;
                 row.f(t.demand[at])?;
                 row.f(t.average[at])?;
                 row.f(t.gradient[at])?;

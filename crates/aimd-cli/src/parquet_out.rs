@@ -3,12 +3,13 @@
 //! written in batches so that a table of millions of rows is never held twice. Non-finite
 //! numbers are written as nulls, as the CSV files leave them empty.
 
-use aimd_core::{RunResult, SeriesValues, SweepColumn, SweepTable, Timeseries};
+use aimd_core::{RunResult, SeriesValues, SweepColumn, SweepTable, Timeseries, Trace};
 use arrow_array::{ArrayRef, Float64Array, RecordBatch, StringArray, UInt64Array};
 use arrow_schema::{DataType, Field, Schema};
 use parquet::arrow::ArrowWriter;
 use parquet::basic::Compression;
 use parquet::file::properties::WriterProperties;
+use std::borrow::Cow;
 use std::collections::VecDeque;
 use std::io::{self, Write};
 use std::ops::Range;
@@ -171,37 +172,54 @@ pub fn write_agents<'a>(
     })
 }
 
-/// `traces.parquet`: the columns of `traces.csv`.
-pub fn write_traces(w: &mut dyn Write, r: &RunResult) -> io::Result<()> {
-    let m = r.resources.len();
-    // Row `row` belongs to the trace whose [first, next first) range holds it.
-    let mut first = Vec::with_capacity(r.traces.len() + 1);
-    first.push(0usize);
-    for t in &r.traces {
-        first.push(first.last().copied().unwrap_or(0) + t.len(m) * m);
-    }
-    let rows = first.last().copied().unwrap_or(0);
-    let locate = |row: usize| {
-        let t = first.partition_point(|&f| f <= row) - 1;
-        (t, row - first[t])
-    };
+/// `traces.parquet`: the columns of `traces.csv`, from `count` traces of `steps` steps each
+/// (`0..steps`, so `steps` is the run's steps plus one) arriving in order from `traces`;
+/// only the traces a batch of rows spans are held.
+pub fn write_traces<'a>(
+    w: &mut dyn Write,
+    resources: &[String],
+    (count, steps): (usize, usize),
+    traces: &mut dyn Iterator<Item = Cow<'a, Trace>>,
+) -> io::Result<()> {
+    let m = resources.len();
+    let per = steps * m;
     let f = fields(&TRACES_COLUMNS, |c| match c {
         "step" | "agent" => Kind::U64,
         "resource" => Kind::Str,
         _ => Kind::F64,
     });
-    let value = |row: usize, pick: fn(&aimd_core::Trace) -> &[f64]| {
-        let (t, at) = locate(row);
-        finite(pick(&r.traces[t])[at])
-    };
-    write_table(w, &f, rows, |c, range| {
+    // The traces held: `first` is the index of the front one.
+    let (mut held, mut first) = (VecDeque::<Cow<'a, Trace>>::new(), 0usize);
+    write_table(w, &f, count * per, |c, rows| {
+        if c == 0 && !rows.is_empty() {
+            let (lo, hi) = (rows.start / per, (rows.end - 1) / per + 1);
+            while first < lo && !held.is_empty() {
+                held.pop_front();
+                first += 1;
+            }
+            while first + held.len() < hi {
+                let t = traces.next().ok_or_else(|| {
+                    io::Error::other(format!("internal error: trace {} never arrived", first + held.len()))
+                })?;
+                if t.demand.len() != per {
+                    return Err(io::Error::other(format!(
+                        "internal error: the trace of agent {} holds {} values where {per} were due",
+                        t.agent,
+                        t.demand.len()
+                    )));
+                }
+                held.push_back(t);
+            }
+        }
+        let trace = |row: usize| &held[row / per - first];
+        let value = |pick: fn(&Trace) -> &[f64]| rows.clone().map(|row| finite(pick(trace(row))[row % per])).collect();
         Ok(match TRACES_COLUMNS[c] {
-            "step" => Values::U64(range.map(|row| (locate(row).1 / m) as u64).collect()),
-            "agent" => Values::U64(range.map(|row| r.traces[locate(row).0].agent as u64).collect()),
-            "resource" => Values::Str(range.map(|row| r.resources[locate(row).1 % m].clone()).collect()),
-            "demand" => Values::F64(range.map(|row| value(row, |t| &t.demand)).collect()),
-            "average" => Values::F64(range.map(|row| value(row, |t| &t.average)).collect()),
-            _ => Values::F64(range.map(|row| value(row, |t| &t.gradient)).collect()),
+            "step" => Values::U64(rows.map(|row| ((row % per) / m) as u64).collect()),
+            "agent" => Values::U64(rows.map(|row| trace(row).agent as u64).collect()),
+            "resource" => Values::Str(rows.map(|row| resources[row % m].clone()).collect()),
+            "demand" => Values::F64(value(|t| &t.demand)),
+            "average" => Values::F64(value(|t| &t.average)),
+            _ => Values::F64(value(|t| &t.gradient)),
         })
     })
 }
@@ -326,6 +344,55 @@ mod tests {
         let e = write(short).unwrap_err().to_string();
         assert!(
             e.contains("the final state of agents 29999..30000 never arrived"),
+            "{e}"
+        );
+    }
+
+    /// Traces arriving one at a time, batches of rows spanning several traces and traces
+    /// spanning several batches: every row reads back in order (trace, step, resource); a
+    /// missing or short trace is an error.
+    #[test]
+    fn traces_parquet_reads_back_from_traces_in_order() {
+        let (count, steps, m) = (5, 30_001, 2);
+        let resources: Vec<String> = (0..m).map(|j| format!("r{j}")).collect();
+        let value = |t: usize, at: usize, k: usize| (t * 1_000_000 + at) as f64 + k as f64 / 4.0;
+        let traces: Vec<Trace> = (0..count)
+            .map(|t| Trace {
+                agent: 10 * t + 3,
+                demand: (0..steps * m).map(|at| value(t, at, 0)).collect(),
+                average: (0..steps * m).map(|at| value(t, at, 1)).collect(),
+                gradient: (0..steps * m).map(|at| value(t, at, 2)).collect(),
+            })
+            .collect();
+        let write = |ts: &[Trace], count: usize| -> io::Result<Vec<u8>> {
+            let mut out = Vec::new();
+            write_traces(&mut out, &resources, (count, steps), &mut ts.iter().map(Cow::Borrowed))?;
+            Ok(out)
+        };
+        let batches = read(write(&traces, count).unwrap());
+        assert!(batches.len() >= 3);
+        let mut row = 0;
+        for b in &batches {
+            let step = b.column(0).as_primitive::<UInt64Type>();
+            let agent = b.column(1).as_primitive::<UInt64Type>();
+            let res = b.column(2).as_string::<i32>();
+            let grad = b.column(5).as_primitive::<Float64Type>();
+            for r in 0..b.num_rows() {
+                let (t, at) = (row / (steps * m), row % (steps * m));
+                assert_eq!((agent.value(r), step.value(r)), ((10 * t + 3) as u64, (at / m) as u64));
+                assert_eq!(res.value(r), format!("r{}", at % m));
+                assert_eq!(grad.value(r), value(t, at, 2));
+                row += 1;
+            }
+        }
+        assert_eq!(row, count * steps * m);
+        let e = write(&traces[..4], count).unwrap_err().to_string();
+        assert!(e.contains("trace 4 never arrived"), "{e}");
+        let mut short = traces.clone();
+        short[2].demand.pop();
+        let e = write(&short, count).unwrap_err().to_string();
+        assert!(
+            e.contains("the trace of agent 23 holds 60001 values where 60002 were due"),
             "{e}"
         );
     }

@@ -251,12 +251,19 @@ fn terms_csv_agents_are_bit_identical_on_1_2_3_ranks() {
     check_identical(&s, &["--steps", "200", "-q", "-j", "1"]);
 }
 
-/// The Parquet tables (`--format parquet`) too: rank 0 writes `agents.parquet` in the same
-/// batches of rows as `aimd-cli` while the other ranks' parts arrive (batches span parts).
+/// The Parquet tables (`--format parquet`) too: rank 0 writes `agents.parquet` and
+/// `traces.parquet` in the same batches of rows as `aimd-cli` while the other ranks' parts
+/// and traces arrive (batches span parts).
 #[test]
 fn parquet_tables_are_bit_identical_on_1_2_3_ranks() {
     let tmp = tempfile::tempdir().unwrap();
-    let s = three_chunks(tmp.path());
+    // Traced agents on every rank of 3 (2,048-agent shards): each trace comes from its owner.
+    let text = std::fs::read_to_string(three_chunks(tmp.path()))
+        .unwrap()
+        .replace("trace = [42]", "trace = [42, 4999, 2100]");
+    assert!(text.contains("trace = [42, 4999, 2100]"));
+    let s = tmp.path().join("traced.toml");
+    std::fs::write(&s, text).unwrap();
     check_identical(&s, &["--steps", "100", "-q", "-j", "1", "--format", "parquet"]);
 }
 
