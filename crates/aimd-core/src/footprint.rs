@@ -14,6 +14,7 @@ use crate::error::Result;
 use crate::memory::{self, product};
 use crate::population::RandomChurn;
 use crate::scenario::Scenario;
+use std::ops::Range;
 
 /// Bytes per agent-resource cell of the engine: demands and averages, the result's copies of
 /// them and of the gradients at the end, and the metrics' scratch.
@@ -42,7 +43,7 @@ pub(crate) fn check_engine(scenario: &Scenario, config: &RunConfig) -> Result<()
 /// Checks that a whole run (state, optimum, traces, records) fits the limit in force.
 pub(crate) fn check_run(scenario: &Scenario, config: &RunConfig) -> Result<()> {
     let mut parts = engine_parts(scenario, config);
-    parts.extend(kept_parts(scenario, config, scenario.n_agents()));
+    parts.extend(kept_parts(scenario, config, scenario.n_agents(), config.trace.len()));
     check_parts(parts)
 }
 
@@ -52,21 +53,26 @@ pub(crate) fn check_shard_engine(scenario: &Scenario, config: &RunConfig, agents
     check_parts(engine_parts_of(scenario, config, agents))
 }
 
-/// Checks that one shard's run fits the limit in force: its engine for its `agents`, what
+/// Checks that one shard's run fits the limit in force: its engine for its `own` agents, what
 /// the whole run keeps (the records; the optimum, solved distributed for the shard's agents
 /// when it is the separable price search over a fixed population, else whole), and, on the
 /// `first` shard (the one starting at agent 0, which a front end writes the results on),
 /// one other shard's final arrays at a time as they arrive to be written (demand, average,
 /// gradient and `x*`, `m` values each per agent, for a shard of up to one chunk more than
-/// this one's: shards on chunk boundaries differ by at most a chunk; the traces are counted
-/// with the records).
-pub(crate) fn check_shard_run(scenario: &Scenario, config: &RunConfig, agents: usize, first: bool) -> Result<()> {
+/// this one's: shards on chunk boundaries differ by at most a chunk), and the traces of
+/// its `own` agents (the first shard: and one other shard's trace in transit).
+pub(crate) fn check_shard_run(scenario: &Scenario, config: &RunConfig, own: Range<usize>) -> Result<()> {
+    let (agents, first) = (own.len(), own.start == 0);
     let mut parts = engine_parts_of(scenario, config, agents);
     let distributed = config.population.is_fixed()
         && scenario.agents().cost().as_separable().is_some()
         && matches!(config.optimum, Some(OptimumMethod::Auto | OptimumMethod::Separable));
     let optimum_agents = if distributed { agents } else { scenario.n_agents() };
-    parts.extend(kept_parts(scenario, config, optimum_agents));
+    // The traces of its own traced agents, and on the first shard one other shard's trace
+    // at a time as it arrives to be written.
+    let traced = config.trace.iter().filter(|a| own.contains(a)).count();
+    let arriving = usize::from(first && config.trace.iter().any(|a| !own.contains(a)));
+    parts.extend(kept_parts(scenario, config, optimum_agents, traced + arriving));
     // (A shard of all agents is the whole run: nothing arrives.)
     if first && agents < scenario.n_agents() {
         let other = (agents + crate::reduce::CHUNK_AGENTS).min(scenario.n_agents()) as u128;
@@ -140,13 +146,14 @@ fn engine_parts_of(scenario: &Scenario, config: &RunConfig, agents: usize) -> Ve
 }
 
 /// What a run keeps besides its engine; the optimum is solved for `optimum_agents` agents
-/// here (all of them, or a shard's when the price search runs distributed).
-fn kept_parts(scenario: &Scenario, config: &RunConfig, optimum_agents: usize) -> Vec<Part> {
+/// here (all of them, or a shard's when the price search runs distributed), and `traced`
+/// traces are held.
+fn kept_parts(scenario: &Scenario, config: &RunConfig, optimum_agents: usize, traced: usize) -> Vec<Part> {
     let m = scenario.n_resources() as u128;
     let n = optimum_agents as u128;
     let steps = u128::from(config.steps);
     let mut parts = Vec::new();
-    let traced = config.trace.len() as u128;
+    let traced = traced as u128;
     if traced > 0 {
         parts.push(Part {
             key: "trace",

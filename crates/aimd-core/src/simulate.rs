@@ -51,12 +51,11 @@ impl Simulation {
 
     /// [`Simulation::new`] for one shard of the population: the memory check is of this
     /// shard ([`Engine::new_shard`]'s state for `shard.agents`), plus what every shard keeps
-    /// of the whole run (optimum, traces, records) and, on the first shard (agents from 0),
-    /// another shard's final arrays, which a front end receives there one shard at a time to
-    /// write them (see [`with_shard`](Self::with_shard)).
+    /// of the whole run (optimum, records), the traces of its own traced agents and, on the
+    /// first shard (agents from 0), another shard's final arrays and trace, which a front
+    /// end receives there one at a time to write them (see [`with_shard`](Self::with_shard)).
     pub fn new_shard(scenario: Arc<Scenario>, config: RunConfig, shard: Shard) -> Result<Self> {
-        let first = shard.agents.start == 0;
-        crate::footprint::check_shard_run(&scenario, &config, shard.agents.len(), first)?;
+        crate::footprint::check_shard_run(&scenario, &config, shard.agents.clone())?;
         config.validate(&scenario)?;
         Ok(Self {
             scenario,

@@ -307,3 +307,38 @@ fn a_terms_csv_window_is_streamed_and_holds_the_window_only() {
     assert!(e.contains(":3:") && e.contains("coef"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A shard counts the traces of its own traced agents (and the first shard one more, in
+/// transit while it writes), not every traced agent's: 20 traced agents over 10^5 steps
+/// (about 288 MB of traces) all in the last of 3 shards fail that shard alone under 100 MB.
+#[test]
+fn a_shard_counts_only_its_own_traces() {
+    use aimd_core::{Shard, ThreadGroup, shard_ranges};
+    let s = Arc::new(Scenario::paper_scaled(6000, 1).unwrap());
+    let mut c = RunConfig::new(Algorithm::Deterministic, 100_000);
+    c.optimum = None;
+    c.record_every = 100_000;
+    c.trace = (4100..4120).collect();
+    let g = ThreadGroup::new(3);
+    let limit = MemoryLimit::bytes(100 << 20);
+    let mut results: Vec<Result<Simulation, AimdError>> = shard_ranges(6000, 3)
+        .into_iter()
+        .map(|agents| {
+            let shard = Shard {
+                agents,
+                group: g.clone(),
+            };
+            limit.scope(|| Simulation::new_shard(s.clone(), c.clone(), shard))
+        })
+        .collect();
+    assert!(results[0].is_ok() && results[1].is_ok());
+    match results.pop() {
+        Some(Err(e)) => assert_memory(e, "trace"),
+        _ => panic!("the shard of the traced agents fits 100 MB"),
+    }
+    // The whole run holds every trace.
+    assert_memory(
+        limit.scope(|| Simulation::new(s.clone(), c.clone())).unwrap_err(),
+        "trace",
+    );
+}
