@@ -40,7 +40,8 @@ fn engine(n: usize, algorithm: Algorithm, threads: Option<usize>) -> Engine {
 }
 
 /// Bytes a step must move per agent and resource: read and write `x` and `xbar` (32 bytes);
-/// on a decrease also read the resource's coefficient slots (8 bytes each).
+/// on a decrease also read the costs' data for the resource (`gradient_bytes_per_agent`: the
+/// agent's 4-byte code for tourist costs, 8 bytes per coefficient slot for costs given as terms).
 fn bytes_per_step(e: &Engine, events_during: &[u64], steps: u64) -> f64 {
     let s = e.scenario();
     let f = s.agents().cost().as_separable().expect("tourist costs are separable");
