@@ -134,16 +134,7 @@ impl Engine {
     ) -> Result<Self> {
         let (n_global, m) = (scenario.n_agents(), scenario.n_resources());
         let (offset, n) = (agents.start, agents.len());
-        let held = scenario.agents().cost().stored();
-        if agents.start < held.start || agents.end > held.end {
-            return Err(AimdError::input(
-                "shard.agents",
-                format!(
-                    "{}..{} are not among the agents whose costs are held here, {}..{} (a window)",
-                    agents.start, agents.end, held.start, held.end
-                ),
-            ));
-        }
+        scenario.agents().cost().check_holds(&agents)?;
         config.validate(&scenario)?;
         let population = config.population.drawn(n_global, config.steps)?;
         Ok(Self {

@@ -177,6 +177,21 @@ impl CostModel {
         self.stored() == (0..self.n_agents())
     }
 
+    /// Refuses `agents` (a shard, field `shard.agents`) unless their costs are all held here.
+    pub(crate) fn check_holds(&self, agents: &std::ops::Range<usize>) -> crate::Result<()> {
+        let held = self.stored();
+        if agents.start < held.start || agents.end > held.end {
+            return Err(crate::AimdError::input(
+                "shard.agents",
+                format!(
+                    "{}..{} are not among the agents whose costs are held here, {}..{} (a window)",
+                    agents.start, agents.end, held.start, held.end
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// Whether blocks may be evaluated on several threads at once (user code may not).
     pub fn is_thread_safe(&self) -> bool {
         !matches!(self, Self::Custom(_))

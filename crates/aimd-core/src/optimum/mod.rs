@@ -464,16 +464,7 @@ pub fn solve_shard(scenario: &Scenario, method: OptimumMethod, shard: &Shard) ->
     let cost = scenario.agents().cost();
     let caps = scenario.capacities();
     let agents = shard.agents.clone();
-    let held = cost.stored();
-    if agents.start < held.start || agents.end > held.end {
-        return Err(AimdError::input(
-            "shard.agents",
-            format!(
-                "{}..{} are not among the agents whose costs are held here, {}..{}",
-                agents.start, agents.end, held.start, held.end
-            ),
-        ));
-    }
+    cost.check_holds(&agents)?;
     match (method, cost) {
         (OptimumMethod::Auto | OptimumMethod::Separable, CostModel::Separable(c)) => {
             let span = Span {
