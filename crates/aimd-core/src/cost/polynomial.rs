@@ -75,18 +75,19 @@ impl Slot {
             coef,
         }
     }
+}
 
-    /// The slot's power and exponents, without coefficients.
-    fn clone_without_coef(&self) -> Self {
-        Self {
-            power: self.power,
-            cost_exp: self.cost_exp,
-            grad_exp: self.grad_exp,
-            hess_exp: self.hess_exp,
-            ratio_exp: self.ratio_exp,
-            coef: Coefs::Dense(Vec::new()),
+/// Bytes of per-agent coefficient data behind `slots`: 8 per dense slot, plus the agent's
+/// 4-byte code once if any slot is coded.
+fn coefficient_bytes<'a>(slots: impl Iterator<Item = &'a Slot>) -> usize {
+    let (mut dense, mut coded) = (0, false);
+    for s in slots {
+        match s.coef {
+            Coefs::Dense(_) => dense += 1,
+            Coefs::Coded(_) => coded = true,
         }
     }
+    dense * std::mem::size_of::<f64>() + if coded { std::mem::size_of::<u32>() } else { 0 }
 }
 
 #[derive(Debug, Clone)]
@@ -228,14 +229,7 @@ impl SeparablePolynomial {
             ps.sort_by(f64::total_cmp);
             let slots = ps
                 .into_iter()
-                .map(|p| Slot {
-                    power: p,
-                    cost_exp: Exponent::of(p),
-                    grad_exp: Exponent::of(p - 1.0),
-                    hess_exp: Exponent::of(p - 2.0),
-                    ratio_exp: Exponent::of(p - 2.0),
-                    coef: Coefs::Dense(vec![0.0; n]),
-                })
+                .map(|p| Slot::new(p, Coefs::Dense(vec![0.0; n])))
                 .collect();
             per_resource.push(ResourcePolys { slots, fused: None });
         }
@@ -459,18 +453,7 @@ impl SeparablePolynomial {
     /// # Ok::<(), aimd_core::AimdError>(())
     /// ```
     pub fn bytes_per_agent(&self) -> usize {
-        let dense = self
-            .per_resource
-            .iter()
-            .flat_map(|r| &r.slots)
-            .filter(|s| matches!(s.coef, Coefs::Dense(_)))
-            .count();
-        dense * std::mem::size_of::<f64>()
-            + if self.is_compact() {
-                std::mem::size_of::<u32>()
-            } else {
-                0
-            }
+        coefficient_bytes(self.per_resource.iter().flat_map(|r| &r.slots))
     }
 
     /// Whether the family holds one compact code per agent (a tourist population) rather
@@ -504,12 +487,12 @@ impl SeparablePolynomial {
                 slots: r
                     .slots
                     .iter()
-                    .map(|s| Slot {
-                        coef: match &s.coef {
+                    .map(|s| {
+                        let coef = match &s.coef {
                             Coefs::Dense(c) => Coefs::Dense(c[local.clone()].to_vec()),
                             Coefs::Coded(f) => Coefs::Coded(f.clone()),
-                        },
-                        ..s.clone_without_coef()
+                        };
+                        Slot::new(s.power, coef)
                     })
                     .collect(),
             })
@@ -733,10 +716,7 @@ impl SeparablePolynomial {
     /// 8 per dense slot, and the agent's 4-byte code for a compact family (each slot's loop
     /// reads it again, but from L1: a chunk's codes are 8 KB).
     pub fn gradient_bytes_per_agent(&self, resource: usize) -> usize {
-        let slots = &self.per_resource[resource].slots;
-        let dense = slots.iter().filter(|s| matches!(s.coef, Coefs::Dense(_))).count();
-        let coded = slots.iter().any(|s| matches!(s.coef, Coefs::Coded(_)));
-        dense * std::mem::size_of::<f64>() + if coded { std::mem::size_of::<u32>() } else { 0 }
+        coefficient_bytes(self.per_resource[resource].slots.iter())
     }
 }
 
