@@ -42,18 +42,38 @@ impl Draws {
 
     /// Uniform draws in `[0, 1)` (53 random bits each) for agents `first..first+out.len()`,
     /// resource `resource`, step `step`.
-    #[inline]
+    ///
+    /// The loop is written so that it vectorises on x86-64's baseline SSE2 (and wider where
+    /// the caller runs with AVX2): the counter advances by an addition instead of a
+    /// multiplication per agent, and [`unit`] converts without the `u64 -> f64` instruction
+    /// that SSE2 lacks. The numbers are exactly those of `(mix(counter) >> 11) as f64 * 2^-53`.
+    #[inline(always)]
     pub(crate) fn fill_uniform(&self, step: u64, resource: usize, first: usize, out: &mut [f64]) {
-        const SCALE: f64 = 1.0 / (1u64 << 53) as f64;
         let stream = step.wrapping_mul(self.m).wrapping_add(resource as u64);
-        let base = self
+        let mut counter = self
             .key
             .wrapping_add((stream << 32).wrapping_add(first as u64).wrapping_mul(GAMMA));
-        for (i, u) in out.iter_mut().enumerate() {
-            let b = mix(base.wrapping_add((i as u64).wrapping_mul(GAMMA)));
-            *u = (b >> 11) as f64 * SCALE;
+        for u in out.iter_mut() {
+            *u = unit(mix(counter));
+            counter = counter.wrapping_add(GAMMA);
         }
     }
+}
+
+/// `(b >> 11) as f64 * 2^-53` exactly, from integer and floating-point operations that SSE2
+/// has for two lanes at a time. With `v = b >> 11 = 2h + l` (`h = b >> 12`, 52 bits, and `l`
+/// its lowest bit): `1 + h 2^-52` is the double whose mantissa bits are `h`, so subtracting 1
+/// gives `h 2^-52` exactly (both operands lie in `[1, 2)`); `l 2^-53` is `2^-53` or `+0`,
+/// selected by a mask; and their sum `v 2^-53` has at most 53 significant bits, so the
+/// addition is exact too.
+#[inline(always)]
+fn unit(b: u64) -> f64 {
+    const ONE: u64 = 0x3FF0_0000_0000_0000;
+    /// The bits of `2^-53`.
+    const HALF_ULP: u64 = 0x3CA0_0000_0000_0000;
+    let high = f64::from_bits(ONE | (b >> 12)) - 1.0;
+    let low = f64::from_bits(0u64.wrapping_sub((b >> 11) & 1) & HALF_ULP);
+    high + low
 }
 
 #[cfg(test)]
@@ -98,6 +118,29 @@ mod tests {
         bits.sort_unstable();
         bits.dedup();
         assert_eq!(bits.len(), n, "no repeated draw among 10^5");
+    }
+
+    #[test]
+    fn conversion_is_the_exact_scaling() {
+        // The edges (0, the largest 53-bit value, single bits, the low bit alone) and 10^5
+        // mixed values: `unit` must give the bits of `(b >> 11) as f64 * 2^-53`.
+        const SCALE: f64 = 1.0 / (1u64 << 53) as f64;
+        let edges = [
+            0,
+            u64::MAX,
+            1 << 11,
+            1 << 12,
+            (1 << 12) - 1,
+            1 << 63,
+            (1 << 63) | (1 << 11),
+        ];
+        let mixed = (0..100_000u64).map(|i| mix(i.wrapping_mul(GAMMA)));
+        for b in edges.into_iter().chain(mixed) {
+            let want = (b >> 11) as f64 * SCALE;
+            assert_eq!(unit(b).to_bits(), want.to_bits(), "b = {b:#x}");
+        }
+        assert_eq!(unit(u64::MAX), 1.0 - SCALE);
+        assert_eq!(unit(1 << 11), SCALE);
     }
 
     #[test]
