@@ -136,8 +136,9 @@ impl Cluster {
     /// [`Cluster::agent_parts`], [`Cluster::send_parts`]).
     pub(crate) fn finish(&self, r: RunResult, traced: &[usize], scenario: &Scenario) -> (RunResult, Spread) {
         let (n, m) = (r.n_agents, scenario.n_resources());
-        // The optimum of `optimum::solve_shard` holds each rank's part of x* (one re-solved
-        // for a changing population is whole on every rank).
+        // The separable optimum (`optimum::solve_shard`, and re-solved for a changing
+        // population `optimum::solve_shard_participants`) holds each rank's part of x*; the
+        // other methods' is whole on every rank.
         let parts = r.optimum.as_ref().is_some_and(|o| self.any(o.x.len() != n * m));
         let own = self.agents(n);
         let caveats = r.optimum.as_ref().map(|o| {

@@ -478,9 +478,9 @@ fn load(path: &Path) -> Result<ScenarioFile, Failure> {
 
 /// The scenario as a rank of a sharded job needs it: holding its own agents' costs only
 /// (drawn or read for them alone, `ScenarioFile::from_path_window`) when every run can do
-/// with them, which is when each run's optimum is off or the separable price search over a
-/// fixed population (solved distributed); otherwise (the conic or dual method, an optimum
-/// re-solved as agents come and go, a sweep, standard input) every agent's.
+/// with them, which is when each run's optimum is off or the separable price search (solved
+/// distributed, also when it is re-solved for the participants as agents come and go);
+/// otherwise (the conic or dual method, a sweep, standard input) every agent's.
 fn load_for(path: &Path, args: &RunArgs, cluster: Option<&Cluster>) -> Result<ScenarioFile, Failure> {
     let Some(c) = cluster.filter(|_| path.as_os_str() != "-") else {
         return load(path);
@@ -493,7 +493,7 @@ fn load_for(path: &Path, args: &RunArgs, cluster: Option<&Cluster>) -> Result<Sc
             let method = if args.no_optimum { None } else { r.config.optimum };
             match method {
                 None => true,
-                Some(OptimumMethod::Auto | OptimumMethod::Separable) => separable && r.config.population.is_fixed(),
+                Some(OptimumMethod::Auto | OptimumMethod::Separable) => separable,
                 Some(_) => false,
             }
         });

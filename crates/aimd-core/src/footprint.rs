@@ -55,7 +55,8 @@ pub(crate) fn check_shard_engine(scenario: &Scenario, config: &RunConfig, agents
 
 /// Checks that one shard's run fits the limit in force: its engine for its `own` agents, what
 /// the whole run keeps (the records; the optimum, solved distributed for the shard's agents
-/// when it is the separable price search over a fixed population, else whole), and, on the
+/// when it is the separable price search, also re-solved as agents come and go, else
+/// whole), and, on the
 /// `first` shard (the one starting at agent 0, which a front end writes the results on),
 /// one other shard's final arrays at a time as they arrive to be written (demand, average,
 /// gradient and `x*`, `m` values each per agent, for a shard of up to one chunk more than
@@ -64,8 +65,7 @@ pub(crate) fn check_shard_engine(scenario: &Scenario, config: &RunConfig, agents
 pub(crate) fn check_shard_run(scenario: &Scenario, config: &RunConfig, own: Range<usize>) -> Result<()> {
     let (agents, first) = (own.len(), own.start == 0);
     let mut parts = engine_parts_of(scenario, config, agents);
-    let distributed = config.population.is_fixed()
-        && scenario.agents().cost().as_separable().is_some()
+    let distributed = scenario.agents().cost().as_separable().is_some()
         && matches!(config.optimum, Some(OptimumMethod::Auto | OptimumMethod::Separable));
     let optimum_agents = if distributed { agents } else { scenario.n_agents() };
     // The traces of its own traced agents, and on the first shard one other shard's trace

@@ -330,44 +330,57 @@ impl OptimumTracker {
     }
 }
 
-/// Who participates at step `k` of a run of `n` agents under `config`'s schedule (`None`:
-/// the population is fixed): the schedule replayed, so every shard knows it for all agents.
-fn active_at(config: &RunConfig, n: usize, k: u64) -> Option<Vec<bool>> {
+/// Who of the global `agents` participates at step `k` under `config`'s schedule (`None`:
+/// the population is fixed): the schedule replayed, so a shard knows it for any agents.
+fn active_at(config: &RunConfig, agents: std::ops::Range<usize>, k: u64) -> Option<Vec<bool>> {
     let p = &config.population;
     if p.is_fixed() {
         return None;
     }
-    let mut active = vec![true; n];
-    for &a in &p.absent_at_start {
-        active[a] = false;
+    let mut active = vec![true; agents.len()];
+    for &a in p.absent_at_start.iter().filter(|a| agents.contains(a)) {
+        active[a - agents.start] = false;
     }
     for (_, c) in p.ordered().into_iter().take_while(|(_, c)| c.step <= k) {
-        active[c.agent] = c.kind == crate::population::ChangeKind::Join;
+        if agents.contains(&c.agent) {
+            active[c.agent - agents.start] = c.kind == crate::population::ChangeKind::Join;
+        }
     }
     Some(active)
 }
 
-/// The optimum for the agents participating now, as an `n x m` matrix (0 for absent
-/// agents); `None` when nobody participates. Every shard solves it for all agents (the
-/// same bits everywhere).
+/// The optimum for the agents participating now (0 for absent agents); `None` when nobody
+/// participates. A shard solves the separable price search with the other shards
+/// ([`optimum::solve_shard_participants`]: its own part of `x*`, the same bits as one
+/// process), and every other method whole (an `n x m` matrix, the same bits everywhere).
 fn solve_for_active(engine: &Engine, config: &RunConfig, method: OptimumMethod) -> Result<Option<Arc<Optimum>>> {
     let scenario = engine.scenario();
-    let Some(active) = active_at(config, scenario.n_agents(), engine.current_step()) else {
-        return Ok(Some(Arc::new(optimum::solve(scenario, method)?)));
+    let n = scenario.n_agents();
+    let k = engine.current_step();
+    let distributed = matches!(method, OptimumMethod::Auto | OptimumMethod::Separable)
+        && scenario.agents().cost().as_separable().is_some();
+    let Some(group) = engine.group().filter(|_| distributed) else {
+        let solved = match active_at(config, 0..n, k) {
+            None => optimum::solve(scenario, method),
+            Some(active) if !active.contains(&true) => return Ok(None),
+            Some(active) => optimum::solve_participants(scenario, method, &active),
+        };
+        return solved.map(|o| Some(Arc::new(o)));
     };
-    let who: Vec<usize> = (0..active.len()).filter(|&i| active[i]).collect();
-    if who.is_empty() {
-        return Ok(None);
-    }
-    let sub = optimum::solve(&scenario.subset(&who)?, method)?;
-    let (n, k) = (scenario.n_agents(), who.len());
-    let mut x = vec![0.0; n * scenario.n_resources()];
-    for j in 0..scenario.n_resources() {
-        for (r, &i) in who.iter().enumerate() {
-            x[j * n + i] = sub.x[j * k + r];
+    let own = engine.agents();
+    let solved = match active_at(config, own.clone(), k) {
+        None => optimum::solve_in(scenario, method, own, group),
+        Some(active) => {
+            // Whether anyone participates, on every shard alike.
+            let mut anyone = [i64::from(active.contains(&true))];
+            group.sum_i64(&mut anyone);
+            if anyone[0] == 0 {
+                return Ok(None);
+            }
+            optimum::participants_in(scenario, method, own, group, &active)
         }
-    }
-    Ok(Some(Arc::new(Optimum { x, ..sub })))
+    };
+    solved.map(|o| Some(Arc::new(o)))
 }
 
 fn record_tracked(

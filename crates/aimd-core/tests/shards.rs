@@ -449,3 +449,149 @@ fn the_distributed_separable_optimum_is_the_single_process_one() {
         }
     }
 }
+
+/// `optimum::solve_shard_participants` on every shard of `parts` (each with its agents' part
+/// of `active`), each on its own thread.
+fn participants_in_shards(s: &Scenario, active: &[bool], parts: usize) -> Vec<aimd_core::Optimum> {
+    let g = ThreadGroup::new(parts);
+    std::thread::scope(|scope| {
+        let hs: Vec<_> = shard_ranges(s.n_agents(), parts)
+            .into_iter()
+            .map(|agents| {
+                let mask = &active[agents.clone()];
+                let shard = Shard {
+                    agents,
+                    group: g.clone(),
+                };
+                scope.spawn(move || {
+                    optimum::solve_shard_participants(s, OptimumMethod::Separable, &shard, mask).unwrap()
+                })
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    })
+}
+
+/// [`participants_in_shards`] is `masked`, bit for bit, on every shard of `parts`, each
+/// holding its own part of `x*`.
+fn same_in_shards(s: &Scenario, active: &[bool], masked: &aimd_core::Optimum, parts: usize) {
+    let (n, m) = (s.n_agents(), s.n_resources());
+    let got = participants_in_shards(s, active, parts);
+    let what = format!("{n} agents in {parts} shards");
+    for o in &got {
+        assert_eq!(bits(&o.prices), bits(&masked.prices), "{what}: prices");
+        assert_eq!(o.objective.to_bits(), masked.objective.to_bits(), "{what}: objective");
+        assert_eq!(
+            format!("{:?}", o.kkt),
+            format!("{:?}", masked.kkt),
+            "{what}: certificate"
+        );
+        assert_eq!(
+            (o.iterations, o.status, o.fingerprint),
+            (masked.iterations, masked.status, masked.fingerprint),
+            "{what}"
+        );
+    }
+    let ranges = shard_ranges(n, parts);
+    let mut x = Vec::with_capacity(n * m);
+    for j in 0..m {
+        for (o, r) in got.iter().zip(&ranges) {
+            assert_eq!(o.x.len(), r.len() * m, "{what}: a shard holds its own part of x*");
+            x.extend_from_slice(&o.x[j * r.len()..(j + 1) * r.len()]);
+        }
+    }
+    assert_eq!(bits(&x), bits(&masked.x), "{what}: x*");
+}
+
+/// The largest `|a - b| / scale` over the entries.
+fn max_rel(a: &[f64], b: &[f64], scale: f64) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs() / scale).fold(0.0, f64::max)
+}
+
+/// The optimum of the participants (an optimum re-solved as agents come and go): the price
+/// search over all agents with the absent ones masked (chunks of the global numbering)
+/// agrees to 1e-9 with solving the participants' own scenario (re-numbered from 0, the
+/// method before the masked search), is certified on its own and by the certificate of
+/// the participants' scenario, and solved distributed it is bit for bit the same on 1, 2, 3
+/// and 7 shards, each shard holding its own part of `x*`. 90,000 tourist agents of whom
+/// about 68,800 participate take the sampled first price (drawn over the participants in
+/// global order, with a whole chunk absent); the mixed costs take the linear terms' bracket.
+#[test]
+fn the_optimum_of_the_participants_is_the_subset_optimum_and_solved_distributed() {
+    let absent_90k = |i: usize| i % 5 == 2 || (10_000..14_000).contains(&i);
+    let cases: [(Scenario, Vec<bool>, Vec<usize>); 2] = [
+        (
+            Scenario::paper_scaled(90_000, 5).unwrap(),
+            (0..90_000).map(|i| !absent_90k(i)).collect(),
+            vec![2, 3],
+        ),
+        (
+            mixed_costs(9_000),
+            (0..9_000).map(|i| i % 3 != 0).collect(),
+            vec![1, 2, 3, 7],
+        ),
+    ];
+    for (s, active, splits) in &cases {
+        let (n, m) = (s.n_agents(), s.n_resources());
+        let who: Vec<usize> = (0..n).filter(|&i| active[i]).collect();
+        let k = who.len();
+        let masked = optimum::solve_participants(s, OptimumMethod::Separable, active).unwrap();
+        let sub_s = s.subset(&who).unwrap();
+        let sub = optimum::solve(&sub_s, OptimumMethod::Separable).unwrap();
+        let what = format!("{k} of {n} agents");
+        // Against the re-numbered solve, to rounding.
+        for (j, (&a, &b)) in masked.prices.iter().zip(&sub.prices).enumerate() {
+            assert!((a / b - 1.0).abs() <= 1e-9, "{what}: price {j}: {a} vs {b}");
+        }
+        println!(
+            "{what}: prices {:?} vs the re-numbered {:?}, objective {} vs {}",
+            masked.prices, sub.prices, masked.objective, sub.objective
+        );
+        assert!(
+            (masked.objective / sub.objective - 1.0).abs() <= 1e-9,
+            "{what}: objective"
+        );
+        let mut restricted = Vec::with_capacity(k * m);
+        for j in 0..m {
+            let share = s.capacities()[j] / k as f64;
+            let col: Vec<f64> = who.iter().map(|&i| masked.x[j * n + i]).collect();
+            let d = max_rel(&col, &sub.x[j * k..(j + 1) * k], share);
+            assert!(d <= 1e-9, "{what}: resource {j}: x* differs by {d:e} of the share");
+            assert!((0..n).filter(|&i| !active[i]).all(|i| masked.x[j * n + i] == 0.0));
+            restricted.extend(col);
+        }
+        assert!(masked.kkt.holds(1e-9), "{what}: {:?}", masked.kkt);
+        assert_eq!(
+            masked.kkt.active, sub.kkt.active,
+            "{what}: active entries of the participants"
+        );
+        // The participants' scenario certifies the masked answer too.
+        let as_sub = aimd_core::Optimum {
+            x: restricted,
+            ..masked.clone()
+        };
+        assert!(optimum::kkt_report(&sub_s, &as_sub).unwrap().holds(1e-9), "{what}");
+        // Not the optimum of every agent, and the fingerprint says so.
+        assert!(!masked.belongs_to(s));
+        for &parts in splits {
+            same_in_shards(s, active, &masked, parts);
+        }
+    }
+    // Everyone participating is the optimum of every agent, bit for bit.
+    let s = mixed_costs(5_000);
+    let all = optimum::solve_participants(&s, OptimumMethod::Auto, &[true; 5_000]).unwrap();
+    let whole = optimum::solve(&s, OptimumMethod::Auto).unwrap();
+    assert_eq!((bits(&all.x), bits(&all.prices)), (bits(&whole.x), bits(&whole.prices)));
+    assert!(all.belongs_to(&s));
+}
+
+/// A mask of the wrong length and a mask of nobody are errors naming the field.
+#[test]
+fn a_bad_participation_mask_is_refused() {
+    let s = Scenario::paper(1).unwrap();
+    let short = optimum::solve_participants(&s, OptimumMethod::Auto, &[true; 59]).unwrap_err();
+    assert!(short.to_string().contains("active"), "{short}");
+    assert!(short.to_string().contains("59"), "{short}");
+    let nobody = optimum::solve_participants(&s, OptimumMethod::Auto, &[false; 60]).unwrap_err();
+    assert!(nobody.to_string().contains("no agent participating"), "{nobody}");
+}

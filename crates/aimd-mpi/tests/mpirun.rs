@@ -352,6 +352,46 @@ fn rank_0_holds_one_other_shard_at_a_time() {
     assert!(err.contains("100352 agents x 3 resources"), "{err}");
 }
 
+/// An optimum re-solved as agents come and go is solved distributed too: each rank keeps
+/// only its own agents' costs and its own part of `x*` (the price search over all agents
+/// with the absent ones masked, chunks of the global numbering, the first price from a
+/// sample of the participants gathered from their owners). 100,000 agents on 2 ranks, two
+/// of them leaving at step 1 (so the optimum is re-solved for the 99,998 participants at the
+/// last record): rank 1's estimate is 16.8 MiB and rank 0's below 17 MiB, so the job fits 18
+/// MiB per rank; holding the whole population's `x*` on every rank, as before, adds 4.9 MB
+/// (at 32 bytes per agent and resource) to each and does not fit. The output is byte for
+/// byte that of `aimd-cli run`.
+#[test]
+fn a_reoptimised_churn_run_keeps_each_ranks_part() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(PAPER)
+        .unwrap()
+        .replace("count = 60", "count = 100000")
+        .replace(
+            "optimum = \"auto\"",
+            "optimum = \"auto\"\npopulation = { leave = [{ step = 1, agents = [0, 75000] }] }",
+        );
+    assert!(text.contains("population = { leave"));
+    let s = tmp.path().join("big_churn.toml");
+    std::fs::write(&s, text).unwrap();
+    let extra = ["--steps", "2", "-q", "--max-memory", "18M"];
+    let out = tmp.path().join("out");
+    let mut args = vec!["run", s.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    args.extend(extra);
+    let o = mpirun(2, &args, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let want = tmp.path().join("want");
+    reference(&s, &want, &["--steps", "2", "-q"]);
+    assert_same_outputs(&want, &out, "100,000 agents, churn, 2 ranks");
+    let csv = std::fs::read_to_string(out.join("d-aimd").join("agents.csv")).unwrap();
+    // The leavers' optimum is 0, the others' positive.
+    for row in csv.lines().skip(1).take(6) {
+        let f: Vec<&str> = row.split(',').collect();
+        let x: f64 = f[5].parse().unwrap();
+        assert_eq!(x == 0.0, f[0] == "0", "{row}");
+    }
+}
+
 #[test]
 fn a_panicking_rank_aborts_the_job_naming_it() {
     let tmp = tempfile::tempdir().unwrap();

@@ -167,7 +167,9 @@ pub(crate) fn measure(
 
 /// [`measure`] of the span's part of `x` (`x_span` holds its agents, column-major), every
 /// sum (per chunk of agents, added exactly), count and extreme combined with the other
-/// shards': the same report on every shard, bit for bit that of one process.
+/// shards': the same report on every shard, bit for bit that of one process. Only the
+/// span's participants count (`span.active`; `n` is `span.participants`): an absent agent
+/// is in no sum, count or extreme.
 pub(crate) fn measure_span(
     cost: &CostModel,
     caps: &[f64],
@@ -177,7 +179,7 @@ pub(crate) fn measure_span(
     relative_threshold: f64,
     span: &Span<'_>,
 ) -> Result<KktReport> {
-    let (n, m) = (cost.n_agents(), caps.len());
+    let (n, m) = (span.participants, caps.len());
     let rows = span.agents.len();
     check_inputs(rows, m, x_span.len(), prices.len(), relative_threshold)?;
     let grad = metrics::gradient_matrix(cost, x_span, span.agents.clone(), block_size(cost))?;
@@ -206,9 +208,13 @@ pub(crate) fn measure_span(
         let x = &x_span[j * rows..(j + 1) * rows];
         let g = &grad[j * rows..(j + 1) * rows];
         let mut gmin = f64::INFINITY;
-        for (xc, gc) in x.chunks(CHUNK_AGENTS).zip(g.chunks(CHUNK_AGENTS)) {
+        for (c, (xc, gc)) in x.chunks(CHUNK_AGENTS).zip(g.chunks(CHUNK_AGENTS)).enumerate() {
+            let on = span.mask(c * CHUNK_AGENTS, xc.len());
             let (mut total, mut gx) = (0.0, 0.0);
-            for (&xi, &gi) in xc.iter().zip(gc) {
+            for (k, (&xi, &gi)) in xc.iter().zip(gc).enumerate() {
+                if on.is_some_and(|a| !a[k]) {
+                    continue;
+                }
                 let dev = (gi - mu) / scale;
                 r.negativity = r.negativity.max(-xi / share);
                 if xi > thr {

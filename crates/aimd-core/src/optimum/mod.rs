@@ -187,7 +187,9 @@ pub struct Optimum {
     /// The KKT certificate of `(x, prices)`: the residuals behind `status`.
     pub kkt: KktReport,
     /// [`fingerprint`] of the costs and capacities solved for: a run refuses an optimum
-    /// of another scenario.
+    /// of another scenario. The optimum of some participants only
+    /// ([`solve_participants`]) mixes in who they are, so it belongs to no scenario unless
+    /// everyone participates.
     pub fingerprint: u64,
     /// Iterations of the solver: clarabel's interior-point iterations (of the attempt
     /// returned), the price search's price iterations summed over resources, or the dual
@@ -459,18 +461,24 @@ fn refusal(method: OptimumMethod, cost: &CostModel) -> AimdError {
 /// # Ok::<(), aimd_core::AimdError>(())
 /// ```
 pub fn solve_shard(scenario: &Scenario, method: OptimumMethod, shard: &Shard) -> Result<Optimum> {
+    solve_in(scenario, method, shard.agents.clone(), &*shard.group)
+}
+
+/// [`solve_shard`] of the shard `agents` combined through `group`.
+pub(crate) fn solve_in(
+    scenario: &Scenario,
+    method: OptimumMethod,
+    agents: std::ops::Range<usize>,
+    group: &dyn crate::reduce::Combine,
+) -> Result<Optimum> {
     let options = SolveOptions::default();
     let start = Instant::now();
     let cost = scenario.agents().cost();
     let caps = scenario.capacities();
-    let agents = shard.agents.clone();
     cost.check_holds(&agents)?;
     match (method, cost) {
         (OptimumMethod::Auto | OptimumMethod::Separable, CostModel::Separable(c)) => {
-            let span = Span {
-                agents,
-                group: Some(&*shard.group),
-            };
+            let span = Span::shard(scenario.n_agents(), agents, group);
             let (x, prices, iterations) = separable::solve(c, &caps, &span)?;
             let candidate = Candidate {
                 x,
@@ -491,6 +499,158 @@ pub fn solve_shard(scenario: &Scenario, method: OptimumMethod, shard: &Shard) ->
                     .collect();
             Ok(o)
         }
+    }
+}
+
+/// The optimum of the agents that participate (`active[i]`, one entry per agent of the
+/// scenario), as an `n x m` `x*` with `0` for the absent agents: what a run whose agents come
+/// and go approaches. Every method sees only the participants.
+///
+/// The separable price search runs over all `n` agents with the absent ones masked: they
+/// have `x* = 0` and take no part in any sum, extreme or sample (the first price comes from
+/// a stride sample of the participants in global order), while the chunks whose partial sums
+/// are added exactly are those of the global numbering, so a sharded run
+/// ([`solve_shard_participants`]) finds the same bits. The result agrees with solving the
+/// participants' own scenario ([`Scenario::subset`]) to rounding (its chunks are chunks of
+/// the participants, so sums are grouped differently past 2,048 agents); for up to 2,048
+/// agents it is that solve, bit for bit. The other methods solve the participants' scenario.
+///
+/// Errors: a mask of another length, nobody participating, and those of [`solve`].
+///
+/// ```
+/// # use aimd_core::{OptimumMethod, Scenario, optimum};
+/// let s = Scenario::paper(1)?;
+/// let active: Vec<bool> = (0..60).map(|i| i % 4 != 0).collect();
+/// let o = optimum::solve_participants(&s, OptimumMethod::Auto, &active)?;
+/// let who: Vec<usize> = (0..60).filter(|&i| active[i]).collect();
+/// let sub = optimum::solve(&s.subset(&who)?, OptimumMethod::Auto)?;
+/// assert_eq!((o.prices.clone(), o.objective), (sub.prices.clone(), sub.objective));
+/// assert_eq!((o.x[0], o.x[1]), (0.0, sub.x[0])); // agent 0 is absent, agent 1 the first present
+/// assert!(!o.belongs_to(&s)); // not the optimum of every agent
+/// # Ok::<(), aimd_core::AimdError>(())
+/// ```
+pub fn solve_participants(scenario: &Scenario, method: OptimumMethod, active: &[bool]) -> Result<Optimum> {
+    let options = SolveOptions::default();
+    let start = Instant::now();
+    let cost = scenario.agents().cost();
+    let (n, m) = (scenario.n_agents(), scenario.n_resources());
+    let (span, print) = Span::masked(n, 0..n, None, active)?;
+    if span.participants == 0 {
+        return Err(nobody());
+    }
+    let caps = scenario.capacities();
+    let whole = fingerprint(cost, &caps);
+    let print = participants_fingerprint(whole, print, span.participants == n);
+    match (method, cost) {
+        (OptimumMethod::Auto | OptimumMethod::Separable, CostModel::Separable(c)) => {
+            if !cost.holds_all() {
+                return Err(windowed(cost));
+            }
+            let (x, prices, iterations) = separable::solve(c, &caps, &span)?;
+            let candidate = Candidate {
+                x,
+                prices,
+                iterations,
+                note: None,
+            };
+            let judged = judge_span(cost, &caps, SolvedBy::Separable, candidate, &span)?;
+            finish(judged, SolvedBy::Separable, &options, print, start)
+        }
+        _ => {
+            let who: Vec<usize> = (0..n).filter(|&i| active[i]).collect();
+            let sub = solve_with(&scenario.subset(&who)?, method, &options)?;
+            let k = who.len();
+            let mut x = vec![0.0; n * m];
+            for j in 0..m {
+                for (r, &i) in who.iter().enumerate() {
+                    x[j * n + i] = sub.x[j * k + r];
+                }
+            }
+            Ok(Optimum {
+                x,
+                fingerprint: print,
+                ..sub
+            })
+        }
+    }
+}
+
+/// [`solve_participants`] as one shard of a sharded run, for the separable price search
+/// (`Auto` or `Separable` on separable costs; the other methods solve the participants'
+/// scenario whole, [`solve_participants`]): `active` says who of the shard's agents
+/// participates, and `x` holds `x*` of the shard's agents only. Every shard of the run calls
+/// it together; the prices, objective and certificate are bit for bit those of
+/// [`solve_participants`] in one process, on any number of shards, and a shard needs only its
+/// own agents' costs.
+///
+/// Errors: another method or cost, a mask that is not one entry per agent of the shard,
+/// nobody participating (on every shard), and those of [`solve_shard`].
+pub fn solve_shard_participants(
+    scenario: &Scenario,
+    method: OptimumMethod,
+    shard: &Shard,
+    active: &[bool],
+) -> Result<Optimum> {
+    participants_in(scenario, method, shard.agents.clone(), &*shard.group, active)
+}
+
+/// [`solve_shard_participants`] of the shard `agents` combined through `group`.
+pub(crate) fn participants_in(
+    scenario: &Scenario,
+    method: OptimumMethod,
+    agents: std::ops::Range<usize>,
+    group: &dyn crate::reduce::Combine,
+    active: &[bool],
+) -> Result<Optimum> {
+    let options = SolveOptions::default();
+    let start = Instant::now();
+    let cost = scenario.agents().cost();
+    let c = match (method, cost) {
+        (OptimumMethod::Auto | OptimumMethod::Separable, CostModel::Separable(c)) => c,
+        (method, _) => {
+            return Err(AimdError::parameter(
+                "optimum method",
+                format!("{method:?} on {} costs", cost.kind()),
+                "the separable price search (\"auto\" or \"separable\" on separable costs); the other methods \
+                 solve the participants whole (optimum::solve_participants)",
+            ));
+        }
+    };
+    cost.check_holds(&agents)?;
+    let n = scenario.n_agents();
+    let (span, print) = Span::masked(n, agents, Some(group), active)?;
+    if span.participants == 0 {
+        return Err(nobody());
+    }
+    let caps = scenario.capacities();
+    let print = participants_fingerprint(fingerprint(cost, &caps), print, span.participants == n);
+    let (x, prices, iterations) = separable::solve(c, &caps, &span)?;
+    let candidate = Candidate {
+        x,
+        prices,
+        iterations,
+        note: None,
+    };
+    let judged = judge_span(cost, &caps, SolvedBy::Separable, candidate, &span)?;
+    finish(judged, SolvedBy::Separable, &options, print, start)
+}
+
+/// The error of an optimum of the participants when nobody participates.
+fn nobody() -> AimdError {
+    AimdError::parameter(
+        "active",
+        "no agent participating",
+        "at least one participating agent (there is no optimum of nobody)",
+    )
+}
+
+/// The fingerprint of an optimum of some participants: the costs' `whole` one when everyone
+/// participates, else mixed with `who` (a fingerprint of who participates).
+fn participants_fingerprint(whole: u64, who: u64, everyone: bool) -> u64 {
+    if everyone {
+        whole
+    } else {
+        (whole ^ who).wrapping_mul(0x0000_0100_0000_01b3) ^ 0x5a5a_5a5a_5a5a_5a5a
     }
 }
 

@@ -43,22 +43,107 @@ use std::ops::Range;
 const CHUNK: usize = CHUNK_AGENTS;
 
 /// The agents a price search runs over in this process: all of them, or one shard (on a
-/// chunk boundary) whose sums are combined with the other shards' through `group`.
+/// chunk boundary) whose sums are combined with the other shards' through `group`; and who
+/// of them participates (an optimum re-solved as agents come and go): an absent agent has
+/// `x* = 0` and takes no part in any sum, extreme or sample, while the chunks stay those of
+/// the global numbering (which every shard is aligned to).
 #[derive(Clone)]
 pub(crate) struct Span<'a> {
     /// The global agents of this process.
     pub agents: Range<usize>,
     /// Combines with the other shards (`None`: these are all the agents).
     pub group: Option<&'a dyn Combine>,
+    /// Whether each of `agents` participates (`None`: all do).
+    pub active: Option<&'a [bool]>,
+    /// The participants over every shard.
+    pub participants: usize,
+    /// The participants before `agents.start` (the numbering the sample is drawn in).
+    pub before: usize,
 }
 
-impl Span<'_> {
+impl<'a> Span<'a> {
     /// All `n` agents, in this process.
     pub fn all(n: usize) -> Self {
         Self {
             agents: 0..n,
             group: None,
+            active: None,
+            participants: n,
+            before: 0,
         }
+    }
+
+    /// The shard `agents` of `n_all` agents, every one of them participating.
+    pub fn shard(n_all: usize, agents: Range<usize>, group: &'a dyn Combine) -> Self {
+        Self {
+            before: agents.start,
+            agents,
+            group: Some(group),
+            active: None,
+            participants: n_all,
+        }
+    }
+
+    /// The agents `agents` of `n_all` (all of them when `group` is `None`, else a shard on a
+    /// chunk boundary) of whom those with `active[i - agents.start]` participate, and a
+    /// fingerprint of who participates (over all shards, the same on each). Every shard of
+    /// `group` calls it together.
+    pub fn masked(
+        n_all: usize,
+        agents: Range<usize>,
+        group: Option<&'a dyn Combine>,
+        active: &'a [bool],
+    ) -> Result<(Self, u64)> {
+        if active.len() != agents.len() {
+            return Err(AimdError::parameter(
+                "active",
+                format!("a mask of {} agents", active.len()),
+                format!(
+                    "one entry per agent of {}..{} ({})",
+                    agents.start,
+                    agents.end,
+                    agents.len()
+                ),
+            ));
+        }
+        let whole = agents.start == 0 && agents.end == n_all;
+        if agents.start % CHUNK != 0 || agents.end > n_all || (group.is_none() && !whole) {
+            return Err(AimdError::parameter(
+                "shard.agents",
+                format!("{}..{}", agents.start, agents.end),
+                format!("agents of 0..{n_all} starting on a multiple of {CHUNK} (all of them without a group)"),
+            ));
+        }
+        // Per chunk of the global numbering: its participants and a hash of who they are,
+        // given by the chunk's owner (integer sums, so exact and independent of the shards).
+        let first = agents.start / CHUNK;
+        let mut per_chunk = vec![0i64; 2 * n_all.div_ceil(CHUNK)];
+        for (c, a) in active.chunks(CHUNK).enumerate() {
+            let mut hash = 0xcbf2_9ce4_8422_2325u64;
+            for (k, _) in a.iter().enumerate().filter(|(_, on)| **on) {
+                hash = (hash ^ k as u64).wrapping_mul(0x0000_0100_0000_01b3);
+            }
+            per_chunk[2 * (first + c)] = a.iter().filter(|&&on| on).count() as i64;
+            per_chunk[2 * (first + c) + 1] = (hash >> 2) as i64;
+        }
+        if let Some(g) = group {
+            g.sum_i64(&mut per_chunk);
+        }
+        let count = |c: &[i64]| c.iter().step_by(2).map(|&v| v as usize).sum::<usize>();
+        let participants = count(&per_chunk);
+        let before = count(&per_chunk[..2 * first]);
+        let mut print = 0x9e37_79b9_7f4a_7c15u64 ^ participants as u64;
+        for &w in &per_chunk {
+            print = (print ^ w as u64).wrapping_mul(0x0000_0100_0000_01b3);
+        }
+        let span = Self {
+            agents,
+            group,
+            active: Some(active),
+            participants,
+            before,
+        };
+        Ok((span, print))
     }
 
     /// The largest of every shard's `v`, in place (a minimum as the largest `-v`).
@@ -66,6 +151,12 @@ impl Span<'_> {
         if let Some(g) = self.group {
             g.max_f64(v);
         }
+    }
+
+    /// The mask of the span's agents `lo..lo + len` (`None`: all participate).
+    #[inline]
+    pub fn mask(&self, lo: usize, len: usize) -> Option<&'a [bool]> {
+        self.active.map(|a| &a[lo..lo + len])
     }
 }
 
@@ -230,7 +321,8 @@ impl<'a> Piece<'a> {
     /// `(D(mu), D'(mu))` over every shard of `group`, updating the demands `x` and their
     /// `1 / f''` in `ih` in place. The warm start of an agent is its demand at the previous
     /// price `mu - dmu` moved to first order, `x + dmu / f''`; `start` replaces a previous
-    /// `0`. The error is this shard's first failure, `None` when another shard failed.
+    /// `0`. Absent agents (`span.active`) are skipped (their `x` stays `0`). The error is
+    /// this shard's first failure, `None` when another shard failed.
     #[allow(clippy::too_many_arguments)]
     fn total_demand(
         &self,
@@ -240,7 +332,7 @@ impl<'a> Piece<'a> {
         ih: &mut [f64],
         start: f64,
         step_tol: f64,
-        group: Option<&dyn Combine>,
+        span: &Span<'_>,
     ) -> Result<(f64, f64), Option<AgentFailure>> {
         let parts: Vec<Result<(f64, f64), AgentFailure>> = x
             .par_chunks_mut(CHUNK)
@@ -248,8 +340,12 @@ impl<'a> Piece<'a> {
             .enumerate()
             .map(|(c, (xs, ihs))| {
                 let base = c * CHUNK;
+                let on = span.mask(base, xs.len());
                 let (mut d, mut dd) = (0.0, 0.0);
                 for (k, (xi, hi)) in xs.iter_mut().zip(ihs.iter_mut()).enumerate() {
+                    if on.is_some_and(|a| !a[k]) {
+                        continue;
+                    }
                     let x0 = if *xi > 0.0 {
                         let p = *xi + dmu * *hi;
                         if p > 0.0 { p } else { 0.5 * *xi }
@@ -279,7 +375,7 @@ impl<'a> Piece<'a> {
             }
         }
         let mut flags = [i64::from(failed.is_some())];
-        let v = combine_exact(&mut sums, &mut flags, group);
+        let v = combine_exact(&mut sums, &mut flags, span.group);
         match failed {
             Some(e) => Err(Some(e)),
             None if flags[0] > 0 => Err(None),
@@ -290,17 +386,21 @@ impl<'a> Piece<'a> {
     /// Moves every active demand to first order in the price change, `x += dmu / f''`, and
     /// returns the new total over every shard of `group`, or `None` if an agent of any shard
     /// would enter or leave the active set (then a full pass is needed; `x` is still a good
-    /// warm start).
-    fn linear_update(&self, mu: f64, dmu: f64, x: &mut [f64], ih: &[f64], group: Option<&dyn Combine>) -> Option<f64> {
+    /// warm start). Absent agents (`span.active`) are skipped.
+    fn linear_update(&self, mu: f64, dmu: f64, x: &mut [f64], ih: &[f64], span: &Span<'_>) -> Option<f64> {
         let parts: Vec<Option<f64>> = x
             .par_chunks_mut(CHUNK)
             .zip(ih.par_chunks(CHUNK))
             .enumerate()
             .map(|(c, (xs, ihs))| {
                 let base = c * CHUNK;
+                let on = span.mask(base, xs.len());
                 let mut d = 0.0;
                 let mut ok = true;
                 for (k, (xi, &h)) in xs.iter_mut().zip(ihs).enumerate() {
+                    if on.is_some_and(|a| !a[k]) {
+                        continue;
+                    }
                     if *xi > 0.0 {
                         let v = *xi + dmu * h;
                         ok &= v > 0.0;
@@ -321,19 +421,41 @@ impl<'a> Piece<'a> {
                 None => off[0] = 1,
             }
         }
-        let v = combine_exact(&mut sum, &mut off, group);
+        let v = combine_exact(&mut sum, &mut off, span.group);
         (off[0] == 0).then_some(v[0])
     }
 
+    /// `min_i f_ij'(0)` over the participants of every shard (`0` without linear terms): a
+    /// price at which nobody demands anything.
+    fn least_g0(&self, span: &Span<'_>) -> f64 {
+        let Some(l) = self.lin else {
+            return 0.0;
+        };
+        let least = match span.active {
+            None => l.iter().fold(f64::INFINITY, f64::min),
+            Some(a) => (0..a.len())
+                .filter(|&i| a[i])
+                .map(|i| l.at(i))
+                .fold(f64::INFINITY, f64::min),
+        };
+        let mut v = [-least];
+        span.max_of(&mut v);
+        -v[0]
+    }
+
     /// `(min_i f_ij'(0), max_i f_ij'(s), mean_i f_ij'(s))` over the span's `n` agents and
-    /// every shard's (`n_all` in all): a price at which nobody demands anything, one at
-    /// which everybody demands at least `s`, and a first guess.
-    fn price_bracket(&self, n: usize, s: f64, n_all: usize, span: &Span<'_>) -> (f64, f64, f64) {
+    /// every shard's, participants only (`span.participants` in all): a price at which
+    /// nobody demands anything, one at which everybody demands at least `s`, and a first
+    /// guess.
+    fn price_bracket(&self, n: usize, s: f64, span: &Span<'_>) -> (f64, f64, f64) {
         let parts: Vec<(f64, f64, f64)> = (0..n.div_ceil(CHUNK))
             .into_par_iter()
             .map(|c| {
                 let (mut lo, mut hi, mut sum) = (f64::INFINITY, 0.0f64, 0.0);
                 for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                    if span.active.is_some_and(|a| !a[i]) {
+                        continue;
+                    }
                     let g0 = self.g0(i);
                     let gs = g0 + self.eval(i, s).0;
                     lo = lo.min(g0);
@@ -352,7 +474,7 @@ impl<'a> Piece<'a> {
         let mut ends = [-lo, hi];
         span.max_of(&mut ends);
         let total = combine_exact(&mut sum, &mut [], span.group)[0];
-        (-ends[0], ends[1], total / n_all as f64)
+        (-ends[0], ends[1], total / span.participants as f64)
     }
 }
 
@@ -383,27 +505,19 @@ pub(crate) fn solve_resource(
     x: &mut [f64],
     span: &Span<'_>,
 ) -> Result<ResourceSolution> {
-    let n = costs.n_agents();
+    let n = span.participants;
     let local = span.agents.len();
     debug_assert_eq!(x.len(), local);
-    let group = span.group;
     let piece = Piece::new(costs, j, span.agents.clone());
     let share = capacity / n as f64;
     // The bracket D(mu_lo) = 0 < C <= D(mu_hi), mu_lo = min_i f_ij'(0), mu_hi = max_i
     // f_ij'(C / n); the upper end costs a pass over the agents, so with a sample price to
     // start from it is only computed if a bisection step needs it.
-    let mut mu_lo = match piece.lin {
-        None => 0.0,
-        Some(l) => {
-            let mut v = [-l.iter().fold(f64::INFINITY, f64::min)];
-            span.max_of(&mut v);
-            -v[0]
-        }
-    };
+    let mut mu_lo = piece.least_g0(span);
     let base = mu_lo;
     let sample = sample_price(costs, j, capacity, span).filter(|&p| p > mu_lo && p.is_finite());
     let upper = |mu_lo: f64| -> Result<(f64, f64)> {
-        let (_, hi, mean) = piece.price_bracket(local, share, n, span);
+        let (_, hi, mean) = piece.price_bracket(local, share, span);
         if !(hi.is_finite() && hi > mu_lo) {
             return Err(failure(
                 j,
@@ -420,14 +534,14 @@ pub(crate) fn solve_resource(
             (hi, if mean > mu_lo && mean <= hi { mean } else { hi })
         }
     };
-    x.fill(share);
+    start_at(x, share, span);
     let mut ih = vec![0.0; local];
     let (mut rho, mut prev_mu) = (1.0f64, mu);
     for it in 1..=MAX_OUTER {
         let done = |price: f64| Ok(ResourceSolution { price, iterations: it });
         let step_tol = (STEP_TOL_FACTOR * rho).clamp(STEP_TOL, STEP_TOL_FACTOR);
         let (d, dd) = piece
-            .total_demand(mu, mu - prev_mu, x, &mut ih, share, step_tol, group)
+            .total_demand(mu, mu - prev_mu, x, &mut ih, share, step_tol, span)
             .map_err(|e| match e {
                 Some(e) => agent_failure(j, &e, span.agents.start),
                 None => failure(j, "an agent of another shard has no finite demand at a price".into()),
@@ -455,7 +569,7 @@ pub(crate) fn solve_resource(
             mn = 0.5 * (mu_lo + mu_hi);
         } else if rho <= LINEAR_BELOW {
             // The end game: one first-order move instead of a full pass.
-            let d = piece.linear_update(mn, mn - mu, x, &ih, group);
+            let d = piece.linear_update(mn, mn - mu, x, &ih, span);
             prev_mu = mn;
             if d.is_some_and(|d| (d - capacity).abs() <= DEMAND_TOL * capacity) {
                 return done(mn);
@@ -467,6 +581,16 @@ pub(crate) fn solve_resource(
         j,
         format!("{MAX_OUTER} price iterations, bracket [{mu_lo:e}, {mu_hi:e}]"),
     ))
+}
+
+/// Every participant's demand set to `share`, every absent agent's to `0`.
+fn start_at(x: &mut [f64], share: f64, span: &Span<'_>) {
+    x.fill(share);
+    if let Some(a) = span.active {
+        for (xi, _) in x.iter_mut().zip(a).filter(|(_, on)| !**on) {
+            *xi = 0.0;
+        }
+    }
 }
 
 /// The next price after `mu`, where the total demand is `d` with derivative `dd`: far from
@@ -499,22 +623,26 @@ fn agent_failure(j: usize, e: &AgentFailure, first: usize) -> AimdError {
     )
 }
 
-/// The price of resource `j` for a stride sample of `SAMPLE` agents sharing the same
-/// fraction of the capacity (`None` for small populations or if the sample fails). A
-/// sharded span first gathers the sample's coefficients on every shard (each from its
-/// owner), so every shard solves the same sample.
+/// The price of resource `j` for a stride sample of `SAMPLE` participants sharing the same
+/// fraction of the capacity (`None` for small populations or if the sample fails). The
+/// sample is drawn in the numbering of the participants in global order (every agent's when
+/// all participate), so it does not depend on the shards. A sharded span first gathers the
+/// sample's coefficients on every shard (each from its owner), so every shard solves the
+/// same sample.
 fn sample_price(costs: &SeparablePolynomial, j: usize, capacity: f64, span: &Span<'_>) -> Option<f64> {
-    let n = costs.n_agents();
+    let n = span.participants;
     if n < 8 * SAMPLE {
         return None;
     }
     let stride = n / SAMPLE;
     let at = |k: usize| k * stride + stride / 2;
+    // `(k, i)`: the span's agent `i` (from its first) is sample `k`.
+    let own = owned_samples(span, SAMPLE, &at);
     let mut terms = Vec::with_capacity(3 * SAMPLE);
     match span.group {
         None => {
-            for k in 0..SAMPLE {
-                terms.extend(costs.piece_terms(at(k), j).map(|(coef, power)| Term {
+            for &(k, i) in &own {
+                terms.extend(costs.piece_terms(span.agents.start + i, j).map(|(coef, power)| Term {
                     agent: k,
                     resource: 0,
                     coef,
@@ -535,9 +663,9 @@ fn sample_price(costs: &SeparablePolynomial, j: usize, capacity: f64, span: &Spa
                 })
                 .collect();
             let mut buf = vec![0i64; SAMPLE * slots.len()];
-            for k in (0..SAMPLE).filter(|&k| span.agents.contains(&at(k))) {
+            for &(k, i) in &own {
                 for (s, coef) in slots.iter().enumerate() {
-                    buf[k * slots.len() + s] = coef.at(at(k) - span.agents.start).to_bits() as i64;
+                    buf[k * slots.len() + s] = coef.at(i).to_bits() as i64;
                 }
             }
             g.sum_i64(&mut buf);
@@ -563,6 +691,36 @@ fn sample_price(costs: &SeparablePolynomial, j: usize, capacity: f64, span: &Spa
     solve_resource(&sub, 0, cap, &mut xs, &Span::all(SAMPLE))
         .ok()
         .map(|r| r.price)
+}
+
+/// The samples `k < count` whose participant `at(k)` (in the numbering of the participants
+/// in global order; `at` increasing) is one of the span's agents, with that agent's index
+/// from the span's first.
+fn owned_samples(span: &Span<'_>, count: usize, at: &dyn Fn(usize) -> usize) -> Vec<(usize, usize)> {
+    let local = span.agents.len();
+    match span.active {
+        // Everyone participates: participant `p` is agent `p`.
+        None => (0..count)
+            .filter_map(|k| {
+                let p = at(k);
+                (span.agents.contains(&p)).then(|| (k, p - span.agents.start))
+            })
+            .collect(),
+        Some(a) => {
+            let mut out = Vec::new();
+            let mut k = (0..count).find(|&k| at(k) >= span.before).unwrap_or(count);
+            for (p, i) in (span.before..).zip((0..local).filter(|&i| a[i])) {
+                if k == count {
+                    break;
+                }
+                if p == at(k) {
+                    out.push((k, i));
+                    k += 1;
+                }
+            }
+            out
+        }
+    }
 }
 
 /// Solves every resource for the span's agents: their `x*` column-major (`span.agents.len()`
