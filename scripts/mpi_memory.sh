@@ -3,7 +3,9 @@
 # process: the maximum resident set size of each process (GNU time, %M), for the paper's
 # resources and tourist agents at AGENTS agents (capacities scaled by AGENTS / 60), the
 # separable optimum on, a few steps of both runs, as a Markdown table (docs/scale-out.md).
-#   AGENTS=1000000 STEPS=20 RANKS="1 2" bash scripts/mpi_memory.sh [AIMD_MPI [AIMD_CLI]]
+# CHURN=1 makes agents 0 and AGENTS / 2 + 1 leave at step 1, so the optimum is re-solved for
+# the participants (at the first record after it).
+#   AGENTS=1000000 STEPS=20 RANKS="1 2" [CHURN=1] bash scripts/mpi_memory.sh [AIMD_MPI [AIMD_CLI]]
 # The binaries default to target/release/aimd-mpi and target/release/aimd-cli (built here);
 # give others (e.g. a build of an earlier commit) to compare. One worker thread per rank.
 set -euo pipefail
@@ -11,6 +13,7 @@ cd "$(dirname "$0")/.."
 AGENTS=${AGENTS:-1000000}
 STEPS=${STEPS:-20}
 RANKS=${RANKS:-"1 2"}
+CHURN=${CHURN:-0}
 MPI_BIN=${1:-}
 CLI_BIN=${2:-}
 if [ -z "$MPI_BIN" ]; then
@@ -23,13 +26,17 @@ export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_
 export OMPI_MCA_mpi_yield_when_idle=1
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
-python3 - "$AGENTS" >"$work/scenario.toml" <<'EOF'
+python3 - "$AGENTS" "$CHURN" >"$work/scenario.toml" <<'EOF'
 import re, sys
-n = int(sys.argv[1])
+n, churn = int(sys.argv[1]), sys.argv[2] == "1"
 text = open("scenarios/paper.toml").read()
 text = text.replace("count = 60", f"count = {n}")
 # Capacities scaled so that each agent's share is the paper's.
 text = re.sub(r"capacity = (\d+)", lambda m: f"capacity = {int(m.group(1)) * n / 60!r}", text)
+if churn:
+    leave = f"population = {{ leave = [{{ step = 1, agents = [0, {n // 2 + 1}] }}] }}"
+    text = text.replace('optimum = "auto"', f'optimum = "auto"\n{leave}')
+    assert leave in text
 print(text)
 EOF
 run() { # label, command...

@@ -73,6 +73,16 @@ pub(crate) fn check_shard_run(scenario: &Scenario, config: &RunConfig, own: Rang
     let traced = config.trace.iter().filter(|a| own.contains(a)).count();
     let arriving = usize::from(first && config.trace.iter().any(|a| !own.contains(a)));
     parts.extend(kept_parts(scenario, config, optimum_agents, traced + arriving));
+    if distributed && !config.population.is_fixed() {
+        // A re-solve for the participants: who of its own agents participates, and two
+        // integers per chunk of all agents (combined over the shards).
+        let chunks = scenario.n_agents().div_ceil(crate::reduce::CHUNK_AGENTS) as u128;
+        parts.push(Part {
+            key: "population",
+            value: format!("changes re-solving the optimum of {} agents", scenario.n_agents()),
+            bytes: agents as u128 + product(&[chunks, 2 * 8]),
+        });
+    }
     // (A shard of all agents is the whole run: nothing arrives.)
     if first && agents < scenario.n_agents() {
         let other = (agents + crate::reduce::CHUNK_AGENTS).min(scenario.n_agents()) as u128;
