@@ -97,6 +97,13 @@ struct ResourcePolys {
     fused: Option<FusedRatio>,
 }
 
+impl ResourcePolys {
+    /// Bytes per agent of the decoded columns of a fused resource (0 without them).
+    fn decoded_bytes_per_agent(&self) -> usize {
+        self.fused.as_ref().map_or(0, FusedRatio::dense_bytes_per_agent)
+    }
+}
+
 /// `f'(x) / x` of a resource whose three slots are coded by one field (the tourist costs):
 /// each agent's three `power * coefficient` products in one row, so that one pass per chunk
 /// reads the agent's code once, where a loop per slot reads it three times. Row `r` holds
@@ -109,7 +116,20 @@ struct FusedRatio {
     /// The ratio exponents `power_s - 2` of the three slots.
     exps: [u32; 3],
     rows: Arc<[[f64; 4]; CODE_TABLE]>,
+    /// For at most [`DENSE_FUSED_MAX_AGENTS`] agents held: each agent's row decoded once,
+    /// slot by slot (`dense[s * len + i]` is `rows[field of agent i][s]`), so the pass over
+    /// a chunk reads three contiguous columns and vectorises instead of looking every agent's
+    /// row up (the same values, so the same bits). Above the threshold the columns would not
+    /// stay in cache and would cost 24 bytes per agent.
+    dense: Option<Vec<f64>>,
 }
+
+/// Most agents held for which a fused resource also keeps its decoded columns (24 bytes per
+/// agent and resource). Chosen with `examples/bench_table` (D-AIMD, 2 threads, before/after
+/// binaries alternated): on the sizes {2000, 5000, 20000, 50000} the decoded columns were
+/// faster up to 20000 agents and even at 50000, so the threshold lies between; checked on
+/// {1000, 10000, 30000, 100000} (the commit that set it gives the numbers).
+pub(crate) const DENSE_FUSED_MAX_AGENTS: usize = 32_768;
 
 impl FusedRatio {
     /// The fused form of `slots`, if they are three coded slots of one field whose ratio
@@ -136,7 +156,34 @@ impl FusedRatio {
             mask: fa.mask,
             exps: [ea, eb, ec],
             rows: Arc::new(rows),
+            dense: None,
         })
+    }
+
+    /// The same, with the decoded columns of the agents whose `codes` these are when they
+    /// are few enough ([`DENSE_FUSED_MAX_AGENTS`]), else without.
+    fn held_by(mut self, codes: &[u32]) -> Self {
+        self.dense = (codes.len() <= DENSE_FUSED_MAX_AGENTS).then(|| {
+            let len = codes.len();
+            let mut d = vec![0.0; 3 * len];
+            for (i, &c) in codes.iter().enumerate() {
+                let r = &self.rows[((c >> self.shift) & self.mask) as usize & (CODE_TABLE - 1)];
+                for s in 0..3 {
+                    d[s * len + i] = r[s];
+                }
+            }
+            d
+        });
+        self
+    }
+
+    /// Bytes per agent of the decoded columns (0 without them).
+    fn dense_bytes_per_agent(&self) -> usize {
+        if self.dense.is_some() {
+            3 * std::mem::size_of::<f64>()
+        } else {
+            0
+        }
     }
 }
 
@@ -417,7 +464,7 @@ impl SeparablePolynomial {
                 out.push(Slot::new(power, Coefs::Coded(field)));
             }
             per_resource.push(ResourcePolys {
-                fused: FusedRatio::of(&out),
+                fused: FusedRatio::of(&out).map(|f| f.held_by(&codes)),
                 slots: out,
             });
         }
@@ -445,15 +492,23 @@ impl SeparablePolynomial {
     }
 
     /// Bytes of per-agent coefficient data held per agent: 8 per dense slot, plus 4 for
-    /// the code of a compact family (a tourist population holds 4, not 72).
+    /// the code of a compact family (a tourist population holds 4, not 72), plus, for a
+    /// compact family of at most 32,768 agents held, its decoded columns (24 per resource,
+    /// kept where they fit in cache because a pass over them vectorises).
     ///
     /// ```
     /// # use aimd_core::Tourist;
-    /// assert_eq!(Tourist::generate(100, 1)?.costs()?.bytes_per_agent(), 4);
+    /// assert_eq!(Tourist::generate(40_000, 1)?.costs()?.bytes_per_agent(), 4);
+    /// assert_eq!(Tourist::generate(100, 1)?.costs()?.bytes_per_agent(), 4 + 3 * 24);
     /// # Ok::<(), aimd_core::AimdError>(())
     /// ```
     pub fn bytes_per_agent(&self) -> usize {
-        coefficient_bytes(self.per_resource.iter().flat_map(|r| &r.slots))
+        let decoded: usize = self
+            .per_resource
+            .iter()
+            .map(ResourcePolys::decoded_bytes_per_agent)
+            .sum();
+        coefficient_bytes(self.per_resource.iter().flat_map(|r| &r.slots)) + decoded
     }
 
     /// Whether the family holds one compact code per agent (a tourist population) rather
@@ -483,7 +538,13 @@ impl SeparablePolynomial {
             .per_resource
             .iter()
             .map(|r| ResourcePolys {
-                fused: r.fused.clone(),
+                fused: r.fused.as_ref().map(|f| {
+                    let f = FusedRatio {
+                        dense: None,
+                        ..f.clone()
+                    };
+                    f.held_by(&self.codes[local.clone()])
+                }),
                 slots: r
                     .slots
                     .iter()
@@ -696,8 +757,17 @@ impl SeparablePolynomial {
         let slots = &self.per_resource[resource].slots;
         let agents = self.local(agents);
         if let Some(f) = &self.per_resource[resource].fused {
-            let codes = &self.codes[agents];
-            super::powers::fused_ratio(f.exps, codes, &f.rows, f.shift, f.mask, x, out);
+            match &f.dense {
+                Some(d) => {
+                    let (len, at) = (self.len, agents);
+                    let col = |s: usize| &d[s * len + at.start..s * len + at.end];
+                    super::powers::fused_ratio_dense(f.exps, [col(0), col(1), col(2)], x, out);
+                }
+                None => {
+                    let codes = &self.codes[agents];
+                    super::powers::fused_ratio(f.exps, codes, &f.rows, f.shift, f.mask, x, out);
+                }
+            }
             return true;
         }
         match slots.split_first() {
@@ -714,9 +784,14 @@ impl SeparablePolynomial {
 
     /// Bytes of coefficient data read per agent when the gradient of `resource` is evaluated:
     /// 8 per dense slot, and the agent's 4-byte code for a compact family (each slot's loop
-    /// reads it again, but from L1: a chunk's codes are 8 KB).
+    /// reads it again, but from L1: a chunk's codes are 8 KB), or the 24 bytes of its decoded
+    /// columns where a small compact family keeps them ([`bytes_per_agent`](Self::bytes_per_agent)).
     pub fn gradient_bytes_per_agent(&self, resource: usize) -> usize {
-        coefficient_bytes(self.per_resource[resource].slots.iter())
+        let r = &self.per_resource[resource];
+        match r.decoded_bytes_per_agent() {
+            0 => coefficient_bytes(r.slots.iter()),
+            decoded => decoded,
+        }
     }
 }
 

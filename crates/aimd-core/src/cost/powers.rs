@@ -212,6 +212,29 @@ pub(crate) fn fused_ratio(
     }
 }
 
+/// [`fused_ratio`] from the agents' rows decoded into three columns, `cols[s][i]` being
+/// agent `i`'s `rows[f][s]`: the same operations in the same order, so the same bits, in a
+/// loop over contiguous columns that vectorises.
+pub(crate) fn fused_ratio_dense(exps: [u32; 3], cols: [&[f64]; 3], x: &[f64], out: &mut [f64]) {
+    match exps {
+        [0, 2, 4] => fused3_dense::<0, 2, 4>(cols, x, out),
+        [0, 2, 6] => fused3_dense::<0, 2, 6>(cols, x, out),
+        _ => unreachable!("no fused kernel for the exponents {exps:?}"),
+    }
+}
+
+#[inline(always)]
+fn fused3_dense<const E0: u32, const E1: u32, const E2: u32>(cols: [&[f64]; 3], x: &[f64], out: &mut [f64]) {
+    let n = out.len();
+    let (a, b, c, x) = (&cols[0][..n], &cols[1][..n], &cols[2][..n], &x[..n]);
+    for i in 0..n {
+        let xi = x[i];
+        let t = a[i] * powi(xi, E0);
+        let t = t + b[i] * powi(xi, E1);
+        out[i] = t + c[i] * powi(xi, E2);
+    }
+}
+
 #[inline(always)]
 fn fused3<const E0: u32, const E1: u32, const E2: u32>(
     codes: &[u32],

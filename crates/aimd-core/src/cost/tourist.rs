@@ -17,6 +17,17 @@ const DRAWN_BYTES_PER_AGENT: u128 = 1 + 16;
 /// Bytes per agent of its costs: one compact code (see [`code`]).
 const COST_BYTES_PER_AGENT: u128 = 4;
 
+/// Bytes of the costs of `held` agents: their codes, and the decoded columns a small
+/// family keeps ([`SeparablePolynomial::bytes_per_agent`]).
+fn cost_bytes(held: usize) -> u128 {
+    let decoded = if held <= super::polynomial::DENSE_FUSED_MAX_AGENTS {
+        3 * 24
+    } else {
+        0
+    };
+    (held as u128).saturating_mul(COST_BYTES_PER_AGENT + decoded)
+}
+
 /// Where resource `j`'s field is in an agent's code, and its width: resource 0 takes 75
 /// values (type, `a`), resource 1 240 (type, `b`, and `d` for type 3), resource 2 315
 /// (type, `c`, and `d` for types 1 and 3); bits 24..28 keep the `d` of a type-2 agent,
@@ -121,7 +132,7 @@ impl Tourist {
         }
         super::polynomial::check_window("agents", n, &agents)?;
         let held = agents.len();
-        crate::memory::check("agents.count", n, (held as u128).saturating_mul(COST_BYTES_PER_AGENT))?;
+        crate::memory::check("agents.count", n, cost_bytes(held))?;
         let mut codes = Vec::with_capacity(held);
         let mut used = [[false; 3]; 3];
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -350,7 +361,7 @@ impl Tourist {
                 }
             }
         }
-        crate::memory::check("agents.count", n, (n as u128).saturating_mul(COST_BYTES_PER_AGENT))?;
+        crate::memory::check("agents.count", n, cost_bytes(n))?;
         let mut used = [[false; 3]; 3];
         let codes = self
             .types
@@ -390,14 +401,31 @@ mod tests {
             let direct = t.costs().unwrap();
             let from_terms = SeparablePolynomial::from_terms(n, 3, &t.terms()).unwrap();
             assert!(direct.is_compact() && !from_terms.is_compact());
-            assert_eq!((direct.bytes_per_agent(), from_terms.bytes_per_agent() % 8), (4, 0));
+            assert_eq!(from_terms.bytes_per_agent() % 8, 0);
+            if n == 300 {
+                // Every type drawn: each resource has its three slots, fused and decoded.
+                assert_eq!(direct.bytes_per_agent(), 4 + 3 * 24);
+                assert!((0..3).all(|j| direct.gradient_bytes_per_agent(j) == 24));
+            }
             assert_eq!(direct.terms(), from_terms.terms(), "n = {n}");
             for j in 0..3 {
                 assert_eq!(direct.powers(j), from_terms.powers(j), "n = {n}, resource {j}");
-                assert_eq!(direct.gradient_bytes_per_agent(j), 4);
             }
             assert_same_numbers(&direct, &from_terms, 0..n);
         }
+    }
+
+    #[test]
+    fn decoded_columns_compute_as_the_codes_do() {
+        // Above the threshold the codes are looked up per agent; a window below it decodes
+        // them: the same agents, the same bits.
+        let n = super::super::polynomial::DENSE_FUSED_MAX_AGENTS + 1000;
+        let coded = Tourist::costs_window(n, 5, 0..n).unwrap();
+        let decoded = Tourist::costs_window(n, 5, 2048..6144).unwrap();
+        assert_eq!(coded.bytes_per_agent(), 4);
+        assert_eq!(decoded.bytes_per_agent(), 4 + 3 * 24);
+        assert_eq!(coded.window(2048..6144).unwrap().bytes_per_agent(), 4 + 3 * 24);
+        assert_same_numbers(&decoded, &coded, 2048..6144);
     }
 
     /// Every evaluation of `a` and `b` over `agents` gives the same bits, at points from 0
