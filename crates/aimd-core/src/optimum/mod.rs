@@ -174,7 +174,8 @@ impl SolveOptions {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Optimum {
     /// `x*`, column-major `n x m` (resource `j` at `[j*n .. (j+1)*n]`); from
-    /// [`solve_shard`], the shard's agents only (column-major over them).
+    /// [`solve_shard`] or [`solve_shard_participants`], the shard's agents only
+    /// (column-major over them).
     pub x: Vec<f64>,
     /// The price `mu_j` of each resource (KKT multiplier of its capacity constraint).
     pub prices: Vec<f64>,
