@@ -258,6 +258,33 @@ pub(crate) fn lane_sum(v: &[f64]) -> f64 {
     s
 }
 
+/// [`lane_sum`] of `a` and of `b` (`b` at least as long) in one pass: the same lanes added
+/// in the same order, so the same two sums, with one loop's overhead instead of two (what
+/// counts for small chunks).
+#[inline(always)]
+pub(crate) fn lane_sum2(a: &[f64], b: &[f64]) -> (f64, f64) {
+    let whole = a.len() / 8 * 8;
+    let ((a8, ra), (b8, rb)) = (a.split_at(whole), b[..a.len()].split_at(whole));
+    let (mut la, mut lb) = ([0.0f64; 8], [0.0f64; 8]);
+    for c in 0..whole / 8 {
+        // Fixed-size blocks (as `as_chunks` would give, past the MSRV): the loop vectorises.
+        let block = |v: &[f64]| -> [f64; 8] { std::array::from_fn(|k| v[8 * c + k]) };
+        let (x, y) = (block(a8), block(b8));
+        for k in 0..8 {
+            la[k] += x[k];
+            lb[k] += y[k];
+        }
+    }
+    let fold = |l: [f64; 8], rest: &[f64]| {
+        let mut s = ((l[0] + l[1]) + (l[2] + l[3])) + ((l[4] + l[5]) + (l[6] + l[7]));
+        for &r in rest {
+            s += r;
+        }
+        s
+    };
+    (fold(la, ra), fold(lb, rb))
+}
+
 /// The running average update of docs/model.md section 2, `((k+1) xbar + x) / (k+2)`, as
 /// `((k+1) xbar + x) * (1 / (k+2))` with the reciprocal computed once per step (the
 /// transcription in `tests/engine_reference.rs` rounds in the same order).
@@ -461,7 +488,7 @@ pub(crate) fn update<H: Heard, A: Param, D: Decrease, C: Clock>(
     for (i, (x, xbar)) in x.iter_mut().zip(xbar.iter_mut()).enumerate() {
         one(w, i, x, xbar, &mut clamped);
     }
-    let (sum_x, sum_avg) = (lane_sum(x), lane_sum(xbar));
+    let (sum_x, sum_avg) = lane_sum2(x, xbar);
     let mut out = ChunkOut {
         sum_x,
         clamped,
@@ -533,6 +560,20 @@ mod tests {
         let v: Vec<f64> = (0..1037).map(f64::from).collect();
         assert_eq!(lane_sum(&v), 1036.0 * 1037.0 / 2.0);
         assert!(lane_sum(&[1.0, f64::NAN]).is_nan());
+    }
+
+    #[test]
+    fn lane_sum2_is_two_lane_sums() {
+        for n in [0, 1, 7, 8, 9, 21, 60, 2048] {
+            let a: Vec<f64> = (0..n).map(|i| 0.1 + (i as f64 * 0.37).sin()).collect();
+            let b: Vec<f64> = (0..n + 3).map(|i| 1e-3 * i as f64 + 1.0 / (1.0 + i as f64)).collect();
+            let (sa, sb) = lane_sum2(&a, &b);
+            assert_eq!(
+                (sa.to_bits(), sb.to_bits()),
+                (lane_sum(&a).to_bits(), lane_sum(&b[..n]).to_bits()),
+                "n = {n}"
+            );
+        }
     }
 
     #[test]

@@ -252,6 +252,13 @@ impl ExactSum {
     }
 }
 
+/// What [`ExactSum`] gives for the one value `v`: `v` itself, but `+0.0` for either zero
+/// (a zero is not added).
+#[inline]
+fn exact_sum_of_one(v: f64) -> f64 {
+    if v == 0.0 { 0.0 } else { v }
+}
+
 /// Bits `r..r+width` (width <= 64) of the non-negative digit string `digits`, and whether
 /// any bit below `r` is set.
 fn window(digits: &[i64], r: usize, width: usize) -> (u64, bool) {
@@ -557,6 +564,16 @@ impl StepReduction {
         let (m, chunks) = (self.m, self.chunks);
         let Some(group) = self.group.clone() else {
             local?;
+            if chunks == 1 {
+                // One chunk per column (at most CHUNK_AGENTS agents): the exact sum of one
+                // value is that value, without the limbs.
+                for j in 0..m {
+                    totals[j] = exact_sum_of_one(self.chunk_sums[j]);
+                    clamped[j] += self.step_clamped[j];
+                    lost[j] += self.step_lost[j];
+                }
+                return Ok(());
+            }
             for j in 0..m {
                 let s = &mut self.sums[j];
                 s.clear();
@@ -621,6 +638,27 @@ impl StepReduction {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_sum_of_one_value_is_the_exact_sum() {
+        let tiny = f64::from_bits(1); // the smallest subnormal
+        for v in [
+            0.0,
+            -0.0,
+            1.0,
+            -2.5,
+            1e300,
+            -1e-300,
+            tiny,
+            f64::MAX,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ] {
+            let want = exact(&[v]);
+            assert_eq!(exact_sum_of_one(v).to_bits(), want.to_bits(), "{v:e}");
+        }
+        assert!(exact_sum_of_one(f64::NAN).is_nan() && exact(&[f64::NAN]).is_nan());
+    }
 
     fn exact(v: &[f64]) -> f64 {
         let mut s = ExactSum::new();
