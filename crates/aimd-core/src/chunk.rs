@@ -20,13 +20,59 @@ use crate::population::Churn;
 use crate::workers::Workers;
 use rayon::prelude::*;
 
-thread_local! {
+/// The instruction set chunks run in, detected once per process (see [`ColumnJob::chunk`]).
+static ARCH: std::sync::LazyLock<pulp::Arch> = std::sync::LazyLock::new(pulp::Arch::new);
+
+/// Set by the tests to run every chunk in the baseline copy, which a CPU with AVX2 would
+/// otherwise never execute, and check that both copies give the same bits.
+#[cfg(test)]
+static BASELINE_ONLY: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+#[inline(always)]
+fn arch() -> pulp::Arch {
+    #[cfg(test)]
+    if BASELINE_ONLY.load(std::sync::atomic::Ordering::Relaxed) {
+        return pulp::Arch::Scalar;
+    }
+    *ARCH
+}
+
+/// Per-thread chunk scratch: allocated on a thread's first chunk and reused for every chunk
+/// after, so steps never allocate and the scratch stays hot in L1/L2.
+#[derive(Default)]
+struct Scratch {
+    /// Scaling factors, then uniform draws (`CHUNK` each).
+    f64s: Vec<f64>,
     /// Which agents of a chunk heard an event (faulty channel only).
-    static EVENTS: std::cell::RefCell<Vec<bool>> = const { std::cell::RefCell::new(Vec::new()) };
-    /// Per-thread chunk scratch (scaling factors, uniform draws): allocated on a thread's
-    /// first decrease and reused for every chunk after, so steps never allocate and the
-    /// scratch stays hot in L1/L2.
-    static SCRATCH: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
+    events: Vec<bool>,
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::default();
+}
+
+/// One chunk's update as a [`pulp::WithSimd`] operation, so [`ARCH`] can run it in the copy
+/// compiled for the CPU's instruction set (a struct, not a closure: its `with_simd` is
+/// `#[inline(always)]`, which a closure's body cannot be declared).
+struct ChunkOp<'j, 'a, 'b> {
+    job: &'j ColumnJob<'a>,
+    c: usize,
+    x: &'b mut [f64],
+    xbar: &'b mut [f64],
+    scratch: &'b mut Scratch,
+}
+
+impl pulp::WithSimd for ChunkOp<'_, '_, '_> {
+    type Output = ChunkOut;
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> ChunkOut {
+        let job = self.job;
+        let (c, x, xbar, scratch) = (self.c, self.x, self.xbar, self.scratch);
+        match job.churn {
+            None => job.chunk_averaged(c, x, xbar, job.clock, scratch),
+            Some(ch) => job.chunk_averaged(c, x, xbar, ch.clock(job.step, c * CHUNK, x.len()), scratch),
+        }
+    }
 }
 
 /// Everything a chunk needs to update one resource column; shared read-only by all chunks.
@@ -79,20 +125,41 @@ impl ColumnJob<'_> {
         }
     }
 
+    /// One chunk, in the widest instruction set the CPU has: [`ARCH`] runs [`ChunkOp`] in a
+    /// copy compiled for AVX2 and FMA where the CPU has them (x86-64-v3), in the baseline
+    /// copy otherwise, so a portable build still gets 4-lane vectors. Everything it calls on
+    /// the hot path is `#[inline(always)]`, so it is compiled into each copy. The numbers are
+    /// the same bits either way: every loop computes each element with the same operations
+    /// (Rust contracts nothing into FMA), and the sums run over fixed lanes.
     fn chunk(&self, c: usize, x: &mut [f64], xbar: &mut [f64]) -> ChunkOut {
-        match self.churn {
-            None => self.chunk_averaged(c, x, xbar, self.clock),
-            Some(ch) => self.chunk_averaged(c, x, xbar, ch.clock(self.step, c * CHUNK, x.len())),
-        }
+        SCRATCH.with_borrow_mut(|scratch| {
+            if scratch.f64s.len() < 2 * CHUNK {
+                scratch.f64s.resize(2 * CHUNK, 0.0); // once per thread, never again
+            }
+            arch().dispatch(ChunkOp {
+                job: self,
+                c,
+                x,
+                xbar,
+                scratch,
+            })
+        })
     }
 
     #[inline(always)]
-    fn chunk_averaged<C: Clock>(&self, c: usize, x: &mut [f64], xbar: &mut [f64], clock: C) -> ChunkOut {
+    fn chunk_averaged<C: Clock>(
+        &self,
+        c: usize,
+        x: &mut [f64],
+        xbar: &mut [f64],
+        clock: C,
+        scratch: &mut Scratch,
+    ) -> ChunkOut {
         match self.averaging {
-            Averaging::Full => self.chunk_with(c, x, xbar, clock),
-            Averaging::Exponential { weight } => self.chunk_with(c, x, xbar, Ewma { inner: clock, weight }),
+            Averaging::Full => self.chunk_with(c, x, xbar, clock, scratch),
+            Averaging::Exponential { weight } => self.chunk_with(c, x, xbar, Ewma { inner: clock, weight }, scratch),
             // The window pass sets the averages once the demands have moved.
-            Averaging::Window { .. } => self.chunk_with(c, x, xbar, Held { inner: clock }),
+            Averaging::Window { .. } => self.chunk_with(c, x, xbar, Held { inner: clock }, scratch),
         }
     }
 
@@ -132,44 +199,46 @@ impl ColumnJob<'_> {
     /// channel, each agent its own bit behind a faulty one), then [`kernel::update`] with
     /// the algorithm's [`Decrease`](kernel::Decrease) rule. Common parameters stay scalars
     /// on a perfect channel so the loops vectorise.
-    fn chunk_with<C: Clock>(&self, c: usize, x: &mut [f64], xbar: &mut [f64], clock: C) -> ChunkOut {
+    #[inline(always)]
+    fn chunk_with<C: Clock>(
+        &self,
+        c: usize,
+        x: &mut [f64],
+        xbar: &mut [f64],
+        clock: C,
+        scratch: &mut Scratch,
+    ) -> ChunkOut {
         let lo = c * CHUNK;
         let len = x.len();
-        SCRATCH.with_borrow_mut(|scratch| {
-            if scratch.len() < 2 * CHUNK {
-                scratch.resize(2 * CHUNK, 0.0); // once per thread, never again
-            }
-            let (lambda, u) = scratch.split_at_mut(CHUNK);
-            let (lambda, u) = (&mut lambda[..len], &mut u[..len]);
-            let Some(ch) = self.channel else {
-                return match (self.event, self.alpha_col, self.beta_col) {
-                    (false, None, _) => kernel::increase(x, xbar, self.alpha, clock),
-                    (false, Some(a), _) => kernel::increase(x, xbar, &a[lo..lo + len], clock),
-                    (true, _, None) => self.back_off(lo, x, xbar, Everyone, 0.0, self.beta, clock, lambda, u),
-                    (true, _, Some(b)) => self.back_off(lo, x, xbar, Everyone, 0.0, &b[lo..lo + len], clock, lambda, u),
-                };
+        let (lambda, u) = scratch.f64s.split_at_mut(CHUNK);
+        let (lambda, u) = (&mut lambda[..len], &mut u[..len]);
+        let Some(ch) = self.channel else {
+            return match (self.event, self.alpha_col, self.beta_col) {
+                (false, None, _) => kernel::increase(x, xbar, self.alpha, clock),
+                (false, Some(a), _) => kernel::increase(x, xbar, &a[lo..lo + len], clock),
+                (true, _, None) => self.back_off(lo, x, xbar, Everyone, 0.0, self.beta, clock, lambda, u),
+                (true, _, Some(b)) => self.back_off(lo, x, xbar, Everyone, 0.0, &b[lo..lo + len], clock, lambda, u),
             };
-            EVENTS.with_borrow_mut(|events| {
-                if events.len() < CHUNK {
-                    events.resize(CHUNK, false); // once per thread
-                }
-                let events = &mut events[..len];
-                let lost = ch.hear(self.j, self.step, lo, clock, events, u);
-                let alpha = self
-                    .alpha_col
-                    .map_or(Column::Common(self.alpha), |a| Column::PerAgent(&a[lo..lo + len]));
-                let mut out = if events.iter().any(|&e| e) {
-                    let beta = self
-                        .beta_col
-                        .map_or(Column::Common(self.beta), |b| Column::PerAgent(&b[lo..lo + len]));
-                    self.back_off(lo, x, xbar, &events[..], alpha, beta, clock, lambda, u)
-                } else {
-                    kernel::increase(x, xbar, alpha, clock)
-                };
-                out.lost = lost;
-                out
-            })
-        })
+        };
+        let events = &mut scratch.events;
+        if events.len() < CHUNK {
+            events.resize(CHUNK, false); // once per thread
+        }
+        let events = &mut events[..len];
+        let lost = ch.hear(self.j, self.step, lo, clock, events, u);
+        let alpha = self
+            .alpha_col
+            .map_or(Column::Common(self.alpha), |a| Column::PerAgent(&a[lo..lo + len]));
+        let mut out = if events.iter().any(|&e| e) {
+            let beta = self
+                .beta_col
+                .map_or(Column::Common(self.beta), |b| Column::PerAgent(&b[lo..lo + len]));
+            self.back_off(lo, x, xbar, &events[..], alpha, beta, clock, lambda, u)
+        } else {
+            kernel::increase(x, xbar, alpha, clock)
+        };
+        out.lost = lost;
+        out
     }
 
     /// A chunk in which the agents `heard` back off by the algorithm's rule (scaling factors
@@ -206,5 +275,64 @@ impl ColumnJob<'_> {
             };
             kernel::update(x, xbar, heard, alpha, rule, clock)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Channel, Engine, Loss, PopulationSchedule, RunConfig, Scenario};
+    use std::sync::Arc;
+
+    /// Demands, averages, events and lost bits after `steps` steps, as bits.
+    fn run(s: &Arc<Scenario>, c: &RunConfig, steps: u64) -> Vec<u64> {
+        let mut e = Engine::new(s.clone(), c).unwrap();
+        for _ in 0..steps {
+            e.step().unwrap();
+        }
+        let floats = e.demand().iter().chain(e.average()).map(|v| v.to_bits());
+        floats
+            .chain(e.events().iter().copied())
+            .chain(e.bits_lost().iter().copied())
+            .collect()
+    }
+
+    /// The baseline copy of the chunk kernels and the AVX2 copy (on a CPU that has it, as CI's
+    /// does) give the same bits for every algorithm, on a perfect and a lossy channel, with
+    /// agents leaving and with a forgetting average. 5000 agents: two full chunks and a
+    /// remainder. Other tests that run while the flag is set take the baseline copy too,
+    /// which by this very property changes none of their results.
+    #[test]
+    fn baseline_and_wide_copies_give_the_same_bits() {
+        let s = Arc::new(Scenario::paper_scaled(5_000, 1).unwrap());
+        let mut configs = Vec::new();
+        for algorithm in [Algorithm::Deterministic, Algorithm::Stochastic, Algorithm::Classic] {
+            let mut c = RunConfig::new(algorithm, 300);
+            c.seed = 11;
+            c.optimum = None;
+            configs.push(c.clone());
+            c.channel = Channel {
+                loss: Loss::Independent { p: 0.3 },
+                ..Channel::default()
+            };
+            c.population = PopulationSchedule::default().leave_at(150, (0..5_000).step_by(7));
+            c.averaging = Averaging::Exponential { weight: 0.01 };
+            configs.push(c);
+        }
+        let wide: Vec<_> = configs.iter().map(|c| run(&s, c, 300)).collect();
+        BASELINE_ONLY.store(true, std::sync::atomic::Ordering::Relaxed);
+        let baseline: Vec<_> = configs.iter().map(|c| run(&s, c, 300)).collect();
+        BASELINE_ONLY.store(false, std::sync::atomic::Ordering::Relaxed);
+        for ((c, w), b) in configs.iter().zip(&wide).zip(&baseline) {
+            assert!(
+                w == b,
+                "{} ({:?}, {:?}): the two copies differ",
+                c.algorithm,
+                c.channel,
+                c.averaging
+            );
+        }
+        // The runs moved: some agents backed off and S-AIMD's draws were used.
+        assert!(wide[2] != wide[0] && wide[0] != wide[1]);
     }
 }

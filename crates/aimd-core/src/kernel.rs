@@ -242,7 +242,7 @@ pub(crate) struct ChunkOut {
 }
 
 /// Sum with 8 independent lanes: vectorisable, and fixed-order so it is reproducible.
-#[inline]
+#[inline(always)]
 pub(crate) fn lane_sum(v: &[f64]) -> f64 {
     let mut lanes = [0.0f64; 8];
     let mut it = v.chunks_exact(8);
@@ -511,7 +511,7 @@ pub(crate) fn increase<A: Param, C: Clock>(x: &mut [f64], xbar: &mut [f64], alph
 /// Raw scaling factors `Gamma * grad / xbar` into `lambda` (in place over the gradients),
 /// with the rule of docs/model.md section 2.2 where `xbar = 0`: `ratio_at_zero(i)` gives the finite limit of
 /// `grad / x` or `None` (then `lambda = 1`).
-#[inline]
+#[inline(always)]
 pub(crate) fn scaling_factors(
     gamma_norm: f64,
     xbar: &[f64],
@@ -535,7 +535,7 @@ pub(crate) fn scaling_factors(
 }
 
 /// Raw scaling factors `Gamma * (grad / xbar)` from ratios computed without division.
-#[inline]
+#[inline(always)]
 pub(crate) fn scale(gamma_norm: f64, ratio_to_lambda: &mut [f64]) {
     for r in ratio_to_lambda.iter_mut() {
         *r *= gamma_norm;

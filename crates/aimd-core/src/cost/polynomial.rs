@@ -750,6 +750,8 @@ impl SeparablePolynomial {
 
     /// [`piece_ratio`](Self::piece_ratio) of the agents `agents` at `x` into `out`, one loop
     /// per slot; `false` (and `out` untouched) when the resource's ratio is not a polynomial.
+    /// Inlined into each instruction-set copy of the chunk (`chunk.rs`).
+    #[inline(always)]
     pub(crate) fn ratio_column(&self, resource: usize, agents: Range<usize>, x: &[f64], out: &mut [f64]) -> bool {
         if !self.ratio_is_polynomial(resource) {
             return false;

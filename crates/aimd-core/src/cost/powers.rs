@@ -195,7 +195,8 @@ pub(crate) fn has_fused_ratio(exps: [u32; 3]) -> bool {
 /// `(codes[i] >> shift) & mask`, summed left to right: the loops of [`set_scaled_powers`]
 /// and [`add_scaled_powers`] over three slots in one pass, with the same roundings when
 /// `rows[f][s]` is `power_s * coef_s`. Exponents without a kernel ([`has_fused_ratio`]) are
-/// a bug and panic.
+/// a bug and panic. Inlined into each instruction-set copy of the chunk (`chunk.rs`).
+#[inline(always)]
 pub(crate) fn fused_ratio(
     exps: [u32; 3],
     codes: &[u32],
