@@ -215,7 +215,9 @@ pub(crate) fn fused_ratio(
 
 /// [`fused_ratio`] from the agents' rows decoded into three columns, `cols[s][i]` being
 /// agent `i`'s `rows[f][s]`: the same operations in the same order, so the same bits, in a
-/// loop over contiguous columns that vectorises.
+/// loop over contiguous columns that vectorises. Inlined into each instruction-set copy of
+/// the chunk (`chunk.rs`).
+#[inline(always)]
 pub(crate) fn fused_ratio_dense(exps: [u32; 3], cols: [&[f64]; 3], x: &[f64], out: &mut [f64]) {
     match exps {
         [0, 2, 4] => fused3_dense::<0, 2, 4>(cols, x, out),
