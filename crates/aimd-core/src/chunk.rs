@@ -335,4 +335,22 @@ mod tests {
         // The runs moved: some agents backed off and S-AIMD's draws were used.
         assert!(wide[2] != wide[0] && wide[0] != wide[1]);
     }
+
+    /// The same for tourist costs held as 4-byte codes (more than 32,768 agents: the fused
+    /// ratio looks its rows up per agent instead of reading decoded columns).
+    #[test]
+    fn both_copies_agree_on_coded_costs() {
+        let s = Arc::new(Scenario::paper_scaled(40_000, 1).unwrap());
+        for algorithm in [Algorithm::Deterministic, Algorithm::Stochastic] {
+            let mut c = RunConfig::new(algorithm, 60);
+            c.optimum = None;
+            let wide = run(&s, &c, 60);
+            BASELINE_ONLY.store(true, std::sync::atomic::Ordering::Relaxed);
+            let baseline = run(&s, &c, 60);
+            BASELINE_ONLY.store(false, std::sync::atomic::Ordering::Relaxed);
+            assert!(wide == baseline, "{algorithm}: the two copies differ");
+            let events = &wide[2 * 3 * 40_000..][..3];
+            assert!(events.iter().any(|&e| e > 0), "{algorithm}: no event in 60 steps");
+        }
+    }
 }
