@@ -163,10 +163,11 @@ impl ColumnJob<'_> {
         }
     }
 
-    /// The raw scaling factors of the chunk's agents at their current averages: computed into
-    /// `buf` for separable costs, read from the precomputed buffer otherwise.
+    /// The raw scaling factors of the chunk's agents at their current averages, as values and
+    /// the factor the decrease multiplies them by first (`Gamma` for ratios, else 1: exact):
+    /// computed into `buf` for separable costs, read from the precomputed buffer otherwise.
     #[inline(always)]
-    fn lambdas<'s>(&'s self, lo: usize, xbar: &[f64], buf: &'s mut [f64]) -> Result<&'s [f64], ChunkOut> {
+    fn lambdas<'s>(&'s self, lo: usize, xbar: &[f64], buf: &'s mut [f64]) -> Result<(&'s [f64], f64), ChunkOut> {
         let len = buf.len();
         match (self.separable, self.lambda_col) {
             (Some(sep), _) => {
@@ -184,13 +185,13 @@ impl ColumnJob<'_> {
                     });
                 }
                 if ratio {
-                    kernel::scale(self.gamma_norm, buf);
-                } else {
-                    kernel::scaling_factors(self.gamma_norm, xbar, buf, |i| sep.piece_ratio_at_zero(g + i, self.j));
+                    // `Gamma * ratio` in the decrease's loop: one pass over the chunk less.
+                    return Ok((buf, self.gamma_norm));
                 }
-                Ok(buf)
+                kernel::scaling_factors(self.gamma_norm, xbar, buf, |i| sep.piece_ratio_at_zero(g + i, self.j));
+                Ok((buf, 1.0))
             }
-            (None, Some(col)) => Ok(col.chunk(lo, len)),
+            (None, Some(col)) => Ok((col.chunk(lo, len), 1.0)),
             (None, None) => unreachable!("scaling factors are precomputed for non-separable costs"),
         }
     }
@@ -260,16 +261,24 @@ impl ColumnJob<'_> {
         if self.algorithm == Algorithm::Classic {
             return kernel::update(x, xbar, heard, alpha, kernel::Classic { beta }, clock);
         }
-        let lambda = match self.lambdas(lo, xbar, lambda) {
+        let (lambda, gamma) = match self.lambdas(lo, xbar, lambda) {
             Ok(l) => l,
             Err(bad) => return bad,
         };
         if self.algorithm == Algorithm::Deterministic {
-            kernel::update(x, xbar, heard, alpha, kernel::Deterministic { lambda, beta }, clock)
+            kernel::update(
+                x,
+                xbar,
+                heard,
+                alpha,
+                kernel::Deterministic { lambda, gamma, beta },
+                clock,
+            )
         } else {
             self.draws.fill_uniform(self.step, self.j, self.offset + lo, u);
             let rule = kernel::Stochastic {
                 lambda,
+                gamma,
                 uniform: u,
                 beta,
             };

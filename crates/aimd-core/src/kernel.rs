@@ -263,17 +263,15 @@ pub(crate) fn lane_sum(v: &[f64]) -> f64 {
 /// counts for small chunks).
 #[inline(always)]
 pub(crate) fn lane_sum2(a: &[f64], b: &[f64]) -> (f64, f64) {
-    let whole = a.len() / 8 * 8;
-    let ((a8, ra), (b8, rb)) = (a.split_at(whole), b[..a.len()].split_at(whole));
+    let (mut ra, mut rb) = (a, &b[..a.len()]);
     let (mut la, mut lb) = ([0.0f64; 8], [0.0f64; 8]);
-    for c in 0..whole / 8 {
-        // Fixed-size blocks (as `as_chunks` would give, past the MSRV): the loop vectorises.
-        let block = |v: &[f64]| -> [f64; 8] { std::array::from_fn(|k| v[8 * c + k]) };
-        let (x, y) = (block(a8), block(b8));
+    // Fixed-size blocks (as `as_chunks` gives, past the MSRV), so the loop vectorises.
+    while let (Some((x, a_rest)), Some((y, b_rest))) = (ra.split_first_chunk::<8>(), rb.split_first_chunk::<8>()) {
         for k in 0..8 {
             la[k] += x[k];
             lb[k] += y[k];
         }
+        (ra, rb) = (a_rest, b_rest);
     }
     let fold = |l: [f64; 8], rest: &[f64]| {
         let mut s = ((l[0] + l[1]) + (l[2] + l[3])) + ((l[4] + l[5]) + (l[6] + l[7]));
@@ -358,8 +356,10 @@ pub(crate) trait Decrease: Copy {
 /// D-AIMD: `x *= lambda * beta + 1 - lambda` (docs/model.md section 2).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Deterministic<'a, B> {
-    /// Raw (unclamped) scaling factors of the chunk's agents.
+    /// Raw (unclamped) scaling factors of the chunk's agents, before `gamma`.
     pub lambda: &'a [f64],
+    /// Multiplies every `lambda` first (the `Gamma` of ratios not yet scaled, else 1).
+    pub gamma: f64,
     pub beta: B,
 }
 
@@ -367,8 +367,10 @@ pub(crate) struct Deterministic<'a, B> {
 /// section 4).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Stochastic<'a, B> {
-    /// Raw (unclamped) scaling factors of the chunk's agents.
+    /// Raw (unclamped) scaling factors of the chunk's agents, before `gamma`.
     pub lambda: &'a [f64],
+    /// Multiplies every `lambda` first (the `Gamma` of ratios not yet scaled, else 1).
+    pub gamma: f64,
     pub uniform: &'a [f64],
     pub beta: B,
 }
@@ -386,13 +388,14 @@ pub(crate) struct NoDecrease;
 impl<B: Param> Decrease for Deterministic<'_, B> {
     #[inline(always)]
     fn decrease(self, i: usize, x: f64, clamped: &mut u64) -> f64 {
-        let lam = clamp_lambda(self.lambda[i], clamped);
+        let lam = clamp_lambda(self.gamma * self.lambda[i], clamped);
         (lam * self.beta.at(i) + 1.0 - lam) * x
     }
     #[inline(always)]
     fn window(self, lo: usize, len: usize) -> Self {
         Self {
             lambda: &self.lambda[lo..lo + len],
+            gamma: self.gamma,
             beta: self.beta.window(lo, len),
         }
     }
@@ -401,13 +404,14 @@ impl<B: Param> Decrease for Deterministic<'_, B> {
 impl<B: Param> Decrease for Stochastic<'_, B> {
     #[inline(always)]
     fn decrease(self, i: usize, x: f64, clamped: &mut u64) -> f64 {
-        let lam = clamp_lambda(self.lambda[i], clamped);
+        let lam = clamp_lambda(self.gamma * self.lambda[i], clamped);
         if self.uniform[i] < lam { self.beta.at(i) * x } else { x }
     }
     #[inline(always)]
     fn window(self, lo: usize, len: usize) -> Self {
         Self {
             lambda: &self.lambda[lo..lo + len],
+            gamma: self.gamma,
             uniform: &self.uniform[lo..lo + len],
             beta: self.beta.window(lo, len),
         }
@@ -534,14 +538,6 @@ pub(crate) fn scaling_factors(
     }
 }
 
-/// Raw scaling factors `Gamma * (grad / xbar)` from ratios computed without division.
-#[inline(always)]
-pub(crate) fn scale(gamma_norm: f64, ratio_to_lambda: &mut [f64]) {
-    for r in ratio_to_lambda.iter_mut() {
-        *r *= gamma_norm;
-    }
-}
-
 /// `lambda` clamped into `[0, 1]`, counting every evaluation the clamp changed.
 #[inline(always)]
 pub(crate) fn clamp_lambda(raw: f64, clamped: &mut u64) -> f64 {
@@ -595,6 +591,7 @@ mod tests {
             0.0,
             Deterministic {
                 lambda: &[-0.5, 0.5, 2.0],
+                gamma: 1.0,
                 beta: 0.5,
             },
             Shared::at_step(0),
@@ -626,6 +623,7 @@ mod tests {
             0.0,
             Deterministic {
                 lambda: &[0.5, f64::NAN, 2.0],
+                gamma: 1.0,
                 beta: 0.5,
             },
             clock,
@@ -648,6 +646,7 @@ mod tests {
         let mut xb = vec![1.0; n];
         let rule = Stochastic {
             lambda: &lam,
+            gamma: 1.0,
             uniform: &u,
             beta: &beta[..],
         };
@@ -675,6 +674,7 @@ mod tests {
         assert_eq!((out.sum_x, out.clamped), (lane_sum(&y), 0));
         let rule = Deterministic {
             lambda: &lam,
+            gamma: 1.0,
             beta: 0.5,
         };
         let out = update(&mut y, &mut yb, Everyone, 0.0, rule, clock);
