@@ -419,33 +419,8 @@ fn the_distributed_separable_optimum_is_the_single_process_one() {
     ];
     for (s, splits) in &cases {
         let whole = optimum::solve(s, OptimumMethod::Separable).unwrap();
-        let (n, m) = (s.n_agents(), s.n_resources());
         for &parts in splits {
-            let got = optimum_in_shards(s, parts);
-            let what = format!("{n} agents in {parts} shards");
-            for o in &got {
-                assert_eq!(bits(&o.prices), bits(&whole.prices), "{what}: prices");
-                assert_eq!(o.objective.to_bits(), whole.objective.to_bits(), "{what}: objective");
-                assert_eq!(
-                    format!("{:?}", o.kkt),
-                    format!("{:?}", whole.kkt),
-                    "{what}: certificate"
-                );
-                assert_eq!(
-                    (o.iterations, o.status, o.fingerprint),
-                    (whole.iterations, whole.status, whole.fingerprint),
-                    "{what}"
-                );
-            }
-            let ranges = shard_ranges(n, parts);
-            let mut x = Vec::with_capacity(n * m);
-            for j in 0..m {
-                for (o, r) in got.iter().zip(&ranges) {
-                    assert_eq!(o.x.len(), r.len() * m, "{what}: a shard holds its own part of x*");
-                    x.extend_from_slice(&o.x[j * r.len()..(j + 1) * r.len()]);
-                }
-            }
-            assert_eq!(bits(&x), bits(&whole.x), "{what}: x*");
+            same_in_shards(s, &optimum_in_shards(s, parts), &whole, parts);
         }
     }
 }
@@ -472,23 +447,22 @@ fn participants_in_shards(s: &Scenario, active: &[bool], parts: usize) -> Vec<ai
     })
 }
 
-/// [`participants_in_shards`] is `masked`, bit for bit, on every shard of `parts`, each
-/// holding its own part of `x*`.
-fn same_in_shards(s: &Scenario, active: &[bool], masked: &aimd_core::Optimum, parts: usize) {
+/// The optima `got` of the shards of `parts` are `whole`, bit for bit (prices, objective,
+/// certificate, iterations, status, fingerprint), each holding its own part of `x*`.
+fn same_in_shards(s: &Scenario, got: &[aimd_core::Optimum], whole: &aimd_core::Optimum, parts: usize) {
     let (n, m) = (s.n_agents(), s.n_resources());
-    let got = participants_in_shards(s, active, parts);
     let what = format!("{n} agents in {parts} shards");
-    for o in &got {
-        assert_eq!(bits(&o.prices), bits(&masked.prices), "{what}: prices");
-        assert_eq!(o.objective.to_bits(), masked.objective.to_bits(), "{what}: objective");
+    for o in got {
+        assert_eq!(bits(&o.prices), bits(&whole.prices), "{what}: prices");
+        assert_eq!(o.objective.to_bits(), whole.objective.to_bits(), "{what}: objective");
         assert_eq!(
             format!("{:?}", o.kkt),
-            format!("{:?}", masked.kkt),
+            format!("{:?}", whole.kkt),
             "{what}: certificate"
         );
         assert_eq!(
             (o.iterations, o.status, o.fingerprint),
-            (masked.iterations, masked.status, masked.fingerprint),
+            (whole.iterations, whole.status, whole.fingerprint),
             "{what}"
         );
     }
@@ -500,7 +474,7 @@ fn same_in_shards(s: &Scenario, active: &[bool], masked: &aimd_core::Optimum, pa
             x.extend_from_slice(&o.x[j * r.len()..(j + 1) * r.len()]);
         }
     }
-    assert_eq!(bits(&x), bits(&masked.x), "{what}: x*");
+    assert_eq!(bits(&x), bits(&whole.x), "{what}: x*");
 }
 
 /// The largest `|a - b| / scale` over the entries.
@@ -574,7 +548,7 @@ fn the_optimum_of_the_participants_is_the_subset_optimum_and_solved_distributed(
         // Not the optimum of every agent, and the fingerprint says so.
         assert!(!masked.belongs_to(s));
         for &parts in splits {
-            same_in_shards(s, active, &masked, parts);
+            same_in_shards(s, &participants_in_shards(s, active, parts), &masked, parts);
         }
     }
     // Everyone participating is the optimum of every agent, bit for bit.

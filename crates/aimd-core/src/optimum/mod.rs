@@ -46,7 +46,7 @@ pub use fingerprint::fingerprint;
 pub use kkt::{ACTIVITY_THRESHOLD, KktReport, kkt_report, kkt_report_with};
 
 use crate::config::OptimumMethod;
-use crate::cost::CostModel;
+use crate::cost::{CostModel, SeparablePolynomial};
 use crate::error::{AimdError, Result};
 use crate::metrics;
 use crate::reduce::{Shard, combine_exact};
@@ -480,15 +480,7 @@ pub(crate) fn solve_in(
     match (method, cost) {
         (OptimumMethod::Auto | OptimumMethod::Separable, CostModel::Separable(c)) => {
             let span = Span::shard(scenario.n_agents(), agents, group);
-            let (x, prices, iterations) = separable::solve(c, &caps, &span)?;
-            let candidate = Candidate {
-                x,
-                prices,
-                iterations,
-                note: None,
-            };
-            let judged = judge_span(cost, &caps, SolvedBy::Separable, candidate, &span)?;
-            finish(judged, SolvedBy::Separable, &options, fingerprint(cost, &caps), start)
+            search_span(cost, c, &caps, &span, fingerprint(cost, &caps), start)
         }
         _ => {
             let mut o = solve_with(scenario, method, &options)?;
@@ -547,15 +539,7 @@ pub fn solve_participants(scenario: &Scenario, method: OptimumMethod, active: &[
             if !cost.holds_all() {
                 return Err(windowed(cost));
             }
-            let (x, prices, iterations) = separable::solve(c, &caps, &span)?;
-            let candidate = Candidate {
-                x,
-                prices,
-                iterations,
-                note: None,
-            };
-            let judged = judge_span(cost, &caps, SolvedBy::Separable, candidate, &span)?;
-            finish(judged, SolvedBy::Separable, &options, print, start)
+            search_span(cost, c, &caps, &span, print, start)
         }
         _ => {
             let who: Vec<usize> = (0..n).filter(|&i| active[i]).collect();
@@ -603,7 +587,6 @@ pub(crate) fn participants_in(
     group: &dyn crate::reduce::Combine,
     active: &[bool],
 ) -> Result<Optimum> {
-    let options = SolveOptions::default();
     let start = Instant::now();
     let cost = scenario.agents().cost();
     let c = match (method, cost) {
@@ -625,15 +608,29 @@ pub(crate) fn participants_in(
     }
     let caps = scenario.capacities();
     let print = participants_fingerprint(fingerprint(cost, &caps), print, span.participants == n);
-    let (x, prices, iterations) = separable::solve(c, &caps, &span)?;
+    search_span(cost, c, &caps, &span, print, start)
+}
+
+/// The separable price search over the agents of `span`, certified over the same agents, as
+/// an [`Optimum`] with the fingerprint `print` (default options): the one tail of every
+/// sharded or masked solve.
+fn search_span(
+    cost: &CostModel,
+    c: &SeparablePolynomial,
+    caps: &[f64],
+    span: &Span<'_>,
+    print: u64,
+    start: Instant,
+) -> Result<Optimum> {
+    let (x, prices, iterations) = separable::solve(c, caps, span)?;
     let candidate = Candidate {
         x,
         prices,
         iterations,
         note: None,
     };
-    let judged = judge_span(cost, &caps, SolvedBy::Separable, candidate, &span)?;
-    finish(judged, SolvedBy::Separable, &options, print, start)
+    let judged = judge_span(cost, caps, SolvedBy::Separable, candidate, span)?;
+    finish(judged, SolvedBy::Separable, &SolveOptions::default(), print, start)
 }
 
 /// The error of an optimum of the participants when nobody participates.
