@@ -1,40 +1,6 @@
 //! How the control unit sets its event levels: fixed thresholds `gamma_j * C_j` (the paper),
 //! or an integral controller that holds the long-run average total demand at capacity.
-//!
-//! # The integral controller
-//!
-//! With fixed thresholds the averages of the paper's scenario overshoot capacity: the
-//! control unit only reacts to an excess one step late (and the agents' multiplicative
-//! decrease is mild under D-AIMD), so the time average of `sum_i x_ij(k)` settles a few
-//! percent above `C_j` (and on some draws a resource sits below it). [`ControlPolicy::Integral`]
-//! lets the control unit move each threshold `gamma_j` from its own observation of the total
-//! demand, nothing else:
-//!
-//! ```text
-//! e_j(k)         = (sum_i x_ij(k) - C_j) / C_j                   relative excess, observed
-//! S_j(k)         = [ sum_i x_ij(k) > gamma_j(k) C_j ]             the bit, as in the paper
-//! gamma_j(k + 1) = clamp(gamma_j(k) - gain * e_j(k), min_threshold, max_threshold)
-//! gamma_j(0)     = the resource's threshold, clamped into [min_threshold, max_threshold]
-//! ```
-//!
-//! While no bound is active, `gamma_j(K) = gamma_j(0) - gain * sum_{k<K} e_j(k)`, so the
-//! average relative excess over the first `K` steps is `(gamma_j(0) - gamma_j(K)) / (gain K)`:
-//! it goes to zero like `1 / (gain K)` and the long-run average total demand equals `C_j`.
-//! That identity is the whole argument, and every time a bound clamps `gamma_j` it loses the
-//! clamped amount for good. The bounds are therefore safety limits, wide by default
-//! (`[0.5, 2]`), not an anti-windup: the "windup" during the start-up ramp (demand far below
-//! capacity, `gamma_j` rising by `gain * |e_j|` per step, to about 1.1 on the paper's
-//! scenario) is exactly the credit for the start-up deficit, which the following overshoot
-//! repays, so that the full-history averages `sum_i xbar_ij` (not only the recent demand)
-//! reach `C_j`. An upper bound of 1 (never signal later than the paper's unit) cuts that
-//! repayment and, on draws whose averages sit below capacity with `gamma = 1`, holds them
-//! there (tourist draw 78: RAM 1% below capacity after 20,000 steps, `docs/beyond/controller.md`).
-//! The default bound is reached only when the ramp's summed deficit `sum_k |e_j(k)|` exceeds
-//! `(2 - gamma_j(0)) / gain` (100 at gain 0.01: a linear ramp from 0 of about 200 steps, the
-//! paper's takes about 20); there a smaller gain keeps the identity.
-//!
-//! The controller is serial, deterministic and per resource: it still sends exactly one bit
-//! per resource per step, learns nothing about any agent, and leaves runs bit-reproducible.
+//! The integral controller is described on [`ControlPolicy`].
 
 use crate::error::{AimdError, Result};
 use crate::resource::Resource;
@@ -44,6 +10,43 @@ use serde::{Deserialize, Serialize};
 pub const MAX_ADAPTIVE_THRESHOLD: f64 = 2.0;
 
 /// The control unit's threshold policy.
+///
+/// # The integral controller
+///
+/// With fixed thresholds the averages of the paper's scenario overshoot capacity: the
+/// control unit only reacts to an excess one step late (and the agents' multiplicative
+/// decrease is mild under D-AIMD), so the time average of `sum_i x_ij(k)` settles a few
+/// percent above `C_j` (and on some draws a resource sits below it). [`ControlPolicy::Integral`]
+/// lets the control unit move each threshold `gamma_j` from its own observation of the total
+/// demand, nothing else:
+///
+/// ```text
+/// e_j(k)         = (sum_i x_ij(k) - C_j) / C_j                   relative excess, observed
+/// S_j(k)         = [ sum_i x_ij(k) > gamma_j(k) C_j ]             the bit, as in the paper
+/// gamma_j(k + 1) = clamp(gamma_j(k) - gain * e_j(k), min_threshold, max_threshold)
+/// gamma_j(0)     = the resource's threshold, clamped into [min_threshold, max_threshold]
+/// ```
+///
+/// While no bound is active, `gamma_j(K) = gamma_j(0) - gain * sum_{k<K} e_j(k)`, so the
+/// average relative excess over the first `K` steps is `(gamma_j(0) - gamma_j(K)) / (gain K)`:
+/// it goes to zero like `1 / (gain K)` and the long-run average total demand equals `C_j`.
+/// That identity is the whole argument, and every time a bound clamps `gamma_j` it loses the
+/// clamped amount for good. The bounds are therefore safety limits, wide by default
+/// (`[0.5, 2]`), not an anti-windup: the "windup" during the start-up ramp (demand far below
+/// capacity, `gamma_j` rising by `gain * |e_j|` per step, to about 1.1 on the paper's
+/// scenario) is exactly the credit for the start-up deficit, which the following overshoot
+/// repays, so that the full-history averages `sum_i xbar_ij` (not only the recent demand)
+/// reach `C_j`. An upper bound of 1 (never signal later than the paper's unit) cuts that
+/// repayment and, on draws whose averages sit below capacity with `gamma = 1`, holds them
+/// there (tourist draw 78: RAM 1% below capacity after 20,000 steps, `docs/beyond/controller.md`).
+/// The default bound is reached only when the ramp's summed deficit `sum_k |e_j(k)|` exceeds
+/// `(2 - gamma_j(0)) / gain` (100 at gain 0.01: a linear ramp from 0 of about 200 steps, the
+/// paper's takes about 20); there a smaller gain keeps the identity.
+///
+/// The controller is serial, deterministic and per resource: it still sends exactly one bit
+/// per resource per step, learns nothing about any agent, and leaves runs bit-reproducible.
+///
+/// # Example
 ///
 /// ```
 /// # use aimd_core::ControlPolicy;
@@ -63,7 +66,7 @@ pub enum ControlPolicy {
     #[default]
     #[serde(deserialize_with = "crate::error::no_parameters")] // no stray keys
     Fixed,
-    /// The integral controller of the [module documentation](self): each step
+    /// The integral controller described on [`ControlPolicy`]: each step
     /// `gamma_j <- clamp(gamma_j - gain * (total_j - C_j) / C_j, min_threshold, max_threshold)`.
     Integral {
         /// Integral gain in `(0, 1]`: how far `gamma_j` moves per unit of relative excess per
@@ -76,7 +79,7 @@ pub enum ControlPolicy {
         #[serde(default = "default_min_threshold")]
         min_threshold: f64,
         /// Highest threshold factor, in `[min_threshold, 2]` (default `2`, the largest
-        /// accepted: a safety limit, see the [module documentation](self)). The default lets
+        /// accepted: a safety limit, see [`ControlPolicy`]). The default lets
         /// the unit repay the start-up deficit and hold capacity where the averages sit below
         /// it with `gamma = 1` (some tourist draws, classic AIMD). `1` never signals later than
         /// the paper's control unit, at the price of leaving such deficits unpaid.
