@@ -229,6 +229,10 @@ impl Progress {
 }
 
 impl Observer for Progress {
+    /// It stops a run only on an interruption (Ctrl-C), polled.
+    fn decides_every(&self) -> u64 {
+        u64::MAX
+    }
     fn on_step(&mut self, step: u64, steps: u64) -> ControlFlow<()> {
         if self.flag.load(Ordering::Relaxed) {
             return ControlFlow::Break(());

@@ -131,7 +131,7 @@ impl ColumnJob<'_> {
     /// the hot path is `#[inline(always)]`, so it is compiled into each copy. The numbers are
     /// the same bits either way: every loop computes each element with the same operations
     /// (Rust contracts nothing into FMA), and the sums run over fixed lanes.
-    fn chunk(&self, c: usize, x: &mut [f64], xbar: &mut [f64]) -> ChunkOut {
+    pub(crate) fn chunk(&self, c: usize, x: &mut [f64], xbar: &mut [f64]) -> ChunkOut {
         SCRATCH.with_borrow_mut(|scratch| {
             if scratch.f64s.len() < 2 * CHUNK {
                 scratch.f64s.resize(2 * CHUNK, 0.0); // once per thread, never again

@@ -10,14 +10,20 @@ use crate::control::{ControlUnit, SignalPath};
 use crate::cost::{CostModel, Gradient};
 use crate::draws::Draws;
 use crate::error::{AimdError, Result};
-use crate::kernel::{CHUNK, Shared};
+use crate::kernel::{CHUNK, ChunkOut, Shared};
 use crate::lambda::Lambdas;
 use crate::population::Churn;
 use crate::reduce::{Combine, Shard, StepReduction};
 use crate::scenario::Scenario;
 use crate::window::WindowState;
 use crate::workers::Workers;
+use rayon::prelude::*;
 use std::sync::Arc;
+
+/// Most steps one block advances ([`Engine::step_block`]): enough to read the state once
+/// for several steps, few enough that the per-step partials stay small (`MAX_BLOCK x m`
+/// per chunk of agents).
+pub const MAX_BLOCK_STEPS: usize = 8;
 
 /// The state of a run and the machinery that advances it.
 ///
@@ -70,6 +76,10 @@ pub struct Engine {
     averaging: Averaging,
     window: Option<WindowState>,
     failed: bool,
+    /// Most steps a [`step_block`](Engine::step_block) advances at once (1: no blocking).
+    block: usize,
+    /// The bits of the steps of the block being advanced, `[i * m + j]`.
+    block_bits: Vec<bool>,
 }
 
 impl std::fmt::Debug for Engine {
@@ -137,7 +147,7 @@ impl Engine {
         scenario.agents().cost().check_holds(&agents)?;
         config.validate(&scenario)?;
         let population = config.population.drawn(n_global, config.steps)?;
-        Ok(Self {
+        let mut engine = Self {
             control: ControlUnit::with_policy(scenario.resources(), &config.control),
             signal: SignalPath::with_extra_delay(m, config.delay, config.channel.max_extra_delay()),
             algorithm: config.algorithm,
@@ -164,8 +174,164 @@ impl Engine {
                 _ => None,
             },
             failed: false,
+            block: 1,
+            block_bits: Vec::new(),
             scenario,
-        })
+        };
+        engine.block = engine.blocking(config.delay);
+        if engine.block > 1 {
+            engine.block_bits = vec![false; engine.block * m];
+            engine.reduction.reserve_block(engine.block);
+        }
+        Ok(engine)
+    }
+
+    /// How many steps one pass over the state may advance (temporal blocking, see
+    /// [`step_block`](Engine::step_block)): up to `min(delay, MAX_BLOCK_STEPS)` when every
+    /// stage of a step but the chunk update is either absent or runs on the totals only,
+    /// else 1 (every step on its own, as [`step`](Engine::step)). The cases that keep 1:
+    /// - `delay <= 1`: the bit of the next step is not known before this one's totals.
+    /// - a channel that is not perfect: its links advance for all agents at every step and
+    ///   late agents hear bits older than the path's; a lossy channel's draws are per step.
+    /// - a changing population: joins and leaves apply between steps, over all agents.
+    /// - window averaging: the window pass runs over the whole column after each step.
+    /// - a cost that couples resources (D-AIMD, S-AIMD): its scaling factors are taken over
+    ///   all agents and resources before any column moves.
+    ///
+    /// The control unit (fixed or integral thresholds) only ever sees the totals, and the
+    /// bit it sends at step `k` acts at step `k + delay`: it is causal with delay `d` by
+    /// construction, so it never ends a block.
+    fn blocking(&self, delay: usize) -> usize {
+        let coupled = self.lambdas.precomputed() && self.algorithm != Algorithm::Classic;
+        let simple = self.channel.is_none() && self.churn.is_none() && self.window.is_none() && !coupled;
+        if delay >= 2 && simple {
+            delay.min(MAX_BLOCK_STEPS)
+        } else {
+            1
+        }
+    }
+
+    /// The most steps one [`step_block`](Engine::step_block) advances (1: this run is
+    /// advanced one step at a time).
+    pub fn block_steps(&self) -> u64 {
+        self.block as u64
+    }
+
+    /// Advances up to `max_steps` steps (at most [`block_steps`](Engine::block_steps)) in
+    /// one pass over the state and returns how many: with feedback delay `d >= 2` the bits
+    /// of the next `d` steps were sent before this step, so each chunk of agents moves
+    /// through all the block's steps while it is in cache, keeping each step's partial
+    /// sums; then the control unit observes, the signal path carries and the reduction
+    /// combines the steps in order. The numbers are the bits [`step`](Engine::step) gives
+    /// step by step: each chunk runs the same operations on the same values, and each
+    /// step's partials are combined exactly as there. Where blocking does not apply (see
+    /// [`block_steps`](Engine::block_steps)) this is one [`step`](Engine::step).
+    ///
+    /// A failed step (a non-finite value) is reported as [`step`](Engine::step) reports it,
+    /// at the same step, and the engine is stopped there (its step, events and totals are
+    /// those of that step); its demands and averages are then partly advanced past the
+    /// failed step, as a failed [`step`](Engine::step) leaves them partly advanced to it.
+    pub fn step_block(&mut self, max_steps: u64) -> Result<u64> {
+        let b = (self.block as u64).min(max_steps) as usize;
+        if b <= 1 || self.failed {
+            if max_steps == 0 {
+                return Ok(0);
+            }
+            self.step()?;
+            return Ok(1);
+        }
+        let m = self.m;
+        // The bits acting at steps k..k+b-1 were sent at k-d..k+b-1-d < k.
+        for i in 0..b {
+            self.block_bits[i * m..(i + 1) * m].copy_from_slice(self.signal.ahead(i));
+        }
+        for j in 0..m {
+            self.column_block(j, b);
+        }
+        for i in 0..b {
+            let bits = self.control.observe(&self.totals);
+            self.signal.transmit(bits);
+            self.acting.copy_from_slice(self.signal.deliver());
+            debug_assert_eq!(self.acting, self.block_bits[i * m..(i + 1) * m]);
+            let next = self.k + 1;
+            let local = (0..m).try_for_each(|j| self.reduction.collect_block(j, i, next, self.offset));
+            if local.is_ok() {
+                self.k = next;
+            }
+            let r = self
+                .reduction
+                .combine(local, self.k, &mut self.totals, &mut self.clamped, &mut self.bits_lost);
+            if r.is_err() {
+                self.failed = true;
+                return r.map(|()| 0);
+            }
+        }
+        Ok(b as u64)
+    }
+
+    /// Resource `j`'s column through the `b` steps of a block, chunk by chunk (each chunk
+    /// through all of them before the next), every step's partials into the reduction.
+    fn column_block(&mut self, j: usize, b: usize) {
+        let (n, m, lo, ng, k, block) = (self.n, self.m, self.offset, self.n_global, self.k, self.block);
+        let scenario = &*self.scenario;
+        let res = &scenario.resources()[j];
+        let agents = scenario.agents();
+        let bits = &self.block_bits;
+        let jobs: [ColumnJob<'_>; MAX_BLOCK_STEPS] = std::array::from_fn(|i| {
+            let i = i.min(b - 1);
+            let step = k + i as u64;
+            ColumnJob {
+                offset: lo,
+                algorithm: self.algorithm,
+                event: bits[i * m + j],
+                j,
+                step,
+                clock: Shared::at_step(step),
+                churn: None,
+                alpha: res.alpha,
+                beta: res.beta,
+                gamma_norm: res.gamma_norm,
+                alpha_col: agents.alpha().map(|a| &a[j * ng + lo..j * ng + lo + n]),
+                beta_col: agents.beta().map(|b| &b[j * ng + lo..j * ng + lo + n]),
+                separable: agents.cost().as_separable(),
+                lambda_col: self.lambdas.column(j),
+                draws: &self.draws,
+                channel: None,
+                averaging: self.averaging,
+            }
+        });
+        let jobs = &jobs[..b];
+        // A chunk that fails at a step stops there: that step's error is the block's first
+        // (the reduction takes the steps in order), so its later partials are never read.
+        let one = |c: usize, x: &mut [f64], a: &mut [f64], out: &mut [ChunkOut]| {
+            for (job, o) in jobs.iter().zip(out) {
+                *o = job.chunk(c, x, a);
+                if o.bad.is_some() {
+                    break;
+                }
+            }
+        };
+        let x = &mut self.demand[j * n..(j + 1) * n];
+        let xbar = &mut self.average[j * n..(j + 1) * n];
+        let parts = self.reduction.block_partials_mut(j);
+        if Workers::parallel(n) {
+            self.workers.install(|| {
+                x.par_chunks_mut(CHUNK)
+                    .zip(xbar.par_chunks_mut(CHUNK))
+                    .zip(parts.par_chunks_mut(block))
+                    .enumerate()
+                    .for_each(|(c, ((x, a), out))| one(c, x, a, out));
+            });
+        } else {
+            for (c, ((x, a), out)) in x
+                .chunks_mut(CHUNK)
+                .zip(xbar.chunks_mut(CHUNK))
+                .zip(parts.chunks_mut(block))
+                .enumerate()
+            {
+                one(c, x, a, out);
+            }
+        }
     }
 
     /// Advances the state from `x(k)` to `x(k+1)`.

@@ -62,7 +62,7 @@ pub use cost::{
     Coefficients, Cost, CostModel, CoupledQuadratic, CustomCost, Gradient, SeparableCost, SeparablePolynomial, Term,
     Tourist, TouristType, read_terms_csv, read_terms_csv_window, write_terms_csv,
 };
-pub use engine::Engine;
+pub use engine::{Engine, MAX_BLOCK_STEPS};
 pub use error::{AimdError, Result};
 pub use events::{EventLaw, EventPrediction, caveat_counts, predict_events, predict_events_counted};
 pub use memory::MemoryLimit;

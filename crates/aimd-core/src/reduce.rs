@@ -473,6 +473,12 @@ pub(crate) struct StepReduction {
     group: Option<Arc<dyn Combine>>,
     /// What each chunk of the column being updated reported.
     partials: Vec<ChunkOut>,
+    /// What each chunk reported at each step of a block ([`block_partials_mut`]), as
+    /// `[(j * chunks + c) * block + i]`: sized once, for blocks of up to `block` steps.
+    ///
+    /// [`block_partials_mut`]: Self::block_partials_mut
+    block_partials: Vec<ChunkOut>,
+    block: usize,
     /// This step's demand sum of every chunk, `[j * chunks + c]`: the partials the exact
     /// reduction combines into the totals.
     chunk_sums: Vec<f64>,
@@ -496,6 +502,8 @@ impl StepReduction {
             chunks,
             group,
             partials: vec![ChunkOut::default(); chunks],
+            block_partials: Vec::new(),
+            block: 0,
             chunk_sums: vec![0.0; m * chunks],
             sums: vec![ExactSum::new(); m],
             step_clamped: vec![0; m],
@@ -511,13 +519,69 @@ impl StepReduction {
         &mut self.partials
     }
 
+    /// Room for the partials of blocks of up to `steps` steps (allocated here, once).
+    pub fn reserve_block(&mut self, steps: usize) {
+        self.block = steps;
+        self.block_partials = vec![ChunkOut::default(); self.m * self.chunks * steps];
+    }
+
+    /// Where the chunks of resource `j`'s column report in a block: `block` entries per
+    /// chunk (the steps of the block in order), chunk after chunk.
+    pub fn block_partials_mut(&mut self, j: usize) -> &mut [ChunkOut] {
+        let per_column = self.chunks * self.block;
+        &mut self.block_partials[j * per_column..(j + 1) * per_column]
+    }
+
+    /// [`collect`](Self::collect) for step `i` of a block: the partials of resource `j`'s
+    /// column in the step to `next`, as the chunks reported them there.
+    pub fn collect_block(&mut self, j: usize, i: usize, next: u64, offset: usize) -> crate::Result<()> {
+        let (chunks, block) = (self.chunks, self.block);
+        debug_assert!(i < block);
+        let column = &self.block_partials[j * chunks * block..(j + 1) * chunks * block];
+        let parts = column.iter().skip(i).step_by(block.max(1));
+        Self::take(
+            &mut self.chunk_sums,
+            &mut self.step_clamped,
+            &mut self.step_lost,
+            chunks,
+            parts,
+            j,
+            next,
+            offset,
+        )
+    }
+
     /// Takes in the partials of resource `j`'s column just updated in the step to `next`
     /// (the engine's agents start at global `offset`): the first non-finite value any chunk
     /// found is the step's error.
     pub fn collect(&mut self, j: usize, next: u64, offset: usize) -> crate::Result<()> {
         let chunks = self.chunks;
+        Self::take(
+            &mut self.chunk_sums,
+            &mut self.step_clamped,
+            &mut self.step_lost,
+            chunks,
+            self.partials.iter(),
+            j,
+            next,
+            offset,
+        )
+    }
+
+    /// The body of [`collect`](Self::collect): `parts` holds the column's chunks in order.
+    #[allow(clippy::too_many_arguments)]
+    fn take<'p>(
+        chunk_sums: &mut [f64],
+        step_clamped: &mut [u64],
+        step_lost: &mut [u64],
+        chunks: usize,
+        parts: impl Iterator<Item = &'p ChunkOut>,
+        j: usize,
+        next: u64,
+        offset: usize,
+    ) -> crate::Result<()> {
         let (mut clamped, mut lost) = (0, 0);
-        for (c, p) in self.partials.iter().enumerate() {
+        for (c, p) in parts.enumerate() {
             if let Some((off, quantity, value)) = p.bad {
                 return Err(AimdError::NonFinite {
                     quantity,
@@ -527,12 +591,12 @@ impl StepReduction {
                     resource: j,
                 });
             }
-            self.chunk_sums[j * chunks + c] = p.sum_x;
+            chunk_sums[j * chunks + c] = p.sum_x;
             clamped += p.clamped;
             lost += p.lost;
         }
-        self.step_clamped[j] = clamped;
-        self.step_lost[j] = lost;
+        step_clamped[j] = clamped;
+        step_lost[j] = lost;
         Ok(())
     }
 

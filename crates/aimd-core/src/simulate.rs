@@ -20,10 +20,25 @@ pub trait Observer {
         let _ = (step, steps);
         ControlFlow::Continue(())
     }
+
+    /// The steps at which this observer decides to stop: only multiples of this (an
+    /// interruption it polls for, such as Ctrl-C, aside). A run with feedback delay
+    /// `d >= 2` advances in blocks of up to `d` steps ([`Engine::step_block`]) and calls
+    /// [`on_step`](Self::on_step) for each step of a block after the block: blocks end on
+    /// these multiples, so a stop decided there comes at the same step as step by step,
+    /// while a polled interruption takes effect at the end of its block. The default, 1,
+    /// ends a block after every step (no blocking).
+    fn decides_every(&self) -> u64 {
+        1
+    }
 }
 
 /// An observer that never interrupts.
-impl Observer for () {}
+impl Observer for () {
+    fn decides_every(&self) -> u64 {
+        u64::MAX
+    }
+}
 
 /// A configured run, ready to go; [`simulate`] is the one-call form.
 #[derive(Debug, Clone)]
@@ -185,16 +200,40 @@ impl Simulation {
 
 /// Steps `engine` to the run's end, taking traces and records on the way; returns whether
 /// the run completed (`false`: an observer asked to stop, and every shard agreed).
+///
+/// With delayed feedback the engine advances in blocks ([`Engine::step_block`]) that end
+/// at every record step, at the run's last step, at the steps the observer decides on
+/// ([`Observer::decides_every`]) and after every step when agents are traced (traces are
+/// of every step). The block lengths depend only on the configuration, so every shard of
+/// a run takes the same blocks. A stop asked for inside a block comes at its end.
 fn step_to_end(engine: &mut Engine, recorder: &mut Recorder<'_>, observer: &mut dyn Observer) -> Result<bool> {
     let (steps, every) = (recorder.config.steps, recorder.config.record_every);
+    // Traces are decided on the whole run's list, the same on every shard.
+    let traced = !recorder.config.trace.is_empty();
+    let decides = observer.decides_every().max(1);
     while engine.current_step() < steps {
-        engine.step()?;
-        let k = engine.current_step();
-        recorder.take_traces(engine)?;
+        let k0 = engine.current_step();
+        let span = if traced {
+            1
+        } else {
+            (steps - k0).min(every - k0 % every).min(decides - k0 % decides)
+        };
+        let done = engine.step_block(span)?;
+        let k = k0 + done;
+        if traced {
+            recorder.take_traces(engine)?;
+        }
         if k % every == 0 || k == steps {
             recorder.record(engine)?;
         }
-        if k < steps && observer.on_step(k, steps).is_break() {
+        let mut stop = false;
+        for s in k0 + 1..=k.min(steps - 1) {
+            if observer.on_step(s, steps).is_break() {
+                stop = true;
+                break;
+            }
+        }
+        if stop {
             engine.request_stop();
         }
         if k < steps && engine.stop_agreed() {

@@ -556,6 +556,10 @@ impl SweepMonitor for () {}
 struct StopWatch<'a>(&'a dyn SweepMonitor);
 
 impl Observer for StopWatch<'_> {
+    /// The monitor's stop is an interruption (Ctrl-C, a deadline), polled.
+    fn decides_every(&self) -> u64 {
+        u64::MAX
+    }
     fn on_step(&mut self, _step: u64, _steps: u64) -> ControlFlow<()> {
         if self.0.stop() {
             ControlFlow::Break(())

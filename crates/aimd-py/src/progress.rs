@@ -143,6 +143,11 @@ fn print_line(py: Python<'_>, step: u64, steps: u64, end: &str) {
 }
 
 impl Observer for RunObserver {
+    /// The callback may stop the run at its steps (multiples of its `every`); signals are
+    /// an interruption, polled.
+    fn decides_every(&self) -> u64 {
+        self.callback.as_ref().map_or(u64::MAX, |(_, every)| *every)
+    }
     fn on_step(&mut self, step: u64, steps: u64) -> ControlFlow<()> {
         if let Some((f, every)) = &self.callback {
             if step % *every == 0 {

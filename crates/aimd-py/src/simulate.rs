@@ -70,6 +70,10 @@ impl Observer for SignalCheck {
     fn on_step(&mut self, _step: u64, _steps: u64) -> ControlFlow<()> {
         self.poll()
     }
+    /// It only polls for an interruption: blocks of steps may run through.
+    fn decides_every(&self) -> u64 {
+        u64::MAX
+    }
 }
 
 /// The keyword arguments of `simulate` (and of `Engine`) that make a `RunConfig`.

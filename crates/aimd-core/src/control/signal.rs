@@ -67,6 +67,21 @@ impl SignalPath {
         &self.ring[slot * self.m..(slot + 1) * self.m]
     }
 
+    /// The bits [`deliver`](Self::deliver) will give `i` steps from now, asked before this
+    /// step's transmission: with `i < delay` they were transmitted already (the bits of the
+    /// next `delay` steps are known, which lets the engine advance a block of them in one
+    /// pass over memory).
+    pub(crate) fn ahead(&self, i: usize) -> &[bool] {
+        debug_assert!(i < self.delay, "the bits {i} steps ahead are not sent yet");
+        let at = self.transmitted + i as u64; // the transmission count when they are delivered
+        let lag = self.delay as u64;
+        if at < lag {
+            return &self.silence;
+        }
+        let slot = ((at - lag) % self.depth as u64) as usize;
+        &self.ring[slot * self.m..(slot + 1) * self.m]
+    }
+
     /// The delay `d`.
     pub fn delay(&self) -> usize {
         self.delay
@@ -86,6 +101,28 @@ mod tests {
             for extra in 0..=3usize {
                 let want = k > extra && sent[k - 1 - extra];
                 assert_eq!(p.deliver_late(extra), &[want], "step {k}, extra {extra}");
+            }
+        }
+    }
+
+    /// What `ahead(i)` promises before a step is what `deliver` gives `i` steps later.
+    #[test]
+    fn bits_ahead_are_the_bits_delivered_later() {
+        for d in 1..6usize {
+            let mut p = SignalPath::with_extra_delay(2, d, 2);
+            let sent: Vec<[bool; 2]> = (0..40u32).map(|k| [k % 3 == 0, k % 5 < 2]).collect();
+            let mut promised: Vec<Vec<[bool; 2]>> = vec![Vec::new(); 60];
+            for (k, bits) in sent.iter().enumerate() {
+                for i in 0..d {
+                    let a = p.ahead(i);
+                    promised[k + i].push([a[0], a[1]]);
+                }
+                p.transmit(bits);
+                let got = [p.deliver()[0], p.deliver()[1]];
+                assert!(!promised[k].is_empty());
+                for want in &promised[k] {
+                    assert_eq!(&got, want, "d = {d}, step {k}");
+                }
             }
         }
     }
