@@ -245,17 +245,17 @@ pub(crate) struct ChunkOut {
 #[inline(always)]
 pub(crate) fn lane_sum(v: &[f64]) -> f64 {
     let mut lanes = [0.0f64; 8];
-    let mut it = v.chunks_exact(8);
-    for c in &mut it {
+    let mut rest = v;
+    // `split_at` rather than an iterator adaptor: in the large kernel functions LLVM stops
+    // inlining `chunks_exact`/`zip`, and the outlined iterator does not vectorise.
+    while rest.len() >= 8 {
+        let (block, tail) = rest.split_at(8);
         for k in 0..8 {
-            lanes[k] += c[k];
+            lanes[k] += block[k];
         }
+        rest = tail;
     }
-    let mut s = ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3])) + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]));
-    for &r in it.remainder() {
-        s += r;
-    }
-    s
+    fold_lanes(lanes, rest)
 }
 
 /// [`lane_sum`] of `a` and of `b` (`b` at least as long) in one pass: the same lanes added
@@ -265,22 +265,32 @@ pub(crate) fn lane_sum(v: &[f64]) -> f64 {
 pub(crate) fn lane_sum2(a: &[f64], b: &[f64]) -> (f64, f64) {
     let (mut ra, mut rb) = (a, &b[..a.len()]);
     let (mut la, mut lb) = ([0.0f64; 8], [0.0f64; 8]);
-    // Fixed-size blocks (as `as_chunks` gives, past the MSRV), so the loop vectorises.
-    while let (Some((x, a_rest)), Some((y, b_rest))) = (ra.split_first_chunk::<8>(), rb.split_first_chunk::<8>()) {
+    while ra.len() >= 8 && rb.len() >= 8 {
+        let ((x, a_rest), (y, b_rest)) = (ra.split_at(8), rb.split_at(8));
         for k in 0..8 {
             la[k] += x[k];
             lb[k] += y[k];
         }
         (ra, rb) = (a_rest, b_rest);
     }
-    let fold = |l: [f64; 8], rest: &[f64]| {
-        let mut s = ((l[0] + l[1]) + (l[2] + l[3])) + ((l[4] + l[5]) + (l[6] + l[7]));
-        for &r in rest {
-            s += r;
-        }
-        s
-    };
-    (fold(la, ra), fold(lb, rb))
+    (fold_lanes(la, ra), fold_lanes(lb, rb))
+}
+
+/// The 8 lanes added as `((l0 + l1) + (l2 + l3)) + ((l4 + l5) + (l6 + l7))`, then the
+/// elements past the last block in order. The lanes pass through `black_box` because,
+/// seeing this tree, LLVM otherwise lays the lanes out as the pairs `(l0, l4), (l1, l5), ...`
+/// in 2-wide registers so the tree's first level is one vector add, and the loop above pays
+/// for it with a shuffle per element (three times the instructions per block in callgrind);
+/// behind the barrier the loop keeps the natural lanes in two 4-wide adds per block. The
+/// sums are the same bits either way.
+#[inline(always)]
+fn fold_lanes(l: [f64; 8], rest: &[f64]) -> f64 {
+    let l = std::hint::black_box(l);
+    let mut s = ((l[0] + l[1]) + (l[2] + l[3])) + ((l[4] + l[5]) + (l[6] + l[7]));
+    for &r in rest {
+        s += r;
+    }
+    s
 }
 
 /// The running average update of docs/model.md section 2, `((k+1) xbar + x) / (k+2)`, as
