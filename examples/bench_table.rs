@@ -9,7 +9,12 @@
 //! step must move (`bytes_per_update / ns_per_update` over `32 / floor_ns`). The STREAM
 //! triad (all threads, 24 bytes per element) is printed as a second reference.
 //!
-//! `cargo run --release --example bench_table [-- n1 n2 ...]` prints CSV on stdout.
+//! Rows `delay_1` and `delay_4` time D-AIMD at 10^6 agents with feedback delay 1 (the paper's)
+//! and 4, alternated in the same run: with `d = 4` the engine advances blocks of 4 steps in one
+//! pass over the state (`Engine::step_block`, same numbers); `delay_ratio` is d = 4 over d = 1.
+//!
+//! `cargo run --release --example bench_table [-- n1 n2 ...]` prints CSV on stdout;
+//! `... -- delay` prints the triad and the delay rows only.
 
 #[path = "../benches/common.rs"]
 mod common;
@@ -27,16 +32,28 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn engine(n: usize, algorithm: Algorithm, threads: Option<usize>) -> Engine {
+    engine_with_delay(n, algorithm, threads, 1)
+}
+
+/// The engine at step 200 (a steady state), with feedback delay `delay`.
+fn engine_with_delay(n: usize, algorithm: Algorithm, threads: Option<usize>, delay: usize) -> Engine {
     let scenario = Arc::new(Scenario::paper_scaled(n, 1).expect("valid"));
     let mut c = RunConfig::new(algorithm, 1);
     c.threads = threads;
     c.seed = 7;
     c.optimum = None;
+    c.delay = delay;
     let mut e = Engine::new(scenario, &c).expect("valid");
-    for _ in 0..200 {
-        e.step().expect("finite");
-    }
+    advance(&mut e, 200);
     e
+}
+
+/// `steps` steps, in blocks where the engine can (`Engine::step_block`).
+fn advance(e: &mut Engine, steps: u64) {
+    let mut done = 0;
+    while done < steps {
+        done += e.step_block(steps - done).expect("finite");
+    }
 }
 
 /// Bytes a step must move per agent and resource: read and write `x` and `xbar` (32 bytes);
@@ -135,8 +152,16 @@ fn row(kind: &str, algorithm: Algorithm, n: usize, threads: usize, sec: f64, byt
 }
 
 fn main() {
-    let sizes: Vec<usize> = std::env::args().skip(1).map(|s| s.parse().expect("n")).collect();
-    let sizes = if sizes.is_empty() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let delay_only = args.iter().any(|a| a == "delay");
+    let sizes: Vec<usize> = args
+        .iter()
+        .filter(|a| *a != "delay")
+        .map(|s| s.parse().expect("n"))
+        .collect();
+    let sizes = if delay_only {
+        Vec::new()
+    } else if sizes.is_empty() {
         vec![60, 1_000, 10_000, 100_000, 1_000_000]
     } else {
         sizes
@@ -155,6 +180,14 @@ fn main() {
             row("step", algorithm, n, all, sec, bytes, floor);
         }
     }
+    if !delay_only {
+        threads_rows();
+    }
+    delay_rows();
+}
+
+/// D-AIMD at 10^6 agents on 1 and on 2 threads.
+fn threads_rows() {
     for t in [1usize, 2] {
         let n = 1_000_000;
         let pool = rayon::ThreadPoolBuilder::new().num_threads(t).build().expect("pool");
@@ -163,4 +196,56 @@ fn main() {
         let (sec, bytes) = time_steps(&mut e);
         row("threads", Algorithm::Deterministic, n, t, sec, bytes, floor);
     }
+}
+
+/// D-AIMD at 10^6 agents on all threads with delay 1 and delay 4, timed alternately (`REPS`
+/// rounds of `reps_for` steps each), and the ratio of the medians.
+fn delay_rows() {
+    let n = 1_000_000;
+    let all = rayon::current_num_threads();
+    let floor = floor_seconds(n, None);
+    let mut e1 = engine_with_delay(n, Algorithm::Deterministic, None, 1);
+    let mut e4 = engine_with_delay(n, Algorithm::Deterministic, None, 4);
+    assert_eq!(
+        (e1.block_steps(), e4.block_steps()),
+        (1, 4),
+        "blocks of 4 steps at d = 4"
+    );
+    let k = reps_for(n).next_multiple_of(4);
+    let (before1, before4) = (e1.events().to_vec(), e4.events().to_vec());
+    let (mut s1, mut s4) = (Vec::new(), Vec::new());
+    for _ in 0..REPS {
+        for (e, secs) in [(&mut e1, &mut s1), (&mut e4, &mut s4)] {
+            let t = Instant::now();
+            advance(e, k);
+            secs.push(t.elapsed().as_secs_f64() / k as f64);
+        }
+    }
+    let during =
+        |e: &Engine, before: &[u64]| -> Vec<u64> { e.events().iter().zip(before).map(|(a, b)| a - b).collect() };
+    let steps = k * REPS as u64;
+    let (sec1, sec4) = (median(s1), median(s4));
+    row(
+        "delay_1",
+        Algorithm::Deterministic,
+        n,
+        all,
+        sec1,
+        bytes_per_step(&e1, &during(&e1, &before1), steps),
+        floor,
+    );
+    row(
+        "delay_4",
+        Algorithm::Deterministic,
+        n,
+        all,
+        sec4,
+        bytes_per_step(&e4, &during(&e4, &before4), steps),
+        floor,
+    );
+    println!(
+        "delay_ratio,{},{n},{all},{:.3},-,-,-,-,-",
+        Algorithm::Deterministic,
+        sec4 / sec1
+    );
 }

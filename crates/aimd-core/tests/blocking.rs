@@ -5,7 +5,8 @@
 
 use aimd_core::{
     Agents, AimdError, Algorithm, Averaging, Channel, ControlPolicy, Engine, Loss, MAX_BLOCK_STEPS, Observer,
-    PopulationSchedule, Resource, RunConfig, Scenario, SeparablePolynomial, Simulation, Term, record, simulate,
+    PopulationSchedule, Resource, RunConfig, Scenario, SeparablePolynomial, Shard, Simulation, Term, ThreadGroup,
+    record, shard_ranges, simulate,
 };
 use std::ops::ControlFlow;
 use std::sync::Arc;
@@ -302,4 +303,90 @@ fn runs_that_cannot_block_step_one_at_a_time() {
             assert!(snapshot(&a) == snapshot(&b), "{what}");
         }
     }
+}
+
+/// Shards advance in the same blocks (their lengths depend on the configuration only): a
+/// run split into 3 shards gives the records and arrays of the whole run, and a shard that
+/// fails inside a block stops every shard at the step where they stop step by step.
+#[test]
+fn shards_block_together() {
+    let s = Arc::new(Scenario::paper_scaled(9_000, 4).unwrap());
+    let n = s.n_agents();
+    for (algorithm, d) in [(Algorithm::Deterministic, 4), (Algorithm::Stochastic, 3)] {
+        let mut c = config(algorithm, d, 1, 47);
+        c.record_every = 5;
+        let whole = simulate(&s, &c).unwrap();
+        let group = ThreadGroup::new(3);
+        let parts: Vec<_> = std::thread::scope(|scope| {
+            let hs: Vec<_> = shard_ranges(n, 3)
+                .into_iter()
+                .map(|r| {
+                    let shard = Shard {
+                        agents: r,
+                        group: group.clone(),
+                    };
+                    let (s, c) = (&s, &c);
+                    scope.spawn(move || {
+                        Simulation::new_shard(s.clone(), c.clone(), shard)
+                            .unwrap()
+                            .run(&mut ())
+                            .unwrap()
+                    })
+                })
+                .collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        let what = format!("{algorithm}, d = {d}");
+        let mut demand = vec![0u64; 3 * n];
+        for (p, r) in parts.iter().zip(shard_ranges(n, 3)) {
+            assert_eq!(format!("{:?}", p.records), format!("{:?}", whole.records), "{what}");
+            for j in 0..3 {
+                for (i, v) in r.clone().zip(&p.demand[j * r.len()..(j + 1) * r.len()]) {
+                    demand[j * n + i] = v.to_bits();
+                }
+            }
+        }
+        let want: Vec<u64> = whole.demand.iter().map(|v| v.to_bits()).collect();
+        assert!(demand == want, "{what}: the shards' demands are the whole run's");
+    }
+
+    // The last agent grows past f64::MAX at step 2 (x(1) = 1e308): in the first block.
+    let n = 3 * aimd_core::CHUNK_AGENTS;
+    let s0 = Scenario::paper_scaled(n, 1).unwrap();
+    let mut alpha: Vec<f64> = (0..n).flat_map(|_| s0.resources().iter().map(|r| r.alpha)).collect();
+    alpha[(n - 1) * 3] = 1e308;
+    let agents = s0.agents().clone().with_alpha(alpha).unwrap();
+    let s = Arc::new(Scenario::new(s0.resources().to_vec(), agents).unwrap());
+    let c = config(Algorithm::Deterministic, 4, 1, 10);
+    let errors = |blocked: bool| -> Vec<(String, u64)> {
+        let group = ThreadGroup::new(3);
+        std::thread::scope(|scope| {
+            let hs: Vec<_> = shard_ranges(n, 3)
+                .into_iter()
+                .map(|r| {
+                    let shard = Shard {
+                        agents: r,
+                        group: group.clone(),
+                    };
+                    let (s, c) = (&s, &c);
+                    scope.spawn(move || {
+                        let mut e = Engine::new_shard(s.clone(), c, shard).unwrap();
+                        let err = (0..10)
+                            .find_map(|_| if blocked { e.step_block(4).err() } else { e.step().err() })
+                            .map(|e| e.to_string())
+                            .unwrap_or_default();
+                        (err, e.current_step())
+                    })
+                })
+                .collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        })
+    };
+    let (stepped, blocked) = (errors(false), errors(true));
+    assert!(
+        stepped[2].0.contains("non-finite demand (inf) at step 2"),
+        "{stepped:?}"
+    );
+    assert!(stepped[0].0.contains("another shard failed"), "{stepped:?}");
+    assert_eq!(stepped, blocked);
 }

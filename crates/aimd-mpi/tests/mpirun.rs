@@ -227,6 +227,24 @@ fn distributed_optimum_and_gather_are_bit_identical_on_1_2_3_ranks() {
     check_identical(&s, &["--steps", "300", "-q", "-j", "1"]);
 }
 
+/// Delayed feedback (d = 4): every rank of the untraced D-AIMD run advances blocks of up to
+/// 4 steps in one pass over its agents (`Engine::step_block`), ending at the records every 10
+/// steps (the S-AIMD run traces agent 42, so it goes one step at a time), and the outputs are
+/// still those of `aimd-cli run` byte for byte.
+#[test]
+fn blocked_delayed_feedback_is_bit_identical_on_1_2_3_ranks() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(three_chunks(tmp.path()))
+        .unwrap()
+        .replace("delay = 1 ", "delay = 4 ")
+        .replace("trace = [42]", "trace = []")
+        .replace("algorithm = \"stochastic\"", "algorithm = \"stochastic\"\ntrace = [42]");
+    assert!(text.contains("delay = 4") && text.contains("trace = []") && text.contains("trace = [42]"));
+    let s = tmp.path().join("delayed.toml");
+    std::fs::write(&s, text).unwrap();
+    check_identical(&s, &["--steps", "203", "--no-optimum", "-q", "-j", "1"]);
+}
+
 /// Agents from a terms CSV: every rank streams the file and keeps its own agents' terms
 /// (`read_terms_csv_window`), and the results are those of `aimd-cli`, which reads it whole.
 #[test]
