@@ -54,6 +54,13 @@ def main():
               f"{two['ns_per_update']} ns/update (floor {two['floor_ns_per_update']}, engine/floor "
               f"{two['engine_over_floor']}), speed-up "
               f"{float(one['ns_per_update']) / float(two['ns_per_update']):.2f}x")
+    delays = {r["kind"]: r for r in engine if r["kind"].startswith("delay")}
+    if {"delay_1", "delay_4", "delay_ratio"} <= delays.keys():
+        d1, d4 = delays["delay_1"], delays["delay_4"]
+        print()
+        print(f"delayed feedback at n = 10^6 (D-AIMD, {d1['threads']} threads, alternated): d = 1 "
+              f"{d1['ns_per_update']} ns/update, d = 4 {d4['ns_per_update']} ns/update in blocks of 4 steps "
+              f"(same numbers), d = 4 / d = 1 {delays['delay_ratio']['ns_per_update']}")
 
 
 if __name__ == "__main__":

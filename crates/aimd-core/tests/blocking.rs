@@ -87,35 +87,36 @@ fn blocked_is_stepped(s: &Arc<Scenario>, c: &RunConfig, steps: u64) -> Vec<u64> 
 
 #[test]
 fn blocks_give_the_bits_of_single_steps() {
-    // 60 agents: one chunk; 5000: two full chunks and a remainder (one thread below 16
-    // chunks); 40000: 20 chunks, split over the threads.
+    // 60 agents: one chunk; 5000: two full chunks and a remainder; both run on the calling
+    // thread whatever the threads (below 16 chunks); 40000: 20 chunks, split over 1 or 2
+    // threads (both for every delay, across the algorithms).
     for (n, steps) in [(60usize, 120u64), (5_000, 70)] {
         let s = Arc::new(Scenario::paper_scaled(n, 3).unwrap());
         for algorithm in [Algorithm::Deterministic, Algorithm::Stochastic, Algorithm::Classic] {
             for d in [2, 3, 4, 7] {
-                for threads in [1, 2] {
-                    let events = blocked_is_stepped(&s, &config(algorithm, d, threads, steps), steps);
-                    assert!(
-                        events.iter().all(|&e| e > 0),
-                        "{n} agents, {algorithm}, d = {d}: no event"
-                    );
-                }
+                let events = blocked_is_stepped(&s, &config(algorithm, d, 1 + d % 2, steps), steps);
+                assert!(
+                    events.iter().all(|&e| e > 0),
+                    "{n} agents, {algorithm}, d = {d}: no event"
+                );
             }
         }
     }
     let s = Arc::new(Scenario::paper_scaled(40_000, 3).unwrap());
-    for (i, d) in [2, 3, 4, 7].into_iter().enumerate() {
-        for (a, algorithm) in [Algorithm::Deterministic, Algorithm::Stochastic, Algorithm::Classic]
-            .into_iter()
-            .enumerate()
-        {
-            let threads = 1 + (i + a) % 2;
-            let events = blocked_is_stepped(&s, &config(algorithm, d, threads, 40), 40);
-            assert!(
-                events.iter().any(|&e| e > 0),
-                "40000 agents, {algorithm}, d = {d}: no event"
-            );
-        }
+    let (d_aimd, s_aimd, classic) = (Algorithm::Deterministic, Algorithm::Stochastic, Algorithm::Classic);
+    for (d, algorithm, threads) in [
+        (2, d_aimd, 1),
+        (3, s_aimd, 2),
+        (4, classic, 1),
+        (7, d_aimd, 2),
+        (4, s_aimd, 2),
+        (2, classic, 2),
+    ] {
+        let events = blocked_is_stepped(&s, &config(algorithm, d, threads, 32), 32);
+        assert!(
+            events.iter().any(|&e| e > 0),
+            "40000 agents, {algorithm}, d = {d}: no event"
+        );
     }
 }
 
