@@ -37,6 +37,25 @@ def test_callback_returning_false_stops_the_run(s):
     assert not r.complete and r.steps == 300 and r.requested_steps == 1000
 
 
+def test_callback_stops_a_delayed_run_at_its_step(s):
+    # delay 4: the run advances in blocks of up to 4 steps; the callback's steps (multiples of
+    # 7) end a block, so it is called at them and its stop comes there, with the numbers of
+    # the same run stepped one step at a time.
+    seen = []
+
+    def stop_at_35(k, K):
+        seen.append(k)
+        return k < 35
+
+    r = aimd.simulate(s, steps=1000, delay=4, optimum=False, callback=stop_at_35, callback_every=7)
+    assert seen == list(range(7, 36, 7))
+    assert not r.complete and r.steps == 35
+    e = aimd.Engine(s, "deterministic", delay=4)
+    for _ in range(35):
+        e.step()
+    assert np.array_equal(r.demand, e.demand) and np.array_equal(r.average, e.average)
+
+
 def test_callback_exception_propagates(s):
     def boom(k, K):
         raise KeyboardInterrupt  # as Ctrl-C inside the callback would
