@@ -104,6 +104,11 @@ impl ColumnJob<'_> {
     /// Updates the column `x`, `xbar` (the engine's agents) chunk by chunk, each chunk's
     /// partial sums into `parts`, on the calling thread or on `workers`.
     pub fn run(&self, x: &mut [f64], xbar: &mut [f64], parts: &mut [ChunkOut], workers: &Workers) {
+        if let [out] = parts {
+            // One chunk (a small population): no iterators to set up.
+            *out = self.chunk(0, x, xbar);
+            return;
+        }
         if Workers::parallel(x.len()) {
             let work = || {
                 x.par_chunks_mut(CHUNK)

@@ -366,8 +366,10 @@ impl Engine {
             self.lambdas
                 .precompute(&self.scenario, &self.average, self.offset, self.k, &self.workers)?;
         }
+        // The averages' clock of a fixed population: its reciprocal once per step.
+        let clock = Shared::at_step(self.k);
         for j in 0..self.m {
-            self.column_pass(j)?;
+            self.column_pass(j, clock)?;
             if let Some(win) = self.window.as_mut() {
                 let (n, churn) = (self.n, self.churn.as_ref());
                 let (x, xbar) = (&self.demand[j * n..(j + 1) * n], &mut self.average[j * n..(j + 1) * n]);
@@ -392,7 +394,7 @@ impl Engine {
 
     /// Updates resource `j`'s column of every chunk (the shard-local update stage) and hands
     /// the chunks' partial sums to the reduction.
-    fn column_pass(&mut self, j: usize) -> Result<()> {
+    fn column_pass(&mut self, j: usize, clock: Shared) -> Result<()> {
         let (n, lo, ng) = (self.n, self.offset, self.n_global);
         let scenario = &*self.scenario;
         let res = &scenario.resources()[j];
@@ -403,7 +405,7 @@ impl Engine {
             event: self.acting[j],
             j,
             step: self.k,
-            clock: Shared::at_step(self.k),
+            clock,
             churn: self.churn.as_ref(),
             alpha: res.alpha,
             beta: res.beta,

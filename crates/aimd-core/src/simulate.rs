@@ -211,19 +211,32 @@ fn step_to_end(engine: &mut Engine, recorder: &mut Recorder<'_>, observer: &mut 
     // Traces are decided on the whole run's list, the same on every shard.
     let traced = !recorder.config.trace.is_empty();
     let decides = observer.decides_every().max(1);
+    // The next record step and the next step the observer decides on (multiples of
+    // `every` and `decides` past the current step), moved on as they are reached: no
+    // division per step.
+    let after = |k: u64, period: u64| (k / period).saturating_add(1).saturating_mul(period);
+    let k_start = engine.current_step();
+    let (mut next_record, mut next_decide) = (after(k_start, every), after(k_start, decides));
     while engine.current_step() < steps {
         let k0 = engine.current_step();
         let span = if traced {
             1
         } else {
-            (steps - k0).min(every - k0 % every).min(decides - k0 % decides)
+            (steps - k0).min(next_record - k0).min(next_decide - k0)
         };
         let done = engine.step_block(span)?;
         let k = k0 + done;
         if traced {
             recorder.take_traces(engine)?;
         }
-        if k % every == 0 || k == steps {
+        if k == next_decide {
+            next_decide = next_decide.saturating_add(decides);
+        }
+        let at_record = k == next_record;
+        if at_record {
+            next_record = next_record.saturating_add(every);
+        }
+        if at_record || k == steps {
             recorder.record(engine)?;
         }
         let mut stop = false;

@@ -10,6 +10,9 @@ pub struct SignalPath {
     m: usize,
     ring: Vec<bool>,
     transmitted: u64,
+    /// `transmitted % depth`, kept as the count moves: the slot the next bits go to (no
+    /// division per step).
+    next: usize,
     silence: Vec<bool>,
 }
 
@@ -38,15 +41,24 @@ impl SignalPath {
             m,
             ring: vec![false; depth * m],
             transmitted: 0,
+            next: 0,
             silence: vec![false; m],
         }
     }
 
     /// Sends this step's bits into the path.
     pub fn transmit(&mut self, bits: &[bool]) {
-        let slot = (self.transmitted % self.depth as u64) as usize;
+        let slot = self.next;
         self.ring[slot * self.m..(slot + 1) * self.m].copy_from_slice(bits);
         self.transmitted += 1;
+        self.next = if slot + 1 == self.depth { 0 } else { slot + 1 };
+    }
+
+    /// The slot `(next + shift) % depth` for `shift < depth`: one conditional subtraction.
+    #[inline]
+    fn slot(&self, shift: usize) -> usize {
+        let s = self.next + shift;
+        if s >= self.depth { s - self.depth } else { s }
     }
 
     /// The bits the agents act on now: those transmitted `delay` transmissions ago.
@@ -63,7 +75,13 @@ impl SignalPath {
         if k < lag + 1 {
             return &self.silence;
         }
-        let slot = ((k - 1 - lag) % self.depth as u64) as usize;
+        let slot = if lag < self.depth as u64 {
+            // Transmission k - 1 - lag: `1 + lag <= depth` back from the next slot.
+            self.slot(self.depth - 1 - lag as usize)
+        } else {
+            // Beyond the documented range: the slot that transmission went to, long overwritten.
+            ((k - 1 - lag) % self.depth as u64) as usize
+        };
         &self.ring[slot * self.m..(slot + 1) * self.m]
     }
 
@@ -78,7 +96,8 @@ impl SignalPath {
         if at < lag {
             return &self.silence;
         }
-        let slot = ((at - lag) % self.depth as u64) as usize;
+        // Transmission `at - lag`: `delay - i <= depth` back from the next slot.
+        let slot = self.slot(self.depth - (self.delay - i));
         &self.ring[slot * self.m..(slot + 1) * self.m]
     }
 
