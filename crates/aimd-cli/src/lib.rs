@@ -330,10 +330,10 @@ where
     let parsed = command(cluster)
         .try_get_matches_from(&args)
         .and_then(|m| Cli::from_arg_matches(&m));
-    if let Some(c) = cluster {
-        if let Some(status) = agree_on_arguments(c, &parsed) {
-            return status;
-        }
+    if let Some(c) = cluster
+        && let Some(status) = agree_on_arguments(c, &parsed)
+    {
+        return status;
     }
     let cli = match parsed {
         Ok(cli) => cli,

@@ -428,7 +428,7 @@ mod tests {
             let ss = b.column(2).as_string::<i32>();
             for r in 0..b.num_rows() {
                 assert_eq!(ids.value(r), i);
-                if i % 5 == 0 {
+                if i.is_multiple_of(5) {
                     assert!(xs.is_null(r));
                 } else {
                     assert_eq!(xs.value(r).to_bits(), (i as f64 / 3.0).to_bits());

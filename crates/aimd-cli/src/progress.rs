@@ -238,7 +238,7 @@ impl Observer for Progress {
             return ControlFlow::Break(());
         }
         if let Mode::Lines(every) = self.mode {
-            if step % 16 == 0 && self.last_line.elapsed() >= every {
+            if step.is_multiple_of(16) && self.last_line.elapsed() >= every {
                 self.last_line = Instant::now();
                 let what = format!("run {}", self.label);
                 eprintln!(
@@ -248,7 +248,7 @@ impl Observer for Progress {
             }
             return ControlFlow::Continue(());
         }
-        if self.enabled && step % 16 == 0 {
+        if self.enabled && step.is_multiple_of(16) {
             if self.bar.is_none() {
                 self.bar = Some(self.make_bar(steps));
             }

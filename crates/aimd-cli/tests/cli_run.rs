@@ -128,7 +128,7 @@ fn check_timeseries(dir: &Path, file: &ScenarioFile, run: usize, r: &RunResult) 
     let every = file.runs[run].config.record_every;
     assert_eq!(
         r.records.len() as u64,
-        r.steps / every + u64::from(r.steps % every != 0)
+        r.steps / every + u64::from(!r.steps.is_multiple_of(every))
     );
     for row in 0..ts.len() {
         assert_eq!(t.s(row, "step"), ts.step[row].to_string());

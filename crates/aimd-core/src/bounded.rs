@@ -114,10 +114,11 @@ pub fn read_text(path: &Path, max_size: u64) -> Result<String> {
     };
     let file = std::fs::File::open(path).map_err(io_err)?;
     let too_long = |max: u64| AimdError::input(path.display().to_string(), format!("{}", Exceeded::Size(max)));
-    if let Ok(meta) = file.metadata() {
-        if meta.is_file() && meta.len() > max_size {
-            return Err(too_long(max_size));
-        }
+    if let Ok(meta) = file.metadata()
+        && meta.is_file()
+        && meta.len() > max_size
+    {
+        return Err(too_long(max_size));
     }
     let mut text = String::new();
     match Bounded::new(file, max_size, usize::MAX).read_to_string(&mut text) {

@@ -230,10 +230,10 @@ impl RunConfig {
                 "off for custom costs when agents come and go (the optimum of the participants cannot be solved)",
             ));
         }
-        if let Some(t) = self.threads {
-            if t == 0 || t > 4096 {
-                return Err(AimdError::parameter("threads", t, "an integer in 1..=4096"));
-            }
+        if let Some(t) = self.threads
+            && (t == 0 || t > 4096)
+        {
+            return Err(AimdError::parameter("threads", t, "an integer in 1..=4096"));
         }
         Ok(())
     }

@@ -117,7 +117,7 @@ impl Engine {
     pub fn new_shard(scenario: Arc<Scenario>, config: &RunConfig, shard: Shard) -> Result<Self> {
         let n = scenario.n_agents();
         let r = shard.agents.clone();
-        if r.start > r.end || r.end > n || (r.start % CHUNK != 0 && r.start != n) {
+        if r.start > r.end || r.end > n || (!r.start.is_multiple_of(CHUNK) && r.start != n) {
             return Err(AimdError::input(
                 "shard.agents",
                 format!(

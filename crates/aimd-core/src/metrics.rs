@@ -378,14 +378,14 @@ pub(crate) fn record(
         Err(e) => (Vec::new(), Err(e)),
     };
     let mut sums = RecordSums::of(&parts, m);
-    if let Some(group) = inp.group {
-        if sums.combine(group, local.is_err()) {
-            local?;
-            return Err(AimdError::input(
-                "shard",
-                format!("another shard failed recording step {}", inp.step),
-            ));
-        }
+    if let Some(group) = inp.group
+        && sums.combine(group, local.is_err())
+    {
+        local?;
+        return Err(AimdError::input(
+            "shard",
+            format!("another shard failed recording step {}", inp.step),
+        ));
     }
     local?;
     let gradient = (0..m).map(|j| gradient_stats(&parts, &sums, j, inp.group)).collect();

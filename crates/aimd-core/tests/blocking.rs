@@ -191,7 +191,7 @@ fn simulated_records_and_stops_are_those_of_single_steps() {
             while e.current_step() < steps {
                 e.step().unwrap();
                 let k = e.current_step();
-                if k % every == 0 || k == steps || k == stop_at {
+                if k.is_multiple_of(every) || k == steps || k == stop_at {
                     records.push(record(&e, None, None).unwrap());
                 }
                 if k == stop_at {

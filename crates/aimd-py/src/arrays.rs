@@ -95,17 +95,15 @@ pub fn float_array<'py>(
         ));
     }
     let data = arr.readonly().as_slice()?.to_vec();
-    if finite {
-        if let Some(k) = data.iter().position(|v| !v.is_finite()) {
-            return Err(scenario_err(
-                py,
-                format!(
-                    "{name}[{}] = {} is out of range: expected a finite number",
-                    index_text(k, &shape),
-                    data[k]
-                ),
-            ));
-        }
+    if finite && let Some(k) = data.iter().position(|v| !v.is_finite()) {
+        return Err(scenario_err(
+            py,
+            format!(
+                "{name}[{}] = {} is out of range: expected a finite number",
+                index_text(k, &shape),
+                data[k]
+            ),
+        ));
     }
     Ok(FloatArray { data, shape })
 }

@@ -49,10 +49,10 @@ impl PyEngine {
 
     fn snapshots(&mut self, py: Python<'_>) -> PyResult<(Py<PyAny>, Py<PyAny>)> {
         let k = self.engine.current_step();
-        if let Some((step, d, a)) = &self.cache {
-            if *step == k {
-                return Ok((d.clone_ref(py), a.clone_ref(py)));
-            }
+        if let Some((step, d, a)) = &self.cache
+            && *step == k
+        {
+            return Ok((d.clone_ref(py), a.clone_ref(py)));
         }
         let (n, m) = (self.engine.scenario().n_agents(), self.engine.scenario().n_resources());
         let d = arrays::column_major(py, self.engine.demand().to_vec(), n, m)?;
@@ -135,10 +135,11 @@ impl PyEngine {
                 let mut check = SignalCheck::new();
                 for i in 0..k {
                     engine.step()?;
-                    if i + 1 < k && check.poll().is_break() {
-                        if let Some(e) = check.err.take() {
-                            return Err(Failure::Python(e));
-                        }
+                    if i + 1 < k
+                        && check.poll().is_break()
+                        && let Some(e) = check.err.take()
+                    {
+                        return Err(Failure::Python(e));
                     }
                 }
                 Ok(())

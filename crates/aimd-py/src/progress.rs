@@ -149,21 +149,21 @@ impl Observer for RunObserver {
         self.callback.as_ref().map_or(u64::MAX, |(_, every)| *every)
     }
     fn on_step(&mut self, step: u64, steps: u64) -> ControlFlow<()> {
-        if let Some((f, every)) = &self.callback {
-            if step % *every == 0 {
-                let r = Python::attach(|py| -> PyResult<bool> {
-                    let out = f.bind(py).call1((step, steps))?;
-                    // `False` stops the run (the result has complete=False); anything else goes on.
-                    let stop = out.is_instance_of::<pyo3::types::PyBool>() && !out.extract::<bool>()?;
-                    Ok(!stop)
-                });
-                match r {
-                    Ok(true) => {}
-                    Ok(false) => return ControlFlow::Break(()),
-                    Err(e) => {
-                        self.err = Some(e);
-                        return ControlFlow::Break(());
-                    }
+        if let Some((f, every)) = &self.callback
+            && step.is_multiple_of(*every)
+        {
+            let r = Python::attach(|py| -> PyResult<bool> {
+                let out = f.bind(py).call1((step, steps))?;
+                // `False` stops the run (the result has complete=False); anything else goes on.
+                let stop = out.is_instance_of::<pyo3::types::PyBool>() && !out.extract::<bool>()?;
+                Ok(!stop)
+            });
+            match r {
+                Ok(true) => {}
+                Ok(false) => return ControlFlow::Break(()),
+                Err(e) => {
+                    self.err = Some(e);
+                    return ControlFlow::Break(());
                 }
             }
         }

@@ -522,11 +522,11 @@ fn run_polled(
                         if let Err(e) = py.check_signals() {
                             shared.stop.store(true, Ordering::Relaxed);
                             raised = Some(e);
-                        } else if done > reported {
-                            if let Err(e) = report.update(py, done, total, reported) {
-                                shared.stop.store(true, Ordering::Relaxed);
-                                raised = Some(e);
-                            }
+                        } else if done > reported
+                            && let Err(e) = report.update(py, done, total, reported)
+                        {
+                            shared.stop.store(true, Ordering::Relaxed);
+                            raised = Some(e);
                         }
                     }
                 });

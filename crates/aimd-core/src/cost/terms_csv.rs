@@ -203,14 +203,14 @@ fn open(path: &Path) -> Result<csv::Reader<Bounded<std::io::BufReader<std::fs::F
     })?;
     // A line of at least 8 bytes ("0,0,1,2\n") becomes a 32-byte term in a growing vector.
     let max_size = MemoryLimit::current().get() / BYTES_PER_CSV_BYTE;
-    if let Ok(meta) = file.metadata() {
-        if meta.is_file() {
-            memory::check(
-                &path.display().to_string(),
-                format!("a file of {} bytes", meta.len()),
-                u128::from(meta.len()) * u128::from(BYTES_PER_CSV_BYTE),
-            )?;
-        }
+    if let Ok(meta) = file.metadata()
+        && meta.is_file()
+    {
+        memory::check(
+            &path.display().to_string(),
+            format!("a file of {} bytes", meta.len()),
+            u128::from(meta.len()) * u128::from(BYTES_PER_CSV_BYTE),
+        )?;
     }
     Ok(csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(Bounded::new(
         std::io::BufReader::new(file),

@@ -107,7 +107,7 @@ impl<'a> Span<'a> {
             ));
         }
         let whole = agents.start == 0 && agents.end == n_all;
-        if agents.start % CHUNK != 0 || agents.end > n_all || (group.is_none() && !whole) {
+        if !agents.start.is_multiple_of(CHUNK) || agents.end > n_all || (group.is_none() && !whole) {
             return Err(AimdError::parameter(
                 "shard.agents",
                 format!("{}..{}", agents.start, agents.end),
