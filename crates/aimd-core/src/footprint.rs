@@ -134,10 +134,19 @@ fn engine_parts_of(scenario: &Scenario, config: &RunConfig, agents: usize) -> Ve
         });
     }
     let delay = config.delay as u128 + config.channel.max_extra_delay() as u128 + 1;
+    // With delay >= 2 a run may advance in blocks of steps (`Engine::step_block`): each step
+    // of a block keeps its partials per chunk and resource, and its bits.
+    let block = if config.delay >= 2 {
+        config.delay.min(crate::engine::MAX_BLOCK_STEPS) as u128
+    } else {
+        0
+    };
+    let chunks = n.div_ceil(crate::reduce::CHUNK_AGENTS as u128);
+    let partial = std::mem::size_of::<crate::kernel::ChunkOut>() as u128;
     parts.push(Part {
         key: "delay",
         value: config.delay.to_string(),
-        bytes: product(&[delay, m + 24]),
+        bytes: product(&[delay, m + 24]).saturating_add(product(&[block, m, chunks.saturating_mul(partial) + 1])),
     });
     let changes = match &config.population.random {
         Some(r) => churn_changes(r, config.steps),
