@@ -224,7 +224,8 @@ impl Engine {
     /// sums; then the control unit observes, the signal path carries and the reduction
     /// combines the steps in order. The numbers are the bits [`step`](Engine::step) gives
     /// step by step: each chunk runs the same operations on the same values, and each
-    /// step's partials are combined exactly as there. Where blocking does not apply (see
+    /// step's partials are combined exactly as there (a shard combines all the block's steps
+    /// with the other shards in one [`Combine`] call). Where blocking does not apply (see
     /// [`block_steps`](Engine::block_steps)) this is one [`step`](Engine::step).
     ///
     /// A failed step (a non-finite value) is reported as [`step`](Engine::step) reports it,
@@ -248,19 +249,48 @@ impl Engine {
         for j in 0..m {
             self.column_block(j, b);
         }
+        // A shard sends every step's partials and flags to the other shards in one sum for
+        // the block (the first local failure and the steps after it flagged as failed).
+        let sharded = self.reduction.group().is_some();
+        let mut failure = None;
+        if sharded {
+            for i in 0..b {
+                let next = self.k + 1 + i as u64;
+                if failure.is_none()
+                    && let Err(e) = (0..m).try_for_each(|j| self.reduction.collect_block(j, i, next, self.offset))
+                {
+                    failure = Some((i, e));
+                }
+                self.reduction.stage(i, failure.is_none());
+            }
+            self.reduction.combine_staged(b);
+        }
         for i in 0..b {
             let bits = self.control.observe(&self.totals);
             self.signal.transmit(bits);
             self.acting.copy_from_slice(self.signal.deliver());
             debug_assert_eq!(self.acting, self.block_bits[i * m..(i + 1) * m]);
             let next = self.k + 1;
-            let local = (0..m).try_for_each(|j| self.reduction.collect_block(j, i, next, self.offset));
+            let local = if sharded {
+                match failure.take() {
+                    Some((f, e)) if f == i => Err(e),
+                    other => {
+                        failure = other;
+                        Ok(())
+                    }
+                }
+            } else {
+                (0..m).try_for_each(|j| self.reduction.collect_block(j, i, next, self.offset))
+            };
             if local.is_ok() {
                 self.k = next;
             }
-            let r = self
-                .reduction
-                .combine(local, self.k, &mut self.totals, &mut self.clamped, &mut self.bits_lost);
+            let (totals, clamped, lost) = (&mut self.totals, &mut self.clamped, &mut self.bits_lost);
+            let r = if sharded {
+                self.reduction.finish_staged(i, local, self.k, totals, clamped, lost)
+            } else {
+                self.reduction.combine(local, self.k, totals, clamped, lost)
+            };
             if r.is_err() {
                 self.failed = true;
                 return r.map(|()| 0);

@@ -479,6 +479,9 @@ pub(crate) struct StepReduction {
     /// [`block_partials_mut`]: Self::block_partials_mut
     block_partials: Vec<ChunkOut>,
     block: usize,
+    /// A sharded block's integers, step after step (the `buf` of each step's
+    /// [`combine`](Self::combine)), summed over the shards in one call for the whole block.
+    block_buf: Vec<i64>,
     /// This step's demand sum of every chunk, `[j * chunks + c]`: the partials the exact
     /// reduction combines into the totals.
     chunk_sums: Vec<f64>,
@@ -504,6 +507,7 @@ impl StepReduction {
             partials: vec![ChunkOut::default(); chunks],
             block_partials: Vec::new(),
             block: 0,
+            block_buf: Vec::new(),
             chunk_sums: vec![0.0; m * chunks],
             sums: vec![ExactSum::new(); m],
             step_clamped: vec![0; m],
@@ -523,6 +527,75 @@ impl StepReduction {
     pub fn reserve_block(&mut self, steps: usize) {
         self.block = steps;
         self.block_partials = vec![ChunkOut::default(); self.m * self.chunks * steps];
+        if self.group.is_some() {
+            self.block_buf = vec![0; steps * self.step_ints()];
+        }
+    }
+
+    /// The integers one sharded step combines: `m` exact sums, the clamped and lost counts
+    /// per resource, the stop and the failure flags.
+    fn step_ints(&self) -> usize {
+        self.m * LIMBS + 2 * self.m + 2
+    }
+
+    /// Stages step `i` of a sharded block: what [`combine`](Self::combine) would send for
+    /// the partials just collected (`ok`: collected without error; else the failure flag).
+    pub fn stage(&mut self, i: usize, ok: bool) {
+        let (m, chunks, per) = (self.m, self.chunks, self.step_ints());
+        let buf = &mut self.block_buf[i * per..(i + 1) * per];
+        for j in 0..m {
+            let s = &mut self.sums[j];
+            s.clear();
+            if ok {
+                s.add_all(&self.chunk_sums[j * chunks..(j + 1) * chunks]);
+            }
+            buf[j * LIMBS..(j + 1) * LIMBS].copy_from_slice(s.limbs());
+        }
+        for j in 0..m {
+            buf[m * LIMBS + j] = self.step_clamped[j] as i64;
+            buf[m * LIMBS + m + j] = self.step_lost[j] as i64;
+        }
+        buf[per - 2] = i64::from(self.stop_requested);
+        buf[per - 1] = i64::from(!ok);
+    }
+
+    /// Sums the first `b` staged steps over the shards: one [`Combine::sum_i64`] for the
+    /// block instead of one per step (integer sums, so the same totals).
+    pub fn combine_staged(&mut self, b: usize) {
+        let per = self.step_ints();
+        let group = self.group.clone().expect("a sharded engine stages its blocks");
+        group.sum_i64(&mut self.block_buf[..b * per]);
+    }
+
+    /// Finishes step `i` of a combined block as [`combine`](Self::combine) finishes a step:
+    /// the totals the control unit observes next, the counts, whether the shards agreed to
+    /// stop and whether any failed.
+    pub fn finish_staged(
+        &mut self,
+        i: usize,
+        local: crate::Result<()>,
+        step: u64,
+        totals: &mut [f64],
+        clamped: &mut [u64],
+        lost: &mut [u64],
+    ) -> crate::Result<()> {
+        let (m, per) = (self.m, self.step_ints());
+        let buf = &self.block_buf[i * per..(i + 1) * per];
+        self.stop_agreed = buf[per - 2] > 0;
+        if buf[per - 1] > 0 {
+            local?;
+            return Err(AimdError::input(
+                "shard",
+                format!("another shard failed at step {step}; its error ends the run"),
+            ));
+        }
+        for j in 0..m {
+            let limbs: &[i64; LIMBS] = buf[j * LIMBS..(j + 1) * LIMBS].try_into().expect("LIMBS per resource");
+            totals[j] = ExactSum::from_limbs(limbs).value();
+            clamped[j] += buf[m * LIMBS + j] as u64;
+            lost[j] += buf[m * LIMBS + m + j] as u64;
+        }
+        Ok(())
     }
 
     /// Where the chunks of resource `j`'s column report in a block: `block` entries per
