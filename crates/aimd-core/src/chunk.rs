@@ -183,9 +183,16 @@ impl ColumnJob<'_> {
                 if !ratio {
                     sep.partial_column(self.j, g..g + len, xbar, buf);
                 }
-                if !lane_sum(buf).is_finite() {
+                // A sum of finite values may overflow: only a non-finite value stops the step
+                // (the chunk was skipped before, its state unmoved and its sum 0).
+                let bad = if lane_sum(buf).is_finite() {
+                    None
+                } else {
+                    first_non_finite(buf, "gradient")
+                };
+                if bad.is_some() {
                     return Err(ChunkOut {
-                        bad: first_non_finite(buf, "gradient"),
+                        bad,
                         ..ChunkOut::default()
                     });
                 }
@@ -348,6 +355,48 @@ mod tests {
         }
         // The runs moved: some agents backed off and S-AIMD's draws were used.
         assert!(wide[2] != wide[0] && wide[0] != wide[1]);
+    }
+
+    /// Scaling factors that are all finite but whose sum over a chunk overflows (ratios of
+    /// 2e305) are no error: every agent's `lambda` clamps to 1 and it backs off to
+    /// `beta x`. Before, such a chunk was skipped (its state unmoved, its sum 0).
+    #[test]
+    fn finite_factors_whose_sum_overflows_still_back_off() {
+        use crate::{Agents, Resource, SeparablePolynomial, Term};
+        let n = 3_000;
+        let terms: Vec<Term> = (0..n)
+            .map(|agent| Term {
+                agent,
+                resource: 0,
+                coef: 1e305,
+                power: 2.0,
+            })
+            .collect();
+        let agents = Agents::separable(SeparablePolynomial::from_terms(n, 1, &terms).unwrap());
+        let r = Resource::new("r", 1.0, 0.01, 0.5, 0.01).unwrap();
+        let s = Arc::new(Scenario::new(vec![r], agents).unwrap());
+        let mut c = RunConfig::new(Algorithm::Deterministic, 100);
+        c.optimum = None;
+        let mut e = Engine::new(s, &c).unwrap();
+        let mut backed_off = 0;
+        for _ in 0..100 {
+            let before = e.demand().to_vec();
+            e.step().unwrap();
+            if e.last_bits()[0] {
+                backed_off += 1;
+                for (i, (&now, &was)) in e.demand().iter().zip(&before).enumerate() {
+                    assert_eq!(now, 0.5 * was, "agent {i} at step {}", e.current_step());
+                }
+                let sum: f64 = e.demand().iter().sum();
+                assert!(
+                    (e.total_demand()[0] - sum).abs() <= 1e-12 * sum,
+                    "total {}",
+                    e.total_demand()[0]
+                );
+            }
+        }
+        assert!(backed_off > 0, "no event in 100 steps");
+        assert_eq!(e.lambda_clamped()[0], backed_off * n as u64);
     }
 
     /// The same for tourist costs held as 4-byte codes (more than 32,768 agents: the fused
