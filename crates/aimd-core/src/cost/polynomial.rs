@@ -753,17 +753,22 @@ impl SeparablePolynomial {
     /// Inlined into each instruction-set copy of the chunk (`chunk.rs`).
     #[inline(always)]
     pub(crate) fn ratio_column(&self, resource: usize, agents: Range<usize>, x: &[f64], out: &mut [f64]) -> bool {
-        if !self.ratio_is_polynomial(resource) {
-            return false;
-        }
-        let slots = &self.per_resource[resource].slots;
+        let r = &self.per_resource[resource];
         let agents = self.local(agents);
-        if let Some(f) = &self.per_resource[resource].fused {
+        // A fused family has integer powers only (`FusedRatio::of`): its ratio is a
+        // polynomial, so the slot scan of `ratio_is_polynomial` is skipped on that path.
+        if let Some(f) = &r.fused {
             match &f.dense {
                 Some(d) => {
+                    // Sliced in line, not by a closure: LLVM kept that closure out of line,
+                    // three calls per chunk on a small population's hot path.
                     let (len, at) = (self.len, agents);
-                    let col = |s: usize| &d[s * len + at.start..s * len + at.end];
-                    super::powers::fused_ratio_dense(f.exps, [col(0), col(1), col(2)], x, out);
+                    let cols = [
+                        &d[at.start..at.end],
+                        &d[len + at.start..len + at.end],
+                        &d[2 * len + at.start..2 * len + at.end],
+                    ];
+                    super::powers::fused_ratio_dense(f.exps, cols, x, out);
                 }
                 None => {
                     let codes = &self.codes[agents];
@@ -772,7 +777,10 @@ impl SeparablePolynomial {
             }
             return true;
         }
-        match slots.split_first() {
+        if !self.ratio_is_polynomial(resource) {
+            return false;
+        }
+        match r.slots.split_first() {
             None => out.fill(0.0),
             Some((first, rest)) => {
                 set_scaled_powers(first.ratio_exp, first.power, self.view(first, agents.clone()), x, out);
