@@ -541,8 +541,17 @@ impl StepReduction {
     /// Stages step `i` of a sharded block: what [`combine`](Self::combine) would send for
     /// the partials just collected (`ok`: collected without error; else the failure flag).
     pub fn stage(&mut self, i: usize, ok: bool) {
+        let per = self.step_ints();
+        let mut buf = std::mem::take(&mut self.block_buf);
+        self.encode(ok, &mut buf[i * per..(i + 1) * per]);
+        self.block_buf = buf;
+    }
+
+    /// The integers a sharded step sends ([`step_ints`](Self::step_ints) of them) into
+    /// `buf`: each resource's exact sum of the collected partials (none when `ok` is false),
+    /// the clamped and lost counts, the stop request and the failure flag.
+    fn encode(&mut self, ok: bool, buf: &mut [i64]) {
         let (m, chunks, per) = (self.m, self.chunks, self.step_ints());
-        let buf = &mut self.block_buf[i * per..(i + 1) * per];
         for j in 0..m {
             let s = &mut self.sums[j];
             s.clear();
@@ -557,6 +566,36 @@ impl StepReduction {
         }
         buf[per - 2] = i64::from(self.stop_requested);
         buf[per - 1] = i64::from(!ok);
+    }
+
+    /// Reads one step's integers summed over the shards (as [`encode`](Self::encode) laid
+    /// them out): whether the shards agreed to stop, whether any failed, and else the totals
+    /// the control unit observes next and the counts.
+    fn decode(
+        &mut self,
+        buf: &[i64],
+        local: crate::Result<()>,
+        step: u64,
+        totals: &mut [f64],
+        clamped: &mut [u64],
+        lost: &mut [u64],
+    ) -> crate::Result<()> {
+        let (m, per) = (self.m, self.step_ints());
+        self.stop_agreed = buf[per - 2] > 0;
+        if buf[per - 1] > 0 {
+            local?;
+            return Err(AimdError::input(
+                "shard",
+                format!("another shard failed at step {step}; its error ends the run"),
+            ));
+        }
+        for j in 0..m {
+            let limbs: &[i64; LIMBS] = buf[j * LIMBS..(j + 1) * LIMBS].try_into().expect("LIMBS per resource");
+            totals[j] = ExactSum::from_limbs(limbs).value();
+            clamped[j] += buf[m * LIMBS + j] as u64;
+            lost[j] += buf[m * LIMBS + m + j] as u64;
+        }
+        Ok(())
     }
 
     /// Sums the first `b` staged steps over the shards: one [`Combine::sum_i64`] for the
@@ -579,23 +618,11 @@ impl StepReduction {
         clamped: &mut [u64],
         lost: &mut [u64],
     ) -> crate::Result<()> {
-        let (m, per) = (self.m, self.step_ints());
-        let buf = &self.block_buf[i * per..(i + 1) * per];
-        self.stop_agreed = buf[per - 2] > 0;
-        if buf[per - 1] > 0 {
-            local?;
-            return Err(AimdError::input(
-                "shard",
-                format!("another shard failed at step {step}; its error ends the run"),
-            ));
-        }
-        for j in 0..m {
-            let limbs: &[i64; LIMBS] = buf[j * LIMBS..(j + 1) * LIMBS].try_into().expect("LIMBS per resource");
-            totals[j] = ExactSum::from_limbs(limbs).value();
-            clamped[j] += buf[m * LIMBS + j] as u64;
-            lost[j] += buf[m * LIMBS + m + j] as u64;
-        }
-        Ok(())
+        let per = self.step_ints();
+        let buf = std::mem::take(&mut self.block_buf);
+        let r = self.decode(&buf[i * per..(i + 1) * per], local, step, totals, clamped, lost);
+        self.block_buf = buf;
+        r
     }
 
     /// Where the chunks of resource `j`'s column report in a block: `block` entries per
@@ -721,35 +748,13 @@ impl StepReduction {
             }
             return Ok(());
         };
-        let buf = &mut self.buf;
-        buf.clear();
-        for j in 0..m {
-            let s = &mut self.sums[j];
-            s.clear();
-            if local.is_ok() {
-                s.add_all(&self.chunk_sums[j * chunks..(j + 1) * chunks]);
-            }
-            buf.extend_from_slice(s.limbs());
-        }
-        buf.extend(self.step_clamped.iter().chain(&self.step_lost).map(|&c| c as i64));
-        buf.push(i64::from(self.stop_requested));
-        buf.push(i64::from(local.is_err()));
-        group.sum_i64(buf);
-        self.stop_agreed = buf[buf.len() - 2] > 0;
-        if buf[buf.len() - 1] > 0 {
-            local?;
-            return Err(AimdError::input(
-                "shard",
-                format!("another shard failed at step {step}; its error ends the run"),
-            ));
-        }
-        for j in 0..m {
-            let limbs: &[i64; LIMBS] = buf[j * LIMBS..(j + 1) * LIMBS].try_into().expect("LIMBS per resource");
-            totals[j] = ExactSum::from_limbs(limbs).value();
-            clamped[j] += buf[m * LIMBS + j] as u64;
-            lost[j] += buf[m * LIMBS + m + j] as u64;
-        }
-        Ok(())
+        let mut buf = std::mem::take(&mut self.buf);
+        buf.resize(self.step_ints(), 0); // allocates on the first step only
+        self.encode(local.is_ok(), &mut buf);
+        group.sum_i64(&mut buf);
+        let r = self.decode(&buf, local, step, totals, clamped, lost);
+        self.buf = buf;
+        r
     }
 
     /// Asks to stop: a shard passes the request on with its next step; an engine that is
