@@ -5,11 +5,13 @@
 
 use aimd_core::{
     Agents, AimdError, Algorithm, Averaging, Channel, ControlPolicy, Engine, Loss, MAX_BLOCK_STEPS, Observer,
-    PopulationSchedule, Resource, RunConfig, Scenario, SeparablePolynomial, Shard, Simulation, Term, ThreadGroup,
-    record, shard_ranges, simulate,
+    PopulationSchedule, Resource, RunConfig, Scenario, SeparablePolynomial, Simulation, Term, record, shard_ranges,
+    simulate,
 };
 use std::ops::ControlFlow;
 use std::sync::Arc;
+
+mod common;
 
 /// Everything an engine shows, as bits (f64 by their bit patterns).
 fn snapshot(e: &Engine) -> Vec<u64> {
@@ -317,25 +319,11 @@ fn shards_block_together() {
         let mut c = config(algorithm, d, 1, 47);
         c.record_every = 5;
         let whole = simulate(&s, &c).unwrap();
-        let group = ThreadGroup::new(3);
-        let parts: Vec<_> = std::thread::scope(|scope| {
-            let hs: Vec<_> = shard_ranges(n, 3)
-                .into_iter()
-                .map(|r| {
-                    let shard = Shard {
-                        agents: r,
-                        group: group.clone(),
-                    };
-                    let (s, c) = (&s, &c);
-                    scope.spawn(move || {
-                        Simulation::new_shard(s.clone(), c.clone(), shard)
-                            .unwrap()
-                            .run(&mut ())
-                            .unwrap()
-                    })
-                })
-                .collect();
-            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        let parts: Vec<_> = common::in_shards(n, 3, |_, shard| {
+            Simulation::new_shard(s.clone(), c.clone(), shard)
+                .unwrap()
+                .run(&mut ())
+                .unwrap()
         });
         let what = format!("{algorithm}, d = {d}");
         let mut demand = vec![0u64; 3 * n];
@@ -360,27 +348,13 @@ fn shards_block_together() {
     let s = Arc::new(Scenario::new(s0.resources().to_vec(), agents).unwrap());
     let c = config(Algorithm::Deterministic, 4, 1, 10);
     let errors = |blocked: bool| -> Vec<(String, u64)> {
-        let group = ThreadGroup::new(3);
-        std::thread::scope(|scope| {
-            let hs: Vec<_> = shard_ranges(n, 3)
-                .into_iter()
-                .map(|r| {
-                    let shard = Shard {
-                        agents: r,
-                        group: group.clone(),
-                    };
-                    let (s, c) = (&s, &c);
-                    scope.spawn(move || {
-                        let mut e = Engine::new_shard(s.clone(), c, shard).unwrap();
-                        let err = (0..10)
-                            .find_map(|_| if blocked { e.step_block(4).err() } else { e.step().err() })
-                            .map(|e| e.to_string())
-                            .unwrap_or_default();
-                        (err, e.current_step())
-                    })
-                })
-                .collect();
-            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        common::in_shards(n, 3, |_, shard| {
+            let mut e = Engine::new_shard(s.clone(), &c, shard).unwrap();
+            let err = (0..10)
+                .find_map(|_| if blocked { e.step_block(4).err() } else { e.step().err() })
+                .map(|e| e.to_string())
+                .unwrap_or_default();
+            (err, e.current_step())
         })
     };
     let (stepped, blocked) = (errors(false), errors(true));

@@ -11,6 +11,8 @@ use aimd_core::{
 };
 use std::sync::Arc;
 
+mod common;
+
 /// What a run leaves behind, in global agent order.
 #[derive(Debug, PartialEq)]
 struct Outcome {
@@ -68,24 +70,10 @@ fn whole(s: &Arc<Scenario>, c: &RunConfig) -> Outcome {
 
 fn split(s: &Arc<Scenario>, c: &RunConfig, parts: usize) -> Outcome {
     let (n, m) = (s.n_agents(), s.n_resources());
-    let group = ThreadGroup::new(parts);
-    let ranges = shard_ranges(n, parts);
-    let shards: Vec<(Engine, Vec<Vec<u64>>, Vec<String>)> = std::thread::scope(|scope| {
-        let handles: Vec<_> = ranges
-            .iter()
-            .map(|r| {
-                let shard = Shard {
-                    agents: r.clone(),
-                    group: group.clone(),
-                };
-                scope.spawn(move || {
-                    let mut e = Engine::new_shard(s.clone(), c, shard).unwrap();
-                    let (totals, records) = drive(&mut e);
-                    (e, totals, records)
-                })
-            })
-            .collect();
-        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    let shards: Vec<(Engine, Vec<Vec<u64>>, Vec<String>)> = common::in_shards(n, parts, |_, shard| {
+        let mut e = Engine::new_shard(s.clone(), c, shard).unwrap();
+        let (totals, records) = drive(&mut e);
+        (e, totals, records)
     });
     let (first, totals, records) = &shards[0];
     for (e, t, r) in &shards[1..] {
@@ -252,26 +240,12 @@ fn a_failing_shard_stops_every_shard() {
     let agents = s0.agents().clone().with_alpha(alpha).unwrap();
     let s = Arc::new(Scenario::new(s0.resources().to_vec(), agents).unwrap());
     let c = config(Algorithm::Deterministic);
-    let group = ThreadGroup::new(3);
-    let errors: Vec<String> = std::thread::scope(|scope| {
-        let hs: Vec<_> = shard_ranges(n, 3)
-            .into_iter()
-            .map(|r| {
-                let shard = Shard {
-                    agents: r,
-                    group: group.clone(),
-                };
-                let (s, c) = (&s, &c);
-                scope.spawn(move || {
-                    let mut e = Engine::new_shard(s.clone(), c, shard).unwrap();
-                    (0..10)
-                        .find_map(|_| e.step().err())
-                        .map(|e| e.to_string())
-                        .unwrap_or_default()
-                })
-            })
-            .collect();
-        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    let errors: Vec<String> = common::in_shards(n, 3, |_, shard| {
+        let mut e = Engine::new_shard(s.clone(), &c, shard).unwrap();
+        (0..10)
+            .find_map(|_| e.step().err())
+            .map(|e| e.to_string())
+            .unwrap_or_default()
     });
     let want = format!("non-finite demand (inf) at step 2, agent {}, resource 0", n - 1);
     assert!(errors[2].contains(&want), "{}", errors[2]);
@@ -306,33 +280,18 @@ fn a_shard_that_cannot_start_stops_every_shard() {
     use aimd_core::{MemoryLimit, Simulation};
     let s = scenario();
     let c = config(Algorithm::Deterministic);
-    let ranges = shard_ranges(s.n_agents(), 3);
+    let n = s.n_agents();
     // A limit the whole run does not fit under, but a shard of a third of it does.
     let limit = 800 * 1024;
     assert!(MemoryLimit::bytes(limit).scope(|| Engine::new(s.clone(), &c)).is_err());
-    let g = ThreadGroup::new(3);
-    let errors: Vec<Option<String>> = std::thread::scope(|scope| {
-        let hs: Vec<_> = ranges
-            .iter()
-            .enumerate()
-            .map(|(p, r)| {
-                let (s, c, g) = (s.clone(), c.clone(), g.clone());
-                let shard = Shard {
-                    agents: r.clone(),
-                    group: g,
-                };
-                scope.spawn(move || {
-                    let sim = Simulation::new(s, c).unwrap().with_shard(shard);
-                    // Shard 1 alone under a limit its state does not fit.
-                    let l = if p == 1 { 1024 } else { limit };
-                    MemoryLimit::bytes(l)
-                        .scope(|| sim.run(&mut ()))
-                        .err()
-                        .map(|e| e.to_string())
-                })
-            })
-            .collect();
-        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    let errors: Vec<Option<String>> = common::in_shards(n, 3, |p, shard| {
+        let sim = Simulation::new(s.clone(), c.clone()).unwrap().with_shard(shard);
+        // Shard 1 alone under a limit its state does not fit.
+        let l = if p == 1 { 1024 } else { limit };
+        MemoryLimit::bytes(l)
+            .scope(|| sim.run(&mut ()))
+            .err()
+            .map(|e| e.to_string())
     });
     let own = errors[1].as_deref().unwrap_or_default();
     assert!(own.contains("agents") && own.contains("1.0 KiB"), "{own}");
@@ -341,39 +300,16 @@ fn a_shard_that_cannot_start_stops_every_shard() {
         assert!(e.contains("another shard could not start"), "{e}");
     }
     // Under the limit every shard fits, so the sharded run goes through.
-    let g = ThreadGroup::new(3);
-    let ok = std::thread::scope(|scope| {
-        let hs: Vec<_> = ranges
-            .iter()
-            .map(|r| {
-                let (s, c) = (s.clone(), c.clone());
-                let shard = Shard {
-                    agents: r.clone(),
-                    group: g.clone(),
-                };
-                scope.spawn(move || MemoryLimit::bytes(limit).scope(|| Engine::new_shard(s, &c, shard).is_ok()))
-            })
-            .collect();
-        hs.into_iter().map(|h| h.join().unwrap()).collect::<Vec<bool>>()
+    let ok = common::in_shards(n, 3, |_, shard| {
+        MemoryLimit::bytes(limit).scope(|| Engine::new_shard(s.clone(), &c, shard).is_ok())
     });
     assert_eq!(ok, vec![true; 3]);
 }
 
 /// `optimum::solve_shard` on every shard of `parts`, each on its own thread.
 fn optimum_in_shards(s: &Scenario, parts: usize) -> Vec<aimd_core::Optimum> {
-    let g = ThreadGroup::new(parts);
-    std::thread::scope(|scope| {
-        let hs: Vec<_> = shard_ranges(s.n_agents(), parts)
-            .into_iter()
-            .map(|agents| {
-                let shard = Shard {
-                    agents,
-                    group: g.clone(),
-                };
-                scope.spawn(move || aimd_core::optimum::solve_shard(s, OptimumMethod::Separable, &shard).unwrap())
-            })
-            .collect();
-        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    common::in_shards(s.n_agents(), parts, |_, shard| {
+        aimd_core::optimum::solve_shard(s, OptimumMethod::Separable, &shard).unwrap()
     })
 }
 
@@ -428,22 +364,9 @@ fn the_distributed_separable_optimum_is_the_single_process_one() {
 /// `optimum::solve_shard_participants` on every shard of `parts` (each with its agents' part
 /// of `active`), each on its own thread.
 fn participants_in_shards(s: &Scenario, active: &[bool], parts: usize) -> Vec<aimd_core::Optimum> {
-    let g = ThreadGroup::new(parts);
-    std::thread::scope(|scope| {
-        let hs: Vec<_> = shard_ranges(s.n_agents(), parts)
-            .into_iter()
-            .map(|agents| {
-                let mask = &active[agents.clone()];
-                let shard = Shard {
-                    agents,
-                    group: g.clone(),
-                };
-                scope.spawn(move || {
-                    optimum::solve_shard_participants(s, OptimumMethod::Separable, &shard, mask).unwrap()
-                })
-            })
-            .collect();
-        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    common::in_shards(s.n_agents(), parts, |_, shard| {
+        let mask = &active[shard.agents.clone()];
+        optimum::solve_shard_participants(s, OptimumMethod::Separable, &shard, mask).unwrap()
     })
 }
 

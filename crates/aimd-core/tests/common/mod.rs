@@ -89,3 +89,29 @@ pub fn on_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> R {
         .expect("a thread pool")
         .install(f)
 }
+
+/// `f(p, shard)` for each shard `p` of `n` agents split `parts` ways ([`shard_ranges`]), each
+/// on a thread of its own, the shards combining through one [`ThreadGroup`]: what each
+/// returned, in shard order.
+///
+/// [`shard_ranges`]: aimd_core::shard_ranges
+/// [`ThreadGroup`]: aimd_core::ThreadGroup
+#[allow(dead_code)]
+pub fn in_shards<R: Send>(n: usize, parts: usize, f: impl Fn(usize, aimd_core::Shard) -> R + Sync) -> Vec<R> {
+    let group = aimd_core::ThreadGroup::new(parts);
+    let f = &f;
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = aimd_core::shard_ranges(n, parts)
+            .into_iter()
+            .enumerate()
+            .map(|(p, agents)| {
+                let shard = aimd_core::Shard {
+                    agents,
+                    group: group.clone(),
+                };
+                scope.spawn(move || f(p, shard))
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    })
+}
