@@ -20,8 +20,14 @@ use crate::population::Churn;
 use crate::workers::Workers;
 use rayon::prelude::*;
 
-/// The instruction set chunks run in, detected once per process (see [`ColumnJob::chunk`]).
-static ARCH: std::sync::LazyLock<pulp::Arch> = std::sync::LazyLock::new(pulp::Arch::new);
+/// The instruction set chunks run in, detected once per process (see [`ColumnJob::chunk`]):
+/// AVX2 on a CPU with AVX-512 too, which only S-AIMD's draws use (draws.rs; the chunk
+/// kernels built for AVX-512 ran 5-10% slower at 10^6 agents on one thread).
+static ARCH: std::sync::LazyLock<pulp::Arch> = std::sync::LazyLock::new(|| match pulp::Arch::new() {
+    #[cfg(target_arch = "x86_64")]
+    pulp::Arch::V4(simd) => pulp::Arch::V3(*simd),
+    arch => arch,
+});
 
 /// Set by the tests to run every chunk in the baseline copy, which a CPU with AVX2 would
 /// otherwise never execute, and check that both copies give the same bits.
@@ -141,13 +147,21 @@ impl ColumnJob<'_> {
             if scratch.f64s.len() < 2 * CHUNK {
                 scratch.f64s.resize(2 * CHUNK, 0.0); // once per thread, never again
             }
-            arch().dispatch(ChunkOp {
+            let op = ChunkOp {
                 job: self,
                 c,
                 x,
                 xbar,
                 scratch,
-            })
+            };
+            // Not `Arch::dispatch`, which would compile a third, AVX-512 copy never taken.
+            #[cfg(target_arch = "x86_64")]
+            return match arch() {
+                pulp::Arch::V3(simd) => pulp::Simd::vectorize(simd, op),
+                _ => pulp::Simd::vectorize(pulp::Scalar, op),
+            };
+            #[cfg(not(target_arch = "x86_64"))]
+            arch().dispatch(op)
         })
     }
 

@@ -8,15 +8,29 @@
 //! for m = 3). Any chunk of agents produces its own draws, on any thread, and gets exactly the
 //! numbers the sequential engine would. One draw costs two multiplications and three
 //! shift-xors, several times less than the ChaCha8 block per agent used before.
+//!
+//! AVX2 has no 64-bit multiply (each is three 32-bit multiplies, shifts and adds) and no
+//! `u64 -> f64` conversion: on a CPU with AVX-512 (DQ and VL) the draws are filled by a copy
+//! that uses both instructions on 4-lane (256-bit) vectors, which gives the same bits (integer
+//! arithmetic, and a conversion of a 53-bit integer, are exact). Only the draws run in that
+//! copy: the chunk kernels stay in AVX2 (all of them in AVX-512 ran slower at 10^6 agents).
 
 /// The golden-ratio increment of SplitMix64.
 const GAMMA: u64 = 0x9E37_79B9_7F4A_7C15;
 
+/// The two multipliers of SplitMix64's output function.
+const M1: u64 = 0xBF58_476D_1CE4_E5B9;
+const M2: u64 = 0x94D0_49BB_1331_11EB;
+
+/// `2^-53`: a draw is its top 53 bits times this.
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
+const SCALE: f64 = 1.0 / (1u64 << 53) as f64;
+
 /// The SplitMix64 output function (a bijection of `u64`).
 #[inline(always)]
 fn mix(mut z: u64) -> u64 {
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z = (z ^ (z >> 30)).wrapping_mul(M1);
+    z = (z ^ (z >> 27)).wrapping_mul(M2);
     z ^ (z >> 31)
 }
 
@@ -25,6 +39,9 @@ fn mix(mut z: u64) -> u64 {
 pub(crate) struct Draws {
     key: u64,
     m: u64,
+    /// Set when the CPU has AVX-512 DQ and VL: the draws are filled by [`wide::Fill`].
+    #[cfg(target_arch = "x86_64")]
+    v4: Option<pulp::x86::V4>,
 }
 
 impl Draws {
@@ -32,6 +49,8 @@ impl Draws {
         Self {
             key: mix(seed.wrapping_add(GAMMA)),
             m: m as u64,
+            #[cfg(target_arch = "x86_64")]
+            v4: pulp::x86::V4::try_new(),
         }
     }
 
@@ -43,19 +62,103 @@ impl Draws {
     /// Uniform draws in `[0, 1)` (53 random bits each) for agents `first..first+out.len()`,
     /// resource `resource`, step `step`.
     ///
-    /// The loop is written so that it vectorises on x86-64's baseline SSE2 (and wider where
-    /// the caller runs with AVX2): the counter advances by an addition instead of a
-    /// multiplication per agent, and [`unit`] converts without the `u64 -> f64` instruction
-    /// that SSE2 lacks. The numbers are exactly those of `(mix(counter) >> 11) as f64 * 2^-53`.
+    /// On a CPU with AVX-512 DQ and VL the AVX-512 copy ([`wide::Fill`]) fills `out`, else
+    /// [`fill_portable`] (compiled into the caller, so into its AVX2 copy where it has one).
+    /// The numbers are exactly those of `(mix(counter) >> 11) as f64 * 2^-53` either way.
     #[inline(always)]
     pub(crate) fn fill_uniform(&self, step: u64, resource: usize, first: usize, out: &mut [f64]) {
+        let counter = self.counter(step, resource, first);
+        #[cfg(target_arch = "x86_64")]
+        if let Some(simd) = self.v4 {
+            return simd.vectorize(wide::Fill { simd, counter, out });
+        }
+        fill_portable(counter, out);
+    }
+
+    /// The counter of agent `first`'s draw in stream `step * m + resource`.
+    #[inline(always)]
+    fn counter(&self, step: u64, resource: usize, first: usize) -> u64 {
         let stream = step.wrapping_mul(self.m).wrapping_add(resource as u64);
-        let mut counter = self
-            .key
-            .wrapping_add((stream << 32).wrapping_add(first as u64).wrapping_mul(GAMMA));
-        for u in out.iter_mut() {
-            *u = unit(mix(counter));
-            counter = counter.wrapping_add(GAMMA);
+        self.key
+            .wrapping_add((stream << 32).wrapping_add(first as u64).wrapping_mul(GAMMA))
+    }
+}
+
+/// The draws of the counters `counter, counter + gamma, ...` into `out`, in a loop written so
+/// that it vectorises on x86-64's baseline SSE2 (and wider where the caller runs with AVX2):
+/// the counter advances by an addition instead of a multiplication per agent, and [`unit`]
+/// converts without the `u64 -> f64` instruction that SSE2 and AVX2 lack.
+#[inline(always)]
+fn fill_portable(mut counter: u64, out: &mut [f64]) {
+    for u in out.iter_mut() {
+        *u = unit(mix(counter));
+        counter = counter.wrapping_add(GAMMA);
+    }
+}
+
+/// The draws in AVX-512 DQ/VL's 64-bit multiply and `u64 -> f64` conversion, 4 lanes at a time.
+#[cfg(target_arch = "x86_64")]
+mod wide {
+    use super::{GAMMA, M1, M2, SCALE};
+    use core::arch::x86_64::{__m256d, __m256i};
+    use pulp::x86::V4;
+
+    /// [`super::fill_portable`]'s numbers, run by `V4::vectorize` (compiled with AVX-512).
+    pub(super) struct Fill<'o> {
+        pub simd: V4,
+        pub counter: u64,
+        pub out: &'o mut [f64],
+    }
+
+    /// Constants and the mixing of 4 counters.
+    #[derive(Clone, Copy)]
+    struct Lanes {
+        simd: V4,
+        m1: __m256i,
+        m2: __m256i,
+        scale: __m256d,
+    }
+
+    impl Lanes {
+        /// `(mix(c) >> 11) as f64 * 2^-53` of each lane: the conversion of a 53-bit integer
+        /// and the scaling by a power of two are exact.
+        #[inline(always)]
+        fn draw(self, c: __m256i) -> [f64; 4] {
+            let (avx, avx2, dq) = (self.simd.avx, self.simd.avx2, self.simd.avx512dq);
+            let z = avx2._mm256_xor_si256(c, avx2._mm256_srli_epi64::<30>(c));
+            let z = dq._mm256_mullo_epi64(z, self.m1);
+            let z = avx2._mm256_xor_si256(z, avx2._mm256_srli_epi64::<27>(z));
+            let z = dq._mm256_mullo_epi64(z, self.m2);
+            let z = avx2._mm256_xor_si256(z, avx2._mm256_srli_epi64::<31>(z));
+            let v = dq._mm256_cvtepu64_pd(avx2._mm256_srli_epi64::<11>(z));
+            pulp::bytemuck::cast(avx._mm256_mul_pd(v, self.scale))
+        }
+    }
+
+    impl pulp::NullaryFnOnce for Fill<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn call(self) {
+            let Fill { simd, counter, out } = self;
+            let (avx, avx2) = (simd.avx, simd.avx2);
+            let lanes = Lanes {
+                simd,
+                m1: avx._mm256_set1_epi64x(M1 as i64),
+                m2: avx._mm256_set1_epi64x(M2 as i64),
+                scale: avx._mm256_set1_pd(SCALE),
+            };
+            let at = |k: u64| counter.wrapping_add(GAMMA.wrapping_mul(k)) as i64;
+            let mut c = avx._mm256_set_epi64x(at(3), at(2), at(1), at(0));
+            let step = avx._mm256_set1_epi64x(GAMMA.wrapping_mul(4) as i64);
+            let (blocks, tail) = pulp::as_arrays_mut::<4, f64>(out);
+            for b in blocks {
+                *b = lanes.draw(c);
+                c = avx2._mm256_add_epi64(c, step);
+            }
+            if !tail.is_empty() {
+                let last = lanes.draw(c);
+                tail.copy_from_slice(&last[..tail.len()]);
+            }
         }
     }
 }
@@ -120,11 +223,49 @@ mod tests {
         assert_eq!(bits.len(), n, "no repeated draw among 10^5");
     }
 
+    /// The AVX-512 copy gives the portable loop's bits, for every length (full 4-lane
+    /// blocks and each remainder), counter and offset. Only a CPU with AVX-512 DQ/VL runs
+    /// it (this project's development machine does); elsewhere it says so and checks nothing.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn avx512_copy_gives_the_portable_bits() {
+        let Some(simd) = pulp::x86::V4::try_new() else {
+            eprintln!("no AVX-512 DQ/VL on this CPU: the AVX-512 copy of the draws is not checked");
+            return;
+        };
+        let d = Draws::new(17, 3);
+        assert!(d.v4.is_some());
+        let mut checked = 0;
+        for (step, resource, first) in [(0, 0, 0), (11, 2, 5), (u64::MAX, 3, 1 << 31), (1 << 40, 1, 12_345)] {
+            for len in (0..=13).chain([60, 2048, 2051]) {
+                let counter = d.counter(step, resource, first);
+                let mut want = vec![f64::NAN; len];
+                fill_portable(counter, &mut want);
+                let mut got = vec![f64::NAN; len];
+                simd.vectorize(wide::Fill {
+                    simd,
+                    counter,
+                    out: &mut got,
+                });
+                let (w, g): (Vec<u64>, Vec<u64>) = (
+                    want.iter().map(|u| u.to_bits()).collect(),
+                    got.iter().map(|u| u.to_bits()).collect(),
+                );
+                assert_eq!(w, g, "step {step}, resource {resource}, first {first}, {len} draws");
+                // And `fill_uniform` takes that copy: the same bits through the public path.
+                let mut through = vec![f64::NAN; len];
+                d.fill_uniform(step, resource, first, &mut through);
+                assert!(through.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()));
+                checked += len;
+            }
+        }
+        assert!(checked > 4 * 4000);
+    }
+
     #[test]
     fn conversion_is_the_exact_scaling() {
         // The edges (0, the largest 53-bit value, single bits, the low bit alone) and 10^5
         // mixed values: `unit` must give the bits of `(b >> 11) as f64 * 2^-53`.
-        const SCALE: f64 = 1.0 / (1u64 << 53) as f64;
         let edges = [
             0,
             u64::MAX,
