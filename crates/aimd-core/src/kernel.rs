@@ -489,15 +489,14 @@ pub(crate) fn update<H: Heard, A: Param, D: Decrease, C: Clock>(
             *xbar = clock.update(i, *xbar, xn);
         }
     }
-    let window = |lo: usize, len: usize| {
-        (
-            heard.window(lo, len),
-            alpha.window(lo, len),
-            rule.window(lo, len),
-            clock.window(lo, len),
-        )
-    };
-    let w = window(0, n);
+    // Written out, not a closure: LLVM kept a closure returning S-AIMD's larger tuple out of
+    // line (a call and its stack traffic on every decreasing column).
+    let w = (
+        heard.window(0, n),
+        alpha.window(0, n),
+        rule.window(0, n),
+        clock.window(0, n),
+    );
     let mut clamped = 0u64;
     for (i, (x, xbar)) in x.iter_mut().zip(xbar.iter_mut()).enumerate() {
         one(w, i, x, xbar, &mut clamped);
