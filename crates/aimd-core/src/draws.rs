@@ -164,19 +164,17 @@ mod wide {
 }
 
 /// `(b >> 11) as f64 * 2^-53` exactly, from integer and floating-point operations that SSE2
-/// has for two lanes at a time. With `v = b >> 11 = 2h + l` (`h = b >> 12`, 52 bits, and `l`
-/// its lowest bit): `1 + h 2^-52` is the double whose mantissa bits are `h`, so subtracting 1
-/// gives `h 2^-52` exactly (both operands lie in `[1, 2)`); `l 2^-53` is `2^-53` or `+0`,
-/// selected by a mask; and their sum `v 2^-53` has at most 53 significant bits, so the
-/// addition is exact too.
+/// has for two lanes at a time (six per pair of lanes). With `v = b >> 11 = 2h + l`
+/// (`h = b >> 12`, 52 bits, and `l` its lowest bit): `1 + h 2^-52` is the double whose
+/// mantissa bits are `h`, and `1 - l 2^-53` is the double whose bits are those of 1 minus `l`
+/// (`1 - 2^-53` is the double just below 1). Their difference `h 2^-52 + l 2^-53 = v 2^-53`
+/// has at most 53 significant bits, so the subtraction gives it exactly.
 #[inline(always)]
 fn unit(b: u64) -> f64 {
     const ONE: u64 = 0x3FF0_0000_0000_0000;
-    /// The bits of `2^-53`.
-    const HALF_ULP: u64 = 0x3CA0_0000_0000_0000;
-    let high = f64::from_bits(ONE | (b >> 12)) - 1.0;
-    let low = f64::from_bits(0u64.wrapping_sub((b >> 11) & 1) & HALF_ULP);
-    high + low
+    let high = f64::from_bits(ONE | (b >> 12));
+    let low = f64::from_bits(ONE - ((b >> 11) & 1));
+    high - low
 }
 
 #[cfg(test)]
