@@ -107,17 +107,19 @@ impl ResourcePolys {
 /// `f'(x) / x` of a resource whose three slots are coded by one field (the tourist costs):
 /// each agent's three `power * coefficient` products in one row, so that one pass per chunk
 /// reads the agent's code once, where a loop per slot reads it three times. Row `r` holds
-/// `power_s * table_s[r]`, the product the loop per slot forms first, and the sum runs in
-/// slot order: the same operations on the same values, so the same bits.
+/// `power_s * table_s[r]` (in `rows[s][r]`), the product the loop per slot forms first, and
+/// the sum runs in slot order: the same operations on the same values, so the same bits.
 #[derive(Debug, Clone)]
 struct FusedRatio {
     shift: u32,
     mask: u32,
     /// The ratio exponents `power_s - 2` of the three slots.
     exps: [u32; 3],
-    rows: Arc<[[f64; 4]; CODE_TABLE]>,
+    /// Row `r`'s entry of slot `s` is `rows[s][r]`: one table per slot, so that a field value
+    /// indexes each by a scaled index (`8 * r`), with no multiply of the index by a row's size.
+    rows: Arc<[[f64; CODE_TABLE]; 3]>,
     /// For at most [`DENSE_FUSED_MAX_AGENTS`] agents held: each agent's row decoded once,
-    /// slot by slot (`dense[s * len + i]` is `rows[field of agent i][s]`), so the pass over
+    /// slot by slot (`dense[s * len + i]` is `rows[s][field of agent i]`), so the pass over
     /// a chunk reads three contiguous columns and vectorises instead of looking every agent's
     /// row up (the same values, so the same bits). Above the threshold the columns would not
     /// stay in cache and would cost 24 bytes per agent.
@@ -147,9 +149,14 @@ impl FusedRatio {
         if !(one_field && super::powers::has_fused_ratio([ea, eb, ec])) {
             return None;
         }
-        let mut rows = [[0.0; 4]; CODE_TABLE];
-        for (r, row) in rows.iter_mut().enumerate() {
-            *row = [a.power * fa.table[r], b.power * fb.table[r], c.power * fc.table[r], 0.0];
+        let mut rows = [[0.0; CODE_TABLE]; 3];
+        for (row, (power, table)) in
+            rows.iter_mut()
+                .zip([(a.power, &fa.table), (b.power, &fb.table), (c.power, &fc.table)])
+        {
+            for (entry, coef) in row.iter_mut().zip(table.iter()) {
+                *entry = power * coef;
+            }
         }
         Some(Self {
             shift: fa.shift,
@@ -167,9 +174,9 @@ impl FusedRatio {
             let len = codes.len();
             let mut d = vec![0.0; 3 * len];
             for (i, &c) in codes.iter().enumerate() {
-                let r = &self.rows[((c >> self.shift) & self.mask) as usize & (CODE_TABLE - 1)];
+                let r = ((c >> self.shift) & self.mask) as usize & (CODE_TABLE - 1);
                 for s in 0..3 {
-                    d[s * len + i] = r[s];
+                    d[s * len + i] = self.rows[s][r];
                 }
             }
             d

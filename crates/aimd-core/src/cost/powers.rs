@@ -191,16 +191,16 @@ pub(crate) fn has_fused_ratio(exps: [u32; 3]) -> bool {
     matches!(exps, [0, 2, 4] | [0, 2, 6])
 }
 
-/// `out[i] = rows[f][0] x^e0 + rows[f][1] x^e1 + rows[f][2] x^e2`, `f` agent `i`'s field
+/// `out[i] = rows[0][f] x^e0 + rows[1][f] x^e1 + rows[2][f] x^e2`, `f` agent `i`'s field
 /// `(codes[i] >> shift) & mask`, summed left to right: the loops of [`set_scaled_powers`]
 /// and [`add_scaled_powers`] over three slots in one pass, with the same roundings when
-/// `rows[f][s]` is `power_s * coef_s`. Exponents without a kernel ([`has_fused_ratio`]) are
+/// `rows[s][f]` is `power_s * coef_s`. Exponents without a kernel ([`has_fused_ratio`]) are
 /// a bug and panic. Inlined into each instruction-set copy of the chunk (`chunk.rs`).
 #[inline(always)]
 pub(crate) fn fused_ratio(
     exps: [u32; 3],
     codes: &[u32],
-    rows: &[[f64; 4]; CODE_TABLE],
+    rows: &[[f64; CODE_TABLE]; 3],
     shift: u32,
     mask: u32,
     x: &[f64],
@@ -214,7 +214,7 @@ pub(crate) fn fused_ratio(
 }
 
 /// [`fused_ratio`] from the agents' rows decoded into three columns, `cols[s][i]` being
-/// agent `i`'s `rows[f][s]`: the same operations in the same order, so the same bits, in a
+/// agent `i`'s `rows[s][f]`: the same operations in the same order, so the same bits, in a
 /// loop over contiguous columns that vectorises. Inlined into each instruction-set copy of
 /// the chunk (`chunk.rs`).
 #[inline(always)]
@@ -241,7 +241,7 @@ fn fused3_dense<const E0: u32, const E1: u32, const E2: u32>(cols: [&[f64]; 3], 
 #[inline(always)]
 fn fused3<const E0: u32, const E1: u32, const E2: u32>(
     codes: &[u32],
-    rows: &[[f64; 4]; CODE_TABLE],
+    rows: &[[f64; CODE_TABLE]; 3],
     shift: u32,
     mask: u32,
     x: &[f64],
@@ -249,12 +249,13 @@ fn fused3<const E0: u32, const E1: u32, const E2: u32>(
 ) {
     let n = out.len();
     let (codes, x) = (&codes[..n], &x[..n]);
+    let [a, b, c] = rows;
     for i in 0..n {
-        let r = &rows[((codes[i] >> shift) & mask) as usize & (CODE_TABLE - 1)];
+        let r = ((codes[i] >> shift) & mask) as usize & (CODE_TABLE - 1);
         let xi = x[i];
-        let t = r[0] * powi(xi, E0);
-        let t = t + r[1] * powi(xi, E1);
-        out[i] = t + r[2] * powi(xi, E2);
+        let t = a[r] * powi(xi, E0);
+        let t = t + b[r] * powi(xi, E1);
+        out[i] = t + c[r] * powi(xi, E2);
     }
 }
 
