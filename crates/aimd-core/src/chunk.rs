@@ -15,8 +15,9 @@ use crate::draws::Draws;
 use crate::kernel::{
     self, CHUNK, ChunkOut, Clock, Column, Everyone, Ewma, Heard, Held, Param, Shared, first_non_finite, lane_sum,
 };
-use crate::lambda::LambdaColumn;
+use crate::lambda::Lambdas;
 use crate::population::Churn;
+use crate::resource::Resource;
 use crate::workers::Workers;
 use rayon::prelude::*;
 
@@ -41,6 +42,19 @@ fn arch() -> pulp::Arch {
         return pulp::Arch::Scalar;
     }
     *ARCH
+}
+
+/// Runs `op` in the copy for [`ARCH`]: AVX2 and FMA where the CPU has them, else the
+/// baseline. Not `Arch::dispatch`, which would compile a third, AVX-512 copy never taken.
+#[inline(always)]
+fn in_arch<Op: pulp::WithSimd>(op: Op) -> Op::Output {
+    #[cfg(target_arch = "x86_64")]
+    return match arch() {
+        pulp::Arch::V3(simd) => pulp::Simd::vectorize(simd, op),
+        _ => pulp::Simd::vectorize(pulp::Scalar, op),
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    arch().dispatch(op)
 }
 
 /// Per-thread chunk scratch: allocated on a thread's first chunk and reused for every chunk
@@ -72,38 +86,124 @@ impl pulp::WithSimd for ChunkOp<'_, '_, '_> {
     type Output = ChunkOut;
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) -> ChunkOut {
-        let job = self.job;
-        let (c, x, xbar, scratch) = (self.c, self.x, self.xbar, self.scratch);
-        match job.churn {
-            None => job.chunk_averaged(c, x, xbar, job.clock, scratch),
-            Some(ch) => job.chunk_averaged(c, x, xbar, ch.clock(job.step, c * CHUNK, x.len()), scratch),
+        self.job.chunk_clocked(self.c, self.x, self.xbar, self.scratch)
+    }
+}
+
+/// Every column of a step whose columns are one chunk each, as one [`pulp::WithSimd`]
+/// operation: one dispatch into the CPU's copy and one scratch borrow per step instead of
+/// one per column (see [`RunJob::one_chunk_step`]).
+struct StepOp<'j, 'a, 'b> {
+    run: &'j RunJob<'a>,
+    step: u64,
+    clock: Shared,
+    bits: &'b [bool],
+    x: &'b mut [f64],
+    xbar: &'b mut [f64],
+    out: &'b mut [ChunkOut],
+    scratch: &'b mut Scratch,
+}
+
+impl pulp::WithSimd for StepOp<'_, '_, '_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let n = self.run.n;
+        let columns = self.x.chunks_exact_mut(n).zip(self.xbar.chunks_exact_mut(n));
+        for (j, ((x, xbar), out)) in columns.zip(self.out.iter_mut()).enumerate() {
+            let job = ColumnJob {
+                run: self.run,
+                j,
+                event: self.bits[j],
+                step: self.step,
+                clock: self.clock,
+            };
+            *out = job.chunk_clocked(0, x, xbar, self.scratch);
+            // A column that fails stops the step there, as column by column.
+            if out.bad.is_some() {
+                break;
+            }
         }
     }
 }
 
-/// Everything a chunk needs to update one resource column; shared read-only by all chunks.
-pub(crate) struct ColumnJob<'a> {
+/// What every column of a step reads and none writes: the run's settings and the inputs
+/// of its agents, borrowed once per step (or block) and shared read-only by every column
+/// and chunk. A column adds only its index, its bit and its step ([`ColumnJob`]).
+pub(crate) struct RunJob<'a> {
     /// Global index of the engine's first agent: costs, parameters and draws are keyed by
     /// global agent.
     pub offset: usize,
+    /// The engine's agents (a column's length).
+    pub n: usize,
+    /// All agents of the run (the stride of the per-agent parameters' columns).
+    pub n_global: usize,
     pub algorithm: Algorithm,
-    pub event: bool,
-    pub j: usize,
-    pub step: u64,
-    /// The averages' clock of a fixed population (its reciprocal computed once per step).
-    pub clock: Shared,
-    pub churn: Option<&'a Churn>,
-    pub alpha: f64,
-    pub beta: f64,
-    pub gamma_norm: f64,
-    pub alpha_col: Option<&'a [f64]>,
-    pub beta_col: Option<&'a [f64]>,
+    pub resources: &'a [Resource],
+    /// Per-agent `alpha` and `beta` of all global agents, column-major, if set.
+    pub alpha: Option<&'a [f64]>,
+    pub beta: Option<&'a [f64]>,
     pub separable: Option<&'a SeparablePolynomial>,
-    pub lambda_col: Option<LambdaColumn<'a>>,
+    pub lambdas: &'a Lambdas,
     pub draws: &'a Draws,
+    pub churn: Option<&'a Churn>,
     /// Set when the channel is not perfect: agents may hear different bits.
     pub channel: Option<ChannelView<'a>>,
     pub averaging: Averaging,
+}
+
+impl RunJob<'_> {
+    /// Moves every column of the step from `step` (the averages' clock `clock`, the bits
+    /// `bits` per resource) when each column is one chunk (`x` and `xbar` are `n x m`,
+    /// column-major, with `n <= CHUNK`): the same [`ColumnJob::chunk`] of every column in
+    /// order, in one call. Column `j`'s partials go to `out[j]`; a column that finds a
+    /// non-finite value stops the step there (the later columns unmoved, their `out` not
+    /// written), as the engine's column-by-column pass stops.
+    pub(crate) fn one_chunk_step(
+        &self,
+        step: u64,
+        clock: Shared,
+        bits: &[bool],
+        x: &mut [f64],
+        xbar: &mut [f64],
+        out: &mut [ChunkOut],
+    ) {
+        debug_assert!(self.n > 0 && self.n <= CHUNK && x.len() == out.len() * self.n);
+        SCRATCH.with_borrow_mut(|scratch| {
+            scratch.reserve();
+            in_arch(StepOp {
+                run: self,
+                step,
+                clock,
+                bits,
+                x,
+                xbar,
+                out,
+                scratch,
+            })
+        })
+    }
+}
+
+impl Scratch {
+    /// Room for a chunk's factors and draws: allocated on a thread's first chunk only.
+    #[inline(always)]
+    fn reserve(&mut self) {
+        if self.f64s.len() < 2 * CHUNK {
+            self.f64s.resize(2 * CHUNK, 0.0); // once per thread, never again
+        }
+    }
+}
+
+/// One resource column of one step: the run's shared inputs, the column, its bit and its
+/// step; shared read-only by all the column's chunks.
+pub(crate) struct ColumnJob<'a> {
+    pub run: &'a RunJob<'a>,
+    pub j: usize,
+    pub event: bool,
+    pub step: u64,
+    /// The averages' clock of a fixed population (its reciprocal computed once per step).
+    pub clock: Shared,
 }
 
 impl ColumnJob<'_> {
@@ -144,25 +244,25 @@ impl ColumnJob<'_> {
     /// (Rust contracts nothing into FMA), and the sums run over fixed lanes.
     pub(crate) fn chunk(&self, c: usize, x: &mut [f64], xbar: &mut [f64]) -> ChunkOut {
         SCRATCH.with_borrow_mut(|scratch| {
-            if scratch.f64s.len() < 2 * CHUNK {
-                scratch.f64s.resize(2 * CHUNK, 0.0); // once per thread, never again
-            }
-            let op = ChunkOp {
+            scratch.reserve();
+            in_arch(ChunkOp {
                 job: self,
                 c,
                 x,
                 xbar,
                 scratch,
-            };
-            // Not `Arch::dispatch`, which would compile a third, AVX-512 copy never taken.
-            #[cfg(target_arch = "x86_64")]
-            return match arch() {
-                pulp::Arch::V3(simd) => pulp::Simd::vectorize(simd, op),
-                _ => pulp::Simd::vectorize(pulp::Scalar, op),
-            };
-            #[cfg(not(target_arch = "x86_64"))]
-            arch().dispatch(op)
+            })
         })
+    }
+
+    /// Chunk `c` with the averages' clock of its agents: the step's shared clock for a fixed
+    /// population, each agent's own age where agents come and go.
+    #[inline(always)]
+    fn chunk_clocked(&self, c: usize, x: &mut [f64], xbar: &mut [f64], scratch: &mut Scratch) -> ChunkOut {
+        match self.run.churn {
+            None => self.chunk_averaged(c, x, xbar, self.clock, scratch),
+            Some(ch) => self.chunk_averaged(c, x, xbar, ch.clock(self.step, c * CHUNK, x.len()), scratch),
+        }
     }
 
     #[inline(always)]
@@ -174,7 +274,7 @@ impl ColumnJob<'_> {
         clock: C,
         scratch: &mut Scratch,
     ) -> ChunkOut {
-        match self.averaging {
+        match self.run.averaging {
             Averaging::Full => self.chunk_with(c, x, xbar, clock, scratch),
             Averaging::Exponential { weight } => self.chunk_with(c, x, xbar, Ewma { inner: clock, weight }, scratch),
             // The window pass sets the averages once the demands have moved.
@@ -188,9 +288,10 @@ impl ColumnJob<'_> {
     #[inline(always)]
     fn lambdas<'s>(&'s self, lo: usize, xbar: &[f64], buf: &'s mut [f64]) -> Result<(&'s [f64], f64), ChunkOut> {
         let len = buf.len();
-        match (self.separable, self.lambda_col) {
+        let gamma_norm = self.run.resources[self.j].gamma_norm;
+        match (self.run.separable, self.run.lambdas.column(self.j)) {
             (Some(sep), _) => {
-                let g = self.offset + lo;
+                let g = self.run.offset + lo;
                 // f'(x)/x straight from the polynomial where the powers allow (no division
                 // and no special case at x = 0), else the gradient divided by the average.
                 let ratio = sep.ratio_column(self.j, g..g + len, xbar, buf);
@@ -212,9 +313,9 @@ impl ColumnJob<'_> {
                 }
                 if ratio {
                     // `Gamma * ratio` in the decrease's loop: one pass over the chunk less.
-                    return Ok((buf, self.gamma_norm));
+                    return Ok((buf, gamma_norm));
                 }
-                kernel::scaling_factors(self.gamma_norm, xbar, buf, |i| sep.piece_ratio_at_zero(g + i, self.j));
+                kernel::scaling_factors(gamma_norm, xbar, buf, |i| sep.piece_ratio_at_zero(g + i, self.j));
                 Ok((buf, 1.0))
             }
             (None, Some(col)) => Ok((col.chunk(lo, len), 1.0)),
@@ -239,12 +340,18 @@ impl ColumnJob<'_> {
         let len = x.len();
         let (lambda, u) = scratch.f64s.split_at_mut(CHUNK);
         let (lambda, u) = (&mut lambda[..len], &mut u[..len]);
-        let Some(ch) = self.channel else {
-            return match (self.event, self.alpha_col, self.beta_col) {
-                (false, None, _) => kernel::increase(x, xbar, self.alpha, clock),
-                (false, Some(a), _) => kernel::increase(x, xbar, &a[lo..lo + len], clock),
-                (true, _, None) => self.back_off(lo, x, xbar, Everyone, 0.0, self.beta, clock, lambda, u),
-                (true, _, Some(b)) => self.back_off(lo, x, xbar, Everyone, 0.0, &b[lo..lo + len], clock, lambda, u),
+        let run = self.run;
+        let res = &run.resources[self.j];
+        // The chunk's agents in the per-agent parameters' columns (all global agents).
+        let at = self.j * run.n_global + run.offset + lo;
+        let alpha_col = run.alpha.map(|a| &a[at..at + len]);
+        let beta_col = run.beta.map(|b| &b[at..at + len]);
+        let Some(ch) = run.channel else {
+            return match (self.event, alpha_col, beta_col) {
+                (false, None, _) => kernel::increase(x, xbar, res.alpha, clock),
+                (false, Some(a), _) => kernel::increase(x, xbar, a, clock),
+                (true, _, None) => self.back_off(lo, x, xbar, Everyone, 0.0, res.beta, clock, lambda, u),
+                (true, _, Some(b)) => self.back_off(lo, x, xbar, Everyone, 0.0, b, clock, lambda, u),
             };
         };
         let events = &mut scratch.events;
@@ -253,13 +360,9 @@ impl ColumnJob<'_> {
         }
         let events = &mut events[..len];
         let lost = ch.hear(self.j, self.step, lo, clock, events, u);
-        let alpha = self
-            .alpha_col
-            .map_or(Column::Common(self.alpha), |a| Column::PerAgent(&a[lo..lo + len]));
+        let alpha = alpha_col.map_or(Column::Common(res.alpha), Column::PerAgent);
         let mut out = if events.iter().any(|&e| e) {
-            let beta = self
-                .beta_col
-                .map_or(Column::Common(self.beta), |b| Column::PerAgent(&b[lo..lo + len]));
+            let beta = beta_col.map_or(Column::Common(res.beta), Column::PerAgent);
             self.back_off(lo, x, xbar, &events[..], alpha, beta, clock, lambda, u)
         } else {
             kernel::increase(x, xbar, alpha, clock)
@@ -284,14 +387,14 @@ impl ColumnJob<'_> {
         lambda: &mut [f64],
         u: &mut [f64],
     ) -> ChunkOut {
-        if self.algorithm == Algorithm::Classic {
+        if self.run.algorithm == Algorithm::Classic {
             return kernel::update(x, xbar, heard, alpha, kernel::Classic { beta }, clock);
         }
         let (lambda, gamma) = match self.lambdas(lo, xbar, lambda) {
             Ok(l) => l,
             Err(bad) => return bad,
         };
-        if self.algorithm == Algorithm::Deterministic {
+        if self.run.algorithm == Algorithm::Deterministic {
             kernel::update(
                 x,
                 xbar,
@@ -301,7 +404,7 @@ impl ColumnJob<'_> {
                 clock,
             )
         } else {
-            self.draws.fill_uniform(self.step, self.j, self.offset + lo, u);
+            self.run.draws.fill_uniform(self.step, self.j, self.run.offset + lo, u);
             let rule = kernel::Stochastic {
                 lambda,
                 gamma,

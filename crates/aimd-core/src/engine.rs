@@ -3,7 +3,7 @@
 
 use crate::averaging::Averaging;
 use crate::channel::ChannelState;
-use crate::chunk::ColumnJob;
+use crate::chunk::{ColumnJob, RunJob};
 use crate::columns::{Columns, ColumnsMut};
 use crate::config::{Algorithm, RunConfig};
 use crate::control::{ControlUnit, SignalPath};
@@ -24,6 +24,28 @@ use std::sync::Arc;
 /// for several steps, few enough that the per-step partials stay small (`MAX_BLOCK x m`
 /// per chunk of agents).
 pub const MAX_BLOCK_STEPS: usize = 8;
+
+/// The run's inputs every column of a step shares ([`RunJob`]), borrowed from the engine
+/// field by field so that its demands, averages and partials stay free to move.
+macro_rules! run_job {
+    ($e:ident) => {
+        RunJob {
+            offset: $e.offset,
+            n: $e.n,
+            n_global: $e.n_global,
+            algorithm: $e.algorithm,
+            resources: $e.scenario.resources(),
+            alpha: $e.scenario.agents().alpha(),
+            beta: $e.scenario.agents().beta(),
+            separable: $e.scenario.agents().cost().as_separable(),
+            lambdas: &$e.lambdas,
+            draws: &$e.draws,
+            churn: $e.churn.as_ref(),
+            channel: $e.channel.as_ref().map(|ch| ch.view(&$e.signal)),
+            averaging: $e.averaging,
+        }
+    };
+}
 
 /// The state of a run and the machinery that advances it.
 ///
@@ -80,6 +102,9 @@ pub struct Engine {
     block: usize,
     /// The bits of the steps of the block being advanced, `[i * m + j]`.
     block_bits: Vec<bool>,
+    /// Every column is one chunk and no pass runs between columns: a step moves all
+    /// columns in one call ([`RunJob::one_chunk_step`]).
+    one_chunk: bool,
 }
 
 impl std::fmt::Debug for Engine {
@@ -176,6 +201,7 @@ impl Engine {
             failed: false,
             block: 1,
             block_bits: Vec::new(),
+            one_chunk: n > 0 && n <= CHUNK && !matches!(config.averaging, Averaging::Window { .. }),
             scenario,
         };
         engine.block = engine.blocking(config.delay);
@@ -302,32 +328,18 @@ impl Engine {
     /// Resource `j`'s column through the `b` steps of a block, chunk by chunk (each chunk
     /// through all of them before the next), every step's partials into the reduction.
     fn column_block(&mut self, j: usize, b: usize) {
-        let (n, m, lo, ng, k, block) = (self.n, self.m, self.offset, self.n_global, self.k, self.block);
-        let scenario = &*self.scenario;
-        let res = &scenario.resources()[j];
-        let agents = scenario.agents();
+        let (n, m, k, block) = (self.n, self.m, self.k, self.block);
         let bits = &self.block_bits;
+        let run = run_job!(self);
         let jobs: [ColumnJob<'_>; MAX_BLOCK_STEPS] = std::array::from_fn(|i| {
             let i = i.min(b - 1);
             let step = k + i as u64;
             ColumnJob {
-                offset: lo,
-                algorithm: self.algorithm,
-                event: bits[i * m + j],
+                run: &run,
                 j,
+                event: bits[i * m + j],
                 step,
                 clock: Shared::at_step(step),
-                churn: None,
-                alpha: res.alpha,
-                beta: res.beta,
-                gamma_norm: res.gamma_norm,
-                alpha_col: agents.alpha().map(|a| &a[j * ng + lo..j * ng + lo + n]),
-                beta_col: agents.beta().map(|b| &b[j * ng + lo..j * ng + lo + n]),
-                separable: agents.cost().as_separable(),
-                lambda_col: self.lambdas.column(j),
-                draws: &self.draws,
-                channel: None,
-                averaging: self.averaging,
             }
         });
         let jobs = &jobs[..b];
@@ -398,12 +410,32 @@ impl Engine {
         }
         // The averages' clock of a fixed population: its reciprocal once per step.
         let clock = Shared::at_step(self.k);
-        for j in 0..self.m {
-            self.column_pass(j, clock)?;
-            if let Some(win) = self.window.as_mut() {
-                let (n, churn) = (self.n, self.churn.as_ref());
-                let (x, xbar) = (&self.demand[j * n..(j + 1) * n], &mut self.average[j * n..(j + 1) * n]);
-                win.pass(j, self.k, x, xbar, churn, &self.workers);
+        let (n, k) = (self.n, self.k);
+        let run = run_job!(self);
+        if self.one_chunk {
+            let out = self.reduction.columns_mut();
+            run.one_chunk_step(k, clock, &self.acting, &mut self.demand, &mut self.average, out);
+            self.reduction.collect_columns(k + 1, self.offset)?;
+        } else {
+            // Resource `j`'s column of every chunk, the chunks' partial sums to the
+            // reduction, then the column's sliding windows.
+            for j in 0..self.m {
+                let job = ColumnJob {
+                    run: &run,
+                    j,
+                    event: self.acting[j],
+                    step: k,
+                    clock,
+                };
+                let (x, xbar) = (
+                    &mut self.demand[j * n..(j + 1) * n],
+                    &mut self.average[j * n..(j + 1) * n],
+                );
+                job.run(x, xbar, self.reduction.partials_mut(), &self.workers);
+                self.reduction.collect(j, k + 1, self.offset)?;
+                if let Some(win) = self.window.as_mut() {
+                    win.pass(j, k, x, xbar, self.churn.as_ref(), &self.workers);
+                }
             }
         }
         self.k += 1;
@@ -420,38 +452,6 @@ impl Engine {
             }
         }
         Ok(())
-    }
-
-    /// Updates resource `j`'s column of every chunk (the shard-local update stage) and hands
-    /// the chunks' partial sums to the reduction.
-    fn column_pass(&mut self, j: usize, clock: Shared) -> Result<()> {
-        let (n, lo, ng) = (self.n, self.offset, self.n_global);
-        let scenario = &*self.scenario;
-        let res = &scenario.resources()[j];
-        let agents = scenario.agents();
-        let job = ColumnJob {
-            offset: lo,
-            algorithm: self.algorithm,
-            event: self.acting[j],
-            j,
-            step: self.k,
-            clock,
-            churn: self.churn.as_ref(),
-            alpha: res.alpha,
-            beta: res.beta,
-            gamma_norm: res.gamma_norm,
-            alpha_col: agents.alpha().map(|a| &a[j * ng + lo..j * ng + lo + n]),
-            beta_col: agents.beta().map(|b| &b[j * ng + lo..j * ng + lo + n]),
-            separable: agents.cost().as_separable(),
-            lambda_col: self.lambdas.column(j),
-            draws: &self.draws,
-            channel: self.channel.as_ref().map(|ch| ch.view(&self.signal)),
-            averaging: self.averaging,
-        };
-        let x = &mut self.demand[j * n..(j + 1) * n];
-        let xbar = &mut self.average[j * n..(j + 1) * n];
-        job.run(x, xbar, self.reduction.partials_mut(), &self.workers);
-        self.reduction.collect(j, self.k + 1, lo)
     }
 
     /// Whether each agent participates now (`None`: the population is fixed, all do).

@@ -473,6 +473,9 @@ pub(crate) struct StepReduction {
     group: Option<Arc<dyn Combine>>,
     /// What each chunk of the column being updated reported.
     partials: Vec<ChunkOut>,
+    /// What each column reported, when every column is one chunk and a step moves them
+    /// all in one call (`[j]`; empty otherwise).
+    columns: Vec<ChunkOut>,
     /// What each chunk reported at each step of a block ([`block_partials_mut`]), as
     /// `[(j * chunks + c) * block + i]`: sized once, for blocks of up to `block` steps.
     ///
@@ -505,6 +508,7 @@ impl StepReduction {
             chunks,
             group,
             partials: vec![ChunkOut::default(); chunks],
+            columns: vec![ChunkOut::default(); if chunks == 1 { m } else { 0 }],
             block_partials: Vec::new(),
             block: 0,
             block_buf: Vec::new(),
@@ -521,6 +525,33 @@ impl StepReduction {
     /// Where the chunks of one column report.
     pub fn partials_mut(&mut self) -> &mut [ChunkOut] {
         &mut self.partials
+    }
+
+    /// Where the columns of a step of one chunk each report, column `j` at `[j]`.
+    pub fn columns_mut(&mut self) -> &mut [ChunkOut] {
+        &mut self.columns
+    }
+
+    /// [`collect`](Self::collect) of every column of a step whose columns are one chunk
+    /// each ([`columns_mut`](Self::columns_mut)), in column order: the first column that
+    /// found a non-finite value is the step's error (the columns after it never ran).
+    pub fn collect_columns(&mut self, next: u64, offset: usize) -> crate::Result<()> {
+        debug_assert_eq!((self.chunks, self.columns.len()), (1, self.m));
+        for (j, p) in self.columns.iter().enumerate() {
+            if let Some((off, quantity, value)) = p.bad {
+                return Err(AimdError::NonFinite {
+                    quantity,
+                    value,
+                    step: next,
+                    agent: offset + off,
+                    resource: j,
+                });
+            }
+            self.chunk_sums[j] = p.sum_x;
+            self.step_clamped[j] = p.clamped;
+            self.step_lost[j] = p.lost;
+        }
+        Ok(())
     }
 
     /// Room for the partials of blocks of up to `steps` steps (allocated here, once).
