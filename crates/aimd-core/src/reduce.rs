@@ -756,29 +756,47 @@ impl StepReduction {
         clamped: &mut [u64],
         lost: &mut [u64],
     ) -> crate::Result<()> {
-        let (m, chunks) = (self.m, self.chunks);
-        let Some(group) = self.group.clone() else {
-            local?;
-            if chunks == 1 {
-                // One chunk per column (at most CHUNK_AGENTS agents): the exact sum of one
-                // value is that value, without the limbs.
-                for j in 0..m {
-                    totals[j] = exact_sum_of_one(self.chunk_sums[j]);
-                    clamped[j] += self.step_clamped[j];
-                    lost[j] += self.step_lost[j];
-                }
-                return Ok(());
-            }
+        let m = self.m;
+        if self.group.is_some() {
+            return self.combine_shards(local, step, totals, clamped, lost);
+        }
+        local?;
+        let (totals, clamped, lost) = (&mut totals[..m], &mut clamped[..m], &mut lost[..m]);
+        let (step_clamped, step_lost) = (&self.step_clamped[..m], &self.step_lost[..m]);
+        if self.chunks == 1 {
+            // One chunk per column (at most CHUNK_AGENTS agents): the exact sum of one
+            // value is that value, without the limbs.
+            let sums = &self.chunk_sums[..m];
             for j in 0..m {
-                let s = &mut self.sums[j];
-                s.clear();
-                s.add_all(&self.chunk_sums[j * chunks..(j + 1) * chunks]);
-                totals[j] = s.value();
-                clamped[j] += self.step_clamped[j];
-                lost[j] += self.step_lost[j];
+                totals[j] = exact_sum_of_one(sums[j]);
+                clamped[j] += step_clamped[j];
+                lost[j] += step_lost[j];
             }
             return Ok(());
-        };
+        }
+        let chunks = self.chunks;
+        for j in 0..m {
+            let s = &mut self.sums[j];
+            s.clear();
+            s.add_all(&self.chunk_sums[j * chunks..(j + 1) * chunks]);
+            totals[j] = s.value();
+            clamped[j] += step_clamped[j];
+            lost[j] += step_lost[j];
+        }
+        Ok(())
+    }
+
+    /// [`combine`](Self::combine) of a shard: its integers summed with the other shards'.
+    #[inline(never)]
+    fn combine_shards(
+        &mut self,
+        local: crate::Result<()>,
+        step: u64,
+        totals: &mut [f64],
+        clamped: &mut [u64],
+        lost: &mut [u64],
+    ) -> crate::Result<()> {
+        let group = self.group.clone().expect("a shard combines through its group");
         let mut buf = std::mem::take(&mut self.buf);
         buf.resize(self.step_ints(), 0); // allocates on the first step only
         self.encode(local.is_ok(), &mut buf);
