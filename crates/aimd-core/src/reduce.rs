@@ -538,18 +538,16 @@ impl StepReduction {
     pub fn collect_columns(&mut self, next: u64, offset: usize) -> crate::Result<()> {
         debug_assert_eq!((self.chunks, self.columns.len()), (1, self.m));
         for (j, p) in self.columns.iter().enumerate() {
-            if let Some((off, quantity, value)) = p.bad {
-                return Err(AimdError::NonFinite {
-                    quantity,
-                    value,
-                    step: next,
-                    agent: offset + off,
-                    resource: j,
-                });
-            }
-            self.chunk_sums[j] = p.sum_x;
-            self.step_clamped[j] = p.clamped;
-            self.step_lost[j] = p.lost;
+            Self::take(
+                &mut self.chunk_sums,
+                &mut self.step_clamped,
+                &mut self.step_lost,
+                1,
+                std::iter::once(p),
+                j,
+                next,
+                offset,
+            )?;
         }
         Ok(())
     }
