@@ -11,7 +11,9 @@
 //! up in a small table by a field of that code, the very `f64` it would have stored, so the
 //! two storages compute bit for bit the same (4 bytes per agent instead of 8 per slot).
 
-use super::powers::{CODE_TABLE, Coded, CoefView, Exponent, add_scaled_powers, set_scaled_powers};
+use super::powers::{
+    CODE_TABLE, Coded, CoefView, Exponent, Factor, Fields, add_scaled_powers, code_index, set_scaled_powers,
+};
 use super::{Cost, Gradient, SeparableCost};
 use crate::columns::{Columns, ColumnsMut};
 use crate::error::{AimdError, Result};
@@ -39,7 +41,7 @@ pub struct Term {
 enum Coefs {
     /// One per agent held.
     Dense(Vec<f64>),
-    /// Agent `i`'s coefficient is `table[(codes[i] >> shift) & mask]`, `codes` the family's.
+    /// Agent `i`'s coefficient is `table[field.index(codes[i])]`, `codes` the family's.
     Coded(CodeField),
 }
 
@@ -49,7 +51,49 @@ enum Coefs {
 pub(crate) struct CodeField {
     pub shift: u32,
     pub mask: u32,
+    /// Bits of the code itself or-ed into the index: `(code >> shift) & mask | code & low`.
+    pub low: u32,
     pub table: Arc<[f64; CODE_TABLE]>,
+}
+
+impl CodeField {
+    /// The table index of an agent's code.
+    #[inline(always)]
+    fn index(&self, code: u32) -> usize {
+        code_index(code, self.shift, self.mask, self.low)
+    }
+
+    /// The slot's `power * coefficient` as a [`Factor`], if the field is a small integer
+    /// `v` above the two `low` bits of a type `t` (`low == 3`) and `power * table[v << k | t]`
+    /// is `mult[t] * v` for every `v` and `t` the field can hold, bit for bit (`mult[t]`
+    /// from `v = 1`), so that the product computes what the table holds for every code.
+    fn factor(&self, power: f64) -> Option<Factor> {
+        if self.low != 3 || self.mask & 3 != 0 || self.mask == 0 {
+            return None;
+        }
+        let k = self.mask.trailing_zeros();
+        let (pos, mask) = (self.shift + k, self.mask >> k);
+        // A field at or above bit 31 would break the permute's index (`wide::Ratio`).
+        if pos + (32 - mask.leading_zeros()) > 31 {
+            return None;
+        }
+        let entry = |v: u32, t: u32| power * self.table[self.index(v << pos | t)];
+        let mult = [0, 1, 2, 3].map(|t| entry(1, t));
+        let scale = f64::from_bits(((1023 - pos) as u64) << 52);
+        let scaled = mult.map(|m| m * scale);
+        let exact = mult
+            .iter()
+            .zip(&scaled)
+            .all(|(&m, &s)| m.is_finite() && (s == 0.0 || s.is_normal()) && s / scale == m);
+        let every =
+            (0..=mask).all(|v| (0..4).all(|t| entry(v, t).to_bits() == (mult[t as usize] * f64::from(v)).to_bits()));
+        (exact && every).then_some(Factor {
+            pos,
+            mask,
+            mult,
+            scaled,
+        })
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -104,25 +148,26 @@ impl ResourcePolys {
     }
 }
 
-/// `f'(x) / x` of a resource whose three slots are coded by one field (the tourist costs):
-/// each agent's three `power * coefficient` products in one row, so that one pass per chunk
-/// reads the agent's code once, where a loop per slot reads it three times. Row `r` holds
-/// `power_s * table_s[r]` (in `rows[s][r]`), the product the loop per slot forms first, and
-/// the sum runs in slot order: the same operations on the same values, so the same bits.
+/// `f'(x) / x` of a resource whose three slots are coded (the tourist costs), in one pass
+/// per chunk that reads each agent's code once, where a loop per slot reads it three times
+/// and looks each coefficient up. Each slot's `power_s * table_s[index]`, the product the
+/// loop per slot forms first, is a [`Factor`] of the code (a multiplier picked by the type
+/// times a small integer field), checked for every index when built, and the sum runs in
+/// slot order: the same operations on the same values, so the same bits.
 #[derive(Debug, Clone)]
 struct FusedRatio {
-    shift: u32,
-    mask: u32,
     /// The ratio exponents `power_s - 2` of the three slots.
     exps: [u32; 3],
-    /// Row `r`'s entry of slot `s` is `rows[s][r]`: one table per slot, so that a field value
-    /// indexes each by a scaled index (`8 * r`), with no multiply of the index by a row's size.
-    rows: Arc<[[f64; CODE_TABLE]; 3]>,
-    /// For at most [`DENSE_FUSED_MAX_AGENTS`] agents held: each agent's row decoded once,
-    /// slot by slot (`dense[s * len + i]` is `rows[s][field of agent i]`), so the pass over
-    /// a chunk reads three contiguous columns and vectorises instead of looking every agent's
-    /// row up (the same values, so the same bits). Above the threshold the columns would not
-    /// stay in cache and would cost 24 bytes per agent.
+    factors: [Factor; 3],
+    fields: Fields,
+    /// Set when the CPU has AVX2 and FMA: the pass forms the products in registers.
+    #[cfg(target_arch = "x86_64")]
+    v3: Option<pulp::x86::V3>,
+    /// For at most [`DENSE_FUSED_MAX_AGENTS`] agents held: each agent's products decoded
+    /// once, slot by slot (`dense[s * len + i]` is `factors[s].at(code of agent i)`), so the
+    /// pass over a chunk reads three contiguous columns and vectorises (the same values, so
+    /// the same bits). Above the threshold the columns would not stay in cache and would
+    /// cost 24 bytes per agent.
     dense: Option<Vec<f64>>,
 }
 
@@ -134,35 +179,28 @@ struct FusedRatio {
 pub(crate) const DENSE_FUSED_MAX_AGENTS: usize = 32_768;
 
 impl FusedRatio {
-    /// The fused form of `slots`, if they are three coded slots of one field whose ratio
-    /// exponents have a kernel ([`fused_ratio`](super::powers::fused_ratio)).
+    /// The fused form of `slots`, if they are three coded slots whose products factor
+    /// ([`CodeField::factor`]) and whose ratio exponents have a kernel
+    /// ([`fused_ratio`](super::powers::fused_ratio)).
     fn of(slots: &[Slot]) -> Option<Self> {
         let [a, b, c] = slots else { return None };
-        fn field(s: &Slot) -> Option<(&CodeField, u32)> {
+        fn factor(s: &Slot) -> Option<(Factor, u32)> {
             match (&s.coef, s.ratio_exp) {
-                (Coefs::Coded(f), Exponent::Int(e)) => Some((f, e)),
+                (Coefs::Coded(f), Exponent::Int(e)) => Some((f.factor(s.power)?, e)),
                 _ => None,
             }
         }
-        let ((fa, ea), (fb, eb), (fc, ec)) = (field(a)?, field(b)?, field(c)?);
-        let one_field = (fa.shift, fa.mask) == (fb.shift, fb.mask) && (fa.shift, fa.mask) == (fc.shift, fc.mask);
-        if !(one_field && super::powers::has_fused_ratio([ea, eb, ec])) {
+        let ((fa, ea), (fb, eb), (fc, ec)) = (factor(a)?, factor(b)?, factor(c)?);
+        if !super::powers::has_fused_ratio([ea, eb, ec]) {
             return None;
         }
-        let mut rows = [[0.0; CODE_TABLE]; 3];
-        for (row, (power, table)) in
-            rows.iter_mut()
-                .zip([(a.power, &fa.table), (b.power, &fb.table), (c.power, &fc.table)])
-        {
-            for (entry, coef) in row.iter_mut().zip(table.iter()) {
-                *entry = power * coef;
-            }
-        }
+        let factors = [fa, fb, fc];
         Some(Self {
-            shift: fa.shift,
-            mask: fa.mask,
             exps: [ea, eb, ec],
-            rows: Arc::new(rows),
+            factors,
+            fields: Fields::of(&factors),
+            #[cfg(target_arch = "x86_64")]
+            v3: pulp::x86::V3::try_new(),
             dense: None,
         })
     }
@@ -174,9 +212,8 @@ impl FusedRatio {
             let len = codes.len();
             let mut d = vec![0.0; 3 * len];
             for (i, &c) in codes.iter().enumerate() {
-                let r = ((c >> self.shift) & self.mask) as usize & (CODE_TABLE - 1);
-                for s in 0..3 {
-                    d[s * len + i] = self.rows[s][r];
+                for (s, f) in self.factors.iter().enumerate() {
+                    d[s * len + i] = f.at(c);
                 }
             }
             d
@@ -414,7 +451,7 @@ impl SeparablePolynomial {
     /// A compact family of the global agents `agents` of `n`: one code per agent held, and
     /// for each resource `j` its slots `(power, field)`, ascending and of distinct powers,
     /// agent `i`'s coefficient of a slot being `field.table[(codes[i] >> field.shift) &
-    /// field.mask]`. The slots are those of the whole population, as for
+    /// field.mask | codes[i] & field.low]`. The slots are those of the whole population, as for
     /// [`from_slots_window`](Self::from_slots_window).
     ///
     /// Errors: a window that is not a range of the `n` agents, a code per agent missing, a
@@ -454,10 +491,10 @@ impl SeparablePolynomial {
                 if out.last().is_some_and(|p| p.power >= power) {
                     return Err(AimdError::parameter(name("power"), power, "above the slot before it"));
                 }
-                if field.mask as usize >= CODE_TABLE || field.shift >= 32 {
+                if (field.mask | field.low) as usize >= CODE_TABLE || field.shift >= 32 {
                     return Err(AimdError::parameter(
                         name("mask"),
-                        format!("{:#x} << {}", field.mask, field.shift),
+                        format!("{:#x} << {} | {:#x}", field.mask, field.shift, field.low),
                         format!("a field of a u32 code below {CODE_TABLE}"),
                     ));
                 }
@@ -488,6 +525,7 @@ impl SeparablePolynomial {
                 table: &f.table,
                 shift: f.shift,
                 mask: f.mask,
+                low: f.low,
             }),
         }
     }
@@ -779,7 +817,16 @@ impl SeparablePolynomial {
                 }
                 None => {
                     let codes = &self.codes[agents];
-                    super::powers::fused_ratio(f.exps, codes, &f.rows, f.shift, f.mask, x, out);
+                    super::powers::fused_ratio(
+                        f.exps,
+                        &f.factors,
+                        f.fields,
+                        #[cfg(target_arch = "x86_64")]
+                        f.v3,
+                        codes,
+                        x,
+                        out,
+                    );
                 }
             }
             return true;
@@ -797,6 +844,28 @@ impl SeparablePolynomial {
             }
         }
         true
+    }
+
+    /// How the fused ratio of `resource` shares its fields, if the resource has one.
+    #[cfg(test)]
+    pub(crate) fn fused_fields(&self, resource: usize) -> Option<Fields> {
+        self.per_resource[resource].fused.as_ref().map(|f| f.fields)
+    }
+
+    /// The same family with every fused ratio in the baseline loop (as on a CPU without AVX2).
+    #[cfg(test)]
+    pub(crate) fn without_avx2(&self) -> Self {
+        let mut f = self.clone();
+        for r in &mut f.per_resource {
+            if let Some(fused) = &mut r.fused {
+                #[cfg(target_arch = "x86_64")]
+                {
+                    fused.v3 = None;
+                }
+                let _ = fused;
+            }
+        }
+        f
     }
 
     /// Bytes of coefficient data read per agent when the gradient of `resource` is evaluated:
@@ -963,6 +1032,45 @@ mod tests {
             coef,
             power,
         }
+    }
+
+    /// A field's products factor only where every value and type gives the table's bits.
+    #[test]
+    fn a_field_factors_only_where_every_entry_is_the_product() {
+        let mut table = [0.0; CODE_TABLE];
+        for v in 0..32usize {
+            for (t, m) in [1.5, 0.25, 0.0, 3.0].into_iter().enumerate() {
+                table[v << 2 | t] = m * v as f64;
+            }
+        }
+        let field = |table: [f64; CODE_TABLE], low| CodeField {
+            shift: 5,
+            mask: 0x1f << 2,
+            low,
+            table: Arc::new(table),
+        };
+        let f = field(table, 3).factor(4.0).unwrap();
+        assert_eq!((f.pos, f.mask, f.mult), (7, 0x1f, [6.0, 1.0, 0.0, 12.0]));
+        assert_eq!(f.scaled, [6.0 / 128.0, 1.0 / 128.0, 0.0, 12.0 / 128.0]);
+        for code in [0u32, 1, 2 | 17 << 7, 3 | 31 << 7 | 0xabc << 12] {
+            let v = f64::from((code >> 7) & 31);
+            assert_eq!(
+                f.at(code),
+                4.0 * table[(code as usize >> 5 & 0x7c) | (code & 3) as usize]
+            );
+            assert_eq!(f.at(code), f.mult[(code & 3) as usize] * v);
+        }
+        // One entry off by an ulp, or no type bits: no factor.
+        let mut off = table;
+        off[29 << 2 | 1] = f64::from_bits(off[29 << 2 | 1].to_bits() + 1);
+        assert!(field(off, 3).factor(4.0).is_none());
+        assert!(field(table, 0).factor(4.0).is_none());
+        // A field reaching bit 31 cannot be permuted by the type in its 64-bit lane.
+        let high = CodeField {
+            shift: 25,
+            ..field(table, 3)
+        };
+        assert!(high.factor(4.0).is_none());
     }
 
     #[test]

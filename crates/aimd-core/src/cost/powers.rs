@@ -85,21 +85,29 @@ impl Coef for &[f64] {
 }
 
 /// Coefficients looked up from a compact code per agent: agent `i`'s coefficient is
-/// `table[(codes[i] >> shift) & mask]` (a family's slots share one code per agent and read
-/// their own field of it; the tables are a few KB, so they stay in L1).
+/// `table[code_index(codes[i], shift, mask, low)]` (a family's slots share one code per
+/// agent and read their own field of it; the tables are a few KB, so they stay in L1).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Coded<'a> {
     pub codes: &'a [u32],
     pub table: &'a [f64; CODE_TABLE],
     pub shift: u32,
     pub mask: u32,
+    pub low: u32,
+}
+
+/// The table index of `code` for a field `(code >> shift) & mask` or-ed with the code's own
+/// bits `low` (the tourist type, which every slot's field needs beside its coefficient),
+/// made provably below [`CODE_TABLE`] by a last mask (no bounds check).
+#[inline(always)]
+pub(crate) fn code_index(code: u32, shift: u32, mask: u32, low: u32) -> usize {
+    (((code >> shift) & mask) | (code & low)) as usize & (CODE_TABLE - 1)
 }
 
 impl Coef for Coded<'_> {
     #[inline(always)]
     fn at(self, i: usize) -> f64 {
-        // The last mask makes the index provably in the table (no bounds check).
-        self.table[((self.codes[i] >> self.shift) & self.mask) as usize & (CODE_TABLE - 1)]
+        self.table[code_index(self.codes[i], self.shift, self.mask, self.low)]
     }
     #[inline(always)]
     fn head(self, n: usize) -> Self {
@@ -191,25 +199,210 @@ pub(crate) fn has_fused_ratio(exps: [u32; 3]) -> bool {
     matches!(exps, [0, 2, 4] | [0, 2, 6])
 }
 
-/// `out[i] = rows[0][f] x^e0 + rows[1][f] x^e1 + rows[2][f] x^e2`, `f` agent `i`'s field
-/// `(codes[i] >> shift) & mask`, summed left to right: the loops of [`set_scaled_powers`]
-/// and [`add_scaled_powers`] over three slots in one pass, with the same roundings when
-/// `rows[s][f]` is `power_s * coef_s`. Exponents without a kernel ([`has_fused_ratio`]) are
-/// a bug and panic. Inlined into each instruction-set copy of the chunk (`chunk.rs`).
+/// A coded slot's `power * coefficient` as a product: `mult[code & 3] * digit`, where
+/// `digit = (code >> pos) & mask` is a small integer field of the agent's code and the two
+/// low bits of the code pick one of four multipliers (the tourist type). Built only where
+/// the product is, for every value of the field, the very `f64` the slot's table gives
+/// (`FusedRatio::of` checks them all): then it is that value's bits however it is computed,
+/// since both factors and the product are exact.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Factor {
+    pub pos: u32,
+    pub mask: u32,
+    pub mult: [f64; 4],
+    /// `mult[t] * 2^-pos`, exact: what the AVX2 copy multiplies the field by while it is
+    /// still at bit `pos` (see [`Factor::at`]).
+    pub scaled: [f64; 4],
+}
+
+impl Factor {
+    /// The product for one code.
+    #[inline(always)]
+    pub(crate) fn at(self, code: u32) -> f64 {
+        self.mult[(code & 3) as usize] * f64::from((code >> self.pos) & self.mask)
+    }
+}
+
+/// Which of a fused resource's three slots multiply the same field of the code, so that
+/// it is converted once ([`wide::Ratio`]'s `D1`, `D2`: the slot whose conversion slots 1
+/// and 2 reuse, their own where `D1 = 1`, `D2 = 2`). The general pattern converts three
+/// fields and is right for any slots.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Fields {
+    /// One field for all three slots (`D1 = D2 = 0`).
+    One,
+    /// Slots 0 and 1 share one, slot 2 has its own (`D1 = 0, D2 = 2`).
+    TwoLast,
+    /// Each slot its own (`D1 = 1, D2 = 2`).
+    Three,
+}
+
+impl Fields {
+    /// The most sharing `factors` allow.
+    pub(crate) fn of(factors: &[Factor; 3]) -> Self {
+        let field = |f: &Factor| (f.pos, f.mask);
+        let [a, b, c] = factors.map(|f| field(&f));
+        if a == b && b == c {
+            Fields::One
+        } else if a == b {
+            Fields::TwoLast
+        } else {
+            Fields::Three
+        }
+    }
+}
+
+/// `out[i] = r0 + r1 x^2 + r2 x^e2` (`e2 = exps[2]`, 4 or 6), `r_s` agent `i`'s
+/// [`Factor::at`] of slot `s`, summed left to right: the loops of [`set_scaled_powers`] and
+/// [`add_scaled_powers`] over three slots in one pass, with the same roundings (`r_s` is
+/// the `power_s * coef_s` those loops form first, and `r0 * x^0` is `r0`). On a CPU with
+/// AVX2 (`v3`) the products are formed in registers ([`wide::Ratio`]): the two low bits of
+/// four codes pick each slot's multipliers by one permute, and each field becomes an
+/// `f64` by two bit operations and a subtraction, with no load per agent beyond its code
+/// and `x`. Exponents without a kernel ([`has_fused_ratio`]) are a bug and panic. Inlined
+/// into each instruction-set copy of the chunk (`chunk.rs`).
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn fused_ratio(
     exps: [u32; 3],
+    factors: &[Factor; 3],
+    fields: Fields,
+    #[cfg(target_arch = "x86_64")] v3: Option<pulp::x86::V3>,
     codes: &[u32],
-    rows: &[[f64; CODE_TABLE]; 3],
-    shift: u32,
-    mask: u32,
     x: &[f64],
     out: &mut [f64],
 ) {
+    let n = out.len();
+    let (codes, x) = (&codes[..n], &x[..n]);
+    #[cfg(target_arch = "x86_64")]
+    if let Some(simd) = v3 {
+        macro_rules! wide {
+            ($e2:literal, $d1:literal, $d2:literal) => {
+                simd.vectorize(wide::Ratio::<$e2, $d1, $d2> {
+                    simd,
+                    factors,
+                    codes,
+                    x,
+                    out,
+                })
+            };
+        }
+        return match (exps, fields) {
+            ([0, 2, 4], Fields::One) => wide!(4, 0, 0),
+            ([0, 2, 4], Fields::TwoLast) => wide!(4, 0, 2),
+            ([0, 2, 4], Fields::Three) => wide!(4, 1, 2),
+            ([0, 2, 6], Fields::One) => wide!(6, 0, 0),
+            ([0, 2, 6], Fields::TwoLast) => wide!(6, 0, 2),
+            ([0, 2, 6], Fields::Three) => wide!(6, 1, 2),
+            _ => unreachable!("no fused kernel for the exponents {exps:?}"),
+        };
+    }
+    let _ = fields;
     match exps {
-        [0, 2, 4] => fused3::<0, 2, 4>(codes, rows, shift, mask, x, out),
-        [0, 2, 6] => fused3::<0, 2, 6>(codes, rows, shift, mask, x, out),
+        [0, 2, 4] => factored::<4>(factors, codes, x, out),
+        [0, 2, 6] => factored::<6>(factors, codes, x, out),
         _ => unreachable!("no fused kernel for the exponents {exps:?}"),
+    }
+}
+
+/// One agent's `r0 + r1 x^2 + r2 x^E2` from its code.
+#[inline(always)]
+fn factored_one<const E2: u32>(f: &[Factor; 3], code: u32, x: f64) -> f64 {
+    let t = f[0].at(code);
+    let t = t + f[1].at(code) * powi(x, 2);
+    t + f[2].at(code) * powi(x, E2)
+}
+
+/// [`fused_ratio`] one agent at a time (the baseline copy, and the agents past the last
+/// block of four).
+#[inline(always)]
+fn factored<const E2: u32>(f: &[Factor; 3], codes: &[u32], x: &[f64], out: &mut [f64]) {
+    for ((o, &c), &x) in out.iter_mut().zip(codes).zip(x) {
+        *o = factored_one::<E2>(f, c, x);
+    }
+}
+
+/// [`fused_ratio`] in AVX2, four agents at a time.
+#[cfg(target_arch = "x86_64")]
+mod wide {
+    use super::{Factor, factored};
+    use core::arch::x86_64::{__m256, __m256d, __m256i};
+    use pulp::x86::V3;
+
+    /// `2^52` and its bits: a field `v` at bit `pos` or-ed into them is the double
+    /// `2^52 + v 2^pos` (for `v 2^pos < 2^52`), so subtracting `2^52` gives `v 2^pos` exactly.
+    const MAGIC: u64 = 0x4330_0000_0000_0000;
+
+    pub(super) struct Ratio<'a, const E2: u32, const D1: usize, const D2: usize> {
+        pub simd: V3,
+        pub factors: &'a [Factor; 3],
+        pub codes: &'a [u32],
+        pub x: &'a [f64],
+        pub out: &'a mut [f64],
+    }
+
+    impl<const E2: u32, const D1: usize, const D2: usize> pulp::NullaryFnOnce for Ratio<'_, E2, D1, D2> {
+        type Output = ();
+        #[inline(always)]
+        fn call(self) {
+            let Ratio {
+                simd,
+                factors,
+                codes,
+                x,
+                out,
+            } = self;
+            let (avx, avx2) = (simd.avx, simd.avx2);
+            let cast_i = pulp::bytemuck::cast::<[u64; 4], __m256i>;
+            let magic_bits = avx._mm256_set1_epi64x(MAGIC as i64);
+            let magic = avx._mm256_set1_pd(f64::from_bits(MAGIC));
+            let high_one = avx._mm256_set1_epi64x(1 << 32);
+            // Each slot's four scaled multipliers as the eight 32-bit halves a permute picks
+            // from, and its field's bits in a 64-bit lane.
+            let table: [__m256; 3] = factors.map(|f| pulp::bytemuck::cast(f.scaled));
+            let bits: [__m256i; 3] = factors.map(|f| cast_i([u64::from(f.mask) << f.pos; 4]));
+            let (blocks, tail) = pulp::as_arrays::<4, u32>(codes);
+            let (xs, x_tail) = pulp::as_arrays::<4, f64>(x);
+            let (outs, out_tail) = pulp::as_arrays_mut::<4, f64>(out);
+            for ((c, x), o) in blocks.iter().zip(xs).zip(outs.iter_mut()) {
+                let c = avx2._mm256_cvtepu32_epi64(pulp::bytemuck::cast(*c));
+                // The multiplier of type `t` is the halves `2t` and `2t + 1` of a table: `t`
+                // is the code's two low bits, so `code << 1` has `2t` in its three low bits
+                // and `code << 33` puts it in the high half, which the 1 makes `2t + 1` (a
+                // permute reads three bits of each half; codes are below 2^31).
+                let idx = avx2._mm256_or_si256(
+                    avx2._mm256_or_si256(avx2._mm256_slli_epi64::<1>(c), avx2._mm256_slli_epi64::<33>(c)),
+                    high_one,
+                );
+                let field = |k: usize| -> __m256d {
+                    let v = avx2._mm256_or_si256(avx2._mm256_and_si256(c, bits[k]), magic_bits);
+                    avx._mm256_sub_pd(avx._mm256_castsi256_pd(v), magic)
+                };
+                let mult = |s: usize| avx._mm256_castps_pd(avx2._mm256_permutevar8x32_ps(table[s], idx));
+                let f0 = field(0);
+                let f1 = if D1 == 0 { f0 } else { field(1) };
+                let f2 = match D2 {
+                    0 => f0,
+                    1 => f1,
+                    _ => field(2),
+                };
+                let r0 = avx._mm256_mul_pd(mult(0), f0);
+                let r1 = avx._mm256_mul_pd(mult(1), f1);
+                let r2 = avx._mm256_mul_pd(mult(2), f2);
+                let x: __m256d = pulp::bytemuck::cast(*x);
+                let x2 = avx._mm256_mul_pd(x, x);
+                // `powi(x, 4)` is `x^2 x^2`, `powi(x, 6)` is `x^3 x^3` with `x^3 = x^2 x`.
+                let xe = if E2 == 4 {
+                    avx._mm256_mul_pd(x2, x2)
+                } else {
+                    let x3 = avx._mm256_mul_pd(x2, x);
+                    avx._mm256_mul_pd(x3, x3)
+                };
+                let t = avx._mm256_add_pd(r0, avx._mm256_mul_pd(r1, x2));
+                *o = pulp::bytemuck::cast(avx._mm256_add_pd(t, avx._mm256_mul_pd(r2, xe)));
+            }
+            factored::<E2>(factors, tail, x_tail, out_tail);
+        }
     }
 }
 
@@ -235,27 +428,6 @@ fn fused3_dense<const E0: u32, const E1: u32, const E2: u32>(cols: [&[f64]; 3], 
         let t = a[i] * powi(xi, E0);
         let t = t + b[i] * powi(xi, E1);
         out[i] = t + c[i] * powi(xi, E2);
-    }
-}
-
-#[inline(always)]
-fn fused3<const E0: u32, const E1: u32, const E2: u32>(
-    codes: &[u32],
-    rows: &[[f64; CODE_TABLE]; 3],
-    shift: u32,
-    mask: u32,
-    x: &[f64],
-    out: &mut [f64],
-) {
-    let n = out.len();
-    let (codes, x) = (&codes[..n], &x[..n]);
-    let [a, b, c] = rows;
-    for i in 0..n {
-        let r = ((codes[i] >> shift) & mask) as usize & (CODE_TABLE - 1);
-        let xi = x[i];
-        let t = a[r] * powi(xi, E0);
-        let t = t + b[r] * powi(xi, E1);
-        out[i] = t + c[r] * powi(xi, E2);
     }
 }
 

@@ -28,14 +28,30 @@ fn cost_bytes(held: usize) -> u128 {
     (held as u128).saturating_mul(COST_BYTES_PER_AGENT + decoded)
 }
 
-/// Where resource `j`'s field is in an agent's code, and its width: resource 0 takes 75
-/// values (type, `a`), resource 1 240 (type, `b`, and `d` for type 3), resource 2 315
-/// (type, `c`, and `d` for types 1 and 3); bits 24..28 keep the `d` of a type-2 agent,
-/// which its cost does not use, so that the code is the whole draw.
-const FIELD_SHIFT: [u32; 3] = [0, 7, 15];
-const FIELD_MASK: [u32; 3] = [0x7f, 0xff, 0x1ff];
-const FIELD_VALUES: [u32; 3] = [75, 240, 315];
-const SPARE_SHIFT: u32 = 24;
+/// An agent's code, from bit 0: the type (2 bits: 0, 1, 2 for types 1, 2, 3), then the
+/// integers `a` (5 bits), `b` (5), `v` (5), `c` (4), `w` (4), `d` (4), each its value
+/// (not its value minus 1), where `v` is `d` for type 3 and `b` otherwise and `w` is `d` for type 3 and
+/// `c` otherwise: 29 bits, the whole draw. Each power slot's coefficient is then the type
+/// and one of these fields ([`SLOT_FIELD`]), which a table indexes (`field << 2 | type`)
+/// and which the fused ratio multiplies in registers (`cost/powers.rs`, `Factor`).
+const TYPE_BITS: u32 = 3;
+/// Bit position and width of `a, b, v, c, w, d`.
+const FIELD_POS: [u32; 6] = [2, 7, 12, 17, 21, 25];
+const FIELD_WIDTH: [u32; 6] = [5, 5, 5, 4, 4, 4];
+/// Per resource and slot, the field its coefficient is a function of (with the type): RAM's
+/// three slots `a`; CPU's `b`, `b` and `v` (`b / 2` for type 1, `d / 6` for type 3); disk's
+/// `c`, `w` (`c / 4`, `1.5 c`, `d / 8` for types 1, 2, 3) and `d`.
+const SLOT_FIELD: [[usize; 3]; 3] = [[0, 0, 0], [1, 1, 2], [3, 4, 5]];
+
+/// The [`CodeField`] of field `f`: the table index `value << 2 | type`.
+fn code_field(f: usize, table: Arc<[f64; CODE_TABLE]>) -> CodeField {
+    CodeField {
+        shift: FIELD_POS[f] - 2,
+        mask: ((1 << FIELD_WIDTH[f]) - 1) << 2,
+        low: TYPE_BITS,
+        table,
+    }
+}
 
 /// Which of the paper's three cost types an agent drew.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -164,100 +180,63 @@ fn compact(n: usize, agents: Range<usize>, codes: Vec<u32>, used: [[bool; 3]; 3]
         .map(|j| {
             (0..3)
                 .filter(|&s| used[j][s])
-                .map(|s| {
-                    let field = CodeField {
-                        shift: FIELD_SHIFT[j],
-                        mask: FIELD_MASK[j],
-                        table: Arc::clone(&tables[j][s]),
-                    };
-                    (POWERS[j][s], field)
-                })
+                .map(|s| (POWERS[j][s], code_field(SLOT_FIELD[j][s], Arc::clone(&tables[j][s]))))
                 .collect()
         })
         .collect();
     SeparablePolynomial::from_codes(n, agents, codes, slots)
 }
 
-/// Per resource and slot, the coefficient every value of the resource's code field stands
-/// for: the sum of its agent's terms of that power starting from `0.0`, the very operations
-/// by which a slot of one coefficient per agent is filled, so the values are the same `f64`s.
+const TYPES: [TouristType; 3] = [TouristType::One, TouristType::Two, TouristType::Three];
+
+/// Per resource and slot, the coefficient every table index `value << 2 | type` stands
+/// for: the slot's term of that type with its coefficient (the one [`SLOT_FIELD`] names)
+/// equal to `value`, summed from `0.0`, the very operations by which a slot of one
+/// coefficient per agent is filled, so the values are the same `f64`s (0 for type index 3).
+/// Every value the field's width holds has its entry, drawn or not, so that the fused
+/// ratio's check of its products covers each index a code can have.
 fn tables() -> [[Arc<[f64; CODE_TABLE]>; 3]; 3] {
     let mut t = [[[0.0f64; CODE_TABLE]; 3]; 3];
     for (j, table) in t.iter_mut().enumerate() {
-        for r in 0..FIELD_VALUES[j] {
-            let (ty, k) = field_draw(j, r);
-            agent_terms(ty, &k, |resource, coef, power| {
-                if resource == j {
-                    table[slot_of(j, power)][r as usize] += coef;
+        for (s, slot) in table.iter_mut().enumerate() {
+            for value in 0..1u32 << FIELD_WIDTH[SLOT_FIELD[j][s]] {
+                for (ty_bits, &ty) in TYPES.iter().enumerate() {
+                    // Every coefficient `value`: the slot's term uses exactly one of them.
+                    agent_terms(ty, &[value; 4], |resource, coef, power| {
+                        if resource == j && slot_of(j, power) == s {
+                            slot[(value as usize) << 2 | ty_bits] += coef;
+                        }
+                    });
                 }
-            });
+            }
         }
     }
     t.map(|per_slot| per_slot.map(Arc::new))
 }
 
-/// The type and coefficients field `r` of resource `j` stands for (the coefficients its
-/// cost in `j` does not use are 1).
-fn field_draw(j: usize, r: u32) -> (TouristType, [u32; 4]) {
-    let mut k = [1u32; 4];
-    let ty = match j {
-        0 => {
-            k[0] = r % 25 + 1;
-            [TouristType::One, TouristType::Two, TouristType::Three][(r / 25) as usize]
-        }
-        1 if r < 20 => {
-            k[1] = r + 1;
-            TouristType::One
-        }
-        1 if r < 40 => {
-            k[1] = r - 20 + 1;
-            TouristType::Two
-        }
-        1 => {
-            (k[1], k[3]) = ((r - 40) / 10 + 1, (r - 40) % 10 + 1);
-            TouristType::Three
-        }
-        _ if r < 150 => {
-            (k[2], k[3]) = (r / 10 + 1, r % 10 + 1);
-            TouristType::One
-        }
-        _ if r < 165 => {
-            k[2] = r - 150 + 1;
-            TouristType::Two
-        }
-        _ => {
-            (k[2], k[3]) = ((r - 165) / 10 + 1, (r - 165) % 10 + 1);
-            TouristType::Three
-        }
-    };
-    (ty, k)
-}
-
-/// One agent's draw as its compact code: a field per resource naming exactly the
-/// coefficients its cost in that resource uses, `FIELD_SHIFT` / `FIELD_MASK`.
+/// One agent's draw as its compact code ([`FIELD_POS`]).
 fn code(ty: TouristType, k: &[u32; 4]) -> u32 {
-    let [a, b, c, d] = k.map(|v| v - 1);
-    let (r0, r1, r2, spare) = match ty {
-        TouristType::One => (a, b, c * 10 + d, 0),
-        TouristType::Two => (25 + a, 20 + b, 150 + c, d),
-        TouristType::Three => (50 + a, 40 + b * 10 + d, 165 + c * 10 + d, 0),
+    let [a, b, c, d] = *k;
+    let ty_bits = match ty {
+        TouristType::One => 0,
+        TouristType::Two => 1,
+        TouristType::Three => 2,
     };
-    r0 << FIELD_SHIFT[0] | r1 << FIELD_SHIFT[1] | r2 << FIELD_SHIFT[2] | spare << SPARE_SHIFT
+    let (v, w) = if ty == TouristType::Three { (d, d) } else { (b, c) };
+    [a, b, v, c, w, d]
+        .iter()
+        .zip(FIELD_POS)
+        .fold(ty_bits, |code, (&value, pos)| code | value << pos)
 }
 
 /// The draw a [`code`] stands for.
 #[cfg(test)]
 fn decode(code: u32) -> (TouristType, [u32; 4]) {
-    let field = |j: usize| (code >> FIELD_SHIFT[j]) & FIELD_MASK[j];
-    let (ty, [a, ..]) = field_draw(0, field(0));
-    let (_, [_, b, _, d1]) = field_draw(1, field(1));
-    let (_, [_, _, c, d2]) = field_draw(2, field(2));
-    let d = match ty {
-        TouristType::One => d2,
-        TouristType::Two => (code >> SPARE_SHIFT) + 1,
-        TouristType::Three => d1,
-    };
-    (ty, [a, b, c, d])
+    let field = |f: usize| (code >> FIELD_POS[f]) & ((1 << FIELD_WIDTH[f]) - 1);
+    (
+        TYPES[(code & TYPE_BITS) as usize],
+        [field(0), field(1), field(3), field(5)],
+    )
 }
 
 /// One agent's draws from the stream: `a, b, c, d`, then the type with probability 1/3 each.
@@ -428,6 +407,41 @@ mod tests {
         assert_same_numbers(&decoded, &coded, 2048..6144);
     }
 
+    /// Above the threshold every resource's ratio is the fused pass over the codes, in
+    /// AVX2 where the CPU has it and in the baseline loop: both give, for every agent, the
+    /// bits of the loops per slot over one coefficient per agent (`from_terms`), also for
+    /// ranges that start and end off a block of four.
+    #[test]
+    fn the_fused_pass_over_the_codes_gives_the_slot_loops_bits() {
+        use super::super::powers::Fields;
+        let n = super::super::polynomial::DENSE_FUSED_MAX_AGENTS + 7_003;
+        let t = Tourist::generate(n, 23).unwrap();
+        let coded = t.costs().unwrap();
+        let baseline = coded.without_avx2();
+        let slots = SeparablePolynomial::from_terms(n, 3, &t.terms()).unwrap();
+        let fields = [Fields::One, Fields::TwoLast, Fields::Three];
+        assert_eq!(
+            (0..3).map(|j| coded.fused_fields(j)).collect::<Vec<_>>(),
+            fields.map(Some)
+        );
+        assert!((0..3).all(|j| slots.fused_fields(j).is_none() && baseline.fused_fields(j).is_some()));
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for x in [0.0, 1e-3, 0.37, 1.0, 2.5, 1e20, 1e50, 1e100, f64::INFINITY] {
+            for agents in [0..n, 1..2050, 3..4, n - 5..n] {
+                let xs: Vec<f64> = agents.clone().map(|i| x * (1.0 + (i % 17) as f64 / 7.0)).collect();
+                for j in 0..3 {
+                    let mut out = [vec![7.0; xs.len()], vec![7.0; xs.len()], vec![7.0; xs.len()]];
+                    for (f, o) in [&coded, &baseline, &slots].into_iter().zip(&mut out) {
+                        assert!(f.ratio_column(j, agents.clone(), &xs, o));
+                    }
+                    let want = bits(&out[2]);
+                    assert_eq!(bits(&out[0]), want, "AVX2, resource {j}, x {x}, agents {agents:?}");
+                    assert_eq!(bits(&out[1]), want, "baseline, resource {j}, x {x}, agents {agents:?}");
+                }
+            }
+        }
+    }
+
     /// Every evaluation of `a` and `b` over `agents` gives the same bits, at points from 0
     /// to where the powers overflow (`0 * inf` is NaN in both).
     fn assert_same_numbers(a: &SeparablePolynomial, b: &SeparablePolynomial, agents: Range<usize>) {
@@ -499,15 +513,17 @@ mod tests {
                             let k = [a, b, c, d];
                             let code = code(ty, &k);
                             assert_eq!(decode(code), (ty, k), "{code:#x}");
+                            assert!(code < 1 << 29, "{code:#x}");
                             assert!(seen.insert(code), "{ty:?} {k:?}: code {code:#x} twice");
                             let mut slot = [[0.0f64; 3]; 3];
                             agent_terms(ty, &k, |j, coef, power| slot[j][slot_of(j, power)] += coef);
                             for j in 0..3 {
-                                let field = (code >> FIELD_SHIFT[j]) & FIELD_MASK[j];
-                                assert!(field < FIELD_VALUES[j], "{ty:?} {k:?}, resource {j}");
                                 for s in 0..3 {
+                                    let field = code_field(SLOT_FIELD[j][s], Arc::clone(&tables[j][s]));
+                                    let index =
+                                        super::super::powers::code_index(code, field.shift, field.mask, field.low);
                                     assert_eq!(
-                                        tables[j][s][field as usize].to_bits(),
+                                        field.table[index].to_bits(),
                                         slot[j][s].to_bits(),
                                         "{ty:?} {k:?}, resource {j}, power {}",
                                         POWERS[j][s]
