@@ -282,11 +282,13 @@ impl ColumnJob<'_> {
         }
     }
 
-    /// The raw scaling factors of the chunk's agents at their current averages, as values and
-    /// the factor the decrease multiplies them by first (`Gamma` for ratios, else 1: exact):
-    /// computed into `buf` for separable costs, read from the precomputed buffer otherwise.
+    /// The raw scaling factors of the chunk's agents at their current averages, as values,
+    /// the factor the decrease multiplies them by first (`Gamma` for ratios, else 1: exact)
+    /// and whether the kernel still has to check them for finiteness (the fused ratio's: the
+    /// kernel adds them up as it reads them, see `kernel::Decrease::bad_factor`): computed
+    /// into `buf` for separable costs, read from the precomputed buffer otherwise.
     #[inline(always)]
-    fn lambdas<'s>(&'s self, lo: usize, xbar: &[f64], buf: &'s mut [f64]) -> Result<(&'s [f64], f64), ChunkOut> {
+    fn lambdas<'s>(&'s self, lo: usize, xbar: &[f64], buf: &'s mut [f64]) -> Result<(&'s [f64], f64, bool), ChunkOut> {
         let len = buf.len();
         let gamma_norm = self.run.resources[self.j].gamma_norm;
         match (self.run.separable, self.run.lambdas.column(self.j)) {
@@ -294,10 +296,12 @@ impl ColumnJob<'_> {
                 let g = self.run.offset + lo;
                 // f'(x)/x straight from the polynomial where the powers allow (no division
                 // and no special case at x = 0), else the gradient divided by the average.
-                let ratio = sep.ratio_column(self.j, g..g + len, xbar, buf);
-                if !ratio {
-                    sep.partial_column(self.j, g..g + len, xbar, buf);
+                if sep.ratio_column(self.j, g..g + len, xbar, buf) {
+                    // `Gamma * ratio` in the decrease's loop: one pass over the chunk less;
+                    // the kernel checks the ratios as it reads them.
+                    return Ok((buf, gamma_norm, true));
                 }
+                sep.partial_column(self.j, g..g + len, xbar, buf);
                 // A sum of finite values may overflow: only a non-finite value stops the step
                 // (the chunk was skipped before, its state unmoved and its sum 0).
                 let bad = if lane_sum(buf).is_finite() {
@@ -311,14 +315,10 @@ impl ColumnJob<'_> {
                         ..ChunkOut::default()
                     });
                 }
-                if ratio {
-                    // `Gamma * ratio` in the decrease's loop: one pass over the chunk less.
-                    return Ok((buf, gamma_norm));
-                }
                 kernel::scaling_factors(gamma_norm, xbar, buf, |i| sep.piece_ratio_at_zero(g + i, self.j));
-                Ok((buf, 1.0))
+                Ok((buf, 1.0, false))
             }
-            (None, Some(col)) => Ok((col.chunk(lo, len), 1.0)),
+            (None, Some(col)) => Ok((col.chunk(lo, len), 1.0, false)),
             (None, None) => unreachable!("scaling factors are precomputed for non-separable costs"),
         }
     }
@@ -390,7 +390,7 @@ impl ColumnJob<'_> {
         if self.run.algorithm == Algorithm::Classic {
             return kernel::update(x, xbar, heard, alpha, kernel::Classic { beta }, clock);
         }
-        let (lambda, gamma) = match self.lambdas(lo, xbar, lambda) {
+        let (lambda, gamma, check) = match self.lambdas(lo, xbar, lambda) {
             Ok(l) => l,
             Err(bad) => return bad,
         };
@@ -400,7 +400,12 @@ impl ColumnJob<'_> {
                 xbar,
                 heard,
                 alpha,
-                kernel::Deterministic { lambda, gamma, beta },
+                kernel::Deterministic {
+                    lambda,
+                    gamma,
+                    beta,
+                    check,
+                },
                 clock,
             )
         } else {
@@ -410,6 +415,7 @@ impl ColumnJob<'_> {
                 gamma,
                 uniform: u,
                 beta,
+                check,
             };
             kernel::update(x, xbar, heard, alpha, rule, clock)
         }

@@ -45,6 +45,9 @@ impl Param for &[f64] {
 /// which compiles to exactly the loops without churn; with agents coming and going each
 /// agent's average runs over its own life and absent agents hold still ([`PerAgent`]).
 pub(crate) trait Clock: Copy {
+    /// Whether every agent participates, known from the type (a fixed population): the
+    /// kernel then runs its blocks of 8 and 4 (see [`update`]).
+    const ALL_PRESENT: bool = false;
     /// `(age + 1, age + 2)` of agent `i`, for `((age+1) xbar + x) / (age+2)`.
     fn factors(self, i: usize) -> (f64, f64);
     /// `1 / (age + 2)` of agent `i`, exactly `1.0 / factors(i).1`.
@@ -85,6 +88,7 @@ impl Shared {
 }
 
 impl Clock for Shared {
+    const ALL_PRESENT: bool = true;
     #[inline(always)]
     fn factors(self, _i: usize) -> (f64, f64) {
         (self.kp1, self.kp2)
@@ -146,6 +150,7 @@ pub(crate) struct Ewma<C> {
 }
 
 impl<C: Clock> Clock for Ewma<C> {
+    const ALL_PRESENT: bool = C::ALL_PRESENT;
     #[inline(always)]
     fn factors(self, i: usize) -> (f64, f64) {
         self.inner.factors(i)
@@ -179,6 +184,7 @@ pub(crate) struct Held<C> {
 }
 
 impl<C: Clock> Clock for Held<C> {
+    const ALL_PRESENT: bool = C::ALL_PRESENT;
     #[inline(always)]
     fn factors(self, i: usize) -> (f64, f64) {
         self.inner.factors(i)
@@ -286,7 +292,18 @@ pub(crate) fn lane_sum2(a: &[f64], b: &[f64]) -> (f64, f64) {
 #[inline(always)]
 fn fold_lanes(l: [f64; 8], rest: &[f64]) -> f64 {
     let l = std::hint::black_box(l);
-    let mut s = ((l[0] + l[1]) + (l[2] + l[3])) + ((l[4] + l[5]) + (l[6] + l[7]));
+    let s = ((l[0] + l[1]) + (l[2] + l[3])) + ((l[4] + l[5]) + (l[6] + l[7]));
+    add_in_order(s, rest)
+}
+
+/// `s + rest[0] + rest[1] + ...` in order (fewer than 8 elements): a run of 4 written out,
+/// so the usual remainder of 4 takes no loop.
+#[inline(always)]
+fn add_in_order(mut s: f64, mut rest: &[f64]) -> f64 {
+    if let Some((four, tail)) = rest.split_first_chunk::<4>() {
+        s = (((s + four[0]) + four[1]) + four[2]) + four[3];
+        rest = tail;
+    }
     for &r in rest {
         s += r;
     }
@@ -307,6 +324,9 @@ pub(crate) fn first_non_finite(v: &[f64], what: &'static str) -> Option<(usize, 
 
 /// Which agents of a chunk heard a capacity event (and back off); the others increase.
 pub(crate) trait Heard: Copy {
+    /// Whether all agents of the chunk heard the same, known from the type (a perfect
+    /// channel): the kernel then runs its blocks of 8 and 4 (see [`update`]).
+    const SAME_FOR_ALL: bool = false;
     fn at(self, i: usize) -> bool;
     /// Agents `lo..lo + len` only (see [`Param::window`]).
     fn window(self, lo: usize, len: usize) -> Self;
@@ -321,6 +341,7 @@ pub(crate) struct Nobody;
 pub(crate) struct Everyone;
 
 impl Heard for Nobody {
+    const SAME_FOR_ALL: bool = true;
     #[inline(always)]
     fn at(self, _i: usize) -> bool {
         false
@@ -332,6 +353,7 @@ impl Heard for Nobody {
 }
 
 impl Heard for Everyone {
+    const SAME_FOR_ALL: bool = true;
     #[inline(always)]
     fn at(self, _i: usize) -> bool {
         true
@@ -361,6 +383,34 @@ pub(crate) trait Decrease: Copy {
     fn decrease(self, i: usize, x: f64, clamped: &mut u64) -> f64;
     /// The rule of agents `lo..lo + len` only (see [`Param::window`]).
     fn window(self, lo: usize, len: usize) -> Self;
+    /// Whether the rule has raw scaling factors ([`raw`](Decrease::raw)).
+    const RAW: bool = false;
+    /// The raw scaling factor of agent `i` (0 for a rule without one): the kernel adds them
+    /// up as it reads them, so that a chunk whose factors need checking ([`bad_factor`]
+    /// (Decrease::bad_factor)) needs no pass of its own when they are finite.
+    #[inline(always)]
+    fn raw(self, _i: usize) -> f64 {
+        0.0
+    }
+    /// The first non-finite raw factor of the chunk, as the chunk's `gradient` error, where
+    /// the factors are a cost's fresh values to check (else `None`). Which one is first does
+    /// not depend on the order any sum of them was taken in: a non-finite value makes every
+    /// sum non-finite, and a sum of finite values that overflows finds none.
+    #[inline(always)]
+    fn bad_factor(self) -> Option<(usize, &'static str, f64)> {
+        None
+    }
+}
+
+/// The first non-finite value of `lambda` as a `gradient` error if `check` (see
+/// [`Decrease::bad_factor`]).
+#[inline(always)]
+fn bad_factor(check: bool, lambda: &[f64]) -> Option<(usize, &'static str, f64)> {
+    if check && !lane_sum(lambda).is_finite() {
+        first_non_finite(lambda, "gradient")
+    } else {
+        None
+    }
 }
 
 /// D-AIMD: `x *= lambda * beta + 1 - lambda` (docs/model.md section 2).
@@ -371,6 +421,9 @@ pub(crate) struct Deterministic<'a, B> {
     /// Multiplies every `lambda` first (the `Gamma` of ratios not yet scaled, else 1).
     pub gamma: f64,
     pub beta: B,
+    /// Whether `lambda` holds a cost's fresh values, not yet checked for finiteness (see
+    /// [`Decrease::bad_factor`]).
+    pub check: bool,
 }
 
 /// S-AIMD: with probability `lambda`, `x *= beta`; `uniform[i]` in `[0, 1)` (docs/model.md
@@ -383,6 +436,8 @@ pub(crate) struct Stochastic<'a, B> {
     pub gamma: f64,
     pub uniform: &'a [f64],
     pub beta: B,
+    /// As [`Deterministic::check`].
+    pub check: bool,
 }
 
 /// Classic AIMD: `lambda = 1`, `x *= beta`.
@@ -396,6 +451,7 @@ pub(crate) struct Classic<B> {
 pub(crate) struct NoDecrease;
 
 impl<B: Param> Decrease for Deterministic<'_, B> {
+    const RAW: bool = true;
     #[inline(always)]
     fn decrease(self, i: usize, x: f64, clamped: &mut u64) -> f64 {
         let lam = clamp_lambda(self.gamma * self.lambda[i], clamped);
@@ -407,11 +463,21 @@ impl<B: Param> Decrease for Deterministic<'_, B> {
             lambda: &self.lambda[lo..lo + len],
             gamma: self.gamma,
             beta: self.beta.window(lo, len),
+            check: self.check,
         }
+    }
+    #[inline(always)]
+    fn raw(self, i: usize) -> f64 {
+        self.lambda[i]
+    }
+    #[inline(always)]
+    fn bad_factor(self) -> Option<(usize, &'static str, f64)> {
+        bad_factor(self.check, self.lambda)
     }
 }
 
 impl<B: Param> Decrease for Stochastic<'_, B> {
+    const RAW: bool = true;
     #[inline(always)]
     fn decrease(self, i: usize, x: f64, clamped: &mut u64) -> f64 {
         let lam = clamp_lambda(self.gamma * self.lambda[i], clamped);
@@ -424,7 +490,16 @@ impl<B: Param> Decrease for Stochastic<'_, B> {
             gamma: self.gamma,
             uniform: &self.uniform[lo..lo + len],
             beta: self.beta.window(lo, len),
+            check: self.check,
         }
+    }
+    #[inline(always)]
+    fn raw(self, i: usize) -> f64 {
+        self.lambda[i]
+    }
+    #[inline(always)]
+    fn bad_factor(self) -> Option<(usize, &'static str, f64)> {
+        bad_factor(self.check, self.lambda)
     }
 }
 
@@ -454,11 +529,24 @@ impl Decrease for NoDecrease {
 
 /// One chunk's step, for every algorithm, channel and averaging: each present agent that
 /// heard an event backs off by `rule`, the others add `alpha`; the average moves by `clock`.
-/// The chunk's partial sums (demand, and the averages for the finiteness check) are
-/// [`lane_sum`]s of the result, taken after the update loop: with the sums in the loop, the
-/// loop did not vectorise (a reduction across blocks of 8), and a chunk is still in L1 for them.
-/// Branch-free for a fixed population and a perfect channel, where `clock.active` and
-/// `heard.at` are constants.
+/// Returns the chunk's partial sums: the [`lane_sum`] of the new demands and, for the
+/// finiteness check, a sum of the new averages (and of the raw factors where the rule's
+/// need checking, see [`Decrease::bad_factor`]; a non-finite factor is the chunk's error
+/// before any non-finite demand or average).
+///
+/// Where the type says every agent is present and hears the same (a fixed population on a
+/// perfect channel, the common case) and the chunk is not a full one (a small population's
+/// column, or a large one's last chunk), the chunk runs in blocks of 8 agents, then one of
+/// 4, then single agents ([`blocks`]): each block reads its agents, computes and then writes
+/// them, so it vectorises without the runtime check that the arrays do not overlap which a
+/// loop over agents needs and without a scalar loop over the last agents, and the sums are
+/// taken in the same pass in the order of [`lane_sum`] (callgrind, `steps 60 20000`, one
+/// thread: 64.0M -> 54.5M instructions for D-AIMD, 87.8M -> 79.8M for S-AIMD). Otherwise
+/// (per-agent bits or ages, or a full chunk, over which those fixed costs are spread and
+/// where S-AIMD's blocks spill registers: `steps 100000 40 stochastic` took 2.6% more
+/// instructions in blocks) a loop over agents does the update and the sums follow it: with
+/// the sums in that loop, the loop did not vectorise (a reduction across blocks of 8), and a
+/// chunk is still in L1 for them.
 #[inline(always)]
 pub(crate) fn update<H: Heard, A: Param, D: Decrease, C: Clock>(
     x: &mut [f64],
@@ -470,25 +558,6 @@ pub(crate) fn update<H: Heard, A: Param, D: Decrease, C: Clock>(
 ) -> ChunkOut {
     let n = x.len();
     let xbar = &mut xbar[..n];
-    // One agent; its inputs are windowed to the chunk, so `i` is below every length.
-    #[inline(always)]
-    fn one<H: Heard, A: Param, D: Decrease, C: Clock>(
-        (heard, alpha, rule, clock): (H, A, D, C),
-        i: usize,
-        x: &mut f64,
-        xbar: &mut f64,
-        clamped: &mut u64,
-    ) {
-        if clock.active(i) {
-            let xn = if heard.at(i) {
-                rule.decrease(i, *x, clamped)
-            } else {
-                *x + alpha.at(i)
-            };
-            *x = xn;
-            *xbar = clock.update(i, *xbar, xn);
-        }
-    }
     // Written out, not a closure: LLVM kept a closure returning S-AIMD's larger tuple out of
     // line (a call and its stack traffic on every decreasing column).
     let w = (
@@ -497,11 +566,17 @@ pub(crate) fn update<H: Heard, A: Param, D: Decrease, C: Clock>(
         rule.window(0, n),
         clock.window(0, n),
     );
-    let mut clamped = 0u64;
-    for (i, (x, xbar)) in x.iter_mut().zip(xbar.iter_mut()).enumerate() {
-        one(w, i, x, xbar, &mut clamped);
-    }
-    let (sum_x, sum_avg) = lane_sum2(x, xbar);
+    let (sum_x, clamped, finite) = if H::SAME_FOR_ALL && C::ALL_PRESENT && n < CHUNK {
+        blocks(w, x, xbar)
+    } else {
+        let mut clamped = 0u64;
+        for (i, (x, xbar)) in x.iter_mut().zip(xbar.iter_mut()).enumerate() {
+            let (xn, an) = one(w, i, *x, *xbar, &mut clamped);
+            (*x, *xbar) = (xn, an);
+        }
+        let (sum_x, sum_avg) = lane_sum2(x, xbar);
+        (sum_x, clamped, sum_avg.is_finite() && w.2.bad_factor().is_none())
+    };
     let mut out = ChunkOut {
         sum_x,
         clamped,
@@ -509,10 +584,116 @@ pub(crate) fn update<H: Heard, A: Param, D: Decrease, C: Clock>(
         lost: 0,
     };
     // The sum of the averages is only a finiteness check: one add per element.
-    if !(sum_x.is_finite() && sum_avg.is_finite()) {
-        out.bad = first_non_finite(x, "demand").or_else(|| first_non_finite(xbar, "average"));
+    if !(sum_x.is_finite() && finite) {
+        out.bad = (w.2.bad_factor())
+            .or_else(|| first_non_finite(x, "demand"))
+            .or_else(|| first_non_finite(xbar, "average"));
     }
     out
+}
+
+/// One agent's new demand and average from its demand `x` and average `xbar`; its inputs are
+/// windowed to the chunk, so `i` is below every length. An absent agent holds still.
+#[inline(always)]
+fn one<H: Heard, A: Param, D: Decrease, C: Clock>(
+    (heard, alpha, rule, clock): (H, A, D, C),
+    i: usize,
+    x: f64,
+    xbar: f64,
+    clamped: &mut u64,
+) -> (f64, f64) {
+    if clock.active(i) {
+        let xn = if heard.at(i) {
+            rule.decrease(i, x, clamped)
+        } else {
+            x + alpha.at(i)
+        };
+        (xn, clock.update(i, xbar, xn))
+    } else {
+        (x, xbar)
+    }
+}
+
+/// The block path of [`update`] (every agent present and hearing the same): blocks of 8
+/// agents whose new demands go into 8 lanes, then at most one block of 4 and single agents,
+/// whose new demands are added after the lanes in order: the sum of [`lane_sum`] over the
+/// new demands, bit for bit. The new averages and the raw factors are added up only to see
+/// whether all are finite, so in any order (into 4 lanes, which leaves registers for the
+/// update; see [`Decrease::bad_factor`]), and so are the clamped counts. Returns the sum of
+/// the demands, the clamped count and whether the averages and factors are all finite or
+/// their sum overflowed (then the caller looks for the first non-finite one).
+#[inline(always)]
+fn blocks<H: Heard, A: Param, D: Decrease, C: Clock>(
+    w: (H, A, D, C),
+    x: &mut [f64],
+    xbar: &mut [f64],
+) -> (f64, u64, bool) {
+    let n = x.len();
+    let xbar = &mut xbar[..n];
+    let mut lx = [0.0f64; 8];
+    let mut acc = Checks::default();
+    let mut base = 0;
+    while base + 8 <= n {
+        let nx = block::<8, H, A, D, C>(w, base, x, xbar, &mut acc);
+        for k in 0..8 {
+            lx[k] += nx[k];
+        }
+        base += 8;
+    }
+    let mut sx = fold_lanes(lx, &[]);
+    if base + 4 <= n {
+        let nx = block::<4, H, A, D, C>(w, base, x, xbar, &mut acc);
+        sx = add_in_order(sx, &nx);
+        base += 4;
+    }
+    while base < n {
+        let [nx] = block::<1, H, A, D, C>(w, base, x, xbar, &mut acc);
+        sx += nx;
+        base += 1;
+    }
+    let f = acc.finite;
+    let finite = ((f[0] + f[1]) + (f[2] + f[3])).is_finite();
+    (sx, acc.clamped.iter().sum(), finite)
+}
+
+/// The lanes of [`blocks`]' checks: the sum of the new averages and raw factors (only its
+/// finiteness counts) and the clamped counts, each agent `k` of a block in lane `k % 4`.
+#[derive(Default)]
+struct Checks {
+    finite: [f64; 4],
+    clamped: [u64; 4],
+}
+
+/// Agents `base..base + W` (`W` 8, 4 or 1): all read, then all computed, then all written,
+/// so no store can change a later read and the block vectorises as it stands. Returns the
+/// new demands; the averages and factors go into `acc`.
+#[inline(always)]
+fn block<const W: usize, H: Heard, A: Param, D: Decrease, C: Clock>(
+    (heard, alpha, rule, clock): (H, A, D, C),
+    base: usize,
+    x: &mut [f64],
+    xbar: &mut [f64],
+    acc: &mut Checks,
+) -> [f64; W] {
+    let w = (
+        heard.window(base, W),
+        alpha.window(base, W),
+        rule.window(base, W),
+        clock.window(base, W),
+    );
+    let x: &mut [f64; W] = (&mut x[base..base + W]).try_into().expect("a block of W agents");
+    let xbar: &mut [f64; W] = (&mut xbar[base..base + W]).try_into().expect("a block of W agents");
+    let (x0, a0) = (*x, *xbar);
+    let (mut nx, mut na) = ([0.0f64; W], [0.0f64; W]);
+    for k in 0..W {
+        (nx[k], na[k]) = one(w, k, x0[k], a0[k], &mut acc.clamped[k % 4]);
+        acc.finite[k % 4] += na[k];
+        if D::RAW {
+            acc.finite[k % 4] += w.2.raw(k);
+        }
+    }
+    (*x, *xbar) = (nx, na);
+    nx
 }
 
 /// Additive increase, shared by every algorithm: `x += alpha`.
@@ -602,6 +783,7 @@ mod tests {
                 lambda: &[-0.5, 0.5, 2.0],
                 gamma: 1.0,
                 beta: 0.5,
+                check: false,
             },
             Shared::at_step(0),
         );
@@ -634,6 +816,7 @@ mod tests {
                 lambda: &[0.5, f64::NAN, 2.0],
                 gamma: 1.0,
                 beta: 0.5,
+                check: false,
             },
             clock,
         );
@@ -658,6 +841,7 @@ mod tests {
             gamma: 1.0,
             uniform: &u,
             beta: &beta[..],
+            check: false,
         };
         let out = update(&mut x, &mut xb, &heard[..], 0.25, rule, clock);
         let mut clamped = 0;
@@ -685,12 +869,139 @@ mod tests {
             lambda: &lam,
             gamma: 1.0,
             beta: 0.5,
+            check: false,
         };
         let out = update(&mut y, &mut yb, Everyone, 0.0, rule, clock);
         assert_eq!(
             out.clamped,
             lam.iter().filter(|l| !(0.0..=1.0).contains(*l)).count() as u64
         );
+    }
+
+    /// A chunk's update on demands and averages, by the block path (`true`) or the loop.
+    type Update<'a> = dyn Fn(&mut [f64], &mut [f64], bool) -> ChunkOut + 'a;
+
+    /// The block path (every agent present, hearing the same) and the loop over agents give
+    /// the same bits: demands, averages, both sums, the clamped count and the error, for
+    /// every length around the blocks of 8 and 4 and a full chunk, and every rule. The loop
+    /// runs here on per-agent bits that are all set and ages that are all `k`, which are the
+    /// same numbers (`1 / (k + 2)` either way).
+    #[test]
+    fn blocks_and_the_loop_give_the_same_bits() {
+        let lens = (0..=41).chain([59, 60, 61, 63, 64, 2047, CHUNK]);
+        for n in lens {
+            let x0: Vec<f64> = (0..n).map(|i| 0.1 + (i as f64 * 0.37).sin().abs()).collect();
+            let a0: Vec<f64> = (0..n).map(|i| 0.5 + (i as f64 * 0.11).cos().abs()).collect();
+            let lam: Vec<f64> = (0..n).map(|i| (i as f64 * 0.73).sin() * 1.4).collect();
+            let u: Vec<f64> = (0..n).map(|i| ((i * 7919) % 1000) as f64 / 1000.0).collect();
+            let beta: Vec<f64> = (0..n).map(|i| 0.3 + 0.0002 * i as f64).collect();
+            let (all, born, k) = (vec![true; n], vec![0.0; n], 7u64);
+            let ages = PerAgent {
+                k: k as f64,
+                born: &born,
+                active: &all,
+            };
+            let both = |f: &Update<'_>| {
+                let (mut x, mut a) = (x0.clone(), a0.clone());
+                let fast = f(&mut x, &mut a, true);
+                let (mut y, mut b) = (x0.clone(), a0.clone());
+                let slow = f(&mut y, &mut b, false);
+                let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+                assert_eq!((bits(&x), bits(&a)), (bits(&y), bits(&b)), "n = {n}");
+                assert_eq!(fast.sum_x.to_bits(), slow.sum_x.to_bits(), "n = {n}");
+                assert_eq!(fast.sum_x.to_bits(), lane_sum(&x).to_bits(), "n = {n}");
+                assert_eq!((fast.clamped, fast.bad), (slow.clamped, slow.bad), "n = {n}");
+                (x, fast)
+            };
+            let stochastic = Stochastic {
+                lambda: &lam,
+                gamma: 0.9,
+                uniform: &u,
+                beta: &beta[..],
+                check: true,
+            };
+            let (x, out) = both(&|x, a, fast| {
+                if fast {
+                    update(x, a, Everyone, 0.0, stochastic, Shared::at_step(k))
+                } else {
+                    update(x, a, &all[..], 0.0, stochastic, ages)
+                }
+            });
+            let clamped = lam.iter().filter(|l| !(0.0..=1.0).contains(&(0.9 * **l))).count();
+            assert_eq!(out.clamped, clamped as u64, "n = {n}");
+            assert!(n < 8 || x.iter().zip(&x0).any(|(a, b)| a < b) && x.iter().zip(&x0).any(|(a, b)| a == b));
+            let deterministic = Deterministic {
+                lambda: &lam,
+                gamma: 1.0,
+                beta: 0.5,
+                check: true,
+            };
+            both(&|x, a, fast| {
+                if fast {
+                    update(x, a, Everyone, 0.0, deterministic, Shared::at_step(k))
+                } else {
+                    update(x, a, &all[..], 0.0, deterministic, ages)
+                }
+            });
+            let none = vec![false; n];
+            let (x, _) = both(&|x, a, fast| {
+                if fast {
+                    let clock = Shared::at_step(k);
+                    increase(
+                        x,
+                        a,
+                        0.25,
+                        Ewma {
+                            inner: clock,
+                            weight: 0.05,
+                        },
+                    )
+                } else {
+                    let clock = Ewma {
+                        inner: ages,
+                        weight: 0.05,
+                    };
+                    update(x, a, &none[..], 0.25, NoDecrease, clock)
+                }
+            });
+            assert!(x.iter().zip(&x0).all(|(a, b)| *a == b + 0.25));
+        }
+    }
+
+    /// A non-finite factor the kernel checks is the chunk's error, named `gradient` at its
+    /// agent, before the demand it made non-finite; unchecked factors are the caller's and
+    /// only their effect is reported. Finite factors whose sum overflows are no error.
+    #[test]
+    fn checked_factors_are_reported_first() {
+        for n in [3, 8, 13, 60] {
+            let mut lam = vec![0.5; n];
+            lam[n - 2] = f64::NAN;
+            let run = |lam: &[f64], check: bool, fast: bool| {
+                let (mut x, mut a) = (vec![1.0; n], vec![1.0; n]);
+                let all = vec![true; n];
+                let rule = Deterministic {
+                    lambda: lam,
+                    gamma: 1.0,
+                    beta: 0.5,
+                    check,
+                };
+                if fast {
+                    update(&mut x, &mut a, Everyone, 0.0, rule, Shared::at_step(0))
+                } else {
+                    update(&mut x, &mut a, &all[..], 0.0, rule, Shared::at_step(0))
+                }
+            };
+            for fast in [true, false] {
+                let out = run(&lam, true, fast);
+                assert_eq!(out.bad.map(|b| (b.0, b.1)), Some((n - 2, "gradient")), "n = {n}");
+                let out = run(&lam, false, fast);
+                assert_eq!(out.bad.map(|b| (b.0, b.1)), Some((n - 2, "demand")), "n = {n}");
+                let mut big = vec![1e308; n];
+                big[0] = 0.5;
+                let out = run(&big, true, fast);
+                assert!(out.bad.is_none() && out.clamped == n as u64 - 1, "n = {n}");
+            }
+        }
     }
 
     #[test]
