@@ -57,6 +57,38 @@ fn in_arch<Op: pulp::WithSimd>(op: Op) -> Op::Output {
     arch().dispatch(op)
 }
 
+/// The shortest chunk whose S-AIMD decrease computes its draws inside the loop, in the
+/// AVX-512 copy ([`FusedDraws`]), on a CPU that has AVX-512 DQ/VL. Shorter chunks fill the
+/// draws first (in AVX-512 too) and run the decrease in AVX2: at 60 and 90 agents that was
+/// as fast or faster, from 120 agents up the fused loop was faster.
+#[cfg(target_arch = "x86_64")]
+const FUSED_DRAWS_MIN: usize = 100;
+
+/// S-AIMD's decrease of one chunk with its draws computed in the loop
+/// ([`crate::draws::Stream`]), run by `V4::vectorize`: [`kernel::update`] compiled with
+/// AVX-512, whose 64-bit multiply and `u64 -> f64` conversion make the draws cheap (AVX2 has
+/// neither: there the fused loop ran slower than filling the draws first). The same bits as
+/// the draws filled first: integer arithmetic and a conversion of a 53-bit integer are exact,
+/// and every other operation is the same in every copy.
+#[cfg(target_arch = "x86_64")]
+struct FusedDraws<'b, H, A, D, C> {
+    x: &'b mut [f64],
+    xbar: &'b mut [f64],
+    heard: H,
+    alpha: A,
+    rule: D,
+    clock: C,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl<H: Heard, A: Param, D: kernel::Decrease, C: Clock> pulp::NullaryFnOnce for FusedDraws<'_, H, A, D, C> {
+    type Output = ChunkOut;
+    #[inline(always)]
+    fn call(self) -> ChunkOut {
+        kernel::update(self.x, self.xbar, self.heard, self.alpha, self.rule, self.clock)
+    }
+}
+
 /// Per-thread chunk scratch: allocated on a thread's first chunk and reused for every chunk
 /// after, so steps never allocate and the scratch stays hot in L1/L2.
 #[derive(Default)]
@@ -409,11 +441,33 @@ impl ColumnJob<'_> {
                 clock,
             )
         } else {
-            self.run.draws.fill_uniform(self.step, self.j, self.run.offset + lo, u);
+            let first = self.run.offset + lo;
+            #[cfg(target_arch = "x86_64")]
+            if x.len() >= FUSED_DRAWS_MIN
+                && !matches!(arch(), pulp::Arch::Scalar)
+                && let Some((simd, uniform)) = self.run.draws.stream(self.step, self.j, first)
+            {
+                let rule = kernel::Stochastic {
+                    lambda,
+                    gamma,
+                    uniform,
+                    beta,
+                    check,
+                };
+                return simd.vectorize(FusedDraws {
+                    x,
+                    xbar,
+                    heard,
+                    alpha,
+                    rule,
+                    clock,
+                });
+            }
+            self.run.draws.fill_uniform(self.step, self.j, first, u);
             let rule = kernel::Stochastic {
                 lambda,
                 gamma,
-                uniform: u,
+                uniform: &u[..],
                 beta,
                 check,
             };
@@ -478,6 +532,48 @@ mod tests {
         }
         // The runs moved: some agents backed off and S-AIMD's draws were used.
         assert!(wide[2] != wide[0] && wide[0] != wide[1]);
+    }
+
+    /// S-AIMD's draws computed inside the AVX-512 decrease loop (chunks of at least
+    /// `FUSED_DRAWS_MIN` agents, on a CPU with AVX-512 DQ/VL) give the bits of the draws filled
+    /// first and the decrease in the baseline copy: one-chunk steps just below, at and above
+    /// the threshold and a full chunk plus one, per-agent and common `beta`, with agents
+    /// leaving and a lossy channel. Elsewhere both runs take the filled path.
+    #[test]
+    fn fused_draws_give_the_filled_bits() {
+        let mut checked = 0;
+        for n in [FUSED_DRAWS_MIN - 1, FUSED_DRAWS_MIN, 1_000, CHUNK + 1] {
+            let s = Arc::new(Scenario::paper_scaled(n, 3).unwrap());
+            let beta: Vec<f64> = (0..3 * n)
+                .map(|k| 0.2 + 0.6 * ((k * 37) % 101) as f64 / 101.0)
+                .collect();
+            let per_beta =
+                Arc::new(Scenario::new(s.resources().to_vec(), s.agents().clone().with_beta(beta).unwrap()).unwrap());
+            let mut c = RunConfig::new(Algorithm::Stochastic, 200);
+            c.seed = 5;
+            c.optimum = None;
+            let mut lossy = c.clone();
+            lossy.channel = Channel {
+                loss: Loss::Independent { p: 0.2 },
+                ..Channel::default()
+            };
+            lossy.population = PopulationSchedule::default().leave_at(80, (0..n).step_by(5));
+            for (s, c) in [(&s, &c), (&per_beta, &c), (&s, &lossy)] {
+                let wide = run(s, c, 200);
+                BASELINE_ONLY.store(true, std::sync::atomic::Ordering::Relaxed);
+                let baseline = run(s, c, 200);
+                BASELINE_ONLY.store(false, std::sync::atomic::Ordering::Relaxed);
+                assert!(
+                    wide == baseline,
+                    "{n} agents ({:?}): the fused and filled draws differ",
+                    c.channel
+                );
+                let events = &wide[2 * 3 * n..][..3];
+                assert!(events.iter().any(|&e| e > 0), "{n} agents: no event in 200 steps");
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 12);
     }
 
     /// Scaling factors that are all finite but whose sum over a chunk overflows (ratios of

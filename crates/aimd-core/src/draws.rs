@@ -12,8 +12,12 @@
 //! AVX2 has no 64-bit multiply (each is three 32-bit multiplies, shifts and adds) and no
 //! `u64 -> f64` conversion: on a CPU with AVX-512 (DQ and VL) the draws are filled by a copy
 //! that uses both instructions on 4-lane (256-bit) vectors, which gives the same bits (integer
-//! arithmetic, and a conversion of a 53-bit integer, are exact). Only the draws run in that
-//! copy: the chunk kernels stay in AVX2 (all of them in AVX-512 ran slower at 10^6 agents).
+//! arithmetic, and a conversion of a 53-bit integer, are exact). With those two instructions
+//! an S-AIMD chunk of at least 100 agents computes its draws inside the decrease's loop
+//! ([`Stream`], in the AVX-512 copy of that one loop), instead of filling a column of draws
+//! and reading it back; shorter chunks fill (in AVX-512) and decrease in AVX2. The other chunk
+//! kernels stay in AVX2 (all of them in AVX-512 ran slower at 10^6 agents), and so does the
+//! fill+decrease pair on a CPU without AVX-512: the fused loop in AVX2 ran slower there.
 
 /// The golden-ratio increment of SplitMix64.
 const GAMMA: u64 = 0x9E37_79B9_7F4A_7C15;
@@ -75,12 +79,47 @@ impl Draws {
         fill_portable(counter, out);
     }
 
+    /// The draws of agents `first..`, resource `resource`, step `step`, computed where they are
+    /// compared ([`Stream`]), and the AVX-512 copy to run that loop in; `None` on a CPU
+    /// without AVX-512 DQ/VL, where the draws are filled first ([`Draws::fill_uniform`]).
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    pub(crate) fn stream(&self, step: u64, resource: usize, first: usize) -> Option<(pulp::x86::V4, Stream)> {
+        let counter = self.counter(step, resource, first);
+        self.v4.map(|simd| (simd, Stream { counter }))
+    }
+
     /// The counter of agent `first`'s draw in stream `step * m + resource`.
     #[inline(always)]
     fn counter(&self, step: u64, resource: usize, first: usize) -> u64 {
         let stream = step.wrapping_mul(self.m).wrapping_add(resource as u64);
         self.key
             .wrapping_add((stream << 32).wrapping_add(first as u64).wrapping_mul(GAMMA))
+    }
+}
+
+/// One chunk's draws in one stream as a per-agent [`Param`](crate::kernel::Param): agent `i`'s
+/// draw is [`Draws::fill_uniform`]'s `i`-th number, `(mix(counter + i gamma) >> 11) as f64 *
+/// 2^-53`, computed inside the decrease's loop instead of written to a column and read back.
+/// Only for a loop compiled with AVX-512 DQ (`Draws::stream` hands it out with that copy),
+/// which has the 64-bit multiply and the `u64 -> f64` conversion this is written with.
+#[cfg(target_arch = "x86_64")]
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Stream {
+    counter: u64,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl crate::kernel::Param for Stream {
+    #[inline(always)]
+    fn at(self, i: usize) -> f64 {
+        (mix(self.counter.wrapping_add((i as u64).wrapping_mul(GAMMA))) >> 11) as f64 * SCALE
+    }
+    #[inline(always)]
+    fn window(self, lo: usize, _len: usize) -> Self {
+        Stream {
+            counter: self.counter.wrapping_add((lo as u64).wrapping_mul(GAMMA)),
+        }
     }
 }
 

@@ -426,15 +426,17 @@ pub(crate) struct Deterministic<'a, B> {
     pub check: bool,
 }
 
-/// S-AIMD: with probability `lambda`, `x *= beta`; `uniform[i]` in `[0, 1)` (docs/model.md
+/// S-AIMD: with probability `lambda`, `x *= beta`; `uniform.at(i)` in `[0, 1)` (docs/model.md
 /// section 4).
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct Stochastic<'a, B> {
+pub(crate) struct Stochastic<'a, B, U> {
     /// Raw (unclamped) scaling factors of the chunk's agents, before `gamma`.
     pub lambda: &'a [f64],
     /// Multiplies every `lambda` first (the `Gamma` of ratios not yet scaled, else 1).
     pub gamma: f64,
-    pub uniform: &'a [f64],
+    /// The agents' draws: a slice the draws were filled into, or a keyed stream that computes
+    /// each agent's draw inside the loop (`draws::Stream`, the AVX-512 copy's).
+    pub uniform: U,
     pub beta: B,
     /// As [`Deterministic::check`].
     pub check: bool,
@@ -476,19 +478,23 @@ impl<B: Param> Decrease for Deterministic<'_, B> {
     }
 }
 
-impl<B: Param> Decrease for Stochastic<'_, B> {
+impl<B: Param, U: Param> Decrease for Stochastic<'_, B, U> {
     const RAW: bool = true;
     #[inline(always)]
     fn decrease(self, i: usize, x: f64, clamped: &mut u64) -> f64 {
         let lam = clamp_lambda(self.gamma * self.lambda[i], clamped);
-        if self.uniform[i] < lam { self.beta.at(i) * x } else { x }
+        if self.uniform.at(i) < lam {
+            self.beta.at(i) * x
+        } else {
+            x
+        }
     }
     #[inline(always)]
     fn window(self, lo: usize, len: usize) -> Self {
         Self {
             lambda: &self.lambda[lo..lo + len],
             gamma: self.gamma,
-            uniform: &self.uniform[lo..lo + len],
+            uniform: self.uniform.window(lo, len),
             beta: self.beta.window(lo, len),
             check: self.check,
         }
@@ -839,7 +845,7 @@ mod tests {
         let rule = Stochastic {
             lambda: &lam,
             gamma: 1.0,
-            uniform: &u,
+            uniform: &u[..],
             beta: &beta[..],
             check: false,
         };
@@ -916,7 +922,7 @@ mod tests {
             let stochastic = Stochastic {
                 lambda: &lam,
                 gamma: 0.9,
-                uniform: &u,
+                uniform: &u[..],
                 beta: &beta[..],
                 check: true,
             };
