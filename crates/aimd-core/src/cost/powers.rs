@@ -341,6 +341,86 @@ mod wide {
         pub out: &'a mut [f64],
     }
 
+    /// The loop's constants: each slot's four scaled multipliers as the eight 32-bit halves a
+    /// permute picks from, its field's bits in a 64-bit lane, and `2^52`. A struct with
+    /// inlined methods, not closures: a closure called twice stayed out of line, compiled
+    /// without AVX2, with every intrinsic a call.
+    #[derive(Clone, Copy)]
+    struct Lanes {
+        simd: V3,
+        table: [__m256; 3],
+        bits: [__m256i; 3],
+        magic_bits: __m256i,
+        magic: __m256d,
+        high_one: __m256i,
+    }
+
+    impl Lanes {
+        #[inline(always)]
+        fn new(simd: V3, factors: &[Factor; 3]) -> Self {
+            let avx = simd.avx;
+            Self {
+                simd,
+                table: factors.map(|f| pulp::bytemuck::cast(f.scaled)),
+                bits: factors.map(|f| pulp::bytemuck::cast([u64::from(f.mask) << f.pos; 4])),
+                magic_bits: avx._mm256_set1_epi64x(MAGIC as i64),
+                magic: avx._mm256_set1_pd(f64::from_bits(MAGIC)),
+                high_one: avx._mm256_set1_epi64x(1 << 32),
+            }
+        }
+
+        /// Field `k` of the codes `c` (64-bit lanes) as doubles, still scaled by `2^pos`.
+        #[inline(always)]
+        fn field(self, c: __m256i, k: usize) -> __m256d {
+            let (avx, avx2) = (self.simd.avx, self.simd.avx2);
+            let v = avx2._mm256_or_si256(avx2._mm256_and_si256(c, self.bits[k]), self.magic_bits);
+            avx._mm256_sub_pd(avx._mm256_castsi256_pd(v), self.magic)
+        }
+
+        /// Slot `s`'s multipliers of the types the permute index `idx` holds.
+        #[inline(always)]
+        fn mult(self, idx: __m256i, s: usize) -> __m256d {
+            let (avx, avx2) = (self.simd.avx, self.simd.avx2);
+            avx._mm256_castps_pd(avx2._mm256_permutevar8x32_ps(self.table[s], idx))
+        }
+
+        /// The ratios of four agents.
+        #[inline(always)]
+        fn four<const E2: u32, const D1: usize, const D2: usize>(self, c: &[u32; 4], x: &[f64; 4]) -> [f64; 4] {
+            let (avx, avx2) = (self.simd.avx, self.simd.avx2);
+            let c = avx2._mm256_cvtepu32_epi64(pulp::bytemuck::cast(*c));
+            // The multiplier of type `t` is the halves `2t` and `2t + 1` of a table: `t` is
+            // the code's two low bits, so `code << 1` has `2t` in its three low bits (a
+            // permute reads three bits of each half), copied to the high half, which the 1
+            // makes `2t + 1`.
+            let idx = avx2._mm256_or_si256(
+                avx2._mm256_shuffle_epi32::<0b10_10_00_00>(avx2._mm256_slli_epi64::<1>(c)),
+                self.high_one,
+            );
+            let f0 = self.field(c, 0);
+            let f1 = if D1 == 0 { f0 } else { self.field(c, 1) };
+            let f2 = match D2 {
+                0 => f0,
+                1 => f1,
+                _ => self.field(c, 2),
+            };
+            let r0 = avx._mm256_mul_pd(self.mult(idx, 0), f0);
+            let r1 = avx._mm256_mul_pd(self.mult(idx, 1), f1);
+            let r2 = avx._mm256_mul_pd(self.mult(idx, 2), f2);
+            let x: __m256d = pulp::bytemuck::cast(*x);
+            let x2 = avx._mm256_mul_pd(x, x);
+            // `powi(x, 4)` is `x^2 x^2`, `powi(x, 6)` is `x^3 x^3` with `x^3 = x^2 x`.
+            let xe = if E2 == 4 {
+                avx._mm256_mul_pd(x2, x2)
+            } else {
+                let x3 = avx._mm256_mul_pd(x2, x);
+                avx._mm256_mul_pd(x3, x3)
+            };
+            let t = avx._mm256_add_pd(r0, avx._mm256_mul_pd(r1, x2));
+            pulp::bytemuck::cast(avx._mm256_add_pd(t, avx._mm256_mul_pd(r2, xe)))
+        }
+    }
+
     impl<const E2: u32, const D1: usize, const D2: usize> pulp::NullaryFnOnce for Ratio<'_, E2, D1, D2> {
         type Output = ();
         #[inline(always)]
@@ -352,54 +432,24 @@ mod wide {
                 x,
                 out,
             } = self;
-            let (avx, avx2) = (simd.avx, simd.avx2);
-            let cast_i = pulp::bytemuck::cast::<[u64; 4], __m256i>;
-            let magic_bits = avx._mm256_set1_epi64x(MAGIC as i64);
-            let magic = avx._mm256_set1_pd(f64::from_bits(MAGIC));
-            let high_one = avx._mm256_set1_epi64x(1 << 32);
-            // Each slot's four scaled multipliers as the eight 32-bit halves a permute picks
-            // from, and its field's bits in a 64-bit lane.
-            let table: [__m256; 3] = factors.map(|f| pulp::bytemuck::cast(f.scaled));
-            let bits: [__m256i; 3] = factors.map(|f| cast_i([u64::from(f.mask) << f.pos; 4]));
+            let lanes = Lanes::new(simd, factors);
+            // Eight agents per iteration (two blocks of four: half the loop's own
+            // instructions), then a last block of four and the agents past it one at a time.
+            let (c8, codes) = pulp::as_arrays::<8, u32>(codes);
+            let (x8, x) = pulp::as_arrays::<8, f64>(x);
+            let (o8, out) = pulp::as_arrays_mut::<8, f64>(out);
+            for ((c, x), o) in c8.iter().zip(x8).zip(o8.iter_mut()) {
+                let (c, x) = (pulp::as_arrays::<4, u32>(c).0, pulp::as_arrays::<4, f64>(x).0);
+                let lo = lanes.four::<E2, D1, D2>(&c[0], &x[0]);
+                let hi = lanes.four::<E2, D1, D2>(&c[1], &x[1]);
+                o[..4].copy_from_slice(&lo);
+                o[4..].copy_from_slice(&hi);
+            }
             let (blocks, tail) = pulp::as_arrays::<4, u32>(codes);
             let (xs, x_tail) = pulp::as_arrays::<4, f64>(x);
             let (outs, out_tail) = pulp::as_arrays_mut::<4, f64>(out);
             for ((c, x), o) in blocks.iter().zip(xs).zip(outs.iter_mut()) {
-                let c = avx2._mm256_cvtepu32_epi64(pulp::bytemuck::cast(*c));
-                // The multiplier of type `t` is the halves `2t` and `2t + 1` of a table: `t`
-                // is the code's two low bits, so `code << 1` has `2t` in its three low bits
-                // and `code << 33` puts it in the high half, which the 1 makes `2t + 1` (a
-                // permute reads three bits of each half; codes are below 2^31).
-                let idx = avx2._mm256_or_si256(
-                    avx2._mm256_or_si256(avx2._mm256_slli_epi64::<1>(c), avx2._mm256_slli_epi64::<33>(c)),
-                    high_one,
-                );
-                let field = |k: usize| -> __m256d {
-                    let v = avx2._mm256_or_si256(avx2._mm256_and_si256(c, bits[k]), magic_bits);
-                    avx._mm256_sub_pd(avx._mm256_castsi256_pd(v), magic)
-                };
-                let mult = |s: usize| avx._mm256_castps_pd(avx2._mm256_permutevar8x32_ps(table[s], idx));
-                let f0 = field(0);
-                let f1 = if D1 == 0 { f0 } else { field(1) };
-                let f2 = match D2 {
-                    0 => f0,
-                    1 => f1,
-                    _ => field(2),
-                };
-                let r0 = avx._mm256_mul_pd(mult(0), f0);
-                let r1 = avx._mm256_mul_pd(mult(1), f1);
-                let r2 = avx._mm256_mul_pd(mult(2), f2);
-                let x: __m256d = pulp::bytemuck::cast(*x);
-                let x2 = avx._mm256_mul_pd(x, x);
-                // `powi(x, 4)` is `x^2 x^2`, `powi(x, 6)` is `x^3 x^3` with `x^3 = x^2 x`.
-                let xe = if E2 == 4 {
-                    avx._mm256_mul_pd(x2, x2)
-                } else {
-                    let x3 = avx._mm256_mul_pd(x2, x);
-                    avx._mm256_mul_pd(x3, x3)
-                };
-                let t = avx._mm256_add_pd(r0, avx._mm256_mul_pd(r1, x2));
-                *o = pulp::bytemuck::cast(avx._mm256_add_pd(t, avx._mm256_mul_pd(r2, xe)));
+                *o = lanes.four::<E2, D1, D2>(c, x);
             }
             factored::<E2>(factors, tail, x_tail, out_tail);
         }

@@ -410,7 +410,7 @@ mod tests {
     /// Above the threshold every resource's ratio is the fused pass over the codes, in
     /// AVX2 where the CPU has it and in the baseline loop: both give, for every agent, the
     /// bits of the loops per slot over one coefficient per agent (`from_terms`), also for
-    /// ranges that start and end off a block of four.
+    /// ranges that start and end off a block of four or eight.
     #[test]
     fn the_fused_pass_over_the_codes_gives_the_slot_loops_bits() {
         use super::super::powers::Fields;
@@ -427,7 +427,7 @@ mod tests {
         assert!((0..3).all(|j| slots.fused_fields(j).is_none() && baseline.fused_fields(j).is_some()));
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         for x in [0.0, 1e-3, 0.37, 1.0, 2.5, 1e20, 1e50, 1e100, f64::INFINITY] {
-            for agents in [0..n, 1..2050, 3..4, n - 5..n] {
+            for agents in [0..n, 1..2050, 3..4, 7..27, 100..115, n - 5..n] {
                 let xs: Vec<f64> = agents.clone().map(|i| x * (1.0 + (i % 17) as f64 / 7.0)).collect();
                 for j in 0..3 {
                     let mut out = [vec![7.0; xs.len()], vec![7.0; xs.len()], vec![7.0; xs.len()]];
