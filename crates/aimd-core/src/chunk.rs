@@ -58,11 +58,12 @@ fn in_arch<Op: pulp::WithSimd>(op: Op) -> Op::Output {
 }
 
 /// The shortest chunk whose S-AIMD decrease computes its draws inside the loop, in the
-/// AVX-512 copy ([`FusedDraws`]), on a CPU that has AVX-512 DQ/VL. Shorter chunks fill the
-/// draws first (in AVX-512 too) and run the decrease in AVX2: at 60 and 90 agents that was
-/// as fast or faster, from 120 agents up the fused loop was faster.
+/// AVX-512 copy ([`FusedDraws`]), on a CPU that has AVX-512 DQ/VL: full chunks only. Shorter
+/// chunks fill the draws first (in AVX-512 too) and run the decrease in AVX2, where a small
+/// column's blocks of 8/4/1 ([`kernel::update`]) are fast: in AVX-512 those blocks ran about
+/// twice as slow (60 to 1,000 agents), while full chunks gained about 5% at 10^5 agents.
 #[cfg(target_arch = "x86_64")]
-const FUSED_DRAWS_MIN: usize = 100;
+const FUSED_DRAWS_MIN: usize = CHUNK;
 
 /// S-AIMD's decrease of one chunk with its draws computed in the loop
 /// ([`crate::draws::Stream`]), run by `V4::vectorize`: [`kernel::update`] compiled with

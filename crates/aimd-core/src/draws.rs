@@ -13,7 +13,7 @@
 //! `u64 -> f64` conversion: on a CPU with AVX-512 (DQ and VL) the draws are filled by a copy
 //! that uses both instructions on 4-lane (256-bit) vectors, which gives the same bits (integer
 //! arithmetic, and a conversion of a 53-bit integer, are exact). With those two instructions
-//! an S-AIMD chunk of at least 100 agents computes its draws inside the decrease's loop
+//! a full S-AIMD chunk (2048 agents) computes its draws inside the decrease's loop
 //! ([`Stream`], in the AVX-512 copy of that one loop), instead of filling a column of draws
 //! and reading it back; shorter chunks fill (in AVX-512) and decrease in AVX2. The other chunk
 //! kernels stay in AVX2 (all of them in AVX-512 ran slower at 10^6 agents), and so does the
