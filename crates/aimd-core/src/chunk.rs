@@ -125,8 +125,10 @@ impl pulp::WithSimd for ChunkOp<'_, '_, '_> {
 
 /// Every column of a step whose columns are one chunk each, as one [`pulp::WithSimd`]
 /// operation: one dispatch into the CPU's copy and one scratch borrow per step instead of
-/// one per column (see [`RunJob::one_chunk_step`]).
-struct StepOp<'j, 'a, 'b> {
+/// one per column (see [`RunJob::one_chunk_step`]). `PLAIN`: the run is plain
+/// ([`RunJob::is_plain`]) and each column takes [`ColumnJob::chunk_plain`], in a copy of its
+/// own (see there).
+struct StepOp<'j, 'a, 'b, const PLAIN: bool> {
     run: &'j RunJob<'a>,
     step: u64,
     clock: Shared,
@@ -137,7 +139,7 @@ struct StepOp<'j, 'a, 'b> {
     scratch: &'b mut Scratch,
 }
 
-impl pulp::WithSimd for StepOp<'_, '_, '_> {
+impl<const PLAIN: bool> pulp::WithSimd for StepOp<'_, '_, '_, PLAIN> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
@@ -151,7 +153,11 @@ impl pulp::WithSimd for StepOp<'_, '_, '_> {
                 step: self.step,
                 clock: self.clock,
             };
-            *out = job.chunk_clocked(0, x, xbar, self.scratch);
+            *out = if PLAIN {
+                job.chunk_plain(x, xbar, self.scratch)
+            } else {
+                job.chunk_clocked(0, x, xbar, self.scratch)
+            };
             // A column that fails stops the step there, as column by column.
             if out.bad.is_some() {
                 break;
@@ -202,19 +208,45 @@ impl RunJob<'_> {
         out: &mut [ChunkOut],
     ) {
         debug_assert!(self.n > 0 && self.n <= CHUNK && x.len() == out.len() * self.n);
+        let plain = self.is_plain();
         SCRATCH.with_borrow_mut(|scratch| {
             scratch.reserve();
-            in_arch(StepOp {
-                run: self,
-                step,
-                clock,
-                bits,
-                x,
-                xbar,
-                out,
-                scratch,
-            })
+            if plain {
+                in_arch(StepOp::<true> {
+                    run: self,
+                    step,
+                    clock,
+                    bits,
+                    x,
+                    xbar,
+                    out,
+                    scratch,
+                })
+            } else {
+                in_arch(StepOp::<false> {
+                    run: self,
+                    step,
+                    clock,
+                    bits,
+                    x,
+                    xbar,
+                    out,
+                    scratch,
+                })
+            }
         })
+    }
+
+    /// Whether the run is the common one: a perfect channel, a fixed population, common
+    /// `alpha` and `beta` and full averages. Its chunks then need none of the dispatch on
+    /// those settings ([`ColumnJob::chunk_plain`]).
+    #[inline(always)]
+    fn is_plain(&self) -> bool {
+        self.channel.is_none()
+            && self.churn.is_none()
+            && self.alpha.is_none()
+            && self.beta.is_none()
+            && matches!(self.averaging, Averaging::Full)
     }
 }
 
@@ -286,6 +318,25 @@ impl ColumnJob<'_> {
                 scratch,
             })
         })
+    }
+
+    /// The one chunk of a plain run's column ([`RunJob::is_plain`]): the branch of
+    /// [`chunk_with`](Self::chunk_with) such a run takes (a perfect channel, the step's shared
+    /// clock, common parameters, full averages), so the same kernels on the same values. Run
+    /// by its own [`StepOp`], so that its instruction-set copy holds only the increase and
+    /// the algorithms' decreases: in the copy that holds every path, the setup of a column
+    /// spills around the other paths' branches (callgrind, `steps 60 20000`: about 104
+    /// instructions of setup per column there, 54 here).
+    #[inline(always)]
+    fn chunk_plain(&self, x: &mut [f64], xbar: &mut [f64], scratch: &mut Scratch) -> ChunkOut {
+        let len = x.len();
+        let res = &self.run.resources[self.j];
+        if !self.event {
+            return kernel::increase(x, xbar, res.alpha, self.clock);
+        }
+        let (lambda, u) = scratch.f64s.split_at_mut(CHUNK);
+        let (lambda, u) = (&mut lambda[..len], &mut u[..len]);
+        self.back_off(0, x, xbar, Everyone, 0.0, res.beta, self.clock, lambda, u)
     }
 
     /// Chunk `c` with the averages' clock of its agents: the step's shared clock for a fixed
