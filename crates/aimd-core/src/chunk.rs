@@ -90,6 +90,31 @@ impl<H: Heard, A: Param, D: kernel::Decrease, C: Clock> pulp::NullaryFnOnce for 
     }
 }
 
+/// [`FusedDraws`] with the ratios computed strip by strip ([`kernel::update_in_strips`]).
+#[cfg(target_arch = "x86_64")]
+struct FusedDrawsInStrips<'b, H, A, D, C, F> {
+    x: &'b mut [f64],
+    xbar: &'b mut [f64],
+    heard: H,
+    alpha: A,
+    rule: D,
+    clock: C,
+    factors: F,
+    buf: &'b mut [f64],
+}
+
+#[cfg(target_arch = "x86_64")]
+impl<H: Heard, A: Param, D: kernel::Ratios, C: Clock, F: kernel::Factors> pulp::NullaryFnOnce
+    for FusedDrawsInStrips<'_, H, A, D, C, F>
+{
+    type Output = ChunkOut;
+    #[inline(always)]
+    fn call(self) -> ChunkOut {
+        let s = self;
+        kernel::update_in_strips(s.x, s.xbar, s.heard, s.alpha, s.rule, s.clock, s.factors, s.buf)
+    }
+}
+
 /// Per-thread chunk scratch: allocated on a thread's first chunk and reused for every chunk
 /// after, so steps never allocate and the scratch stays hot in L1/L2.
 #[derive(Default)]
@@ -366,25 +391,17 @@ impl ColumnJob<'_> {
         }
     }
 
-    /// The raw scaling factors of the chunk's agents at their current averages, as values,
-    /// the factor the decrease multiplies them by first (`Gamma` for ratios, else 1: exact)
-    /// and whether the kernel still has to check them for finiteness (the fused ratio's: the
-    /// kernel adds them up as it reads them, see `kernel::Decrease::bad_factor`): computed
-    /// into `buf` for separable costs, read from the precomputed buffer otherwise.
+    /// The raw scaling factors of the chunk's agents at their current averages, where they
+    /// are not a ratio column of the cost ([`ColumnJob::back_off_in_strips`]): the gradients
+    /// divided by the averages into `buf` for separable costs, the precomputed buffer
+    /// otherwise. A non-finite gradient is the chunk's error.
     #[inline(always)]
-    fn lambdas<'s>(&'s self, lo: usize, xbar: &[f64], buf: &'s mut [f64]) -> Result<(&'s [f64], f64, bool), ChunkOut> {
+    fn lambdas<'s>(&'s self, lo: usize, xbar: &[f64], buf: &'s mut [f64]) -> Result<&'s [f64], ChunkOut> {
         let len = buf.len();
         let gamma_norm = self.run.resources[self.j].gamma_norm;
         match (self.run.separable, self.run.lambdas.column(self.j)) {
             (Some(sep), _) => {
                 let g = self.run.offset + lo;
-                // f'(x)/x straight from the polynomial where the powers allow (no division
-                // and no special case at x = 0), else the gradient divided by the average.
-                if sep.ratio_column(self.j, g..g + len, xbar, buf) {
-                    // `Gamma * ratio` in the decrease's loop: one pass over the chunk less;
-                    // the kernel checks the ratios as it reads them.
-                    return Ok((buf, gamma_norm, true));
-                }
                 sep.partial_column(self.j, g..g + len, xbar, buf);
                 // A sum of finite values may overflow: only a non-finite value stops the step
                 // (the chunk was skipped before, its state unmoved and its sum 0).
@@ -400,9 +417,9 @@ impl ColumnJob<'_> {
                     });
                 }
                 kernel::scaling_factors(gamma_norm, xbar, buf, |i| sep.piece_ratio_at_zero(g + i, self.j));
-                Ok((buf, 1.0, false))
+                Ok(buf)
             }
-            (None, Some(col)) => Ok((col.chunk(lo, len), 1.0, false)),
+            (None, Some(col)) => Ok(col.chunk(lo, len)),
             (None, None) => unreachable!("scaling factors are precomputed for non-separable costs"),
         }
     }
@@ -474,10 +491,20 @@ impl ColumnJob<'_> {
         if self.run.algorithm == Algorithm::Classic {
             return kernel::update(x, xbar, heard, alpha, kernel::Classic { beta }, clock);
         }
-        let (lambda, gamma, check) = match self.lambdas(lo, xbar, lambda) {
+        if let Some(sep) = self.run.separable.filter(|sep| sep.has_ratio_column(self.j)) {
+            let factors = RatioStrips {
+                sep,
+                j: self.j,
+                first: self.run.offset + lo,
+            };
+            return self.back_off_in_strips(lo, x, xbar, heard, alpha, beta, clock, factors, lambda, u);
+        }
+        let lambda = match self.lambdas(lo, xbar, lambda) {
             Ok(l) => l,
             Err(bad) => return bad,
         };
+        // The factors are scaled and checked already.
+        let (gamma, check) = (1.0, false);
         if self.run.algorithm == Algorithm::Deterministic {
             kernel::update(
                 x,
@@ -525,6 +552,88 @@ impl ColumnJob<'_> {
             };
             kernel::update(x, xbar, heard, alpha, rule, clock)
         }
+    }
+
+    /// [`ColumnJob::back_off`] where the cost gives `f'(x)/x` straight from its polynomial (no
+    /// division and no special case at `x = 0`): the ratios strip by strip
+    /// ([`kernel::update_in_strips`]) into `lambda`, `Gamma * ratio` and the ratios'
+    /// finiteness check in the decrease (S-AIMD's draws into `u`, or computed in the loop).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn back_off_in_strips<H: Heard, A: Param, B: Param, C: Clock>(
+        &self,
+        lo: usize,
+        x: &mut [f64],
+        xbar: &mut [f64],
+        heard: H,
+        alpha: A,
+        beta: B,
+        clock: C,
+        factors: RatioStrips<'_>,
+        lambda: &mut [f64],
+        u: &mut [f64],
+    ) -> ChunkOut {
+        let gamma = self.run.resources[self.j].gamma_norm;
+        if self.run.algorithm == Algorithm::Deterministic {
+            let rule = kernel::Deterministic {
+                lambda: &[],
+                gamma,
+                beta,
+                check: true,
+            };
+            return kernel::update_in_strips(x, xbar, heard, alpha, rule, clock, factors, lambda);
+        }
+        let first = self.run.offset + lo;
+        #[cfg(target_arch = "x86_64")]
+        if x.len() >= FUSED_DRAWS_MIN
+            && !matches!(arch(), pulp::Arch::Scalar)
+            && let Some((simd, uniform)) = self.run.draws.stream(self.step, self.j, first)
+        {
+            let rule = kernel::Stochastic {
+                lambda: &[],
+                gamma,
+                uniform,
+                beta,
+                check: true,
+            };
+            return simd.vectorize(FusedDrawsInStrips {
+                x,
+                xbar,
+                heard,
+                alpha,
+                rule,
+                clock,
+                factors,
+                buf: lambda,
+            });
+        }
+        self.run.draws.fill_uniform(self.step, self.j, first, u);
+        let rule = kernel::Stochastic {
+            lambda: &[],
+            gamma,
+            uniform: &u[..],
+            beta,
+            check: true,
+        };
+        kernel::update_in_strips(x, xbar, heard, alpha, rule, clock, factors, lambda)
+    }
+}
+
+/// The ratios `f'(x)/x` of a separable cost whose ratio is a polynomial, as the
+/// [`kernel::Factors`] of a chunk whose first agent is global agent `first`.
+#[derive(Clone, Copy)]
+struct RatioStrips<'a> {
+    sep: &'a SeparablePolynomial,
+    j: usize,
+    first: usize,
+}
+
+impl kernel::Factors for RatioStrips<'_> {
+    #[inline(always)]
+    fn fill(self, lo: usize, xbar: &[f64], out: &mut [f64]) {
+        let g = self.first + lo;
+        let done = self.sep.ratio_column(self.j, g..g + out.len(), xbar, out);
+        debug_assert!(done, "a ratio column was promised");
     }
 }
 

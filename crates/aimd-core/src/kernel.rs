@@ -598,6 +598,143 @@ pub(crate) fn update<H: Heard, A: Param, D: Decrease, C: Clock>(
     out
 }
 
+/// Agents per strip of [`update_in_strips`]: a multiple of 8 (the lanes of [`lane_sum`]) that
+/// divides [`CHUNK`], small enough that a strip's demands, averages, factors and cost codes
+/// (28 bytes per agent: 14 KB) stay in L1 from the pass that computes the factors to the
+/// update and its sums, and large enough that the three loops' fixed costs are spread thin.
+pub(crate) const STRIP: usize = 512;
+
+/// Raw scaling factors computed strip by strip ([`update_in_strips`]): agents
+/// `lo..lo + out.len()` of the chunk at their averages `xbar` into `out`.
+pub(crate) trait Factors: Copy {
+    fn fill(self, lo: usize, xbar: &[f64], out: &mut [f64]);
+}
+
+/// A decrease rule that can take its raw factors a strip at a time ([`update_in_strips`]).
+pub(crate) trait Ratios: Copy {
+    type With<'l>: Decrease;
+    /// The rule of agents `lo..lo + len` with their factors `lambda`; the rule's own
+    /// `lambda` is not read (the strips bring theirs).
+    fn strip<'l>(self, lo: usize, len: usize, lambda: &'l [f64]) -> Self::With<'l>;
+}
+
+impl<B: Param> Ratios for Deterministic<'_, B> {
+    type With<'l> = Deterministic<'l, B>;
+    #[inline(always)]
+    fn strip<'l>(self, lo: usize, len: usize, lambda: &'l [f64]) -> Deterministic<'l, B> {
+        Deterministic {
+            lambda,
+            gamma: self.gamma,
+            beta: self.beta.window(lo, len),
+            check: self.check,
+        }
+    }
+}
+
+impl<B: Param, U: Param> Ratios for Stochastic<'_, B, U> {
+    type With<'l> = Stochastic<'l, B, U>;
+    #[inline(always)]
+    fn strip<'l>(self, lo: usize, len: usize, lambda: &'l [f64]) -> Stochastic<'l, B, U> {
+        Stochastic {
+            lambda,
+            gamma: self.gamma,
+            uniform: self.uniform.window(lo, len),
+            beta: self.beta.window(lo, len),
+            check: self.check,
+        }
+    }
+}
+
+/// [`update`] with the raw factors computed by `factors` into `buf` (the chunk's length)
+/// and checked for finiteness, the fresh values of a cost. Where `update` would loop over
+/// agents (a full chunk, or per-agent bits or ages), the chunk goes in strips of [`STRIP`]
+/// agents: the factors of a strip, its update, then its sums, the strip's data still in L1
+/// (a whole chunk's demands, averages, factors and codes are 57 KB, more than L1, so `update`
+/// read the averages and factors back from L2). The demands' sum has the bits of
+/// [`lane_sum`] over the chunk (its 8 lanes carried from strip to strip, the agents past the
+/// last block of 8 added after them), the clamped count is the same, and the first
+/// non-finite factor is the chunk's error before any demand or average, as in `update`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn update_in_strips<H: Heard, A: Param, R: Ratios, C: Clock, F: Factors>(
+    x: &mut [f64],
+    xbar: &mut [f64],
+    heard: H,
+    alpha: A,
+    rule: R,
+    clock: C,
+    factors: F,
+    buf: &mut [f64],
+) -> ChunkOut {
+    let n = x.len();
+    let xbar = &mut xbar[..n];
+    if H::SAME_FOR_ALL && C::ALL_PRESENT && n < CHUNK {
+        // The blocks take their sums in the update's pass already.
+        let lambda = &mut buf[..n];
+        factors.fill(0, xbar, lambda);
+        return update(x, xbar, heard, alpha, rule.strip(0, n, lambda), clock);
+    }
+    let buf = &mut buf[..STRIP.min(n)];
+    let (mut lx, mut la) = ([0.0f64; 8], [0.0f64; 8]);
+    let mut clamped = 0u64;
+    let mut bad = None;
+    let mut lo = 0;
+    while lo < n {
+        let len = STRIP.min(n - lo);
+        let (xs, xbs, lambda) = (&mut x[lo..lo + len], &mut xbar[lo..lo + len], &mut buf[..len]);
+        factors.fill(lo, xbs, lambda);
+        let w = (
+            heard.window(lo, len),
+            alpha.window(lo, len),
+            rule.strip(lo, len, lambda).window(0, len),
+            clock.window(lo, len),
+        );
+        for (i, (x, xbar)) in xs.iter_mut().zip(xbs.iter_mut()).enumerate() {
+            let (xn, an) = one(w, i, *x, *xbar, &mut clamped);
+            (*x, *xbar) = (xn, an);
+        }
+        let factor_sum = strip_lanes(xs, xbs, lambda, &mut lx, &mut la);
+        if bad.is_none() && !factor_sum.is_finite() {
+            bad = first_non_finite(lambda, "gradient").map(|(i, what, v)| (lo + i, what, v));
+        }
+        lo += len;
+    }
+    let tail = n - n % 8;
+    let sum_x = fold_lanes(lx, &x[tail..]);
+    let mut out = ChunkOut {
+        sum_x,
+        clamped,
+        bad,
+        lost: 0,
+    };
+    // The sum of the averages is only a finiteness check.
+    if bad.is_none() && !(sum_x.is_finite() && fold_lanes(la, &xbar[tail..]).is_finite()) {
+        out.bad = first_non_finite(x, "demand").or_else(|| first_non_finite(xbar, "average"));
+    }
+    out
+}
+
+/// Adds a strip's demands and averages to the lanes `lx`, `la` carried over the chunk (its
+/// blocks of 8; the agents past them, in the chunk's last strip only, are left to the
+/// caller) and returns the sum of its factors (only its finiteness counts), in one pass.
+#[inline(always)]
+fn strip_lanes(x: &[f64], xbar: &[f64], lambda: &[f64], lx: &mut [f64; 8], la: &mut [f64; 8]) -> f64 {
+    let n = x.len();
+    let (mut rx, mut ra, mut rl) = (x, &xbar[..n], &lambda[..n]);
+    let (mut sx, mut sa, mut sl) = (*lx, *la, [0.0f64; 8]);
+    while rx.len() >= 8 && ra.len() >= 8 && rl.len() >= 8 {
+        let ((bx, tx), (ba, ta), (bl, tl)) = (rx.split_at(8), ra.split_at(8), rl.split_at(8));
+        for k in 0..8 {
+            sx[k] += bx[k];
+            sa[k] += ba[k];
+            sl[k] += bl[k];
+        }
+        (rx, ra, rl) = (tx, ta, tl);
+    }
+    (*lx, *la) = (sx, sa);
+    fold_lanes(sl, rl)
+}
+
 /// One agent's new demand and average from its demand `x` and average `xbar`; its inputs are
 /// windowed to the chunk, so `i` is below every length. An absent agent holds still.
 #[inline(always)]
@@ -1006,6 +1143,95 @@ mod tests {
                 big[0] = 0.5;
                 let out = run(&big, true, fast);
                 assert!(out.bad.is_none() && out.clamped == n as u64 - 1, "n = {n}");
+            }
+        }
+    }
+
+    /// Precomputed factors handed over strip by strip.
+    #[derive(Clone, Copy)]
+    struct Given<'a>(&'a [f64]);
+
+    impl Factors for Given<'_> {
+        fn fill(self, lo: usize, xbar: &[f64], out: &mut [f64]) {
+            assert_eq!(xbar.len(), out.len());
+            out.copy_from_slice(&self.0[lo..lo + out.len()]);
+        }
+    }
+
+    /// A chunk's update by [`update_in_strips`] and by one pass (the factors given whole to
+    /// [`update`]) from the same demands and averages: the same bits of both, of the demands'
+    /// sum, the same clamped count and error. Returns the strips' result.
+    fn strips_match_one_pass<H: Heard, A: Param, R: Ratios, C: Clock>(
+        (x0, a0): (&[f64], &[f64]),
+        (heard, alpha, rule, clock): (H, A, R, C),
+        lam: &[f64],
+        what: &str,
+    ) -> ChunkOut {
+        let n = x0.len();
+        let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+        let (mut x, mut a) = (x0.to_vec(), a0.to_vec());
+        let strips = update_in_strips(&mut x, &mut a, heard, alpha, rule, clock, Given(lam), &mut vec![0.0; n]);
+        let (mut y, mut b) = (x0.to_vec(), a0.to_vec());
+        let whole = update(&mut y, &mut b, heard, alpha, rule.strip(0, n, lam), clock);
+        assert_eq!((bits(&x), bits(&a)), (bits(&y), bits(&b)), "{what}");
+        assert_eq!(strips.sum_x.to_bits(), whole.sum_x.to_bits(), "{what}");
+        assert_eq!(strips.clamped, whole.clamped, "{what}");
+        assert_eq!(strips.bad.map(|b| (b.0, b.1)), whole.bad.map(|b| (b.0, b.1)), "{what}");
+        strips
+    }
+
+    /// The strips give the bits of one pass over the chunk for both rules, on per-agent bits
+    /// (strips) and a perfect channel (strips for a full chunk, blocks below), at lengths
+    /// around a strip and a chunk; a non-finite factor is found in whichever strip holds the
+    /// first one, also after a strip whose finite factors' sum overflows.
+    #[test]
+    fn strips_give_the_bits_of_one_pass() {
+        for n in [1, 7, 13, STRIP - 1, STRIP, STRIP + 1, STRIP + 44, 1000, 2047, CHUNK] {
+            let x0: Vec<f64> = (0..n).map(|i| 0.1 + (i as f64 * 0.37).sin().abs()).collect();
+            let a0: Vec<f64> = (0..n).map(|i| 0.5 + (i as f64 * 0.11).cos().abs()).collect();
+            let u: Vec<f64> = (0..n).map(|i| ((i * 7919) % 1000) as f64 / 1000.0).collect();
+            let beta: Vec<f64> = (0..n).map(|i| 0.3 + 0.0002 * i as f64).collect();
+            let heard: Vec<bool> = (0..n).map(|i| i % 5 != 1).collect();
+            let smooth: Vec<f64> = (0..n).map(|i| (i as f64 * 0.73).sin() * 1.4).collect();
+            let mut faulty = smooth.clone();
+            if n > STRIP + 2 {
+                faulty[..STRIP].fill(1e308);
+            }
+            if n > 2 {
+                faulty[n - 2] = f64::NAN;
+                faulty[n / 2] = f64::INFINITY;
+            }
+            let clock = Shared::at_step(3);
+            for (lam, is_faulty) in [(&smooth, false), (&faulty, true)] {
+                let det = Deterministic {
+                    lambda: &[],
+                    gamma: 0.9,
+                    beta: &beta[..],
+                    check: true,
+                };
+                let sto = Stochastic {
+                    lambda: &[],
+                    gamma: 0.9,
+                    uniform: &u[..],
+                    beta: 0.5,
+                    check: true,
+                };
+                let at = |r| format!("n = {n}, run {r}, faulty {is_faulty}");
+                let s = (&x0[..], &a0[..]);
+                let outs = [
+                    strips_match_one_pass(s, (Everyone, 0.0, det, clock), lam, &at(0)),
+                    strips_match_one_pass(s, (&heard[..], 0.25, det, clock), lam, &at(1)),
+                    strips_match_one_pass(s, (Everyone, 0.0, sto, clock), lam, &at(2)),
+                    strips_match_one_pass(s, (&heard[..], 0.25, sto, clock), lam, &at(3)),
+                ];
+                for (r, out) in outs.iter().enumerate() {
+                    let bad = out.bad.map(|b| (b.0, b.1));
+                    if !is_faulty {
+                        assert!(bad.is_none() && (n < 8 || out.clamped > 0), "{}", at(r));
+                    } else if n > 2 {
+                        assert_eq!(bad, Some(((n / 2).min(n - 2), "gradient")), "{}", at(r));
+                    }
+                }
             }
         }
     }

@@ -793,6 +793,13 @@ impl SeparablePolynomial {
         })
     }
 
+    /// Whether [`ratio_column`](Self::ratio_column) evaluates `resource`'s ratios (a fused
+    /// family, or every power an integer >= 2).
+    #[inline]
+    pub(crate) fn has_ratio_column(&self, resource: usize) -> bool {
+        self.per_resource[resource].fused.is_some() || self.ratio_is_polynomial(resource)
+    }
+
     /// [`piece_ratio`](Self::piece_ratio) of the agents `agents` at `x` into `out`, one loop
     /// per slot; `false` (and `out` untouched) when the resource's ratio is not a polynomial.
     /// Inlined into each instruction-set copy of the chunk (`chunk.rs`).
