@@ -89,6 +89,16 @@ impl Draws {
         self.v4.map(|simd| (simd, Stream { counter }))
     }
 
+    /// [`Draws::stream`] without the AVX-512 copy, on any x86-64 CPU: for the tests, which run
+    /// the loop that takes it in the baseline or AVX2 copy (the same operations on each
+    /// element), so that a CPU without AVX-512 still checks what the stream computes.
+    #[cfg(all(test, target_arch = "x86_64"))]
+    pub(crate) fn stream_anywhere(&self, step: u64, resource: usize, first: usize) -> Stream {
+        Stream {
+            counter: self.counter(step, resource, first),
+        }
+    }
+
     /// The counter of agent `first`'s draw in stream `step * m + resource`.
     #[inline(always)]
     fn counter(&self, step: u64, resource: usize, first: usize) -> u64 {

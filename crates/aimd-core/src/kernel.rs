@@ -1180,6 +1180,61 @@ mod tests {
         strips
     }
 
+    /// S-AIMD's draws computed in the loop (`draws::Stream`, what the AVX-512 copy of the
+    /// decrease takes) give, strip by strip, the bits of the draws filled first: each strip
+    /// windows the stream at its own first agent. Runs in the tests' copy, so it checks the
+    /// stream's numbers and offsets on a CPU without AVX-512 too (there
+    /// `chunk::tests::fused_draws_give_the_filled_bits` compares the filled path with itself).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn streamed_draws_in_strips_give_the_filled_bits() {
+        let draws = crate::draws::Draws::new(11, 3);
+        for (n, first) in [(CHUNK, 0), (CHUNK, 3 * CHUNK), (STRIP + 3, 7)] {
+            let x0: Vec<f64> = (0..n).map(|i| 0.1 + (i as f64 * 0.37).sin().abs()).collect();
+            let a0: Vec<f64> = (0..n).map(|i| 0.5 + (i as f64 * 0.11).cos().abs()).collect();
+            let lam: Vec<f64> = (0..n).map(|i| 0.2 + 0.5 * (i as f64 * 0.73).sin().abs()).collect();
+            let heard: Vec<bool> = (0..n).map(|i| i % 7 != 2).collect();
+            let mut filled = vec![0.0; n];
+            draws.fill_uniform(9, 2, first, &mut filled);
+            let stream = draws.stream_anywhere(9, 2, first);
+            fn rule<U: Param>(uniform: U) -> Stochastic<'static, f64, U> {
+                Stochastic {
+                    lambda: &[],
+                    gamma: 0.9,
+                    uniform,
+                    beta: 0.5,
+                    check: true,
+                }
+            }
+            let clock = Shared::at_step(4);
+            for per_agent in [false, true] {
+                let (mut x, mut a) = (x0.clone(), a0.clone());
+                let (mut y, mut b) = (x0.clone(), a0.clone());
+                let mut buf = vec![0.0; n];
+                let (g, u) = (Given(&lam), &filled[..]);
+                let (s, f) = if per_agent {
+                    let h = &heard[..];
+                    (
+                        update_in_strips(&mut x, &mut a, h, 0.25, rule(stream), clock, g, &mut buf),
+                        update_in_strips(&mut y, &mut b, h, 0.25, rule(u), clock, g, &mut buf),
+                    )
+                } else {
+                    (
+                        update_in_strips(&mut x, &mut a, Everyone, 0.0, rule(stream), clock, g, &mut buf),
+                        update_in_strips(&mut y, &mut b, Everyone, 0.0, rule(u), clock, g, &mut buf),
+                    )
+                };
+                let what = format!("n = {n}, first = {first}, per-agent bits {per_agent}");
+                let differ = (0..n).find(|&i| (x[i].to_bits(), a[i].to_bits()) != (y[i].to_bits(), b[i].to_bits()));
+                assert_eq!(differ, None, "{what}: the first agent whose demand or average differs");
+                assert_eq!((s.sum_x.to_bits(), s.clamped), (f.sum_x.to_bits(), f.clamped), "{what}");
+                // Some agents backed off and some did not: the draws decided.
+                let moved = x.iter().zip(&x0).filter(|(new, old)| new < old).count();
+                assert!(moved > n / 10 && moved < n, "{what}: {moved} of {n} backed off");
+            }
+        }
+    }
+
     /// The strips give the bits of one pass over the chunk for both rules, on per-agent bits
     /// (strips) and a perfect channel (strips for a full chunk, blocks below), at lengths
     /// around a strip and a chunk; a non-finite factor is found in whichever strip holds the
