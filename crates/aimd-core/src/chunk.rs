@@ -522,10 +522,7 @@ impl ColumnJob<'_> {
         } else {
             let first = self.run.offset + lo;
             #[cfg(target_arch = "x86_64")]
-            if x.len() >= FUSED_DRAWS_MIN
-                && !matches!(arch(), pulp::Arch::Scalar)
-                && let Some((simd, uniform)) = self.run.draws.stream(self.step, self.j, first)
-            {
+            if let Some((simd, uniform)) = self.streamed_draws(x.len(), first) {
                 let rule = kernel::Stochastic {
                     lambda,
                     gamma,
@@ -552,6 +549,19 @@ impl ColumnJob<'_> {
             };
             kernel::update(x, xbar, heard, alpha, rule, clock)
         }
+    }
+
+    /// S-AIMD's draws of a chunk of `len` agents from global agent `first` computed inside the
+    /// decrease's loop, and the AVX-512 copy to run that loop in: for a full chunk
+    /// ([`FUSED_DRAWS_MIN`]) on a CPU with AVX-512 DQ/VL, unless the tests hold every chunk
+    /// to the baseline copy; else `None`, and the draws are filled first.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn streamed_draws(&self, len: usize, first: usize) -> Option<(pulp::x86::V4, crate::draws::Stream)> {
+        if len < FUSED_DRAWS_MIN || matches!(arch(), pulp::Arch::Scalar) {
+            return None;
+        }
+        self.run.draws.stream(self.step, self.j, first)
     }
 
     /// [`ColumnJob::back_off`] where the cost gives `f'(x)/x` straight from its polynomial (no
@@ -585,10 +595,7 @@ impl ColumnJob<'_> {
         }
         let first = self.run.offset + lo;
         #[cfg(target_arch = "x86_64")]
-        if x.len() >= FUSED_DRAWS_MIN
-            && !matches!(arch(), pulp::Arch::Scalar)
-            && let Some((simd, uniform)) = self.run.draws.stream(self.step, self.j, first)
-        {
+        if let Some((simd, uniform)) = self.streamed_draws(x.len(), first) {
             let rule = kernel::Stochastic {
                 lambda: &[],
                 gamma,
