@@ -9,9 +9,18 @@
 //! step must move (`bytes_per_update / ns_per_update` over `32 / floor_ns`). The STREAM
 //! triad (all threads, 24 bytes per element) is printed as a second reference.
 //!
-//! Rows `delay_1` and `delay_4` time D-AIMD at 10^6 agents with feedback delay 1 (the paper's)
-//! and 4, alternated in the same run: with `d = 4` the engine advances blocks of 4 steps in one
-//! pass over the state (`Engine::step_block`, same numbers); `delay_ratio` is d = 4 over d = 1.
+//! Every comparison is paired: each of `REPS` rounds times the floor and then the engines it
+//! compares (D-AIMD and S-AIMD of one size; 1 and 2 threads; delay 1 and delay 4), one right
+//! after the other, and a ratio is the median over rounds of the ratio within a round. On a
+//! shared host the memory bandwidth drifts by a third within a minute; two timings far apart
+//! would compare the host's moods, not the engines.
+//!
+//! Rows: `step` (each size, D-AIMD and S-AIMD on all threads) with
+//! `stochastic_over_deterministic`; `threads` (D-AIMD at 10^6 on 1 and 2 threads) with
+//! `threads_speedup` (1 thread's time over 2 threads'); `delay_1` and `delay_4` (D-AIMD at
+//! 10^6 agents with feedback delay 1, the paper's, and 4: with `d = 4` the engine advances
+//! blocks of 4 steps in one pass over the state, `Engine::step_block`, same numbers) with
+//! `delay_ratio` (d = 4 over d = 1). A ratio row has the ratio in `ns_per_update`.
 //!
 //! `cargo run --release --example bench_table [-- n1 n2 ...]` prints CSV on stdout;
 //! `... -- delay` prints the triad and the delay rows only.
@@ -76,47 +85,108 @@ fn reps_for(n: usize) -> u64 {
     ((3e7 / (3.0 * n as f64)) as u64).clamp(5, 20_000)
 }
 
-/// Median seconds per step over `REPS` repetitions of `k` steps, and bytes per step.
-fn time_steps(e: &mut Engine) -> (f64, f64) {
-    let n = e.scenario().n_agents();
-    let k = reps_for(n);
-    let before = e.events().to_vec();
-    let mut secs = Vec::new();
-    for _ in 0..REPS {
-        let t = Instant::now();
-        for _ in 0..k {
-            e.step().expect("finite");
-        }
-        secs.push(t.elapsed().as_secs_f64() / k as f64);
-    }
-    let during: Vec<u64> = e.events().iter().zip(&before).map(|(a, b)| a - b).collect();
-    (median(secs), bytes_per_step(e, &during, k * REPS as u64))
+/// The events each resource had since `before`.
+fn events_since(e: &Engine, before: &[u64]) -> Vec<u64> {
+    e.events().iter().zip(before).map(|(a, b)| a - b).collect()
 }
 
-/// Median seconds per element of the floor over `3n`-element arrays, in `pool` (or the
-/// global pool), timed like [`time_steps`].
-fn floor_seconds(n: usize, pool: Option<&rayon::ThreadPool>) -> f64 {
-    let len = 3 * n;
-    let (mut x, mut xbar) = (vec![0.0f64; len], vec![0.0f64; len]);
-    let k = reps_for(n);
-    let mut run = || {
-        let mut secs = Vec::new();
+/// The memory floor over `3n`-element arrays (the state of one run of `n` agents), run in
+/// `pool` (or the global pool) so it has the threads of the engine it stands beside.
+struct Floor<'p> {
+    x: Vec<f64>,
+    xbar: Vec<f64>,
+    k: u64,
+    pool: Option<&'p rayon::ThreadPool>,
+}
+
+impl<'p> Floor<'p> {
+    fn new(n: usize, pool: Option<&'p rayon::ThreadPool>) -> Self {
+        let len = 3 * n;
+        let mut f = Floor {
+            x: vec![0.0; len],
+            xbar: vec![0.0; len],
+            k: reps_for(n),
+            pool,
+        };
         for _ in 0..10 {
-            floor_rmw(&mut x, &mut xbar); // warm-up: pages touched, caches filled
+            f.sweeps(1); // warm-up: pages touched, caches filled
         }
-        for _ in 0..REPS {
-            let t = Instant::now();
-            for _ in 0..k {
-                floor_rmw(std::hint::black_box(&mut x), std::hint::black_box(&mut xbar));
-            }
-            secs.push(t.elapsed().as_secs_f64() / (k as f64 * len as f64));
-        }
-        median(secs)
-    };
-    match pool {
-        Some(p) => p.install(run),
-        None => run(),
+        f
     }
+
+    fn sweeps(&mut self, k: u64) {
+        let (x, xbar) = (&mut self.x, &mut self.xbar);
+        let mut run = || {
+            for _ in 0..k {
+                floor_rmw(std::hint::black_box(&mut *x), std::hint::black_box(&mut *xbar));
+            }
+        };
+        match self.pool {
+            Some(p) => p.install(run),
+            None => run(),
+        }
+    }
+
+    /// Seconds per element of one timing (`reps_for(n)` sweeps).
+    fn time(&mut self) -> f64 {
+        let t = Instant::now();
+        self.sweeps(self.k);
+        t.elapsed().as_secs_f64() / (self.k as f64 * self.x.len() as f64)
+    }
+}
+
+/// Seconds per step of one timing of `k` steps (in blocks where the engine can).
+fn time_engine(e: &mut Engine, k: u64) -> f64 {
+    let t = Instant::now();
+    advance(e, k);
+    t.elapsed().as_secs_f64() / k as f64
+}
+
+/// What one engine gave over the rounds of a paired timing: seconds per step of each round,
+/// its floor's seconds per element in the same round, and bytes per step over all rounds.
+struct Timed {
+    secs: Vec<f64>,
+    floor: Vec<f64>,
+    bytes: f64,
+}
+
+impl Timed {
+    /// The row's numbers: the medians of the engine's and of the floor's times, and the
+    /// median over rounds of the engine's time over the floor's of the same round (what the
+    /// table divides by the floor is that paired ratio: the host's bandwidth drifts by a
+    /// third within a minute, more than the engine's time does between two neighbouring
+    /// timings).
+    fn medians(&self) -> (f64, f64, f64) {
+        let ratios = self.secs.iter().zip(&self.floor).map(|(s, f)| s / f).collect();
+        (median(self.secs.clone()), median(self.floor.clone()), median(ratios))
+    }
+}
+
+/// `REPS` rounds, each timing the floor and then every engine for `k` steps, so that every
+/// engine is compared with the floor and with the others in the same seconds. The engines
+/// run their own threads; `floors[i]` is the floor for engine `i` (the same one may serve
+/// several engines of the same size and threads).
+fn paired(engines: &mut [&mut Engine], floors: &mut [&mut Floor<'_>], which: &[usize], k: u64) -> Vec<Timed> {
+    let before: Vec<Vec<u64>> = engines.iter().map(|e| e.events().to_vec()).collect();
+    let mut out: Vec<Timed> = engines
+        .iter()
+        .map(|_| Timed {
+            secs: Vec::new(),
+            floor: Vec::new(),
+            bytes: 0.0,
+        })
+        .collect();
+    for _ in 0..REPS {
+        let f: Vec<f64> = floors.iter_mut().map(|f| f.time()).collect();
+        for (i, e) in engines.iter_mut().enumerate() {
+            out[i].secs.push(time_engine(e, k));
+            out[i].floor.push(f[which[i]]);
+        }
+    }
+    for (i, e) in engines.iter().enumerate() {
+        out[i].bytes = bytes_per_step(e, &events_since(e, &before[i]), k * REPS as u64);
+    }
+    out
 }
 
 /// STREAM triad bandwidth (bytes per second, 24 per element), all threads.
@@ -137,18 +207,27 @@ fn triad_bandwidth() -> f64 {
     24.0 * TRIAD_LEN as f64 / median(secs)
 }
 
-/// One CSV row: the engine's time and bytes per update against the floor's time per element.
-fn row(kind: &str, algorithm: Algorithm, n: usize, threads: usize, sec: f64, bytes: f64, floor: f64) {
+/// One CSV row: the engine's time and bytes per update against the floor's time per element
+/// (`engine_over_floor` and `fraction_of_floor` from the ratio paired within rounds).
+fn row(kind: &str, algorithm: Algorithm, n: usize, threads: usize, t: &Timed) {
+    let (sec, floor, ratio) = t.medians();
     let updates = 3.0 * n as f64;
     let ns = sec / updates * 1e9;
-    let per_update = bytes / updates;
-    let floor_ns = floor * 1e9;
+    let per_update = t.bytes / updates;
+    let over = ratio / updates;
     println!(
-        "{kind},{algorithm},{n},{threads},{ns:.3},{per_update:.1},{:.3},{floor_ns:.3},{:.2},{:.2}",
-        bytes / sec / 1e9,
-        ns / floor_ns,
-        (per_update / ns) / (FLOOR_BYTES as f64 / floor_ns),
+        "{kind},{algorithm},{n},{threads},{ns:.3},{per_update:.1},{:.3},{:.3},{over:.2},{:.2}",
+        per_update / ns,
+        floor * 1e9,
+        per_update / (FLOOR_BYTES as f64 * over),
     );
+}
+
+/// A row of ratios between two engines' times, the median over rounds of the ratio within
+/// each round (`numerator / denominator`).
+fn ratio_row(kind: &str, n: usize, threads: usize, num: &Timed, den: &Timed) {
+    let r: Vec<f64> = num.secs.iter().zip(&den.secs).map(|(a, b)| a / b).collect();
+    println!("{kind},-,{n},{threads},{:.3},-,-,-,-,-", median(r));
 }
 
 fn main() {
@@ -172,13 +251,14 @@ fn main() {
     );
     let all = rayon::current_num_threads();
     println!("triad,-,-,{all},-,24,{:.3},-,-,-", bw / 1e9);
-    for algorithm in [Algorithm::Deterministic, Algorithm::Stochastic] {
-        for &n in &sizes {
-            let floor = floor_seconds(n, None);
-            let mut e = engine(n, algorithm, None);
-            let (sec, bytes) = time_steps(&mut e);
-            row("step", algorithm, n, all, sec, bytes, floor);
-        }
+    for &n in &sizes {
+        let mut floor = Floor::new(n, None);
+        let mut d = engine(n, Algorithm::Deterministic, None);
+        let mut s = engine(n, Algorithm::Stochastic, None);
+        let t = paired(&mut [&mut d, &mut s], &mut [&mut floor], &[0, 0], reps_for(n));
+        row("step", Algorithm::Deterministic, n, all, &t[0]);
+        row("step", Algorithm::Stochastic, n, all, &t[1]);
+        ratio_row("stochastic_over_deterministic", n, all, &t[1], &t[0]);
     }
     if !delay_only {
         threads_rows();
@@ -186,24 +266,29 @@ fn main() {
     delay_rows();
 }
 
-/// D-AIMD at 10^6 agents on 1 and on 2 threads.
+/// D-AIMD at 10^6 agents on 1 and on 2 threads, alternated in each round with the floor on
+/// the same threads, and the speed-up (1 thread's time over 2 threads', paired by round).
 fn threads_rows() {
-    for t in [1usize, 2] {
-        let n = 1_000_000;
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(t).build().expect("pool");
-        let floor = floor_seconds(n, Some(&pool));
-        let mut e = engine(n, Algorithm::Deterministic, Some(t));
-        let (sec, bytes) = time_steps(&mut e);
-        row("threads", Algorithm::Deterministic, n, t, sec, bytes, floor);
-    }
+    let n = 1_000_000;
+    let pools: Vec<rayon::ThreadPool> = [1usize, 2]
+        .iter()
+        .map(|&t| rayon::ThreadPoolBuilder::new().num_threads(t).build().expect("pool"))
+        .collect();
+    let (mut f1, mut f2) = (Floor::new(n, Some(&pools[0])), Floor::new(n, Some(&pools[1])));
+    let mut e1 = engine(n, Algorithm::Deterministic, Some(1));
+    let mut e2 = engine(n, Algorithm::Deterministic, Some(2));
+    let t = paired(&mut [&mut e1, &mut e2], &mut [&mut f1, &mut f2], &[0, 1], reps_for(n));
+    row("threads", Algorithm::Deterministic, n, 1, &t[0]);
+    row("threads", Algorithm::Deterministic, n, 2, &t[1]);
+    ratio_row("threads_speedup", n, 2, &t[0], &t[1]);
 }
 
-/// D-AIMD at 10^6 agents on all threads with delay 1 and delay 4, timed alternately (`REPS`
-/// rounds of `reps_for` steps each), and the ratio of the medians.
+/// D-AIMD at 10^6 agents on all threads with delay 1 and delay 4, alternated in each round
+/// with the floor, and d = 4 over d = 1 paired by round.
 fn delay_rows() {
     let n = 1_000_000;
     let all = rayon::current_num_threads();
-    let floor = floor_seconds(n, None);
+    let mut floor = Floor::new(n, None);
     let mut e1 = engine_with_delay(n, Algorithm::Deterministic, None, 1);
     let mut e4 = engine_with_delay(n, Algorithm::Deterministic, None, 4);
     assert_eq!(
@@ -212,40 +297,8 @@ fn delay_rows() {
         "blocks of 4 steps at d = 4"
     );
     let k = reps_for(n).next_multiple_of(4);
-    let (before1, before4) = (e1.events().to_vec(), e4.events().to_vec());
-    let (mut s1, mut s4) = (Vec::new(), Vec::new());
-    for _ in 0..REPS {
-        for (e, secs) in [(&mut e1, &mut s1), (&mut e4, &mut s4)] {
-            let t = Instant::now();
-            advance(e, k);
-            secs.push(t.elapsed().as_secs_f64() / k as f64);
-        }
-    }
-    let during =
-        |e: &Engine, before: &[u64]| -> Vec<u64> { e.events().iter().zip(before).map(|(a, b)| a - b).collect() };
-    let steps = k * REPS as u64;
-    let (sec1, sec4) = (median(s1), median(s4));
-    row(
-        "delay_1",
-        Algorithm::Deterministic,
-        n,
-        all,
-        sec1,
-        bytes_per_step(&e1, &during(&e1, &before1), steps),
-        floor,
-    );
-    row(
-        "delay_4",
-        Algorithm::Deterministic,
-        n,
-        all,
-        sec4,
-        bytes_per_step(&e4, &during(&e4, &before4), steps),
-        floor,
-    );
-    println!(
-        "delay_ratio,{},{n},{all},{:.3},-,-,-,-,-",
-        Algorithm::Deterministic,
-        sec4 / sec1
-    );
+    let t = paired(&mut [&mut e1, &mut e4], &mut [&mut floor], &[0, 0], k);
+    row("delay_1", Algorithm::Deterministic, n, all, &t[0]);
+    row("delay_4", Algorithm::Deterministic, n, all, &t[1]);
+    ratio_row("delay_ratio", n, all, &t[1], &t[0]);
 }
