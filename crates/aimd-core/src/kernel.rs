@@ -385,12 +385,6 @@ pub(crate) trait Decrease: Copy {
     fn window(self, lo: usize, len: usize) -> Self;
     /// Whether the rule has raw scaling factors ([`raw`](Decrease::raw)).
     const RAW: bool = false;
-    /// Whether a full chunk of agents that all hear the same also runs in [`update`]'s
-    /// blocks of 8, its sums in the update's pass, rather than a loop and a second pass for
-    /// the sums: for a rule whose blocks fit in the registers (the increase's), the second
-    /// pass over a chunk is the larger cost, and where the chunk stays in cache (temporal
-    /// blocking, populations of 10^4-10^5) it is all of it.
-    const BLOCKS_AT_FULL_CHUNK: bool = false;
     /// The raw scaling factor of agent `i` (0 for a rule without one): the kernel adds them
     /// up as it reads them, so that a chunk whose factors need checking ([`bad_factor`]
     /// (Decrease::bad_factor)) needs no pass of its own when they are finite.
@@ -529,7 +523,6 @@ impl<B: Param> Decrease for Classic<B> {
 }
 
 impl Decrease for NoDecrease {
-    const BLOCKS_AT_FULL_CHUNK: bool = true;
     #[inline(always)]
     fn decrease(self, _i: usize, x: f64, _clamped: &mut u64) -> f64 {
         x
@@ -549,17 +542,15 @@ impl Decrease for NoDecrease {
 ///
 /// Where the type says every agent is present and hears the same (a fixed population on a
 /// perfect channel, the common case) and the chunk is not a full one (a small population's
-/// column, or a large one's last chunk) or the rule runs its full chunks in blocks too
-/// ([`Decrease::BLOCKS_AT_FULL_CHUNK`]: the increase), the chunk runs in blocks of 8
-/// agents, then one of 4, then single agents ([`blocks`]): each block reads its agents,
-/// computes and then writes them, so it vectorises without the runtime check that the
-/// arrays do not overlap which a loop over agents needs and without a scalar loop over the
-/// last agents, and the sums are taken in the same pass in the order of [`lane_sum`]
-/// (callgrind, `steps 60 20000`, one thread: 64.0M -> 54.5M instructions for D-AIMD, 87.8M
-/// -> 79.8M for S-AIMD). Otherwise (per-agent bits or ages, or a full chunk of a decrease,
-/// over which those fixed costs are spread and where S-AIMD's blocks spill registers: `steps
-/// 100000 40 stochastic` took 2.6% more instructions in blocks) a loop over agents does the
-/// update and the sums follow it: with
+/// column, or a large one's last chunk), the chunk runs in blocks of 8 agents, then one of
+/// 4, then single agents ([`blocks`]): each block reads its agents, computes and then writes
+/// them, so it vectorises without the runtime check that the arrays do not overlap which a
+/// loop over agents needs and without a scalar loop over the last agents, and the sums are
+/// taken in the same pass in the order of [`lane_sum`] (callgrind, `steps 60 20000`, one
+/// thread: 64.0M -> 54.5M instructions for D-AIMD, 87.8M -> 79.8M for S-AIMD). Otherwise
+/// (per-agent bits or ages, or a full chunk, over which those fixed costs are spread and
+/// where S-AIMD's blocks spill registers: `steps 100000 40 stochastic` took 2.6% more
+/// instructions in blocks) a loop over agents does the update and the sums follow it: with
 /// the sums in that loop, the loop did not vectorise (a reduction across blocks of 8), and a
 /// chunk is still in L1 for them.
 #[inline(always)]
@@ -581,7 +572,7 @@ pub(crate) fn update<H: Heard, A: Param, D: Decrease, C: Clock>(
         rule.window(0, n),
         clock.window(0, n),
     );
-    let (sum_x, clamped, finite) = if H::SAME_FOR_ALL && C::ALL_PRESENT && (n < CHUNK || D::BLOCKS_AT_FULL_CHUNK) {
+    let (sum_x, clamped, finite) = if H::SAME_FOR_ALL && C::ALL_PRESENT && n < CHUNK {
         blocks(w, x, xbar)
     } else {
         let mut clamped = 0u64;
