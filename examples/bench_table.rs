@@ -164,8 +164,8 @@ impl Timed {
 
 /// `REPS` rounds, each timing the floor and then every engine for `k` steps, so that every
 /// engine is compared with the floor and with the others in the same seconds. The engines
-/// run their own threads; `floors[i]` is the floor for engine `i` (the same one may serve
-/// several engines of the same size and threads).
+/// run their own threads; engine `i` is compared with `floors[which[i]]` (one floor serves
+/// every engine of its size and threads).
 fn paired(engines: &mut [&mut Engine], floors: &mut [&mut Floor<'_>], which: &[usize], k: u64) -> Vec<Timed> {
     let before: Vec<Vec<u64>> = engines.iter().map(|e| e.events().to_vec()).collect();
     let mut out: Vec<Timed> = engines

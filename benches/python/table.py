@@ -116,8 +116,9 @@ def main():
               f"{spread(column(engine, two, 'floor_ns_per_update'))}, fraction of floor "
               f"{spread(column(engine, two, 'fraction_of_floor'), '{:.2f}')}), speed-up "
               f"{spread(speed, '{:.2f}', 'x')}")
-    d1, d4 = [k for k in first if k[0] in ("delay_1", "delay_4")] or (None, None)
-    if d1 and d4:
+    delays = {k[0]: k for k in first if k[0] in ("delay_1", "delay_4")}
+    if len(delays) == 2:
+        d1, d4 = delays["delay_1"], delays["delay_4"]
         ratio = column(engine, ("delay_ratio", "-", d1[2], d1[3]), "ns_per_update")
         print()
         print(f"delayed feedback at n = 10^6 (D-AIMD, {d1[3]} threads, alternated): d = 1 "

@@ -9,7 +9,7 @@ sets ``short``, ``long`` is twice it); numpy's is `numpy_daimd.py`'s own step ov
 draw of the population, warmed up by 200 steps, timed over about 3x10^7 updates (at least 10
 steps, at most ``short``). Each
 round times the engine and then numpy; printed are the medians over the rounds (and their
-ranges) and the median of the per-round ratios numpy / engine.
+ranges, `table.py`'s `spread`) and the median of the per-round ratios numpy / engine.
 
 Build the module in release mode first (``pip install ./crates/aimd-py`` builds it so;
 ``maturin develop`` without ``--release`` gives a debug build many times slower).
@@ -18,21 +18,12 @@ Build the module in release mode first (``pip install ./crates/aimd-py`` builds 
 """
 
 import argparse
-import importlib.util
-import pathlib
-import statistics
 import time
 
 import aimd
-
-HERE = pathlib.Path(__file__).resolve().parent
-
-
-def numpy_baseline():
-    spec = importlib.util.spec_from_file_location("numpy_daimd", HERE / "numpy_daimd.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+# Beside this script (its directory is the first entry of sys.path when it runs).
+import numpy_daimd as np_mod
+from table import spread
 
 
 def scenario(n):
@@ -68,7 +59,6 @@ def main():
     a = p.parse_args()
     if a.rounds < 1:
         p.error(f"--rounds must be at least 1, got {a.rounds}")
-    np_mod = numpy_baseline()
     print("n,engine_ns_per_update,numpy_ns_per_update,numpy_over_engine  (medians over rounds, ranges)")
     for n in a.sizes:
         if n < 1:
@@ -86,11 +76,7 @@ def main():
         ns = [1e9 * e / (3 * n) for e in eng]
         nb = [1e9 * b / (3 * n) for b in base]
         ratio = [b / e for e, b in zip(eng, base)]
-
-        def show(v, f="{:.3f}"):
-            return f"{f.format(statistics.median(v))} ({f.format(min(v))}-{f.format(max(v))})"
-
-        print(f"{n},{show(ns)},{show(nb, '{:.2f}')},{show(ratio, '{:.0f}')}")
+        print(f"{n},{spread(ns)},{spread(nb, '{:.2f}')},{spread(ratio, '{:.0f}')}")
 
 
 if __name__ == "__main__":
