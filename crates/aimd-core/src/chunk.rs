@@ -46,15 +46,26 @@ fn arch() -> pulp::Arch {
 
 /// Runs `op` in the copy for [`ARCH`]: AVX2 and FMA where the CPU has them, else the
 /// baseline. Not `Arch::dispatch`, which would compile a third, AVX-512 copy never taken.
+/// Each copy is a function of its own: the AVX2 one because its target features keep it out
+/// of its caller, the baseline one by [`baseline`].
 #[inline(always)]
 fn in_arch<Op: pulp::WithSimd>(op: Op) -> Op::Output {
     #[cfg(target_arch = "x86_64")]
     return match arch() {
         pulp::Arch::V3(simd) => pulp::Simd::vectorize(simd, op),
-        _ => pulp::Simd::vectorize(pulp::Scalar, op),
+        _ => baseline(op),
     };
     #[cfg(not(target_arch = "x86_64"))]
     arch().dispatch(op)
+}
+
+/// `op` in the baseline instruction set, out of line: inlined, every kernel's baseline copy
+/// would land in the dispatch that calls it, which then grew to hundreds of kilobytes of
+/// machine code per averaging clock and took LLVM minutes.
+#[cfg(target_arch = "x86_64")]
+#[inline(never)]
+fn baseline<Op: pulp::WithSimd>(op: Op) -> Op::Output {
+    pulp::Simd::vectorize(pulp::Scalar, op)
 }
 
 /// The shortest chunk whose S-AIMD decrease computes its draws inside the loop, in the
@@ -129,31 +140,109 @@ thread_local! {
     static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::default();
 }
 
-/// One chunk's update as a [`pulp::WithSimd`] operation, so [`ARCH`] can run it in the copy
-/// compiled for the CPU's instruction set (a struct, not a closure: its `with_simd` is
-/// `#[inline(always)]`, which a closure's body cannot be declared).
-struct ChunkOp<'j, 'a, 'b> {
-    job: &'j ColumnJob<'a>,
-    c: usize,
-    x: &'b mut [f64],
-    xbar: &'b mut [f64],
-    scratch: &'b mut Scratch,
+/// Where a chunk's kernels run: each in a function of its own, in the copy for the CPU's
+/// instruction set ([`OwnCopy`]: [`in_arch`]), or in line, in a caller that is such a copy
+/// already ([`InLine`]: the plain step, [`StepOp`]).
+///
+/// Every chunk but a plain run's one-chunk column takes [`OwnCopy`]: the dispatch on a run's
+/// settings (channel, population, averaging, per-agent parameters, algorithm) runs in plain
+/// code and each of its leaves ([`Increase`], [`BackOff`]) is one function per instruction set,
+/// holding one algorithm's kernels for one set of kernel types. With the whole dispatch inlined
+/// into one copy per instruction set, those two functions held every path and LLVM took about
+/// 15 minutes to optimise them on one core (docs/architecture.md, "Build time").
+trait Place: Copy {
+    fn run<Op: pulp::WithSimd>(self, op: Op) -> Op::Output;
 }
 
-impl pulp::WithSimd for ChunkOp<'_, '_, '_> {
-    type Output = ChunkOut;
+/// Each kernel in its own instruction-set copy.
+#[derive(Clone, Copy)]
+struct OwnCopy;
+
+impl Place for OwnCopy {
     #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _simd: S) -> ChunkOut {
-        self.job.chunk_clocked(self.c, self.x, self.xbar, self.scratch)
+    fn run<Op: pulp::WithSimd>(self, op: Op) -> Op::Output {
+        in_arch(op)
     }
 }
 
-/// Every column of a step whose columns are one chunk each, as one [`pulp::WithSimd`]
-/// operation: one dispatch into the CPU's copy and one scratch borrow per step instead of
-/// one per column (see [`RunJob::one_chunk_step`]). `PLAIN`: the run is plain
-/// ([`RunJob::is_plain`]) and each column takes [`ColumnJob::chunk_plain`], in a copy of its
-/// own (see there).
-struct StepOp<'j, 'a, 'b, const PLAIN: bool> {
+/// Kernels in line, in the caller's instruction-set copy (the operations ignore the `Simd`
+/// token they are given: they are compiled for the copy they are inlined into).
+#[derive(Clone, Copy)]
+struct InLine;
+
+impl Place for InLine {
+    #[inline(always)]
+    fn run<Op: pulp::WithSimd>(self, op: Op) -> Op::Output {
+        op.with_simd(pulp::Scalar)
+    }
+}
+
+/// Additive increase of one chunk, `x += alpha` (see [`Place`]).
+struct Increase<'b, A, C> {
+    x: &'b mut [f64],
+    xbar: &'b mut [f64],
+    alpha: A,
+    clock: C,
+}
+
+impl<A: Param, C: Clock> pulp::WithSimd for Increase<'_, A, C> {
+    type Output = ChunkOut;
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> ChunkOut {
+        kernel::increase(self.x, self.xbar, self.alpha, self.clock)
+    }
+}
+
+/// The algorithms as the constant of [`BackOff`]: one copy of a back-off per algorithm.
+const CLASSIC: u8 = 0;
+const DETERMINISTIC: u8 = 1;
+const STOCHASTIC: u8 = 2;
+
+/// One chunk in which the agents `heard` back off by algorithm `ALG` (scaling factors into
+/// `lambda`, S-AIMD's draws into `u`) and the others add `alpha` (see [`Place`]).
+struct BackOff<'j, 'a, 'b, H, A, B, C, const ALG: u8> {
+    job: &'j ColumnJob<'a>,
+    lo: usize,
+    x: &'b mut [f64],
+    xbar: &'b mut [f64],
+    heard: H,
+    alpha: A,
+    beta: B,
+    clock: C,
+    lambda: &'b mut [f64],
+    u: &'b mut [f64],
+}
+
+impl<H: Heard, A: Param, B: Param, C: Clock, const ALG: u8> pulp::WithSimd for BackOff<'_, '_, '_, H, A, B, C, ALG> {
+    type Output = ChunkOut;
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> ChunkOut {
+        let BackOff {
+            job,
+            lo,
+            x,
+            xbar,
+            heard,
+            alpha,
+            beta,
+            clock,
+            lambda,
+            u,
+        } = self;
+        if ALG == CLASSIC {
+            return kernel::update(x, xbar, heard, alpha, kernel::Classic { beta }, clock);
+        }
+        job.decrease::<H, A, B, C, ALG>(lo, x, xbar, heard, alpha, beta, clock, lambda, u)
+    }
+}
+
+/// Every column of a plain run's step ([`RunJob::is_plain`]) whose columns are one chunk each,
+/// as one [`pulp::WithSimd`] operation: one dispatch into the CPU's copy and one scratch
+/// borrow per step instead of one per column (see [`RunJob::one_chunk_step`]), and every
+/// kernel in line ([`InLine`]) in that copy, which holds only the increase and the three
+/// algorithms' decreases of a common run (a small population's step is a few hundred
+/// agent updates: calls per column were a tenth of it).
+struct StepOp<'j, 'a, 'b> {
     run: &'j RunJob<'a>,
     step: u64,
     clock: Shared,
@@ -164,7 +253,7 @@ struct StepOp<'j, 'a, 'b, const PLAIN: bool> {
     scratch: &'b mut Scratch,
 }
 
-impl<const PLAIN: bool> pulp::WithSimd for StepOp<'_, '_, '_, PLAIN> {
+impl pulp::WithSimd for StepOp<'_, '_, '_> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
@@ -178,11 +267,7 @@ impl<const PLAIN: bool> pulp::WithSimd for StepOp<'_, '_, '_, PLAIN> {
                 step: self.step,
                 clock: self.clock,
             };
-            *out = if PLAIN {
-                job.chunk_plain(x, xbar, self.scratch)
-            } else {
-                job.chunk_clocked(0, x, xbar, self.scratch)
-            };
+            *out = job.chunk_plain(InLine, x, xbar, self.scratch);
             // A column that fails stops the step there, as column by column.
             if out.bad.is_some() {
                 break;
@@ -237,7 +322,7 @@ impl RunJob<'_> {
         SCRATCH.with_borrow_mut(|scratch| {
             scratch.reserve();
             if plain {
-                in_arch(StepOp::<true> {
+                return in_arch(StepOp {
                     run: self,
                     step,
                     clock,
@@ -246,18 +331,22 @@ impl RunJob<'_> {
                     xbar,
                     out,
                     scratch,
-                })
-            } else {
-                in_arch(StepOp::<false> {
+                });
+            }
+            let columns = x.chunks_exact_mut(self.n).zip(xbar.chunks_exact_mut(self.n));
+            for (j, ((x, xbar), out)) in columns.zip(out.iter_mut()).enumerate() {
+                let job = ColumnJob {
                     run: self,
+                    j,
+                    event: bits[j],
                     step,
                     clock,
-                    bits,
-                    x,
-                    xbar,
-                    out,
-                    scratch,
-                })
+                };
+                *out = job.chunk_clocked(0, x, xbar, scratch);
+                // A column that fails stops the step there, as column by column.
+                if out.bad.is_some() {
+                    break;
+                }
             }
         })
     }
@@ -326,47 +415,42 @@ impl ColumnJob<'_> {
         }
     }
 
-    /// One chunk, in the widest instruction set the CPU has: [`ARCH`] runs [`ChunkOp`] in a
-    /// copy compiled for AVX2 and FMA where the CPU has them (x86-64-v3), in the baseline
-    /// copy otherwise, so a portable build still gets 4-lane vectors. Everything it calls on
-    /// the hot path is `#[inline(always)]`, so it is compiled into each copy. The numbers are
-    /// the same bits either way: every loop computes each element with the same operations
-    /// (Rust contracts nothing into FMA), and the sums run over fixed lanes.
+    /// One chunk: the dispatch on the run's settings, then its kernel in the widest
+    /// instruction set the CPU has ([`OwnCopy`]): a copy compiled for AVX2 and FMA where the
+    /// CPU has them (x86-64-v3), the baseline copy otherwise, so a portable build still gets
+    /// 4-lane vectors. The numbers are the same bits either way: every loop computes each
+    /// element with the same operations (Rust contracts nothing into FMA), and the sums run
+    /// over fixed lanes.
     pub(crate) fn chunk(&self, c: usize, x: &mut [f64], xbar: &mut [f64]) -> ChunkOut {
         SCRATCH.with_borrow_mut(|scratch| {
             scratch.reserve();
-            in_arch(ChunkOp {
-                job: self,
-                c,
-                x,
-                xbar,
-                scratch,
-            })
+            self.chunk_clocked(c, x, xbar, scratch)
         })
     }
 
     /// The one chunk of a plain run's column ([`RunJob::is_plain`]): the branch of
     /// [`chunk_with`](Self::chunk_with) such a run takes (a perfect channel, the step's shared
-    /// clock, common parameters, full averages), so the same kernels on the same values. Run
-    /// by its own [`StepOp`], so that its instruction-set copy holds only the increase and
-    /// the algorithms' decreases: in the copy that holds every path, the setup of a column
-    /// spills around the other paths' branches (callgrind, `steps 60 20000`: about 104
-    /// instructions of setup per column there, 54 here).
+    /// clock, common parameters, full averages), so the same kernels on the same values, in
+    /// line in the plain step's own copy ([`StepOp`]).
     #[inline(always)]
-    fn chunk_plain(&self, x: &mut [f64], xbar: &mut [f64], scratch: &mut Scratch) -> ChunkOut {
+    fn chunk_plain<P: Place>(&self, place: P, x: &mut [f64], xbar: &mut [f64], scratch: &mut Scratch) -> ChunkOut {
         let len = x.len();
         let res = &self.run.resources[self.j];
         if !self.event {
-            return kernel::increase(x, xbar, res.alpha, self.clock);
+            return place.run(Increase {
+                x,
+                xbar,
+                alpha: res.alpha,
+                clock: self.clock,
+            });
         }
         let (lambda, u) = scratch.f64s.split_at_mut(CHUNK);
         let (lambda, u) = (&mut lambda[..len], &mut u[..len]);
-        self.back_off(0, x, xbar, Everyone, 0.0, res.beta, self.clock, lambda, u)
+        self.back_off(place, 0, x, xbar, Everyone, 0.0, res.beta, self.clock, lambda, u)
     }
 
     /// Chunk `c` with the averages' clock of its agents: the step's shared clock for a fixed
     /// population, each agent's own age where agents come and go.
-    #[inline(always)]
     fn chunk_clocked(&self, c: usize, x: &mut [f64], xbar: &mut [f64], scratch: &mut Scratch) -> ChunkOut {
         match self.run.churn {
             None => self.chunk_averaged(c, x, xbar, self.clock, scratch),
@@ -374,7 +458,7 @@ impl ColumnJob<'_> {
         }
     }
 
-    #[inline(always)]
+    #[inline]
     fn chunk_averaged<C: Clock>(
         &self,
         c: usize,
@@ -428,7 +512,7 @@ impl ColumnJob<'_> {
     /// channel, each agent its own bit behind a faulty one), then [`kernel::update`] with
     /// the algorithm's [`Decrease`](kernel::Decrease) rule. Common parameters stay scalars
     /// on a perfect channel so the loops vectorise.
-    #[inline(always)]
+    #[inline]
     fn chunk_with<C: Clock>(
         &self,
         c: usize,
@@ -449,10 +533,15 @@ impl ColumnJob<'_> {
         let beta_col = run.beta.map(|b| &b[at..at + len]);
         let Some(ch) = run.channel else {
             return match (self.event, alpha_col, beta_col) {
-                (false, None, _) => kernel::increase(x, xbar, res.alpha, clock),
-                (false, Some(a), _) => kernel::increase(x, xbar, a, clock),
-                (true, _, None) => self.back_off(lo, x, xbar, Everyone, 0.0, res.beta, clock, lambda, u),
-                (true, _, Some(b)) => self.back_off(lo, x, xbar, Everyone, 0.0, b, clock, lambda, u),
+                (false, None, _) => OwnCopy.run(Increase {
+                    x,
+                    xbar,
+                    alpha: res.alpha,
+                    clock,
+                }),
+                (false, Some(alpha), _) => OwnCopy.run(Increase { x, xbar, alpha, clock }),
+                (true, _, None) => self.back_off(OwnCopy, lo, x, xbar, Everyone, 0.0, res.beta, clock, lambda, u),
+                (true, _, Some(b)) => self.back_off(OwnCopy, lo, x, xbar, Everyone, 0.0, b, clock, lambda, u),
             };
         };
         let events = &mut scratch.events;
@@ -464,19 +553,61 @@ impl ColumnJob<'_> {
         let alpha = alpha_col.map_or(Column::Common(res.alpha), Column::PerAgent);
         let mut out = if events.iter().any(|&e| e) {
             let beta = beta_col.map_or(Column::Common(res.beta), Column::PerAgent);
-            self.back_off(lo, x, xbar, &events[..], alpha, beta, clock, lambda, u)
+            self.back_off(OwnCopy, lo, x, xbar, &events[..], alpha, beta, clock, lambda, u)
         } else {
-            kernel::increase(x, xbar, alpha, clock)
+            OwnCopy.run(Increase { x, xbar, alpha, clock })
         };
         out.lost = lost;
         out
     }
 
-    /// A chunk in which the agents `heard` back off by the algorithm's rule (scaling factors
-    /// into `lambda`, S-AIMD's draws into `u`) and the others add `alpha`.
+    /// A chunk in which the agents `heard` back off by the run's algorithm (scaling factors
+    /// into `lambda`, S-AIMD's draws into `u`) and the others add `alpha`: the algorithm's own
+    /// [`BackOff`], run where `place` says.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn back_off<H: Heard, A: Param, B: Param, C: Clock>(
+    fn back_off<P: Place, H: Heard, A: Param, B: Param, C: Clock>(
+        &self,
+        place: P,
+        lo: usize,
+        x: &mut [f64],
+        xbar: &mut [f64],
+        heard: H,
+        alpha: A,
+        beta: B,
+        clock: C,
+        lambda: &mut [f64],
+        u: &mut [f64],
+    ) -> ChunkOut {
+        macro_rules! back_off {
+            ($alg:ident) => {
+                place.run(BackOff::<H, A, B, C, $alg> {
+                    job: self,
+                    lo,
+                    x,
+                    xbar,
+                    heard,
+                    alpha,
+                    beta,
+                    clock,
+                    lambda,
+                    u,
+                })
+            };
+        }
+        match self.run.algorithm {
+            Algorithm::Classic => back_off!(CLASSIC),
+            Algorithm::Deterministic => back_off!(DETERMINISTIC),
+            Algorithm::Stochastic => back_off!(STOCHASTIC),
+        }
+    }
+
+    /// D-AIMD's or S-AIMD's back-off (`ALG`) of a chunk, the body of its [`BackOff`]: the
+    /// ratios strip by strip where the cost gives them as a polynomial, else the scaling
+    /// factors of the whole chunk first.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn decrease<H: Heard, A: Param, B: Param, C: Clock, const ALG: u8>(
         &self,
         lo: usize,
         x: &mut [f64],
@@ -488,16 +619,13 @@ impl ColumnJob<'_> {
         lambda: &mut [f64],
         u: &mut [f64],
     ) -> ChunkOut {
-        if self.run.algorithm == Algorithm::Classic {
-            return kernel::update(x, xbar, heard, alpha, kernel::Classic { beta }, clock);
-        }
         if let Some(sep) = self.run.separable.filter(|sep| sep.has_ratio_column(self.j)) {
             let factors = RatioStrips {
                 sep,
                 j: self.j,
                 first: self.run.offset + lo,
             };
-            return self.back_off_in_strips(lo, x, xbar, heard, alpha, beta, clock, factors, lambda, u);
+            return self.back_off_in_strips::<H, A, B, C, ALG>(lo, x, xbar, heard, alpha, beta, clock, factors, lambda, u);
         }
         let lambda = match self.lambdas(lo, xbar, lambda) {
             Ok(l) => l,
@@ -505,7 +633,7 @@ impl ColumnJob<'_> {
         };
         // The factors are scaled and checked already.
         let (gamma, check) = (1.0, false);
-        if self.run.algorithm == Algorithm::Deterministic {
+        if ALG == DETERMINISTIC {
             kernel::update(
                 x,
                 xbar,
@@ -522,7 +650,9 @@ impl ColumnJob<'_> {
         } else {
             let first = self.run.offset + lo;
             #[cfg(target_arch = "x86_64")]
-            if let Some((simd, uniform)) = self.streamed_draws(x.len(), first) {
+            if Self::fuses::<H, B, C>()
+                && let Some((simd, uniform)) = self.streamed_draws(x.len(), first)
+            {
                 let rule = kernel::Stochastic {
                     lambda,
                     gamma,
@@ -551,6 +681,19 @@ impl ColumnJob<'_> {
         }
     }
 
+    /// Whether S-AIMD's back-off with these kernel types may compute its draws in the loop
+    /// ([`streamed_draws`](Self::streamed_draws)): only where every agent is present and
+    /// hears the same bit and `beta` is common (a fixed population on a perfect channel, the
+    /// large runs the fused loop was measured on). Each type set that may is one more AVX-512
+    /// copy of the decrease (about 50 KB of machine code and its compile time), for about 5%
+    /// at 10^5 agents on a CPU that has AVX-512; the other paths fill their draws first.
+    /// A constant per type set, so the copies it rules out are never compiled.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    const fn fuses<H: Heard, B: Param, C: Clock>() -> bool {
+        H::SAME_FOR_ALL && C::ALL_PRESENT && B::COMMON
+    }
+
     /// S-AIMD's draws of a chunk of `len` agents from global agent `first` computed inside the
     /// decrease's loop, and the AVX-512 copy to run that loop in: for a full chunk
     /// ([`FUSED_DRAWS_MIN`]) on a CPU with AVX-512 DQ/VL, unless the tests hold every chunk
@@ -570,7 +713,7 @@ impl ColumnJob<'_> {
     /// finiteness check in the decrease (S-AIMD's draws into `u`, or computed in the loop).
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn back_off_in_strips<H: Heard, A: Param, B: Param, C: Clock>(
+    fn back_off_in_strips<H: Heard, A: Param, B: Param, C: Clock, const ALG: u8>(
         &self,
         lo: usize,
         x: &mut [f64],
@@ -584,7 +727,7 @@ impl ColumnJob<'_> {
         u: &mut [f64],
     ) -> ChunkOut {
         let gamma = self.run.resources[self.j].gamma_norm;
-        if self.run.algorithm == Algorithm::Deterministic {
+        if ALG == DETERMINISTIC {
             let rule = kernel::Deterministic {
                 lambda: &[],
                 gamma,
@@ -595,7 +738,9 @@ impl ColumnJob<'_> {
         }
         let first = self.run.offset + lo;
         #[cfg(target_arch = "x86_64")]
-        if let Some((simd, uniform)) = self.streamed_draws(x.len(), first) {
+        if Self::fuses::<H, B, C>()
+            && let Some((simd, uniform)) = self.streamed_draws(x.len(), first)
+        {
             let rule = kernel::Stochastic {
                 lambda: &[],
                 gamma,

@@ -10,6 +10,8 @@ pub(crate) const CHUNK: usize = 2048;
 
 /// A per-agent or common parameter, resolved once per chunk.
 pub(crate) trait Param: Copy {
+    /// Whether the type holds one value for every agent.
+    const COMMON: bool = false;
     fn at(self, i: usize) -> f64;
     /// The parameter of agents `lo..lo + len` only, indexed from 0: the kernel windows
     /// every input to the chunk's length once, so that indexing inside its loop needs no
@@ -18,6 +20,7 @@ pub(crate) trait Param: Copy {
 }
 
 impl Param for f64 {
+    const COMMON: bool = true;
     #[inline(always)]
     fn at(self, _i: usize) -> f64 {
         self
