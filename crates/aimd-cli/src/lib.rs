@@ -9,6 +9,7 @@
 
 mod cluster;
 mod output;
+#[cfg(feature = "parquet")]
 mod parquet_out;
 mod progress;
 mod sweep_cmd;
@@ -211,6 +212,36 @@ impl Format {
             Format::Parquet => "parquet",
         }
     }
+
+    /// Whether this build writes the format: Parquet needs the `parquet` cargo feature
+    /// (arrow and parquet are most of a fresh build's time, so the default build leaves them
+    /// out; the Python wheel and `cargo install aimd-cli --features parquet` have them).
+    pub fn built(self) -> bool {
+        self == Format::Csv || cfg!(feature = "parquet")
+    }
+
+    /// Bad input (exit status 2) when this build does not write the format, before any run.
+    fn check_built(self) -> Result<(), Failure> {
+        if self.built() {
+            return Ok(());
+        }
+        Err(Failure::Input(format!(
+            "--format {}: this aimd-cli was built without Parquet output (the `parquet` cargo feature); \
+             rebuild it with `cargo build --release -p aimd-cli --features parquet` (or `cargo install \
+             aimd-cli --features parquet`), or use --format csv",
+            self.ext()
+        )))
+    }
+}
+
+/// What a table writer of a format that this build lacks returns (the run's arguments are
+/// checked first, so a run never gets here).
+#[cfg(not(feature = "parquet"))]
+fn not_built(format: Format) -> std::io::Error {
+    std::io::Error::new(
+        std::io::ErrorKind::Unsupported,
+        format!("this aimd-cli was built without {} output", format.ext()),
+    )
 }
 
 #[derive(Copy, Clone, Debug, ValueEnum)]
@@ -607,6 +638,7 @@ fn check_conic_size(file: &ScenarioFile, configs: &[NamedRun]) -> Result<(), Fai
 }
 
 fn run(args: &RunArgs, cluster: Option<&Cluster>) -> Result<(), Failure> {
+    args.format.check_built()?;
     progress::install_signal_handler();
     // In a sharded job rank 0 alone reports; every other rank is quiet.
     let follower;
@@ -972,6 +1004,9 @@ fn write_run(
             })?;
             output::write_atomic(&file_of("timeseries"), |w| output::write_timeseries(w, r))?;
         }
+        #[cfg(not(feature = "parquet"))]
+        Format::Parquet => return Err(not_built(format)),
+        #[cfg(feature = "parquet")]
         Format::Parquet => {
             if n_traces > 0 {
                 // Every trace holds the run's steps, 0 to the last carried out.

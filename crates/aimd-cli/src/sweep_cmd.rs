@@ -2,8 +2,10 @@
 //! table (`sweep.csv` or `sweep.parquet`) and a `sweep.json` summary in the output directory.
 
 use crate::output::{self, OptimumSummary};
+#[cfg(feature = "parquet")]
+use crate::parquet_out;
 use crate::progress::{self, Mode, SweepProgress};
-use crate::{Failure, Format, RunArgs, parquet_out, shown, solve_reported};
+use crate::{Failure, Format, RunArgs, shown, solve_reported};
 use aimd_core::{ColumnKind, RunConfig, ScenarioFile, SweepResult, SweepSpec};
 use serde::Serialize;
 use std::path::Path;
@@ -175,7 +177,10 @@ fn write_sweep(
     output::clear_results(dir, "sweep.json", &["sweep.csv".into(), "sweep.parquet".into()]).map_err(fail)?;
     match args.format {
         Format::Csv => output::write_atomic(&path, |w| output::write_sweep(w, &table, &result.resources)),
+        #[cfg(feature = "parquet")]
         Format::Parquet => output::write_atomic(&path, |w| parquet_out::write_sweep(w, &table, &result.resources)),
+        #[cfg(not(feature = "parquet"))]
+        Format::Parquet => Err(crate::not_built(args.format)),
     }
     .map_err(fail)?;
     let summary = SweepSummary {

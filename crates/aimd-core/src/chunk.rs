@@ -6,6 +6,25 @@
 //! parameters ([`Heard`], [`Param`], [`Decrease`](kernel::Decrease), [`Clock`]), so the
 //! loops over agents are monomorphic: no per-agent dispatch, and no allocation (the
 //! per-thread scratch is allocated on a thread's first chunk and reused).
+//!
+//! Two kinds of kernel copies, chosen per chunk ([`ColumnJob::chunk`]):
+//! - *specialised*, on a CPU with AVX2 and FMA ([`Wide`]): one copy per set of kernel types
+//!   of a perfect channel (who heard is everyone, `alpha` and `beta` common or per agent,
+//!   each averaging clock), compiled for AVX2; the plain step of a small population
+//!   ([`StepOp`]) has its kernels in line;
+//! - *run-time typed* ([`Baseline`]): one copy per algorithm, compiled for the baseline
+//!   instruction set, whose types decide at run time per element what the specialised types
+//!   decide at compile time ([`kernel::AnyClock`], [`kernel::AnyHeard`], [`Column`]). It runs
+//!   a faulty channel's chunks everywhere (their per-agent bits, decided before the kernel,
+//!   cost more than the kernel: an AVX2 or specialised copy bought nothing there) and every
+//!   chunk on a CPU without AVX2.
+//!
+//! Each copy is a function of its own. Inlined into one dispatch, every path sat in one
+//! function per instruction set, which took LLVM about 15 minutes on one core; a
+//! specialised baseline copy of every path cost a fifth of the crate's build for CPUs that
+//! are rare (docs/architecture.md, "Build time"). The numbers are the same bits in every
+//! copy: each element gets the same operations (Rust contracts nothing into FMA), and the
+//! sums run over fixed lanes.
 
 use crate::averaging::Averaging;
 use crate::channel::ChannelView;
@@ -13,7 +32,8 @@ use crate::config::Algorithm;
 use crate::cost::{SeparableCost, SeparablePolynomial};
 use crate::draws::Draws;
 use crate::kernel::{
-    self, CHUNK, ChunkOut, Clock, Column, Everyone, Ewma, Heard, Held, Param, Shared, first_non_finite, lane_sum,
+    self, Ages, AnyClock, AnyHeard, CHUNK, ChunkOut, Clock, Column, Everyone, Ewma, Forgetting, Heard, Held, Param,
+    Shared, first_non_finite, lane_sum,
 };
 use crate::lambda::Lambdas;
 use crate::population::Churn;
@@ -44,28 +64,18 @@ fn arch() -> pulp::Arch {
     *ARCH
 }
 
-/// Runs `op` in the copy for [`ARCH`]: AVX2 and FMA where the CPU has them, else the
-/// baseline. Not `Arch::dispatch`, which would compile a third, AVX-512 copy never taken.
-/// Each copy is a function of its own: the AVX2 one because its target features keep it out
-/// of its caller, the baseline one by [`baseline`].
+/// The specialised copies of the chunk kernels, for a CPU with AVX2 and FMA (x86-64-v3):
+/// `None` elsewhere on x86-64, where the run-time typed copy runs every chunk. Other
+/// architectures compile the specialised copies for their own baseline (NEON on aarch64).
 #[inline(always)]
-fn in_arch<Op: pulp::WithSimd>(op: Op) -> Op::Output {
+fn wide() -> Option<Wide> {
     #[cfg(target_arch = "x86_64")]
     return match arch() {
-        pulp::Arch::V3(simd) => pulp::Simd::vectorize(simd, op),
-        _ => baseline(op),
+        pulp::Arch::V3(simd) => Some(Wide(simd)),
+        _ => None,
     };
     #[cfg(not(target_arch = "x86_64"))]
-    arch().dispatch(op)
-}
-
-/// `op` in the baseline instruction set, out of line: inlined, every kernel's baseline copy
-/// would land in the dispatch that calls it, which then grew to hundreds of kilobytes of
-/// machine code per averaging clock and took LLVM minutes.
-#[cfg(target_arch = "x86_64")]
-#[inline(never)]
-fn baseline<Op: pulp::WithSimd>(op: Op) -> Op::Output {
-    pulp::Simd::vectorize(pulp::Scalar, op)
+    Some(Wide)
 }
 
 /// The shortest chunk whose S-AIMD decrease computes its draws inside the loop, in the
@@ -140,29 +150,42 @@ thread_local! {
     static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::default();
 }
 
-/// Where a chunk's kernels run: each in a function of its own, in the copy for the CPU's
-/// instruction set ([`OwnCopy`]: [`in_arch`]), or in line, in a caller that is such a copy
-/// already ([`InLine`]: the plain step, [`StepOp`]).
-///
-/// Every chunk but a plain run's one-chunk column takes [`OwnCopy`]: the dispatch on a run's
-/// settings (channel, population, averaging, per-agent parameters, algorithm) runs in plain
-/// code and each of its leaves ([`Increase`], [`BackOff`]) is one function per instruction set,
-/// holding one algorithm's kernels for one set of kernel types. With the whole dispatch inlined
-/// into one copy per instruction set, those two functions held every path and LLVM took about
-/// 15 minutes to optimise them on one core (docs/architecture.md, "Build time").
+/// Where a chunk's kernels run: a function of their own per set of kernel types, in AVX2
+/// ([`Wide`]) or in the baseline instruction set ([`Baseline`]), or in line, in a caller
+/// that is such a copy already ([`InLine`]: the plain step, [`StepOp`]).
 trait Place: Copy {
     fn run<Op: pulp::WithSimd>(self, op: Op) -> Op::Output;
 }
 
-/// Each kernel in its own instruction-set copy.
+/// The specialised copy, compiled for AVX2 and FMA on x86-64 (a function of its own: its
+/// target features keep it out of its caller).
 #[derive(Clone, Copy)]
-struct OwnCopy;
+struct Wide(#[cfg(target_arch = "x86_64")] pulp::x86::V3);
 
-impl Place for OwnCopy {
+impl Place for Wide {
     #[inline(always)]
     fn run<Op: pulp::WithSimd>(self, op: Op) -> Op::Output {
-        in_arch(op)
+        #[cfg(target_arch = "x86_64")]
+        return pulp::Simd::vectorize(self.0, op);
+        #[cfg(not(target_arch = "x86_64"))]
+        op.with_simd(pulp::Scalar)
     }
+}
+
+/// The run-time typed copy, in the baseline instruction set, out of line.
+#[derive(Clone, Copy)]
+struct Baseline;
+
+impl Place for Baseline {
+    #[inline(always)]
+    fn run<Op: pulp::WithSimd>(self, op: Op) -> Op::Output {
+        baseline(op)
+    }
+}
+
+#[inline(never)]
+fn baseline<Op: pulp::WithSimd>(op: Op) -> Op::Output {
+    op.with_simd(pulp::Scalar)
 }
 
 /// Kernels in line, in the caller's instruction-set copy (the operations ignore the `Simd`
@@ -318,11 +341,11 @@ impl RunJob<'_> {
         out: &mut [ChunkOut],
     ) {
         debug_assert!(self.n > 0 && self.n <= CHUNK && x.len() == out.len() * self.n);
-        let plain = self.is_plain();
+        let wide = wide().filter(|_| self.is_plain());
         SCRATCH.with_borrow_mut(|scratch| {
             scratch.reserve();
-            if plain {
-                return in_arch(StepOp {
+            if let Some(wide) = wide {
+                return wide.run(StepOp {
                     run: self,
                     step,
                     clock,
@@ -415,12 +438,9 @@ impl ColumnJob<'_> {
         }
     }
 
-    /// One chunk: the dispatch on the run's settings, then its kernel in the widest
-    /// instruction set the CPU has ([`OwnCopy`]): a copy compiled for AVX2 and FMA where the
-    /// CPU has them (x86-64-v3), the baseline copy otherwise, so a portable build still gets
-    /// 4-lane vectors. The numbers are the same bits either way: every loop computes each
-    /// element with the same operations (Rust contracts nothing into FMA), and the sums run
-    /// over fixed lanes.
+    /// One chunk: the dispatch on the run's settings, then its kernel, in its specialised
+    /// copy where the CPU has AVX2 and the channel is perfect, else in the run-time typed
+    /// copy (see the module's header).
     pub(crate) fn chunk(&self, c: usize, x: &mut [f64], xbar: &mut [f64]) -> ChunkOut {
         SCRATCH.with_borrow_mut(|scratch| {
             scratch.reserve();
@@ -449,18 +469,22 @@ impl ColumnJob<'_> {
         self.back_off(place, 0, x, xbar, Everyone, 0.0, res.beta, self.clock, lambda, u)
     }
 
-    /// Chunk `c` with the averages' clock of its agents: the step's shared clock for a fixed
-    /// population, each agent's own age where agents come and go.
+    /// Chunk `c` in the copy it takes, with the averages' clock of its agents: the step's
+    /// shared clock for a fixed population, each agent's own age where agents come and go.
     fn chunk_clocked(&self, c: usize, x: &mut [f64], xbar: &mut [f64], scratch: &mut Scratch) -> ChunkOut {
+        let Some(wide) = wide().filter(|_| self.run.channel.is_none()) else {
+            return self.chunk_any(c, x, xbar, scratch);
+        };
         match self.run.churn {
-            None => self.chunk_averaged(c, x, xbar, self.clock, scratch),
-            Some(ch) => self.chunk_averaged(c, x, xbar, ch.clock(self.step, c * CHUNK, x.len()), scratch),
+            None => self.chunk_averaged(wide, c, x, xbar, self.clock, scratch),
+            Some(ch) => self.chunk_averaged(wide, c, x, xbar, ch.clock(self.step, c * CHUNK, x.len()), scratch),
         }
     }
 
     #[inline]
     fn chunk_averaged<C: Clock>(
         &self,
+        wide: Wide,
         c: usize,
         x: &mut [f64],
         xbar: &mut [f64],
@@ -468,11 +492,106 @@ impl ColumnJob<'_> {
         scratch: &mut Scratch,
     ) -> ChunkOut {
         match self.run.averaging {
-            Averaging::Full => self.chunk_with(c, x, xbar, clock, scratch),
-            Averaging::Exponential { weight } => self.chunk_with(c, x, xbar, Ewma { inner: clock, weight }, scratch),
+            Averaging::Full => self.chunk_with(wide, c, x, xbar, clock, scratch),
+            Averaging::Exponential { weight } => {
+                self.chunk_with(wide, c, x, xbar, Ewma { inner: clock, weight }, scratch)
+            }
             // The window pass sets the averages once the demands have moved.
-            Averaging::Window { .. } => self.chunk_with(c, x, xbar, Held { inner: clock }, scratch),
+            Averaging::Window { .. } => self.chunk_with(wide, c, x, xbar, Held { inner: clock }, scratch),
         }
+    }
+
+    /// A chunk on a perfect channel in its specialised copy: everyone heard the event or
+    /// nobody did; common parameters stay scalars so the loops vectorise.
+    #[inline]
+    fn chunk_with<C: Clock>(
+        &self,
+        wide: Wide,
+        c: usize,
+        x: &mut [f64],
+        xbar: &mut [f64],
+        clock: C,
+        scratch: &mut Scratch,
+    ) -> ChunkOut {
+        let lo = c * CHUNK;
+        let len = x.len();
+        let (lambda, u) = scratch.f64s.split_at_mut(CHUNK);
+        let (lambda, u) = (&mut lambda[..len], &mut u[..len]);
+        let res = &self.run.resources[self.j];
+        let (alpha_col, beta_col) = self.parameters(lo, len);
+        match (self.event, alpha_col, beta_col) {
+            (false, None, _) => wide.run(Increase {
+                x,
+                xbar,
+                alpha: res.alpha,
+                clock,
+            }),
+            (false, Some(alpha), _) => wide.run(Increase { x, xbar, alpha, clock }),
+            (true, _, None) => self.back_off(wide, lo, x, xbar, Everyone, 0.0, res.beta, clock, lambda, u),
+            (true, _, Some(b)) => self.back_off(wide, lo, x, xbar, Everyone, 0.0, b, clock, lambda, u),
+        }
+    }
+
+    /// The per-agent `alpha` and `beta` of the chunk of `len` agents from local agent `lo`,
+    /// where the scenario sets them (the columns hold all global agents).
+    #[inline(always)]
+    fn parameters(&self, lo: usize, len: usize) -> (Option<&[f64]>, Option<&[f64]>) {
+        let run = self.run;
+        let at = self.j * run.n_global + run.offset + lo;
+        (run.alpha.map(|a| &a[at..at + len]), run.beta.map(|b| &b[at..at + len]))
+    }
+
+    /// A chunk in the run-time typed copy ([`Baseline`]): any channel, population, averaging
+    /// and parameters, who heard the event decided agent by agent behind a faulty channel.
+    fn chunk_any(&self, c: usize, x: &mut [f64], xbar: &mut [f64], scratch: &mut Scratch) -> ChunkOut {
+        let lo = c * CHUNK;
+        let len = x.len();
+        let (lambda, u) = scratch.f64s.split_at_mut(CHUNK);
+        let (lambda, u) = (&mut lambda[..len], &mut u[..len]);
+        let res = &self.run.resources[self.j];
+        let (alpha_col, beta_col) = self.parameters(lo, len);
+        let alpha = alpha_col.map_or(Column::Common(res.alpha), Column::PerAgent);
+        let beta = beta_col.map_or(Column::Common(res.beta), Column::PerAgent);
+        let ages = match self.run.churn {
+            None => Ages::Shared(self.clock),
+            Some(ch) => Ages::PerAgent(ch.clock(self.step, lo, len)),
+        };
+        let forgetting = match self.run.averaging {
+            Averaging::Full => Forgetting::Full,
+            Averaging::Exponential { weight } => Forgetting::Exponential(weight),
+            Averaging::Window { .. } => Forgetting::Held,
+        };
+        let clock = AnyClock { ages, forgetting };
+        let Some(ch) = self.run.channel else {
+            if !self.event {
+                return Baseline.run(Increase { x, xbar, alpha, clock });
+            }
+            return self.back_off(Baseline, lo, x, xbar, AnyHeard::Everyone, alpha, beta, clock, lambda, u);
+        };
+        let events = &mut scratch.events;
+        if events.len() < CHUNK {
+            events.resize(CHUNK, false); // once per thread
+        }
+        let events = &mut events[..len];
+        let lost = ch.hear(self.j, self.step, lo, clock, events, u);
+        let mut out = if events.iter().any(|&e| e) {
+            self.back_off(
+                Baseline,
+                lo,
+                x,
+                xbar,
+                AnyHeard::Each(&events[..]),
+                alpha,
+                beta,
+                clock,
+                lambda,
+                u,
+            )
+        } else {
+            Baseline.run(Increase { x, xbar, alpha, clock })
+        };
+        out.lost = lost;
+        out
     }
 
     /// The raw scaling factors of the chunk's agents at their current averages, where they
@@ -506,59 +625,6 @@ impl ColumnJob<'_> {
             (None, Some(col)) => Ok(col.chunk(lo, len)),
             (None, None) => unreachable!("scaling factors are precomputed for non-separable costs"),
         }
-    }
-
-    /// The one dispatch of a chunk: who heard an event (nobody, everyone on a perfect
-    /// channel, each agent its own bit behind a faulty one), then [`kernel::update`] with
-    /// the algorithm's [`Decrease`](kernel::Decrease) rule. Common parameters stay scalars
-    /// on a perfect channel so the loops vectorise.
-    #[inline]
-    fn chunk_with<C: Clock>(
-        &self,
-        c: usize,
-        x: &mut [f64],
-        xbar: &mut [f64],
-        clock: C,
-        scratch: &mut Scratch,
-    ) -> ChunkOut {
-        let lo = c * CHUNK;
-        let len = x.len();
-        let (lambda, u) = scratch.f64s.split_at_mut(CHUNK);
-        let (lambda, u) = (&mut lambda[..len], &mut u[..len]);
-        let run = self.run;
-        let res = &run.resources[self.j];
-        // The chunk's agents in the per-agent parameters' columns (all global agents).
-        let at = self.j * run.n_global + run.offset + lo;
-        let alpha_col = run.alpha.map(|a| &a[at..at + len]);
-        let beta_col = run.beta.map(|b| &b[at..at + len]);
-        let Some(ch) = run.channel else {
-            return match (self.event, alpha_col, beta_col) {
-                (false, None, _) => OwnCopy.run(Increase {
-                    x,
-                    xbar,
-                    alpha: res.alpha,
-                    clock,
-                }),
-                (false, Some(alpha), _) => OwnCopy.run(Increase { x, xbar, alpha, clock }),
-                (true, _, None) => self.back_off(OwnCopy, lo, x, xbar, Everyone, 0.0, res.beta, clock, lambda, u),
-                (true, _, Some(b)) => self.back_off(OwnCopy, lo, x, xbar, Everyone, 0.0, b, clock, lambda, u),
-            };
-        };
-        let events = &mut scratch.events;
-        if events.len() < CHUNK {
-            events.resize(CHUNK, false); // once per thread
-        }
-        let events = &mut events[..len];
-        let lost = ch.hear(self.j, self.step, lo, clock, events, u);
-        let alpha = alpha_col.map_or(Column::Common(res.alpha), Column::PerAgent);
-        let mut out = if events.iter().any(|&e| e) {
-            let beta = beta_col.map_or(Column::Common(res.beta), Column::PerAgent);
-            self.back_off(OwnCopy, lo, x, xbar, &events[..], alpha, beta, clock, lambda, u)
-        } else {
-            OwnCopy.run(Increase { x, xbar, alpha, clock })
-        };
-        out.lost = lost;
-        out
     }
 
     /// A chunk in which the agents `heard` back off by the run's algorithm (scaling factors
@@ -625,7 +691,8 @@ impl ColumnJob<'_> {
                 j: self.j,
                 first: self.run.offset + lo,
             };
-            return self.back_off_in_strips::<H, A, B, C, ALG>(lo, x, xbar, heard, alpha, beta, clock, factors, lambda, u);
+            return self
+                .back_off_in_strips::<H, A, B, C, ALG>(lo, x, xbar, heard, alpha, beta, clock, factors, lambda, u);
         }
         let lambda = match self.lambdas(lo, xbar, lambda) {
             Ok(l) => l,
@@ -808,50 +875,76 @@ mod tests {
             .collect()
     }
 
-    /// The baseline copy of the chunk kernels and the AVX2 copy (on a CPU that has it, as CI's
-    /// does) give the same bits for every algorithm, on a perfect and a lossy channel, with
-    /// agents leaving and with a forgetting average. 5000 agents: two full chunks and a
-    /// remainder. Other tests that run while the flag is set take the baseline copy too,
-    /// which by this very property changes none of their results.
+    /// The run-time typed copy ([`Baseline`], every chunk while the flag is set) gives the
+    /// bits of the specialised copies (on a CPU with AVX2, as CI's) for every algorithm and
+    /// every setting it stands in for: per-agent `alpha` and `beta`, agents leaving and
+    /// joining, forgetting and sliding-window averages, with and without a lossy channel
+    /// (which takes the run-time typed copy either way). 4200 agents: two full chunks and a
+    /// remainder; 60 agents: one chunk, whose specialised kernels run in blocks. Other tests
+    /// that run while the flag is set take the run-time typed copy too, which by this very
+    /// property changes none of their results.
     #[test]
     fn baseline_and_wide_copies_give_the_same_bits() {
-        let s = Arc::new(Scenario::paper_scaled(5_000, 1).unwrap());
-        let mut configs = Vec::new();
-        for algorithm in [Algorithm::Deterministic, Algorithm::Stochastic, Algorithm::Classic] {
-            let mut c = RunConfig::new(algorithm, 300);
-            c.seed = 11;
-            c.optimum = None;
-            configs.push(c.clone());
-            c.channel = Channel {
-                loss: Loss::Independent { p: 0.3 },
-                ..Channel::default()
-            };
-            c.population = PopulationSchedule::default().leave_at(150, (0..5_000).step_by(7));
-            c.averaging = Averaging::Exponential { weight: 0.01 };
-            configs.push(c);
+        let mut runs = Vec::new();
+        for n in [4_200, 60] {
+            let s = Arc::new(Scenario::paper_scaled(n, 1).unwrap());
+            let per_agent: Vec<f64> = (0..3 * n).map(|k| ((k * 37) % 101) as f64 / 101.0).collect();
+            let agents = s.agents().clone();
+            let agents = agents
+                .with_alpha(per_agent.iter().map(|v| 0.01 + 0.02 * v).collect())
+                .unwrap();
+            let agents = agents
+                .with_beta(per_agent.iter().map(|v| 0.2 + 0.6 * v).collect())
+                .unwrap();
+            let per = Arc::new(Scenario::new(s.resources().to_vec(), agents).unwrap());
+            for algorithm in [Algorithm::Deterministic, Algorithm::Stochastic, Algorithm::Classic] {
+                let mut c = RunConfig::new(algorithm, 150);
+                c.seed = 11;
+                c.optimum = None;
+                runs.push((s.clone(), c.clone()));
+                runs.push((per.clone(), c.clone()));
+                let mut churn = c.clone();
+                churn.population = PopulationSchedule::default()
+                    .leave_at(100, (0..n).step_by(7))
+                    .join_at(60, (0..n).skip(3).step_by(11));
+                churn.averaging = Averaging::Exponential { weight: 0.01 };
+                runs.push((s.clone(), churn.clone()));
+                let mut window = c.clone();
+                window.averaging = Averaging::Window { steps: 40 };
+                runs.push((per.clone(), window));
+                churn.channel = Channel {
+                    loss: Loss::Independent { p: 0.3 },
+                    ..Channel::default()
+                };
+                runs.push((s.clone(), churn));
+            }
         }
-        let wide: Vec<_> = configs.iter().map(|c| run(&s, c, 300)).collect();
+        let wide: Vec<_> = runs.iter().map(|(s, c)| run(s, c, 150)).collect();
         BASELINE_ONLY.store(true, std::sync::atomic::Ordering::Relaxed);
-        let baseline: Vec<_> = configs.iter().map(|c| run(&s, c, 300)).collect();
+        let baseline: Vec<_> = runs.iter().map(|(s, c)| run(s, c, 150)).collect();
         BASELINE_ONLY.store(false, std::sync::atomic::Ordering::Relaxed);
-        for ((c, w), b) in configs.iter().zip(&wide).zip(&baseline) {
+        for (((s, c), w), b) in runs.iter().zip(&wide).zip(&baseline) {
             assert!(
                 w == b,
-                "{} ({:?}, {:?}): the two copies differ",
+                "{} agents, {} ({:?}, {:?}, {} population changes, per-agent parameters: {}): the two copies differ",
+                s.n_agents(),
                 c.algorithm,
                 c.channel,
-                c.averaging
+                c.averaging,
+                c.population.changes.len(),
+                s.agents().beta().is_some()
             );
         }
         // The runs moved: some agents backed off and S-AIMD's draws were used.
-        assert!(wide[2] != wide[0] && wide[0] != wide[1]);
+        assert!(wide[5] != wide[0] && wide[0] != wide[1] && wide[0] != wide[2]);
     }
 
-    /// S-AIMD's draws computed inside the AVX-512 decrease loop (chunks of at least
-    /// `FUSED_DRAWS_MIN` agents, on a CPU with AVX-512 DQ/VL) give the bits of the draws filled
-    /// first and the decrease in the baseline copy: one-chunk steps just below, at and above
-    /// the threshold and a full chunk plus one, per-agent and common `beta`, with agents
-    /// leaving and a lossy channel. Elsewhere both runs take the filled path.
+    /// S-AIMD's draws computed inside the AVX-512 decrease loop (full chunks of a fixed
+    /// population on a perfect channel with a common `beta`, on a CPU with AVX-512 DQ/VL) give
+    /// the bits of the draws filled first and the decrease in the run-time typed copy:
+    /// one-chunk steps below and at the threshold, and a full chunk plus one, with a
+    /// common and a per-agent `beta` (which fills its draws) and with agents leaving on a
+    /// lossy channel. Elsewhere both runs take the filled path.
     #[test]
     fn fused_draws_give_the_filled_bits() {
         let mut checked = 0;

@@ -212,6 +212,99 @@ impl<C: Clock> Clock for Held<C> {
     }
 }
 
+/// Ages of every kind, decided at run time: [`Shared`] or [`PerAgent`] (see [`AnyClock`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Ages<'a> {
+    Shared(Shared),
+    PerAgent(PerAgent<'a>),
+}
+
+impl Clock for Ages<'_> {
+    #[inline(always)]
+    fn factors(self, i: usize) -> (f64, f64) {
+        match self {
+            Ages::Shared(c) => c.factors(i),
+            Ages::PerAgent(c) => c.factors(i),
+        }
+    }
+    #[inline(always)]
+    fn inv_kp2(self, i: usize) -> f64 {
+        match self {
+            Ages::Shared(c) => c.inv_kp2(i),
+            Ages::PerAgent(c) => c.inv_kp2(i),
+        }
+    }
+    #[inline(always)]
+    fn active(self, i: usize) -> bool {
+        match self {
+            Ages::Shared(c) => c.active(i),
+            Ages::PerAgent(c) => c.active(i),
+        }
+    }
+    #[inline(always)]
+    fn window(self, lo: usize, len: usize) -> Self {
+        match self {
+            Ages::Shared(c) => Ages::Shared(c.window(lo, len)),
+            Ages::PerAgent(c) => Ages::PerAgent(c.window(lo, len)),
+        }
+    }
+}
+
+/// What an average does with a new demand, decided at run time (see [`AnyClock`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Forgetting {
+    /// The full-history mean ([`Clock::update`]'s default).
+    Full,
+    /// [`Ewma`] with this weight.
+    Exponential(f64),
+    /// [`Held`]: the window pass sets the averages.
+    Held,
+}
+
+/// Every clock in one type, its kind decided at run time: the clock of the kernels that run
+/// for any setting (a faulty channel's chunks, and every chunk on a CPU without AVX2), so
+/// that one copy of each kernel serves them all. Each agent's arithmetic is exactly that of
+/// the clock it stands for, so the numbers are the same bits as the specialised kernels'.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct AnyClock<'a> {
+    pub ages: Ages<'a>,
+    pub forgetting: Forgetting,
+}
+
+impl Clock for AnyClock<'_> {
+    #[inline(always)]
+    fn factors(self, i: usize) -> (f64, f64) {
+        self.ages.factors(i)
+    }
+    #[inline(always)]
+    fn inv_kp2(self, i: usize) -> f64 {
+        self.ages.inv_kp2(i)
+    }
+    #[inline(always)]
+    fn active(self, i: usize) -> bool {
+        self.ages.active(i)
+    }
+    #[inline(always)]
+    fn window(self, lo: usize, len: usize) -> Self {
+        Self {
+            ages: self.ages.window(lo, len),
+            forgetting: self.forgetting,
+        }
+    }
+    #[inline(always)]
+    fn update(self, i: usize, xbar: f64, x: f64) -> f64 {
+        match self.forgetting {
+            Forgetting::Full => self.ages.update(i, xbar, x),
+            Forgetting::Exponential(weight) => Ewma {
+                inner: self.ages,
+                weight,
+            }
+            .update(i, xbar, x),
+            Forgetting::Held => Held { inner: self.ages }.update(i, xbar, x),
+        }
+    }
+}
+
 /// A parameter that is common or per agent, decided at run time (the faulty-channel path,
 /// where a per-element branch is cheap next to the per-agent bits).
 #[derive(Debug, Clone, Copy)]
@@ -364,6 +457,31 @@ impl Heard for Everyone {
     #[inline(always)]
     fn window(self, _lo: usize, _len: usize) -> Self {
         self
+    }
+}
+
+/// Who heard, decided at run time: everyone or each agent by its own bit (the heard type of
+/// the kernels that run for any setting, see [`AnyClock`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum AnyHeard<'a> {
+    Everyone,
+    Each(&'a [bool]),
+}
+
+impl Heard for AnyHeard<'_> {
+    #[inline(always)]
+    fn at(self, i: usize) -> bool {
+        match self {
+            AnyHeard::Everyone => true,
+            AnyHeard::Each(e) => e[i],
+        }
+    }
+    #[inline(always)]
+    fn window(self, lo: usize, len: usize) -> Self {
+        match self {
+            AnyHeard::Everyone => AnyHeard::Everyone,
+            AnyHeard::Each(e) => AnyHeard::Each(&e[lo..lo + len]),
+        }
     }
 }
 

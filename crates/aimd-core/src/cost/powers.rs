@@ -442,8 +442,9 @@ mod wide {
                 let (c, x) = (pulp::as_arrays::<4, u32>(c).0, pulp::as_arrays::<4, f64>(x).0);
                 let lo = lanes.four::<E2, D1, D2>(&c[0], &x[0]);
                 let hi = lanes.four::<E2, D1, D2>(&c[1], &x[1]);
-                o[..4].copy_from_slice(&lo);
-                o[4..].copy_from_slice(&hi);
+                // An array store, not `copy_from_slice`: that is a call into core's
+                // out-of-line copy where the crate is built without LTO.
+                *o = [lo[0], lo[1], lo[2], lo[3], hi[0], hi[1], hi[2], hi[3]];
             }
             let (blocks, tail) = pulp::as_arrays::<4, u32>(codes);
             let (xs, x_tail) = pulp::as_arrays::<4, f64>(x);
