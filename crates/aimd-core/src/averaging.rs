@@ -6,6 +6,7 @@
 //! let the survivors adapt to the new population.
 
 use crate::error::{AimdError, Result};
+use crate::tagged::Variants;
 use serde::{Deserialize, Serialize};
 
 /// The agents' running average of their own demand.
@@ -16,7 +17,7 @@ pub enum Averaging {
     /// `xbar(k) = (1/(k+1)) sum_{l<=k} x(l)` (docs/model.md section 2; over the agent's own life
     /// when it joined late).
     #[default]
-    #[serde(deserialize_with = "crate::error::no_parameters")] // no stray keys
+    #[serde(deserialize_with = "full")]
     Full,
     /// The mean of the last `steps` demands (of all of them while fewer exist).
     Window {
@@ -29,6 +30,16 @@ pub enum Averaging {
         /// Weight `w` in `(0, 1]` of the newest demand.
         weight: f64,
     },
+}
+
+/// The kinds of average and their parameters, for the message of a key given to `full`.
+pub(crate) static VARIANTS: Variants = Variants {
+    what: "averaging kind",
+    all: &[("full", &[]), ("window", &["steps"]), ("exponential", &["weight"])],
+};
+
+fn full<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<(), D::Error> {
+    VARIANTS.none(d, "full")
 }
 
 /// Largest sliding window accepted, and largest memory it may take.

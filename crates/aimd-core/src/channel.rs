@@ -11,6 +11,7 @@ use crate::control::SignalPath;
 use crate::draws::Draws;
 use crate::error::{AimdError, Result};
 use crate::kernel::{CHUNK, Clock};
+use crate::tagged::Variants;
 use serde::{Deserialize, Serialize};
 
 /// How bits get lost on their way to the agents.
@@ -19,7 +20,7 @@ use serde::{Deserialize, Serialize};
 pub enum Loss {
     /// Every bit arrives (the paper's channel).
     #[default]
-    #[serde(deserialize_with = "crate::error::no_parameters")] // no stray keys
+    #[serde(deserialize_with = "no_loss")]
     None,
     /// Each agent misses each event bit with probability `p`, independently.
     Independent {
@@ -47,7 +48,7 @@ pub enum Loss {
 pub enum ExtraDelay {
     /// Every agent hears the bits with the common delay.
     #[default]
-    #[serde(deserialize_with = "crate::error::no_parameters")] // no stray keys
+    #[serde(deserialize_with = "no_extra_delay")]
     None,
     /// Agent `i` hears them `steps[i]` steps later than the common delay.
     PerAgent {
@@ -59,6 +60,33 @@ pub enum ExtraDelay {
         /// Largest extra delay.
         max: usize,
     },
+}
+
+/// The loss models and their parameters, for the message of a key given to `none`.
+pub(crate) static LOSS_VARIANTS: Variants = Variants {
+    what: "loss model",
+    all: &[
+        ("none", &[]),
+        ("independent", &["p"]),
+        (
+            "gilbert_elliott",
+            &["good_to_bad", "bad_to_good", "loss_good", "loss_bad"],
+        ),
+    ],
+};
+
+/// The extra delay models and their parameters, for the message of a key given to `none`.
+pub(crate) static DELAY_VARIANTS: Variants = Variants {
+    what: "extra_delay model",
+    all: &[("none", &[]), ("per_agent", &["steps"]), ("uniform", &["max"])],
+};
+
+fn no_loss<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<(), D::Error> {
+    LOSS_VARIANTS.none(d, "none")
+}
+
+fn no_extra_delay<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<(), D::Error> {
+    DELAY_VARIANTS.none(d, "none")
 }
 
 /// The channel from the control unit to the agents.

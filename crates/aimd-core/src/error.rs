@@ -1,6 +1,5 @@
 //! The one error type of the engine.
 
-use serde::Deserialize;
 use std::path::PathBuf;
 
 /// Result alias used throughout the engine.
@@ -268,19 +267,9 @@ pub(crate) mod check {
     }
 }
 
-/// Deserializes a variant that takes no parameters, rejecting any key beside its tag
-/// (serde's `deny_unknown_fields` does not reach the unit variants of a tagged enum).
-pub(crate) fn no_parameters<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<(), D::Error> {
-    #[derive(serde::Deserialize)]
-    #[serde(deny_unknown_fields)]
-    struct NoParameters {}
-    NoParameters::deserialize(d).map(|_| ())
-}
-
 #[cfg(test)]
 mod tests {
     use super::AimdError;
-    use crate::{Averaging, Channel, ControlPolicy};
 
     #[test]
     fn errors_quote_a_short_prefix_of_long_values() {
@@ -300,27 +289,6 @@ mod tests {
         assert!(
             e.len() < 400 && e.contains("line 1\n1 | yyy") && e.ends_with("\n  | ^"),
             "{e}"
-        );
-    }
-
-    /// The Python front end reads its dict options as JSON through the same serde types.
-    #[test]
-    fn json_options_without_parameters_reject_stray_keys_too() {
-        let e = serde_json::from_str::<ControlPolicy>(r#"{"policy": "fixed", "gain": 0.1}"#).unwrap_err();
-        assert!(e.to_string().contains("unknown field `gain`"), "{e}");
-        let e = serde_json::from_str::<Averaging>(r#"{"kind": "full", "weight": 0.5}"#).unwrap_err();
-        assert!(e.to_string().contains("unknown field `weight`"), "{e}");
-        let e = serde_json::from_str::<Channel>(r#"{"loss": {"model": "none", "p": 0.5}}"#).unwrap_err();
-        assert!(e.to_string().contains("unknown field `p`"), "{e}");
-        let e = serde_json::from_str::<Channel>(r#"{"extra_delay": {"model": "none", "steps": [1]}}"#).unwrap_err();
-        assert!(e.to_string().contains("unknown field `steps`"), "{e}");
-        assert_eq!(
-            serde_json::from_str::<Averaging>(r#"{"kind": "full"}"#).unwrap(),
-            Averaging::Full
-        );
-        assert_eq!(
-            serde_json::from_str::<Channel>(r#"{"loss": {"model": "none"}}"#).unwrap(),
-            Channel::default()
         );
     }
 }

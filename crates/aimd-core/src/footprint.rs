@@ -143,9 +143,14 @@ fn engine_parts_of(scenario: &Scenario, config: &RunConfig, agents: usize) -> Ve
     };
     let chunks = n.div_ceil(crate::reduce::CHUNK_AGENTS as u128);
     let partial = std::mem::size_of::<crate::kernel::ChunkOut>() as u128;
+    // The feedback path is as long as the common delay and the channel's largest extra one.
+    let value = match config.channel.max_extra_delay() {
+        0 => config.delay.to_string(),
+        extra => format!("{} (and channel.extra_delay up to {extra} more steps)", config.delay),
+    };
     parts.push(Part {
         key: "delay",
-        value: config.delay.to_string(),
+        value,
         bytes: product(&[delay, m + 24]).saturating_add(product(&[block, m, chunks.saturating_mul(partial) + 1])),
     });
     let changes = match &config.population.random {
@@ -254,6 +259,35 @@ mod tests {
             e.starts_with("averaging.steps = 1000000 (for 60 agents x 3 resources) needs"),
             "{e}"
         );
+    }
+
+    /// The feedback path's length comes from the delay and the channel's extra delay: a
+    /// message about it names both, not a delay of 1 alone.
+    #[test]
+    fn the_delay_part_names_the_extra_delay_it_holds() {
+        use crate::channel::{Channel, ExtraDelay};
+        let s = Scenario::paper(1).unwrap();
+        let mut c = RunConfig::new(Algorithm::Deterministic, 10);
+        c.record_every = 10;
+        c.channel = Channel {
+            extra_delay: ExtraDelay::Uniform { max: 100_000 },
+            ..Channel::default()
+        };
+        let e = MemoryLimit::bytes(1 << 20)
+            .scope(|| check_engine(&s, &c))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("delay = 1 (and channel.extra_delay up to 100000 more steps) needs"),
+            "{e}"
+        );
+        c.channel = Channel::default();
+        c.delay = 1_000_000;
+        let e = MemoryLimit::bytes(1 << 20)
+            .scope(|| check_engine(&s, &c))
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("delay = 1000000 needs"), "{e}");
     }
 
     #[test]

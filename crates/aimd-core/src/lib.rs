@@ -49,6 +49,7 @@ mod scenario;
 mod scenario_file;
 mod simulate;
 mod sweep;
+mod tagged;
 mod timeseries;
 mod window;
 mod workers;

@@ -31,7 +31,7 @@ use crate::bounded::{max_scenario_bytes, read_text};
 use crate::channel::Channel;
 use crate::config::{Algorithm, OptimumMethod, RunConfig};
 use crate::control::ControlPolicy;
-use crate::cost::{read_terms_csv, read_terms_csv_window};
+use crate::cost::{read_terms_csv, read_terms_csv_over, read_terms_csv_window, read_terms_csv_window_over};
 use crate::error::{AimdError, Result};
 use crate::population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChurn};
 use crate::resource::{MAX_NAME_CHARS, Resource};
@@ -162,7 +162,7 @@ impl ScenarioFile {
         window: Option<&dyn Fn(usize) -> std::ops::Range<usize>>,
     ) -> Result<ScenarioFile> {
         let raw: RawFile = toml::from_str(text).map_err(|e| AimdError::input(origin, e.to_string().trim_end()))?;
-        let (agents, source) = raw.agents.load(base_dir, window)?;
+        let (agents, source) = raw.agents.load(base_dir, window, raw.resources.len())?;
         let resources: Vec<Resource> = raw.resources.into_iter().map(RawResource::into_resource).collect();
         let scenario = Arc::new(Scenario::new(resources, agents)?);
         let mut runs = Vec::new();
@@ -452,10 +452,13 @@ struct RawTourist {
 }
 
 impl RawAgents {
+    /// The agents of a file with `resources` `[[resources]]` tables (a terms CSV's resource
+    /// indices are checked against them, naming the line; none: the scenario says so).
     fn load(
         &self,
         base_dir: &Path,
         window: Option<&dyn Fn(usize) -> std::ops::Range<usize>>,
+        resources: usize,
     ) -> Result<(Agents, AgentSource)> {
         match (&self.tourist, &self.csv) {
             (Some(t), None) => {
@@ -488,10 +491,12 @@ impl RawAgents {
                     ));
                 }
                 let path = base_dir.join(csv);
-                let costs = match window {
-                    None => read_terms_csv(&path)?,
+                let costs = match (window, resources) {
+                    (None, 0) => read_terms_csv(&path)?,
+                    (None, m) => read_terms_csv_over(&path, m)?,
                     // Streamed: a rank holds its window's terms only, never the whole file.
-                    Some(w) => read_terms_csv_window(&path, w)?,
+                    (Some(w), 0) => read_terms_csv_window(&path, w)?,
+                    (Some(w), m) => read_terms_csv_window_over(&path, w, m)?,
                 };
                 Ok((Agents::separable(costs), AgentSource::Csv(path)))
             }
@@ -957,13 +962,18 @@ gamma_norm = 0.011111111111111112
         let f = ScenarioFile::from_path(&dir.join("s.toml")).unwrap();
         assert_eq!(f.scenario.n_agents(), 4);
         assert_eq!(f.agents, AgentSource::Csv(dir.join("costs.csv")));
-        // Two resources for costs over three is an input error.
+        // Two resources for costs over three is an input error naming the first row beyond them.
         let two = format!(
             "{}\n[agents]\ncsv = \"costs.csv\"\n",
             &RES[..RES.rfind("[[resources]]").unwrap()]
         );
         let e = ScenarioFile::from_toml_str(&two, &dir, "x.toml").unwrap_err();
-        assert!(e.to_string().contains("3 resources but 2"), "{e}");
+        assert!(
+            e.to_string().contains(
+                "costs.csv:4: resource = 2 is out of range: expected an index of the scenario's 2 [[resources]]"
+            ),
+            "{e}"
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
@@ -1027,20 +1037,43 @@ gamma_norm = 0.011111111111111112
 
     #[test]
     fn variants_without_parameters_reject_stray_keys() {
-        for (bad, key, stray) in [
-            ("control = { policy = \"fixed\", gian = 0.01 }", "control", "gian"),
-            ("channel = { loss = { model = \"none\", p = 0.5 } }", "loss", "p"),
+        for (bad, key, stray, said) in [
+            (
+                "control = { policy = \"fixed\", gain = 0.01 }",
+                "control",
+                "gain",
+                "policy `fixed` takes no parameters; `gain` is a parameter of policy `integral`",
+            ),
+            (
+                "control = { policy = \"fixed\", gian = 0.01 }",
+                "control",
+                "gian",
+                "policy `fixed` takes no parameters; no policy takes `gian` (policy `integral` takes `gain`, ",
+            ),
+            (
+                "channel = { loss = { model = \"none\", p = 0.5 } }",
+                "loss",
+                "p",
+                "loss model `none` takes no parameters; `p` is a parameter of loss model `independent`",
+            ),
             (
                 "channel = { extra_delay = { model = \"none\", steps = [1, 2] } }",
                 "extra_delay",
                 "steps",
+                "extra_delay model `none` takes no parameters; `steps` is a parameter of extra_delay model \
+                 `per_agent`",
             ),
-            ("averaging = { kind = \"full\", weight = 0.5 }", "averaging", "weight"),
+            (
+                "averaging = { kind = \"full\", weight = 0.5 }",
+                "averaging",
+                "weight",
+                "averaging kind `full` takes no parameters; `weight` is a parameter of averaging kind `exponential`",
+            ),
         ] {
             let text = with_agents(&format!("[[runs]]\n{bad}\n"));
             let e = err(&text);
             assert!(
-                e.contains(&format!("unknown field `{stray}`")) && e.contains(&at(&text, key)),
+                e.contains(&format!("unknown field `{stray}`: {said}")) && e.contains(&at(&text, key)),
                 "{bad}: {e}"
             );
             // Without the stray key the same variant is accepted.

@@ -16,6 +16,8 @@ mod policy;
 mod signal;
 mod unit;
 
+#[cfg(test)]
+pub(crate) use policy::VARIANTS;
 pub use policy::{ControlPolicy, MAX_ADAPTIVE_THRESHOLD};
 pub use signal::SignalPath;
 pub use unit::ControlUnit;

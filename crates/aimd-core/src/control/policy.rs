@@ -4,6 +4,7 @@
 
 use crate::error::{AimdError, Result};
 use crate::resource::Resource;
+use crate::tagged::Variants;
 use serde::{Deserialize, Serialize};
 
 /// Largest `max_threshold` accepted by [`ControlPolicy::Integral`].
@@ -64,7 +65,7 @@ pub const MAX_ADAPTIVE_THRESHOLD: f64 = 2.0;
 pub enum ControlPolicy {
     /// Fixed levels `gamma_j * C_j` from the resources (the paper's control unit).
     #[default]
-    #[serde(deserialize_with = "crate::error::no_parameters")] // no stray keys
+    #[serde(deserialize_with = "fixed")]
     Fixed,
     /// The integral controller described on [`ControlPolicy`]: each step
     /// `gamma_j <- clamp(gamma_j - gain * (total_j - C_j) / C_j, min_threshold, max_threshold)`.
@@ -86,6 +87,19 @@ pub enum ControlPolicy {
         #[serde(default = "default_max_threshold")]
         max_threshold: f64,
     },
+}
+
+/// The policies and their parameters, for the message of a key given to `fixed`.
+pub(crate) static VARIANTS: Variants = Variants {
+    what: "policy",
+    all: &[
+        ("fixed", &[]),
+        ("integral", &["gain", "min_threshold", "max_threshold"]),
+    ],
+};
+
+fn fixed<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<(), D::Error> {
+    VARIANTS.none(d, "fixed")
 }
 
 fn default_min_threshold() -> f64 {

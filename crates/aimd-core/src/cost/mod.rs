@@ -17,6 +17,7 @@ pub use custom::CustomCost;
 pub use polynomial::{Coefficients, MAX_POWERS_PER_RESOURCE, SeparablePolynomial, Term};
 pub use quadratic::CoupledQuadratic;
 pub use terms_csv::{read_terms_csv, read_terms_csv_window, write_terms_csv};
+pub(crate) use terms_csv::{read_terms_csv_over, read_terms_csv_window_over};
 pub use tourist::{Tourist, TouristType};
 
 use crate::columns::{Columns, ColumnsMut};

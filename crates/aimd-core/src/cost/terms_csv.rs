@@ -5,6 +5,7 @@ use super::polynomial::{MAX_POWERS_PER_RESOURCE, SeparablePolynomial, Term, chec
 use crate::bounded::{self, Bounded, Exceeded, MAX_CSV_LINE};
 use crate::error::{AimdError, Result};
 use crate::memory::{self, MemoryLimit};
+use std::collections::BTreeMap;
 use std::ops::Range;
 use std::path::Path;
 
@@ -32,21 +33,89 @@ const HEADER: [&str; 4] = ["agent", "resource", "coef", "power"];
 /// # Ok::<(), aimd_core::AimdError>(())
 /// ```
 pub fn read_terms_csv(path: impl AsRef<Path>) -> Result<SeparablePolynomial> {
-    let path = path.as_ref();
+    read(path.as_ref(), None)
+}
+
+/// [`read_terms_csv`] for a scenario of `resources` resources: a row's resource index must be
+/// one of them (the error names its line), and the costs are over all of them.
+pub(crate) fn read_terms_csv_over(path: &Path, resources: usize) -> Result<SeparablePolynomial> {
+    read(path, Some(resources))
+}
+
+fn read(path: &Path, resources: Option<usize>) -> Result<SeparablePolynomial> {
     let mut reader = open(path)?;
     check_header(path, &mut reader)?;
     let mut terms = Vec::new();
-    let (mut n, mut m) = (0usize, 0usize);
+    let (mut agent, mut resource) = (Largest::default(), Largest::default());
     for rec in reader.records() {
-        let t = term(path, &rec.map_err(|e| csv_error(path, e, 0))?)?;
-        n = n.max(t.agent + 1);
-        m = m.max(t.resource + 1);
+        let rec = rec.map_err(|e| csv_error(path, e, 0))?;
+        let t = term(path, &rec, resources)?;
+        agent.see(t.agent, &rec);
+        resource.see(t.resource, &rec);
         terms.push(t);
     }
     if terms.is_empty() {
         return Err(AimdError::parse(path, 1, "no terms: the file has a header but no rows"));
     }
-    SeparablePolynomial::from_terms(n, m, &terms).map_err(|e| renamed(path, e))
+    let rows = terms.len() as u64;
+    let n = agent.count(path, "agent", rows)?;
+    let m = match resources {
+        Some(m) => m,
+        None => resource.count(path, "resource", rows)?,
+    };
+    SeparablePolynomial::from_terms(n, m, &terms).map_err(|e| renamed(path, e, &agent, &resource))
+}
+
+/// The largest agent (or resource) index of a terms file and the line that holds it: the
+/// number of agents (resources) is one more, which messages about that number name.
+#[derive(Default)]
+struct Largest {
+    index: Option<usize>,
+    line: u64,
+}
+
+impl Largest {
+    fn see(&mut self, index: usize, rec: &csv::StringRecord) {
+        if self.index.is_none_or(|i| index > i) {
+            self.index = Some(index);
+            self.line = rec.position().map_or(0, |p| p.line());
+        }
+    }
+
+    /// One more than the largest index, when the file's `rows` rows can give that many agents
+    /// (resources) a term each; else an error naming the line, as every agent needs a strictly
+    /// convex term on every resource.
+    fn count(&self, path: &Path, what: &str, rows: u64) -> Result<usize> {
+        let index = self.index.unwrap_or(0);
+        if (index as u128) < u128::from(rows) {
+            return Ok(index + 1);
+        }
+        let each = match what {
+            "agent" => "every agent from 0 to the largest index needs a strictly convex term on every resource",
+            _ => "every agent needs a strictly convex term on every resource from 0 to the largest index",
+        };
+        Err(AimdError::Parse {
+            path: path.to_path_buf(),
+            line: self.line,
+            message: format!(
+                "{what} = {index} is the largest {what} index, so the file would hold {} {what}s (one more \
+                 than the largest index), but its {rows} row(s) can give at most {rows} a term: {each}; number \
+                 the {what}s from 0 without gaps",
+                index as u128 + 1
+            ),
+        })
+    }
+
+    /// How a size inferred from this index is named: `agents (one more than the largest
+    /// agent index, 7 on line 3)`.
+    fn named(&self, path: &Path, what: &str) -> String {
+        format!(
+            "{}: {what}s (one more than the largest {what} index, {} on line {})",
+            path.display(),
+            self.index.unwrap_or(0),
+            self.line
+        )
+    }
 }
 
 /// [`read_terms_csv`] keeping the costs of a window of the agents only (one rank of a
@@ -73,47 +142,42 @@ pub fn read_terms_csv_window(
     path: impl AsRef<Path>,
     window: &dyn Fn(usize) -> Range<usize>,
 ) -> Result<SeparablePolynomial> {
-    let path = path.as_ref();
-    let mut reader = stream(path)?;
-    check_header(path, &mut reader)?;
-    let (mut n, mut rows) = (0usize, 0u64);
-    // Per resource, its distinct powers in order of appearance.
-    let mut powers: Vec<Vec<f64>> = Vec::new();
-    for rec in reader.records() {
-        let t = term(path, &rec.map_err(|e| csv_error(path, e, 0))?)?;
-        n = n.max(t.agent + 1);
-        if t.resource >= powers.len() {
-            let m = t.resource as u128 + 1;
-            memory::check("m", t.resource + 1, m.saturating_mul(48)).map_err(|e| renamed(path, e))?;
-            powers.resize(t.resource + 1, Vec::new());
-        }
-        let ps = &mut powers[t.resource];
-        if !ps.contains(&t.power) {
-            if ps.len() == MAX_POWERS_PER_RESOURCE {
-                return Err(AimdError::input(
-                    path.display().to_string(),
-                    format!(
-                        "resource {} uses more than {MAX_POWERS_PER_RESOURCE} distinct powers; at most \
-                         {MAX_POWERS_PER_RESOURCE} are supported",
-                        t.resource
-                    ),
-                ));
-            }
-            ps.push(t.power);
-        }
-        rows += 1;
-    }
-    if rows == 0 {
-        return Err(AimdError::parse(path, 1, "no terms: the file has a header but no rows"));
+    read_window(path.as_ref(), window, None)
+}
+
+/// [`read_terms_csv_window`] for a scenario of `resources` resources, as
+/// [`read_terms_csv_over`].
+pub(crate) fn read_terms_csv_window_over(
+    path: &Path,
+    window: &dyn Fn(usize) -> Range<usize>,
+    resources: usize,
+) -> Result<SeparablePolynomial> {
+    read_window(path, window, Some(resources))
+}
+
+fn read_window(
+    path: &Path,
+    window: &dyn Fn(usize) -> Range<usize>,
+    resources: Option<usize>,
+) -> Result<SeparablePolynomial> {
+    let (agent, resource, rows, found) = survey(path, resources)?;
+    let n = agent.count(path, "agent", rows)?;
+    let m = match resources {
+        Some(m) => m,
+        None => resource.count(path, "resource", rows)?,
+    };
+    let renamed = |e| renamed(path, e, &agent, &resource);
+    memory::check("m", m, (m as u128).saturating_mul(48)).map_err(renamed)?;
+    let mut powers: Vec<Vec<f64>> = vec![Vec::new(); m];
+    for (j, mut ps) in found {
+        ps.sort_by(f64::total_cmp);
+        powers[j] = ps;
     }
     let agents = window(n);
     check_window(&path.display().to_string(), n, &agents)?;
-    for ps in &mut powers {
-        ps.sort_by(f64::total_cmp);
-    }
     let slots: usize = powers.iter().map(Vec::len).sum();
     let cells = memory::product(&[agents.len() as u128, slots as u128, 8]);
-    memory::check("n", agents.len(), cells).map_err(|e| renamed(path, e))?;
+    memory::check("n", agents.len(), cells).map_err(renamed)?;
     let mut coefs: Vec<Vec<Vec<f64>>> = powers
         .iter()
         .map(|ps| vec![vec![0.0; agents.len()]; ps.len()])
@@ -121,7 +185,7 @@ pub fn read_terms_csv_window(
     let mut reader = stream(path)?;
     check_header(path, &mut reader)?;
     for rec in reader.records() {
-        let t = term(path, &rec.map_err(|e| csv_error(path, e, 0))?)?;
+        let t = term(path, &rec.map_err(|e| csv_error(path, e, 0))?, resources)?;
         if !agents.contains(&t.agent) {
             continue;
         }
@@ -137,7 +201,54 @@ pub fn read_terms_csv_window(
         .zip(coefs)
         .map(|(ps, cs)| ps.into_iter().zip(cs).collect())
         .collect();
-    SeparablePolynomial::from_slots_window(n, agents, slots).map_err(|e| renamed(path, e))
+    SeparablePolynomial::from_slots_window(n, agents, slots).map_err(renamed)
+}
+
+/// What the first pass of [`read_terms_csv_window`] learns: the largest agent and resource
+/// indices, the number of rows, and the distinct powers of each resource that has a term.
+type Survey = (Largest, Largest, u64, BTreeMap<usize, Vec<f64>>);
+
+/// The first pass of [`read_terms_csv_window`]: every row checked as [`read_terms_csv`]
+/// checks it, nothing of it kept but what [`Survey`] says.
+fn survey(path: &Path, resources: Option<usize>) -> Result<Survey> {
+    let mut reader = stream(path)?;
+    check_header(path, &mut reader)?;
+    let (mut agent, mut resource, mut rows) = (Largest::default(), Largest::default(), 0u64);
+    let mut powers: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
+    for rec in reader.records() {
+        let rec = rec.map_err(|e| csv_error(path, e, 0))?;
+        let t = term(path, &rec, resources)?;
+        agent.see(t.agent, &rec);
+        resource.see(t.resource, &rec);
+        rows += 1;
+        if !powers.contains_key(&t.resource) {
+            let held = powers.len() + 1;
+            let name = format!("{}: resource indices", path.display());
+            memory::check(
+                &name,
+                format!("{held} distinct ones"),
+                (held as u128).saturating_mul(96),
+            )?;
+        }
+        let ps = powers.entry(t.resource).or_default();
+        if !ps.contains(&t.power) {
+            if ps.len() == MAX_POWERS_PER_RESOURCE {
+                return Err(AimdError::input(
+                    path.display().to_string(),
+                    format!(
+                        "resource {} uses more than {MAX_POWERS_PER_RESOURCE} distinct powers; at most \
+                         {MAX_POWERS_PER_RESOURCE} are supported",
+                        t.resource
+                    ),
+                ));
+            }
+            ps.push(t.power);
+        }
+    }
+    if rows == 0 {
+        return Err(AimdError::parse(path, 1, "no terms: the file has a header but no rows"));
+    }
+    Ok((agent, resource, rows, powers))
 }
 
 /// The file changed while it was read twice.
@@ -164,16 +275,14 @@ fn check_header<R: std::io::Read>(path: &Path, reader: &mut csv::Reader<R>) -> R
     Ok(())
 }
 
-/// An error of the costs built from `path`, named by the file.
-fn renamed(path: &Path, e: AimdError) -> AimdError {
+/// An error of the costs built from `path`, named by the file; the numbers of agents and
+/// resources are named as inferred from the largest indices `agent` and `resource`.
+fn renamed(path: &Path, e: AimdError, agent: &Largest, resource: &Largest) -> AimdError {
     match e {
         AimdError::InvalidInput { message, .. } => AimdError::input(path.display().to_string(), message),
         other => other.renamed(|name| match name {
-            "n" => format!("{}: agents (one more than the largest agent index)", path.display()),
-            "m" => format!(
-                "{}: resources (one more than the largest resource index)",
-                path.display()
-            ),
+            "n" => agent.named(path, "agent"),
+            "m" => resource.named(path, "resource"),
             other => other.to_string(),
         }),
     }
@@ -249,7 +358,7 @@ fn csv_error(path: &Path, e: csv::Error, line: u64) -> AimdError {
 
 /// The term of one row of `path`: indices >= 0, a finite coefficient >= 0 and a finite
 /// power >= 1, else an error naming the line and the field.
-fn term(path: &Path, rec: &csv::StringRecord) -> Result<Term> {
+fn term(path: &Path, rec: &csv::StringRecord, resources: Option<usize>) -> Result<Term> {
     let line = rec.position().map_or(0, |p| p.line());
     let parse_err = |message: String| AimdError::parse(path, line, message);
     let field = |k: usize| rec.get(k).unwrap_or("");
@@ -269,6 +378,13 @@ fn term(path: &Path, rec: &csv::StringRecord) -> Result<Term> {
         coef: real(2)?,
         power: real(3)?,
     };
+    if let Some(m) = resources.filter(|&m| t.resource >= m) {
+        return Err(parse_err(format!(
+            "resource = {} is out of range: expected an index of the scenario's {m} [[resources]] (0..{m}, in \
+             the order of the file)",
+            t.resource
+        )));
+    }
     if !(t.coef.is_finite() && t.coef >= 0.0) {
         return Err(parse_err(format!(
             "coef = {} is out of range: expected a finite number >= 0",
@@ -303,4 +419,85 @@ pub fn write_terms_csv(costs: &SeparablePolynomial, path: impl AsRef<Path>) -> R
         .map_err(|e| io(e.into()))?;
     }
     w.flush().map_err(io)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A terms file with `body` under the header, in a directory of its own.
+    fn file(name: &str, body: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("aimd-terms-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("agents.csv");
+        std::fs::write(&path, format!("agent,resource,coef,power\n{body}")).unwrap();
+        path
+    }
+
+    fn both(path: &Path, resources: Option<usize>) -> [String; 2] {
+        let whole = read(path, resources).unwrap_err().to_string();
+        let window = read_window(path, &|n| 0..n, resources).unwrap_err().to_string();
+        [whole, window]
+    }
+
+    /// The number of agents is inferred from the largest agent index: an index the rows cannot
+    /// reach is named with its line, whatever its size (10^12, or the largest integer, which
+    /// plus one would overflow), both when the file is read whole and when it is streamed.
+    #[test]
+    fn an_agent_index_beyond_the_rows_is_named_with_its_line() {
+        for (name, index) in [("tera", "1000000000000"), ("max", "18446744073709551615")] {
+            let path = file(name, &format!("0,0,1,2\n{index},0,1,2\n1,0,1,2\n"));
+            for e in both(&path, None) {
+                assert!(
+                    e.contains(&format!(
+                        "agents.csv:3: agent = {index} is the largest agent index, so the file would hold"
+                    )) && e.contains("(one more than the largest index), but its 3 row(s) can give at most 3 a term"),
+                    "{e}"
+                );
+                assert!(!e.contains("memory"), "{e}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_resource_index_beyond_the_scenario_or_the_rows_is_named_with_its_line() {
+        let path = file("res", "0,0,1,2\n0,1000000000000,1,2\n");
+        for e in both(&path, Some(1)) {
+            assert!(
+                e.contains("agents.csv:3: resource = 1000000000000 is out of range: expected an index of the scenario's 1 [[resources]]"),
+                "{e}"
+            );
+        }
+        for e in both(&path, None) {
+            assert!(
+                e.contains("agents.csv:3: resource = 1000000000000 is the largest resource index"),
+                "{e}"
+            );
+        }
+        // A scenario with more resources than the file uses: the missing pair is named.
+        let path = file("fewer", "0,0,1,2\n1,0,1,2\n");
+        for e in both(&path, Some(2)) {
+            assert!(e.contains("agent 0, resource 1 has no term"), "{e}");
+        }
+    }
+
+    /// Within what the rows can reach, a number of agents too large for the memory limit is
+    /// named as inferred, with the index and its line (a streamed file: read whole, the file's
+    /// own size is the larger and is checked first).
+    #[test]
+    fn an_inferred_size_beyond_the_memory_limit_names_the_index_and_its_line() {
+        let mut body = String::new();
+        for i in 0..300 {
+            body.push_str(&format!("{i},0,1,2\n"));
+        }
+        let path = file("mem", &body);
+        let e = MemoryLimit::bytes(1 << 10)
+            .scope(|| read_window(&path, &|n| 0..n, None))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("agents.csv: agents (one more than the largest agent index, 299 on line 301) = 300 needs"),
+            "{e}"
+        );
+    }
 }
