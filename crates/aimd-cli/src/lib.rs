@@ -11,18 +11,21 @@ mod cluster;
 mod output;
 mod parquet_out;
 mod progress;
+mod run_dir;
+mod staged;
 mod sweep_cmd;
 mod table;
 
 use aimd_core::bounded;
 use aimd_core::optimum::solve;
 use aimd_core::{
-    AimdError, MemoryLimit, NamedRun, OptimumMethod, RunResult, ScenarioFile, Simulation, Trace, example_scenario,
+    AimdError, MemoryLimit, NamedRun, OptimumMethod, RunResult, ScenarioFile, Simulation, example_scenario,
 };
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand, ValueEnum};
 pub use cluster::{Cluster, MAX_CONIC_AGENTS};
 use output::AgentPart;
 use progress::{Mode, Progress};
+use run_dir::{Tables, write_run};
 use std::borrow::Cow;
 use std::collections::HashMap;
 use std::ffi::OsString;
@@ -81,10 +84,12 @@ OUTPUT, per run, in DIR/<run name>/ (DIR defaults to out/<scenario file stem>); 
   per run, recorded step and resource) and DIR/sweep.json (settings, runs, complete, optimum).
   Numbers read back exactly (shortest round-trip); NaN/inf are never written (empty cell or
   null). Resources are named by their scenario name. Each file is written to a temporary
-  .aimd-*.tmp and renamed into place; a rerun removes the old summary.json (sweep.json) first
-  and writes the new one last, so a summary describes exactly the files beside it, and a
-  directory without one holds no complete result. Leftover .aimd-*.tmp files of a run killed
-  while writing are removed by the next run into the directory.
+  .aimd-*.tmp and renamed into place once all of the run's files are written: the old
+  summary.json (sweep.json) goes first and the new one comes last, so a summary describes
+  exactly the files beside it, and a directory without one holds no complete result. A run
+  that cannot write (a full disk, a file-size limit) or is stopped while writing leaves the
+  earlier results as they were and no .aimd-*.tmp file; only SIGKILL can leave one, which the
+  next run into the directory removes.
 
 MEMORY
   Every size taken from the input (agents, window, traces, records, random churn, CSV files)
@@ -98,13 +103,16 @@ PROGRESS
 
 SIGNALS
   SIGINT (Ctrl-C), SIGTERM and SIGHUP stop the run at the next step; what was computed is
-  written with \"complete\": false. A second signal exits at once without writing.
+  written with \"complete\": false. A second signal removes the temporary files and exits at
+  once without writing. SIGQUIT, SIGUSR1, SIGUSR2, SIGALRM and SIGXCPU remove them too, then
+  end the process as they would. A file-size limit (ulimit -f) is a write error, not SIGXFSZ.
 
 EXIT STATUS
   0 success, 1 a failure during a run (solver, non-finite values, writing: a full disk, a
-  read-only directory), 2 bad input (arguments, scenario file, agents CSV, sizes beyond the
-  memory limit), 128 + the signal's number when stopped by one: 130 SIGINT, 143 SIGTERM,
-  129 SIGHUP (partial results written with \"complete\": false).";
+  file-size limit, a read-only directory; the message names the file), 2 bad input
+  (arguments, scenario file, agents CSV, sizes beyond the memory limit), 128 + the signal's
+  number when stopped by one: 130 SIGINT, 143 SIGTERM, 129 SIGHUP (partial results written
+  with \"complete\": false).";
 
 /// Distributed multi-resource allocation by AIMD: TOML scenarios in, CSV and JSON out.
 #[derive(Parser, Debug)]
@@ -326,6 +334,8 @@ where
     I: IntoIterator<Item = T>,
     T: Into<OsString> + Clone,
 {
+    // Before anything is written: a file-size limit is then an error that names the file.
+    progress::catch_file_size_signal();
     let args: Vec<OsString> = args.into_iter().map(Into::into).collect();
     let parsed = command(cluster)
         .try_get_matches_from(&args)
@@ -639,7 +649,7 @@ fn run(args: &RunArgs, cluster: Option<&Cluster>) -> Result<(), Failure> {
         let dir = out_dir.join(&run.name);
         create_out_dir(&dir)?;
         // What a run killed while writing left behind.
-        output::remove_stale_temporaries(&dir);
+        staged::remove_stale_temporaries(&dir);
         Ok(())
     });
     job.agreed("creating the output directories", made)?;
@@ -847,13 +857,10 @@ impl Job<'_> {
             }
         };
         let dir = self.out_dir.join(&run.name);
-        let written = self.write(&dir, run, &result, spread.as_ref()).map_err(|e| {
-            Failure::Run(format!(
-                "cannot write the results of run {:?} to {}: {e}",
-                run.name,
-                dir.display()
-            ))
-        });
+        // The error names the file (and the earlier results in `dir` are as they were).
+        let written = self
+            .write(&dir, run, &result, spread.as_ref())
+            .map_err(|e| Failure::Run(format!("cannot write the results of run {:?}: {e}", run.name)));
         self.agreed("writing the results", written)?;
         let total = started.elapsed().as_secs_f64();
         if !self.args.quiet || self.args.json {
@@ -914,17 +921,6 @@ impl Job<'_> {
     }
 }
 
-/// What of a run's results arrives while they are written: the traces (`(traces, how
-/// many)`, in order) and the final state (`agents`, parts in agent order: one
-/// [`AgentPart::whole`], or a sharded run's parts as they arrive), and, for the summary's
-/// predicted events, the totals of `aimd_core::caveat_counts` over all agents when the
-/// result's optimum holds only a part of `x*` (`None`: counted from it).
-struct Tables<'a, 'p> {
-    traces: (&'p mut dyn Iterator<Item = Cow<'a, Trace>>, usize),
-    agents: &'p mut dyn Iterator<Item = AgentPart<'a>>,
-    caveats: Option<&'p [[u64; 2]]>,
-}
-
 /// Creates an output directory. A path that cannot be a directory (a file is in the way,
 /// an empty or invalid name) is bad input (exit status 2); a file system that refuses
 /// (read-only, full, no permission) is a failure to write the results (exit status 1).
@@ -936,62 +932,6 @@ pub(crate) fn create_out_dir(dir: &Path) -> Result<(), Failure> {
             ReadOnlyFilesystem | StorageFull | QuotaExceeded | PermissionDenied => Failure::Run(msg),
             _ => Failure::Input(msg),
         }
-    })
-}
-
-/// Writes the results of run `run` (its traces and final state from `tables`).
-fn write_run(
-    dir: &Path,
-    scenario_path: &Path,
-    file: &ScenarioFile,
-    run: &NamedRun,
-    r: &RunResult,
-    format: Format,
-    tables: Tables<'_, '_>,
-) -> std::io::Result<()> {
-    let Tables {
-        traces: (traces, n_traces),
-        agents: parts,
-        caveats,
-    } = tables;
-    // An earlier run's summary first, then its tables of either format: the new summary,
-    // written last, then describes exactly the files beside it (docs/cli.md, "Guarantees").
-    let tables: Vec<String> = ["agents", "timeseries", "traces"]
-        .iter()
-        .flat_map(|t| [format!("{t}.csv"), format!("{t}.parquet")])
-        .collect();
-    output::clear_results(dir, "summary.json", &tables)?;
-    let file_of = |name: &str| dir.join(format!("{name}.{}", format.ext()));
-    match format {
-        Format::Csv => {
-            if n_traces > 0 {
-                output::write_atomic(&file_of("traces"), |w| output::write_traces(w, &r.resources, traces))?;
-            }
-            output::write_atomic(&file_of("agents"), |w| {
-                output::write_agents(w, r.n_agents, &r.resources, parts)
-            })?;
-            output::write_atomic(&file_of("timeseries"), |w| output::write_timeseries(w, r))?;
-        }
-        Format::Parquet => {
-            if n_traces > 0 {
-                // Every trace holds the run's steps, 0 to the last carried out.
-                let held = r.traces.first().map(|t| t.len(r.resources.len()));
-                let shape = (n_traces, held.unwrap_or(r.steps as usize + 1));
-                output::write_atomic(&file_of("traces"), |w| {
-                    parquet_out::write_traces(w, &r.resources, shape, traces)
-                })?;
-            }
-            output::write_atomic(&file_of("agents"), |w| {
-                parquet_out::write_agents(w, r.n_agents, &r.resources, parts)
-            })?;
-            output::write_atomic(&file_of("timeseries"), |w| parquet_out::write_timeseries(w, r))?;
-        }
-    }
-    // The summary last: its presence means the other files are complete.
-    let summary = output::Summary::new(scenario_path, &file.agents, &file.scenario, run, r, caveats);
-    output::write_atomic(&dir.join("summary.json"), |w| {
-        serde_json::to_writer_pretty(&mut *w, &summary)?;
-        w.write_all(b"\n")
     })
 }
 
@@ -1047,8 +987,9 @@ fn optimum(path: &Path, method: OptimumMethod, out: Option<&Path>, json: bool) -
     let file = load(path)?;
     let o = solve(&file.scenario, method).map_err(Failure::from_core)?;
     if let Some(out) = out {
-        output::write_atomic(out, |w| output::write_optimum(w, &file.scenario, &o))
-            .map_err(|e| Failure::Run(format!("cannot write {}: {e}", out.display())))?;
+        // The error names the file.
+        staged::write_atomic(out, |w| output::write_optimum(w, &file.scenario, &o))
+            .map_err(|e| Failure::Run(format!("cannot write {e}")))?;
     }
     if json {
         return optimum_json(path, &file, &o, out);
@@ -1252,8 +1193,9 @@ fn init(file: &Path, force: bool) -> Result<(), Failure> {
             file.display()
         )));
     }
-    output::write_atomic(file, |w| w.write_all(example_scenario().as_bytes()))
-        .map_err(|e| Failure::Input(format!("cannot write {}: {e}", file.display())))?;
+    // The error names the file.
+    staged::write_atomic(file, |w| w.write_all(example_scenario().as_bytes()))
+        .map_err(|e| Failure::Input(format!("cannot write {e}")))?;
     eprintln!(
         "wrote {}: edit it, check it with `aimd-cli validate {0}`, run it with `aimd-cli run {0}`",
         file.display()

@@ -1,4 +1,5 @@
-//! The output files of a run, written atomically, numbers in shortest round-trip form.
+//! The output files of a run, numbers in shortest round-trip form (written whole by
+//! [`crate::staged`]).
 
 use aimd_core::{
     AgentSource, NamedRun, Optimum, OptimumMethod, RunResult, Scenario, SeriesValues, SweepColumn, SweepTable,
@@ -7,7 +8,7 @@ use aimd_core::{
 use serde::Serialize;
 use std::borrow::Cow;
 use std::fmt::Write as _;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, Write};
 use std::path::Path;
 
 /// Formats a number so that it reads back to the same `f64`: the shortest digits that
@@ -23,84 +24,6 @@ pub fn num(out: &mut String, v: f64) {
     } else {
         let _ = write!(out, "{v:e}");
     }
-}
-
-/// Prefix and suffix of the temporary files [`write_atomic`] writes (`.aimd-XXXXXX.tmp`).
-const TMP_PREFIX: &str = ".aimd-";
-const TMP_SUFFIX: &str = ".tmp";
-
-/// Removes the temporary files (`.aimd-*.tmp`) that a run killed while writing left in
-/// `dir`; returns how many. Best effort: a directory that cannot be read or a file that
-/// cannot be removed is left to the write that follows, which reports its own error.
-pub fn remove_stale_temporaries(dir: &Path) -> usize {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return 0;
-    };
-    entries
-        .flatten()
-        .filter(|e| {
-            let name = e.file_name();
-            let name = name.to_string_lossy();
-            name.starts_with(TMP_PREFIX) && name.ends_with(TMP_SUFFIX) && e.file_type().is_ok_and(|t| t.is_file())
-        })
-        .filter(|e| std::fs::remove_file(e.path()).is_ok())
-        .count()
-}
-
-/// Clears the results of an earlier run from `dir` before a new one is written there:
-/// `summary` first (then the directory is synced, so that it never again stands beside
-/// files it does not describe), then each of `tables` that exists. The new tables are
-/// written next and the new summary last, so a summary in a results directory always
-/// describes exactly the files beside it; a directory without one holds no complete result.
-pub fn clear_results(dir: &Path, summary: &str, tables: &[String]) -> io::Result<()> {
-    let remove = |name: &str| match std::fs::remove_file(dir.join(name)) {
-        Ok(()) => Ok(true),
-        Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(false),
-        Err(e) => Err(e),
-    };
-    if remove(summary)? {
-        sync_dir(dir);
-    }
-    for t in tables {
-        remove(t)?;
-    }
-    remove_stale_temporaries(dir);
-    Ok(())
-}
-
-/// Makes the directory's entries durable (a rename or removal survives a crash); best
-/// effort, as not every platform can open a directory.
-pub fn sync_dir(dir: &Path) {
-    if let Ok(d) = std::fs::File::open(dir) {
-        let _ = d.sync_all();
-    }
-}
-
-/// Writes `path` through a temporary file in the same directory, renamed into place only
-/// once complete: a crash or kill never leaves a truncated file under the final name.
-pub fn write_atomic(path: &Path, write: impl FnOnce(&mut dyn Write) -> io::Result<()>) -> io::Result<()> {
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    let mut builder = tempfile::Builder::new();
-    builder.prefix(TMP_PREFIX).suffix(TMP_SUFFIX);
-    // tempfile creates 0600 files; results are ordinary files, readable like any other.
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        builder.permissions(std::fs::Permissions::from_mode(0o644));
-    }
-    let mut tmp = builder.tempfile_in(dir)?;
-    {
-        let mut w = BufWriter::with_capacity(1 << 16, tmp.as_file_mut());
-        write(&mut w)?;
-        w.flush()?;
-    }
-    tmp.as_file().sync_all()?;
-    tmp.persist(path).map_err(|e| e.error)?;
-    sync_dir(dir);
-    Ok(())
 }
 
 /// A CSV row built field by field into one reused buffer.
@@ -734,24 +657,5 @@ mod tests {
             assert_eq!(s, "");
         }
         assert_eq!(fin(f64::NAN), None);
-    }
-
-    #[test]
-    fn atomic_write_leaves_no_partial_file() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("a.csv");
-        let err = write_atomic(&path, |w| {
-            w.write_all(b"half")?;
-            Err(io::Error::other("boom"))
-        });
-        assert!(err.is_err());
-        assert!(!path.exists());
-        assert_eq!(
-            std::fs::read_dir(dir.path()).unwrap().count(),
-            0,
-            "temporary file left behind"
-        );
-        write_atomic(&path, |w| w.write_all(b"whole")).unwrap();
-        assert_eq!(std::fs::read_to_string(&path).unwrap(), "whole");
     }
 }

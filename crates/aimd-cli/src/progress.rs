@@ -5,7 +5,7 @@
 use aimd_core::{Observer, SweepMonitor};
 use indicatif::{HumanCount, ProgressBar, ProgressDrawTarget, ProgressState, ProgressStyle};
 #[cfg(unix)]
-use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+use signal_hook::consts::{SIGALRM, SIGHUP, SIGINT, SIGQUIT, SIGTERM, SIGUSR1, SIGUSR2, SIGXCPU, SIGXFSZ};
 use std::io::IsTerminal;
 use std::ops::ControlFlow;
 #[cfg(not(unix))]
@@ -44,6 +44,12 @@ fn program() -> &'static str {
 #[cfg(unix)]
 const STOP_SIGNALS: [i32; 3] = [SIGINT, SIGTERM, SIGHUP];
 
+/// The other signals that end a process unless handled (SIGQUIT, SIGUSR1, SIGUSR2, SIGALRM,
+/// and SIGXCPU, a CPU-time limit): they still do, as they would (a core dump for SIGQUIT,
+/// where enabled), once the temporary files being written are removed.
+#[cfg(unix)]
+const ENDING_SIGNALS: [i32; 5] = [SIGQUIT, SIGUSR1, SIGUSR2, SIGALRM, SIGXCPU];
+
 /// The name of a stop signal, for messages.
 fn signal_name(signal: i32) -> &'static str {
     match signal {
@@ -54,11 +60,33 @@ fn signal_name(signal: i32) -> &'static str {
     }
 }
 
+/// Makes a write beyond the file-size limit (RLIMIT_FSIZE, `ulimit -f`) an error (EFBIG)
+/// that names the file and the limit, instead of the signal SIGXFSZ, which ends a process
+/// without a word and leaves its temporary file. Once per process.
+pub fn catch_file_size_signal() {
+    #[cfg(unix)]
+    {
+        static ONCE: std::sync::Once = std::sync::Once::new();
+        ONCE.call_once(|| {
+            // A handler rather than SIG_IGN (which needs unsafe code): either way the write fails.
+            if let Err(e) = signal_hook::flag::register(SIGXFSZ, Arc::new(AtomicBool::new(false))) {
+                eprintln!(
+                    "{}: warning: cannot catch SIGXFSZ ({e}); a write beyond the file-size limit will end the \
+                     process",
+                    program()
+                );
+            }
+        });
+    }
+}
+
 /// Installs the handler of SIGINT, SIGTERM and SIGHUP (all handled alike): the first asks
 /// the run to stop at a step boundary (results so far are written, marked incomplete, and
 /// the exit status is 128 + the signal's number: 130 for SIGINT, 143 for SIGTERM); a second
-/// exits at once with that status, without writing (a results directory is then left
-/// without `summary.json`, and the next run into it removes what was half-written).
+/// removes the temporary files being written and exits at once with its status, without
+/// writing (the earlier results are then as they were, unless the new ones had begun to
+/// replace them: then the directory has no `summary.json`). The signals of
+/// [`ENDING_SIGNALS`] remove the temporary files too, then end the process as they would.
 pub fn install_signal_handler() {
     // Once per process: a second handler thread would see every signal as a second one.
     static ONCE: std::sync::Once = std::sync::Once::new();
@@ -69,10 +97,14 @@ fn install() {
     #[cfg(unix)]
     {
         let flag = interrupt_flag();
-        match signal_hook::iterator::Signals::new(STOP_SIGNALS) {
+        let handled = STOP_SIGNALS.iter().chain(&ENDING_SIGNALS);
+        match signal_hook::iterator::Signals::new(handled) {
             Ok(mut signals) => {
                 std::thread::spawn(move || {
                     for signal in signals.forever() {
+                        if ENDING_SIGNALS.contains(&signal) {
+                            end_as(signal);
+                        }
                         let first = SIGNAL.compare_exchange(0, signal, Ordering::SeqCst, Ordering::SeqCst);
                         flag.store(true, Ordering::SeqCst);
                         match first {
@@ -83,6 +115,8 @@ fn install() {
                                 signal_name(signal)
                             ),
                             Err(_) => {
+                                // Held until the process is gone: nothing is written after this.
+                                let _held = crate::staged::remove_all();
                                 eprintln!(
                                     "\n{}: {} received again, exiting without writing",
                                     program(),
@@ -101,6 +135,15 @@ fn install() {
             ),
         }
     }
+}
+
+/// Removes the temporary files being written and ends the process by `signal`'s default
+/// action (its exit status, or 128 + its number should that action not end it).
+#[cfg(unix)]
+fn end_as(signal: i32) -> ! {
+    let _held = crate::staged::remove_all();
+    let _ = signal_hook::low_level::emulate_default_handler(signal);
+    std::process::exit(128 + signal)
 }
 
 /// Whether a stop signal was received.

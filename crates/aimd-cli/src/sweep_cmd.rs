@@ -3,7 +3,7 @@
 
 use crate::output::{self, OptimumSummary};
 use crate::progress::{self, Mode, SweepProgress};
-use crate::{Failure, Format, RunArgs, parquet_out, shown, solve_reported};
+use crate::{Failure, Format, RunArgs, parquet_out, shown, solve_reported, staged};
 use aimd_core::{ColumnKind, RunConfig, ScenarioFile, SweepResult, SweepSpec};
 use serde::Serialize;
 use std::path::Path;
@@ -59,7 +59,7 @@ pub fn run_sweep(
     check_memory(&sweep, m)?;
     crate::create_out_dir(out_dir)?;
     // What a sweep killed while writing left behind.
-    output::remove_stale_temporaries(out_dir);
+    staged::remove_stale_temporaries(out_dir);
     let say = |msg: &str| {
         if !args.quiet {
             eprintln!("{msg}");
@@ -157,8 +157,9 @@ fn report(args: &RunArgs, table: &Path, out_dir: &Path, result: &SweepResult, ro
     }
 }
 
-/// Writes the table then `sweep.json` (last: its presence means the table is complete);
-/// returns the table's number of rows.
+/// Writes the table then `sweep.json` (last: its presence means the table is complete), both
+/// complete on disk before the earlier sweep's files are replaced; returns the table's
+/// number of rows.
 fn write_sweep(
     dir: &Path,
     table_name: &str,
@@ -169,13 +170,11 @@ fn write_sweep(
 ) -> Result<usize, Failure> {
     let table = result.table();
     let path = dir.join(table_name);
-    let fail = |e: std::io::Error| Failure::Run(format!("cannot write the sweep to {}: {e}", path.display()));
-    // An earlier sweep's summary first, then its tables: the new sweep.json, written last,
-    // describes exactly the table beside it.
-    output::clear_results(dir, "sweep.json", &["sweep.csv".into(), "sweep.parquet".into()]).map_err(fail)?;
-    match args.format {
-        Format::Csv => output::write_atomic(&path, |w| output::write_sweep(w, &table, &result.resources)),
-        Format::Parquet => output::write_atomic(&path, |w| parquet_out::write_sweep(w, &table, &result.resources)),
+    // Errors name the file (and an earlier sweep's files in `dir` are as they were).
+    let fail = |e: std::io::Error| Failure::Run(format!("cannot write the sweep: {e}"));
+    let staged = match args.format {
+        Format::Csv => staged::stage(&path, |w| output::write_sweep(w, &table, &result.resources)),
+        Format::Parquet => staged::stage(&path, |w| parquet_out::write_sweep(w, &table, &result.resources)),
     }
     .map_err(fail)?;
     let summary = SweepSummary {
@@ -206,10 +205,17 @@ fn write_sweep(
         threads,
         aimd_version: env!("CARGO_PKG_VERSION"),
     };
-    output::write_atomic(&dir.join("sweep.json"), |w| {
+    let summary = staged::stage(&dir.join("sweep.json"), |w| {
         serde_json::to_writer_pretty(&mut *w, &summary)?;
         w.write_all(b"\n")
     })
     .map_err(fail)?;
+    // The earlier sweep's table of the other format goes too: sweep.json describes one table.
+    let stale: Vec<String> = ["sweep.csv", "sweep.parquet"]
+        .iter()
+        .filter(|t| **t != table_name)
+        .map(|t| t.to_string())
+        .collect();
+    staged::replace_results(dir, "sweep.json", &stale, vec![staged], summary).map_err(fail)?;
     Ok(table.run.len())
 }

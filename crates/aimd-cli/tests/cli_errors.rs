@@ -130,3 +130,48 @@ fn failure_during_a_run_exits_1() {
     assert!(e.contains("non-finite"), "{e}");
     assert!(!out.join("deterministic/summary.json").exists());
 }
+
+/// A size or a field the program infers from what was written is named by what was written:
+/// the agents CSV line that holds an impossible agent or resource index (not a memory error
+/// about a number of agents the file never states), and the control policy given a key it
+/// does not take (with the policies that take it, not "there are no fields").
+#[test]
+fn inferred_sizes_and_fields_name_what_was_written() {
+    let work = tempfile::tempdir().unwrap();
+    let scenario = |body: &str, csv: &str| {
+        std::fs::write(work.path().join("a.csv"), format!("agent,resource,coef,power\n{csv}")).unwrap();
+        let text = format!(
+            "[[resources]]\nname = \"r\"\ncapacity = 2\nalpha = 0.1\nbeta = 0.5\ngamma_norm = 0.1\n\
+             [agents]\ncsv = \"a.csv\"\n[defaults]\nsteps = 10\noptimum = false\n{body}"
+        );
+        let path = work.path().join("s.toml");
+        std::fs::write(&path, text).unwrap();
+        path.display().to_string()
+    };
+    for index in ["1000000000000", "18446744073709551615"] {
+        let s = scenario("", &format!("0,0,1,2\n{index},0,1,2\n"));
+        for cmd in ["validate", "run"] {
+            let e = fails(&[cmd, &s], 2);
+            assert!(
+                e.contains(&format!(
+                    "a.csv:3: agent = {index} is the largest agent index, so the file would hold"
+                )) && e.contains("but its 2 row(s) can give at most 2 a term"),
+                "{e}"
+            );
+        }
+    }
+    let s = scenario("", "0,0,1,2\n0,1,1,2\n");
+    let e = fails(&["validate", &s], 2);
+    assert!(
+        e.contains("a.csv:3: resource = 1 is out of range: expected an index of the scenario's 1 [[resources]]"),
+        "{e}"
+    );
+    let s = scenario("control = { policy = \"fixed\", gain = 0.01 }\n", "0,0,1,2\n");
+    let e = fails(&["validate", &s], 2);
+    assert!(
+        e.contains(
+            "unknown field `gain`: policy `fixed` takes no parameters; `gain` is a parameter of policy `integral`"
+        ) && e.contains("line 12"),
+        "{e}"
+    );
+}

@@ -1,8 +1,10 @@
-//! Faults while a run writes its results: signals (SIGINT, SIGTERM, SIGHUP, SIGKILL), a rerun
-//! into the same directory, a full and a read-only file system. The promise checked
-//! throughout: a results directory never mixes two runs (`summary.json` describes exactly
-//! the files beside it; a directory without one holds no complete result), leftover
-//! `.aimd-*.tmp` files are removed by the next run, and the exit status says what happened.
+//! Faults while a run writes its results: signals (SIGINT, SIGTERM, SIGHUP, a second one of
+//! them, the other signals that end a process, SIGKILL), a rerun into the same directory, a
+//! full and a read-only file system, a file-size limit. The promise checked throughout: a
+//! results directory never mixes two runs (`summary.json` describes exactly the files beside
+//! it; a directory without one holds no complete result), a write that fails or is cut short
+//! leaves the earlier complete results as they were, no `.aimd-*.tmp` file stays behind
+//! (except after SIGKILL: the next run removes it), and the exit status says what happened.
 
 #![cfg(unix)]
 
@@ -100,11 +102,6 @@ fn until(mut what: impl FnMut() -> bool, why: &str) {
     }
 }
 
-fn inode(path: &Path) -> Option<u64> {
-    use std::os::unix::fs::MetadataExt;
-    std::fs::metadata(path).ok().map(|m| m.ino())
-}
-
 fn temporaries(dir: &Path) -> Vec<String> {
     std::fs::read_dir(dir)
         .map(|d| {
@@ -117,9 +114,21 @@ fn temporaries(dir: &Path) -> Vec<String> {
 }
 
 /// The directory integrity promise for one run's directory: with a `summary.json`, every
-/// table is there and of the run it describes (its agents, its last step, its traces);
-/// without one, nothing claims to be complete. Returns whether a summary was there.
+/// table is there and of the run it describes (its agents, its last step, its traces), and
+/// no temporary file is beside them; without one, nothing claims to be complete. Returns
+/// whether a summary was there.
 fn assert_consistent(dir: &Path) -> bool {
+    let summarised = assert_tables_consistent(dir);
+    assert!(
+        !summarised || temporaries(dir).is_empty(),
+        "temporary files beside a summary: {:?}",
+        temporaries(dir)
+    );
+    summarised
+}
+
+/// [`assert_consistent`] but for temporary files (which only SIGKILL leaves).
+fn assert_tables_consistent(dir: &Path) -> bool {
     if !dir.join("summary.json").exists() {
         return false;
     }
@@ -150,11 +159,6 @@ fn assert_consistent(dir: &Path) -> bool {
         let steps = s["steps"].as_u64().unwrap() as usize;
         assert_eq!(tr.rows.len(), traced * (steps + 1) * m, "traces.csv is not of this run");
     }
-    assert!(
-        temporaries(dir).is_empty(),
-        "temporary files beside a summary: {:?}",
-        temporaries(dir)
-    );
     true
 }
 
@@ -184,74 +188,280 @@ fn sigterm_and_sighup_write_partial_results_like_sigint() {
     }
 }
 
-/// A complete run, then a rerun into the same directory killed (SIGKILL) as soon as it
-/// starts replacing the files: the old summary never stands beside new tables, and the next
-/// run removes the temporary files the killed one left.
+/// A complete run, then a rerun into the same directory killed (SIGKILL, which nothing can
+/// catch) while it writes: the earlier results are as they were, beside the temporary file
+/// the killed run left, which the next run into the directory removes.
 #[test]
-fn a_rerun_killed_while_writing_never_leaves_a_mixed_directory() {
+fn a_rerun_killed_while_writing_leaves_the_earlier_results_and_its_temporary_file() {
     let work = tempfile::tempdir().unwrap();
     let out = work.path().join("out");
     let dir = out.join("det");
-    cli()
-        .args(["run", "-q"])
-        .arg(small(work.path()))
-        .arg("--out")
-        .arg(&out)
-        .assert()
-        .success();
-    assert!(assert_consistent(&dir));
-    let old = inode(&dir.join("agents.csv"));
+    earlier_results(work.path(), &out);
     let child = spawn(&heavy(work.path()), &out);
-    until(
-        || !dir.join("summary.json").exists() || inode(&dir.join("agents.csv")) != old,
-        "the rerun to start writing",
-    );
+    until(|| !temporaries(&dir).is_empty(), "the rerun to start writing");
     signal(&child, "KILL");
     let (status, _) = wait(child);
     assert_eq!(status.code(), None, "killed");
+    assert!(assert_tables_consistent(&dir), "the earlier results are gone");
+    assert_eq!(summary(&dir)["agents"], 30, "not the earlier results");
     assert!(
-        !assert_consistent(&dir),
-        "a summary survived the kill of the run replacing it"
+        !temporaries(&dir).is_empty(),
+        "SIGKILL left no temporary file to remove"
     );
     // A fake leftover too: whatever its origin, the next run into the directory removes it.
     std::fs::write(dir.join(".aimd-leftover.tmp"), "x").unwrap();
     cli()
         .args(["run", "-q"])
-        .arg(small(work.path()))
+        .arg(heavy(work.path()))
         .arg("--out")
         .arg(&out)
         .assert()
         .success();
     assert!(assert_consistent(&dir));
     assert!(temporaries(&dir).is_empty(), "{:?}", temporaries(&dir));
-    assert_eq!(summary(&dir)["agents"], 30);
+    assert_eq!(summary(&dir)["agents"], 60);
+}
+
+/// A complete run of 30 agents into `out` (its directory `out/det`): the earlier results a
+/// fault must leave as they were.
+fn earlier_results(work: &Path, out: &Path) {
+    cli()
+        .args(["run", "-q"])
+        .arg(small(work))
+        .arg("--out")
+        .arg(out)
+        .assert()
+        .success();
+    assert!(assert_consistent(&out.join("det")));
+}
+
+/// The earlier results of [`earlier_results`] are in `dir`, whole, and nothing else is.
+#[track_caller]
+fn assert_earlier_results(dir: &Path, what: &str) {
+    assert!(assert_consistent(dir), "{what}: the earlier results are gone");
+    assert_eq!(summary(dir)["agents"], 30, "{what}: not the earlier results");
+    assert!(temporaries(dir).is_empty(), "{what}: {:?}", temporaries(dir));
 }
 
 /// A second signal while the results are being written exits at once (128 + the signal)
-/// without finishing them; the directory is then left without a summary, or (when the
-/// write had finished) with a complete one.
+/// without finishing them, and leaves neither a temporary file nor a changed directory: the
+/// earlier results are as they were (the new ones had not begun to replace them).
 #[test]
-fn a_second_signal_while_writing_exits_at_once_and_leaves_no_mixed_directory() {
+fn a_second_signal_while_writing_exits_at_once_and_leaves_the_earlier_results() {
     let work = tempfile::tempdir().unwrap();
     let out = work.path().join("out");
     let dir = out.join("det");
-    cli()
-        .args(["run", "-q"])
-        .arg(small(work.path()))
-        .arg("--out")
-        .arg(&out)
-        .assert()
-        .success();
+    earlier_results(work.path(), &out);
     let child = spawn(&heavy(work.path()), &out);
-    until(|| !dir.join("summary.json").exists(), "the rerun to start writing");
+    until(|| !temporaries(&dir).is_empty(), "the rerun to start writing");
     signal(&child, "TERM");
     std::thread::sleep(Duration::from_millis(20));
     signal(&child, "TERM");
     let (status, err) = wait(child);
     assert_eq!(status.code(), Some(143), "{err}");
-    if assert_consistent(&dir) {
-        assert_eq!(summary(&dir)["agents"], 60, "the old run's summary is back");
+    assert!(err.contains("SIGTERM received again, exiting without writing"), "{err}");
+    assert_earlier_results(&dir, "SIGTERM twice");
+}
+
+/// A run of 200,000 agents that goes on until it is stopped: its final state (44 MB of
+/// `agents.csv`) takes a second or so to write, time to send a second signal meanwhile.
+fn large_endless(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(endless(dir)).unwrap();
+    let path = dir.join("large.toml");
+    std::fs::write(&path, text.replace("count = 60", "count = 200000")).unwrap();
+    path
+}
+
+/// `aimd-cli run` (not quiet) with its stderr read line by line as it comes.
+struct Watched {
+    child: Child,
+    lines: std::sync::mpsc::Receiver<String>,
+    seen: String,
+}
+
+impl Watched {
+    fn spawn(scenario: &Path, out: &Path) -> Self {
+        let mut child = Command::new(bin())
+            .arg("run")
+            .arg(scenario)
+            .arg("--out")
+            .arg(out)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let stderr = child.stderr.take().unwrap();
+        let (tx, lines) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for line in std::io::BufRead::lines(std::io::BufReader::new(stderr)) {
+                let Ok(line) = line else { break };
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        Self {
+            child,
+            lines,
+            seen: String::new(),
+        }
     }
+
+    /// Waits (at most 60 s) for a line of stderr containing `text`.
+    fn until_said(&mut self, text: &str) {
+        let start = Instant::now();
+        while !self.seen.contains(text) {
+            let left = Duration::from_secs(60).saturating_sub(start.elapsed());
+            match self.lines.recv_timeout(left) {
+                Ok(line) => {
+                    self.seen.push_str(&line);
+                    self.seen.push('\n');
+                }
+                Err(_) => panic!("aimd-cli never said {text:?}; it said:\n{}", self.seen),
+            }
+        }
+    }
+
+    /// Waits (at most 60 s) for the exit; returns the status and everything said on stderr.
+    fn wait(self) -> (ExitStatus, String) {
+        let Watched { child, lines, mut seen } = self;
+        let (status, _) = wait(child);
+        // The reader ends with the stderr it reads.
+        while let Ok(line) = lines.recv_timeout(Duration::from_secs(5)) {
+            seen.push_str(&line);
+            seen.push('\n');
+        }
+        (status, seen)
+    }
+}
+
+/// A signal during the run and a second one while the partial results are being written
+/// (every pair of SIGINT, SIGTERM and SIGHUP): the exit status is the second's, and neither a
+/// temporary file nor a change to the earlier results stays behind.
+#[test]
+fn a_signal_then_another_during_the_partial_write_leave_no_temporary_file() {
+    let work = tempfile::tempdir().unwrap();
+    let scenario = large_endless(work.path());
+    for (first, second, code) in [("INT", "TERM", 143), ("TERM", "HUP", 129), ("HUP", "INT", 130)] {
+        let out = work.path().join(format!("out-{first}-{second}"));
+        let dir = out.join("det");
+        earlier_results(work.path(), &out);
+        let mut run = Watched::spawn(&scenario, &out);
+        // Said once the handler is installed, just before the run starts.
+        run.until_said("run(s) ->");
+        std::thread::sleep(Duration::from_millis(300));
+        signal(&run.child, first);
+        run.until_said("stopping at the next step");
+        until(|| !temporaries(&dir).is_empty(), "the partial results to be written");
+        signal(&run.child, second);
+        let (status, err) = run.wait();
+        assert_eq!(status.code(), Some(code), "SIG{first} then SIG{second}: {err}");
+        assert!(err.contains("received again, exiting without writing"), "{err}");
+        assert_earlier_results(&dir, &format!("SIG{first} then SIG{second}"));
+        assert_clean_outputs(&out);
+    }
+}
+
+/// The other signals that end a process (here SIGUSR1 and SIGALRM, while the results are
+/// written) still end it as they would, but only once the temporary files are removed.
+#[test]
+fn other_ending_signals_remove_the_temporary_files_first() {
+    use std::os::unix::process::ExitStatusExt;
+    let work = tempfile::tempdir().unwrap();
+    for (sig, number) in [("USR1", 10), ("ALRM", 14)] {
+        let out = work.path().join(format!("out-{sig}"));
+        let dir = out.join("det");
+        earlier_results(work.path(), &out);
+        let child = spawn(&heavy(work.path()), &out);
+        until(|| !temporaries(&dir).is_empty(), "the rerun to start writing");
+        signal(&child, sig);
+        let (status, err) = wait(child);
+        assert_eq!(status.signal(), Some(number), "SIG{sig}: {status:?} {err}");
+        assert_earlier_results(&dir, &format!("SIG{sig}"));
+    }
+}
+
+/// `command` run under a file-size limit of `bytes` (RLIMIT_FSIZE, set in the child by
+/// util-linux's `prlimit`, as `ulimit -f` sets it in a shell).
+fn limited(bytes: u64) -> Command {
+    let mut c = Command::new("prlimit");
+    c.arg(format!("--fsize={bytes}")).arg("--").arg(bin());
+    c
+}
+
+/// Under a file-size limit a write fails like one to a full disk: exit status 1, a message
+/// naming the file and the limit, no temporary file, the earlier results as they were (and
+/// in a fresh directory, nothing). Not the signal SIGXFSZ, which ends a process unannounced.
+#[test]
+fn a_file_size_limit_is_an_error_that_names_the_file_and_the_limit() {
+    let work = tempfile::tempdir().unwrap();
+    let out = work.path().join("out");
+    earlier_results(work.path(), &out);
+    let heavy = heavy(work.path());
+    for (target, format) in [(&out, "csv"), (&out, "parquet"), (&work.path().join("fresh"), "csv")] {
+        let o = limited(200_000)
+            .args(["run", "-q", "--format", format])
+            .arg(&heavy)
+            .arg("--out")
+            .arg(target)
+            .output()
+            .expect("prlimit (util-linux) runs the command under a file-size limit");
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert_eq!(
+            o.status.code(),
+            Some(1),
+            "{format} into {}: {:?} {err}",
+            target.display(),
+            o.status
+        );
+        let file = target.join("det").join(format!("traces.{format}"));
+        assert!(
+            err.contains(&format!(
+                "error: cannot write the results of run \"det\": {}: File too large (os error 27): the file size \
+                 limit (RLIMIT_FSIZE, set by `ulimit -f`) of 200000 bytes is reached",
+                file.display()
+            )),
+            "{err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+        if *target == out {
+            assert_earlier_results(&out.join("det"), &format!("{format}, file-size limit"));
+        } else {
+            let left: Vec<_> = std::fs::read_dir(target.join("det")).unwrap().collect();
+            assert!(left.is_empty(), "a fresh directory holds {left:?}");
+        }
+    }
+    // A sweep's table the same.
+    let sweep = work.path().join("sweep.toml");
+    let text = std::fs::read_to_string(work.path().join("small.toml")).unwrap();
+    let text = text.replace("[[runs]]\nname = \"det\"\n", "[sweep]\nseeds = 200\n");
+    std::fs::write(
+        &sweep,
+        text.replace(
+            "steps = 20\nrecord_every = 5\ntrace = [0]",
+            "steps = 300\nrecord_every = 1",
+        ),
+    )
+    .unwrap();
+    let dir = work.path().join("sweep");
+    let o = limited(200_000)
+        .args(["run", "-q"])
+        .arg(&sweep)
+        .arg("--out")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(&format!(
+            "cannot write the sweep: {}: File too large (os error 27): the file size limit",
+            dir.join("sweep.csv").display()
+        )),
+        "{err}"
+    );
+    let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
+    assert!(left.is_empty(), "{left:?}");
 }
 
 /// Removes the mount when the test ends, also when it fails.
@@ -271,8 +481,8 @@ fn is_root() -> bool {
 }
 
 /// A full file system (a 1 MiB tmpfs) and then a read-only one: exit status 1 with a clear
-/// error, no summary beside the remains, no temporary file left. Needs root to mount;
-/// skipped with a message otherwise.
+/// error naming the file, the earlier results as they were, no temporary file left. Needs
+/// root to mount; skipped with a message otherwise.
 #[test]
 fn a_full_or_read_only_file_system_fails_with_exit_1_and_no_mixed_directory() {
     if !is_root() {
@@ -294,14 +504,7 @@ fn a_full_or_read_only_file_system_fails_with_exit_1_and_no_mixed_directory() {
     let _guard = Mount(mnt.clone());
     let out = mnt.join("out");
     let dir = out.join("det");
-    cli()
-        .args(["run", "-q"])
-        .arg(small(work.path()))
-        .arg("--out")
-        .arg(&out)
-        .assert()
-        .success();
-    assert!(assert_consistent(&dir));
+    earlier_results(work.path(), &out);
     let a = cli()
         .args(["run", "-q"])
         .arg(heavy(work.path()))
@@ -311,11 +514,13 @@ fn a_full_or_read_only_file_system_fails_with_exit_1_and_no_mixed_directory() {
         .code(1);
     let err = String::from_utf8_lossy(&a.get_output().stderr).to_string();
     assert!(
-        err.contains("cannot write the results of run \"det\"") && err.contains("No space left on device"),
+        err.contains(&format!(
+            "cannot write the results of run \"det\": {}: No space left on device",
+            dir.join("traces.csv").display()
+        )),
         "{err}"
     );
-    assert!(!assert_consistent(&dir), "the old summary stands beside a failed rerun");
-    assert!(temporaries(&dir).is_empty(), "{:?}", temporaries(&dir));
+    assert_earlier_results(&dir, "a full file system");
 
     // The same file system read-only: into the existing directory, and into a new one.
     let ro = Command::new("mount")
