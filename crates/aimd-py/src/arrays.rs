@@ -145,6 +145,66 @@ pub fn broadcast_float_array<'py>(
     Ok(float_array(py, &wide, name, &want, axes, finite)?)
 }
 
+/// A size of the costs (`n` agents, `m` resources): as given, or one more than the largest
+/// index in the array of the terms that holds them, and how messages name it.
+pub struct Size {
+    pub value: usize,
+    /// `n`, or `n (one more than the largest agent index, agent[7] = 99)`.
+    pub named: String,
+}
+
+/// The size `size` (`n` or `m`) of costs from `terms` terms: `given`, else one more than the
+/// largest entry of `indices` (the array `array`: `agent` or `resource`) as long as the terms
+/// can give every agent (resource) a term; else an error naming the entry, since every agent
+/// needs a strictly convex term on every resource.
+pub fn size_of_terms(
+    py: Python<'_>,
+    given: Option<usize>,
+    indices: &[usize],
+    size: &str,
+    array: &str,
+) -> PyResult<Size> {
+    if let Some(value) = given {
+        return Ok(Size {
+            value,
+            named: size.to_string(),
+        });
+    }
+    let Some((k, &largest)) = indices
+        .iter()
+        .enumerate()
+        .max_by_key(|&(k, &i)| (i, std::cmp::Reverse(k)))
+    else {
+        return Ok(Size {
+            value: 0,
+            named: size.to_string(),
+        });
+    };
+    let what = if array == "agent" { "agents" } else { "resources" };
+    if largest >= indices.len() {
+        let each = if array == "agent" {
+            format!("every agent from 0 to {size} - 1 needs a strictly convex term on every resource")
+        } else {
+            format!("every agent needs a strictly convex term on every resource from 0 to {size} - 1")
+        };
+        return Err(scenario_err(
+            py,
+            format!(
+                "{array}[{k}] = {largest} is the largest {array} index, so {size} (not given: one more than the \
+                 largest {array} index) would be {}, but {} term(s) can give at most {} {what} a term: {each}; \
+                 number the {what} from 0 without gaps",
+                largest as u128 + 1,
+                indices.len(),
+                indices.len()
+            ),
+        ));
+    }
+    Ok(Size {
+        value: largest + 1,
+        named: format!("{size} (one more than the largest {array} index, {array}[{k}] = {largest})"),
+    })
+}
+
 /// Reads a 1-d array of non-negative integers (indices). Signed and unsigned numpy
 /// integers keep their values (a `uint64` index `2**63` is reported as itself); a list of
 /// Python integers too large for numpy's integer types is read element by element, so the

@@ -1,7 +1,7 @@
 //! Resources, agents, scenarios and the named runs of a scenario file.
 
 use crate::args;
-use crate::arrays::{self, broadcast_float_array, float_array, index_array};
+use crate::arrays::{self, broadcast_float_array, float_array, index_array, size_of_terms};
 use crate::custom::PyCustomCost;
 use crate::errors::{PendingError, PyRes, param_err, scenario_err, to_py, type_err};
 use aimd_core::{
@@ -222,10 +222,12 @@ impl PyAgents {
     /// Separable polynomial costs ``f_i(x) = sum c * x_ij**p`` in long format: term ``k``
     /// adds ``coef[k] * x[agent[k], resource[k]] ** power[k]``. ``coef >= 0``, ``power >= 1``;
     /// every (agent, resource) pair needs a strictly convex term (``coef > 0``, ``power > 1``).
-    /// ``n`` and ``m`` default to one more than the largest index. ``coef`` and ``power``
-    /// may be scalars (one value for every term). Costs for more agents or resources than fit
-    /// ``max_memory`` (bytes or a size such as ``"512M"``; default: the memory available on
-    /// the machine) raise ``ScenarioError`` naming ``n`` (or ``m``), the bytes and the limit.
+    /// ``n`` and ``m`` default to one more than the largest index (an index too large for the
+    /// terms to give every agent a term on every resource raises ``ScenarioError`` naming the
+    /// entry that holds it). ``coef`` and ``power`` may be scalars (one value for every term).
+    /// Costs for more agents or resources than fit ``max_memory`` (bytes or a size such as
+    /// ``"512M"``; default: the memory available on the machine) raise ``ScenarioError``
+    /// naming ``n`` (or ``m``, and the entry it was inferred from), the bytes and the limit.
     ///
     /// Example:
     ///     >>> a = aimd.Agents.from_terms([0, 1], [0, 0], [1.0, 3.0], [2.0, 2.0])
@@ -272,8 +274,8 @@ impl PyAgents {
                 return Err(param_err(py, &format!("power[{i}]"), p, "a finite number >= 1").into());
             }
         }
-        let n = n.unwrap_or_else(|| agent.iter().max().map_or(0, |a| a + 1));
-        let m = m.unwrap_or_else(|| resource.iter().max().map_or(0, |r| r + 1));
+        let n = size_of_terms(py, n, &agent, "n", "agent")?;
+        let m = size_of_terms(py, m, &resource, "m", "resource")?;
         let terms: Vec<Term> = (0..k)
             .map(|i| Term {
                 agent: agent[i],
@@ -282,7 +284,17 @@ impl PyAgents {
                 power: power[i],
             })
             .collect();
-        let c = args::with_limit(limit, || SeparablePolynomial::from_terms(n, m, &terms))?;
+        let c = args::with_limit(limit, || SeparablePolynomial::from_terms(n.value, m.value, &terms)).map_err(|e| {
+            // The core names a term's field `terms[k].agent`; here it is the array entry `agent[k]`.
+            e.renamed(|name| match name {
+                "n" => n.named.clone(),
+                "m" => m.named.clone(),
+                other => match other.strip_prefix("terms[").and_then(|r| r.split_once("].")) {
+                    Some((k, field)) => format!("{field}[{k}]"),
+                    None => other.to_string(),
+                },
+            })
+        })?;
         Ok(Self::plain(Agents::separable(c)))
     }
 

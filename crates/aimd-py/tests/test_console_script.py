@@ -129,3 +129,40 @@ def test_ctrl_c_writes_partial_results_and_exits_130(repo, tmp_path):
     summary = json.loads((tmp_path / "o" / "det" / "summary.json").read_text())
     assert summary["complete"] is False
     assert 1 <= summary["steps"] < 1_000_000_000
+
+
+# Runs `python -m aimd` with its arguments under a file-size limit set in the child itself
+# (RLIMIT_FSIZE, as `ulimit -f` sets it), so no fork of this threaded process is needed.
+LIMITED = """
+import resource, runpy, sys
+limit = int(sys.argv[1])
+resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+sys.argv = ["python -m aimd", *sys.argv[2:]]
+runpy.run_module("aimd", run_name="__main__")
+"""
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="RLIMIT_FSIZE is POSIX")
+def test_a_file_size_limit_is_a_write_error_naming_the_file_and_the_limit(repo, tmp_path):
+    """Beyond the limit a write fails as on a full disk: exit status 1 and a message naming the
+    file and the limit, not the signal SIGXFSZ; the earlier results stay as they were and no
+    temporary file is left."""
+    shutil.copy(repo / "tests" / "data" / "small_agents.csv", tmp_path)
+    text = (repo / "tests" / "data" / "small.toml").read_text()
+    (tmp_path / "s.toml").write_text(text.replace("trace = [0, 3]", "trace = [0, 1, 2, 3, 4]"))
+    assert module("run", "-q", "s.toml", "--out", "o", "--steps", "20", cwd=tmp_path).returncode == 0
+    earlier = {p.name: p.read_bytes() for p in (tmp_path / "o" / "det").iterdir()}
+    proc = subprocess.run(
+        [sys.executable, "-c", LIMITED, "200000", "run", "-q", "s.toml", "--out", "o", "--steps", "30000"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 1, (proc.returncode, proc.stderr)
+    assert (
+        'error: cannot write the results of run "det": o/det/traces.csv: File too large (os error 27): the file '
+        "size limit (RLIMIT_FSIZE, set by `ulimit -f`) of 200000 bytes is reached"
+    ) in proc.stderr, proc.stderr
+    now = {p.name: p.read_bytes() for p in (tmp_path / "o" / "det").iterdir()}
+    assert now == earlier, sorted(now)
+    assert json.loads(now["summary.json"])["steps"] == 20

@@ -94,7 +94,11 @@ def test_control_from_toml(repo):
         ({"policy": "pid", "gain": 0.1}, "control.policy = 'pid': unknown variant `pid`"),
         ({"policy": "integral", "gain": 0.1, "gian": 1}, "control: unknown field `gian`"),
         ({"gain": 0.1}, "missing field `policy`"),
-        ({"policy": "fixed", "gain": 0.1}, "control: unknown field `gain`"),
+        (
+            {"policy": "fixed", "gain": 0.1},
+            "control: unknown field `gain`: policy `fixed` takes no parameters; `gain` is a parameter of policy "
+            "`integral`",
+        ),
         ("integral", "missing field `gain`"),
         (0.01, "control = 0.01 (float) has the wrong type"),
     ],

@@ -11,6 +11,7 @@ import pathlib
 import re
 import sys
 
+import numpy as np
 import pytest
 
 import aimd
@@ -43,10 +44,51 @@ def test_tourist_counts_beyond_memory(n):
     assert f"agents.count = {n} needs" in msg
 
 
-def test_from_terms_with_huge_indices_or_n():
-    refused(lambda: aimd.Agents.from_terms([10**12], [0], [1.0], [2.0]), "n")
+def test_from_terms_with_huge_n_or_m():
     refused(lambda: aimd.Agents.from_terms([0], [0], [1.0], [2.0], n=10**13), "n")
     refused(lambda: aimd.Agents.from_terms([0], [0], [1.0], [2.0], m=2**50), "m")
+
+
+@pytest.mark.parametrize(
+    "agent",
+    [np.array([0, 2**63], dtype=np.uint64), np.array([0, 2**64 - 1], dtype=np.uint64), [0, 10**12]],
+    ids=["2**63", "2**64-1", "10**12"],
+)
+def test_a_huge_agent_index_names_the_inferred_n_and_its_entry(agent):
+    """``n`` was not given: the message says it was inferred, from which entry, and why that
+    entry cannot be right, instead of a memory error about an ``n`` the user never wrote."""
+    index = int(agent[1])
+    with pytest.raises(aimd.ScenarioError) as info:
+        aimd.Agents.from_terms(agent, [0, 0], [1.0, 1.0], [2.0, 2.0])
+    msg = str(info.value)
+    assert msg.startswith(
+        f"agent[1] = {index} is the largest agent index, so n (not given: one more than the largest agent "
+        f"index) would be {index + 1}, but 2 term(s) can give at most 2 agents a term"
+    ), msg
+    assert "memory" not in msg, msg
+
+
+def test_a_huge_resource_index_names_the_inferred_m_and_its_entry():
+    with pytest.raises(aimd.ScenarioError) as info:
+        aimd.Agents.from_terms([0, 0, 0], [0, 10**12, 1], [1.0, 1.0, 1.0], [2.0, 2.0, 2.0])
+    msg = str(info.value)
+    assert msg.startswith(
+        "resource[1] = 1000000000000 is the largest resource index, so m (not given: one more than the "
+        "largest resource index) would be 1000000000001, but 3 term(s) can give at most 3 resources a term"
+    ), msg
+
+
+def test_an_inferred_n_beyond_the_memory_limit_names_its_entry():
+    agents = np.arange(300)
+    msg = refused(
+        lambda: aimd.Agents.from_terms(agents, np.zeros(300, dtype=int), 1.0, 2.0, max_memory="1K"),
+        "n (one more than the largest agent index, agent[299] = 299)",
+    )
+    assert "n (one more than the largest agent index, agent[299] = 299) = 300 needs" in msg
+    # Given, it is named as given; an entry beyond it by its own name, not the core's.
+    refused(lambda: aimd.Agents.from_terms(agents, np.zeros(300, dtype=int), 1.0, 2.0, n=300, max_memory="1K"), "n")
+    with pytest.raises(aimd.ScenarioError, match=r"^agent\[1\] = 5 is out of range: expected an agent index in 0\.\.3"):
+        aimd.Agents.from_terms([0, 5, 1, 2], [0, 0, 0, 0], 1.0, 2.0, n=3)
 
 
 def test_custom_costs_of_absurd_size_are_refused_when_a_run_would_start():
@@ -83,7 +125,7 @@ def test_max_memory_lowers_and_raises_the_limit():
     r = aimd.simulate(S, steps=100, optimum=False, max_memory="64M")
     assert r.steps == 100
     refused(lambda: aimd.Engine(S, averaging={"kind": "window", "steps": 100_000}, max_memory="16M"), "averaging.steps")
-    refused(lambda: aimd.Agents.from_terms([999_999], [0], [1.0], [2.0], max_memory="1M"), "n")
+    refused(lambda: aimd.Agents.from_terms([0], [0], [1.0], [2.0], n=999_999, max_memory="1M"), "n")
     # The limit holds only for the call it is given to.
     assert aimd.Agents.tourist(100_000).n == 100_000
 

@@ -101,12 +101,19 @@ INVALID = [
 ]
 
 # Stray keys in variants without parameters (serde itself skips unknown fields of internally
-# tagged unit variants; the core's types reject them).
+# tagged unit variants; the core's types reject them), named with the variant written and the
+# variants that take the key.
 STRAY = [
-    ("control", {"policy": "fixed", "gain": 0.1}, "gain"),
-    ("channel", {"loss": {"model": "none", "p": 0.5}}, "p"),
-    ("channel", {"extra_delay": {"model": "none", "steps": [1, 2]}}, "steps"),
-    ("averaging", {"kind": "full", "weight": 0.5}, "weight"),
+    ("control", {"policy": "fixed", "gain": 0.1},
+     "unknown field `gain`: policy `fixed` takes no parameters; `gain` is a parameter of policy `integral`"),
+    ("channel", {"loss": {"model": "none", "p": 0.5}},
+     "unknown field `p`: loss model `none` takes no parameters; `p` is a parameter of loss model `independent`"),
+    ("channel", {"extra_delay": {"model": "none", "steps": [1, 2]}},
+     "unknown field `steps`: extra_delay model `none` takes no parameters; `steps` is a parameter of "
+     "extra_delay model `per_agent`"),
+    ("averaging", {"kind": "full", "weight": 0.5},
+     "unknown field `weight`: averaging kind `full` takes no parameters; `weight` is a parameter of averaging "
+     "kind `exponential`"),
 ]
 
 
@@ -132,7 +139,7 @@ def test_invalid_dicts_fail_alike(key, value, named):
     _check_both_reject(key, value, named)
 
 
-@pytest.mark.parametrize("key, value, named", STRAY, ids=[f"{k}-{n}" for k, _, n in STRAY])
+@pytest.mark.parametrize("key, value, named", STRAY, ids=[f"{k}-{i}" for i, (k, _, _) in enumerate(STRAY)])
 def test_stray_keys_in_parameterless_variants_fail_alike(key, value, named):
     _check_both_reject(key, value, named)
 
