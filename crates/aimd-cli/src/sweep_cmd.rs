@@ -116,14 +116,26 @@ pub fn run_sweep(
 /// The records of every run are kept until the table is written: the same memory limit as
 /// every other input-sized allocation (--max-memory).
 fn check_memory(sweep: &aimd_core::Sweep, m: usize) -> Result<(), Failure> {
+    let records = |r: usize| {
+        let c = sweep.config(r);
+        u128::from(c.steps / c.record_every.max(1)) + 2
+    };
     let bytes: u128 = (0..sweep.len())
-        .map(|r| {
-            let c = sweep.config(r);
-            let records = u128::from(c.steps / c.record_every.max(1)) + 2;
-            records.saturating_mul(m as u128 * 14 * 8 + 150).saturating_mul(2)
-        })
+        .map(|r| records(r).saturating_mul(m as u128 * 14 * 8 + 150).saturating_mul(2))
         .fold(0u128, u128::saturating_add);
-    aimd_core::memory::check("sweep", format!("{} runs", sweep.len()), bytes).map_err(Failure::from_core)
+    // Named by what sets the size: the runs (the grid and the seeds) and their records.
+    let most = (0..sweep.len()).map(records).max().unwrap_or(0);
+    let value = format!(
+        "{} runs over {}, each keeping up to {most} records (steps / record_every)",
+        sweep.len(),
+        sweep
+            .columns()
+            .iter()
+            .map(|(n, _)| n.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    aimd_core::memory::check("sweep", value, bytes).map_err(Failure::from_core)
 }
 
 /// The sweep's result on stdout: a JSON document with --json, else one line (none with --quiet).

@@ -127,3 +127,21 @@ fn an_agents_csv_that_never_ends_fails_fast() {
     let e = String::from_utf8_lossy(&a.get_output().stderr).to_string();
     assert!(e.contains("/dev/zero") && e.contains("longer than"), "{e}");
 }
+
+/// A sweep whose runs each fit but not all together is refused naming what sets its size:
+/// the number of runs, what they sweep over and the records each keeps.
+#[test]
+fn a_sweep_too_large_in_all_names_its_runs_and_records() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = scenario(
+        dir.path(),
+        "tourist = { count = 60 }",
+        "[defaults]\nsteps = 100000\nrecord_every = 1\noptimum = false\n[sweep]\nseeds = 1000\n",
+    );
+    let out = dir.path().join("out").display().to_string();
+    let e = refused(&["run", "-q", &s, "--max-memory", "1G", "--out", &out], "sweep");
+    assert!(
+        e.contains("sweep = 1000 runs over seed, each keeping up to 100002 records (steps / record_every) needs"),
+        "{e}"
+    );
+}

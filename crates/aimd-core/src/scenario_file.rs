@@ -36,7 +36,7 @@ use crate::error::{AimdError, Result};
 use crate::population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChurn};
 use crate::resource::{MAX_NAME_CHARS, Resource};
 use crate::scenario::{Agents, Scenario};
-use crate::sweep::{Sweep, SweepValue};
+use crate::sweep::{MAX_RUNS, Sweep, SweepValue};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -339,6 +339,17 @@ impl<'de, V: Deserialize<'de>> Deserialize<'de> for Ordered<V> {
 
 impl RawSweep {
     fn into_spec(self) -> Result<SweepSpec> {
+        // A count is checked before its seeds are made: `seeds = 1000000000000` is a message,
+        // not an allocation of 8 TB.
+        if let Some(RawSeeds::Count(n)) = &self.seeds
+            && *n > MAX_RUNS as u64
+        {
+            return Err(AimdError::parameter(
+                "sweep.seeds",
+                n,
+                format!("a count of at most {MAX_RUNS} (a sweep has at most {MAX_RUNS} runs)"),
+            ));
+        }
         let seeds = self.seeds.map(|s| match s {
             RawSeeds::Count(n) => (0..n).collect(),
             RawSeeds::List(v) => v,
@@ -1223,5 +1234,21 @@ gamma_norm = 0.011111111111111112
         );
         let e = err(&with_agents("[sweep]\nseeds = []\n"));
         assert!(e.starts_with("sweep.seeds = 0 seeds is out of range"), "{e}");
+        // Sizes named by what was written, checked before anything of that size is made.
+        let e = err(&with_agents("[sweep]\nseeds = 1000000000000\n"));
+        assert!(
+            e.starts_with("sweep.seeds = 1000000000000 is out of range: expected a count of at most 10000000"),
+            "{e}"
+        );
+        let e = err(&with_agents(
+            "[sweep]\nseeds = 5000000\ngrid = { delay = [1, 2], threshold = [1.0, 0.9] }\n",
+        ));
+        assert!(
+            e.starts_with(
+                "sweep = 20000000 runs (2 delay x 2 threshold x 5000000 seed) is out of range: expected at most \
+                 10000000 runs"
+            ),
+            "{e}"
+        );
     }
 }

@@ -280,9 +280,16 @@ impl Sweep {
         let total = match total {
             Some(t) if t <= MAX_RUNS => t,
             _ => {
+                // Named by what was written: each setting's number of values.
+                let lengths: Vec<String> = names
+                    .iter()
+                    .zip(&axes)
+                    .map(|(n, a)| format!("{} {n}", a.len()))
+                    .collect();
+                let runs = total.map_or("more than 2^64".to_string(), |t| t.to_string());
                 return Err(AimdError::parameter(
                     "sweep",
-                    "the grid's size",
+                    format!("{runs} runs ({})", lengths.join(" x ")),
                     format!("at most {MAX_RUNS} runs (the product of the grid's lengths and the seeds)"),
                 ));
             }
@@ -333,7 +340,7 @@ impl Sweep {
             if n > MAX_RUNS {
                 return Err(AimdError::parameter(
                     "sweep",
-                    n,
+                    format!("{n} runs ({} points x {} seeds)", rows.len(), seeds.len()),
                     format!("at most {MAX_RUNS} runs (points times seeds)"),
                 ));
             }

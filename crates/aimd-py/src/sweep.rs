@@ -88,8 +88,18 @@ fn seeds(py: Python<'_>, v: &Bound<'_, PyAny>) -> PyResult<Vec<u64>> {
         ));
     }
     if let Ok(n) = v.extract::<i64>() {
+        // Checked before its seeds are made: `seeds=10**12` is a message, not 8 TB.
         return match u64::try_from(n) {
-            Ok(n) if n >= 1 => Ok((0..n).collect()),
+            Ok(n) if n >= 1 && n <= aimd_core::MAX_RUNS as u64 => Ok((0..n).collect()),
+            Ok(n) if n >= 1 => Err(param_err(
+                py,
+                "seeds",
+                n,
+                &format!(
+                    "a count of at most {max} (a sweep has at most {max} runs)",
+                    max = aimd_core::MAX_RUNS
+                ),
+            )),
             _ => Err(param_err(py, "seeds", n, "a count >= 1 or a sequence of seeds")),
         };
     }

@@ -82,6 +82,11 @@ def test_points_progress_and_pandas(paper: aimd.Scenario) -> None:
         ({"grid": {"delay": [1]}, "points": [{"delay": 1}]}, "not both"),
         ({"points": [{"delay": 1}, {"seed": 1}]}, "points[1]"),
         ({"seeds": 0}, "seeds = 0"),
+        # A count is checked before its seeds are made (10**12 of them would abort the process).
+        ({"seeds": 10**12}, "seeds = 1000000000000 is out of range: expected a count of at most 10000000 (a sweep has "
+         "at most 10000000 runs)"),
+        ({"grid": {"delay": [1, 2]}, "seeds": 6_000_000}, "sweep = 12000000 runs (2 delay x 6000000 seed) is out of "
+         "range"),
         ({}, "nothing to sweep"),
         ({"seeds": 2, "progress": 3}, "progress must be"),
     ],
