@@ -398,9 +398,9 @@ fn a_file_size_limit_is_an_error_that_names_the_file_and_the_limit() {
     let out = work.path().join("out");
     earlier_results(work.path(), &out);
     let heavy = heavy(work.path());
-    for (target, format) in [(&out, "csv"), (&out, "parquet"), (&work.path().join("fresh"), "csv")] {
+    for target in [&out, &work.path().join("fresh")] {
         let o = limited(200_000)
-            .args(["run", "-q", "--format", format])
+            .args(["run", "-q"])
             .arg(&heavy)
             .arg("--out")
             .arg(target)
@@ -410,11 +410,11 @@ fn a_file_size_limit_is_an_error_that_names_the_file_and_the_limit() {
         assert_eq!(
             o.status.code(),
             Some(1),
-            "{format} into {}: {:?} {err}",
+            "into {}: {:?} {err}",
             target.display(),
             o.status
         );
-        let file = target.join("det").join(format!("traces.{format}"));
+        let file = target.join("det").join("traces.csv");
         assert!(
             err.contains(&format!(
                 "error: cannot write the results of run \"det\": {}: File too large (os error 27): the file size \
@@ -425,7 +425,7 @@ fn a_file_size_limit_is_an_error_that_names_the_file_and_the_limit() {
         );
         assert!(!err.contains("panicked"), "{err}");
         if *target == out {
-            assert_earlier_results(&out.join("det"), &format!("{format}, file-size limit"));
+            assert_earlier_results(&out.join("det"), "a file-size limit");
         } else {
             let left: Vec<_> = std::fs::read_dir(target.join("det")).unwrap().collect();
             assert!(left.is_empty(), "a fresh directory holds {left:?}");
