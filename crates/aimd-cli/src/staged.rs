@@ -64,7 +64,9 @@ pub fn stage(path: &Path, write: impl FnOnce(&mut dyn Write) -> io::Result<()>) 
     }
     let mut staged = {
         let mut held = in_flight();
-        let tmp = builder.tempfile_in(parent(path)).map_err(|e| named(path, &e))?;
+        let tmp = builder
+            .tempfile_in(parent(path))
+            .map_err(|e| named(path, &without_tmp_path(e)))?;
         held.push(tmp.path().to_path_buf());
         Staged {
             tmp: Some(tmp),
@@ -190,16 +192,31 @@ pub fn remove_stale_temporaries(dir: &Path) -> usize {
 /// which the command line makes an error rather than the signal SIGXFSZ) that limit.
 pub fn named(path: &Path, e: &io::Error) -> io::Error {
     let os = os_error(e);
+    // The operating system's words alone: not the temporary file's name, which tempfile adds.
+    let words = os.map_or_else(|| e.to_string(), |code| io::Error::from_raw_os_error(code).to_string());
     let reason = match os.and_then(file_size_limit) {
         Some(Some(limit)) => format!(
-            "{e}: the file size limit (RLIMIT_FSIZE, set by `ulimit -f`) of {limit} bytes is reached; raise it \
-             (`ulimit -f unlimited`) or make the results smaller (trace fewer agents, record less often)"
+            "{words}: the file size limit (RLIMIT_FSIZE, set by `ulimit -f`) of {limit} bytes is reached; raise \
+             it (`ulimit -f unlimited`) or make the results smaller (trace fewer agents, record less often)"
         ),
-        Some(None) => format!("{e}: larger than the file system allows"),
-        None => e.to_string(),
+        Some(None) => format!("{words}: larger than the file system allows"),
+        None => words,
     };
     let kind = os.map_or(e.kind(), |code| io::Error::from_raw_os_error(code).kind());
     io::Error::new(kind, format!("{}: {reason}", path.display()))
+}
+
+/// tempfile's error on creating a temporary file, less the temporary file's name that it
+/// appends (` at path "dir/.aimd-XXXXXX.tmp"`): the message names the file meant instead.
+fn without_tmp_path(e: io::Error) -> io::Error {
+    if e.raw_os_error().is_some() {
+        return e;
+    }
+    let text = e.to_string();
+    match text.rsplit_once(" at path ") {
+        Some((words, _)) => io::Error::new(e.kind(), words.to_string()),
+        None => e,
+    }
 }
 
 /// The operating system's error code of `e`, or of the error it wraps (a CSV writer's error
@@ -314,6 +331,14 @@ mod tests {
     #[test]
     fn errors_name_the_file_and_a_file_size_limit() {
         let path = Path::new("out/run/traces.csv");
+        // tempfile names its temporary file in its errors; the message names the file meant.
+        let dir = tempfile::tempdir().unwrap();
+        let missing = dir.path().join("missing").join("x.csv");
+        let e = stage(&missing, |w| w.write_all(b"x")).err().unwrap().to_string();
+        assert_eq!(
+            e,
+            format!("{}: No such file or directory (os error 2)", missing.display())
+        );
         let full = named(path, &io::Error::from_raw_os_error(28)).to_string();
         assert!(
             full.starts_with("out/run/traces.csv: No space left on device"),
