@@ -5,7 +5,7 @@ use crate::output::{self, OptimumSummary};
 #[cfg(feature = "parquet")]
 use crate::parquet_out;
 use crate::progress::{self, Mode, SweepProgress};
-use crate::{Failure, Format, RunArgs, shown, solve_reported};
+use crate::{Failure, Format, RunArgs, shown, solve_reported, staged};
 use aimd_core::{ColumnKind, RunConfig, ScenarioFile, SweepResult, SweepSpec};
 use serde::Serialize;
 use std::path::Path;
@@ -61,7 +61,7 @@ pub fn run_sweep(
     check_memory(&sweep, m)?;
     crate::create_out_dir(out_dir)?;
     // What a sweep killed while writing left behind.
-    output::remove_stale_temporaries(out_dir);
+    staged::remove_stale_temporaries(out_dir);
     let say = |msg: &str| {
         if !args.quiet {
             eprintln!("{msg}");
@@ -118,14 +118,26 @@ pub fn run_sweep(
 /// The records of every run are kept until the table is written: the same memory limit as
 /// every other input-sized allocation (--max-memory).
 fn check_memory(sweep: &aimd_core::Sweep, m: usize) -> Result<(), Failure> {
+    let records = |r: usize| {
+        let c = sweep.config(r);
+        u128::from(c.steps / c.record_every.max(1)) + 2
+    };
     let bytes: u128 = (0..sweep.len())
-        .map(|r| {
-            let c = sweep.config(r);
-            let records = u128::from(c.steps / c.record_every.max(1)) + 2;
-            records.saturating_mul(m as u128 * 14 * 8 + 150).saturating_mul(2)
-        })
+        .map(|r| records(r).saturating_mul(m as u128 * 14 * 8 + 150).saturating_mul(2))
         .fold(0u128, u128::saturating_add);
-    aimd_core::memory::check("sweep", format!("{} runs", sweep.len()), bytes).map_err(Failure::from_core)
+    // Named by what sets the size: the runs (the grid and the seeds) and their records.
+    let most = (0..sweep.len()).map(records).max().unwrap_or(0);
+    let value = format!(
+        "{} runs over {}, each keeping up to {most} records (steps / record_every)",
+        sweep.len(),
+        sweep
+            .columns()
+            .iter()
+            .map(|(n, _)| n.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    aimd_core::memory::check("sweep", value, bytes).map_err(Failure::from_core)
 }
 
 /// The sweep's result on stdout: a JSON document with --json, else one line (none with --quiet).
@@ -159,8 +171,9 @@ fn report(args: &RunArgs, table: &Path, out_dir: &Path, result: &SweepResult, ro
     }
 }
 
-/// Writes the table then `sweep.json` (last: its presence means the table is complete);
-/// returns the table's number of rows.
+/// Writes the table then `sweep.json` (last: its presence means the table is complete), both
+/// complete on disk before the earlier sweep's files are replaced; returns the table's
+/// number of rows.
 fn write_sweep(
     dir: &Path,
     table_name: &str,
@@ -171,14 +184,12 @@ fn write_sweep(
 ) -> Result<usize, Failure> {
     let table = result.table();
     let path = dir.join(table_name);
-    let fail = |e: std::io::Error| Failure::Run(format!("cannot write the sweep to {}: {e}", path.display()));
-    // An earlier sweep's summary first, then its tables: the new sweep.json, written last,
-    // describes exactly the table beside it.
-    output::clear_results(dir, "sweep.json", &["sweep.csv".into(), "sweep.parquet".into()]).map_err(fail)?;
-    match args.format {
-        Format::Csv => output::write_atomic(&path, |w| output::write_sweep(w, &table, &result.resources)),
+    // Errors name the file (and an earlier sweep's files in `dir` are as they were).
+    let fail = |e: std::io::Error| Failure::Run(format!("cannot write the sweep: {e}"));
+    let staged = match args.format {
+        Format::Csv => staged::stage(&path, |w| output::write_sweep(w, &table, &result.resources)),
         #[cfg(feature = "parquet")]
-        Format::Parquet => output::write_atomic(&path, |w| parquet_out::write_sweep(w, &table, &result.resources)),
+        Format::Parquet => staged::stage(&path, |w| parquet_out::write_sweep(w, &table, &result.resources)),
         #[cfg(not(feature = "parquet"))]
         Format::Parquet => Err(crate::not_built(args.format)),
     }
@@ -211,10 +222,17 @@ fn write_sweep(
         threads,
         aimd_version: env!("CARGO_PKG_VERSION"),
     };
-    output::write_atomic(&dir.join("sweep.json"), |w| {
+    let summary = staged::stage(&dir.join("sweep.json"), |w| {
         serde_json::to_writer_pretty(&mut *w, &summary)?;
         w.write_all(b"\n")
     })
     .map_err(fail)?;
+    // The earlier sweep's table of the other format goes too: sweep.json describes one table.
+    let stale: Vec<String> = ["sweep.csv", "sweep.parquet"]
+        .iter()
+        .filter(|t| **t != table_name)
+        .map(|t| t.to_string())
+        .collect();
+    staged::replace_results(dir, "sweep.json", &stale, vec![staged], summary).map_err(fail)?;
     Ok(table.run.len())
 }
