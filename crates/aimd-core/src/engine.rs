@@ -20,6 +20,8 @@ use crate::workers::Workers;
 use rayon::prelude::*;
 use std::sync::Arc;
 
+mod remote;
+
 /// Most steps one block advances ([`Engine::step_block`]): enough to read the state once
 /// for several steps, few enough that the per-step partials stay small (`MAX_BLOCK x m`
 /// per chunk of agents).
@@ -105,6 +107,8 @@ pub struct Engine {
     /// Every column is one chunk and no pass runs between columns: a step moves all
     /// columns in one call ([`RunJob::one_chunk_step`]).
     one_chunk: bool,
+    /// The bits come from a control unit elsewhere ([`Engine::new_remote`]).
+    remote: Option<remote::Remote>,
 }
 
 impl std::fmt::Debug for Engine {
@@ -202,6 +206,7 @@ impl Engine {
             block: 1,
             block_bits: Vec::new(),
             one_chunk: n > 0 && n <= CHUNK && !matches!(config.averaging, Averaging::Window { .. }),
+            remote: None,
             scenario,
         };
         engine.block = engine.blocking(config.delay);
@@ -265,7 +270,7 @@ impl Engine {
                 return Ok(0);
             }
             self.step()?;
-            return Ok(1);
+            return Ok(u64::from(!self.remote_stopped()));
         }
         let m = self.m;
         // The bits acting at steps k..k+b-1 were sent at k-d..k+b-1-d < k.
@@ -384,6 +389,9 @@ impl Engine {
             return Err(AimdError::input("engine", "a previous step failed; start a new run"));
         }
         let local = self.advance();
+        if self.remote_stopped() {
+            return local; // the source ended the run: nothing moved
+        }
         let r = self
             .reduction
             .combine(local, self.k, &mut self.totals, &mut self.clamped, &mut self.bits_lost);
@@ -394,8 +402,18 @@ impl Engine {
     /// The shard-local part of a step: every column moves from `x(k)` to `x(k+1)`, joins
     /// and leaves apply, and the reduction holds the partial sums of `x(k+1)`.
     fn advance(&mut self) -> Result<()> {
-        let bits = self.control.observe(&self.totals);
-        self.signal.transmit(bits);
+        if let Some(r) = self.remote.as_mut() {
+            let agents = self.offset..self.offset + self.n;
+            let active = self.churn.as_ref().map(|c| c.active.as_slice());
+            if !r.exchange(self.k, agents, &self.demand, active)? {
+                return Ok(());
+            }
+            self.control.observe(&self.totals);
+            self.signal.transmit(&r.bits);
+        } else {
+            let bits = self.control.observe(&self.totals);
+            self.signal.transmit(bits);
+        }
         self.acting.copy_from_slice(self.signal.deliver());
         if let Some(ch) = &mut self.channel {
             ch.advance_links(self.k);
@@ -557,7 +575,7 @@ impl Engine {
 
     /// Whether a stop was requested here or, for a shard, by any shard by the last step.
     pub fn stop_agreed(&self) -> bool {
-        self.reduction.stop_agreed()
+        self.reduction.stop_agreed() || self.remote_stopped()
     }
 
     /// The global agents this engine runs: all of them, or its shard's.

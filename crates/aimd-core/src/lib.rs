@@ -43,6 +43,7 @@ mod metrics;
 pub mod optimum;
 mod population;
 pub mod reduce;
+mod remote;
 mod resource;
 mod results;
 mod scenario;
@@ -73,6 +74,7 @@ pub use population::{
     ChangeKind, PopulationChange, PopulationSchedule, RandomChurn, recovery_steps, recovery_steps_long,
 };
 pub use reduce::{CHUNK_AGENTS, Combine, ExactSum, Shard, ThreadGroup, shard_ranges};
+pub use remote::{BitSource, Exchange, total_demand};
 pub use resource::{MAX_NAME_CHARS, Resource};
 pub use results::{RunResult, Trace};
 pub use scenario::{Agents, Scenario};

@@ -101,6 +101,16 @@ impl Simulation {
 
     /// Carries out the run.
     pub fn run(&self, observer: &mut dyn Observer) -> Result<RunResult> {
+        self.run_from(observer, None)
+    }
+
+    /// [`run`](Self::run), with the engine of the global agents `remote.0` taking its bits
+    /// from the source `remote.1` when given ([`Engine::new_remote`]).
+    pub(crate) fn run_from(
+        &self,
+        observer: &mut dyn Observer,
+        remote: Option<(std::ops::Range<usize>, Box<dyn crate::BitSource>)>,
+    ) -> Result<RunResult> {
         if let Some(o) = &self.optimum {
             let own = self.shard.as_ref().map(|s| s.agents.len());
             check_belongs(o, &self.scenario, own)?;
@@ -115,7 +125,10 @@ impl Simulation {
             population: population.clone(),
             ..self.config.clone()
         };
-        let mut engine = self.start_engine(&config)?;
+        let mut engine = match remote {
+            None => self.start_engine(&config)?,
+            Some((agents, source)) => Engine::new_remote(self.scenario.clone(), &config, agents, source)?,
+        };
         let method = self
             .config
             .optimum
@@ -225,6 +238,9 @@ fn step_to_end(engine: &mut Engine, recorder: &mut Recorder<'_>, observer: &mut 
             (steps - k0).min(next_record - k0).min(next_decide - k0)
         };
         let done = engine.step_block(span)?;
+        if done == 0 {
+            return Ok(false); // a remote control unit ended the run (Engine::new_remote)
+        }
         let k = k0 + done;
         if traced {
             recorder.take_traces(engine)?;
