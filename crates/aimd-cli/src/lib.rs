@@ -8,6 +8,8 @@
 //! the same parser, commands, messages and exit statuses from the same code.
 
 mod cluster;
+#[cfg(feature = "live")]
+mod live;
 mod output;
 #[cfg(feature = "parquet")]
 mod parquet_out;
@@ -192,6 +194,9 @@ enum Command {
         #[arg(long, value_name = "SIZE")]
         max_memory: Option<String>,
     },
+    #[cfg(feature = "live")]
+    #[command(flatten)]
+    Live(live::LiveCommand),
     /// Write a commented example scenario (the paper's experiment) to start from.
     Init {
         /// Where to write it (`-` for standard output).
@@ -492,6 +497,8 @@ fn execute(command: Command, cluster: Option<&Cluster>, argv: u64) -> Result<(),
         } => optimum(&scenario, method.into(), out.as_deref(), json),
         Command::Validate { scenario, max_memory } => with_limit(max_memory.as_deref(), || validate(&scenario)),
         Command::Init { file, force } => init(&file, force),
+        #[cfg(feature = "live")]
+        Command::Live(c) => live::execute(c),
     }
 }
 

@@ -565,3 +565,15 @@ impl ControlService {
         Ok(())
     }
 }
+
+impl ControlService {
+    /// The address agents send to (the transport's endpoint, when it is UDP).
+    pub fn local_addr(&self) -> String {
+        self.transport.describe()
+    }
+
+    /// Ends the service and hands back its transport (for the next run on the same port).
+    pub fn into_transport(self) -> Box<dyn Transport> {
+        self.transport
+    }
+}

@@ -63,6 +63,10 @@ impl Transport for Lossy {
         self.inner.endpoints()
     }
 
+    fn describe(&self) -> String {
+        format!("{} losing {} of its frames", self.inner.describe(), self.rate)
+    }
+
     fn send(&mut self, out: &Batch) -> io::Result<()> {
         self.kept.clear();
         for item in out.items() {

@@ -152,4 +152,6 @@ pub trait Transport: Send {
     /// Appends the frames that arrive into `into`, waiting until at least one has or
     /// `deadline` passes.
     fn recv(&mut self, into: &mut Batch, deadline: Instant) -> io::Result<()>;
+    /// Where endpoint 0 is, for messages (`udp 127.0.0.1:4000`).
+    fn describe(&self) -> String;
 }

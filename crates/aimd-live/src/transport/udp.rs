@@ -140,6 +140,12 @@ impl Transport for Udp {
         self.sockets.len()
     }
 
+    fn describe(&self) -> String {
+        self.addrs
+            .first()
+            .map_or("udp (no socket)".into(), |a| format!("udp {a}"))
+    }
+
     fn send(&mut self, out: &Batch) -> io::Result<()> {
         for item in out.items() {
             let Peer::Udp(to) = item.peer;

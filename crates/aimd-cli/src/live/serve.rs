@@ -1,0 +1,196 @@
+//! `aimd-cli serve`: the control unit of a scenario's runs, live (docs/live.md).
+//!
+//! It reads the resources' public parameters and the runs' settings from the scenario,
+//! never an agent's cost (the scenario is loaded holding no agent's costs), and writes per
+//! run `summary.json` and `timeseries.csv` of what it observed and sent.
+
+use super::{Common, parse_addr, parse_duration, selected};
+use crate::output::num;
+use crate::staged;
+use crate::{Failure, progress};
+use aimd_core::ScenarioFile;
+use aimd_live::frame::Mode;
+use aimd_live::keyfiles::ControlKeys;
+use aimd_live::transport::{Transport, Udp};
+use aimd_live::{ControlService, Counters, Outcome, ServiceConfig, run_params};
+use clap::Args;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+#[derive(Args, Debug)]
+pub(crate) struct ServeArgs {
+    /// The scenario file (TOML): its resources and runs; no agent's cost is read.
+    scenario: PathBuf,
+    /// The UDP address to listen on (port 0: a free one, printed at start).
+    #[arg(long, value_parser = parse_addr)]
+    listen: SocketAddr,
+    /// The control unit's key directory (`aimd-cli keygen --out DIR`).
+    #[arg(long)]
+    keys: PathBuf,
+    /// Step on a clock of this period (e.g. 10ms) instead of in lockstep.
+    #[arg(long, value_parser = parse_duration)]
+    period: Option<Duration>,
+    /// Serve the counters as Prometheus text at http://ADDR/metrics.
+    #[arg(long, value_parser = parse_addr)]
+    metrics: Option<SocketAddr>,
+    /// Agents that must join before step 0 [default: every agent of the scenario].
+    #[arg(long)]
+    expect: Option<usize>,
+    /// How long to wait for them.
+    #[arg(long, default_value = "60s", value_parser = parse_duration)]
+    start_timeout: Duration,
+    /// An agent not heard from for this long counts as leaving (it can rejoin).
+    #[arg(long, default_value = "5s", value_parser = parse_duration)]
+    agent_timeout: Duration,
+    #[command(flatten)]
+    common: Common,
+}
+
+pub(crate) fn run(a: &ServeArgs) -> Result<(), Failure> {
+    progress::install_signal_handler();
+    let keys_dir = &a.keys;
+    ControlKeys::read(keys_dir).map_err(|e| Failure::Input(e.to_string()))?;
+    // The scenario holding no agent's costs: only the count of agents is read.
+    let none = |_: usize| 0..0;
+    let file = ScenarioFile::from_path_window(&a.scenario, Some(&none))
+        .map_err(|e| Failure::Input(format!("{}: {e}", a.scenario.display())))?;
+    let runs = selected(&file, a.common.run.as_deref())?;
+    let mode = match a.period {
+        None => Mode::Lockstep,
+        Some(p) => Mode::Periodic {
+            period_us: (p.as_micros() as u64).max(1),
+        },
+    };
+    let mut transport: Box<dyn Transport> =
+        Box::new(Udp::bind(a.listen, 1).map_err(|e| Failure::Input(format!("--listen {}: {e}", a.listen)))?);
+    let counters = Arc::new(Counters::default());
+    if let Some(m) = a.metrics {
+        let at = aimd_live::metrics::serve(m, counters.clone())
+            .map_err(|e| Failure::Input(format!("--metrics {m}: {e}")))?;
+        crate::error_line(&format!("aimd-cli serve: metrics on http://{at}/metrics"));
+    }
+    let out = super::out_dir(&a.common, &a.scenario, "control");
+    for (index, run) in runs {
+        let params = run_params(&file.scenario, &run.config, index, mode).map_err(Failure::Input)?;
+        let cfg = ServiceConfig {
+            params,
+            resources: file.scenario.resources().to_vec(),
+            policy: run.config.control.clone(),
+            record_every: run.config.record_every,
+            expect: a.expect.unwrap_or(file.scenario.n_agents()),
+            start_timeout: a.start_timeout,
+            agent_timeout: a.agent_timeout,
+            resend_after: a.common.resend_after,
+        };
+        let keys = ControlKeys::read(keys_dir).map_err(|e| Failure::Input(e.to_string()))?;
+        let mut svc =
+            ControlService::new(cfg, keys, transport, counters.clone()).map_err(|e| Failure::Run(e.to_string()))?;
+        // The readiness line tests and scripts wait for (the port when --listen had 0).
+        crate::error_line(&format!(
+            "aimd-cli serve: run {:?} listening on {} (session {:016x}), waiting for {} agents",
+            run.name,
+            svc.local_addr(),
+            svc.session(),
+            a.expect.unwrap_or(file.scenario.n_agents())
+        ));
+        let outcome = svc
+            .run(&progress::interrupted)
+            .map_err(|e| Failure::Run(format!("run {:?}: {e}", run.name)))?;
+        let dir = out.join(&run.name);
+        crate::create_out_dir(&dir)?;
+        write(&dir, &file, &run.name, &outcome, &counters).map_err(|e| {
+            Failure::Run(format!(
+                "cannot write the results of run {:?} to {}: {e}",
+                run.name,
+                dir.display()
+            ))
+        })?;
+        if !a.common.quiet {
+            crate::error_line(&format!(
+                "aimd-cli serve: run {:?}: {} steps, complete {}, results in {}",
+                run.name,
+                outcome.steps,
+                outcome.complete,
+                dir.display()
+            ));
+        }
+        if !outcome.complete {
+            return Err(Failure::Interrupted);
+        }
+        transport = svc.into_transport();
+    }
+    Ok(())
+}
+
+/// Columns of the control unit's `timeseries.csv`: the first five are those of
+/// `aimd-cli run`'s, with the same values in a lockstep run.
+pub(crate) const CONTROL_COLUMNS: [&str; 9] = [
+    "step",
+    "resource",
+    "total_demand",
+    "events",
+    "threshold",
+    "agents_alive",
+    "reports_late",
+    "reports_missing",
+    "frames_rejected",
+];
+
+fn write(dir: &Path, file: &ScenarioFile, name: &str, o: &Outcome, c: &Counters) -> std::io::Result<()> {
+    let names: Vec<&str> = file.scenario.resources().iter().map(|r| r.name.as_str()).collect();
+    let table = staged::stage(&dir.join("timeseries.csv"), |w| {
+        writeln!(w, "{}", CONTROL_COLUMNS.join(","))?;
+        for r in &o.records {
+            for (j, res) in names.iter().enumerate() {
+                let (mut total, mut gamma) = (String::new(), String::new());
+                num(&mut total, r.total_demand[j]);
+                num(&mut gamma, r.threshold[j]);
+                writeln!(
+                    w,
+                    "{},{res},{total},{},{gamma},{},{},{},{}",
+                    r.step, r.events[j], r.agents_alive, r.reports_late, r.reports_missing, r.frames_rejected
+                )?;
+            }
+        }
+        Ok(())
+    })?;
+    let rejected: serde_json::Map<String, serde_json::Value> = c
+        .rejections()
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v.into()))
+        .collect();
+    let get = |v: &std::sync::atomic::AtomicU64| Counters::get(v);
+    let summary = serde_json::json!({
+        "run": name,
+        "side": "control",
+        "session": format!("{:016x}", o.session),
+        "steps": o.steps,
+        "complete": o.complete,
+        "agents": file.scenario.n_agents(),
+        "resources": names,
+        "events": o.events,
+        "thresholds": o.thresholds,
+        "wall_seconds": o.wall_seconds,
+        "live": {
+            "frames_rejected": rejected,
+            "frames_received": get(&c.frames_in),
+            "frames_sent": get(&c.frames_out),
+            "bytes_received": get(&c.bytes_in),
+            "bytes_sent": get(&c.bytes_out),
+            "joins": get(&c.joins),
+            "leaves": get(&c.leaves),
+            "timeouts": get(&c.timeouts),
+            "reports_late": get(&c.reports_late),
+            "reports_missing": get(&c.reports_missing),
+            "bits_resent": get(&c.resends),
+        },
+    });
+    let summary = staged::stage(&dir.join("summary.json"), |w| {
+        serde_json::to_writer_pretty(&mut *w, &summary)?;
+        w.write_all(b"\n")
+    })?;
+    // Both files complete before the earlier results are touched, the summary last.
+    staged::replace_results(dir, "summary.json", &[], vec![table], summary)
+}

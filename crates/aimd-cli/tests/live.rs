@@ -1,0 +1,285 @@
+//! `aimd-cli keygen / serve / agents` end to end over loopback UDP: the live run in lockstep
+//! writes, byte for byte, the `agents.csv` and `timeseries.csv` of `aimd-cli run` (and its
+//! summary.json, wall times aside) for D-AIMD, S-AIMD and classic AIMD with delay and churn;
+//! the control unit's own timeseries carries the run's totals, events and thresholds; a
+//! host of agents with the wrong keys gets a clear error at start.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+
+mod cli_common;
+use cli_common::bin;
+
+/// Children killed when the test ends, passing or not.
+struct Reaper(Vec<Child>);
+
+impl Drop for Reaper {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+const SCENARIO: &str = r#"
+[[resources]]
+name = "RAM"
+capacity = 32
+alpha = 0.025
+beta = 0.7
+gamma_norm = 0.011111111111111112
+
+[[resources]]
+name = "CPU"
+capacity = 20
+alpha = 0.02
+beta = 0.85
+gamma_norm = 0.011111111111111112
+
+[[resources]]
+name = "disk"
+capacity = 25
+alpha = 0.0225
+beta = 0.75
+gamma_norm = 0.011111111111111112
+
+[agents]
+tourist = { count = 60, seed = 1 }
+
+[defaults]
+steps = 400
+record_every = 25
+trace = [42]
+
+[[runs]]
+name = "d-aimd"
+algorithm = "deterministic"
+
+[[runs]]
+name = "s-aimd"
+algorithm = "stochastic"
+seed = 3
+delay = 2
+
+[[runs]]
+name = "classic"
+algorithm = "classic"
+delay = 3
+population = { leave = [{ step = 100, agents = [1, 2, 42] }], join = [{ step = 250, agents = [1] }] }
+"#;
+
+fn tmp() -> tempfile::TempDir {
+    tempfile::tempdir().unwrap()
+}
+
+fn run_ok(args: &[&str]) {
+    let out = Command::new(bin()).args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Starts `serve` and waits for its readiness line; returns the child and the address.
+fn serve(args: &[&str]) -> (Child, String) {
+    let mut child = Command::new(bin())
+        .arg("serve")
+        .args(args)
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
+    let addr = loop {
+        let line = lines.next().expect("serve said it listens").unwrap();
+        if let Some(rest) = line.split("listening on udp ").nth(1) {
+            break rest.split_whitespace().next().unwrap().to_string();
+        }
+    };
+    // Keep reading its stderr so that it never blocks on a full pipe.
+    std::thread::spawn(move || for _ in lines {});
+    (child, addr)
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// summary.json without the wall times (of the run and of the optimum's solve).
+fn summary(p: &Path) -> serde_json::Value {
+    let mut v: serde_json::Value = serde_json::from_str(&read(p)).unwrap();
+    v.as_object_mut().unwrap().remove("wall_seconds");
+    if let Some(o) = v.get_mut("optimum").and_then(|o| o.as_object_mut()) {
+        o.remove("seconds");
+    }
+    v
+}
+
+struct Dirs {
+    _tmp: tempfile::TempDir,
+    scenario: PathBuf,
+    keys: PathBuf,
+    root: PathBuf,
+}
+
+fn setup() -> Dirs {
+    let tmp = tmp();
+    let root = tmp.path().to_path_buf();
+    let scenario = root.join("live.toml");
+    std::fs::write(&scenario, SCENARIO).unwrap();
+    let keys = root.join("keys");
+    run_ok(&["keygen", "--out", keys.to_str().unwrap(), "--agents", "0..60"]);
+    Dirs {
+        _tmp: tmp,
+        scenario,
+        keys,
+        root,
+    }
+}
+
+#[test]
+fn lockstep_live_runs_write_the_files_of_aimd_cli_run() {
+    let d = setup();
+    let (s, root) = (d.scenario.to_str().unwrap(), &d.root);
+    let sim = root.join("sim");
+    run_ok(&["run", s, "--out", sim.to_str().unwrap(), "--quiet"]);
+    let (cu, agents) = (root.join("cu"), root.join("agents"));
+    let keys = d.keys.to_str().unwrap();
+    let (server, addr) = serve(&[
+        s,
+        "--listen",
+        "127.0.0.1:0",
+        "--keys",
+        keys,
+        "--out",
+        cu.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let mut reaper = Reaper(vec![server]);
+    let agent_keys = d.keys.join("agents");
+    let host = Command::new(bin())
+        .args(["agents", s, "--connect", &addr, "--keys", agent_keys.to_str().unwrap()])
+        .args(["--out", agents.to_str().unwrap(), "--quiet", "--bind", "127.0.0.1"])
+        .output()
+        .unwrap();
+    assert!(
+        host.status.success(),
+        "agents: {}",
+        String::from_utf8_lossy(&host.stderr)
+    );
+    let status = reaper.0[0].wait().unwrap();
+    assert!(status.success(), "serve exited with {status}");
+    for run in ["d-aimd", "s-aimd", "classic"] {
+        for file in ["agents.csv", "timeseries.csv", "traces.csv"] {
+            let (want, got) = (read(&sim.join(run).join(file)), read(&agents.join(run).join(file)));
+            assert!(
+                want == got,
+                "{run}/{file}: the live run's file differs from aimd-cli run's"
+            );
+        }
+        assert_eq!(
+            summary(&agents.join(run).join("summary.json")),
+            summary(&sim.join(run).join("summary.json")),
+            "{run}/summary.json"
+        );
+        control_columns_match(
+            &sim.join(run).join("timeseries.csv"),
+            &cu.join(run).join("timeseries.csv"),
+            run,
+        );
+    }
+    // The comparison can fail: another run's files differ.
+    assert_ne!(
+        read(&sim.join("d-aimd/agents.csv")),
+        read(&agents.join("s-aimd/agents.csv"))
+    );
+}
+
+/// The control unit's step, resource, total_demand, events and threshold are the run's.
+fn control_columns_match(sim: &Path, cu: &Path, run: &str) {
+    let (sim, cu) = (read(sim), read(cu));
+    let pick = |text: &str, cols: &[&str]| -> Vec<String> {
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let at: Vec<usize> = cols
+            .iter()
+            .map(|c| header.iter().position(|h| h == c).unwrap())
+            .collect();
+        lines
+            .map(|l| {
+                let cells: Vec<&str> = l.split(',').collect();
+                at.iter().map(|&i| cells[i]).collect::<Vec<_>>().join(",")
+            })
+            .collect()
+    };
+    let cols = ["step", "resource", "total_demand", "events", "threshold"];
+    assert_eq!(pick(&cu, &cols), pick(&sim, &cols), "{run}: the control unit's columns");
+}
+
+#[test]
+fn agents_with_keys_of_another_control_unit_get_a_clear_error_at_start() {
+    let d = setup();
+    let s = d.scenario.to_str().unwrap();
+    let other = d.root.join("other");
+    run_ok(&["keygen", "--out", other.to_str().unwrap(), "--agents", "0..60"]);
+    let keys = d.keys.to_str().unwrap();
+    let (server, addr) = serve(&[
+        s,
+        "--listen",
+        "127.0.0.1:0",
+        "--keys",
+        keys,
+        "--start-timeout",
+        "20s",
+        "--quiet",
+    ]);
+    let _reaper = Reaper(vec![server]);
+    let wrong = other.join("agents");
+    let out = Command::new(bin())
+        .args([
+            "agents",
+            s,
+            "--connect",
+            &addr,
+            "--keys",
+            wrong.to_str().unwrap(),
+            "--join-timeout",
+            "2s",
+        ])
+        .args(["--bind", "127.0.0.1", "--run", "d-aimd"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("no welcome") && err.contains("agents.keys"), "{err}");
+    // The control unit's secrets are refused on the agents' side, naming the file.
+    let out = Command::new(bin())
+        .args(["agents", s, "--connect", &addr, "--keys", keys])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("master.key"), "{err}");
+}
+
+#[test]
+fn a_secret_key_readable_by_others_is_refused_naming_the_file_and_mode() {
+    use std::os::unix::fs::PermissionsExt;
+    let d = setup();
+    let master = d.keys.join("master.key");
+    std::fs::set_permissions(&master, std::fs::Permissions::from_mode(0o644)).unwrap();
+    let out = Command::new(bin())
+        .args(["serve", d.scenario.to_str().unwrap(), "--listen", "127.0.0.1:0"])
+        .args(["--keys", d.keys.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("master.key") && err.contains("0644") && err.contains("chmod 600"),
+        "{err}"
+    );
+}
