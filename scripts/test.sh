@@ -24,3 +24,6 @@ python3 -m venv .venv-test
 .venv-test/bin/python -m pip install --quiet --upgrade pip
 .venv-test/bin/python -m pip install --quiet "./crates/aimd-py[test,plot]"
 AIMD_CLI="$PWD/target/debug/aimd-cli" .venv-test/bin/python -m pytest crates/aimd-py/tests
+
+echo "== aimd-cli keygen / serve / agents: the live protocol over loopback UDP (feature live)"
+cargo test -p aimd-cli --features live --test live
