@@ -26,4 +26,4 @@ python3 -m venv .venv-test
 AIMD_CLI="$PWD/target/debug/aimd-cli" .venv-test/bin/python -m pytest crates/aimd-py/tests
 
 echo "== aimd-cli keygen / serve / agents: the live protocol over loopback UDP (feature live)"
-cargo test -p aimd-cli --features live --test live
+cargo test -p aimd-cli --features live --test live --test live_faults
