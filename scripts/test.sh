@@ -18,7 +18,7 @@ else
 fi
 
 echo "== Python: build the aimd module into a fresh virtual environment and run its tests"
-cargo build -p aimd-cli
+cargo build -p aimd-cli --features live
 rm -rf .venv-test
 python3 -m venv .venv-test
 .venv-test/bin/python -m pip install --quiet --upgrade pip
