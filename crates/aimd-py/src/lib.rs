@@ -4,7 +4,7 @@
 //! One job per file: [`errors`] (exception hierarchy, panic guard), [`args`] (scalar
 //! arguments with messages that name them), [`arrays`] (numpy in and out), [`scenario`] (resources, agents, scenarios, runs), [`custom`] (costs written
 //! in Python), [`simulate`] (whole runs and their results), [`sweep`] (many runs in parallel), [`engine`] (stepping by hand),
-//! [`optimum`] (the reference optimum), [`events`] (the event-rate law), [`options`] (the
+//! [`optimum`] (the reference optimum), [`events`] (the event-rate law), [`live`] (an agent of a live run), [`options`] (the
 //! dict options, read through the core's serde types), [`pickle`] (pickling), [`progress`]
 //! (progress bars and callbacks during a run), [`cli`] (the aimd-cli command line as a
 //! console script).
@@ -16,6 +16,7 @@ mod custom;
 mod engine;
 mod errors;
 mod events;
+mod live;
 mod optimum;
 mod options;
 mod pickle;
@@ -40,6 +41,7 @@ fn _aimd(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<engine::PyEngine>()?;
     m.add_class::<sweep::PySweepResult>()?;
     m.add_class::<events::PyEventPrediction>()?;
+    m.add_class::<live::PyLiveAgent>()?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(sweep::sweep, m)?)?;
     m.add_function(wrap_pyfunction!(optimum::optimum, m)?)?;

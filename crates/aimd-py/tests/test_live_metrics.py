@@ -50,6 +50,8 @@ def server(cli, tmp_path, repo):
     finally:
         proc.kill()
         proc.wait()
+        if proc.stderr is not None:
+            proc.stderr.close()
 
 
 def test_the_metrics_parse_and_count_a_garbage_datagram(server):
@@ -83,3 +85,4 @@ def test_anything_but_get_metrics_is_not_found(server):
     with pytest.raises(urllib.error.HTTPError) as e:
         urllib.request.urlopen(url.replace("/metrics", "/other"), timeout=5)
     assert e.value.code == 404
+    e.value.close()
