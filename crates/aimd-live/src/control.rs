@@ -14,6 +14,9 @@ use aimd_core::{ControlPolicy, ControlUnit, Resource, total_demand};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+/// How long a control unit answers reports with the end of the run after it, at most.
+pub const LINGER: Duration = Duration::from_secs(3);
+
 /// How a control unit runs one run.
 #[derive(Debug, Clone)]
 pub struct ServiceConfig {
@@ -272,36 +275,55 @@ impl ControlService {
         self.transport.send(&self.out)
     }
 
-    /// Sends the end of the run, then answers stragglers' reports with it for a while.
+    /// Sends the end of the run, then answers reports with it again until every agent in
+    /// the run has said goodbye (it does once it has the end) or [`LINGER`] passed.
     fn end(&mut self, complete: bool) -> std::io::Result<()> {
         self.writer.end(self.session, self.step, self.m, complete);
         self.keys.signing.append(self.writer.buffer());
         let frame = self.writer.as_slice().to_vec();
         self.out.clear();
+        let mut waiting: Vec<bool> = self.slots.iter().map(|s| s.peer.is_some()).collect();
         for s in &self.slots {
             if let Some(p) = s.peer {
                 self.out.push(0, p, &frame);
             }
         }
         self.send_out()?;
-        let until = Instant::now() + self.cfg.resend_after * 4;
-        while Instant::now() < until {
+        let until = Instant::now() + LINGER;
+        while Instant::now() < until && waiting.contains(&true) {
             self.inbox.clear();
             self.transport.recv(&mut self.inbox, until)?;
             let inbox = std::mem::take(&mut self.inbox);
             self.out.clear();
             for item in inbox.items() {
-                let ok = Frame::decode(inbox.bytes(item)).is_ok_and(|f| {
-                    f.header.session == self.session && matches!(f.header.kind, Kind::Report | Kind::Goodbye)
-                });
-                if ok {
-                    self.out.push(0, item.peer, &frame);
+                if let Some((a, kind)) = self.authentic(inbox.bytes(item)) {
+                    match kind {
+                        Kind::Goodbye => waiting[a] = false,
+                        _ => {
+                            self.out.push(0, item.peer, &frame);
+                        }
+                    }
                 }
             }
             self.inbox = inbox;
             self.send_out()?;
         }
         Ok(())
+    }
+
+    /// The agent and kind of an authentic report or goodbye of this session.
+    fn authentic(&mut self, bytes: &[u8]) -> Option<(usize, Kind)> {
+        let f = Frame::decode(bytes).ok()?;
+        let h = f.header;
+        let a = h.agent as usize;
+        if h.session != self.session || !matches!(h.kind, Kind::Report | Kind::Goodbye) || a >= self.n {
+            return None;
+        }
+        let master = &self.keys.master;
+        let tagger = self.slots[a]
+            .tagger
+            .get_or_insert_with(|| Tagger::new(&report_key(master, h.agent)));
+        tagger.check(f.signed_part, f.trailer).then_some((a, h.kind))
     }
 
     /// Waits until `expect` agents have joined (their welcome is for step 0).

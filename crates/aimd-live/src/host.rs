@@ -126,6 +126,9 @@ pub struct Fleet {
     /// The error that ended the run, if one did.
     pub error: Option<FleetError>,
     last_valid: Instant,
+    /// Periodic: the last bits frame taken, its step and when it came (the clock the
+    /// agents expect the next ones by).
+    last_bits: Option<(u64, Instant)>,
     stop: Arc<dyn Fn() -> bool + Send + Sync>,
 }
 
@@ -184,6 +187,7 @@ impl Fleet {
             interrupted: false,
             error: None,
             last_valid: Instant::now(),
+            last_bits: None,
             stop,
         }
     }
@@ -309,6 +313,7 @@ impl Fleet {
         self.ended = None;
         self.restarted = None;
         self.last_valid = Instant::now();
+        self.last_bits = None;
         j
     }
 

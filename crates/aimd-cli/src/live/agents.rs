@@ -143,6 +143,7 @@ impl Host<'_> {
                 continue;
             }
             let interrupted = fleet.interrupted;
+            let _ = fleet.say_goodbye(); // an end came early: the control unit stops answering
             let mut result = result;
             if interrupted {
                 let _ = fleet.goodbye(result.steps);

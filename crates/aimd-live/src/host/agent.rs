@@ -69,6 +69,17 @@ impl Agent {
         stop: Arc<dyn Fn() -> bool + Send + Sync>,
     ) -> Result<Self, FleetError> {
         let transport = Box::new(Udp::bind(to.bind, 1)?);
+        Self::connect_over(to, transport, make, stop)
+    }
+
+    /// [`connect`](Self::connect) over a transport of one endpoint of the caller's (a loss
+    /// shim in the tests; `to.bind` is not used).
+    pub fn connect_over(
+        to: Connect<'_>,
+        transport: Box<dyn crate::transport::Transport>,
+        make: MakeAgents,
+        stop: Arc<dyn Fn() -> bool + Send + Sync>,
+    ) -> Result<Self, FleetError> {
         let id = to.id;
         let mut fleet = Fleet::new(transport, to.control, id, &[to.key], to.public, to.timing, stop);
         let joined = fleet.join()?;
@@ -163,6 +174,7 @@ impl Agent {
             return Ok(Some(self.engine.current_step()));
         }
         self.over = Some(fleet.ended.is_some_and(|(_, c)| c));
+        fleet.say_goodbye()?;
         Ok(None)
     }
 

@@ -47,6 +47,10 @@ impl Fleet {
             if self.have.iter().all(|&h| h > k) || self.newer_than(k) {
                 break;
             }
+            let lost_at = self.lost_at(k);
+            if lost_at.is_some_and(|t| Instant::now() >= t) {
+                break; // periodic: these bits are lost; the report of k + 1 must be on time
+            }
             if (self.stop)() {
                 self.interrupted = true;
                 return Ok(ControlFlow::Break(()));
@@ -64,7 +68,8 @@ impl Fleet {
                 }
                 resend = at + self.timing.resend_after;
             }
-            match self.receive(k, resend)? {
+            let until = lost_at.map_or(resend, |t| t.min(resend));
+            match self.receive(k, until)? {
                 Took::Nothing => {}
                 Took::Ended | Took::Restarted => return Ok(ControlFlow::Break(())),
             }
@@ -80,6 +85,18 @@ impl Fleet {
             Counters::bump(&self.counters.bits_missed);
         }
         Ok(ControlFlow::Continue(()))
+    }
+
+    /// Periodic: when the bits of step `k` count as lost, three quarters of a period after they were due
+    /// by the clock of the last bits taken (`None`: lockstep, or none taken yet).
+    fn lost_at(&self, k: u64) -> Option<Instant> {
+        let Mode::Periodic { period_us } = self.mode else {
+            return None;
+        };
+        let (s, at) = self.last_bits?;
+        let period = std::time::Duration::from_micros(period_us);
+        let ahead = u32::try_from(k.saturating_sub(s)).unwrap_or(u32::MAX);
+        Some(at + period * ahead + period * 3 / 4)
     }
 
     /// Periodic: a later step's bits came, so this step's are lost.
@@ -150,6 +167,9 @@ impl Fleet {
         self.verified.extend_from_slice(bytes);
         self.verified_step = Some(h.step);
         self.have[e] = h.step + 1;
+        if periodic {
+            self.last_bits = Some((h.step, Instant::now()));
+        }
         Ok(Took::Nothing)
     }
 
@@ -183,7 +203,16 @@ impl Fleet {
             let deadline = Instant::now() + self.timing.resend_after;
             self.receive(now.step, deadline)?;
         }
+        self.say_goodbye()?;
         Ok(self.ended.is_some_and(|(_, complete)| complete))
+    }
+
+    /// After the end: a goodbye from every agent, so the control unit stops answering.
+    pub fn say_goodbye(&mut self) -> std::io::Result<()> {
+        match self.ended {
+            Some((k, _)) => self.goodbye(k),
+            None => Ok(()),
+        }
     }
 
     /// Tells the control unit that every agent leaves at step `k`.

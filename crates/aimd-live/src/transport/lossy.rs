@@ -14,6 +14,8 @@ pub struct Lossy {
     state: u64,
     kept: Batch,
     dropped: u64,
+    /// Whether frames sent are dropped too (else only frames received).
+    sending: bool,
 }
 
 impl std::fmt::Debug for Lossy {
@@ -34,7 +36,14 @@ impl Lossy {
             state: seed,
             kept: Batch::new(),
             dropped: 0,
+            sending: true,
         }
+    }
+
+    /// Drops frames received only (an agent that misses bits but whose reports arrive).
+    pub fn receiving_only(mut self) -> Self {
+        self.sending = false;
+        self
     }
 
     /// Frames dropped so far.
@@ -70,7 +79,7 @@ impl Transport for Lossy {
     fn send(&mut self, out: &Batch) -> io::Result<()> {
         self.kept.clear();
         for item in out.items() {
-            if !self.lose() {
+            if !self.sending || !self.lose() {
                 self.kept.push(item.endpoint, item.peer, out.bytes(item));
             }
         }
