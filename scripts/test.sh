@@ -18,9 +18,12 @@ else
 fi
 
 echo "== Python: build the aimd module into a fresh virtual environment and run its tests"
-cargo build -p aimd-cli
+cargo build -p aimd-cli --features live
 rm -rf .venv-test
 python3 -m venv .venv-test
 .venv-test/bin/python -m pip install --quiet --upgrade pip
 .venv-test/bin/python -m pip install --quiet "./crates/aimd-py[test,plot]"
 AIMD_CLI="$PWD/target/debug/aimd-cli" .venv-test/bin/python -m pytest crates/aimd-py/tests
+
+echo "== aimd-cli keygen / serve / agents: the live protocol over loopback UDP (feature live)"
+cargo test -p aimd-cli --features live --test live --test live_faults
