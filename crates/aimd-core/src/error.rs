@@ -79,8 +79,8 @@ pub enum AimdError {
     #[error(
         "{name} = {value} needs about {} ({needed} bytes) of memory, more than the limit of {} ({limit} bytes, \
          {origin}): use a smaller value, or raise the limit (aimd-cli --max-memory, Python max_memory=)",
-        crate::memory::human(*needed),
-        crate::memory::human(u128::from(*limit))
+        crate::limits::memory::human(*needed),
+        crate::limits::memory::human(u128::from(*limit))
     )]
     Memory {
         /// The key (parameter path) whose value sets the size, e.g. `agents.tourist.count`.

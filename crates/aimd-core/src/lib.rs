@@ -23,65 +23,46 @@
 //! # Ok::<(), aimd_core::AimdError>(())
 //! ```
 
-mod averaging;
-pub mod bounded;
-mod channel;
-mod chunk;
 mod columns;
-mod config;
 mod control;
 pub mod cost;
-mod draws;
 mod engine;
 mod error;
-mod events;
-mod footprint;
-mod kernel;
-mod lambda;
-pub mod memory;
-mod metrics;
+pub mod exact;
+mod limits;
+mod model;
 pub mod optimum;
-mod population;
-pub mod reduce;
-mod remote;
-mod resource;
-mod results;
-mod scenario;
-mod scenario_file;
-mod simulate;
-mod sweep;
-mod tagged;
-mod timeseries;
-mod window;
-mod workers;
+mod run;
 
-pub use averaging::{Averaging, MAX_WINDOW};
-pub use channel::{Channel, ExtraDelay, Loss, MAX_EXTRA_DELAY};
+pub use limits::{bounded, memory};
+
 pub use columns::{Columns, ColumnsMut};
-pub use config::{Algorithm, MAX_DELAY, OptimumMethod, RunConfig};
 pub use control::{ControlPolicy, ControlUnit, MAX_ADAPTIVE_THRESHOLD, SignalPath};
 pub use cost::{
     Coefficients, Cost, CostModel, CoupledQuadratic, CustomCost, Gradient, SeparableCost, SeparablePolynomial, Term,
     Tourist, TouristType, read_terms_csv, read_terms_csv_window, write_terms_csv,
 };
+pub use engine::exchange::{BitSource, Exchange, total_demand};
 pub use engine::{Engine, MAX_BLOCK_STEPS};
 pub use error::{AimdError, Result};
-pub use events::{EventLaw, EventPrediction, caveat_counts, predict_events, predict_events_counted};
-pub use memory::MemoryLimit;
-pub use metrics::{Distance, GradientStats, Record};
-pub use optimum::{Optimum, OptimumStatus, SolveOptions, SolvedBy};
-pub use population::{
+pub use exact::{CHUNK_AGENTS, Combine, ExactSum, Shard, ThreadGroup, shard_ranges};
+pub use limits::memory::MemoryLimit;
+pub use model::averaging::{Averaging, MAX_WINDOW};
+pub use model::channel::{Channel, ExtraDelay, Loss, MAX_EXTRA_DELAY};
+pub use model::config::{Algorithm, MAX_DELAY, OptimumMethod, RunConfig};
+pub use model::population::{
     ChangeKind, PopulationChange, PopulationSchedule, RandomChurn, recovery_steps, recovery_steps_long,
 };
-pub use reduce::{CHUNK_AGENTS, Combine, ExactSum, Shard, ThreadGroup, shard_ranges};
-pub use remote::{BitSource, Exchange, total_demand};
-pub use resource::{MAX_NAME_CHARS, Resource};
-pub use results::{RunResult, Trace};
-pub use scenario::{Agents, Scenario};
-pub use scenario_file::{AgentSource, NamedRun, RawPopulation, ScenarioFile, SweepSpec, example_scenario};
-pub use simulate::{Observer, Simulation, record, simulate};
-pub use sweep::{
+pub use model::resource::{MAX_NAME_CHARS, Resource};
+pub use model::scenario::{Agents, Scenario};
+pub use model::scenario_file::{AgentSource, NamedRun, RawPopulation, ScenarioFile, SweepSpec, example_scenario};
+pub use optimum::{Optimum, OptimumStatus, SolveOptions, SolvedBy};
+pub use run::events::{EventLaw, EventPrediction, caveat_counts, predict_events, predict_events_counted};
+pub use run::metrics::{Distance, GradientStats, Record};
+pub use run::results::{RunResult, Trace};
+pub use run::simulate::{Observer, Simulation, record, simulate};
+pub use run::sweep::{
     ColumnKind, MAX_RUNS, SWEEP_SETTINGS, Sweep, SweepColumn, SweepMonitor, SweepResult, SweepRun, SweepTable,
     SweepValue,
 };
-pub use timeseries::{SeriesValues, TIMESERIES_COLUMNS, Timeseries, TimeseriesColumn, Varies};
+pub use run::timeseries::{SeriesValues, TIMESERIES_COLUMNS, Timeseries, TimeseriesColumn, Varies};

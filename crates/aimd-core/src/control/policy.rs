@@ -3,8 +3,8 @@
 //! The integral controller is described on [`ControlPolicy`].
 
 use crate::error::{AimdError, Result};
-use crate::resource::Resource;
-use crate::tagged::Variants;
+use crate::model::resource::Resource;
+use crate::model::tagged::Variants;
 use serde::{Deserialize, Serialize};
 
 /// Largest `max_threshold` accepted by [`ControlPolicy::Integral`].

@@ -2,7 +2,7 @@
 //! one bit per resource per step; its [`ControlPolicy`] decides the event levels.
 
 use super::policy::{ControlPolicy, Integral};
-use crate::resource::Resource;
+use crate::model::resource::Resource;
 
 /// Algorithm 1 of the paper: `S_j = 1` when the total demand exceeds `gamma_j * C_j`.
 ///

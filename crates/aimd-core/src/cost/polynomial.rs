@@ -275,7 +275,7 @@ impl SeparablePolynomial {
             ));
         }
         // Per resource: its list of powers and its slots.
-        crate::memory::check("m", m, (m as u128).saturating_mul(48))?;
+        crate::limits::memory::check("m", m, (m as u128).saturating_mul(48))?;
         let mut powers: Vec<Vec<f64>> = vec![Vec::new(); m];
         for (k, t) in terms.iter().enumerate() {
             let name = |f: &str| format!("terms[{k}].{f}");
@@ -305,7 +305,7 @@ impl SeparablePolynomial {
             }
         }
         let slots: usize = powers.iter().map(Vec::len).sum();
-        crate::memory::check("n", n, crate::memory::product(&[n as u128, slots as u128, 8]))?;
+        crate::limits::memory::check("n", n, crate::limits::memory::product(&[n as u128, slots as u128, 8]))?;
         let mut per_resource = Vec::with_capacity(m);
         for (j, mut ps) in powers.into_iter().enumerate() {
             if ps.len() > MAX_POWERS_PER_RESOURCE {

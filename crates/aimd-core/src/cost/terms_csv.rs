@@ -2,9 +2,9 @@
 //! per term, agents and resources numbered from 0.
 
 use super::polynomial::{MAX_POWERS_PER_RESOURCE, SeparablePolynomial, Term, check_window};
-use crate::bounded::{self, Bounded, Exceeded, MAX_CSV_LINE};
 use crate::error::{AimdError, Result};
-use crate::memory::{self, MemoryLimit};
+use crate::limits::bounded::{self, Bounded, Exceeded, MAX_CSV_LINE};
+use crate::limits::memory::{self, MemoryLimit};
 use std::collections::BTreeMap;
 use std::ops::Range;
 use std::path::Path;
@@ -16,7 +16,7 @@ const HEADER: [&str; 4] = ["agent", "resource", "coef", "power"];
 
 /// Reads a terms CSV into separable polynomial costs. The number of agents and resources is
 /// one more than the largest index; an agent or resource that is skipped is an error. Lines
-/// are at most [`MAX_CSV_LINE`](crate::bounded::MAX_CSV_LINE) bytes and the file at most an
+/// are at most [`MAX_CSV_LINE`](crate::limits::bounded::MAX_CSV_LINE) bytes and the file at most an
 /// eighth of the [`MemoryLimit`] in force (what it takes in memory while read).
 ///
 /// ```
@@ -124,7 +124,7 @@ impl Largest {
 /// agents and resources and the powers each resource uses (every row checked as
 /// [`read_terms_csv`] checks it), then for the window's terms, so that what is held is the
 /// window's coefficients whatever the file's size (its lines are still bounded by
-/// [`MAX_CSV_LINE`](crate::bounded::MAX_CSV_LINE)). The same costs, bit for bit, as
+/// [`MAX_CSV_LINE`](crate::limits::bounded::MAX_CSV_LINE)). The same costs, bit for bit, as
 /// `read_terms_csv(path)?.window(window(n))`; the convexity check is of the window's agents.
 ///
 /// ```

@@ -93,7 +93,7 @@ impl Tourist {
         if n == 0 {
             return Err(AimdError::parameter("agents.count", n, "an integer >= 1"));
         }
-        crate::memory::check("agents.count", n, (n as u128).saturating_mul(DRAWN_BYTES_PER_AGENT))?;
+        crate::limits::memory::check("agents.count", n, (n as u128).saturating_mul(DRAWN_BYTES_PER_AGENT))?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut types = Vec::with_capacity(n);
         let mut coefficients = Vec::with_capacity(n);
@@ -148,7 +148,7 @@ impl Tourist {
         }
         super::polynomial::check_window("agents", n, &agents)?;
         let held = agents.len();
-        crate::memory::check("agents.count", n, cost_bytes(held))?;
+        crate::limits::memory::check("agents.count", n, cost_bytes(held))?;
         let mut codes = Vec::with_capacity(held);
         let mut used = [[false; 3]; 3];
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -340,7 +340,7 @@ impl Tourist {
                 }
             }
         }
-        crate::memory::check("agents.count", n, cost_bytes(n))?;
+        crate::limits::memory::check("agents.count", n, cost_bytes(n))?;
         let mut used = [[false; 3]; 3];
         let codes = self
             .types

@@ -1,10 +1,10 @@
-//! An engine whose bits come from a control unit elsewhere ([`crate::remote`]).
+//! An engine whose bits come from a control unit elsewhere ([`crate::engine::exchange`]).
 
 use super::Engine;
-use crate::config::RunConfig;
+use crate::engine::exchange::{BitSource, Exchange};
 use crate::error::{AimdError, Result};
-use crate::remote::{BitSource, Exchange};
-use crate::scenario::Scenario;
+use crate::model::config::RunConfig;
+use crate::model::scenario::Scenario;
 use std::ops::{ControlFlow, Range};
 use std::sync::Arc;
 
@@ -74,7 +74,7 @@ impl Engine {
                 ),
             ));
         }
-        crate::footprint::check_shard_engine(&scenario, config, agents.len())?;
+        crate::limits::footprint::check_shard_engine(&scenario, config, agents.len())?;
         let mut engine = Self::build(scenario, config, agents, None)?;
         engine.block = 1;
         engine.block_bits = Vec::new();

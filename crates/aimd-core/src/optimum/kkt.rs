@@ -5,9 +5,9 @@ use super::Optimum;
 use super::separable::Span;
 use crate::cost::CostModel;
 use crate::error::{AimdError, Result};
-use crate::metrics;
-use crate::reduce::{CHUNK_AGENTS, ExactSum, combine_exact};
-use crate::scenario::Scenario;
+use crate::exact::{CHUNK_AGENTS, ExactSum, combine_exact};
+use crate::model::scenario::Scenario;
+use crate::run::metrics;
 use serde::{Deserialize, Serialize};
 
 /// How far a candidate `(x, mu)` is from satisfying the KKT conditions of the social

@@ -45,12 +45,12 @@ mod separable;
 pub use fingerprint::fingerprint;
 pub use kkt::{ACTIVITY_THRESHOLD, KktReport, kkt_report, kkt_report_with};
 
-use crate::config::OptimumMethod;
 use crate::cost::{CostModel, SeparablePolynomial};
 use crate::error::{AimdError, Result};
-use crate::metrics;
-use crate::reduce::{Shard, combine_exact};
-use crate::scenario::Scenario;
+use crate::exact::{Shard, combine_exact};
+use crate::model::config::OptimumMethod;
+use crate::model::scenario::Scenario;
+use crate::run::metrics;
 use separable::Span;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -470,7 +470,7 @@ pub(crate) fn solve_in(
     scenario: &Scenario,
     method: OptimumMethod,
     agents: std::ops::Range<usize>,
-    group: &dyn crate::reduce::Combine,
+    group: &dyn crate::exact::Combine,
 ) -> Result<Optimum> {
     let options = SolveOptions::default();
     let start = Instant::now();
@@ -584,7 +584,7 @@ pub(crate) fn participants_in(
     scenario: &Scenario,
     method: OptimumMethod,
     agents: std::ops::Range<usize>,
-    group: &dyn crate::reduce::Combine,
+    group: &dyn crate::exact::Combine,
     active: &[bool],
 ) -> Result<Optimum> {
     let start = Instant::now();

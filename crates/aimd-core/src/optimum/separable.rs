@@ -34,7 +34,7 @@
 use crate::cost::powers::powi;
 use crate::cost::{Coefficients, SeparablePolynomial, Term};
 use crate::error::{AimdError, Result};
-use crate::reduce::{CHUNK_AGENTS, Combine, ExactSum, combine_exact};
+use crate::exact::{CHUNK_AGENTS, Combine, ExactSum, combine_exact};
 use rayon::prelude::*;
 use std::ops::Range;
 

@@ -108,7 +108,7 @@ impl Draws {
     }
 }
 
-/// One chunk's draws in one stream as a per-agent [`Param`](crate::kernel::Param): agent `i`'s
+/// One chunk's draws in one stream as a per-agent [`Param`](crate::engine::kernel::Param): agent `i`'s
 /// draw is [`Draws::fill_uniform`]'s `i`-th number, `(mix(counter + i gamma) >> 11) as f64 *
 /// 2^-53`, computed inside the decrease's loop instead of written to a column and read back.
 /// Only for a loop compiled with AVX-512 DQ (`Draws::stream` hands it out with that copy),
@@ -120,7 +120,7 @@ pub(crate) struct Stream {
 }
 
 #[cfg(target_arch = "x86_64")]
-impl crate::kernel::Param for Stream {
+impl crate::engine::kernel::Param for Stream {
     #[inline(always)]
     fn at(self, i: usize) -> f64 {
         (mix(self.counter.wrapping_add((i as u64).wrapping_mul(GAMMA))) >> 11) as f64 * SCALE

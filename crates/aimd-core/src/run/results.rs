@@ -1,8 +1,8 @@
 //! What a run returns.
 
-use crate::config::Algorithm;
-use crate::metrics::Record;
+use crate::model::config::Algorithm;
 use crate::optimum::Optimum;
+use crate::run::metrics::Record;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
@@ -68,7 +68,7 @@ pub struct RunResult {
     pub wall_seconds: f64,
     /// Who participated when, as carried out (a random churn as drawn for this run).
     #[serde(default)]
-    pub population: crate::population::PopulationSchedule,
+    pub population: crate::model::population::PopulationSchedule,
 }
 
 impl RunResult {

@@ -1,26 +1,33 @@
 //! The simulation state and one step of it: the engine composes the stages of a step,
 //! each of which owns its state in its own module (docs/architecture.md).
 
-use crate::averaging::Averaging;
-use crate::channel::ChannelState;
-use crate::chunk::{ColumnJob, RunJob};
 use crate::columns::{Columns, ColumnsMut};
-use crate::config::{Algorithm, RunConfig};
 use crate::control::{ControlUnit, SignalPath};
 use crate::cost::{CostModel, Gradient};
-use crate::draws::Draws;
+use crate::engine::chunk::{ColumnJob, RunJob};
+use crate::engine::draws::Draws;
+use crate::engine::kernel::{CHUNK, ChunkOut, Shared};
+use crate::engine::lambda::Lambdas;
+use crate::engine::window::WindowState;
+use crate::engine::workers::Workers;
 use crate::error::{AimdError, Result};
-use crate::kernel::{CHUNK, ChunkOut, Shared};
-use crate::lambda::Lambdas;
-use crate::population::Churn;
-use crate::reduce::{Combine, Shard, StepReduction};
-use crate::scenario::Scenario;
-use crate::window::WindowState;
-use crate::workers::Workers;
+use crate::exact::{Combine, Shard, StepReduction};
+use crate::model::averaging::Averaging;
+use crate::model::channel::ChannelState;
+use crate::model::config::{Algorithm, RunConfig};
+use crate::model::population::Churn;
+use crate::model::scenario::Scenario;
 use rayon::prelude::*;
 use std::sync::Arc;
 
+pub(crate) mod chunk;
+pub(crate) mod draws;
+pub(crate) mod exchange;
+pub(crate) mod kernel;
+pub(crate) mod lambda;
 mod remote;
+pub(crate) mod window;
+pub(crate) mod workers;
 
 /// Most steps one block advances ([`Engine::step_block`]): enough to read the state once
 /// for several steps, few enough that the per-step partials stay small (`MAX_BLOCK x m`
@@ -127,7 +134,7 @@ impl Engine {
     /// (validated here, and its state checked against the [`MemoryLimit`](crate::MemoryLimit)
     /// in force; `config.steps` only sets the steps a random churn is drawn over).
     pub fn new(scenario: Arc<Scenario>, config: &RunConfig) -> Result<Self> {
-        crate::footprint::check_engine(&scenario, config)?;
+        crate::limits::footprint::check_engine(&scenario, config)?;
         let n = scenario.n_agents();
         Self::build(scenario, config, 0..n, None)
     }
@@ -161,7 +168,7 @@ impl Engine {
                 "a cost with a user-supplied gradient cannot be sharded; run it in one process",
             ));
         }
-        crate::footprint::check_shard_engine(&scenario, config, r.len())?;
+        crate::limits::footprint::check_shard_engine(&scenario, config, r.len())?;
         Self::build(scenario, config, r, Some(shard.group))
     }
 
@@ -548,7 +555,7 @@ impl Engine {
     /// Gradients at the current averages, `grad_j f_i(xbar_i(k))`, column-major `n x m`.
     pub fn gradient_at_average(&self) -> Result<Vec<f64>> {
         let cost = self.scenario.agents().cost();
-        crate::metrics::gradient_matrix(cost, &self.average, self.agents(), self.lambdas.block())
+        crate::run::metrics::gradient_matrix(cost, &self.average, self.agents(), self.lambdas.block())
     }
 
     /// Gradient of (global) agent `i` at its current average, into `out` (`m` values).

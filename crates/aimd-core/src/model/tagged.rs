@@ -103,7 +103,7 @@ mod tests {
                 ],
             ),
             (
-                &crate::averaging::VARIANTS,
+                &crate::model::averaging::VARIANTS,
                 vec![
                     keys(Averaging::Full, "kind"),
                     keys(Averaging::Window { steps: 5 }, "kind"),
@@ -111,7 +111,7 @@ mod tests {
                 ],
             ),
             (
-                &crate::channel::LOSS_VARIANTS,
+                &crate::model::channel::LOSS_VARIANTS,
                 vec![
                     keys(Loss::None, "model"),
                     keys(Loss::Independent { p: 0.1 }, "model"),
@@ -127,7 +127,7 @@ mod tests {
                 ],
             ),
             (
-                &crate::channel::DELAY_VARIANTS,
+                &crate::model::channel::DELAY_VARIANTS,
                 vec![
                     keys(ExtraDelay::None, "model"),
                     keys(ExtraDelay::PerAgent { steps: vec![1] }, "model"),

@@ -10,7 +10,7 @@
 //! from [`total_demand`] of the agents' demands, the run is bit for bit the simulated one.
 
 use crate::error::Result;
-use crate::reduce::{CHUNK_AGENTS, ExactSum};
+use crate::exact::{CHUNK_AGENTS, ExactSum};
 use std::ops::{ControlFlow, Range};
 
 /// What an engine shows its [`BitSource`] at the start of a step: the state `x(k)` its
@@ -77,7 +77,7 @@ pub trait BitSource: Send {
 pub fn total_demand(column: &[f64]) -> f64 {
     let mut sum = ExactSum::new();
     for chunk in column.chunks(CHUNK_AGENTS) {
-        sum.add(crate::kernel::lane_sum(chunk));
+        sum.add(crate::engine::kernel::lane_sum(chunk));
     }
     sum.value()
 }

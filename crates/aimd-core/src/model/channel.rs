@@ -8,10 +8,10 @@
 //! threads.
 
 use crate::control::SignalPath;
-use crate::draws::Draws;
+use crate::engine::draws::Draws;
+use crate::engine::kernel::{CHUNK, Clock};
 use crate::error::{AimdError, Result};
-use crate::kernel::{CHUNK, Clock};
-use crate::tagged::Variants;
+use crate::model::tagged::Variants;
 use serde::{Deserialize, Serialize};
 
 /// How bits get lost on their way to the agents.

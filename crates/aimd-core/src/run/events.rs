@@ -26,11 +26,11 @@
 //! derivations (per-agent `alpha`/`beta`, a lossy or late channel, agents that come and go,
 //! `lambda` clamped at `x*`, thresholds below 1, ...).
 
-use crate::config::{Algorithm, RunConfig};
 use crate::control::{ControlPolicy, ControlUnit, SignalPath};
 use crate::error::{AimdError, Result};
+use crate::model::config::{Algorithm, RunConfig};
+use crate::model::scenario::Scenario;
 use crate::optimum::Optimum;
-use crate::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 
 /// Which derivation a prediction comes from.

@@ -24,14 +24,14 @@
 //! # Ok::<(), aimd_core::AimdError>(())
 //! ```
 
-use crate::channel::Loss;
-use crate::config::{Algorithm, RunConfig};
 use crate::error::{AimdError, Result};
-use crate::metrics::Record;
+use crate::model::channel::Loss;
+use crate::model::config::{Algorithm, RunConfig};
+use crate::model::scenario::Scenario;
 use crate::optimum::{self, Optimum};
-use crate::scenario::Scenario;
-use crate::simulate::{Observer, Simulation};
-use crate::timeseries::{TIMESERIES_COLUMNS, Timeseries};
+use crate::run::metrics::Record;
+use crate::run::simulate::{Observer, Simulation};
+use crate::run::timeseries::{TIMESERIES_COLUMNS, Timeseries};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::ops::ControlFlow;
@@ -408,7 +408,7 @@ impl Sweep {
             } else {
                 scenario.clone()
             };
-            crate::footprint::check_run(&run_scenario, &config).map_err(context)?;
+            crate::limits::footprint::check_run(&run_scenario, &config).map_err(context)?;
             config.validate(&run_scenario).map_err(context)?;
             points.push(Point {
                 scenario: run_scenario,

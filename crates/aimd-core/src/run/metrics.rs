@@ -6,7 +6,7 @@
 use crate::columns::{Columns, ColumnsMut};
 use crate::cost::{Cost, CostModel, Gradient};
 use crate::error::{AimdError, Result};
-use crate::reduce::{Combine, ExactSum, LIMBS};
+use crate::exact::{Combine, ExactSum, LIMBS};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::ops::Range;

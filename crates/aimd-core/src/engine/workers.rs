@@ -2,8 +2,8 @@
 //! own thread pool (`threads` set) or rayon's global one. The chunking is the same either
 //! way, so are the results.
 
+use crate::engine::kernel::CHUNK;
 use crate::error::{AimdError, Result};
-use crate::kernel::CHUNK;
 use std::sync::Arc;
 
 /// Below this many agents a column is processed on the calling thread: rayon's fork/join

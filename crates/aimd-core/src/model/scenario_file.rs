@@ -26,17 +26,17 @@
 //! errors, TOML syntax errors keep the parser's line and column, and values outside their
 //! range are reported with their key path (e.g. `resources[1].beta`).
 
-use crate::averaging::Averaging;
-use crate::bounded::{max_scenario_bytes, read_text};
-use crate::channel::Channel;
-use crate::config::{Algorithm, OptimumMethod, RunConfig};
 use crate::control::ControlPolicy;
 use crate::cost::{read_terms_csv, read_terms_csv_over, read_terms_csv_window, read_terms_csv_window_over};
 use crate::error::{AimdError, Result};
-use crate::population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChurn};
-use crate::resource::{MAX_NAME_CHARS, Resource};
-use crate::scenario::{Agents, Scenario};
-use crate::sweep::{MAX_RUNS, Sweep, SweepValue};
+use crate::limits::bounded::{max_scenario_bytes, read_text};
+use crate::model::averaging::Averaging;
+use crate::model::channel::Channel;
+use crate::model::config::{Algorithm, OptimumMethod, RunConfig};
+use crate::model::population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChurn};
+use crate::model::resource::{MAX_NAME_CHARS, Resource};
+use crate::model::scenario::{Agents, Scenario};
+use crate::run::sweep::{MAX_RUNS, Sweep, SweepValue};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;

@@ -3,14 +3,14 @@
 //! all resources at the start of a step, in blocks of agents, and the chunks read them.
 //! Separable costs need none of this: a chunk computes its own factors as it goes.
 
-use crate::channel::ChannelState;
 use crate::columns::{Columns, ColumnsMut};
 use crate::control::SignalPath;
 use crate::cost::{CostModel, Gradient};
+use crate::engine::kernel::{self, CHUNK};
+use crate::engine::workers::Workers;
 use crate::error::{AimdError, Result};
-use crate::kernel::{self, CHUNK};
-use crate::scenario::Scenario;
-use crate::workers::Workers;
+use crate::model::channel::ChannelState;
+use crate::model::scenario::Scenario;
 use rayon::prelude::*;
 
 /// The precomputed scaling factors of the engine's agents.

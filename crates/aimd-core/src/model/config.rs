@@ -1,12 +1,12 @@
 //! How a run is carried out: algorithm, length, seed, timing and what to record.
 
-use crate::averaging::Averaging;
-use crate::channel::Channel;
 use crate::control::ControlPolicy;
 use crate::cost::CostModel;
 use crate::error::{AimdError, Result};
-use crate::population::PopulationSchedule;
-use crate::scenario::Scenario;
+use crate::model::averaging::Averaging;
+use crate::model::channel::Channel;
+use crate::model::population::PopulationSchedule;
+use crate::model::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 
 /// The agents' response to a capacity event.

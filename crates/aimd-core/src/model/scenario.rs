@@ -2,7 +2,7 @@
 
 use crate::cost::{CostModel, CoupledQuadratic, CustomCost, SeparablePolynomial, Tourist};
 use crate::error::{AimdError, Result, check};
-use crate::resource::Resource;
+use crate::model::resource::Resource;
 use std::sync::Arc;
 
 /// The agents: their private costs and, optionally, their own AIMD parameters.

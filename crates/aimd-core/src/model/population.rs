@@ -5,9 +5,9 @@
 //! no longer counts in any metric. A joining agent starts at zero, and its running average
 //! is over its own life: joined at step `s`, `xbar_i(k) = (1/(k-s+1)) sum_{l=s..k} x_i(l)`.
 
+use crate::engine::kernel::PerAgent;
+use crate::engine::window::WindowState;
 use crate::error::{AimdError, Result};
-use crate::kernel::PerAgent;
-use crate::window::WindowState;
 use serde::{Deserialize, Serialize};
 
 /// Whether an agent joins or leaves.
@@ -357,11 +357,11 @@ impl RandomChurn {
         use rand::SeedableRng;
         use rand_distr::{Distribution, Exp, Poisson};
         self.validate(n)?;
-        let changes = crate::footprint::churn_changes(self, steps);
-        crate::memory::check(
+        let changes = crate::limits::footprint::churn_changes(self, steps);
+        crate::limits::memory::check(
             "population.random",
             format!("about {changes} joins and leaves over {steps} steps"),
-            changes.saturating_mul(crate::footprint::PER_CHANGE),
+            changes.saturating_mul(crate::limits::footprint::PER_CHANGE),
         )?;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(self.seed);
         let life =

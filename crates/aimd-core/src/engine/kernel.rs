@@ -1309,7 +1309,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn streamed_draws_in_strips_give_the_filled_bits() {
-        let draws = crate::draws::Draws::new(11, 3);
+        let draws = crate::engine::draws::Draws::new(11, 3);
         for (n, first) in [(CHUNK, 0), (CHUNK, 3 * CHUNK), (STRIP + 3, 7)] {
             let x0: Vec<f64> = (0..n).map(|i| 0.1 + (i as f64 * 0.37).sin().abs()).collect();
             let a0: Vec<f64> = (0..n).map(|i| 0.5 + (i as f64 * 0.11).cos().abs()).collect();

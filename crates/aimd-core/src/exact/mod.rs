@@ -13,8 +13,8 @@
 //! engine computes its own chunks and hands its integer partials to a [`Combine`], which
 //! sums them over all shards of the run and hands every shard the same total.
 
+use crate::engine::kernel::{ChunkOut, lane_sum};
 use crate::error::AimdError;
-use crate::kernel::{ChunkOut, lane_sum};
 use std::ops::Range;
 use std::sync::{Arc, Barrier, Mutex};
 
@@ -377,7 +377,7 @@ impl std::fmt::Debug for Shard {
 }
 
 /// Agents per chunk: shards start on multiples of this.
-pub const CHUNK_AGENTS: usize = crate::kernel::CHUNK;
+pub const CHUNK_AGENTS: usize = crate::engine::kernel::CHUNK;
 
 /// Splits `n` agents into `parts` contiguous shards on chunk boundaries, as even as the
 /// chunks allow (trailing shards are empty when there are fewer chunks than parts).

@@ -6,7 +6,7 @@
 //! one value per resource or one per step (repeated on each resource's row), which is what
 //! a wide `(records, m)` view needs.
 
-use crate::metrics::Record;
+use crate::run::metrics::Record;
 
 /// Column names, in file order.
 pub const TIMESERIES_COLUMNS: [&str; 17] = [

@@ -6,7 +6,7 @@
 //! let the survivors adapt to the new population.
 
 use crate::error::{AimdError, Result};
-use crate::tagged::Variants;
+use crate::model::tagged::Variants;
 use serde::{Deserialize, Serialize};
 
 /// The agents' running average of their own demand.

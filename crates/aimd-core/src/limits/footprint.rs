@@ -7,13 +7,13 @@
 //! are counted twice: the front ends convert them once (CSV rows, numpy arrays) while the
 //! result is alive. When the total does not fit, the error names the largest part's key.
 
-use crate::averaging::Averaging;
-use crate::config::{OptimumMethod, RunConfig};
 use crate::cost::CostModel;
 use crate::error::Result;
-use crate::memory::{self, product};
-use crate::population::RandomChurn;
-use crate::scenario::Scenario;
+use crate::limits::memory::{self, product};
+use crate::model::averaging::Averaging;
+use crate::model::config::{OptimumMethod, RunConfig};
+use crate::model::population::RandomChurn;
+use crate::model::scenario::Scenario;
 use std::ops::Range;
 
 /// Bytes per agent-resource cell of the engine: demands and averages, the result's copies of
@@ -76,7 +76,7 @@ pub(crate) fn check_shard_run(scenario: &Scenario, config: &RunConfig, own: Rang
     if distributed && !config.population.is_fixed() {
         // A re-solve for the participants: who of its own agents participates, and two
         // integers per chunk of all agents (combined over the shards).
-        let chunks = scenario.n_agents().div_ceil(crate::reduce::CHUNK_AGENTS) as u128;
+        let chunks = scenario.n_agents().div_ceil(crate::exact::CHUNK_AGENTS) as u128;
         parts.push(Part {
             key: "population",
             value: format!("changes re-solving the optimum of {} agents", scenario.n_agents()),
@@ -85,7 +85,7 @@ pub(crate) fn check_shard_run(scenario: &Scenario, config: &RunConfig, own: Rang
     }
     // (A shard of all agents is the whole run: nothing arrives.)
     if first && agents < scenario.n_agents() {
-        let other = (agents + crate::reduce::CHUNK_AGENTS).min(scenario.n_agents()) as u128;
+        let other = (agents + crate::exact::CHUNK_AGENTS).min(scenario.n_agents()) as u128;
         let m = scenario.n_resources() as u128;
         parts.push(Part {
             key: "agents",
@@ -141,8 +141,8 @@ fn engine_parts_of(scenario: &Scenario, config: &RunConfig, agents: usize) -> Ve
     } else {
         0
     };
-    let chunks = n.div_ceil(crate::reduce::CHUNK_AGENTS as u128);
-    let partial = std::mem::size_of::<crate::kernel::ChunkOut>() as u128;
+    let chunks = n.div_ceil(crate::exact::CHUNK_AGENTS as u128);
+    let partial = std::mem::size_of::<crate::engine::kernel::ChunkOut>() as u128;
     // The feedback path is as long as the common delay and the channel's largest extra one.
     let value = match config.channel.max_extra_delay() {
         0 => config.delay.to_string(),
@@ -226,9 +226,9 @@ pub(crate) fn churn_changes(r: &RandomChurn, steps: u64) -> u128 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::Algorithm;
-    use crate::memory::MemoryLimit;
-    use crate::population::PopulationSchedule;
+    use crate::limits::memory::MemoryLimit;
+    use crate::model::config::Algorithm;
+    use crate::model::population::PopulationSchedule;
 
     #[test]
     fn the_error_names_the_largest_part() {
@@ -265,7 +265,7 @@ mod tests {
     /// message about it names both, not a delay of 1 alone.
     #[test]
     fn the_delay_part_names_the_extra_delay_it_holds() {
-        use crate::channel::{Channel, ExtraDelay};
+        use crate::model::channel::{Channel, ExtraDelay};
         let s = Scenario::paper(1).unwrap();
         let mut c = RunConfig::new(Algorithm::Deterministic, 10);
         c.record_every = 10;

@@ -26,19 +26,19 @@
 //! copy: each element gets the same operations (Rust contracts nothing into FMA), and the
 //! sums run over fixed lanes.
 
-use crate::averaging::Averaging;
-use crate::channel::ChannelView;
-use crate::config::Algorithm;
 use crate::cost::{SeparableCost, SeparablePolynomial};
-use crate::draws::Draws;
-use crate::kernel::{
+use crate::engine::draws::Draws;
+use crate::engine::kernel::{
     self, Ages, AnyClock, AnyHeard, CHUNK, ChunkOut, Clock, Column, Everyone, Ewma, Forgetting, Heard, Held, Param,
     Shared, first_non_finite, lane_sum,
 };
-use crate::lambda::Lambdas;
-use crate::population::Churn;
-use crate::resource::Resource;
-use crate::workers::Workers;
+use crate::engine::lambda::Lambdas;
+use crate::engine::workers::Workers;
+use crate::model::averaging::Averaging;
+use crate::model::channel::ChannelView;
+use crate::model::config::Algorithm;
+use crate::model::population::Churn;
+use crate::model::resource::Resource;
 use rayon::prelude::*;
 
 /// The instruction set chunks run in, detected once per process (see [`ColumnJob::chunk`]):
@@ -87,7 +87,7 @@ fn wide() -> Option<Wide> {
 const FUSED_DRAWS_MIN: usize = CHUNK;
 
 /// S-AIMD's decrease of one chunk with its draws computed in the loop
-/// ([`crate::draws::Stream`]), run by `V4::vectorize`: [`kernel::update`] compiled with
+/// ([`crate::engine::draws::Stream`]), run by `V4::vectorize`: [`kernel::update`] compiled with
 /// AVX-512, whose 64-bit multiply and `u64 -> f64` conversion make the draws cheap (AVX2 has
 /// neither: there the fused loop ran slower than filling the draws first). The same bits as
 /// the draws filled first: integer arithmetic and a conversion of a 53-bit integer are exact,
@@ -767,7 +767,7 @@ impl ColumnJob<'_> {
     /// to the baseline copy; else `None`, and the draws are filled first.
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
-    fn streamed_draws(&self, len: usize, first: usize) -> Option<(pulp::x86::V4, crate::draws::Stream)> {
+    fn streamed_draws(&self, len: usize, first: usize) -> Option<(pulp::x86::V4, crate::engine::draws::Stream)> {
         if len < FUSED_DRAWS_MIN || matches!(arch(), pulp::Arch::Scalar) {
             return None;
         }

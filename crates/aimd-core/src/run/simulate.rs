@@ -1,13 +1,13 @@
 //! Running a whole configuration: steps, records, traces, optimum, interruption.
 
-use crate::config::{OptimumMethod, RunConfig};
 use crate::engine::Engine;
 use crate::error::{AimdError, Result};
-use crate::metrics::{self, Record, RecordInput};
+use crate::exact::Shard;
+use crate::model::config::{OptimumMethod, RunConfig};
+use crate::model::scenario::Scenario;
 use crate::optimum::{self, Optimum};
-use crate::reduce::Shard;
-use crate::results::{RunResult, Trace};
-use crate::scenario::Scenario;
+use crate::run::metrics::{self, Record, RecordInput};
+use crate::run::results::{RunResult, Trace};
 use std::ops::ControlFlow;
 use std::sync::Arc;
 use std::time::Instant;
@@ -54,7 +54,7 @@ impl Simulation {
     /// traces and records) fits the [`MemoryLimit`](crate::MemoryLimit) in force.
     pub fn new(scenario: Arc<Scenario>, config: RunConfig) -> Result<Self> {
         // The memory check first: validation itself allocates per agent.
-        crate::footprint::check_run(&scenario, &config)?;
+        crate::limits::footprint::check_run(&scenario, &config)?;
         config.validate(&scenario)?;
         Ok(Self {
             scenario,
@@ -70,7 +70,7 @@ impl Simulation {
     /// first shard (agents from 0), another shard's final arrays and trace, which a front
     /// end receives there one at a time to write them (see [`with_shard`](Self::with_shard)).
     pub fn new_shard(scenario: Arc<Scenario>, config: RunConfig, shard: Shard) -> Result<Self> {
-        crate::footprint::check_shard_run(&scenario, &config, shard.agents.clone())?;
+        crate::limits::footprint::check_shard_run(&scenario, &config, shard.agents.clone())?;
         config.validate(&scenario)?;
         Ok(Self {
             scenario,
@@ -384,7 +384,7 @@ impl OptimumTracker {
                 let x = own_part(o, s.n_agents(), own.clone(), s.n_resources());
                 let part = engine
                     .in_pool(|| metrics::social_cost_exact(s.agents().cost(), &x, own.clone(), engine.block_size()))?;
-                crate::reduce::combine_exact(&mut [part], &mut [], engine.group())[0]
+                crate::exact::combine_exact(&mut [part], &mut [], engine.group())[0]
             }
             Some(o) => engine
                 .in_pool(|| metrics::social_cost(s.agents().cost(), &o.x, 0..s.n_agents(), engine.block_size()))?,
@@ -411,7 +411,7 @@ fn active_at(config: &RunConfig, agents: std::ops::Range<usize>, k: u64) -> Opti
     }
     for (_, c) in p.ordered().into_iter().take_while(|(_, c)| c.step <= k) {
         if agents.contains(&c.agent) {
-            active[c.agent - agents.start] = c.kind == crate::population::ChangeKind::Join;
+            active[c.agent - agents.start] = c.kind == crate::model::population::ChangeKind::Join;
         }
     }
     Some(active)
