@@ -79,8 +79,8 @@ pub enum AimdError {
     #[error(
         "{name} = {value} needs about {} ({needed} bytes) of memory, more than the limit of {} ({limit} bytes, \
          {origin}): use a smaller value, or raise the limit (aimd-cli --max-memory, Python max_memory=)",
-        crate::limits::memory::human(*needed),
-        crate::limits::memory::human(u128::from(*limit))
+        human(*needed),
+        human(u128::from(*limit))
     )]
     Memory {
         /// The key (parameter path) whose value sets the size, e.g. `agents.tourist.count`.
@@ -264,6 +264,22 @@ pub(crate) mod check {
         } else {
             Err(AimdError::parameter(name, v, "a number in (0, 1]"))
         }
+    }
+}
+
+/// `1.5 GiB`-style text for a byte count.
+pub fn human(bytes: u128) -> String {
+    const UNITS: [&str; 7] = ["bytes", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"];
+    let mut v = bytes as f64;
+    let mut u = 0;
+    while v >= 1024.0 && u + 1 < UNITS.len() {
+        v /= 1024.0;
+        u += 1;
+    }
+    if u == 0 {
+        format!("{bytes} bytes")
+    } else {
+        format!("{v:.1} {}", UNITS[u])
     }
 }
 

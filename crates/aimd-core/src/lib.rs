@@ -37,32 +37,31 @@ mod run;
 pub use limits::{bounded, memory};
 
 pub use columns::{Columns, ColumnsMut};
-pub use control::{ControlPolicy, ControlUnit, MAX_ADAPTIVE_THRESHOLD, SignalPath};
+pub use control::{ControlUnit, SignalPath};
 pub use cost::{
     Coefficients, Cost, CostModel, CoupledQuadratic, CustomCost, Gradient, SeparableCost, SeparablePolynomial, Term,
     Tourist, TouristType, read_terms_csv, read_terms_csv_window, write_terms_csv,
 };
+pub use engine::Engine;
 pub use engine::exchange::{BitSource, Exchange, total_demand};
-pub use engine::{Engine, MAX_BLOCK_STEPS};
+pub use engine::reduction::MAX_BLOCK_STEPS;
 pub use error::{AimdError, Result};
 pub use exact::{CHUNK_AGENTS, Combine, ExactSum, Shard, ThreadGroup, shard_ranges};
 pub use limits::memory::MemoryLimit;
 pub use model::averaging::{Averaging, MAX_WINDOW};
 pub use model::channel::{Channel, ExtraDelay, Loss, MAX_EXTRA_DELAY};
 pub use model::config::{Algorithm, MAX_DELAY, OptimumMethod, RunConfig};
-pub use model::population::{
-    ChangeKind, PopulationChange, PopulationSchedule, RandomChurn, recovery_steps, recovery_steps_long,
-};
+pub use model::control::{ControlPolicy, MAX_ADAPTIVE_THRESHOLD};
+pub use model::population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChurn};
 pub use model::resource::{MAX_NAME_CHARS, Resource};
 pub use model::scenario::{Agents, Scenario};
-pub use model::scenario_file::{AgentSource, NamedRun, RawPopulation, ScenarioFile, SweepSpec, example_scenario};
+pub use model::scenario_file::{AgentSource, NamedRun, RawPopulation, ScenarioFile, example_scenario};
+pub use model::sweep::{MAX_RUNS, SweepSpec, SweepValue};
 pub use optimum::{Optimum, OptimumStatus, SolveOptions, SolvedBy};
 pub use run::events::{EventLaw, EventPrediction, caveat_counts, predict_events, predict_events_counted};
 pub use run::metrics::{Distance, GradientStats, Record};
+pub use run::recovery::{recovery_steps, recovery_steps_long};
 pub use run::results::{RunResult, Trace};
 pub use run::simulate::{Observer, Simulation, record, simulate};
-pub use run::sweep::{
-    ColumnKind, MAX_RUNS, SWEEP_SETTINGS, Sweep, SweepColumn, SweepMonitor, SweepResult, SweepRun, SweepTable,
-    SweepValue,
-};
+pub use run::sweep::{ColumnKind, SWEEP_SETTINGS, Sweep, SweepColumn, SweepMonitor, SweepResult, SweepRun, SweepTable};
 pub use run::timeseries::{SeriesValues, TIMESERIES_COLUMNS, Timeseries, TimeseriesColumn, Varies};

@@ -6,18 +6,15 @@
 //! (lost bits, late agents, [`crate::Channel`]) act on what the path delivers.
 //!
 //! - `unit.rs`: the control unit of Algorithm 1 (bits, counts, current thresholds);
-//! - `policy.rs`: how it sets its event levels ([`ControlPolicy`]: fixed, or the integral
-//!   rule, whose configuration, validation and update live together there). A new policy is
-//!   a variant of [`ControlPolicy`] with its rule beside the integral one, run by
-//!   [`ControlUnit::observe`];
+//! - `policy.rs`: the integral rule, as the control unit runs it. The policies themselves
+//!   ([`ControlPolicy`]: fixed, or integral, with their parameters and validation) are a
+//!   setting of the run, in model/control.rs. A new policy is a variant of [`ControlPolicy`]
+//!   there and its rule here beside the integral one, run by [`ControlUnit::observe`];
 //! - `signal.rs`: the delay line.
 
 mod policy;
 mod signal;
 mod unit;
 
-#[cfg(test)]
-pub(crate) use policy::VARIANTS;
-pub use policy::{ControlPolicy, MAX_ADAPTIVE_THRESHOLD};
 pub use signal::SignalPath;
 pub use unit::ControlUnit;

@@ -1,7 +1,8 @@
 //! The control unit of Algorithm 1: it sees only the total demand per resource and emits
 //! one bit per resource per step; its [`ControlPolicy`] decides the event levels.
 
-use super::policy::{ControlPolicy, Integral};
+use super::policy::Integral;
+use crate::model::control::ControlPolicy;
 use crate::model::resource::Resource;
 
 /// Algorithm 1 of the paper: `S_j = 1` when the total demand exceeds `gamma_j * C_j`.

@@ -6,6 +6,7 @@
 //! block through [`CostModel`]; a user-defined family (e.g. written in Python) plugs in
 //! behind the same traits as [`CostModel::Custom`].
 
+pub(crate) mod blocks;
 mod custom;
 mod polynomial;
 pub(crate) mod powers;

@@ -27,6 +27,8 @@
 //! sums run over fixed lanes.
 
 use crate::cost::{SeparableCost, SeparablePolynomial};
+use crate::engine::channel::ChannelView;
+use crate::engine::churn::Churn;
 use crate::engine::draws::Draws;
 use crate::engine::kernel::{
     self, Ages, AnyClock, AnyHeard, CHUNK, ChunkOut, Clock, Column, Everyone, Ewma, Forgetting, Heard, Held, Param,
@@ -35,9 +37,7 @@ use crate::engine::kernel::{
 use crate::engine::lambda::Lambdas;
 use crate::engine::workers::Workers;
 use crate::model::averaging::Averaging;
-use crate::model::channel::ChannelView;
 use crate::model::config::Algorithm;
-use crate::model::population::Churn;
 use crate::model::resource::Resource;
 use rayon::prelude::*;
 

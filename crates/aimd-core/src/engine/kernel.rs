@@ -5,8 +5,8 @@
 //! updates both arrays in place and returns the chunk's partial sums. Partial sums are
 //! combined in chunk order, so results do not depend on how chunks are scheduled.
 
-/// Agents per chunk: a few tens of KB per array, so a chunk's working set stays in L1/L2.
-pub(crate) const CHUNK: usize = 2048;
+/// Agents per chunk ([`CHUNK_AGENTS`](crate::CHUNK_AGENTS)).
+pub(crate) const CHUNK: usize = crate::exact::CHUNK_AGENTS;
 
 /// A per-agent or common parameter, resolved once per chunk.
 pub(crate) trait Param: Copy {

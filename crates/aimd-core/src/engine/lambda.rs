@@ -6,10 +6,10 @@
 use crate::columns::{Columns, ColumnsMut};
 use crate::control::SignalPath;
 use crate::cost::{CostModel, Gradient};
+use crate::engine::channel::ChannelState;
 use crate::engine::kernel::{self, CHUNK};
 use crate::engine::workers::Workers;
 use crate::error::{AimdError, Result};
-use crate::model::channel::ChannelState;
 use crate::model::scenario::Scenario;
 use rayon::prelude::*;
 

@@ -4,35 +4,35 @@
 use crate::columns::{Columns, ColumnsMut};
 use crate::control::{ControlUnit, SignalPath};
 use crate::cost::{CostModel, Gradient};
+use crate::engine::channel::ChannelState;
 use crate::engine::chunk::{ColumnJob, RunJob};
+use crate::engine::churn::Churn;
 use crate::engine::draws::Draws;
 use crate::engine::kernel::{CHUNK, ChunkOut, Shared};
 use crate::engine::lambda::Lambdas;
+use crate::engine::reduction::{MAX_BLOCK_STEPS, StepReduction};
 use crate::engine::window::WindowState;
 use crate::engine::workers::Workers;
 use crate::error::{AimdError, Result};
-use crate::exact::{Combine, Shard, StepReduction};
+use crate::exact::{Combine, Shard};
 use crate::model::averaging::Averaging;
-use crate::model::channel::ChannelState;
 use crate::model::config::{Algorithm, RunConfig};
-use crate::model::population::Churn;
 use crate::model::scenario::Scenario;
 use rayon::prelude::*;
 use std::sync::Arc;
 
+pub(crate) mod channel;
 pub(crate) mod chunk;
+pub(crate) mod churn;
 pub(crate) mod draws;
 pub(crate) mod exchange;
+pub(crate) mod footprint;
 pub(crate) mod kernel;
 pub(crate) mod lambda;
+pub(crate) mod reduction;
 mod remote;
 pub(crate) mod window;
 pub(crate) mod workers;
-
-/// Most steps one block advances ([`Engine::step_block`]): enough to read the state once
-/// for several steps, few enough that the per-step partials stay small (`MAX_BLOCK x m`
-/// per chunk of agents).
-pub const MAX_BLOCK_STEPS: usize = 8;
 
 /// The run's inputs every column of a step shares ([`RunJob`]), borrowed from the engine
 /// field by field so that its demands, averages and partials stay free to move.
@@ -134,7 +134,7 @@ impl Engine {
     /// (validated here, and its state checked against the [`MemoryLimit`](crate::MemoryLimit)
     /// in force; `config.steps` only sets the steps a random churn is drawn over).
     pub fn new(scenario: Arc<Scenario>, config: &RunConfig) -> Result<Self> {
-        crate::limits::footprint::check_engine(&scenario, config)?;
+        crate::engine::footprint::check_engine(&scenario, config)?;
         let n = scenario.n_agents();
         Self::build(scenario, config, 0..n, None)
     }
@@ -168,7 +168,7 @@ impl Engine {
                 "a cost with a user-supplied gradient cannot be sharded; run it in one process",
             ));
         }
-        crate::limits::footprint::check_shard_engine(&scenario, config, r.len())?;
+        crate::engine::footprint::check_shard_engine(&scenario, config, r.len())?;
         Self::build(scenario, config, r, Some(shard.group))
     }
 
@@ -465,13 +465,15 @@ impl Engine {
         }
         self.k += 1;
         if let Some(ch) = self.churn.as_mut() {
-            let changed = ch.apply(
-                self.k,
-                self.offset,
-                &mut self.demand,
-                &mut self.average,
-                self.window.as_mut(),
-            );
+            let changed = ch.apply(self.k, self.offset, &mut self.demand, &mut self.average);
+            if let Some(win) = self.window.as_mut() {
+                // A joining agent's fresh window, whose first sample is x(k) = 0.
+                for &i in ch.joined() {
+                    for j in 0..self.m {
+                        win.restart(i, j, self.k);
+                    }
+                }
+            }
             if changed {
                 self.reduction.resum(&self.demand, self.n);
             }
@@ -555,7 +557,7 @@ impl Engine {
     /// Gradients at the current averages, `grad_j f_i(xbar_i(k))`, column-major `n x m`.
     pub fn gradient_at_average(&self) -> Result<Vec<f64>> {
         let cost = self.scenario.agents().cost();
-        crate::run::metrics::gradient_matrix(cost, &self.average, self.agents(), self.lambdas.block())
+        crate::cost::blocks::gradient_matrix(cost, &self.average, self.agents(), self.lambdas.block())
     }
 
     /// Gradient of (global) agent `i` at its current average, into `out` (`m` values).

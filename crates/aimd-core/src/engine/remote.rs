@@ -74,7 +74,7 @@ impl Engine {
                 ),
             ));
         }
-        crate::limits::footprint::check_shard_engine(&scenario, config, agents.len())?;
+        crate::engine::footprint::check_shard_engine(&scenario, config, agents.len())?;
         let mut engine = Self::build(scenario, config, agents, None)?;
         engine.block = 1;
         engine.block_bits = Vec::new();

@@ -21,9 +21,9 @@
 //! Agents that join late have fewer samples (their own life, `x(born) = 0` first): slots
 //! from before their birth are skipped at the anchor.
 
+use crate::engine::churn::Churn;
 use crate::engine::kernel::{CHUNK, Clock, Shared};
 use crate::engine::workers::Workers;
-use crate::model::population::Churn;
 use rayon::prelude::*;
 
 /// The mean of two groups of samples from their means `ma`, `mb` and sizes `na`, `nb`:

@@ -9,6 +9,7 @@
 //! input-sized structure (the agents' costs, a run's state with what it keeps) must fit on
 //! its own; the estimates are of the peak a construction reaches, rounded up.
 
+pub use crate::error::human;
 use crate::error::{AimdError, Result};
 use std::cell::Cell;
 use std::fmt;
@@ -160,22 +161,6 @@ pub fn check(key: &str, value: impl fmt::Display, needed: u128) -> Result<()> {
 /// `a * b * c ...` in bytes without overflow (saturating at `u128::MAX`).
 pub fn product(factors: &[u128]) -> u128 {
     factors.iter().fold(1u128, |acc, &f| acc.saturating_mul(f))
-}
-
-/// `1.5 GiB`-style text for a byte count.
-pub fn human(bytes: u128) -> String {
-    const UNITS: [&str; 7] = ["bytes", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"];
-    let mut v = bytes as f64;
-    let mut u = 0;
-    while v >= 1024.0 && u + 1 < UNITS.len() {
-        v /= 1024.0;
-        u += 1;
-    }
-    if u == 0 {
-        format!("{bytes} bytes")
-    } else {
-        format!("{v:.1} {}", UNITS[u])
-    }
 }
 
 /// At most the first 40 characters of `text`: an error quotes a value, never all of it.

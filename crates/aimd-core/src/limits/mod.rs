@@ -1,7 +1,6 @@
-//! Bounds on what a run may take: the memory a run or an engine needs before it allocates
-//! ([`footprint`]), the limit it is checked against ([`memory`]), and input read with a
-//! bounded size ([`bounded`]).
+//! Bounds on what a run may take: the memory limit every estimate is checked against
+//! ([`memory`]) and input read with a bounded size ([`bounded`]). Leaf machinery: it uses
+//! nothing of the model, the engine or a run.
 
 pub mod bounded;
-pub(crate) mod footprint;
 pub mod memory;

@@ -1,10 +1,10 @@
 //! How a run is carried out: algorithm, length, seed, timing and what to record.
 
-use crate::control::ControlPolicy;
 use crate::cost::CostModel;
 use crate::error::{AimdError, Result};
 use crate::model::averaging::Averaging;
 use crate::model::channel::Channel;
+use crate::model::control::ControlPolicy;
 use crate::model::population::PopulationSchedule;
 use crate::model::scenario::Scenario;
 use serde::{Deserialize, Serialize};

@@ -5,8 +5,10 @@
 pub(crate) mod averaging;
 pub(crate) mod channel;
 pub(crate) mod config;
+pub(crate) mod control;
 pub(crate) mod population;
 pub(crate) mod resource;
 pub(crate) mod scenario;
 pub(crate) mod scenario_file;
+pub(crate) mod sweep;
 pub(crate) mod tagged;

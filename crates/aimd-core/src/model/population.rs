@@ -5,10 +5,12 @@
 //! no longer counts in any metric. A joining agent starts at zero, and its running average
 //! is over its own life: joined at step `s`, `xbar_i(k) = (1/(k-s+1)) sum_{l=s..k} x_i(l)`.
 
-use crate::engine::kernel::PerAgent;
-use crate::engine::window::WindowState;
 use crate::error::{AimdError, Result};
 use serde::{Deserialize, Serialize};
+
+/// Bytes per scheduled join or leave: the schedule (with the slack of a growing vector), the
+/// ordered copy the checks make and the engine's own list.
+pub(crate) const PER_CHANGE: u128 = 24 * 2 + 32 + 24;
 
 /// Whether an agent joins or leaves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -189,104 +191,6 @@ impl PopulationSchedule {
     }
 }
 
-/// Who participates and since when, for the engine's agents of a run whose population
-/// changes; the engine applies the schedule's changes at step boundaries through it.
-#[derive(Debug, Clone)]
-pub(crate) struct Churn {
-    /// Whether each agent participates now.
-    pub active: Vec<bool>,
-    /// Step at which each agent (last) joined, as f64 (exact below 2^53).
-    pub born: Vec<f64>,
-    /// Changes in application order; `next` is the first not yet applied.
-    changes: Vec<PopulationChange>,
-    next: usize,
-    /// Bumped whenever the population changes, so metrics know when to re-solve.
-    pub version: u64,
-}
-
-impl Churn {
-    /// The state of global agents `agents` at step 0 under `schedule` (already drawn);
-    /// `None` for a fixed population, which the engine's fixed path handles at no cost.
-    pub fn new(schedule: &PopulationSchedule, agents: std::ops::Range<usize>) -> Option<Self> {
-        if schedule.is_fixed() {
-            return None;
-        }
-        let mut active = vec![true; agents.len()];
-        for &a in &schedule.absent_at_start {
-            if agents.contains(&a) {
-                active[a - agents.start] = false;
-            }
-        }
-        Some(Self {
-            active,
-            born: vec![0.0; agents.len()],
-            changes: schedule.ordered().into_iter().map(|(_, c)| c).collect(),
-            next: 0,
-            version: 0,
-        })
-    }
-
-    /// The clock of the chunk of local agents `lo..lo + len` at step `k`: each agent's
-    /// average runs over its own life, absent agents hold still.
-    #[inline(always)]
-    pub fn clock(&self, k: u64, lo: usize, len: usize) -> PerAgent<'_> {
-        PerAgent {
-            k: k as f64,
-            born: &self.born[lo..lo + len],
-            active: &self.active[lo..lo + len],
-        }
-    }
-
-    /// Applies the joins and leaves scheduled for step `k` (just reached) to the `n x m`
-    /// column-major `demand` and `average` of the engine's agents (global `offset..offset +
-    /// n`), so that the state `x(k)` the control unit observes next (and any record of step
-    /// `k`) already has them: a leaving agent's demand is released (the totals drop at once),
-    /// a joining agent starts from zero with a fresh average (and a fresh sliding window).
-    /// Returns whether the population changed.
-    pub fn apply(
-        &mut self,
-        k: u64,
-        offset: usize,
-        demand: &mut [f64],
-        average: &mut [f64],
-        mut window: Option<&mut WindowState>,
-    ) -> bool {
-        let n = self.active.len();
-        let m = demand.len().checked_div(n).unwrap_or(0);
-        let mut changed = false;
-        while let Some(c) = self.changes.get(self.next).copied().filter(|c| c.step == k) {
-            self.next += 1;
-            // Every shard sees every change (the population version is global) and applies
-            // those of its own agents.
-            changed = true;
-            let Some(i) = c.agent.checked_sub(offset).filter(|&i| i < n) else {
-                continue;
-            };
-            match c.kind {
-                ChangeKind::Leave => self.active[i] = false,
-                ChangeKind::Join => {
-                    self.active[i] = true;
-                    self.born[i] = k as f64;
-                    for j in 0..m {
-                        average[j * n + i] = 0.0;
-                        if let Some(win) = window.as_deref_mut() {
-                            // A fresh window whose first sample is x(k) = 0.
-                            win.restart(i, j, k);
-                        }
-                    }
-                }
-            }
-            for j in 0..m {
-                demand[j * n + i] = 0.0;
-            }
-        }
-        if changed {
-            self.version += 1;
-        }
-        changed
-    }
-}
-
 /// Agents arriving at random and staying for random lifetimes, drawn into a schedule
 /// from a seed (so a run with it is as reproducible as any other).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -307,6 +211,21 @@ pub struct RandomChurn {
 }
 
 impl RandomChurn {
+    /// The joins and leaves a random churn draws over `steps` steps, in expectation (rounded
+    /// up): arrivals are at most `arrival_rate` per step, and at most `cap` agents present at a
+    /// time, each staying `max(1, mean_lifetime)` steps on average, can leave per lifetime.
+    pub(crate) fn expected_changes(&self, steps: u64) -> u128 {
+        let steps = steps as f64;
+        let turnover = self.cap as f64 / self.mean_lifetime.max(1.0);
+        let joins = self.arrival_rate.min(turnover) * steps + self.cap as f64;
+        let changes = (self.initial as f64 + 2.0 * joins).ceil();
+        if changes >= u128::MAX as f64 {
+            u128::MAX
+        } else {
+            changes as u128
+        }
+    }
+
     /// Checks the parameters for a pool of `n` agents.
     pub fn validate(&self, n: usize) -> Result<()> {
         if self.cap == 0 || self.cap > n {
@@ -357,11 +276,11 @@ impl RandomChurn {
         use rand::SeedableRng;
         use rand_distr::{Distribution, Exp, Poisson};
         self.validate(n)?;
-        let changes = crate::limits::footprint::churn_changes(self, steps);
+        let changes = self.expected_changes(steps);
         crate::limits::memory::check(
             "population.random",
             format!("about {changes} joins and leaves over {steps} steps"),
-            changes.saturating_mul(crate::limits::footprint::PER_CHANGE),
+            changes.saturating_mul(PER_CHANGE),
         )?;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(self.seed);
         let life =
@@ -424,73 +343,6 @@ impl RandomChurn {
         }
         Ok(s)
     }
-}
-
-/// Steps each change needed to come back within `threshold` of the optimum: for every step
-/// in `changes`, the first recorded step at or after it whose largest mean relative
-/// distance (over resources) is at most `threshold`, minus the change step; `None` if it
-/// never did (or the run had no optimum).
-///
-/// ```
-/// # use aimd_core::{recovery_steps, simulate, Algorithm, PopulationSchedule, RunConfig, Scenario};
-/// # use std::sync::Arc;
-/// let s = Arc::new(Scenario::paper(1)?);
-/// let mut c = RunConfig::new(Algorithm::Deterministic, 4_000);
-/// c.record_every = 10;
-/// c.population = PopulationSchedule::default().leave_at(2_000, [3, 17, 42]);
-/// let r = simulate(&s, &c)?;
-/// let back = recovery_steps(&r.records, &[2_000], 0.05);
-/// assert!(back[0].is_some_and(|k| k % 10 == 0));
-/// # Ok::<(), aimd_core::AimdError>(())
-/// ```
-pub fn recovery_steps(records: &[crate::Record], changes: &[u64], threshold: f64) -> Vec<Option<u64>> {
-    let within = |r: &crate::Record| {
-        r.distance
-            .as_ref()
-            .is_some_and(|d| d.mean_rel.iter().all(|&x| x <= threshold))
-    };
-    first_within(records.iter().map(|r| (r.step, within(r))), changes)
-}
-
-/// [`recovery_steps`] over the long timeseries (one row per recorded step and resource, as
-/// [`crate::Timeseries`] and the Python `timeseries` hold it): its `step` and
-/// `mean_rel_distance` columns, NaN where a step had no distance.
-pub fn recovery_steps_long(
-    step: &[u64],
-    mean_rel_distance: &[f64],
-    changes: &[u64],
-    threshold: f64,
-) -> Result<Vec<Option<u64>>> {
-    if step.len() != mean_rel_distance.len() {
-        return Err(AimdError::input(
-            "recovery_steps",
-            format!(
-                "step has {} rows but mean_rel_distance has {}: expected columns of one table",
-                step.len(),
-                mean_rel_distance.len()
-            ),
-        ));
-    }
-    let rows = step.chunk_by(|a, b| a == b).scan(0, |at, group| {
-        let rel = &mean_rel_distance[*at..*at + group.len()];
-        *at += group.len();
-        Some((group[0], rel.iter().all(|&x| x <= threshold)))
-    });
-    Ok(first_within(rows, changes))
-}
-
-/// For every change, the first `(step, within)` point at or after it that is within, as
-/// steps after the change.
-fn first_within(points: impl Iterator<Item = (u64, bool)> + Clone, changes: &[u64]) -> Vec<Option<u64>> {
-    changes
-        .iter()
-        .map(|&s| {
-            points
-                .clone()
-                .find(|&(step, within)| step >= s && within)
-                .map(|(step, _)| step - s)
-        })
-        .collect()
 }
 
 #[cfg(test)]

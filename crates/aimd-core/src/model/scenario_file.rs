@@ -26,17 +26,17 @@
 //! errors, TOML syntax errors keep the parser's line and column, and values outside their
 //! range are reported with their key path (e.g. `resources[1].beta`).
 
-use crate::control::ControlPolicy;
 use crate::cost::{read_terms_csv, read_terms_csv_over, read_terms_csv_window, read_terms_csv_window_over};
 use crate::error::{AimdError, Result};
 use crate::limits::bounded::{max_scenario_bytes, read_text};
 use crate::model::averaging::Averaging;
 use crate::model::channel::Channel;
 use crate::model::config::{Algorithm, OptimumMethod, RunConfig};
+use crate::model::control::ControlPolicy;
 use crate::model::population::{ChangeKind, PopulationChange, PopulationSchedule, RandomChurn};
 use crate::model::resource::{MAX_NAME_CHARS, Resource};
 use crate::model::scenario::{Agents, Scenario};
-use crate::run::sweep::{MAX_RUNS, Sweep, SweepValue};
+use crate::model::sweep::{MAX_RUNS, SweepSpec, SweepValue};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -77,39 +77,6 @@ pub struct ScenarioFile {
     /// The `[sweep]` table: when present, `runs` holds the one base run (from `[defaults]`)
     /// the sweep varies.
     pub sweep: Option<SweepSpec>,
-}
-
-/// A scenario file's `[sweep]` table: a grid (every combination, first key slowest) or a
-/// list of points, and optionally seeds (innermost).
-#[derive(Debug, Clone, PartialEq)]
-pub struct SweepSpec {
-    /// The swept settings and their values, in file order (`grid = { threshold = [..] }`),
-    /// or the settings of the points.
-    pub columns: Vec<String>,
-    /// Grid: `values[c]` is column `c`'s list. Points: `values[p]` is point `p`'s row.
-    pub values: Vec<Vec<SweepValue>>,
-    /// Whether `values` are points rather than a grid.
-    pub is_points: bool,
-    /// `seeds = N` (seeds 0..N) or `seeds = [..]`.
-    pub seeds: Option<Vec<u64>>,
-}
-
-impl SweepSpec {
-    /// The sweep over `scenario` whose runs start from `base`.
-    pub fn build(&self, scenario: Arc<Scenario>, base: RunConfig) -> Result<Sweep> {
-        if self.is_points {
-            Sweep::points(
-                scenario,
-                base,
-                self.columns.clone(),
-                self.values.clone(),
-                self.seeds.clone(),
-            )
-        } else {
-            let grid = self.columns.iter().cloned().zip(self.values.iter().cloned()).collect();
-            Sweep::grid(scenario, base, grid, self.seeds.clone())
-        }
-    }
 }
 
 impl ScenarioFile {
@@ -990,7 +957,7 @@ gamma_norm = 0.011111111111111112
 
     #[test]
     fn control_policy_per_run_or_from_defaults_with_key_paths() {
-        use crate::control::ControlPolicy;
+        use crate::model::control::ControlPolicy;
         let file = parse(&with_agents(
             "[defaults]\ncontrol = { policy = \"integral\", gain = 0.01 }\n\
              [[runs]]\nname = \"a\"\n\

@@ -96,7 +96,7 @@ mod tests {
     fn the_tables_match_the_types() {
         let cases: Vec<(&super::Variants, Vec<Listed>)> = vec![
             (
-                &crate::control::VARIANTS,
+                &crate::model::control::VARIANTS,
                 vec![
                     keys(ControlPolicy::Fixed, "policy"),
                     keys(ControlPolicy::integral(0.01), "policy"),

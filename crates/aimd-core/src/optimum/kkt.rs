@@ -7,7 +7,6 @@ use crate::cost::CostModel;
 use crate::error::{AimdError, Result};
 use crate::exact::{CHUNK_AGENTS, ExactSum, combine_exact};
 use crate::model::scenario::Scenario;
-use crate::run::metrics;
 use serde::{Deserialize, Serialize};
 
 /// How far a candidate `(x, mu)` is from satisfying the KKT conditions of the social
@@ -182,7 +181,7 @@ pub(crate) fn measure_span(
     let (n, m) = (span.participants, caps.len());
     let rows = span.agents.len();
     check_inputs(rows, m, x_span.len(), prices.len(), relative_threshold)?;
-    let grad = metrics::gradient_matrix(cost, x_span, span.agents.clone(), block_size(cost))?;
+    let grad = crate::cost::blocks::gradient_matrix(cost, x_span, span.agents.clone(), block_size(cost))?;
     let mut r = KktReport {
         capacity: 0.0,
         negativity: 0.0,

@@ -50,7 +50,6 @@ use crate::error::{AimdError, Result};
 use crate::exact::{Shard, combine_exact};
 use crate::model::config::OptimumMethod;
 use crate::model::scenario::Scenario;
-use crate::run::metrics;
 use separable::Span;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
@@ -261,7 +260,7 @@ fn judge(cost: &CostModel, caps: &[f64], by: SolvedBy, c: Candidate) -> Result<J
 /// combined with the other shards': the same objective and certificate on every shard, bit
 /// for bit those of one process (the same chunks, added exactly).
 fn judge_span(cost: &CostModel, caps: &[f64], by: SolvedBy, c: Candidate, span: &Span<'_>) -> Result<Judged> {
-    let mut objective = [metrics::social_cost_exact(
+    let mut objective = [crate::cost::blocks::social_cost_exact(
         cost,
         &c.x,
         span.agents.clone(),

@@ -26,9 +26,10 @@
 //! derivations (per-agent `alpha`/`beta`, a lossy or late channel, agents that come and go,
 //! `lambda` clamped at `x*`, thresholds below 1, ...).
 
-use crate::control::{ControlPolicy, ControlUnit, SignalPath};
+use crate::control::{ControlUnit, SignalPath};
 use crate::error::{AimdError, Result};
 use crate::model::config::{Algorithm, RunConfig};
+use crate::model::control::ControlPolicy;
 use crate::model::scenario::Scenario;
 use crate::optimum::Optimum;
 use serde::{Deserialize, Serialize};

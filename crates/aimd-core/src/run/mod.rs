@@ -4,6 +4,7 @@
 
 pub(crate) mod events;
 pub(crate) mod metrics;
+pub(crate) mod recovery;
 pub(crate) mod results;
 pub(crate) mod simulate;
 pub(crate) mod sweep;

@@ -54,7 +54,7 @@ impl Simulation {
     /// traces and records) fits the [`MemoryLimit`](crate::MemoryLimit) in force.
     pub fn new(scenario: Arc<Scenario>, config: RunConfig) -> Result<Self> {
         // The memory check first: validation itself allocates per agent.
-        crate::limits::footprint::check_run(&scenario, &config)?;
+        crate::engine::footprint::check_run(&scenario, &config)?;
         config.validate(&scenario)?;
         Ok(Self {
             scenario,
@@ -70,7 +70,7 @@ impl Simulation {
     /// first shard (agents from 0), another shard's final arrays and trace, which a front
     /// end receives there one at a time to write them (see [`with_shard`](Self::with_shard)).
     pub fn new_shard(scenario: Arc<Scenario>, config: RunConfig, shard: Shard) -> Result<Self> {
-        crate::limits::footprint::check_shard_run(&scenario, &config, shard.agents.clone())?;
+        crate::engine::footprint::check_shard_run(&scenario, &config, shard.agents.clone())?;
         config.validate(&scenario)?;
         Ok(Self {
             scenario,
@@ -382,12 +382,14 @@ impl OptimumTracker {
             // shards' (the same blocks as one process, so the same bits).
             Some(o) if engine.group().is_some() => {
                 let x = own_part(o, s.n_agents(), own.clone(), s.n_resources());
-                let part = engine
-                    .in_pool(|| metrics::social_cost_exact(s.agents().cost(), &x, own.clone(), engine.block_size()))?;
+                let part = engine.in_pool(|| {
+                    crate::cost::blocks::social_cost_exact(s.agents().cost(), &x, own.clone(), engine.block_size())
+                })?;
                 crate::exact::combine_exact(&mut [part], &mut [], engine.group())[0]
             }
-            Some(o) => engine
-                .in_pool(|| metrics::social_cost(s.agents().cost(), &o.x, 0..s.n_agents(), engine.block_size()))?,
+            Some(o) => engine.in_pool(|| {
+                crate::cost::blocks::social_cost(s.agents().cost(), &o.x, 0..s.n_agents(), engine.block_size())
+            })?,
             None => 0.0,
         };
         Ok(Self {

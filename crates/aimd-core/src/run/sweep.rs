@@ -28,38 +28,17 @@ use crate::error::{AimdError, Result};
 use crate::model::channel::Loss;
 use crate::model::config::{Algorithm, RunConfig};
 use crate::model::scenario::Scenario;
+use crate::model::sweep::{MAX_RUNS, SweepSpec, SweepValue};
 use crate::optimum::{self, Optimum};
 use crate::run::metrics::Record;
 use crate::run::simulate::{Observer, Simulation};
 use crate::run::timeseries::{TIMESERIES_COLUMNS, Timeseries};
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use std::ops::ControlFlow;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
-
-/// One value of a swept setting, as written in a grid or a list of points.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
-pub enum SweepValue {
-    /// An integer (seeds, steps, delays; also accepted where a number is expected).
-    Int(i64),
-    /// A number (thresholds, `alpha`, `beta`, loss rates).
-    Float(f64),
-    /// A name (the algorithm).
-    Text(String),
-}
-
-impl std::fmt::Display for SweepValue {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::Int(v) => write!(f, "{v}"),
-            Self::Float(v) => write!(f, "{v}"),
-            Self::Text(v) => write!(f, "{v:?}"),
-        }
-    }
-}
 
 /// What a sweep column sets in each run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -408,7 +387,7 @@ impl Sweep {
             } else {
                 scenario.clone()
             };
-            crate::limits::footprint::check_run(&run_scenario, &config).map_err(context)?;
+            crate::engine::footprint::check_run(&run_scenario, &config).map_err(context)?;
             config.validate(&run_scenario).map_err(context)?;
             points.push(Point {
                 scenario: run_scenario,
@@ -507,8 +486,23 @@ impl Sweep {
     }
 }
 
-/// Largest number of runs in one sweep.
-pub const MAX_RUNS: usize = 10_000_000;
+impl SweepSpec {
+    /// The sweep over `scenario` whose runs start from `base`.
+    pub fn build(&self, scenario: Arc<Scenario>, base: RunConfig) -> Result<Sweep> {
+        if self.is_points {
+            Sweep::points(
+                scenario,
+                base,
+                self.columns.clone(),
+                self.values.clone(),
+                self.seeds.clone(),
+            )
+        } else {
+            let grid = self.columns.iter().cloned().zip(self.values.iter().cloned()).collect();
+            Sweep::grid(scenario, base, grid, self.seeds.clone())
+        }
+    }
+}
 
 /// Names the run an error came from, keeping its kind (input or computation). A non-finite
 /// value already names its step, agent and resource and passes through unchanged.

@@ -12,7 +12,6 @@ use crate::error::Result;
 use crate::limits::memory::{self, product};
 use crate::model::averaging::Averaging;
 use crate::model::config::{OptimumMethod, RunConfig};
-use crate::model::population::RandomChurn;
 use crate::model::scenario::Scenario;
 use std::ops::Range;
 
@@ -21,9 +20,6 @@ use std::ops::Range;
 const STATE_PER_CELL: u128 = 8 * (2 + 3 + 1);
 /// Extra bytes per cell for costs whose scaling factors are precomputed (not separable).
 const LAMBDA_PER_CELL: u128 = 8;
-/// Bytes per scheduled join or leave: the schedule (with the slack of a growing vector), the
-/// ordered copy the checks make and the engine's own list.
-pub(crate) const PER_CHANGE: u128 = 24 * 2 + 32 + 24;
 /// Bytes per record kept: the record itself and its rows in the timeseries conversion.
 const RECORD_FIXED: u128 = 400;
 const RECORD_PER_RESOURCE: u128 = 256;
@@ -137,7 +133,7 @@ fn engine_parts_of(scenario: &Scenario, config: &RunConfig, agents: usize) -> Ve
     // With delay >= 2 a run may advance in blocks of steps (`Engine::step_block`): each step
     // of a block keeps its partials per chunk and resource, and its bits.
     let block = if config.delay >= 2 {
-        config.delay.min(crate::engine::MAX_BLOCK_STEPS) as u128
+        config.delay.min(crate::engine::reduction::MAX_BLOCK_STEPS) as u128
     } else {
         0
     };
@@ -154,7 +150,7 @@ fn engine_parts_of(scenario: &Scenario, config: &RunConfig, agents: usize) -> Ve
         bytes: product(&[delay, m + 24]).saturating_add(product(&[block, m, chunks.saturating_mul(partial) + 1])),
     });
     let changes = match &config.population.random {
-        Some(r) => churn_changes(r, config.steps),
+        Some(r) => r.expected_changes(config.steps),
         None => config.population.changes.len() as u128,
     };
     parts.push(Part {
@@ -164,7 +160,7 @@ fn engine_parts_of(scenario: &Scenario, config: &RunConfig, agents: usize) -> Ve
             "population"
         },
         value: format!("about {changes} joins and leaves over {} steps", config.steps),
-        bytes: product(&[changes, PER_CHANGE]),
+        bytes: product(&[changes, crate::model::population::PER_CHANGE]),
     });
     parts
 }
@@ -208,27 +204,12 @@ fn kept_parts(scenario: &Scenario, config: &RunConfig, optimum_agents: usize, tr
     parts
 }
 
-/// The joins and leaves a random churn draws over `steps` steps, in expectation (rounded
-/// up): arrivals are at most `arrival_rate` per step, and at most `cap` agents present at a
-/// time, each staying `max(1, mean_lifetime)` steps on average, can leave per lifetime.
-pub(crate) fn churn_changes(r: &RandomChurn, steps: u64) -> u128 {
-    let steps = steps as f64;
-    let turnover = r.cap as f64 / r.mean_lifetime.max(1.0);
-    let joins = r.arrival_rate.min(turnover) * steps + r.cap as f64;
-    let changes = (r.initial as f64 + 2.0 * joins).ceil();
-    if changes >= u128::MAX as f64 {
-        u128::MAX
-    } else {
-        changes as u128
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::limits::memory::MemoryLimit;
     use crate::model::config::Algorithm;
-    use crate::model::population::PopulationSchedule;
+    use crate::model::population::{PopulationSchedule, RandomChurn};
 
     #[test]
     fn the_error_names_the_largest_part() {
@@ -299,12 +280,12 @@ mod tests {
             cap: 60,
             seed: 0,
         };
-        assert_eq!(churn_changes(&r, 100), 10 + 2 * (500 + 60));
+        assert_eq!(r.expected_changes(100), 10 + 2 * (500 + 60));
         let slow = RandomChurn {
             mean_lifetime: 600.0,
             ..r.clone()
         };
-        assert_eq!(churn_changes(&slow, 100), 10 + 2 * (10 + 60));
+        assert_eq!(slow.expected_changes(100), 10 + 2 * (10 + 60));
         let s = Scenario::paper(1).unwrap();
         let mut c = RunConfig::new(Algorithm::Deterministic, 1_000_000_000_000);
         c.record_every = c.steps;
