@@ -63,5 +63,6 @@ pub use run::metrics::{Distance, GradientStats, Record};
 pub use run::recovery::{recovery_steps, recovery_steps_long};
 pub use run::results::{RunResult, Trace};
 pub use run::simulate::{Observer, Simulation, record, simulate};
-pub use run::sweep::{ColumnKind, SWEEP_SETTINGS, Sweep, SweepColumn, SweepMonitor, SweepResult, SweepRun, SweepTable};
+pub use run::sweep::{SWEEP_SETTINGS, Sweep, SweepMonitor};
+pub use run::sweep_result::{ColumnKind, SweepColumn, SweepResult, SweepRun, SweepTable};
 pub use run::timeseries::{SeriesValues, TIMESERIES_COLUMNS, Timeseries, TimeseriesColumn, Varies};

@@ -8,4 +8,5 @@ pub(crate) mod recovery;
 pub(crate) mod results;
 pub(crate) mod simulate;
 pub(crate) mod sweep;
+pub(crate) mod sweep_result;
 pub(crate) mod timeseries;
