@@ -162,7 +162,8 @@ def graph(src: pathlib.Path) -> dict[tuple[str, ...], dict[tuple[str, ...], set[
         if "target" in f.parts:
             continue
         mod = module_of(src, f)
-        if mod is not None:
+        # A file of tests (`#[cfg(test)] mod tests;`) may reach anywhere, like a test module.
+        if mod is not None and f.stem != "tests":
             files[mod] = f
     modules = set(files)
     edges: dict[tuple[str, ...], dict[tuple[str, ...], set[str]]] = {m: {} for m in modules}

@@ -521,11 +521,11 @@ fn with_limit(max_memory: Option<&str>, f: impl FnOnce() -> Result<(), Failure>)
 /// Loads a scenario file (`-`: standard input, an agents CSV then relative to the current
 /// directory); errors name the file.
 fn load(path: &Path) -> Result<ScenarioFile, Failure> {
-    load_window(path, None)
+    load_span(path, None)
 }
 
 /// The scenario as a rank of a sharded job needs it: holding its own agents' costs only
-/// (drawn or read for them alone, `ScenarioFile::from_path_window`) when every run can do
+/// (drawn or read for them alone, `ScenarioFile::from_path_span`) when every run can do
 /// with them, which is when each run's optimum is off or the separable price search (solved
 /// distributed, also when it is re-solved for the participants as agents come and go);
 /// otherwise (the conic or dual method, a sweep, standard input) every agent's.
@@ -534,7 +534,7 @@ fn load_for(path: &Path, args: &RunArgs, cluster: Option<&Cluster>) -> Result<Sc
         return load(path);
     };
     let window = |n: usize| c.agents(n);
-    let file = load_window(path, Some(&window))?;
+    let file = load_span(path, Some(&window))?;
     let separable = file.scenario.agents().cost().as_separable().is_some();
     let suffices = file.sweep.is_none()
         && file.runs.iter().all(|r| {
@@ -549,7 +549,7 @@ fn load_for(path: &Path, args: &RunArgs, cluster: Option<&Cluster>) -> Result<Sc
 }
 
 /// [`load`], holding a window of the agents' costs when `window` is given.
-fn load_window(path: &Path, window: Option<&dyn Fn(usize) -> std::ops::Range<usize>>) -> Result<ScenarioFile, Failure> {
+fn load_span(path: &Path, window: Option<&dyn Fn(usize) -> std::ops::Range<usize>>) -> Result<ScenarioFile, Failure> {
     let parsed = if path.as_os_str() == "-" {
         let mut text = String::new();
         let max = bounded::max_scenario_bytes();
@@ -560,7 +560,7 @@ fn load_window(path: &Path, window: Option<&dyn Fn(usize) -> std::ops::Range<usi
             })?;
         ScenarioFile::from_toml_str(&text, Path::new("."), "<stdin>")
     } else {
-        ScenarioFile::from_path_window(path, window)
+        ScenarioFile::from_path_span(path, window)
     };
     parsed.map_err(|e| {
         let origin = shown(path);

@@ -40,7 +40,7 @@ pub use columns::{Columns, ColumnsMut};
 pub use control::{ControlUnit, SignalPath};
 pub use cost::{
     Coefficients, Cost, CostModel, CoupledQuadratic, CustomCost, Gradient, SeparableCost, SeparablePolynomial, Term,
-    Tourist, TouristType, read_terms_csv, read_terms_csv_window, write_terms_csv,
+    Tourist, TouristType, read_terms_csv, read_terms_csv_span, write_terms_csv,
 };
 pub use engine::Engine;
 pub use engine::exchange::{BitSource, Exchange, total_demand};

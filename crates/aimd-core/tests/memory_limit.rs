@@ -6,7 +6,7 @@
 use aimd_core::{
     Agents, AimdError, Algorithm, Columns, ColumnsMut, Cost, CustomCost, Engine, Gradient, MemoryLimit,
     PopulationSchedule, RandomChurn, RunConfig, Scenario, ScenarioFile, SeparablePolynomial, Simulation, Term,
-    read_terms_csv, read_terms_csv_window,
+    read_terms_csv, read_terms_csv_span,
 };
 use std::ops::Range;
 use std::path::Path;
@@ -253,13 +253,13 @@ fn tempfile_dir(tag: &str) -> std::path::PathBuf {
     dir
 }
 
-/// A rank of a sharded run streams a terms CSV and keeps its window only: the same costs,
-/// term for term, as the whole file cut to the window (terms of one power added in file
+/// A rank of a sharded run streams a terms CSV and keeps its span only: the same costs,
+/// term for term, as the whole file cut to the span (terms of one power added in file
 /// order), and under a limit that the whole read does not fit (the file is more than an
-/// eighth of it) a small window's read does. Bad rows and windows are errors naming the file.
+/// eighth of it) a small span's read does. Bad rows and spans are errors naming the file.
 #[test]
 fn a_terms_csv_window_is_streamed_and_holds_the_window_only() {
-    let dir = std::env::temp_dir().join(format!("aimd-window-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("aimd-span-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let p = dir.join("terms.csv");
     let mut text = String::from("agent,resource,coef,power\n");
@@ -274,14 +274,14 @@ fn a_terms_csv_window_is_streamed_and_holds_the_window_only() {
     std::fs::write(&p, &text).unwrap();
     let whole = read_terms_csv(&p).unwrap();
     for w in [0..1000, 1000..3000, 2999..3000, 0..3000, 3000..3000] {
-        let part = read_terms_csv_window(&p, &|n| {
+        let part = read_terms_csv_span(&p, &|n| {
             assert_eq!(n, 3000);
             w.clone()
         })
         .unwrap();
         assert_eq!(part.stored(), w);
         assert_eq!((part.n_agents(), part.n_resources()), (3000, 2));
-        let want = whole.window(w.clone()).unwrap();
+        let want = whole.span(w.clone()).unwrap();
         assert_eq!(part.terms(), want.terms(), "{w:?}");
         for j in 0..2 {
             assert_eq!(part.powers(j), whole.powers(j), "{w:?}");
@@ -293,16 +293,13 @@ fn a_terms_csv_window_is_streamed_and_holds_the_window_only() {
         limit.scope(|| read_terms_csv(&p)).unwrap_err(),
         &p.display().to_string(),
     );
-    let part = limit.scope(|| read_terms_csv_window(&p, &|_| 0..100)).unwrap();
+    let part = limit.scope(|| read_terms_csv_span(&p, &|_| 0..100)).unwrap();
     assert_eq!(part.stored(), 0..100);
-    let e = read_terms_csv_window(&p, &|n| 0..n + 1).unwrap_err().to_string();
-    assert!(
-        e.contains("the window 0..3001 is not a range of the 3000 agents"),
-        "{e}"
-    );
+    let e = read_terms_csv_span(&p, &|n| 0..n + 1).unwrap_err().to_string();
+    assert!(e.contains("the span 0..3001 is not a range of the 3000 agents"), "{e}");
     let bad = dir.join("bad.csv");
     std::fs::write(&bad, "agent,resource,coef,power\n0,0,1,2\n1,0,-1,2\n").unwrap();
-    let e = read_terms_csv_window(&bad, &|n| 0..n).unwrap_err().to_string();
+    let e = read_terms_csv_span(&bad, &|n| 0..n).unwrap_err().to_string();
     assert_eq!(e, read_terms_csv(&bad).unwrap_err().to_string());
     assert!(e.contains(":3:") && e.contains("coef"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();

@@ -246,7 +246,7 @@ fn blocked_delayed_feedback_is_bit_identical_on_1_2_3_ranks() {
 }
 
 /// Agents from a terms CSV: every rank streams the file and keeps its own agents' terms
-/// (`read_terms_csv_window`), and the results are those of `aimd-cli`, which reads it whole.
+/// (`read_terms_csv_span`), and the results are those of `aimd-cli`, which reads it whole.
 #[test]
 fn terms_csv_agents_are_bit_identical_on_1_2_3_ranks() {
     let tmp = tempfile::tempdir().unwrap();

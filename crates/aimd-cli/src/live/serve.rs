@@ -54,7 +54,7 @@ pub(crate) fn run(a: &ServeArgs) -> Result<(), Failure> {
     ControlKeys::read(keys_dir).map_err(|e| Failure::Input(e.to_string()))?;
     // The scenario holding no agent's costs: only the count of agents is read.
     let none = |_: usize| 0..0;
-    let file = ScenarioFile::from_path_window(&a.scenario, Some(&none))
+    let file = ScenarioFile::from_path_span(&a.scenario, Some(&none))
         .map_err(|e| Failure::Input(format!("{}: {e}", a.scenario.display())))?;
     let runs = selected(&file, a.common.run.as_deref())?;
     let mode = match a.period {

@@ -17,8 +17,8 @@ mod tourist;
 pub use custom::CustomCost;
 pub use polynomial::{Coefficients, MAX_POWERS_PER_RESOURCE, SeparablePolynomial, Term};
 pub use quadratic::CoupledQuadratic;
-pub use terms_csv::{read_terms_csv, read_terms_csv_window, write_terms_csv};
-pub(crate) use terms_csv::{read_terms_csv_over, read_terms_csv_window_over};
+pub use terms_csv::{read_terms_csv, read_terms_csv_span, write_terms_csv};
+pub(crate) use terms_csv::{read_terms_csv_over, read_terms_csv_span_over};
 pub use tourist::{Tourist, TouristType};
 
 use crate::columns::{Columns, ColumnsMut};
@@ -165,8 +165,8 @@ impl CostModel {
         }
     }
 
-    /// The global agents whose costs are held: all `0..n`, or a window of them (one rank's
-    /// agents in a sharded run, [`SeparablePolynomial::window`]).
+    /// The global agents whose costs are held: all `0..n`, or a span of them (one rank's
+    /// agents in a sharded run, [`SeparablePolynomial::span`]).
     pub fn stored(&self) -> std::ops::Range<usize> {
         match self {
             Self::Separable(c) => c.stored(),
@@ -174,7 +174,7 @@ impl CostModel {
         }
     }
 
-    /// Whether every agent's costs are held (not a window).
+    /// Whether every agent's costs are held (not a span).
     pub fn holds_all(&self) -> bool {
         self.stored() == (0..self.n_agents())
     }
@@ -186,7 +186,7 @@ impl CostModel {
             return Err(crate::AimdError::input(
                 "shard.agents",
                 format!(
-                    "{}..{} are not among the agents whose costs are held here, {}..{} (a window)",
+                    "{}..{} are not among the agents whose costs are held here, {}..{} (a span)",
                     agents.start, agents.end, held.start, held.end
                 ),
             ));

@@ -1,7 +1,7 @@
 //! Separable agents in long format: a CSV with header `agent,resource,coef,power`, one row
 //! per term, agents and resources numbered from 0.
 
-use super::polynomial::{MAX_POWERS_PER_RESOURCE, SeparablePolynomial, Term, check_window};
+use super::polynomial::{MAX_POWERS_PER_RESOURCE, SeparablePolynomial, Term, check_span};
 use crate::error::{AimdError, Result};
 use crate::limits::bounded::{self, Bounded, Exceeded, MAX_CSV_LINE};
 use crate::limits::memory::{self, MemoryLimit};
@@ -118,46 +118,46 @@ impl Largest {
     }
 }
 
-/// [`read_terms_csv`] keeping the costs of a window of the agents only (one rank of a
-/// sharded run): `window(n)` gives the global agents to keep of the file's `n` (see
-/// [`SeparablePolynomial::window`]). The file is streamed twice: once for the number of
+/// [`read_terms_csv`] keeping the costs of a span of the agents only (one rank of a
+/// sharded run): `span(n)` gives the global agents to keep of the file's `n` (see
+/// [`SeparablePolynomial::span`]). The file is streamed twice: once for the number of
 /// agents and resources and the powers each resource uses (every row checked as
-/// [`read_terms_csv`] checks it), then for the window's terms, so that what is held is the
-/// window's coefficients whatever the file's size (its lines are still bounded by
+/// [`read_terms_csv`] checks it), then for the span's terms, so that what is held is the
+/// span's coefficients whatever the file's size (its lines are still bounded by
 /// [`MAX_CSV_LINE`](crate::limits::bounded::MAX_CSV_LINE)). The same costs, bit for bit, as
-/// `read_terms_csv(path)?.window(window(n))`; the convexity check is of the window's agents.
+/// `read_terms_csv(path)?.span(span(n))`; the convexity check is of the span's agents.
 ///
 /// ```
-/// # use aimd_core::{read_terms_csv, read_terms_csv_window};
+/// # use aimd_core::{read_terms_csv, read_terms_csv_span};
 /// let dir = std::env::temp_dir().join(format!("aimd-doc-window-{}", std::process::id()));
 /// std::fs::create_dir_all(&dir).unwrap();
 /// let path = dir.join("agents.csv");
 /// std::fs::write(&path, "agent,resource,coef,power\n0,0,1.0,2\n1,0,2.5,1.5\n2,0,3,2\n").unwrap();
-/// let f = read_terms_csv_window(&path, &|n| n - 2..n)?;
+/// let f = read_terms_csv_span(&path, &|n| n - 2..n)?;
 /// assert_eq!((f.n_agents(), f.stored()), (3, 1..3));
-/// assert_eq!(f.terms(), read_terms_csv(&path)?.window(1..3)?.terms());
+/// assert_eq!(f.terms(), read_terms_csv(&path)?.span(1..3)?.terms());
 /// # Ok::<(), aimd_core::AimdError>(())
 /// ```
-pub fn read_terms_csv_window(
+pub fn read_terms_csv_span(
     path: impl AsRef<Path>,
-    window: &dyn Fn(usize) -> Range<usize>,
+    span: &dyn Fn(usize) -> Range<usize>,
 ) -> Result<SeparablePolynomial> {
-    read_window(path.as_ref(), window, None)
+    read_span(path.as_ref(), span, None)
 }
 
-/// [`read_terms_csv_window`] for a scenario of `resources` resources, as
+/// [`read_terms_csv_span`] for a scenario of `resources` resources, as
 /// [`read_terms_csv_over`].
-pub(crate) fn read_terms_csv_window_over(
+pub(crate) fn read_terms_csv_span_over(
     path: &Path,
-    window: &dyn Fn(usize) -> Range<usize>,
+    span: &dyn Fn(usize) -> Range<usize>,
     resources: usize,
 ) -> Result<SeparablePolynomial> {
-    read_window(path, window, Some(resources))
+    read_span(path, span, Some(resources))
 }
 
-fn read_window(
+fn read_span(
     path: &Path,
-    window: &dyn Fn(usize) -> Range<usize>,
+    span: &dyn Fn(usize) -> Range<usize>,
     resources: Option<usize>,
 ) -> Result<SeparablePolynomial> {
     let (agent, resource, rows, found) = survey(path, resources)?;
@@ -173,8 +173,8 @@ fn read_window(
         ps.sort_by(f64::total_cmp);
         powers[j] = ps;
     }
-    let agents = window(n);
-    check_window(&path.display().to_string(), n, &agents)?;
+    let agents = span(n);
+    check_span(&path.display().to_string(), n, &agents)?;
     let slots: usize = powers.iter().map(Vec::len).sum();
     let cells = memory::product(&[agents.len() as u128, slots as u128, 8]);
     memory::check("n", agents.len(), cells).map_err(renamed)?;
@@ -201,14 +201,14 @@ fn read_window(
         .zip(coefs)
         .map(|(ps, cs)| ps.into_iter().zip(cs).collect())
         .collect();
-    SeparablePolynomial::from_slots_window(n, agents, slots).map_err(renamed)
+    SeparablePolynomial::from_slots_span(n, agents, slots).map_err(renamed)
 }
 
-/// What the first pass of [`read_terms_csv_window`] learns: the largest agent and resource
+/// What the first pass of [`read_terms_csv_span`] learns: the largest agent and resource
 /// indices, the number of rows, and the distinct powers of each resource that has a term.
 type Survey = (Largest, Largest, u64, BTreeMap<usize, Vec<f64>>);
 
-/// The first pass of [`read_terms_csv_window`]: every row checked as [`read_terms_csv`]
+/// The first pass of [`read_terms_csv_span`]: every row checked as [`read_terms_csv`]
 /// checks it, nothing of it kept but what [`Survey`] says.
 fn survey(path: &Path, resources: Option<usize>) -> Result<Survey> {
     let mut reader = stream(path)?;
@@ -436,8 +436,8 @@ mod tests {
 
     fn both(path: &Path, resources: Option<usize>) -> [String; 2] {
         let whole = read(path, resources).unwrap_err().to_string();
-        let window = read_window(path, &|n| 0..n, resources).unwrap_err().to_string();
-        [whole, window]
+        let span = read_span(path, &|n| 0..n, resources).unwrap_err().to_string();
+        [whole, span]
     }
 
     /// The number of agents is inferred from the largest agent index: an index the rows cannot
@@ -492,7 +492,7 @@ mod tests {
         }
         let path = file("mem", &body);
         let e = MemoryLimit::bytes(1 << 10)
-            .scope(|| read_window(&path, &|n| 0..n, None))
+            .scope(|| read_span(&path, &|n| 0..n, None))
             .unwrap_err()
             .to_string();
         assert!(

@@ -129,24 +129,24 @@ impl Tourist {
 
     /// The costs of the global agents `agents` of a population of `n` drawn from `seed`,
     /// without drawing the population into memory: every agent's draws are made in order
-    /// (the one ChaCha8 stream) and only the window's kept, so the coefficients are those of
-    /// `generate(n, seed)?.costs()?.window(agents)`, bit for bit, in memory for the window
+    /// (the one ChaCha8 stream) and only the span's kept, so the coefficients are those of
+    /// `generate(n, seed)?.costs()?.span(agents)`, bit for bit, in memory for the span
     /// only (one rank of a sharded run; `0..n` is the whole population in 4 bytes per agent,
-    /// without the 17 of [`generate`](Self::generate)). The memory check is of the window.
+    /// without the 17 of [`generate`](Self::generate)). The memory check is of the span.
     ///
     /// ```
     /// # use aimd_core::Tourist;
     /// let whole = Tourist::generate(5_000, 2)?.costs()?;
-    /// let part = Tourist::costs_window(5_000, 2, 2048..4096)?;
-    /// assert_eq!(part.terms(), whole.window(2048..4096)?.terms());
+    /// let part = Tourist::costs_span(5_000, 2, 2048..4096)?;
+    /// assert_eq!(part.terms(), whole.span(2048..4096)?.terms());
     /// assert_eq!((part.n_agents(), part.stored()), (5_000, 2048..4096));
     /// # Ok::<(), aimd_core::AimdError>(())
     /// ```
-    pub fn costs_window(n: usize, seed: u64, agents: Range<usize>) -> Result<SeparablePolynomial> {
+    pub fn costs_span(n: usize, seed: u64, agents: Range<usize>) -> Result<SeparablePolynomial> {
         if n == 0 {
             return Err(AimdError::parameter("agents.count", n, "an integer >= 1"));
         }
-        super::polynomial::check_window("agents", n, &agents)?;
+        super::polynomial::check_span("agents", n, &agents)?;
         let held = agents.len();
         crate::limits::memory::check("agents.count", n, cost_bytes(held))?;
         let mut codes = Vec::with_capacity(held);
@@ -396,14 +396,14 @@ mod tests {
 
     #[test]
     fn decoded_columns_compute_as_the_codes_do() {
-        // Above the threshold the codes are looked up per agent; a window below it decodes
+        // Above the threshold the codes are looked up per agent; a span below it decodes
         // them: the same agents, the same bits.
         let n = super::super::polynomial::DENSE_FUSED_MAX_AGENTS + 1000;
-        let coded = Tourist::costs_window(n, 5, 0..n).unwrap();
-        let decoded = Tourist::costs_window(n, 5, 2048..6144).unwrap();
+        let coded = Tourist::costs_span(n, 5, 0..n).unwrap();
+        let decoded = Tourist::costs_span(n, 5, 2048..6144).unwrap();
         assert_eq!(coded.bytes_per_agent(), 4);
         assert_eq!(decoded.bytes_per_agent(), 4 + 3 * 24);
-        assert_eq!(coded.window(2048..6144).unwrap().bytes_per_agent(), 4 + 3 * 24);
+        assert_eq!(coded.span(2048..6144).unwrap().bytes_per_agent(), 4 + 3 * 24);
         assert_same_numbers(&decoded, &coded, 2048..6144);
     }
 
@@ -553,20 +553,20 @@ mod tests {
 
     #[test]
     fn a_window_streams_the_same_draws_as_the_whole_population() {
-        for (n, windows) in [
+        for (n, spans) in [
             (1usize, vec![0..1, 0..0, 1..1]),
             (3, vec![0..3, 1..2, 2..3]),
             (5_000, vec![0..2048, 2048..4096, 4096..5000, 0..5000, 5000..5000]),
         ] {
             let whole = Tourist::generate(n, 17).unwrap().costs().unwrap();
-            for w in windows {
-                let part = Tourist::costs_window(n, 17, w.clone()).unwrap();
-                let want = whole.window(w.clone()).unwrap();
+            for w in spans {
+                let part = Tourist::costs_span(n, 17, w.clone()).unwrap();
+                let want = whole.span(w.clone()).unwrap();
                 assert_eq!((part.n_agents(), part.stored()), (n, w.clone()));
-                assert_eq!(part.terms(), want.terms(), "n = {n}, window {w:?}");
+                assert_eq!(part.terms(), want.terms(), "n = {n}, span {w:?}");
                 for j in 0..3 {
-                    // The slots are the whole population's, in every window.
-                    assert_eq!(part.powers(j), whole.powers(j), "n = {n}, window {w:?}, resource {j}");
+                    // The slots are the whole population's, in every span.
+                    assert_eq!(part.powers(j), whole.powers(j), "n = {n}, span {w:?}, resource {j}");
                 }
                 for i in w.clone() {
                     for j in 0..3 {
@@ -577,14 +577,14 @@ mod tests {
                         );
                     }
                 }
-                // And computes as the dense family of the window does.
+                // And computes as the dense family of the span does.
                 let dense = SeparablePolynomial::from_terms(n, 3, &whole.terms()).unwrap();
                 assert_same_numbers(&part, &dense, w.clone());
                 assert_same_numbers(&want, &dense, w.clone());
             }
         }
-        assert!(Tourist::costs_window(10, 1, 5..11).is_err());
-        assert!(Tourist::costs_window(0, 1, 0..0).is_err());
+        assert!(Tourist::costs_span(10, 1, 5..11).is_err());
+        assert!(Tourist::costs_span(0, 1, 0..0).is_err());
     }
 
     #[test]

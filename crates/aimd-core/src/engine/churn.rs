@@ -2,7 +2,7 @@
 //! run whose population changes; the schedule of joins and leaves is a setting
 //! ([`PopulationSchedule`](crate::PopulationSchedule), model/population.rs).
 
-use crate::engine::kernel::PerAgent;
+use crate::engine::kernel::AgentClocks;
 use crate::model::population::{ChangeKind, PopulationChange, PopulationSchedule};
 
 /// Who participates and since when, for the engine's agents of a run whose population
@@ -50,8 +50,8 @@ impl Churn {
     /// The clock of the chunk of local agents `lo..lo + len` at step `k`: each agent's
     /// average runs over its own life, absent agents hold still.
     #[inline(always)]
-    pub fn clock(&self, k: u64, lo: usize, len: usize) -> PerAgent<'_> {
-        PerAgent {
+    pub fn clock(&self, k: u64, lo: usize, len: usize) -> AgentClocks<'_> {
+        AgentClocks {
             k: k as f64,
             born: &self.born[lo..lo + len],
             active: &self.active[lo..lo + len],

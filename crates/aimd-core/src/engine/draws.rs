@@ -126,7 +126,7 @@ impl crate::engine::kernel::Param for Stream {
         (mix(self.counter.wrapping_add((i as u64).wrapping_mul(GAMMA))) >> 11) as f64 * SCALE
     }
     #[inline(always)]
-    fn window(self, lo: usize, _len: usize) -> Self {
+    fn span(self, lo: usize, _len: usize) -> Self {
         Stream {
             counter: self.counter.wrapping_add((lo as u64).wrapping_mul(GAMMA)),
         }

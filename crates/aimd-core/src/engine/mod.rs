@@ -8,7 +8,7 @@ use crate::engine::channel::ChannelState;
 use crate::engine::chunk::{ColumnJob, RunJob};
 use crate::engine::churn::Churn;
 use crate::engine::draws::Draws;
-use crate::engine::kernel::{CHUNK, ChunkOut, Shared};
+use crate::engine::kernel::{CHUNK, ChunkOut, SharedClock};
 use crate::engine::lambda::Lambdas;
 use crate::engine::reduction::{MAX_BLOCK_STEPS, StepReduction};
 use crate::engine::window::WindowState;
@@ -351,7 +351,7 @@ impl Engine {
                 j,
                 event: bits[i * m + j],
                 step,
-                clock: Shared::at_step(step),
+                clock: SharedClock::at_step(step),
             }
         });
         let jobs = &jobs[..b];
@@ -434,7 +434,7 @@ impl Engine {
                 .precompute(&self.scenario, &self.average, self.offset, self.k, &self.workers)?;
         }
         // The averages' clock of a fixed population: its reciprocal once per step.
-        let clock = Shared::at_step(self.k);
+        let clock = SharedClock::at_step(self.k);
         let (n, k) = (self.n, self.k);
         let run = run_job!(self);
         if self.one_chunk {

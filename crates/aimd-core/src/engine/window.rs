@@ -22,7 +22,7 @@
 //! from before their birth are skipped at the anchor.
 
 use crate::engine::churn::Churn;
-use crate::engine::kernel::{CHUNK, Clock, Shared};
+use crate::engine::kernel::{CHUNK, Clock, SharedClock};
 use crate::engine::workers::Workers;
 use rayon::prelude::*;
 
@@ -109,7 +109,7 @@ impl WindowState {
         let w = self.len();
         let slot = ((k + 1) % w as u64) as usize;
         let (hist, back) = self.column(j);
-        let clock = Shared::at_step(k);
+        let clock = SharedClock::at_step(k);
         let one = |c: usize, x: &[f64], xbar: &mut [f64], back: &mut [f64], hist: &mut [f64]| match churn {
             None => update(x, xbar, back, hist, w, slot, clock),
             Some(ch) => update(x, xbar, back, hist, w, slot, ch.clock(k, c * CHUNK, x.len())),

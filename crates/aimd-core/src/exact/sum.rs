@@ -244,7 +244,7 @@ pub(crate) fn exact_sum_of_one(v: f64) -> f64 {
 
 /// Bits `r..r+width` (width <= 64) of the non-negative digit string `digits`, and whether
 /// any bit below `r` is set.
-fn window(digits: &[i64], r: usize, width: usize) -> (u64, bool) {
+fn bits_at(digits: &[i64], r: usize, width: usize) -> (u64, bool) {
     let k0 = r / DIGIT as usize;
     let mut w: u128 = 0;
     for i in (0..3).rev() {
@@ -267,12 +267,12 @@ fn round_digits(digits: &[i64]) -> f64 {
     if lead <= 52 {
         // Below 2^-1021: the value is an exact multiple of 2^-1074 with at most 53 bits,
         // and its bits are the subnormal (or smallest normal) encoding itself.
-        let (w, _) = window(digits, 0, 53);
+        let (w, _) = bits_at(digits, 0, 53);
         return f64::from_bits(w);
     }
     // Keep 53 bits from `lead` down, with one guard bit below them.
     let r = lead - 53;
-    let (w, sticky) = window(digits, r, 54);
+    let (w, sticky) = bits_at(digits, r, 54);
     let (mut mant, guard) = (w >> 1, w & 1 == 1);
     let mut lsb = r + 1; // position of mant's lowest bit
     if guard && (sticky || mant & 1 == 1) {

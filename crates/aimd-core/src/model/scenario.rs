@@ -34,13 +34,13 @@ impl Agents {
     pub fn tourist(n: usize, seed: u64) -> Result<Self> {
         // Streamed from the draws: the population is never held as types and coefficients
         // besides its 4-byte codes (the same costs as `Tourist::generate(n, seed)?.costs()`).
-        Self::tourist_window(n, seed, 0..n)
+        Self::tourist_span(n, seed, 0..n)
     }
 
     /// The tourist population of `n` agents drawn from `seed` holding the costs of the
-    /// global agents `agents` only ([`Tourist::costs_window`]): one rank of a sharded run.
-    pub fn tourist_window(n: usize, seed: u64, agents: std::ops::Range<usize>) -> Result<Self> {
-        Ok(Self::separable(Tourist::costs_window(n, seed, agents)?))
+    /// global agents `agents` only ([`Tourist::costs_span`]): one rank of a sharded run.
+    pub fn tourist_span(n: usize, seed: u64, agents: std::ops::Range<usize>) -> Result<Self> {
+        Ok(Self::separable(Tourist::costs_span(n, seed, agents)?))
     }
 
     /// Agents with separable polynomial costs.

@@ -327,7 +327,7 @@ pub fn solve_with(scenario: &Scenario, method: OptimumMethod, options: &SolveOpt
     let start = Instant::now();
     let cost = scenario.agents().cost();
     if !cost.holds_all() {
-        return Err(windowed(cost));
+        return Err(spanned(cost));
     }
     let caps = scenario.capacities();
     let mut by_clarabel = |c: Candidate| judge(cost, &caps, SolvedBy::Clarabel, c);
@@ -536,7 +536,7 @@ pub fn solve_participants(scenario: &Scenario, method: OptimumMethod, active: &[
     match (method, cost) {
         (OptimumMethod::Auto | OptimumMethod::Separable, CostModel::Separable(c)) => {
             if !cost.holds_all() {
-                return Err(windowed(cost));
+                return Err(spanned(cost));
             }
             search_span(cost, c, &caps, &span, print, start)
         }
@@ -651,8 +651,8 @@ fn participants_fingerprint(whole: u64, who: u64, everyone: bool) -> u64 {
     }
 }
 
-/// The error of a solve that needs every agent's costs on costs that hold a window of them.
-fn windowed(cost: &CostModel) -> AimdError {
+/// The error of a solve that needs every agent's costs on costs that hold a span of them.
+fn spanned(cost: &CostModel) -> AimdError {
     let held = cost.stored();
     AimdError::input(
         "optimum",

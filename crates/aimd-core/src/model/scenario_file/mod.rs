@@ -88,26 +88,23 @@ impl ScenarioFile {
     /// Reads and validates the scenario file at `path`; an agents CSV is looked up relative
     /// to the file's directory.
     pub fn from_path(path: &Path) -> Result<ScenarioFile> {
-        Self::from_path_window(path, None)
+        Self::from_path_span(path, None)
     }
 
-    /// [`from_path`](Self::from_path) holding the costs of a window of the agents only (one
-    /// rank of a sharded run): `window(n)` gives the global agents to keep of the file's
-    /// `n`. Tourist costs are drawn for the window alone (the same draws,
-    /// [`Tourist::costs_window`](crate::Tourist::costs_window)); a terms CSV is streamed and
-    /// only the window's terms kept ([`read_terms_csv_window`]). Separable costs only (both
+    /// [`from_path`](Self::from_path) holding the costs of a span of the agents only (one
+    /// rank of a sharded run): `span(n)` gives the global agents to keep of the file's
+    /// `n`. Tourist costs are drawn for the span alone (the same draws,
+    /// [`Tourist::costs_span`](crate::Tourist::costs_span)); a terms CSV is streamed and
+    /// only the span's terms kept ([`read_terms_csv_span`]). Separable costs only (both
     /// sources are).
-    pub fn from_path_window(
-        path: &Path,
-        window: Option<&dyn Fn(usize) -> std::ops::Range<usize>>,
-    ) -> Result<ScenarioFile> {
+    pub fn from_path_span(path: &Path, span: Option<&dyn Fn(usize) -> std::ops::Range<usize>>) -> Result<ScenarioFile> {
         // Bounded, so that a file that never ends fails fast.
         let text = read_text(path, max_scenario_bytes())?;
         let base = match path.parent() {
             Some(p) if !p.as_os_str().is_empty() => p,
             _ => Path::new("."),
         };
-        Self::parse(&text, base, &path.display().to_string(), window)
+        Self::parse(&text, base, &path.display().to_string(), span)
     }
 
     /// Parses and validates scenario text. `base_dir` resolves a relative agents CSV path;
@@ -131,10 +128,10 @@ impl ScenarioFile {
         text: &str,
         base_dir: &Path,
         origin: &str,
-        window: Option<&dyn Fn(usize) -> std::ops::Range<usize>>,
+        span: Option<&dyn Fn(usize) -> std::ops::Range<usize>>,
     ) -> Result<ScenarioFile> {
         let raw: RawFile = toml::from_str(text).map_err(|e| AimdError::input(origin, e.to_string().trim_end()))?;
-        let (agents, source) = raw.agents.load(base_dir, window, raw.resources.len())?;
+        let (agents, source) = raw.agents.load(base_dir, span, raw.resources.len())?;
         let resources: Vec<Resource> = raw.resources.into_iter().map(RawResource::into_resource).collect();
         let scenario = Arc::new(Scenario::new(resources, agents)?);
         let mut runs = Vec::new();

@@ -3,7 +3,7 @@
 
 use super::AgentSource;
 use super::runs::{RawRun, rename};
-use crate::cost::{read_terms_csv, read_terms_csv_over, read_terms_csv_window, read_terms_csv_window_over};
+use crate::cost::{read_terms_csv, read_terms_csv_over, read_terms_csv_span, read_terms_csv_span_over};
 use crate::error::{AimdError, Result};
 use crate::model::resource::Resource;
 use crate::model::scenario::Agents;
@@ -195,15 +195,15 @@ impl RawAgents {
     pub(super) fn load(
         &self,
         base_dir: &Path,
-        window: Option<&dyn Fn(usize) -> std::ops::Range<usize>>,
+        span: Option<&dyn Fn(usize) -> std::ops::Range<usize>>,
         resources: usize,
     ) -> Result<(Agents, AgentSource)> {
         match (&self.tourist, &self.csv) {
             (Some(t), None) => {
-                let agents = match window {
+                let agents = match span {
                     None => Agents::tourist(t.count, t.seed),
-                    // A count of 0 is refused by the draw, before any window is asked for.
-                    Some(w) if t.count > 0 => Agents::tourist_window(t.count, t.seed, w(t.count)),
+                    // A count of 0 is refused by the draw, before any span is asked for.
+                    Some(w) if t.count > 0 => Agents::tourist_span(t.count, t.seed, w(t.count)),
                     Some(_) => Agents::tourist(t.count, t.seed),
                 };
                 let agents = agents.map_err(|e| {
@@ -229,12 +229,12 @@ impl RawAgents {
                     ));
                 }
                 let path = base_dir.join(csv);
-                let costs = match (window, resources) {
+                let costs = match (span, resources) {
                     (None, 0) => read_terms_csv(&path)?,
                     (None, m) => read_terms_csv_over(&path, m)?,
-                    // Streamed: a rank holds its window's terms only, never the whole file.
-                    (Some(w), 0) => read_terms_csv_window(&path, w)?,
-                    (Some(w), m) => read_terms_csv_window_over(&path, w, m)?,
+                    // Streamed: a rank holds its span's terms only, never the whole file.
+                    (Some(w), 0) => read_terms_csv_span(&path, w)?,
+                    (Some(w), m) => read_terms_csv_span_over(&path, w, m)?,
                 };
                 Ok((Agents::separable(costs), AgentSource::Csv(path)))
             }

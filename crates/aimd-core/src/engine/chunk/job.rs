@@ -1,38 +1,15 @@
-//! The shard-local update of one resource column: the one dispatch from a run's settings
-//! (algorithm, per-agent or common parameters, perfect or faulty channel, population,
-//! averaging) to the generic [`kernel::update`], chunk by chunk.
-//!
-//! Everything that varies per run is resolved here once per chunk into the kernel's type
-//! parameters ([`Heard`], [`Param`], [`Decrease`](kernel::Decrease), [`Clock`]), so the
-//! loops over agents are monomorphic: no per-agent dispatch, and no allocation (the
-//! per-thread scratch is allocated on a thread's first chunk and reused).
-//!
-//! Two kinds of kernel copies, chosen per chunk ([`ColumnJob::chunk`]):
-//! - *specialised*, on a CPU with AVX2 and FMA ([`Wide`]): one copy per set of kernel types
-//!   of a perfect channel (who heard is everyone, `alpha` and `beta` common or per agent,
-//!   each averaging clock), compiled for AVX2; the plain step of a small population
-//!   ([`StepOp`]) has its kernels in line;
-//! - *run-time typed* ([`Baseline`]): one copy per algorithm, compiled for the baseline
-//!   instruction set, whose types decide at run time per element what the specialised types
-//!   decide at compile time ([`kernel::AnyClock`], [`kernel::AnyHeard`], [`Column`]). It runs
-//!   a faulty channel's chunks everywhere (their per-agent bits, decided before the kernel,
-//!   cost more than the kernel: an AVX2 or specialised copy bought nothing there) and every
-//!   chunk on a CPU without AVX2.
-//!
-//! Each copy is a function of its own. Inlined into one dispatch, every path sat in one
-//! function per instruction set, which took LLVM about 15 minutes on one core; a
-//! specialised baseline copy of every path cost a fifth of the crate's build for CPUs that
-//! are rare (docs/architecture.md, "Build time"). The numbers are the same bits in every
-//! copy: each element gets the same operations (Rust contracts nothing into FMA), and the
-//! sums run over fixed lanes.
+//! A column's and a chunk's update ([`RunJob`], [`ColumnJob`]): the dispatch from the run's
+//! settings to the kernel's types, and the kernel operations it runs ([`Increase`],
+//! [`BackOff`], the plain step's [`StepOp`]).
 
+use super::arch::*;
 use crate::cost::{SeparableCost, SeparablePolynomial};
 use crate::engine::channel::ChannelView;
 use crate::engine::churn::Churn;
 use crate::engine::draws::Draws;
 use crate::engine::kernel::{
     self, Ages, AnyClock, AnyHeard, CHUNK, ChunkOut, Clock, Column, Everyone, Ewma, Forgetting, Heard, Held, Param,
-    Shared, first_non_finite, lane_sum,
+    SharedClock, first_non_finite, lane_sum,
 };
 use crate::engine::lambda::Lambdas;
 use crate::engine::workers::Workers;
@@ -40,51 +17,6 @@ use crate::model::averaging::Averaging;
 use crate::model::config::Algorithm;
 use crate::model::resource::Resource;
 use rayon::prelude::*;
-
-/// The instruction set chunks run in, detected once per process (see [`ColumnJob::chunk`]):
-/// AVX2 on a CPU with AVX-512 too, which only S-AIMD's draws use (draws.rs; the chunk
-/// kernels built for AVX-512 ran 5-10% slower at 10^6 agents on one thread).
-static ARCH: std::sync::LazyLock<pulp::Arch> = std::sync::LazyLock::new(|| match pulp::Arch::new() {
-    #[cfg(target_arch = "x86_64")]
-    pulp::Arch::V4(simd) => pulp::Arch::V3(*simd),
-    arch => arch,
-});
-
-/// Set by the tests to run every chunk in the baseline copy, which a CPU with AVX2 would
-/// otherwise never execute, and check that both copies give the same bits.
-#[cfg(test)]
-static BASELINE_ONLY: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
-#[inline(always)]
-fn arch() -> pulp::Arch {
-    #[cfg(test)]
-    if BASELINE_ONLY.load(std::sync::atomic::Ordering::Relaxed) {
-        return pulp::Arch::Scalar;
-    }
-    *ARCH
-}
-
-/// The specialised copies of the chunk kernels, for a CPU with AVX2 and FMA (x86-64-v3):
-/// `None` elsewhere on x86-64, where the run-time typed copy runs every chunk. Other
-/// architectures compile the specialised copies for their own baseline (NEON on aarch64).
-#[inline(always)]
-fn wide() -> Option<Wide> {
-    #[cfg(target_arch = "x86_64")]
-    return match arch() {
-        pulp::Arch::V3(simd) => Some(Wide(simd)),
-        _ => None,
-    };
-    #[cfg(not(target_arch = "x86_64"))]
-    Some(Wide)
-}
-
-/// The shortest chunk whose S-AIMD decrease computes its draws inside the loop, in the
-/// AVX-512 copy ([`FusedDraws`]), on a CPU that has AVX-512 DQ/VL: full chunks only. Shorter
-/// chunks fill the draws first (in AVX-512 too) and run the decrease in AVX2, where a small
-/// column's blocks of 8/4/1 ([`kernel::update`]) are fast: in AVX-512 those blocks ran about
-/// twice as slow (60 to 1,000 agents), while full chunks gained about 5% at 10^5 agents.
-#[cfg(target_arch = "x86_64")]
-const FUSED_DRAWS_MIN: usize = CHUNK;
 
 /// S-AIMD's decrease of one chunk with its draws computed in the loop
 /// ([`crate::engine::draws::Stream`]), run by `V4::vectorize`: [`kernel::update`] compiled with
@@ -148,56 +80,6 @@ struct Scratch {
 
 thread_local! {
     static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::default();
-}
-
-/// Where a chunk's kernels run: a function of their own per set of kernel types, in AVX2
-/// ([`Wide`]) or in the baseline instruction set ([`Baseline`]), or in line, in a caller
-/// that is such a copy already ([`InLine`]: the plain step, [`StepOp`]).
-trait Place: Copy {
-    fn run<Op: pulp::WithSimd>(self, op: Op) -> Op::Output;
-}
-
-/// The specialised copy, compiled for AVX2 and FMA on x86-64 (a function of its own: its
-/// target features keep it out of its caller).
-#[derive(Clone, Copy)]
-struct Wide(#[cfg(target_arch = "x86_64")] pulp::x86::V3);
-
-impl Place for Wide {
-    #[inline(always)]
-    fn run<Op: pulp::WithSimd>(self, op: Op) -> Op::Output {
-        #[cfg(target_arch = "x86_64")]
-        return pulp::Simd::vectorize(self.0, op);
-        #[cfg(not(target_arch = "x86_64"))]
-        op.with_simd(pulp::Scalar)
-    }
-}
-
-/// The run-time typed copy, in the baseline instruction set, out of line.
-#[derive(Clone, Copy)]
-struct Baseline;
-
-impl Place for Baseline {
-    #[inline(always)]
-    fn run<Op: pulp::WithSimd>(self, op: Op) -> Op::Output {
-        baseline(op)
-    }
-}
-
-#[inline(never)]
-fn baseline<Op: pulp::WithSimd>(op: Op) -> Op::Output {
-    op.with_simd(pulp::Scalar)
-}
-
-/// Kernels in line, in the caller's instruction-set copy (the operations ignore the `Simd`
-/// token they are given: they are compiled for the copy they are inlined into).
-#[derive(Clone, Copy)]
-struct InLine;
-
-impl Place for InLine {
-    #[inline(always)]
-    fn run<Op: pulp::WithSimd>(self, op: Op) -> Op::Output {
-        op.with_simd(pulp::Scalar)
-    }
 }
 
 /// Additive increase of one chunk, `x += alpha` (see [`Place`]).
@@ -268,7 +150,7 @@ impl<H: Heard, A: Param, B: Param, C: Clock, const ALG: u8> pulp::WithSimd for B
 struct StepOp<'j, 'a, 'b> {
     run: &'j RunJob<'a>,
     step: u64,
-    clock: Shared,
+    clock: SharedClock,
     bits: &'b [bool],
     x: &'b mut [f64],
     xbar: &'b mut [f64],
@@ -334,7 +216,7 @@ impl RunJob<'_> {
     pub(crate) fn one_chunk_step(
         &self,
         step: u64,
-        clock: Shared,
+        clock: SharedClock,
         bits: &[bool],
         x: &mut [f64],
         xbar: &mut [f64],
@@ -405,7 +287,7 @@ pub(crate) struct ColumnJob<'a> {
     pub event: bool,
     pub step: u64,
     /// The averages' clock of a fixed population (its reciprocal computed once per step).
-    pub clock: Shared,
+    pub clock: SharedClock,
 }
 
 impl ColumnJob<'_> {
@@ -853,192 +735,5 @@ impl kernel::Factors for RatioStrips<'_> {
         let g = self.first + lo;
         let done = self.sep.ratio_column(self.j, g..g + out.len(), xbar, out);
         debug_assert!(done, "a ratio column was promised");
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::{Channel, Engine, Loss, PopulationSchedule, RunConfig, Scenario};
-    use std::sync::Arc;
-
-    /// Demands, averages, events and lost bits after `steps` steps, as bits.
-    fn run(s: &Arc<Scenario>, c: &RunConfig, steps: u64) -> Vec<u64> {
-        let mut e = Engine::new(s.clone(), c).unwrap();
-        for _ in 0..steps {
-            e.step().unwrap();
-        }
-        let floats = e.demand().iter().chain(e.average()).map(|v| v.to_bits());
-        floats
-            .chain(e.events().iter().copied())
-            .chain(e.bits_lost().iter().copied())
-            .collect()
-    }
-
-    /// The run-time typed copy ([`Baseline`], every chunk while the flag is set) gives the
-    /// bits of the specialised copies (on a CPU with AVX2, as CI's) for every algorithm and
-    /// every setting it stands in for: per-agent `alpha` and `beta`, agents leaving and
-    /// joining, forgetting and sliding-window averages, with and without a lossy channel
-    /// (which takes the run-time typed copy either way). 4200 agents: two full chunks and a
-    /// remainder; 60 agents: one chunk, whose specialised kernels run in blocks. Other tests
-    /// that run while the flag is set take the run-time typed copy too, which by this very
-    /// property changes none of their results.
-    #[test]
-    fn baseline_and_wide_copies_give_the_same_bits() {
-        let mut runs = Vec::new();
-        for n in [4_200, 60] {
-            let s = Arc::new(Scenario::paper_scaled(n, 1).unwrap());
-            let per_agent: Vec<f64> = (0..3 * n).map(|k| ((k * 37) % 101) as f64 / 101.0).collect();
-            let agents = s.agents().clone();
-            let agents = agents
-                .with_alpha(per_agent.iter().map(|v| 0.01 + 0.02 * v).collect())
-                .unwrap();
-            let agents = agents
-                .with_beta(per_agent.iter().map(|v| 0.2 + 0.6 * v).collect())
-                .unwrap();
-            let per = Arc::new(Scenario::new(s.resources().to_vec(), agents).unwrap());
-            for algorithm in [Algorithm::Deterministic, Algorithm::Stochastic, Algorithm::Classic] {
-                let mut c = RunConfig::new(algorithm, 150);
-                c.seed = 11;
-                c.optimum = None;
-                runs.push((s.clone(), c.clone()));
-                runs.push((per.clone(), c.clone()));
-                let mut churn = c.clone();
-                churn.population = PopulationSchedule::default()
-                    .leave_at(100, (0..n).step_by(7))
-                    .join_at(60, (0..n).skip(3).step_by(11));
-                churn.averaging = Averaging::Exponential { weight: 0.01 };
-                runs.push((s.clone(), churn.clone()));
-                let mut window = c.clone();
-                window.averaging = Averaging::Window { steps: 40 };
-                runs.push((per.clone(), window));
-                churn.channel = Channel {
-                    loss: Loss::Independent { p: 0.3 },
-                    ..Channel::default()
-                };
-                runs.push((s.clone(), churn));
-            }
-        }
-        let wide: Vec<_> = runs.iter().map(|(s, c)| run(s, c, 150)).collect();
-        BASELINE_ONLY.store(true, std::sync::atomic::Ordering::Relaxed);
-        let baseline: Vec<_> = runs.iter().map(|(s, c)| run(s, c, 150)).collect();
-        BASELINE_ONLY.store(false, std::sync::atomic::Ordering::Relaxed);
-        for (((s, c), w), b) in runs.iter().zip(&wide).zip(&baseline) {
-            assert!(
-                w == b,
-                "{} agents, {} ({:?}, {:?}, {} population changes, per-agent parameters: {}): the two copies differ",
-                s.n_agents(),
-                c.algorithm,
-                c.channel,
-                c.averaging,
-                c.population.changes.len(),
-                s.agents().beta().is_some()
-            );
-        }
-        // The runs moved: some agents backed off and S-AIMD's draws were used.
-        assert!(wide[5] != wide[0] && wide[0] != wide[1] && wide[0] != wide[2]);
-    }
-
-    /// S-AIMD's draws computed inside the AVX-512 decrease loop (full chunks of a fixed
-    /// population on a perfect channel with a common `beta`, on a CPU with AVX-512 DQ/VL) give
-    /// the bits of the draws filled first and the decrease in the run-time typed copy:
-    /// one-chunk steps below and at the threshold, and a full chunk plus one, with a
-    /// common and a per-agent `beta` (which fills its draws) and with agents leaving on a
-    /// lossy channel. Elsewhere both runs take the filled path.
-    #[test]
-    fn fused_draws_give_the_filled_bits() {
-        let mut checked = 0;
-        for n in [FUSED_DRAWS_MIN - 1, FUSED_DRAWS_MIN, 1_000, CHUNK + 1] {
-            let s = Arc::new(Scenario::paper_scaled(n, 3).unwrap());
-            let beta: Vec<f64> = (0..3 * n)
-                .map(|k| 0.2 + 0.6 * ((k * 37) % 101) as f64 / 101.0)
-                .collect();
-            let per_beta =
-                Arc::new(Scenario::new(s.resources().to_vec(), s.agents().clone().with_beta(beta).unwrap()).unwrap());
-            let mut c = RunConfig::new(Algorithm::Stochastic, 200);
-            c.seed = 5;
-            c.optimum = None;
-            let mut lossy = c.clone();
-            lossy.channel = Channel {
-                loss: Loss::Independent { p: 0.2 },
-                ..Channel::default()
-            };
-            lossy.population = PopulationSchedule::default().leave_at(80, (0..n).step_by(5));
-            for (s, c) in [(&s, &c), (&per_beta, &c), (&s, &lossy)] {
-                let wide = run(s, c, 200);
-                BASELINE_ONLY.store(true, std::sync::atomic::Ordering::Relaxed);
-                let baseline = run(s, c, 200);
-                BASELINE_ONLY.store(false, std::sync::atomic::Ordering::Relaxed);
-                assert!(
-                    wide == baseline,
-                    "{n} agents ({:?}): the fused and filled draws differ",
-                    c.channel
-                );
-                let events = &wide[2 * 3 * n..][..3];
-                assert!(events.iter().any(|&e| e > 0), "{n} agents: no event in 200 steps");
-                checked += 1;
-            }
-        }
-        assert_eq!(checked, 12);
-    }
-
-    /// Scaling factors that are all finite but whose sum over a chunk overflows (ratios of
-    /// 2e305) are no error: every agent's `lambda` clamps to 1 and it backs off to
-    /// `beta x`. Before, such a chunk was skipped (its state unmoved, its sum 0).
-    #[test]
-    fn finite_factors_whose_sum_overflows_still_back_off() {
-        use crate::{Agents, Resource, SeparablePolynomial, Term};
-        let n = 3_000;
-        let terms: Vec<Term> = (0..n)
-            .map(|agent| Term {
-                agent,
-                resource: 0,
-                coef: 1e305,
-                power: 2.0,
-            })
-            .collect();
-        let agents = Agents::separable(SeparablePolynomial::from_terms(n, 1, &terms).unwrap());
-        let r = Resource::new("r", 1.0, 0.01, 0.5, 0.01).unwrap();
-        let s = Arc::new(Scenario::new(vec![r], agents).unwrap());
-        let mut c = RunConfig::new(Algorithm::Deterministic, 100);
-        c.optimum = None;
-        let mut e = Engine::new(s, &c).unwrap();
-        let mut backed_off = 0;
-        for _ in 0..100 {
-            let before = e.demand().to_vec();
-            e.step().unwrap();
-            if e.last_bits()[0] {
-                backed_off += 1;
-                for (i, (&now, &was)) in e.demand().iter().zip(&before).enumerate() {
-                    assert_eq!(now, 0.5 * was, "agent {i} at step {}", e.current_step());
-                }
-                let sum: f64 = e.demand().iter().sum();
-                assert!(
-                    (e.total_demand()[0] - sum).abs() <= 1e-12 * sum,
-                    "total {}",
-                    e.total_demand()[0]
-                );
-            }
-        }
-        assert!(backed_off > 0, "no event in 100 steps");
-        assert_eq!(e.lambda_clamped()[0], backed_off * n as u64);
-    }
-
-    /// The same for tourist costs held as 4-byte codes (more than 32,768 agents: the fused
-    /// ratio looks its rows up per agent instead of reading decoded columns).
-    #[test]
-    fn both_copies_agree_on_coded_costs() {
-        let s = Arc::new(Scenario::paper_scaled(40_000, 1).unwrap());
-        for algorithm in [Algorithm::Deterministic, Algorithm::Stochastic] {
-            let mut c = RunConfig::new(algorithm, 60);
-            c.optimum = None;
-            let wide = run(&s, &c, 60);
-            BASELINE_ONLY.store(true, std::sync::atomic::Ordering::Relaxed);
-            let baseline = run(&s, &c, 60);
-            BASELINE_ONLY.store(false, std::sync::atomic::Ordering::Relaxed);
-            assert!(wide == baseline, "{algorithm}: the two copies differ");
-            let events = &wide[2 * 3 * 40_000..][..3];
-            assert!(events.iter().any(|&e| e > 0), "{algorithm}: no event in 60 steps");
-        }
     }
 }
