@@ -218,7 +218,7 @@ impl FusedRatio {
     }
 }
 
-/// The per-agent coefficients of one slot ([`SeparablePolynomial::coefficients`]): stored
+/// The per-agent coefficients of one slot ([`SeparablePolynomial::coefficients`](crate::SeparablePolynomial::coefficients)): stored
 /// one per agent, or looked up from each agent's compact code; read them by index or in order.
 #[derive(Debug, Clone, Copy)]
 pub struct Coefficients<'a>(pub(super) CoefView<'a>);

@@ -95,7 +95,7 @@ impl ScenarioFile {
     /// rank of a sharded run): `span(n)` gives the global agents to keep of the file's
     /// `n`. Tourist costs are drawn for the span alone (the same draws,
     /// [`Tourist::costs_span`](crate::Tourist::costs_span)); a terms CSV is streamed and
-    /// only the span's terms kept ([`read_terms_csv_span`]). Separable costs only (both
+    /// only the span's terms kept ([`read_terms_csv_span`](crate::read_terms_csv_span)). Separable costs only (both
     /// sources are).
     pub fn from_path_span(path: &Path, span: Option<&dyn Fn(usize) -> std::ops::Range<usize>>) -> Result<ScenarioFile> {
         // Bounded, so that a file that never ends fails fast.
