@@ -1,4 +1,4 @@
-"""Beyond the paper (issue 8): a lossy, late channel and agents that come and go, measured.
+"""Beyond the paper: a lossy, late channel and agents that come and go, measured.
 
 Regenerates ``docs/beyond/README.md`` and its figures (``channel_loss.png``,
 ``channel_delay.png``, ``recovery.png``) on the paper's scenario (60 tourist agents, one cost

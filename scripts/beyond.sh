@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Beyond the paper (issue 8): regenerate docs/beyond/ (README.md, its figures, numbers.json and
+# Beyond the paper: regenerate docs/beyond/ (README.md, its figures, numbers.json and
 # the controller study controller.md + controller.png) from this checkout.
 # Needs only Rust (cargo) and Python 3 (>= 3.9) with venv; everything else is installed into
 # .venv-beyond (kept between runs; delete it to start afresh; AIMD_BEYOND_VENV=DIR picks another).

@@ -1,4 +1,4 @@
-"""The control unit that holds capacity (issue 8): integral controller against fixed thresholds.
+"""The control unit that holds capacity: integral controller against fixed thresholds.
 
 Regenerates ``docs/beyond/controller.md`` and its figure ``docs/beyond/controller.png`` on the
 paper's scenario (60 tourist agents, 30,000 steps), from the repository root:
@@ -12,7 +12,7 @@ paper's scenario (60 tourist agents, 30,000 steps), from the repository root:
 * the best fixed ``gamma``: a common threshold for all resources, swept over ``SWEEP``, the
   one with the smallest final distance to the optimum (chosen per agent draw, with hindsight);
 * the integral controller ``{"policy": "integral", "gain": 0.01}`` (default bounds [0.5, 2]) and
-  the same with ``max_threshold = 1`` (the default before issue 17).
+  the same with ``max_threshold = 1`` (an earlier default).
 
 The table is on agent draws ``SEEDS`` (1-5, the choice set with draws 1-200 of
 ``crates/aimd-core/examples/controller_draws.rs``); the hold-out paragraph is on
@@ -213,7 +213,7 @@ controller is serial and deterministic).
   `C_j`. With the earlier default `max_threshold = 1` (never signal later than the paper's
   unit) the deficit stays (about -0.03% after 30,000 steps) and, worse, on draws whose averages
   sit below capacity with `gamma = 1` the clamp holds them there: tourist draw 78 ends 1.0%
-  below capacity on RAM after 20,000 steps, draws 82, 83 and 77 0.97%, 0.53% and 0.33% (issue 17).
+  below capacity on RAM after 20,000 steps, draws 82, 83 and 77 0.97%, 0.53% and 0.33%.
   The default bound 2 is reached only after a ramp whose summed deficit `sum_k |e_j(k)|` exceeds
   `(2 - gamma_j(0)) / gain` (100 at gain 0.01, a linear ramp of about 200 steps; the paper's
   takes about 20); there a smaller gain keeps the identity. The bound 2 is also what lets the

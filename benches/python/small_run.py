@@ -1,4 +1,4 @@
-"""Wall time of one small run through the Python API: issue 14's target 4 in Python.
+"""Wall time of one small run through the Python API: the small-population target, through Python.
 
 The paper's scenario (60 tourist agents, ``aimd.Scenario.paper(seed=1)``, the agents of the
 Rust examples `steps` and `sweep_timing`), D-AIMD, 10,000 steps,

@@ -1,5 +1,4 @@
-"""The engine through the Python API against the numpy baseline, in one process (issue 14's
-target 5 as stated: "through Python").
+"""The engine through the Python API against the numpy baseline, in one process ("through Python").
 
 For each n: the paper's resources with capacities scaled to n and n tourist agents, D-AIMD,
 delay 1, no optimum, one record. The engine's time per step is taken in a steady state as

@@ -1,4 +1,4 @@
-//! The sweep target of issue 16: the paper's scenario (60 tourist agents, seed 1), S-AIMD,
+//! A sweep's wall time: the paper's scenario (60 tourist agents, seed 1), S-AIMD,
 //! 1,000 runs of 10,000 steps with seeds 0..1000, one record per run (at the last step),
 //! the optimum solved once and shared. Prints the wall time of the whole sweep, the cost
 //! per run, and the same sweep on one thread for the speed-up.

@@ -1,4 +1,4 @@
-//! The control unit that holds capacity (issue 8): the integral controller of
+//! The control unit that holds capacity: the integral controller of
 //! `ControlPolicy::Integral` against fixed thresholds on the paper's scenario, its
 //! reproducibility, its bounds, its validation, and the fixed policy left bit-identical.
 
@@ -92,8 +92,8 @@ fn integral_controller_holds_capacity_on_the_paper_scenario() {
     }
 }
 
-/// Issue 17, the failure the default bounds `[0.5, 2]` fix, on the draw where it was worst
-/// (tourist draw 78, D-AIMD, 20,000 steps): with the old upper bound 1 the RAM average stays
+/// What the default bounds `[0.5, 2]` are for, on the draw where an upper bound of 1 does
+/// worst (tourist draw 78, D-AIMD, 20,000 steps): with an upper bound of 1 the RAM average stays
 /// 1% below capacity (the clamp throws away the credit the integral needs); with the default
 /// every sum ends within 0.1% of capacity. The check on 24 hold-out draws at 20,000 and 30,000
 /// steps, for D-AIMD and S-AIMD, runs from Python on the release-built module

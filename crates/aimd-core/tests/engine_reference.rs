@@ -162,7 +162,7 @@ fn merge(ma: f64, na: f64, mb: f64, nb: f64) -> f64 {
 
 /// The sliding-window mean of the last `w` samples of an agent's life `h` (newest last)
 /// at a step whose sample went to ring slot `slot = t mod w`, in the engine's order of
-/// operations (the window is never a running sum, which drifted: issue 11). Every `w`
+/// operations (the window is never a running sum, which would drift). Every `w`
 /// steps, at the anchor (`slot = w - 1`), the window's samples are merged from the newest
 /// backwards; between anchors, the samples since the anchor are merged in arrival order
 /// and then with those older ones still in the window (merged newest-first at the anchor).

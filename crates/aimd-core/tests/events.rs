@@ -102,7 +102,7 @@ fn balance_law_is_the_formula_and_counts_from_the_first_event() {
         assert!((p.events[j] - want * (10_000 - k0) as f64).abs() < 1e-9);
     }
     assert!((p.bits_per_step - p.rate.iter().sum::<f64>()).abs() < 1e-15);
-    // The paper's prices (issue 17): 0.563, 0.728, 0.622.
+    // The paper's prices: 0.563, 0.728, 0.622.
     let rounded: Vec<f64> = p.rate.iter().map(|r| (r * 1000.0).round() / 1000.0).collect();
     assert_eq!(rounded, [0.563, 0.728, 0.622]);
 }

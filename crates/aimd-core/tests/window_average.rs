@@ -1,7 +1,7 @@
 //! The sliding-window average stays a mean of its samples: never NaN, never outside the
 //! range of the demands in its window, close to the mean recomputed from scratch.
-//! Issue 11 section 1: a running sum `sum += x - old` lost its cancellation, the mean of
-//! non-negative demands went negative and `x^0.5` of it stopped the run with NaN.
+//! A running sum `sum += x - old` would lose its cancellation: the mean of non-negative
+//! demands could go negative and `x^0.5` of it stop the run with NaN.
 
 mod common;
 
@@ -74,9 +74,10 @@ fn check(case: &Case) {
     }
 }
 
-/// The reproduction of issue 11: "non-finite cost (NaN) at step 123, agent 3".
+/// The run where a running-sum window stopped with "non-finite cost (NaN) at step 123,
+/// agent 3" stays finite and in range.
 #[test]
-fn issue_11_reproduction_stays_finite_and_in_range() {
+fn a_large_demand_leaving_the_window_keeps_the_mean_finite_and_in_range() {
     let powers = [4.0, 1.5, 4.0, 1.5, 1.5, 1.5, 1.5, 1.5, 1.5, 3.0];
     let mut beta = vec![0.0; 10];
     beta[..4].copy_from_slice(&[0.478, 0.0, 0.303, 0.324]);

@@ -3,7 +3,7 @@
 //!
 //! A running sum `sum += x(k) - x(k-W)` loses its cancellation: after a large demand leaves
 //! the window the sum keeps its rounding error, and the mean of non-negative demands can
-//! come out negative (issue 11: `x^0.5` of it was NaN). Instead the window is split, as in
+//! come out negative (and `x^0.5` of it NaN). Instead the window is split, as in
 //! the two-stack queue, into
 //!
 //! * an *old part*: the samples that were in the window at the last *anchor* step (every

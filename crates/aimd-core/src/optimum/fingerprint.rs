@@ -1,6 +1,6 @@
 //! A fingerprint of the costs and capacities an optimum was solved for, so that an
 //! optimum handed to another scenario's run is refused instead of silently measuring the
-//! run against the wrong `x*` (issue 11, section 5).
+//! run against the wrong `x*`.
 //!
 //! FNV-1a over 64-bit words: stable across builds and platforms (unlike the standard
 //! library's hasher), so a serialized [`Optimum`](super::Optimum) can still be checked, and
