@@ -7,7 +7,7 @@
 //! output function is a bijection, while agents and streams stay below 2^32 (over 10^9 steps
 //! for m = 3). Any chunk of agents produces its own draws, on any thread, and gets exactly the
 //! numbers the sequential engine would. One draw costs two multiplications and three
-//! shift-xors, several times less than the ChaCha8 block per agent used before.
+//! shift-xors, several times less than a ChaCha8 block per agent.
 //!
 //! AVX2 has no 64-bit multiply (each is three 32-bit multiplies, shifts and adds) and no
 //! `u64 -> f64` conversion: on a CPU with AVX-512 (DQ and VL) the draws are filled by a copy

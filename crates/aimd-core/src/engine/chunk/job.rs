@@ -488,8 +488,7 @@ impl ColumnJob<'_> {
             (Some(sep), _) => {
                 let g = self.run.offset + lo;
                 sep.partial_column(self.j, g..g + len, xbar, buf);
-                // A sum of finite values may overflow: only a non-finite value stops the step
-                // (the chunk was skipped before, its state unmoved and its sum 0).
+                // A sum of finite values may overflow: only a non-finite value stops the step.
                 let bad = if lane_sum(buf).is_finite() {
                     None
                 } else {

@@ -128,7 +128,7 @@ fn fused_draws_give_the_filled_bits() {
 
 /// Scaling factors that are all finite but whose sum over a chunk overflows (ratios of
 /// 2e305) are no error: every agent's `lambda` clamps to 1 and it backs off to
-/// `beta x`. Before, such a chunk was skipped (its state unmoved, its sum 0).
+/// `beta x`: the chunk moves, it is not skipped with its state unmoved and its sum 0.
 #[test]
 fn finite_factors_whose_sum_overflows_still_back_off() {
     use crate::{Agents, Resource, SeparablePolynomial, Term};
