@@ -1,4 +1,3 @@
-
 use super::arch::*;
 use crate::Algorithm;
 use crate::Averaging;
