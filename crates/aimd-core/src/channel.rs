@@ -1,5 +1,5 @@
-//! Faults between the control unit and the agents: bits that get lost (independently or in
-//! bursts) and agents that hear the broadcast late.
+//! Faults between the control unit and the agents: bits that get lost (independently, in
+//! bursts, or a whole step's together) and agents that hear the broadcast late.
 //!
 //! The control unit still sends one bit per resource per step and its count of bits sent
 //! stays the communication cost. Only a 1-bit (a capacity event) can be missed: an agent
@@ -25,6 +25,13 @@ pub enum Loss {
     /// Each agent misses each event bit with probability `p`, independently.
     Independent {
         /// Loss probability in `[0, 1]`.
+        p: f64,
+    },
+    /// Each agent misses all the bits it hears at a step together with probability `p`,
+    /// independently of other agents and steps: a lost broadcast frame, which carries every
+    /// resource's bit of the step at once.
+    PerStep {
+        /// Probability in `[0, 1]` that an agent hears nothing at a step.
         p: f64,
     },
     /// Gilbert-Elliott: each agent's link is in a good or a bad state, switching with the
@@ -68,6 +75,7 @@ pub(crate) static LOSS_VARIANTS: Variants = Variants {
     all: &[
         ("none", &[]),
         ("independent", &["p"]),
+        ("per_step", &["p"]),
         (
             "gilbert_elliott",
             &["good_to_bad", "bad_to_good", "loss_good", "loss_bad"],
@@ -123,7 +131,7 @@ impl Channel {
     pub fn validate(&self, n: usize) -> Result<()> {
         match &self.loss {
             Loss::None => {}
-            Loss::Independent { p } => probability("channel.loss.p", *p)?,
+            Loss::Independent { p } | Loss::PerStep { p } => probability("channel.loss.p", *p)?,
             Loss::GilbertElliott {
                 good_to_bad,
                 bad_to_good,
@@ -177,19 +185,29 @@ impl Channel {
 }
 
 /// Per-agent state of a faulty channel, for the engine's agents: their extra delays and the
-/// state of their Gilbert-Elliott links.
+/// state of their links (Gilbert-Elliott's, or whether a per-step loss took this step).
 #[derive(Debug, Clone)]
 pub(crate) struct ChannelState {
     loss: Loss,
     /// Extra delay per agent (empty: none).
     extra: Vec<usize>,
     max_extra: usize,
-    /// Gilbert-Elliott link state per agent (`true`: bad).
+    /// Link state per agent (`true`: bad): Gilbert-Elliott's chain, or, for a per-step
+    /// loss, whether the agent hears nothing at this step.
     bad: Vec<bool>,
     /// Global index of the first agent (the draws are keyed by global agent).
     offset: usize,
     /// Loss and link-state draws, independent of S-AIMD's (stream `m` drives the links).
     draws: Draws,
+}
+
+/// How a link's state moves from one step to the next.
+#[derive(Clone, Copy)]
+enum Link {
+    /// Gilbert-Elliott's two-state chain.
+    Chain { good_to_bad: f64, bad_to_good: f64 },
+    /// Bad with probability `p` at each step, whatever it was.
+    Fresh { p: f64 },
 }
 
 /// What a chunk needs to know of a faulty channel; shared read-only by all chunks.
@@ -234,16 +252,21 @@ impl ChannelState {
         })
     }
 
-    /// Moves every Gilbert-Elliott link one step along its Markov chain (stream `m` of the
-    /// channel's draws, keyed by step and agent).
+    /// Moves every link one step (stream `m` of the channel's draws, keyed by step and
+    /// agent): a Gilbert-Elliott link along its Markov chain; a per-step loss draws afresh
+    /// whether the agent loses this step's bits.
     pub fn advance_links(&mut self, step: u64) {
-        let Loss::GilbertElliott {
-            good_to_bad,
-            bad_to_good,
-            ..
-        } = self.loss
-        else {
-            return;
+        let next = match self.loss {
+            Loss::GilbertElliott {
+                good_to_bad,
+                bad_to_good,
+                ..
+            } => Link::Chain {
+                good_to_bad,
+                bad_to_good,
+            },
+            Loss::PerStep { p } => Link::Fresh { p },
+            Loss::None | Loss::Independent { .. } => return,
         };
         let m = self.draws.streams() - 1;
         let mut u = [0.0f64; CHUNK];
@@ -251,7 +274,19 @@ impl ChannelState {
             let u = &mut u[..bad.len()];
             self.draws.fill_uniform(step, m, self.offset + c * CHUNK, u);
             for (b, &u) in bad.iter_mut().zip(u.iter()) {
-                *b = if *b { u >= bad_to_good } else { u < good_to_bad };
+                *b = match next {
+                    Link::Chain {
+                        good_to_bad,
+                        bad_to_good,
+                    } => {
+                        if *b {
+                            u >= bad_to_good
+                        } else {
+                            u < good_to_bad
+                        }
+                    }
+                    Link::Fresh { p } => u < p,
+                };
             }
         }
     }
@@ -296,6 +331,14 @@ impl ChannelView<'_> {
                 let p = match *self.loss {
                     Loss::None => 0.0,
                     Loss::Independent { p } => p,
+                    // Drawn once for the step in `advance_links`: all its bits or none.
+                    Loss::PerStep { .. } => {
+                        if self.bad[lo + i] {
+                            1.0
+                        } else {
+                            0.0
+                        }
+                    }
                     Loss::GilbertElliott {
                         loss_good, loss_bad, ..
                     } => {
@@ -335,6 +378,16 @@ mod tests {
             ..Channel::default()
         };
         assert!(c.validate(3).unwrap_err().to_string().contains("n = 3"));
+        let c: Channel = toml::from_str("loss = { model = \"per_step\", p = 0.25 }").unwrap();
+        assert_eq!(c.loss, Loss::PerStep { p: 0.25 });
+        let c = Channel {
+            loss: Loss::PerStep { p: -0.5 },
+            ..Channel::default()
+        };
+        assert_eq!(
+            c.validate(3).unwrap_err().to_string(),
+            "channel.loss.p = -0.5 is out of range: expected a probability in [0, 1]"
+        );
         assert!(Channel::default().is_ideal());
         assert!(
             !Channel {

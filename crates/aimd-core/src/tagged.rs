@@ -115,6 +115,7 @@ mod tests {
                 vec![
                     keys(Loss::None, "model"),
                     keys(Loss::Independent { p: 0.1 }, "model"),
+                    keys(Loss::PerStep { p: 0.1 }, "model"),
                     keys(
                         Loss::GilbertElliott {
                             good_to_bad: 0.1,

@@ -1,7 +1,11 @@
 //! The faulty channel: loss rates as configured, bursts as the Gilbert-Elliott chain says,
-//! the extreme cases exact, and everything reproducible on any number of threads.
+//! a per-step loss taking all of an agent's bits of a step together, the extreme cases
+//! exact, and everything reproducible on any number of threads.
 
-use aimd_core::{Algorithm, Channel, ExtraDelay, Loss, RunConfig, RunResult, Scenario, simulate};
+use aimd_core::{
+    Algorithm, BitSource, Channel, Engine, Exchange, ExtraDelay, Loss, RunConfig, RunResult, Scenario, simulate,
+};
+use std::ops::ControlFlow;
 use std::sync::Arc;
 
 fn run(s: &Arc<Scenario>, algorithm: Algorithm, steps: u64, channel: Channel, threads: Option<usize>) -> RunResult {
@@ -135,6 +139,87 @@ fn faults_are_bit_identical_on_one_and_two_threads() {
             loss_bad: 0.5,
         },
         extra_delay: ExtraDelay::Uniform { max: 3 },
+    };
+    for algorithm in [Algorithm::Deterministic, Algorithm::Stochastic] {
+        let a = run(&s, algorithm, 150, channel.clone(), Some(1));
+        let b = run(&s, algorithm, 150, channel.clone(), Some(2));
+        assert_eq!(a.demand, b.demand, "{algorithm}");
+        assert_eq!(a.records, b.records, "{algorithm}");
+        assert_eq!(a.bits_lost, b.bits_lost, "{algorithm}");
+        assert!(a.bits_lost.iter().all(|&l| l > 0));
+    }
+}
+
+/// A control unit that signals an event on every resource at every step.
+struct AlwaysEvents;
+
+impl BitSource for AlwaysEvents {
+    fn bits(&mut self, _: &Exchange<'_>, bits: &mut [bool]) -> aimd_core::Result<ControlFlow<()>> {
+        bits.fill(true);
+        Ok(ControlFlow::Continue(()))
+    }
+}
+
+/// Classic AIMD under events on every resource at every step, through `loss`: per agent and
+/// step, which resources the agent heard the event of (it decreased, or stayed at 0) and
+/// which it missed (it increased by `alpha_j`).
+fn heard(loss: Loss, steps: u64) -> Vec<Vec<bool>> {
+    let s = Arc::new(Scenario::paper(3).unwrap());
+    let (n, m) = (s.n_agents(), s.n_resources());
+    let mut c = RunConfig::new(Algorithm::Classic, steps);
+    c.channel = Channel {
+        loss,
+        ..Channel::default()
+    };
+    c.seed = 5;
+    c.optimum = None;
+    let mut e = Engine::new_remote(s, &c, 0..n, Box::new(AlwaysEvents)).unwrap();
+    let mut out = Vec::new();
+    for _ in 0..steps {
+        let before = e.demand().to_vec();
+        e.step().unwrap();
+        for i in 0..n {
+            out.push((0..m).map(|j| e.demand()[j * n + i] <= before[j * n + i]).collect());
+        }
+    }
+    out
+}
+
+#[test]
+fn a_per_step_loss_takes_all_of_an_agents_bits_of_a_step_together() {
+    let p = 0.3;
+    let steps = 400;
+    // The first step's bits are those before the run (delay 1): none to hear or miss.
+    let per_step = heard(Loss::PerStep { p }, steps);
+    let cases = &per_step[60..];
+    let lost = cases.iter().filter(|h| !h[0]).count() as f64;
+    let whole = cases.iter().filter(|h| h.iter().all(|&b| b == h[0])).count();
+    assert_eq!(
+        whole,
+        cases.len(),
+        "an agent heard some resources' bits of a step and missed others"
+    );
+    let total = cases.len() as f64;
+    let sd = (p * (1.0 - p) / total).sqrt();
+    assert!(((lost / total) - p).abs() < 5.0 * sd, "lost {} of {total}", lost);
+    // The check can fail: an independent loss of each bit mixes them.
+    let independent = heard(Loss::Independent { p }, steps);
+    let mixed = independent[60..]
+        .iter()
+        .filter(|h| h.iter().any(|&b| b != h[0]))
+        .count();
+    assert!(
+        mixed > cases.len() / 4,
+        "independent loss mixed only {mixed} agent-steps"
+    );
+}
+
+#[test]
+fn a_per_step_loss_is_bit_identical_on_one_and_two_threads() {
+    let s = Arc::new(Scenario::paper_scaled(20_000, 5).unwrap());
+    let channel = Channel {
+        loss: Loss::PerStep { p: 0.2 },
+        ..Channel::default()
     };
     for algorithm in [Algorithm::Deterministic, Algorithm::Stochastic] {
         let a = run(&s, algorithm, 150, channel.clone(), Some(1));

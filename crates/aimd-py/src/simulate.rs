@@ -536,10 +536,11 @@ pub fn convert(
 ///         each step ``gamma_j -= gain * (total_j - C_j) / C_j``, clamped into the bounds,
 ///         still one bit per resource per step. See ``docs/python.md``.
 ///     channel: a lossy, late channel, as a dict like the TOML key: ``{"loss": {"model":
-///         "independent", "p": 0.1}}``, ``{"loss": {"model": "gilbert_elliott", "good_to_bad":
-///         0.05, "bad_to_good": 0.2, "loss_good": 0.01, "loss_bad": 0.5}}``, ``{"extra_delay":
-///         {"model": "uniform", "max": 3}}`` or ``{"extra_delay": {"model": "per_agent",
-///         "steps": [...]}}`` (both keys optional; default: a perfect channel). Only event bits
+///         "independent", "p": 0.1}}`` (each bit on its own), ``{"loss": {"model": "per_step",
+///         "p": 0.1}}`` (all of an agent's bits of a step together), ``{"loss": {"model":
+///         "gilbert_elliott", "good_to_bad": 0.05, "bad_to_good": 0.2, "loss_good": 0.01,
+///         "loss_bad": 0.5}}``, ``{"extra_delay": {"model": "uniform", "max": 3}}`` or
+///         ``{"extra_delay": {"model": "per_agent", "steps": [...]}}`` (both keys optional; default: a perfect channel). Only event bits
 ///         can be missed; ``result.bits_lost`` counts them.
 ///     averaging: the agents' running average: ``"full"`` (default, the paper's),
 ///         ``{"kind": "window", "steps": W}`` or ``{"kind": "exponential", "weight": w}``.
