@@ -1,7 +1,8 @@
 //! The control unit as a service: the engine's own [`ControlUnit`] deciding each step's
-//! bits from the total demand the agents report, added exactly as the engine adds it
-//! ([`aimd_core::total_demand`]); welcomes, signed bits and ends out; hellos, reports and
-//! goodbyes in; every bad frame dropped and counted (docs/protocol.md, "Control unit").
+//! bits from the total demand its [`Meter`] senses (by default the agents' reports, added
+//! exactly as the engine adds them, [`aimd_core::total_demand`]); welcomes, signed bits and
+//! ends out; hellos, reports and goodbyes in; every bad frame dropped and counted
+//! (docs/protocol.md, "Control unit").
 //!
 //! It reads no agent's cost: only the resources' public parameters and the run's settings.
 
@@ -9,8 +10,9 @@ use crate::auth::{Tagger, report_key};
 use crate::counters::{Counters, Reject};
 use crate::frame::{Frame, Kind, Mode, RunParams, Writer};
 use crate::keyfiles::ControlKeys;
+use crate::meter::{Meter, MeterError, Reports};
 use crate::transport::{Batch, Peer, Transport};
-use aimd_core::{ControlPolicy, ControlUnit, Resource, total_demand};
+use aimd_core::{ControlPolicy, ControlUnit, Resource};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -84,6 +86,9 @@ pub enum ServiceError {
     /// The sockets failed.
     #[error("network: {0}")]
     Transport(#[from] std::io::Error),
+    /// The meter gave no totals.
+    #[error("{0}")]
+    Meter(#[from] MeterError),
     /// Too few agents joined before the start timeout.
     #[error("only {joined} of the {expected} agents joined within {seconds} s (--start-timeout)")]
     TooFewAgents {
@@ -124,6 +129,9 @@ pub struct ControlService {
     slots: Vec<Slot>,
     /// The demands of the step being decided, column-major `n x m` (0 for absent agents).
     column: Vec<f64>,
+    meter: Box<dyn Meter>,
+    /// `S_j(k)` as the meter sensed it, for the step being decided.
+    totals: Vec<f64>,
     unit: ControlUnit,
     writer: Writer,
     out: Batch,
@@ -174,6 +182,8 @@ impl ControlService {
             m,
             slots: (0..n).map(|_| Slot::default()).collect(),
             column: vec![0.0; n * m],
+            meter: Box::new(Reports),
+            totals: vec![0.0; m],
             writer: Writer::new(),
             out: Batch::new(),
             inbox: Batch::new(),
@@ -182,6 +192,13 @@ impl ControlService {
             alive: 0,
             cfg,
         })
+    }
+
+    /// Senses the totals with `meter` instead of adding the agents' reports (the reports
+    /// still say that an agent has its bits, in lockstep).
+    pub fn with_meter(mut self, meter: Box<dyn Meter>) -> Self {
+        self.meter = meter;
+        self
     }
 
     /// The session id of this run.
@@ -204,6 +221,7 @@ impl ControlService {
                 }
             };
             let k = self.step;
+            self.meter.totals(k, &self.column, self.n, &mut self.totals)?;
             let due = (k > 0 && k.is_multiple_of(self.cfg.record_every)) || k == steps || (!closed && k > 0);
             if due {
                 records.push(self.record());
@@ -226,10 +244,9 @@ impl ControlService {
     }
 
     fn record(&self) -> Record {
-        let totals: Vec<f64> = self.column.chunks(self.n.max(1)).map(total_demand).collect();
         Record {
             step: self.step,
-            total_demand: totals,
+            total_demand: self.totals.clone(),
             events: self.unit.bits_sent().to_vec(),
             threshold: self.unit.thresholds().to_vec(),
             agents_alive: self.alive as u64,
@@ -241,26 +258,39 @@ impl ControlService {
 
     /// Observes the totals of this step, signs and broadcasts its bits, moves to the next.
     fn decide(&mut self) -> std::io::Result<()> {
-        let totals: Vec<f64> = self.column.chunks(self.n.max(1)).map(total_demand).collect();
-        let bits = self.unit.observe(&totals).to_vec();
+        let bits = self.unit.observe(&self.totals).to_vec();
         self.writer.bits(self.session, self.step, &bits);
         self.keys.signing.append(self.writer.buffer());
         self.bits_frame.clear();
         self.bits_frame.extend_from_slice(self.writer.as_slice());
         self.out.clear();
-        let mut at = None;
-        for s in &self.slots {
-            if let Some(p) = s.peer {
-                match &at {
-                    None => at = Some(self.out.push(0, p, &self.bits_frame)),
-                    Some(r) => self.out.push_again(0, p, r.clone()),
-                }
-            }
-        }
+        let frame = std::mem::take(&mut self.bits_frame);
+        self.push_to_everyone(&frame);
+        self.bits_frame = frame;
         self.step += 1;
         Counters::bump(&self.counters.step);
         self.pending = self.alive;
         self.send_out()
+    }
+
+    /// Adds `frame` for every agent in the run to the batch: once to [`Peer::Everyone`] over
+    /// a transport that broadcasts, else a copy to each.
+    fn push_to_everyone(&mut self, frame: &[u8]) {
+        if self.transport.broadcasts() {
+            if self.alive > 0 {
+                self.out.push(0, Peer::Everyone, frame);
+            }
+            return;
+        }
+        let mut at = None;
+        for s in &self.slots {
+            if let Some(p) = s.peer {
+                match &at {
+                    None => at = Some(self.out.push(0, p, frame)),
+                    Some(r) => self.out.push_again(0, p, r.clone()),
+                }
+            }
+        }
     }
 
     fn send_out(&mut self) -> std::io::Result<()> {
@@ -283,11 +313,7 @@ impl ControlService {
         let frame = self.writer.as_slice().to_vec();
         self.out.clear();
         let mut waiting: Vec<bool> = self.slots.iter().map(|s| s.peer.is_some()).collect();
-        for s in &self.slots {
-            if let Some(p) = s.peer {
-                self.out.push(0, p, &frame);
-            }
-        }
+        self.push_to_everyone(&frame);
         self.send_out()?;
         let until = Instant::now() + LINGER;
         while Instant::now() < until && waiting.contains(&true) {
@@ -373,19 +399,26 @@ impl ControlService {
         }
         let now = Instant::now();
         let k = self.step;
-        let timeout = self.cfg.agent_timeout;
         for a in 0..self.n {
             let s = &self.slots[a];
             if s.peer.is_none() {
                 continue;
             }
-            if s.last_heard.is_some_and(|t| now.duration_since(t) > timeout) {
+            if self.silent_too_long(s, now) {
                 self.leave(a, true);
             } else if s.reported != k && k > 0 {
                 Counters::bump(&self.counters.reports_missing); // its last report held
             }
         }
         Ok(!stop())
+    }
+
+    /// Whether an agent has been silent for longer than the agent timeout, counting from
+    /// no earlier than the transport's link came up (a broker's outage is not the agent's).
+    fn silent_too_long(&self, s: &Slot, now: Instant) -> bool {
+        let up = self.transport.link_up_since();
+        s.last_heard
+            .is_some_and(|t| now.duration_since(up.map_or(t, |u| u.max(t))) > self.cfg.agent_timeout)
     }
 
     /// Agents whose report of this step is missing: out of the run past the agent
@@ -400,9 +433,7 @@ impl ControlService {
             if s.reported == k + 1 {
                 continue;
             }
-            if s.last_heard
-                .is_some_and(|t| now.duration_since(t) > self.cfg.agent_timeout)
-            {
+            if self.silent_too_long(s, now) {
                 Counters::bump(&self.counters.reports_missing);
                 self.leave(a, true);
             } else if k > 0 {
@@ -471,6 +502,9 @@ impl ControlService {
         let a = h.agent as usize;
         if a >= self.n {
             return Err(Reject::Garbage);
+        }
+        if matches!(peer, Peer::Agent(t) if t != h.agent) {
+            return Err(Reject::Garbage); // on another agent's topic of a broker
         }
         if (h.kind != Kind::Hello) && usize::from(h.m) != self.m && h.kind == Kind::Report {
             return Err(Reject::Garbage);

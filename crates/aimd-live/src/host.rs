@@ -10,7 +10,6 @@ use crate::auth::{Public, Secret, Tagger};
 use crate::counters::{Counters, Reject};
 use crate::frame::{Frame, Kind, Mode, RunParams, Writer};
 use crate::transport::{Batch, Peer, Transport};
-use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime};
 
@@ -96,6 +95,8 @@ pub enum FleetError {
 pub struct Fleet {
     transport: Box<dyn Transport>,
     control: Peer,
+    /// Where the control unit is, for messages.
+    control_name: String,
     first: u32,
     taggers: Vec<Tagger>,
     public: Public,
@@ -150,11 +151,12 @@ fn now_micros() -> u64 {
 
 impl Fleet {
     /// Agents `first ..` with their report `keys` (one per endpoint of `transport`), talking
-    /// to the control unit at `control`, checking its frames with `public`. `stop()` is
-    /// polled while waiting (a signal).
+    /// to the control unit at `control` (its UDP address, or [`Peer::Control`] through a
+    /// broker), checking its frames with `public`. `stop()` is polled while waiting (a
+    /// signal).
     pub fn new(
         transport: Box<dyn Transport>,
-        control: SocketAddr,
+        control: impl Into<Peer>,
         first: u32,
         keys: &[&Secret],
         public: Public,
@@ -163,9 +165,15 @@ impl Fleet {
     ) -> Self {
         let n = keys.len();
         assert_eq!(transport.endpoints(), n, "one endpoint per agent");
+        let control = control.into();
+        let control_name = match control {
+            Peer::Udp(a) => a.to_string(),
+            _ => transport.describe(),
+        };
         Self {
             transport,
-            control: Peer::Udp(control),
+            control,
+            control_name,
             first,
             taggers: keys.iter().map(|k| Tagger::new(k)).collect(),
             public,
@@ -295,7 +303,7 @@ impl Fleet {
             String::new()
         };
         FleetError::NoWelcome {
-            addr: self.control.to_string(),
+            addr: self.control_name.clone(),
             seconds: self.timing.join_timeout.as_secs_f64(),
             missing,
             agents: self.len(),

@@ -75,13 +75,16 @@ fn unhex32(s: &str) -> Option<[u8; 32]> {
     Some(out)
 }
 
-/// Reads a key file: refuses a secret one readable by group or others, and any file past
-/// [`MAX_KEY_FILE`]; returns its lines that are not comments.
-fn read_lines(path: &Path, secret: bool) -> Result<Vec<String>, KeyError> {
-    let file = std::fs::File::open(path).map_err(|e| err(path, format!("cannot open: {e}")))?;
-    let meta = file.metadata().map_err(|e| err(path, e))?;
+/// Refuses a secret file (a key, a broker's password or TLS key) whose mode lets the group
+/// or others read it, naming the file and its mode.
+pub fn check_private(path: &Path) -> Result<(), KeyError> {
+    let meta = std::fs::metadata(path).map_err(|e| err(path, format!("cannot open: {e}")))?;
+    private(path, &meta)
+}
+
+fn private(path: &Path, meta: &std::fs::Metadata) -> Result<(), KeyError> {
     #[cfg(unix)]
-    if secret {
+    {
         use std::os::unix::fs::PermissionsExt;
         let mode = meta.permissions().mode() & 0o777;
         if mode & 0o077 != 0 {
@@ -94,6 +97,42 @@ fn read_lines(path: &Path, secret: bool) -> Result<Vec<String>, KeyError> {
                 ),
             ));
         }
+    }
+    let _ = (path, meta);
+    Ok(())
+}
+
+/// The password in a secret file (its first line, without the end of line): refused when
+/// others may read the file, when it is empty or longer than 4 KiB.
+pub fn read_password(path: &Path) -> Result<zeroize::Zeroizing<String>, KeyError> {
+    const MAX: u64 = 4 << 10;
+    let file = std::fs::File::open(path).map_err(|e| err(path, format!("cannot open: {e}")))?;
+    let meta = file.metadata().map_err(|e| err(path, e))?;
+    private(path, &meta)?;
+    if meta.len() > MAX {
+        return Err(err(
+            path,
+            format!("{} bytes, more than a password file holds ({MAX})", meta.len()),
+        ));
+    }
+    let mut text = zeroize::Zeroizing::new(String::new());
+    file.take(MAX)
+        .read_to_string(&mut text)
+        .map_err(|e| err(path, format!("cannot read: {e}")))?;
+    let line = text.lines().next().unwrap_or("");
+    if line.is_empty() {
+        return Err(err(path, "holds no password (its first line is empty)"));
+    }
+    Ok(zeroize::Zeroizing::new(line.to_string()))
+}
+
+/// Reads a key file: refuses a secret one readable by group or others, and any file past
+/// [`MAX_KEY_FILE`]; returns its lines that are not comments.
+fn read_lines(path: &Path, secret: bool) -> Result<Vec<String>, KeyError> {
+    let file = std::fs::File::open(path).map_err(|e| err(path, format!("cannot open: {e}")))?;
+    let meta = file.metadata().map_err(|e| err(path, e))?;
+    if secret {
+        private(path, &meta)?;
     }
     if meta.len() > MAX_KEY_FILE {
         return Err(err(

@@ -9,7 +9,9 @@
 //!
 //! - [`frame`]: the frames, byte for byte; [`auth`]: signatures and tags; [`keyfiles`]: the
 //!   key files; [`counters`]: what each side counts, every rejected frame by reason;
-//! - [`transport`]: the [`Transport`](transport::Transport) trait, UDP, a loss shim;
+//! - [`transport`]: the [`Transport`](transport::Transport) trait, UDP, MQTT through a broker
+//!   (feature `mqtt`), a loss shim;
+//! - [`meter`]: how the control unit senses the totals (the agents' reports, or a command);
 //! - [`control`]: the control unit as a service ([`ControlService`]);
 //! - [`host`]: agents on this machine ([`Fleet`]: many agents of a scenario in one engine,
 //!   each with its own socket and key) and [`Agent`]: one agent with a cost of its own.
@@ -20,7 +22,10 @@ pub mod counters;
 pub mod frame;
 pub mod host;
 pub mod keyfiles;
+pub mod meter;
 pub mod metrics;
+#[cfg(feature = "mqtt")]
+pub mod mosquitto;
 mod params;
 pub mod transport;
 

@@ -194,7 +194,7 @@ impl Fleet {
             }
             if started.elapsed() > self.timing.rejoin_after * 2 {
                 return Err(FleetError::Silent {
-                    addr: self.control.to_string(),
+                    addr: self.control_name.clone(),
                     step: now.step,
                     seconds: started.elapsed().as_secs_f64(),
                 });

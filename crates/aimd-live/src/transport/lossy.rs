@@ -76,6 +76,14 @@ impl Transport for Lossy {
         format!("{} losing {} of its frames", self.inner.describe(), self.rate)
     }
 
+    fn broadcasts(&self) -> bool {
+        self.inner.broadcasts()
+    }
+
+    fn link_up_since(&self) -> Option<Instant> {
+        self.inner.link_up_since()
+    }
+
     fn send(&mut self, out: &Batch) -> io::Result<()> {
         self.kept.clear();
         for item in out.items() {

@@ -1,14 +1,19 @@
-//! How frames travel: one small trait, one file per way (UDP here; a message broker fits
-//! the same trait), and a shim that loses frames on purpose for the tests.
+//! How frames travel: one small trait, one file per way (UDP datagrams; MQTT messages
+//! through a broker, with the `mqtt` feature), and a shim that loses frames on purpose for
+//! the tests.
 //!
-//! A transport has `endpoints()` local endpoints (the control unit: one socket; a host of
-//! agents: one per agent, as separate devices would have) and moves whole frames in
-//! [`Batch`]es, so a step costs one call however many agents it concerns.
+//! A transport has `endpoints()` local endpoints (the control unit: one socket or broker
+//! connection; a host of agents: one per agent, as separate devices would have) and moves
+//! whole frames in [`Batch`]es, so a step costs one call however many agents it concerns.
 
 mod lossy;
+#[cfg(feature = "mqtt")]
+pub mod mqtt;
 mod udp;
 
 pub use lossy::Lossy;
+#[cfg(feature = "mqtt")]
+pub use mqtt::Mqtt;
 pub use udp::Udp;
 
 use std::io;
@@ -22,12 +27,29 @@ use std::time::Instant;
 pub enum Peer {
     /// A UDP address.
     Udp(SocketAddr),
+    /// Agent `id` through a broker: its own topic (a frame that arrived on it, or one sent
+    /// to that agent alone). A frame on agent `id`'s topic must name agent `id`.
+    Agent(u32),
+    /// The control unit through a broker.
+    Control,
+    /// Every agent at once through a broker's broadcast topic (see
+    /// [`Transport::broadcasts`]).
+    Everyone,
+}
+
+impl From<SocketAddr> for Peer {
+    fn from(a: SocketAddr) -> Self {
+        Peer::Udp(a)
+    }
 }
 
 impl std::fmt::Display for Peer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Peer::Udp(a) => write!(f, "{a}"),
+            Peer::Agent(id) => write!(f, "agent {id}'s topic"),
+            Peer::Control => f.write_str("the control unit's topic"),
+            Peer::Everyone => f.write_str("every agent"),
         }
     }
 }
@@ -154,4 +176,16 @@ pub trait Transport: Send {
     fn recv(&mut self, into: &mut Batch, deadline: Instant) -> io::Result<()>;
     /// Where endpoint 0 is, for messages (`udp 127.0.0.1:4000`).
     fn describe(&self) -> String;
+    /// Whether one frame sent to [`Peer::Everyone`] reaches every agent (a broker's
+    /// broadcast topic). Otherwise the control unit sends a copy to each agent.
+    fn broadcasts(&self) -> bool {
+        false
+    }
+    /// Since when the link to the other side has been up without a break (now, while it is
+    /// down): the control unit counts an agent's silence from no earlier than this, so that
+    /// an outage of a broker is not taken for agents leaving. `None`: a transport with no
+    /// link to lose (UDP).
+    fn link_up_since(&self) -> Option<Instant> {
+        None
+    }
 }

@@ -148,7 +148,12 @@ impl Transport for Udp {
 
     fn send(&mut self, out: &Batch) -> io::Result<()> {
         for item in out.items() {
-            let Peer::Udp(to) = item.peer;
+            let Peer::Udp(to) = item.peer else {
+                return Err(io::Error::new(
+                    ErrorKind::InvalidInput,
+                    format!("a UDP socket cannot send to {}", item.peer),
+                ));
+            };
             self.send_one(item.endpoint as usize, to, out.bytes(item))?;
         }
         Ok(())
