@@ -25,5 +25,14 @@ python3 -m venv .venv-test
 .venv-test/bin/python -m pip install --quiet "./crates/aimd-py[test,plot]"
 AIMD_CLI="$PWD/target/debug/aimd-cli" .venv-test/bin/python -m pytest crates/aimd-py/tests
 
-echo "== aimd-cli keygen / serve / agents: the live protocol over loopback UDP (feature live)"
-cargo test -p aimd-cli --features live --test live --test live_faults
+echo "== aimd-cli keygen / serve / agents: the live protocol over loopback UDP and through MQTT (features live, mqtt)"
+if bash scripts/mqtt-deps.sh; then
+    # Each MQTT test starts a Mosquitto of its own on a free loopback port.
+    cargo test -p aimd-cli --features live,mqtt --test live --test live_faults --test live_meter --test mqtt
+    cargo test -p aimd-live --features mqtt --lib
+else
+    echo "SKIPPED (no Mosquitto): crates/aimd-cli/tests/mqtt.rs: lockstep_through_the_broker_writes_the_files_of_aimd_cli_run," \
+        "a_broker_restart_mid_run_is_not_taken_for_agents_leaving, a_broker_gone_for_good_stops_both_sides_naming_it_and_writes_no_results," \
+        "frames_forged_by_another_client_of_the_broker_are_rejected_and_counted, tls_and_a_password_are_passed_through_to_the_broker"
+    cargo test -p aimd-cli --features live --test live --test live_faults --test live_meter
+fi

@@ -3,14 +3,13 @@
 //! unit (docs/live.md). A host of every agent writes the run's results as `aimd-cli run`
 //! does: in lockstep, the same files byte for byte (wall times aside).
 
-use super::{Common, parse_addr, parse_duration, parse_range, selected};
+use super::{Common, net::Net, parse_addr, parse_duration, parse_range, selected};
 use crate::output::AgentPart;
 use crate::{Failure, Format, Tables, progress};
 use aimd_core::{ChangeKind, PopulationChange, PopulationSchedule, RunConfig, RunResult, ScenarioFile, Simulation};
 use aimd_live::frame::Mode;
 use aimd_live::host::{FleetSource, Timing};
 use aimd_live::keyfiles::AgentKeys;
-use aimd_live::transport::Udp;
 use aimd_live::{Fleet, Joined, differences, run_params};
 use clap::Args;
 use std::borrow::Cow;
@@ -23,9 +22,10 @@ use std::time::Duration;
 pub(crate) struct AgentsArgs {
     /// The scenario file (TOML), with the agents' costs.
     scenario: PathBuf,
-    /// The control unit's address (`aimd-cli serve --listen`).
+    /// The control unit's address (`aimd-cli serve --listen`); with --transport mqtt the
+    /// agents reach it through the broker instead.
     #[arg(long, value_parser = parse_addr)]
-    connect: SocketAddr,
+    connect: Option<SocketAddr>,
     /// The key directory of these agents (`aimd-cli keygen --agents`): control.pub and
     /// agents.keys; a directory with the control unit's secrets is refused.
     #[arg(long)]
@@ -42,6 +42,8 @@ pub(crate) struct AgentsArgs {
     /// Joining fails after this long without a welcome.
     #[arg(long, default_value = "30s", value_parser = parse_duration)]
     join_timeout: Duration,
+    #[command(flatten)]
+    net: Net,
     #[command(flatten)]
     common: Common,
 }
@@ -63,8 +65,7 @@ pub(crate) fn run(a: &AgentsArgs) -> Result<(), Failure> {
         secrets.push(keys.key(&a.keys, i as u32).map_err(|e| Failure::Input(e.to_string()))?);
     }
     let runs = selected(&file, a.common.run.as_deref())?;
-    let bind = SocketAddr::new(a.bind, 0);
-    let udp = Udp::bind(bind, range.len()).map_err(|e| Failure::Input(e.to_string()))?;
+    let (transport, control) = a.net.agents(a.connect, a.bind, range.clone())?;
     let timing = Timing {
         resend_after: a.common.resend_after,
         rejoin_after: a.rejoin_after,
@@ -72,8 +73,8 @@ pub(crate) fn run(a: &AgentsArgs) -> Result<(), Failure> {
     };
     let stop: Arc<dyn Fn() -> bool + Send + Sync> = Arc::new(progress::interrupted);
     let fleet = Fleet::new(
-        Box::new(udp),
-        a.connect,
+        transport,
+        control,
         range.start as u32,
         &secrets,
         keys.public,
@@ -233,11 +234,14 @@ impl Host<'_> {
 
     /// A host of every agent writes the run's results as `aimd-cli run` does.
     fn write(&self, dir: &std::path::Path, run: &aimd_core::NamedRun, r: &RunResult) -> Result<(), Failure> {
+        let counters = lock(self.fleet).counters.clone();
         if self.range != (0..self.file.scenario.n_agents()) {
             if !self.a.common.quiet {
                 crate::error_line(&format!(
-                    "aimd-cli agents: run {:?} done at step {} (a host of some agents writes no results)",
-                    run.name, r.steps
+                    "aimd-cli agents: run {:?} done at step {} (a host of some agents writes no results){}",
+                    run.name,
+                    r.steps,
+                    super::rejected_line(&counters)
                 ));
             }
             return Ok(());
@@ -256,13 +260,20 @@ impl Host<'_> {
                 dir.display()
             ))
         })?;
+        // What this host counted, beside the run's results (which are those of `run`).
+        crate::staged::write_atomic(&dir.join("live.json"), |w| {
+            serde_json::to_writer_pretty(&mut *w, &super::counters_json(&counters))?;
+            w.write_all(b"\n")
+        })
+        .map_err(|e| Failure::Run(format!("cannot write {}: {e}", dir.join("live.json").display())))?;
         if !self.a.common.quiet {
             crate::error_line(&format!(
-                "aimd-cli agents: run {:?}: {} steps, complete {}, results in {}",
+                "aimd-cli agents: run {:?}: {} steps, complete {}, results in {}{}",
                 run.name,
                 r.steps,
                 r.complete,
-                dir.display()
+                dir.display(),
+                super::rejected_line(&counters)
             ));
         }
         Ok(())

@@ -1,8 +1,9 @@
-//! `aimd-cli keygen / serve / agents`: the protocol live over UDP (docs/live.md), built
-//! with the `live` feature.
+//! `aimd-cli keygen / serve / agents`: the protocol live over UDP, or over MQTT through a
+//! broker (docs/live.md), built with the `live` feature (MQTT: the `mqtt` feature).
 
 mod agents;
 mod keygen;
+mod net;
 mod serve;
 
 use crate::Failure;
@@ -17,12 +18,12 @@ pub(crate) enum LiveCommand {
     /// Write the keys of a live run: the control unit's (`--out DIR`) and, with `--agents`,
     /// a directory for a host of those agents (DIR/agents: control.pub and agents.keys).
     Keygen(keygen::KeygenArgs),
-    /// The control unit as a service: runs a scenario's runs live over UDP, writing
+    /// The control unit as a service: runs a scenario's runs live (UDP, or MQTT), writing
     /// summary.json and timeseries.csv of what it observed and sent (docs/live.md).
-    Serve(serve::ServeArgs),
+    Serve(Box<serve::ServeArgs>),
     /// Run a scenario's agents (all by default) in this process against a control unit,
     /// each with its own socket and key; writes the run's results like `aimd-cli run`.
-    Agents(agents::AgentsArgs),
+    Agents(Box<agents::AgentsArgs>),
 }
 
 /// Options both sides share.
@@ -130,4 +131,45 @@ pub(crate) fn out_dir(common: &Common, scenario: &std::path::Path, side: &str) -
         let stem = scenario.file_stem().map_or("scenario".into(), |s| s.to_string_lossy());
         PathBuf::from("out").join("live").join(stem.as_ref()).join(side)
     })
+}
+
+/// What a side counted (frames rejected by reason, traffic, joins and leaves, late and
+/// missing reports, bits resent or missed), for its summary.
+pub(crate) fn counters_json(c: &aimd_live::Counters) -> serde_json::Value {
+    use aimd_live::Counters;
+    let rejected: serde_json::Map<String, serde_json::Value> = c
+        .rejections()
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v.into()))
+        .collect();
+    let get = |v: &std::sync::atomic::AtomicU64| Counters::get(v);
+    serde_json::json!({
+        "frames_rejected": rejected,
+        "frames_received": get(&c.frames_in),
+        "frames_sent": get(&c.frames_out),
+        "bytes_received": get(&c.bytes_in),
+        "bytes_sent": get(&c.bytes_out),
+        "joins": get(&c.joins),
+        "leaves": get(&c.leaves),
+        "timeouts": get(&c.timeouts),
+        "reports_late": get(&c.reports_late),
+        "reports_missing": get(&c.reports_missing),
+        "bits_resent": get(&c.resends),
+        "bits_missed": get(&c.bits_missed),
+    })
+}
+
+/// `, frames rejected: bad_auth 3, replay 1` when some were (else nothing).
+pub(crate) fn rejected_line(c: &aimd_live::Counters) -> String {
+    let some: Vec<String> = c
+        .rejections()
+        .into_iter()
+        .filter(|(_, n)| *n > 0)
+        .map(|(k, n)| format!("{k} {n}"))
+        .collect();
+    if some.is_empty() {
+        String::new()
+    } else {
+        format!(", frames rejected: {}", some.join(", "))
+    }
 }

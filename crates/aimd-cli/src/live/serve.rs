@@ -4,14 +4,15 @@
 //! never an agent's cost (the scenario is loaded holding no agent's costs), and writes per
 //! run `summary.json` and `timeseries.csv` of what it observed and sent.
 
-use super::{Common, parse_addr, parse_duration, selected};
+use super::{Common, net::Net, parse_addr, parse_duration, selected};
 use crate::output::num;
 use crate::staged;
 use crate::{Failure, progress};
 use aimd_core::ScenarioFile;
 use aimd_live::frame::Mode;
 use aimd_live::keyfiles::ControlKeys;
-use aimd_live::transport::{Transport, Udp};
+use aimd_live::meter::{self, Meter};
+use aimd_live::transport::Transport;
 use aimd_live::{ControlService, Counters, Outcome, ServiceConfig, run_params};
 use clap::Args;
 use std::net::SocketAddr;
@@ -23,9 +24,10 @@ use std::time::Duration;
 pub(crate) struct ServeArgs {
     /// The scenario file (TOML): its resources and runs; no agent's cost is read.
     scenario: PathBuf,
-    /// The UDP address to listen on (port 0: a free one, printed at start).
+    /// The UDP address to listen on (port 0: a free one, printed at start); with
+    /// --transport mqtt the control unit listens on its topics instead.
     #[arg(long, value_parser = parse_addr)]
-    listen: SocketAddr,
+    listen: Option<SocketAddr>,
     /// The control unit's key directory (`aimd-cli keygen --out DIR`).
     #[arg(long)]
     keys: PathBuf,
@@ -44,6 +46,16 @@ pub(crate) struct ServeArgs {
     /// An agent not heard from for this long counts as leaving (it can rejoin).
     #[arg(long, default_value = "5s", value_parser = parse_duration)]
     agent_timeout: Duration,
+    /// Sense the totals with this command (run by `sh -c`) instead of the agents' reports:
+    /// for each step it reads the step number on stdin and prints one line of the
+    /// resources' totals (docs/live.md, "A meter of its own").
+    #[arg(long, value_name = "COMMAND")]
+    meter: Option<String>,
+    /// How long the meter may take to answer.
+    #[arg(long, default_value = "5s", value_parser = parse_duration)]
+    meter_timeout: Duration,
+    #[command(flatten)]
+    net: Net,
     #[command(flatten)]
     common: Common,
 }
@@ -63,8 +75,7 @@ pub(crate) fn run(a: &ServeArgs) -> Result<(), Failure> {
             period_us: (p.as_micros() as u64).max(1),
         },
     };
-    let mut transport: Box<dyn Transport> =
-        Box::new(Udp::bind(a.listen, 1).map_err(|e| Failure::Input(format!("--listen {}: {e}", a.listen)))?);
+    let mut transport: Box<dyn Transport> = a.net.control(a.listen)?;
     let counters = Arc::new(Counters::default());
     if let Some(m) = a.metrics {
         let at = aimd_live::metrics::serve(m, counters.clone())
@@ -85,8 +96,11 @@ pub(crate) fn run(a: &ServeArgs) -> Result<(), Failure> {
             resend_after: a.common.resend_after,
         };
         let keys = ControlKeys::read(keys_dir).map_err(|e| Failure::Input(e.to_string()))?;
-        let mut svc =
-            ControlService::new(cfg, keys, transport, counters.clone()).map_err(|e| Failure::Run(e.to_string()))?;
+        let meter = meter_of(a, &file)?;
+        let sensed_by = meter.describe();
+        let mut svc = ControlService::new(cfg, keys, transport, counters.clone())
+            .map_err(|e| Failure::Run(e.to_string()))?
+            .with_meter(meter);
         // The readiness line tests and scripts wait for (the port when --listen had 0).
         crate::error_line(&format!(
             "aimd-cli serve: run {:?} listening on {} (session {:016x}), waiting for {} agents",
@@ -100,7 +114,12 @@ pub(crate) fn run(a: &ServeArgs) -> Result<(), Failure> {
             .map_err(|e| Failure::Run(format!("run {:?}: {e}", run.name)))?;
         let dir = out.join(&run.name);
         crate::create_out_dir(&dir)?;
-        write(&dir, &file, &run.name, &outcome, &counters).map_err(|e| {
+        let about = About {
+            name: &run.name,
+            transport: svc.local_addr(),
+            meter: sensed_by,
+        };
+        write(&dir, &file, &about, &outcome, &counters).map_err(|e| {
             Failure::Run(format!(
                 "cannot write the results of run {:?} to {}: {e}",
                 run.name,
@@ -124,6 +143,26 @@ pub(crate) fn run(a: &ServeArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+/// The run's meter: the agents' reports, or `--meter`'s command.
+fn meter_of(a: &ServeArgs, file: &ScenarioFile) -> Result<Box<dyn Meter>, Failure> {
+    match &a.meter {
+        None => Ok(Box::new(meter::Reports)),
+        Some(command) => {
+            let names = file.scenario.resources().iter().map(|r| r.name.clone()).collect();
+            let m = meter::Command::spawn(command, names, a.meter_timeout)
+                .map_err(|e| Failure::Input(format!("--meter: {e}")))?;
+            Ok(Box::new(m))
+        }
+    }
+}
+
+/// What the summary says of a run besides its outcome.
+struct About<'a> {
+    name: &'a str,
+    transport: String,
+    meter: String,
+}
+
 /// Columns of the control unit's `timeseries.csv`: the first five are those of
 /// `aimd-cli run`'s, with the same values in a lockstep run.
 pub(crate) const CONTROL_COLUMNS: [&str; 9] = [
@@ -138,7 +177,7 @@ pub(crate) const CONTROL_COLUMNS: [&str; 9] = [
     "frames_rejected",
 ];
 
-fn write(dir: &Path, file: &ScenarioFile, name: &str, o: &Outcome, c: &Counters) -> std::io::Result<()> {
+fn write(dir: &Path, file: &ScenarioFile, about: &About<'_>, o: &Outcome, c: &Counters) -> std::io::Result<()> {
     let names: Vec<&str> = file.scenario.resources().iter().map(|r| r.name.as_str()).collect();
     let table = staged::stage(&dir.join("timeseries.csv"), |w| {
         writeln!(w, "{}", CONTROL_COLUMNS.join(","))?;
@@ -156,15 +195,11 @@ fn write(dir: &Path, file: &ScenarioFile, name: &str, o: &Outcome, c: &Counters)
         }
         Ok(())
     })?;
-    let rejected: serde_json::Map<String, serde_json::Value> = c
-        .rejections()
-        .into_iter()
-        .map(|(k, v)| (k.to_string(), v.into()))
-        .collect();
-    let get = |v: &std::sync::atomic::AtomicU64| Counters::get(v);
     let summary = serde_json::json!({
-        "run": name,
+        "run": about.name,
         "side": "control",
+        "transport": about.transport,
+        "meter": about.meter,
         "session": format!("{:016x}", o.session),
         "steps": o.steps,
         "complete": o.complete,
@@ -173,19 +208,7 @@ fn write(dir: &Path, file: &ScenarioFile, name: &str, o: &Outcome, c: &Counters)
         "events": o.events,
         "thresholds": o.thresholds,
         "wall_seconds": o.wall_seconds,
-        "live": {
-            "frames_rejected": rejected,
-            "frames_received": get(&c.frames_in),
-            "frames_sent": get(&c.frames_out),
-            "bytes_received": get(&c.bytes_in),
-            "bytes_sent": get(&c.bytes_out),
-            "joins": get(&c.joins),
-            "leaves": get(&c.leaves),
-            "timeouts": get(&c.timeouts),
-            "reports_late": get(&c.reports_late),
-            "reports_missing": get(&c.reports_missing),
-            "bits_resent": get(&c.resends),
-        },
+        "live": super::counters_json(c),
     });
     let summary = staged::stage(&dir.join("summary.json"), |w| {
         serde_json::to_writer_pretty(&mut *w, &summary)?;

@@ -3,6 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
+pub mod live;
+
 /// The `aimd-cli` binary of the current sources: cargo builds it for this package's
 /// integration tests and names it in `CARGO_BIN_EXE_aimd-cli`.
 pub fn bin() -> &'static Path {
