@@ -1,4 +1,4 @@
-//! The channel's state in the engine: each agent's extra delay and Gilbert-Elliott link,
+//! The channel's state in the engine: each agent's extra delay and link state,
 //! and who of a chunk hears a step's bit ([`ChannelView::hear`]). The channel's settings
 //! are [`Channel`](crate::Channel) (model/channel.rs).
 
@@ -8,19 +8,29 @@ use crate::engine::kernel::{CHUNK, Clock};
 use crate::model::channel::{Channel, ExtraDelay, Loss};
 
 /// Per-agent state of a faulty channel, for the engine's agents: their extra delays and the
-/// state of their Gilbert-Elliott links.
+/// state of their links (Gilbert-Elliott's, or whether a per-step loss took this step).
 #[derive(Debug, Clone)]
 pub(crate) struct ChannelState {
     loss: Loss,
     /// Extra delay per agent (empty: none).
     extra: Vec<usize>,
     max_extra: usize,
-    /// Gilbert-Elliott link state per agent (`true`: bad).
+    /// Link state per agent (`true`: bad): Gilbert-Elliott's chain, or, for a per-step
+    /// loss, whether the agent hears nothing at this step.
     bad: Vec<bool>,
     /// Global index of the first agent (the draws are keyed by global agent).
     offset: usize,
     /// Loss and link-state draws, independent of S-AIMD's (stream `m` drives the links).
     draws: Draws,
+}
+
+/// How a link's state moves from one step to the next.
+#[derive(Clone, Copy)]
+enum Link {
+    /// Gilbert-Elliott's two-state chain.
+    Chain { good_to_bad: f64, bad_to_good: f64 },
+    /// Bad with probability `p` at each step, whatever it was.
+    Fresh { p: f64 },
 }
 
 /// What a chunk needs to know of a faulty channel; shared read-only by all chunks.
@@ -65,16 +75,21 @@ impl ChannelState {
         })
     }
 
-    /// Moves every Gilbert-Elliott link one step along its Markov chain (stream `m` of the
-    /// channel's draws, keyed by step and agent).
+    /// Moves every link one step (stream `m` of the channel's draws, keyed by step and
+    /// agent): a Gilbert-Elliott link along its Markov chain; a per-step loss draws afresh
+    /// whether the agent loses this step's bits.
     pub fn advance_links(&mut self, step: u64) {
-        let Loss::GilbertElliott {
-            good_to_bad,
-            bad_to_good,
-            ..
-        } = self.loss
-        else {
-            return;
+        let next = match self.loss {
+            Loss::GilbertElliott {
+                good_to_bad,
+                bad_to_good,
+                ..
+            } => Link::Chain {
+                good_to_bad,
+                bad_to_good,
+            },
+            Loss::PerStep { p } => Link::Fresh { p },
+            Loss::None | Loss::Independent { .. } => return,
         };
         let m = self.draws.streams() - 1;
         let mut u = [0.0f64; CHUNK];
@@ -82,7 +97,19 @@ impl ChannelState {
             let u = &mut u[..bad.len()];
             self.draws.fill_uniform(step, m, self.offset + c * CHUNK, u);
             for (b, &u) in bad.iter_mut().zip(u.iter()) {
-                *b = if *b { u >= bad_to_good } else { u < good_to_bad };
+                *b = match next {
+                    Link::Chain {
+                        good_to_bad,
+                        bad_to_good,
+                    } => {
+                        if *b {
+                            u >= bad_to_good
+                        } else {
+                            u < good_to_bad
+                        }
+                    }
+                    Link::Fresh { p } => u < p,
+                };
             }
         }
     }
@@ -127,6 +154,14 @@ impl ChannelView<'_> {
                 let p = match *self.loss {
                     Loss::None => 0.0,
                     Loss::Independent { p } => p,
+                    // Drawn once for the step in `advance_links`: all its bits or none.
+                    Loss::PerStep { .. } => {
+                        if self.bad[lo + i] {
+                            1.0
+                        } else {
+                            0.0
+                        }
+                    }
                     Loss::GilbertElliott {
                         loss_good, loss_bad, ..
                     } => {

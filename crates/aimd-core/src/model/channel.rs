@@ -1,5 +1,5 @@
-//! Faults between the control unit and the agents: bits that get lost (independently or in
-//! bursts) and agents that hear the broadcast late.
+//! Faults between the control unit and the agents: bits that get lost (independently, in
+//! bursts, or a whole step's together) and agents that hear the broadcast late.
 //!
 //! The control unit still sends one bit per resource per step and its count of bits sent
 //! stays the communication cost. Only a 1-bit (a capacity event) can be missed: an agent
@@ -22,6 +22,13 @@ pub enum Loss {
     /// Each agent misses each event bit with probability `p`, independently.
     Independent {
         /// Loss probability in `[0, 1]`.
+        p: f64,
+    },
+    /// Each agent misses all the bits it hears at a step together with probability `p`,
+    /// independently of other agents and steps: a lost broadcast frame, which carries every
+    /// resource's bit of the step at once.
+    PerStep {
+        /// Probability in `[0, 1]` that an agent hears nothing at a step.
         p: f64,
     },
     /// Gilbert-Elliott: each agent's link is in a good or a bad state, switching with the
@@ -65,6 +72,7 @@ pub(crate) static LOSS_VARIANTS: Variants = Variants {
     all: &[
         ("none", &[]),
         ("independent", &["p"]),
+        ("per_step", &["p"]),
         (
             "gilbert_elliott",
             &["good_to_bad", "bad_to_good", "loss_good", "loss_bad"],
@@ -120,7 +128,7 @@ impl Channel {
     pub fn validate(&self, n: usize) -> Result<()> {
         match &self.loss {
             Loss::None => {}
-            Loss::Independent { p } => probability("channel.loss.p", *p)?,
+            Loss::Independent { p } | Loss::PerStep { p } => probability("channel.loss.p", *p)?,
             Loss::GilbertElliott {
                 good_to_bad,
                 bad_to_good,
@@ -192,6 +200,16 @@ mod tests {
             ..Channel::default()
         };
         assert!(c.validate(3).unwrap_err().to_string().contains("n = 3"));
+        let c: Channel = toml::from_str("loss = { model = \"per_step\", p = 0.25 }").unwrap();
+        assert_eq!(c.loss, Loss::PerStep { p: 0.25 });
+        let c = Channel {
+            loss: Loss::PerStep { p: -0.5 },
+            ..Channel::default()
+        };
+        assert_eq!(
+            c.validate(3).unwrap_err().to_string(),
+            "channel.loss.p = -0.5 is out of range: expected a probability in [0, 1]"
+        );
         assert!(Channel::default().is_ideal());
         assert!(
             !Channel {
