@@ -8,6 +8,7 @@
 //! the same parser, commands, messages and exit statuses from the same code.
 
 mod cluster;
+mod commands;
 #[cfg(feature = "live")]
 mod live;
 mod output;
@@ -16,7 +17,6 @@ mod parquet_out;
 mod progress;
 mod run_dir;
 mod staged;
-mod sweep_cmd;
 mod table;
 
 use aimd_core::bounded;
@@ -674,7 +674,7 @@ fn run(args: &RunArgs, cluster: Option<&Cluster>) -> Result<(), Failure> {
     let (configs, sims): (Vec<NamedRun>, Vec<Simulation>) = prepared.into_iter().unzip();
     let out_dir = out_dir(args);
     if let Some(spec) = &file.sweep {
-        return sweep_cmd::run_sweep(args, &file, spec, configs[0].config.clone(), &out_dir);
+        return commands::run::sweep::run_sweep(args, &file, spec, configs[0].config.clone(), &out_dir);
     }
     let job = Job {
         args,

@@ -1,0 +1,3 @@
+//! One module per subcommand of `aimd-cli`.
+
+pub(crate) mod run;

@@ -1,0 +1,3 @@
+//! `aimd-cli run`.
+
+pub(crate) mod sweep;
