@@ -8,7 +8,7 @@
 //! the optimum, a run, writing) ends in [`Cluster::agree`], after which all ranks go on or
 //! all stop.
 
-use super::Failure;
+use crate::failure::Failure;
 use crate::output::AgentPart;
 use aimd_core::{Combine, RunResult, Scenario, Shard, Trace, shard_ranges};
 use std::borrow::Cow;
@@ -106,7 +106,7 @@ impl Cluster {
             Ok(_) if !failed.is_empty() => {
                 if self.is_root() {
                     let names: Vec<String> = failed.iter().map(usize::to_string).collect();
-                    super::error_line(&format!(
+                    crate::failure::error_line(&format!(
                         "error: {stage} failed on rank {} of {} (its message above)",
                         names.join(", "),
                         self.size

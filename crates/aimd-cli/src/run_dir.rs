@@ -1,7 +1,7 @@
 //! One run's results directory: its tables and `summary.json`, all written to temporary
 //! files first and then put in place of the earlier results, the summary last.
 
-use crate::Format;
+use crate::format::Format;
 use crate::output::{self, AgentPart};
 #[cfg(feature = "parquet")]
 use crate::parquet_out;
@@ -59,7 +59,7 @@ pub(crate) fn write_run(
             })?);
         }
         #[cfg(not(feature = "parquet"))]
-        Format::Parquet => return Err(crate::not_built(format)),
+        Format::Parquet => return Err(crate::format::not_built(format)),
         #[cfg(feature = "parquet")]
         Format::Parquet => {
             if n_traces > 0 {

@@ -1,11 +1,17 @@
 //! `aimd-cli run` on a file with a `[sweep]` table: every run of the sweep in parallel, one
 //! table (`sweep.csv` or `sweep.parquet`) and a `sweep.json` summary in the output directory.
 
+use super::args::RunArgs;
+use super::optimum::solve_reported;
+use crate::failure::Failure;
+use crate::format::Format;
+use crate::load::shown;
+use crate::out_dir::create_out_dir;
 use crate::output::{self, OptimumSummary};
 #[cfg(feature = "parquet")]
 use crate::parquet_out;
 use crate::progress::{self, Mode, SweepProgress};
-use crate::{Failure, Format, RunArgs, shown, solve_reported, staged};
+use crate::staged;
 use aimd_core::{ColumnKind, RunConfig, ScenarioFile, SweepResult, SweepSpec};
 use serde::Serialize;
 use std::path::Path;
@@ -44,14 +50,14 @@ struct SettingSummary<'a> {
 }
 
 /// Applies the command line's overrides to the base run and carries out the sweep.
-pub fn run_sweep(
+pub(super) fn run_sweep(
     args: &RunArgs,
     file: &ScenarioFile,
     spec: &SweepSpec,
     base: RunConfig,
     out_dir: &Path,
 ) -> Result<(), Failure> {
-    let threads = args.threads.unwrap_or_else(rayon::current_num_threads);
+    let threads = args.threads().unwrap_or_else(rayon::current_num_threads);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -59,7 +65,7 @@ pub fn run_sweep(
     let sweep = spec.build(file.scenario.clone(), base).map_err(Failure::from_core)?;
     let m = file.scenario.n_resources();
     check_memory(&sweep, m)?;
-    crate::create_out_dir(out_dir)?;
+    create_out_dir(out_dir)?;
     // What a sweep killed while writing left behind.
     staged::remove_stale_temporaries(out_dir);
     let say = |msg: &str| {
@@ -191,7 +197,7 @@ fn write_sweep(
         #[cfg(feature = "parquet")]
         Format::Parquet => staged::stage(&path, |w| parquet_out::write_sweep(w, &table, &result.resources)),
         #[cfg(not(feature = "parquet"))]
-        Format::Parquet => Err(crate::not_built(args.format)),
+        Format::Parquet => Err(crate::format::not_built(args.format)),
     }
     .map_err(fail)?;
     let summary = SweepSummary {
