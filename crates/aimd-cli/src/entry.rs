@@ -5,7 +5,7 @@ use crate::cli::{Cli, parser};
 use crate::cluster::{self, Cluster};
 use crate::commands::{self, Command};
 use crate::failure::{Failure, error_line};
-use crate::progress;
+use crate::signals;
 use clap::FromArgMatches;
 use std::ffi::OsString;
 use std::io::Write;
@@ -46,7 +46,7 @@ where
     I: IntoIterator<Item = T>,
     T: Into<OsString> + Clone,
 {
-    progress::set_program(format!("aimd-mpi: rank {} of {}", cluster.rank, cluster.size));
+    signals::set_program(format!("aimd-mpi: rank {} of {}", cluster.rank, cluster.size));
     let status = dispatch(args, Some(&cluster));
     let _ = std::io::stdout().flush();
     status
@@ -58,7 +58,7 @@ where
     T: Into<OsString> + Clone,
 {
     // Before anything is written: a file-size limit is then an error that names the file.
-    progress::catch_file_size_signal();
+    signals::catch_file_size_signal();
     let args: Vec<OsString> = args.into_iter().map(Into::into).collect();
     let parsed = parser(cluster)
         .try_get_matches_from(&args)
@@ -91,7 +91,7 @@ where
             error_line(&format!("error: {msg}"));
             1
         }
-        Ok(Err(Failure::Interrupted)) => progress::interrupted_status(),
+        Ok(Err(Failure::Interrupted)) => signals::interrupted_status(),
         Ok(Err(Failure::Quiet(status))) => status,
         Err(_) => 1,
     }

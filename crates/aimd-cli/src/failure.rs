@@ -1,6 +1,6 @@
 //! How a command ends other than in success, and the exit status each way of ending has.
 
-use crate::progress;
+use crate::signals;
 use aimd_core::AimdError;
 use std::io::Write;
 
@@ -24,7 +24,7 @@ impl Failure {
         match self {
             Failure::Input(_) => 2,
             Failure::Run(_) => 1,
-            Failure::Interrupted => progress::interrupted_status(),
+            Failure::Interrupted => signals::interrupted_status(),
             Failure::Quiet(s) => *s,
         }
     }

@@ -4,12 +4,13 @@
 //! `live` feature). The scenario format and the output layout are documented in
 //! `docs/cli.md` and in `aimd-cli --help`.
 //!
-//! Layout: `entry` parses (`cli`, `help`) and hands the command to `commands`, one
-//! module per subcommand (`live/` holds the live ones); the subcommands share the pieces
-//! below them: `failure` (how a command ends, exit statuses), `format` (`--format`),
-//! `load` (reading a scenario file), `out_dir` (output directories), `run_dir`,
-//! `output`, `parquet_out` and `staged` (the files a run writes, written whole),
-//! `table` and `progress` (what a run prints), `cluster` (a rank of a sharded job).
+//! Layout: `entry` parses (`cli`, `help`) and hands the command to `commands`, one module
+//! per subcommand (`live/` holds the live ones); the subcommands share the pieces below
+//! them: `failure` (how a command ends, exit statuses), `format` (`--format`), `load`
+//! (reading a scenario file), `out_dir` (output directories), `run_dir`, `output`,
+//! `parquet_out`, `summary` and `staged` (the files a run writes, written whole), `table`
+//! and `progress` (what a run prints), `signals` (Ctrl-C and the other signals), `cluster`
+//! (a rank of a sharded job).
 //! Nothing below `commands` imports it.
 //!
 //! A library as well as a binary so that one entry point, [`main_from_args`], serves both the
@@ -32,7 +33,9 @@ mod output;
 mod parquet_out;
 mod progress;
 mod run_dir;
+mod signals;
 mod staged;
+mod summary;
 mod table;
 
 pub use cluster::{Cluster, MAX_CONIC_AGENTS};

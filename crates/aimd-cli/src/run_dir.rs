@@ -6,6 +6,7 @@ use crate::output::{self, AgentPart};
 #[cfg(feature = "parquet")]
 use crate::parquet_out;
 use crate::staged::{self, Staged};
+use crate::summary;
 use aimd_core::{NamedRun, RunResult, ScenarioFile, Trace};
 use std::borrow::Cow;
 use std::path::Path;
@@ -78,7 +79,7 @@ pub(crate) fn write_run(
             })?);
         }
     }
-    let summary = output::Summary::new(scenario_path, &file.agents, &file.scenario, run, r, caveats);
+    let summary = summary::Summary::new(scenario_path, &file.agents, &file.scenario, run, r, caveats);
     let summary = staged::stage(&dir.join("summary.json"), |w| {
         serde_json::to_writer_pretty(&mut *w, &summary)?;
         w.write_all(b"\n")

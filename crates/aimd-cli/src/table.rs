@@ -2,6 +2,7 @@
 //! resource, so that it stays narrow however many resources there are), or with `--json`
 //! one JSON document for scripts.
 
+use crate::summary::fin;
 use aimd_core::{NamedRun, RunResult};
 use serde::Serialize;
 
@@ -39,10 +40,6 @@ pub struct JsonRow {
     wall_seconds: f64,
     /// The run's output directory.
     dir: String,
-}
-
-fn fin(v: f64) -> Option<f64> {
-    v.is_finite().then_some(v)
 }
 
 /// `D-AIMD`, `S-AIMD`, `classic`: the paper's names, short enough for the table.

@@ -3,7 +3,7 @@
 
 use crate::failure::Failure;
 use crate::load::{load, shown};
-use crate::{output, staged};
+use crate::{output, staged, summary};
 use aimd_core::optimum::solve;
 use aimd_core::{OptimumMethod, ScenarioFile};
 use clap::{Args, ValueEnum};
@@ -124,7 +124,7 @@ fn optimum_json(path: &Path, file: &ScenarioFile, o: &aimd_core::Optimum, out: O
         .iter()
         .map(|run| {
             let steps = run.config.steps;
-            match output::PredictionSummary::new(&file.scenario, &run.config, steps, Some(o)) {
+            match summary::PredictionSummary::new(&file.scenario, &run.config, steps, Some(o)) {
                 Some(p) => serde_json::json!({"run": run.name, "steps": steps, "prediction": p}),
                 None => {
                     let why = aimd_core::predict_events(&file.scenario, &run.config, Some(o))

@@ -5,7 +5,7 @@
 
 use super::{Common, parse_addr, parse_duration, parse_range, selected};
 use crate::output::AgentPart;
-use crate::{Failure, Format, Tables, progress};
+use crate::{Failure, Format, Tables, signals};
 use aimd_core::{ChangeKind, PopulationChange, PopulationSchedule, RunConfig, RunResult, ScenarioFile, Simulation};
 use aimd_live::frame::Mode;
 use aimd_live::host::{FleetSource, Timing};
@@ -47,7 +47,7 @@ pub(crate) struct AgentsArgs {
 }
 
 pub(crate) fn run(a: &AgentsArgs) -> Result<(), Failure> {
-    progress::install_signal_handler();
+    signals::install_signal_handler();
     let keys = AgentKeys::read(&a.keys).map_err(|e| Failure::Input(e.to_string()))?;
     let file = crate::load(&a.scenario)?;
     let n = file.scenario.n_agents();
@@ -70,7 +70,7 @@ pub(crate) fn run(a: &AgentsArgs) -> Result<(), Failure> {
         rejoin_after: a.rejoin_after,
         join_timeout: a.join_timeout,
     };
-    let stop: Arc<dyn Fn() -> bool + Send + Sync> = Arc::new(progress::interrupted);
+    let stop: Arc<dyn Fn() -> bool + Send + Sync> = Arc::new(signals::interrupted);
     let fleet = Fleet::new(
         Box::new(udp),
         a.connect,

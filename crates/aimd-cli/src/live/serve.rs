@@ -7,7 +7,7 @@
 use super::{Common, parse_addr, parse_duration, selected};
 use crate::output::num;
 use crate::staged;
-use crate::{Failure, progress};
+use crate::{Failure, signals};
 use aimd_core::ScenarioFile;
 use aimd_live::frame::Mode;
 use aimd_live::keyfiles::ControlKeys;
@@ -49,7 +49,7 @@ pub(crate) struct ServeArgs {
 }
 
 pub(crate) fn run(a: &ServeArgs) -> Result<(), Failure> {
-    progress::install_signal_handler();
+    signals::install_signal_handler();
     let keys_dir = &a.keys;
     ControlKeys::read(keys_dir).map_err(|e| Failure::Input(e.to_string()))?;
     // The scenario holding no agent's costs: only the count of agents is read.
@@ -96,7 +96,7 @@ pub(crate) fn run(a: &ServeArgs) -> Result<(), Failure> {
             a.expect.unwrap_or(file.scenario.n_agents())
         ));
         let outcome = svc
-            .run(&progress::interrupted)
+            .run(&signals::interrupted)
             .map_err(|e| Failure::Run(format!("run {:?}: {e}", run.name)))?;
         let dir = out.join(&run.name);
         crate::create_out_dir(&dir)?;

@@ -8,7 +8,7 @@ use crate::load::shown;
 use crate::output::AgentPart;
 use crate::progress::{Mode, Progress};
 use crate::run_dir::{Tables, write_run};
-use crate::{output, progress, table};
+use crate::{signals, summary, table};
 use aimd_core::{AimdError, NamedRun, OptimumMethod, RunResult, ScenarioFile, Simulation};
 use std::borrow::Cow;
 use std::collections::HashMap;
@@ -40,8 +40,8 @@ impl Job<'_> {
     /// Whether a signal asked to stop (on any rank).
     pub(super) fn interrupted(&self) -> bool {
         match self.cluster {
-            None => progress::interrupted(),
-            Some(c) => c.any(progress::interrupted()),
+            None => signals::interrupted(),
+            Some(c) => c.any(signals::interrupted()),
         }
     }
 
@@ -86,7 +86,7 @@ impl Job<'_> {
             }
             self.say(&format!(
                 "computing the reference optimum ({})...",
-                output::method_name(method)
+                summary::method_name(method)
             ));
             let shard = self.cluster.map(|c| c.shard(self.file.scenario.n_agents()));
             let o = solve_reported(self.file, method, &|m: &str| self.say(m), self.root, shard.as_ref());

@@ -14,14 +14,14 @@ use crate::cluster::Cluster;
 use crate::failure::Failure;
 use crate::out_dir::create_out_dir;
 use crate::progress::Mode;
-use crate::{progress, staged, table};
+use crate::{signals, staged, table};
 use aimd_core::{NamedRun, Simulation};
 use job::Job;
 
 /// Carries out `run` (on one rank of a sharded job when `cluster` is given).
 pub(crate) fn run(args: &RunArgs, cluster: Option<&Cluster>) -> Result<(), Failure> {
     args.format.check_built()?;
-    progress::install_signal_handler();
+    signals::install_signal_handler();
     // In a sharded job rank 0 alone reports; every other rank is quiet.
     let follower;
     let args = match cluster {

@@ -7,11 +7,13 @@ use crate::failure::Failure;
 use crate::format::Format;
 use crate::load::shown;
 use crate::out_dir::create_out_dir;
-use crate::output::{self, OptimumSummary};
+use crate::output;
 #[cfg(feature = "parquet")]
 use crate::parquet_out;
-use crate::progress::{self, Mode, SweepProgress};
+use crate::progress::{Mode, SweepProgress};
+use crate::signals;
 use crate::staged;
+use crate::summary::{self, OptimumSummary};
 use aimd_core::{ColumnKind, RunConfig, ScenarioFile, SweepResult, SweepSpec};
 use serde::Serialize;
 use std::path::Path;
@@ -93,14 +95,14 @@ pub(super) fn run_sweep(
         Some(method) => {
             say(&format!(
                 "computing the reference optimum once for every run ({})...",
-                output::method_name(method)
+                summary::method_name(method)
             ));
             let o = solve_reported(file, method, &say, true, None)?;
             sweep.with_optimum(Arc::new(o))
         }
         None => sweep,
     };
-    if progress::interrupted() {
+    if signals::interrupted() {
         return Err(Failure::Interrupted);
     }
     let monitor = SweepProgress::new(sweep.len(), Mode::pick(args.quiet));
