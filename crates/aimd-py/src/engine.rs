@@ -2,10 +2,11 @@
 
 use crate::args;
 use crate::arrays;
+use crate::config::ConfigArgs;
 use crate::custom::PyCustomCost;
 use crate::errors::{Failure, PendingError, guard, new_err, types};
 use crate::scenario::PyScenario;
-use crate::simulate::{ConfigArgs, SignalCheck};
+use crate::signals::SignalCheck;
 use aimd_core::Engine;
 use pyo3::prelude::*;
 use std::sync::Arc;

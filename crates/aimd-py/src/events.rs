@@ -2,10 +2,10 @@
 //! from the reference prices.
 
 use crate::arrays;
+use crate::config::{ConfigArgs, find_run};
 use crate::errors::{Failure, guard, scenario_err};
 use crate::optimum::{OptimumArg, optimum_arg};
 use crate::scenario::PyScenario;
-use crate::simulate::{ConfigArgs, find_run};
 use aimd_core::{Algorithm, EventPrediction, Optimum, OptimumMethod};
 use pyo3::prelude::*;
 use std::sync::Arc;

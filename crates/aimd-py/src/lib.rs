@@ -1,17 +1,23 @@
 //! Python bindings of the aimd engine: the extension module `aimd._aimd`, re-exported by
 //! the pure-Python package `aimd` (see `docs/python.md`).
 //!
-//! One job per file: [`errors`] (exception hierarchy, panic guard), [`args`] (scalar
-//! arguments with messages that name them), [`arrays`] (numpy in and out), [`scenario`] (resources, agents, scenarios, runs), [`custom`] (costs written
-//! in Python), [`simulate`] (whole runs and their results), [`sweep`] (many runs in parallel), [`engine`] (stepping by hand),
-//! [`optimum`] (the reference optimum), [`events`] (the event-rate law), [`live`] (an agent of a live run), [`options`] (the
-//! dict options, read through the core's serde types), [`pickle`] (pickling), [`progress`]
-//! (progress bars and callbacks during a run), [`cli`] (the aimd-cli command line as a
-//! console script).
+//! One job per file. The classes and functions of the module: `resource`, `agents`,
+//! `run` and `scenario` (what a run is made of), `optimum` (the reference optimum),
+//! `simulate` and `result` (whole runs and what they return), `sweep` (many runs in
+//! parallel), `engine` (stepping by hand), `events` (the event-rate law), `live` (an
+//! agent of a live run), `cli` (the aimd-cli command line as a console script). What they
+//! share, below them: `errors` (exception hierarchy, panic guard), `args` (scalar
+//! arguments with messages that name them), `arrays` (numpy in and out), `custom`
+//! (costs written in Python), `options` (the dict options, read through the core's serde
+//! types), `config` (the keyword arguments that make a run's settings), `timeseries`
+//! (the recorded metrics as numpy columns), `signals` and `progress` (Ctrl-C, progress
+//! bars and callbacks during a run), `pickle` (pickling).
 
+mod agents;
 mod args;
 mod arrays;
 mod cli;
+mod config;
 mod custom;
 mod engine;
 mod errors;
@@ -21,9 +27,14 @@ mod optimum;
 mod options;
 mod pickle;
 mod progress;
+mod resource;
+mod result;
+mod run;
 mod scenario;
+mod signals;
 mod simulate;
 mod sweep;
+mod timeseries;
 
 use pyo3::prelude::*;
 
@@ -31,13 +42,13 @@ use pyo3::prelude::*;
 #[pymodule]
 fn _aimd(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
-    m.add_class::<scenario::PyResource>()?;
-    m.add_class::<scenario::PyAgents>()?;
+    m.add_class::<resource::PyResource>()?;
+    m.add_class::<agents::PyAgents>()?;
     m.add_class::<scenario::PyScenario>()?;
-    m.add_class::<scenario::PyRun>()?;
+    m.add_class::<run::PyRun>()?;
     m.add_class::<optimum::PyOptimum>()?;
-    m.add_class::<simulate::PyTrace>()?;
-    m.add_class::<simulate::PyResult_>()?;
+    m.add_class::<result::PyTrace>()?;
+    m.add_class::<result::PyResult_>()?;
     m.add_class::<engine::PyEngine>()?;
     m.add_class::<sweep::PySweepResult>()?;
     m.add_class::<events::PyEventPrediction>()?;

@@ -1,8 +1,8 @@
 //! `aimd.live.Agent`: one agent of a live run (docs/live.md), over the Rust `aimd_live::Agent`.
 
+use crate::agents::PyAgents;
 use crate::arrays;
 use crate::errors::{new_err, types};
-use crate::scenario::PyAgents;
 use aimd_live::host::{Connect, Timing};
 use aimd_live::keyfiles::AgentKeys;
 use pyo3::prelude::*;

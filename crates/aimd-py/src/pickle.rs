@@ -8,12 +8,15 @@
 //! constructors and checks as building the object anew, and every restored array is
 //! read-only for good again (numpy's pickle would hand back writable arrays).
 
+use crate::agents::PyAgents;
 use crate::arrays::{self, float_array, index_array};
 use crate::custom::PyCustomCost;
 use crate::errors::{PyRes, scenario_err};
 use crate::optimum::PyOptimum;
-use crate::scenario::{PyAgents, PyResource, PyRun, PyScenario};
-use crate::simulate::{PyResult_, PyTrace};
+use crate::resource::PyResource;
+use crate::result::{PyResult_, PyTrace};
+use crate::run::PyRun;
+use crate::scenario::PyScenario;
 use aimd_core::{Agents, Algorithm, CoupledQuadratic, Optimum, RunConfig, Scenario, SeparablePolynomial, Term};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
@@ -328,7 +331,7 @@ fn result_from_state(py: Python<'_>, d: &Bound<'_, PyDict>) -> PyRes<PyResult_> 
         prices: sealed_opt(d, "prices")?,
         optimum_cost: item(d, "optimum_cost")?.extract()?,
         reference,
-        series: crate::simulate::wide(py, &timeseries, resources.len())?.unbind(),
+        series: crate::timeseries::wide(py, &timeseries, resources.len())?.unbind(),
         timeseries: timeseries.unbind(),
         traces: traces.unbind(),
         wall_seconds: item(d, "wall_seconds")?.extract()?,

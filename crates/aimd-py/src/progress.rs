@@ -7,7 +7,7 @@
 //! the callback, so a run without them costs one clock read per step.
 
 use crate::args;
-use crate::simulate::SignalCheck;
+use crate::signals::SignalCheck;
 use aimd_core::Observer;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;

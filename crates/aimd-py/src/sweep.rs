@@ -3,10 +3,10 @@
 //! numpy arrays.
 
 use crate::arrays;
+use crate::config::ConfigArgs;
 use crate::errors::{Failure, PyRes, guard, param_err, scenario_err};
 use crate::optimum::{PyOptimum, optimum_arg};
 use crate::scenario::PyScenario;
-use crate::simulate::ConfigArgs;
 use aimd_core::{OptimumMethod, RunConfig, Sweep, SweepColumn, SweepMonitor, SweepResult, SweepValue};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyString};
@@ -220,7 +220,7 @@ fn table<'py>(py: Python<'py>, r: &SweepResult) -> PyResult<(Bound<'py, PyDict>,
         d.set_item(name, v)?;
         names.push(name.clone());
     }
-    crate::simulate::timeseries_columns(&d, &t.series, &r.resources)?;
+    crate::timeseries::timeseries_columns(&d, &t.series, &r.resources)?;
     Ok((d, names))
 }
 
