@@ -5,6 +5,7 @@ use crate::args;
 use crate::arrays::{self, broadcast_float_array, float_array, index_array, size_of_terms};
 use crate::custom::PyCustomCost;
 use crate::errors::{PendingError, PyRes, param_err, scenario_err, to_py};
+use crate::pickle::{Pickled, item};
 use aimd_core::{Agents, Columns, ColumnsMut, Cost, CoupledQuadratic, Gradient, SeparablePolynomial, Term};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
@@ -380,7 +381,7 @@ impl PyAgents {
     }
 
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        crate::pickle::reduce_agents(self, py)
+        self.reduce(py)
     }
 
     fn __repr__(&self) -> String {
@@ -390,5 +391,107 @@ impl PyAgents {
             self.inner.n_resources(),
             self.inner.cost().kind()
         )
+    }
+}
+
+impl Pickled for PyAgents {
+    const KIND: &'static str = "Agents";
+
+    /// `n`, `m`, `kind`, per-agent `alpha` and `beta` (agent-major, or `None`) and the costs:
+    /// the terms of separable ones, `Q` and `q` of coupled quadratics, the two functions of
+    /// custom ones.
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let (n, m) = (self.inner.n_agents(), self.inner.n_resources());
+        let d = PyDict::new(py);
+        d.set_item("n", n)?;
+        d.set_item("m", m)?;
+        let per_agent = |v: Option<&[f64]>| v.map(|v| arrays::vector(py, arrays::to_row_major(v, n, m))).transpose();
+        d.set_item("alpha", per_agent(self.inner.alpha())?)?;
+        d.set_item("beta", per_agent(self.inner.beta())?)?;
+        match self.inner.cost() {
+            aimd_core::CostModel::Separable(sep) => {
+                d.set_item("kind", "separable")?;
+                let terms = sep.terms();
+                let ints = |f: fn(&Term) -> usize| -> Vec<u64> { terms.iter().map(|t| f(t) as u64).collect() };
+                d.set_item("agent", arrays::counts(py, &ints(|t| t.agent))?)?;
+                d.set_item("resource", arrays::counts(py, &ints(|t| t.resource))?)?;
+                d.set_item("coef", arrays::vector(py, terms.iter().map(|t| t.coef).collect())?)?;
+                d.set_item("power", arrays::vector(py, terms.iter().map(|t| t.power).collect())?)?;
+            }
+            aimd_core::CostModel::Quadratic(q) => {
+                d.set_item("kind", "quadratic")?;
+                let mats: Vec<f64> = (0..n).flat_map(|i| q.q_matrix(i).to_vec()).collect();
+                let lin: Vec<f64> = (0..n)
+                    .flat_map(|i| (0..m).map(move |j| (i, j)))
+                    .map(|(i, j)| q.q_linear(i, j))
+                    .collect();
+                d.set_item("Q", arrays::vector(py, mats)?)?;
+                d.set_item("q", arrays::vector(py, lin)?)?;
+            }
+            _ => {
+                let c = self
+                    .custom
+                    .as_ref()
+                    .ok_or_else(|| scenario_err(py, "these agents' costs cannot be pickled"))?;
+                d.set_item("kind", "custom")?;
+                d.set_item("gradient", c.gradient().clone_ref(py))?;
+                d.set_item("cost", c.cost().clone_ref(py))?;
+            }
+        }
+        Ok(d)
+    }
+
+    fn from_state(py: Python<'_>, d: &Bound<'_, PyDict>) -> PyRes<Self> {
+        let n: usize = item(d, "n")?.extract()?;
+        let m: usize = item(d, "m")?.extract()?;
+        let kind: String = item(d, "kind")?.extract()?;
+        let (mut inner, custom) = match kind.as_str() {
+            "separable" => {
+                let agent = index_array(py, &item(d, "agent")?, "agent")?;
+                let resource = index_array(py, &item(d, "resource")?, "resource")?;
+                let k = agent.len();
+                let coef = float_array(py, &item(d, "coef")?, "coef", &[Some(k)], &["k"], false)?.data;
+                let power = float_array(py, &item(d, "power")?, "power", &[Some(k)], &["k"], false)?.data;
+                let terms: Vec<Term> = (0..k)
+                    .map(|t| Term {
+                        agent: agent[t],
+                        resource: resource[t],
+                        coef: coef[t],
+                        power: power[t],
+                    })
+                    .collect();
+                let c = SeparablePolynomial::from_terms(n, m, &terms)?;
+                (Agents::separable(c), None)
+            }
+            "quadratic" => {
+                let mats = float_array(py, &item(d, "Q")?, "Q", &[Some(n * m * m)], &["n*m*m"], true)?.data;
+                let lin = float_array(py, &item(d, "q")?, "q", &[Some(n * m)], &["n*m"], true)?.data;
+                let c = CoupledQuadratic::new(n, m, mats, lin)?;
+                (Agents::quadratic(c), None)
+            }
+            "custom" => {
+                let c = Arc::new(PyCustomCost::new(
+                    n,
+                    m,
+                    item(d, "gradient")?.unbind(),
+                    item(d, "cost")?.unbind(),
+                ));
+                (Agents::custom(c.clone())?, Some(c))
+            }
+            other => {
+                return Err(scenario_err(py, format!("pickled state: unknown agents kind {other:?}")).into());
+            }
+        };
+        for (key, with) in [
+            ("alpha", Agents::with_alpha as fn(Agents, Vec<f64>) -> _),
+            ("beta", Agents::with_beta),
+        ] {
+            let v = item(d, key)?;
+            if !v.is_none() {
+                let v = float_array(py, &v, key, &[Some(n * m)], &["n*m"], true)?.data;
+                inner = with(inner, v)?;
+            }
+        }
+        Ok(Self { inner, custom })
     }
 }

@@ -347,6 +347,17 @@ pub fn to_column_major(row_major: &[f64], rows: usize, cols: usize) -> Vec<f64> 
     out
 }
 
+/// Row-major copy of a column-major `(rows, cols)` array (the core's layout).
+pub fn to_row_major(column_major: &[f64], rows: usize, cols: usize) -> Vec<f64> {
+    let mut out = vec![0.0; rows * cols];
+    for j in 0..cols {
+        for i in 0..rows {
+            out[i * cols + j] = column_major[j * rows + i];
+        }
+    }
+    out
+}
+
 /// A Python-style string literal (single quotes).
 pub fn py_str(s: &str) -> String {
     format!("'{}'", s.replace('\\', "\\\\").replace('\'', "\\'"))

@@ -11,7 +11,8 @@
 //! (costs written in Python), `options` (the dict options, read through the core's serde
 //! types), `config` (the keyword arguments that make a run's settings), `timeseries`
 //! (the recorded metrics as numpy columns), `signals` and `progress` (Ctrl-C, progress
-//! bars and callbacks during a run), `pickle` (pickling).
+//! bars and callbacks during a run), `pickle` (what the classes' pickling shares; each class
+//! pickles itself, and `unpickle` restores any of them).
 
 mod agents;
 mod args;
@@ -35,6 +36,7 @@ mod signals;
 mod simulate;
 mod sweep;
 mod timeseries;
+mod unpickle;
 
 use pyo3::prelude::*;
 
@@ -59,7 +61,7 @@ fn _aimd(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(events::predict_events, m)?)?;
     m.add_function(wrap_pyfunction!(scenario::example_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(errors::_panic_for_tests, m)?)?;
-    m.add_function(wrap_pyfunction!(pickle::_unpickle, m)?)?;
+    m.add_function(wrap_pyfunction!(unpickle::_unpickle, m)?)?;
     m.add_function(wrap_pyfunction!(cli::_cli_main, m)?)?;
     m.add("TIMESERIES_COLUMNS", aimd_core::TIMESERIES_COLUMNS.to_vec())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

@@ -2,11 +2,12 @@
 
 use crate::args;
 use crate::arrays;
-use crate::errors::{Failure, guard};
+use crate::errors::{Failure, PyRes, guard};
+use crate::pickle::{Pickled, item};
 use crate::scenario::PyScenario;
 use aimd_core::{Optimum, OptimumMethod, SolveOptions};
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyString, PyTuple};
+use pyo3::types::{PyBool, PyDict, PyString, PyTuple};
 use std::sync::Arc;
 
 /// The centralized social optimum: ``x`` ``(n, m)``, the resource ``prices`` ``(m,)``, the
@@ -105,7 +106,7 @@ impl PyOptimum {
         self.inner.warning.clone()
     }
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        crate::pickle::reduce_optimum(self, py)
+        self.reduce(py)
     }
 
     fn __repr__(&self) -> String {
@@ -116,6 +117,26 @@ impl PyOptimum {
             self.inner.objective,
             self.inner.prices
         )
+    }
+}
+
+impl Pickled for PyOptimum {
+    const KIND: &'static str = "Optimum";
+
+    /// `n` and `optimum` (the core's `Optimum` through serde).
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        d.set_item("n", self.n)?;
+        d.set_item("optimum", pythonize::pythonize(py, &*self.inner)?)?;
+        Ok(d)
+    }
+
+    fn from_state(_py: Python<'_>, d: &Bound<'_, PyDict>) -> PyRes<Self> {
+        let inner: Optimum = pythonize::depythonize(&item(d, "optimum")?).map_err(PyErr::from)?;
+        Ok(PyOptimum {
+            inner: Arc::new(inner),
+            n: item(d, "n")?.extract()?,
+        })
     }
 }
 

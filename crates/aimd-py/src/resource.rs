@@ -133,7 +133,11 @@ impl PyResource {
     }
 
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        crate::pickle::reduce_resource(self, py)
+        // The constructor and its arguments: a resource is its six fields.
+        let r = &self.inner;
+        let cls = py.get_type::<PyResource>().into_any();
+        let args = (r.name.clone(), r.capacity, r.alpha, r.beta, r.gamma_norm, r.threshold).into_pyobject(py)?;
+        PyTuple::new(py, [cls, args.into_any()])
     }
 
     fn __repr__(&self) -> String {

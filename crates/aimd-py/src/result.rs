@@ -5,9 +5,10 @@ use crate::args;
 use crate::arrays;
 use crate::errors::{PyRes, scenario_err};
 use crate::optimum::PyOptimum;
+use crate::pickle::{Pickled, item, sealed, sealed_opt};
 use crate::scenario::PyScenario;
 use crate::timeseries::{timeseries_columns, wide};
-use aimd_core::{RunResult, Timeseries};
+use aimd_core::{Algorithm, RunResult, Timeseries};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 
@@ -37,7 +38,7 @@ pub struct PyTrace {
 #[pymethods]
 impl PyTrace {
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        crate::pickle::reduce_trace(self, py)
+        self.reduce(py)
     }
 
     fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
@@ -196,7 +197,7 @@ impl PyResult_ {
     }
 
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        crate::pickle::reduce_result(self, py)
+        self.reduce(py)
     }
 
     fn __repr__(&self) -> String {
@@ -208,6 +209,105 @@ impl PyResult_ {
             arrays::py_list(&self.resources),
             if self.complete { "True" } else { "False" }
         )
+    }
+}
+
+impl Pickled for PyTrace {
+    const KIND: &'static str = "Trace";
+
+    /// `agent` and its three arrays.
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        d.set_item("agent", self.agent)?;
+        d.set_item("demand", self.demand.bind(py))?;
+        d.set_item("average", self.average.bind(py))?;
+        d.set_item("gradient", self.gradient.bind(py))?;
+        Ok(d)
+    }
+
+    fn from_state(_py: Python<'_>, d: &Bound<'_, PyDict>) -> PyRes<Self> {
+        Ok(PyTrace {
+            agent: item(d, "agent")?.extract()?,
+            demand: sealed(d, "demand")?,
+            average: sealed(d, "average")?,
+            gradient: sealed(d, "gradient")?,
+        })
+    }
+}
+
+impl Pickled for PyResult_ {
+    const KIND: &'static str = "SimulationResult";
+
+    /// Every field but `series`, the wide view of `timeseries`, which is made again.
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        d.set_item("algorithm", self.algorithm)?;
+        d.set_item("steps", self.steps)?;
+        d.set_item("requested_steps", self.requested_steps)?;
+        d.set_item("complete", self.complete)?;
+        d.set_item("n_agents", self.n_agents)?;
+        d.set_item("resources", self.resources.clone())?;
+        d.set_item("capacities", &self.capacities)?;
+        d.set_item("thresholds", &self.thresholds)?;
+        d.set_item("events", &self.events)?;
+        d.set_item("lambda_clamped", &self.lambda_clamped)?;
+        d.set_item("bits_lost", &self.bits_lost)?;
+        d.set_item("demand", &self.demand)?;
+        d.set_item("average", &self.average)?;
+        d.set_item("gradient", &self.gradient)?;
+        d.set_item("optimum", &self.optimum)?;
+        d.set_item("prices", &self.prices)?;
+        d.set_item("optimum_cost", self.optimum_cost)?;
+        d.set_item("reference", &self.reference)?;
+        d.set_item("timeseries", &self.timeseries)?;
+        d.set_item("traces", &self.traces)?;
+        d.set_item("wall_seconds", self.wall_seconds)?;
+        Ok(d)
+    }
+
+    fn from_state(py: Python<'_>, d: &Bound<'_, PyDict>) -> PyRes<Self> {
+        let algorithm: String = item(d, "algorithm")?.extract()?;
+        let algorithm = Algorithm::parse(&algorithm)?.name();
+        let timeseries = PyDict::new(py);
+        for (k, v) in item(d, "timeseries")?.cast::<PyDict>()?.iter() {
+            timeseries.set_item(k, arrays::sealed(&v)?)?;
+        }
+        let resources: Vec<String> = item(d, "resources")?.extract()?;
+        let traces = PyDict::new(py);
+        for (k, v) in item(d, "traces")?.cast::<PyDict>()?.iter() {
+            v.cast::<PyTrace>()?;
+            traces.set_item(k, v)?;
+        }
+        let reference = item(d, "reference")?;
+        let reference = if reference.is_none() {
+            None
+        } else {
+            Some(reference.cast::<PyOptimum>()?.clone().unbind())
+        };
+        Ok(PyResult_ {
+            algorithm,
+            steps: item(d, "steps")?.extract()?,
+            requested_steps: item(d, "requested_steps")?.extract()?,
+            complete: item(d, "complete")?.extract()?,
+            n_agents: item(d, "n_agents")?.extract()?,
+            resources: resources.clone(),
+            capacities: sealed(d, "capacities")?,
+            thresholds: sealed(d, "thresholds")?,
+            events: sealed(d, "events")?,
+            lambda_clamped: sealed(d, "lambda_clamped")?,
+            bits_lost: sealed(d, "bits_lost")?,
+            demand: sealed(d, "demand")?,
+            average: sealed(d, "average")?,
+            gradient: sealed(d, "gradient")?,
+            optimum: sealed_opt(d, "optimum")?,
+            prices: sealed_opt(d, "prices")?,
+            optimum_cost: item(d, "optimum_cost")?.extract()?,
+            reference,
+            series: wide(py, &timeseries, resources.len())?.unbind(),
+            timeseries: timeseries.unbind(),
+            traces: traces.unbind(),
+            wall_seconds: item(d, "wall_seconds")?.extract()?,
+        })
     }
 }
 

@@ -1,8 +1,10 @@
 //! `aimd.Run`: one named run of a scenario file.
 
+use crate::errors::PyRes;
+use crate::pickle::{Pickled, item};
 use aimd_core::{OptimumMethod, RunConfig};
 use pyo3::prelude::*;
-use pyo3::types::PyTuple;
+use pyo3::types::{PyDict, PyTuple};
 
 /// One named run of a scenario file: the settings ``simulate(scenario, run=name)`` uses.
 ///
@@ -65,7 +67,7 @@ impl PyRun {
         self.config.optimum.map(method_name)
     }
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        crate::pickle::reduce_run(self, py)
+        self.reduce(py)
     }
 
     fn __repr__(&self) -> String {
@@ -84,4 +86,24 @@ impl PyRun {
 /// The name of an optimum method.
 pub fn method_name(m: OptimumMethod) -> &'static str {
     m.name()
+}
+
+impl Pickled for PyRun {
+    const KIND: &'static str = "Run";
+
+    /// `name` and `config` (the core's `RunConfig` through serde).
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        d.set_item("name", &self.name)?;
+        d.set_item("config", pythonize::pythonize(py, &self.config)?)?;
+        Ok(d)
+    }
+
+    fn from_state(_py: Python<'_>, d: &Bound<'_, PyDict>) -> PyRes<Self> {
+        let config: RunConfig = pythonize::depythonize(&item(d, "config")?).map_err(PyErr::from)?;
+        Ok(PyRun {
+            name: item(d, "name")?.extract()?,
+            config,
+        })
+    }
 }

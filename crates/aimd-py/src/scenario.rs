@@ -6,6 +6,7 @@ use crate::args;
 use crate::arrays::{self, index_array};
 use crate::custom::PyCustomCost;
 use crate::errors::{PendingError, PyRes};
+use crate::pickle::{Pickled, item};
 use crate::resource::PyResource;
 use crate::run::PyRun;
 use aimd_core::{Scenario, ScenarioFile};
@@ -188,7 +189,7 @@ impl PyScenario {
     }
 
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
-        crate::pickle::reduce_scenario(self, py)
+        self.reduce(py)
     }
 
     fn __repr__(&self) -> String {
@@ -227,4 +228,43 @@ impl PyScenario {
 #[pyfunction]
 pub fn example_scenario() -> &'static str {
     aimd_core::example_scenario()
+}
+
+impl Pickled for PyScenario {
+    const KIND: &'static str = "Scenario";
+
+    /// `resources` (as `aimd.Resource` objects), `agents` (their state) and `runs`.
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        let resources: Vec<PyResource> = self
+            .inner
+            .resources()
+            .iter()
+            .map(|r| PyResource { inner: r.clone() })
+            .collect();
+        d.set_item("resources", resources)?;
+        d.set_item("agents", self.agents().state(py)?)?;
+        let runs = self
+            .runs
+            .iter()
+            .map(|r| Py::new(py, r.clone()))
+            .collect::<PyResult<Vec<_>>>()?;
+        d.set_item("runs", runs)?;
+        Ok(d)
+    }
+
+    fn from_state(py: Python<'_>, d: &Bound<'_, PyDict>) -> PyRes<Self> {
+        let resources: Vec<PyResource> = item(d, "resources")?.extract()?;
+        let agents = PyAgents::from_state(py, item(d, "agents")?.cast::<PyDict>()?)?;
+        let runs: Vec<PyRun> = item(d, "runs")?
+            .try_iter()?
+            .map(|r| r.and_then(|r| Ok(r.cast::<PyRun>()?.get().clone())))
+            .collect::<PyResult<_>>()?;
+        let inner = Scenario::new(resources.into_iter().map(|r| r.inner).collect(), agents.inner)?;
+        Ok(PyScenario {
+            inner: Arc::new(inner),
+            custom: agents.custom,
+            runs,
+        })
+    }
 }
