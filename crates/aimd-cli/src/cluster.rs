@@ -134,7 +134,7 @@ impl Cluster {
     /// predicted events. The traces and the final arrays stay with their ranks: rank 0
     /// receives them one at a time as it writes the tables ([`Cluster::trace_parts`],
     /// [`Cluster::agent_parts`], [`Cluster::send_parts`]).
-    pub(crate) fn finish(&self, r: RunResult, traced: &[usize], scenario: &Scenario) -> (RunResult, Spread) {
+    pub(crate) fn finish(&self, r: RunResult, traced: &[usize], scenario: &Scenario) -> (RunResult, ShardLayout) {
         let (n, m) = (r.n_agents, scenario.n_resources());
         // The separable optimum (`optimum::solve_shard`, and re-solved for a changing
         // population `optimum::solve_shard_participants`) holds each rank's part of x*; the
@@ -156,18 +156,18 @@ impl Cluster {
             .iter()
             .filter_map(|&agent| Some((agent, (0..self.size).find(|&k| self.agents_of(n, k).contains(&agent))?)))
             .collect();
-        (r, Spread { parts, caveats, traced })
+        (r, ShardLayout { parts, caveats, traced })
     }
 
     /// On rank 0: the traces of the traced agents in order, its own borrowed, each other one
     /// received from its owner when its turn comes. Every other rank calls
     /// [`send_parts`](Self::send_parts) meanwhile; rank 0 must take every trace and then
     /// every part of [`agent_parts`](Self::agent_parts), in that order.
-    pub(crate) fn trace_parts<'a>(&'a self, r: &'a RunResult, spread: &'a Spread) -> TraceParts<'a> {
+    pub(crate) fn trace_parts<'a>(&'a self, r: &'a RunResult, layout: &'a ShardLayout) -> TraceParts<'a> {
         TraceParts {
             cluster: self,
             r,
-            spread,
+            layout,
             next: 0,
         }
     }
@@ -176,11 +176,11 @@ impl Cluster {
     /// its own first, then each other rank's as it is received, one at a time. Every other
     /// rank calls [`send_parts`](Self::send_parts) meanwhile; rank 0 must take every part
     /// (drop the rest after a failed write) or the senders wait for it forever.
-    pub(crate) fn agent_parts<'a>(&'a self, r: &'a RunResult, spread: &'a Spread) -> AgentParts<'a> {
+    pub(crate) fn agent_parts<'a>(&'a self, r: &'a RunResult, layout: &'a ShardLayout) -> AgentParts<'a> {
         AgentParts {
             cluster: self,
             r,
-            spread,
+            layout,
             ranges: shard_ranges(r.n_agents, self.size),
             next: 0,
         }
@@ -189,11 +189,11 @@ impl Cluster {
     /// On every rank but 0: sends this rank's traces and then its final state to rank 0,
     /// each when its turn comes in [`trace_parts`](Self::trace_parts) and
     /// [`agent_parts`](Self::agent_parts) (the same calls in the same order on every rank).
-    pub(crate) fn send_parts(&self, r: &RunResult, spread: &Spread) {
+    pub(crate) fn send_parts(&self, r: &RunResult, layout: &ShardLayout) {
         let (n, m) = (r.n_agents, r.resources.len());
         let len = 3 * (r.steps as usize + 1) * m;
         let mut local = Vec::new();
-        for &(agent, owner) in &spread.traced {
+        for &(agent, owner) in &layout.traced {
             local.clear();
             if owner == self.rank {
                 let t = r
@@ -218,7 +218,7 @@ impl Cluster {
                         (true, 0) => column(&r.demand, j, own.len()),
                         (true, 1) => column(&r.average, j, own.len()),
                         (true, 2) => column(&r.gradient, j, own.len()),
-                        (true, _) => match (x, spread.parts) {
+                        (true, _) => match (x, layout.parts) {
                             (Some(x), true) => column(x, j, own.len()),
                             (Some(x), false) => &x[j * n + own.start..j * n + own.end],
                             (None, _) => &[],
@@ -238,7 +238,7 @@ impl Cluster {
 
 /// How a sharded run's `x*` and traces are held, and what the summary needs of `x*` (see
 /// [`Cluster::finish`]).
-pub(crate) struct Spread {
+pub(crate) struct ShardLayout {
     /// The traced agents in order, each with the rank that owns (and traced) it.
     pub(crate) traced: Vec<(usize, usize)>,
     /// Each rank holds its own part of `x*` (else every rank holds all of it).
@@ -282,7 +282,7 @@ fn own_x(x: &[f64], parts: bool, own: Range<usize>, n: usize, m: usize) -> Cow<'
 pub(crate) struct AgentParts<'a> {
     cluster: &'a Cluster,
     r: &'a RunResult,
-    spread: &'a Spread,
+    layout: &'a ShardLayout,
     ranges: Vec<Range<usize>>,
     /// The next rank.
     next: usize,
@@ -301,7 +301,7 @@ impl<'a> Iterator for AgentParts<'a> {
             let x = r
                 .optimum
                 .as_ref()
-                .map(|o| own_x(&o.x, self.spread.parts, range.clone(), n, m));
+                .map(|o| own_x(&o.x, self.layout.parts, range.clone(), n, m));
             return Some(AgentPart {
                 optimum: x,
                 ..AgentPart::of(r, 0, None)
@@ -331,8 +331,8 @@ impl<'a> Iterator for AgentParts<'a> {
 pub(crate) struct TraceParts<'a> {
     cluster: &'a Cluster,
     r: &'a RunResult,
-    spread: &'a Spread,
-    /// The next of `spread.traced`.
+    layout: &'a ShardLayout,
+    /// The next of `layout.traced`.
     next: usize,
 }
 
@@ -340,7 +340,7 @@ impl<'a> Iterator for TraceParts<'a> {
     type Item = Cow<'a, Trace>;
 
     fn next(&mut self) -> Option<Cow<'a, Trace>> {
-        let &(agent, owner) = self.spread.traced.get(self.next)?;
+        let &(agent, owner) = self.layout.traced.get(self.next)?;
         self.next += 1;
         let (r, c) = (self.r, self.cluster);
         if owner == 0 {

@@ -296,7 +296,7 @@ pub fn freeze<'py, T>(arr: Bound<'py, T>) -> PyResult<Bound<'py, T>> {
 /// A read-only copy of any numpy array whose `WRITEABLE` flag can never be set again: the
 /// copy's memory belongs to an immutable `bytes` object. For arrays numpy made itself
 /// (string columns, arrays restored by pickle), which own their memory.
-pub fn sealed<'py>(arr: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+pub fn frozen_copy<'py>(arr: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
     let py = arr.py();
     let np = py.import("numpy")?;
     let arr = np.call_method1("asarray", (arr,))?;

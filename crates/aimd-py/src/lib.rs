@@ -50,7 +50,7 @@ fn _aimd(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<run::PyRun>()?;
     m.add_class::<optimum::PyOptimum>()?;
     m.add_class::<result::PyTrace>()?;
-    m.add_class::<result::PyResult_>()?;
+    m.add_class::<result::PySimulationResult>()?;
     m.add_class::<engine::PyEngine>()?;
     m.add_class::<sweep::PySweepResult>()?;
     m.add_class::<events::PyEventPrediction>()?;

@@ -52,16 +52,16 @@ pub fn item<'py>(state: &Bound<'py, PyDict>, key: &str) -> PyResult<Bound<'py, P
 }
 
 /// A restored array, read-only for good.
-pub fn sealed(d: &Bound<'_, PyDict>, key: &str) -> PyResult<Py<PyAny>> {
-    Ok(arrays::sealed(&item(d, key)?)?.unbind())
+pub fn frozen(d: &Bound<'_, PyDict>, key: &str) -> PyResult<Py<PyAny>> {
+    Ok(arrays::frozen_copy(&item(d, key)?)?.unbind())
 }
 
 /// A restored array or `None`.
-pub fn sealed_opt(d: &Bound<'_, PyDict>, key: &str) -> PyResult<Option<Py<PyAny>>> {
+pub fn frozen_opt(d: &Bound<'_, PyDict>, key: &str) -> PyResult<Option<Py<PyAny>>> {
     let v = item(d, key)?;
     if v.is_none() {
         Ok(None)
     } else {
-        Ok(Some(arrays::sealed(&v)?.unbind()))
+        Ok(Some(arrays::frozen_copy(&v)?.unbind()))
     }
 }

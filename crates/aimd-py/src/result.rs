@@ -5,7 +5,7 @@ use crate::args;
 use crate::arrays;
 use crate::errors::{PyRes, scenario_err};
 use crate::optimum::PyOptimum;
-use crate::pickle::{Pickled, item, sealed, sealed_opt};
+use crate::pickle::{Pickled, frozen, frozen_opt, item};
 use crate::scenario::PyScenario;
 use crate::timeseries::{timeseries_columns, wide};
 use aimd_core::{Algorithm, RunResult, Timeseries};
@@ -55,7 +55,7 @@ impl PyTrace {
 ///     >>> r.average.shape, r.events.shape, r.complete
 ///     ((60, 3), (3,), True)
 #[pyclass(name = "SimulationResult", module = "aimd", frozen)]
-pub struct PyResult_ {
+pub struct PySimulationResult {
     /// ``"deterministic"``, ``"stochastic"`` or ``"classic"``.
     #[pyo3(get)]
     pub(crate) algorithm: &'static str,
@@ -137,7 +137,7 @@ pub struct PyResult_ {
 }
 
 #[pymethods]
-impl PyResult_ {
+impl PySimulationResult {
     /// The optimum's certificate status, ``"optimal"`` or ``"inaccurate"`` (distances and
     /// the cost ratio are then only as good as its residuals, ``reference.kkt``), or
     /// ``None`` when the run had no optimum.
@@ -228,14 +228,14 @@ impl Pickled for PyTrace {
     fn from_state(_py: Python<'_>, d: &Bound<'_, PyDict>) -> PyRes<Self> {
         Ok(PyTrace {
             agent: item(d, "agent")?.extract()?,
-            demand: sealed(d, "demand")?,
-            average: sealed(d, "average")?,
-            gradient: sealed(d, "gradient")?,
+            demand: frozen(d, "demand")?,
+            average: frozen(d, "average")?,
+            gradient: frozen(d, "gradient")?,
         })
     }
 }
 
-impl Pickled for PyResult_ {
+impl Pickled for PySimulationResult {
     const KIND: &'static str = "SimulationResult";
 
     /// Every field but `series`, the wide view of `timeseries`, which is made again.
@@ -270,7 +270,7 @@ impl Pickled for PyResult_ {
         let algorithm = Algorithm::parse(&algorithm)?.name();
         let timeseries = PyDict::new(py);
         for (k, v) in item(d, "timeseries")?.cast::<PyDict>()?.iter() {
-            timeseries.set_item(k, arrays::sealed(&v)?)?;
+            timeseries.set_item(k, arrays::frozen_copy(&v)?)?;
         }
         let resources: Vec<String> = item(d, "resources")?.extract()?;
         let traces = PyDict::new(py);
@@ -284,23 +284,23 @@ impl Pickled for PyResult_ {
         } else {
             Some(reference.cast::<PyOptimum>()?.clone().unbind())
         };
-        Ok(PyResult_ {
+        Ok(PySimulationResult {
             algorithm,
             steps: item(d, "steps")?.extract()?,
             requested_steps: item(d, "requested_steps")?.extract()?,
             complete: item(d, "complete")?.extract()?,
             n_agents: item(d, "n_agents")?.extract()?,
             resources: resources.clone(),
-            capacities: sealed(d, "capacities")?,
-            thresholds: sealed(d, "thresholds")?,
-            events: sealed(d, "events")?,
-            lambda_clamped: sealed(d, "lambda_clamped")?,
-            bits_lost: sealed(d, "bits_lost")?,
-            demand: sealed(d, "demand")?,
-            average: sealed(d, "average")?,
-            gradient: sealed(d, "gradient")?,
-            optimum: sealed_opt(d, "optimum")?,
-            prices: sealed_opt(d, "prices")?,
+            capacities: frozen(d, "capacities")?,
+            thresholds: frozen(d, "thresholds")?,
+            events: frozen(d, "events")?,
+            lambda_clamped: frozen(d, "lambda_clamped")?,
+            bits_lost: frozen(d, "bits_lost")?,
+            demand: frozen(d, "demand")?,
+            average: frozen(d, "average")?,
+            gradient: frozen(d, "gradient")?,
+            optimum: frozen_opt(d, "optimum")?,
+            prices: frozen_opt(d, "prices")?,
             optimum_cost: item(d, "optimum_cost")?.extract()?,
             reference,
             series: wide(py, &timeseries, resources.len())?.unbind(),
@@ -323,7 +323,7 @@ pub fn convert(
     scenario: &PyScenario,
     r: RunResult,
     reference: Option<Py<PyOptimum>>,
-) -> PyResult<PyResult_> {
+) -> PyResult<PySimulationResult> {
     let res = scenario.inner.resources();
     let capacities = arrays::vector(py, res.iter().map(|x| x.capacity).collect())?;
     let thresholds = arrays::vector(py, res.iter().map(|x| x.threshold).collect())?;
@@ -357,7 +357,7 @@ pub fn convert(
         .as_ref()
         .map(|o| arrays::vector(py, o.prices.clone()))
         .transpose()?;
-    Ok(PyResult_ {
+    Ok(PySimulationResult {
         algorithm: r.algorithm.name(),
         steps: r.steps,
         requested_steps: r.requested_steps,

@@ -64,7 +64,7 @@ impl PyRun {
     /// The optimum method (``"auto"``, ``"clarabel"``, ``"separable"``, ``"dual"``) or ``None`` (off).
     #[getter]
     fn optimum(&self) -> Option<&'static str> {
-        self.config.optimum.map(method_name)
+        self.config.optimum.map(OptimumMethod::name)
     }
     fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
         self.reduce(py)
@@ -81,11 +81,6 @@ impl PyRun {
             self.config.record_every
         )
     }
-}
-
-/// The name of an optimum method.
-pub fn method_name(m: OptimumMethod) -> &'static str {
-    m.name()
 }
 
 impl Pickled for PyRun {

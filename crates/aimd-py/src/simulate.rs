@@ -6,7 +6,7 @@ use crate::config::{ConfigArgs, find_run};
 use crate::errors::{Failure, PyRes, guard};
 use crate::optimum::optimum_arg;
 use crate::progress::RunObserver;
-use crate::result::{PyResult_, convert};
+use crate::result::{PySimulationResult, convert};
 use crate::scenario::PyScenario;
 use aimd_core::{OptimumMethod, Simulation};
 use pyo3::prelude::*;
@@ -107,7 +107,7 @@ pub fn simulate(
     callback: Option<Bound<'_, PyAny>>,
     callback_every: Option<Bound<'_, PyAny>>,
     max_memory: Option<Bound<'_, PyAny>>,
-) -> PyRes<PyResult_> {
+) -> PyRes<PySimulationResult> {
     let scenario = args::instance::<PyScenario>(py, scenario, "scenario", "aimd.Scenario")?.get();
     let limit = args::max_memory(py, max_memory.as_ref())?;
     let n = scenario.inner.n_agents();

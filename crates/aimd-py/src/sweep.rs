@@ -17,14 +17,15 @@ use std::time::{Duration, Instant};
 /// How often the calling thread looks at the sweep (signals, progress).
 const POLL: Duration = Duration::from_millis(50);
 
-/// Counts finished runs for the calling thread, which reports them; stops on request.
+/// The sweep's monitor, shared with the calling thread: counts finished runs, which that
+/// thread reports, and stops the sweep when it asks.
 #[derive(Default)]
-struct Shared {
+struct Monitor {
     done: AtomicUsize,
     stop: AtomicBool,
 }
 
-impl SweepMonitor for Shared {
+impl SweepMonitor for Monitor {
     fn run_finished(&self, done: usize, _total: usize) {
         self.done.fetch_max(done, Ordering::Relaxed);
     }
@@ -215,7 +216,7 @@ fn table<'py>(py: Python<'py>, r: &SweepResult) -> PyResult<(Bound<'py, PyDict>,
         let v: Py<PyAny> = match col {
             SweepColumn::Int(v) => arrays::counts(py, v)?,
             SweepColumn::Float(v) => arrays::vector(py, v.clone())?,
-            SweepColumn::Text(v) => arrays::sealed(&np.call_method1("array", (v.clone(),))?)?.unbind(),
+            SweepColumn::Text(v) => arrays::frozen_copy(&np.call_method1("array", (v.clone(),))?)?.unbind(),
         };
         d.set_item(name, v)?;
         names.push(name.clone());
@@ -506,14 +507,14 @@ fn run_polled(
     report: &mut Report,
 ) -> Result<Result<SweepResult, Failure>, PyErr> {
     let total = sweep.len();
-    let shared = Arc::new(Shared::default());
+    let monitor = Arc::new(Monitor::default());
     let outcome: Mutex<Option<Result<SweepResult, Failure>>> = Mutex::new(None);
     let mut raised: Option<PyErr> = None;
     py.detach(|| {
         std::thread::scope(|s| {
             let worker = s.spawn(|| {
                 let r = guard(|| {
-                    let run = || sweep.run(&*shared).map_err(Failure::from);
+                    let run = || sweep.run(&*monitor).map_err(Failure::from);
                     match pool {
                         Some(p) => p.install(run),
                         None => run(),
@@ -526,16 +527,16 @@ fn run_polled(
             let mut reported = 0;
             loop {
                 let finished = worker.is_finished();
-                let done = shared.done.load(Ordering::Relaxed);
+                let done = monitor.done.load(Ordering::Relaxed);
                 Python::attach(|py| {
                     if raised.is_none() {
                         if let Err(e) = py.check_signals() {
-                            shared.stop.store(true, Ordering::Relaxed);
+                            monitor.stop.store(true, Ordering::Relaxed);
                             raised = Some(e);
                         } else if done > reported
                             && let Err(e) = report.update(py, done, total, reported)
                         {
-                            shared.stop.store(true, Ordering::Relaxed);
+                            monitor.stop.store(true, Ordering::Relaxed);
                             raised = Some(e);
                         }
                     }

@@ -9,7 +9,7 @@ use pyo3::types::{PyDict, PySlice};
 /// Puts the long table `ts` into `d`: every column of [`Timeseries::columns`] as a
 /// read-only numpy array (the resource column as the names in `resources`, NaN for the
 /// distance columns of a run without an optimum), then `resource_index`. The one writer of
-/// a timeseries for Python: [`SimulationResult`](PyResult_) and the sweep's table use it.
+/// a timeseries for Python: [`SimulationResult`](crate::result::PySimulationResult) and the sweep's table use it.
 pub fn timeseries_columns(d: &Bound<'_, PyDict>, ts: &Timeseries, resources: &[String]) -> PyResult<()> {
     let py = d.py();
     let np = py.import("numpy")?;
@@ -18,7 +18,7 @@ pub fn timeseries_columns(d: &Bound<'_, PyDict>, ts: &Timeseries, resources: &[S
             SeriesValues::Count(v) => arrays::counts(py, v)?,
             SeriesValues::Resource(v) => {
                 let names: Vec<&str> = v.iter().map(|&j| resources[j].as_str()).collect();
-                arrays::sealed(&np.call_method1("array", (names,))?)?.unbind()
+                arrays::frozen_copy(&np.call_method1("array", (names,))?)?.unbind()
             }
             SeriesValues::Real(v) => arrays::vector(py, v.to_vec())?,
             SeriesValues::MaybeReal(v) => {

@@ -5,7 +5,7 @@ use crate::agents::PyAgents;
 use crate::errors::scenario_err;
 use crate::optimum::PyOptimum;
 use crate::pickle::Pickled;
-use crate::result::{PyResult_, PyTrace};
+use crate::result::{PySimulationResult, PyTrace};
 use crate::run::PyRun;
 use crate::scenario::PyScenario;
 use pyo3::prelude::*;
@@ -31,7 +31,7 @@ pub fn _unpickle(py: Python<'_>, kind: &str, state: &Bound<'_, PyAny>) -> PyResu
         PyRun::KIND => restore::<PyRun>(py, d),
         PyOptimum::KIND => restore::<PyOptimum>(py, d),
         PyTrace::KIND => restore::<PyTrace>(py, d),
-        PyResult_::KIND => restore::<PyResult_>(py, d),
+        PySimulationResult::KIND => restore::<PySimulationResult>(py, d),
         other => Err(scenario_err(py, format!("pickled state: unknown kind {other:?}"))),
     }
 }

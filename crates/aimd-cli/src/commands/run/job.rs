@@ -132,10 +132,10 @@ impl Job<'_> {
                     Ok(r) => Ok(c.finish(r, &run.config.trace, &self.file.scenario)),
                     Err(e) => Err(e),
                 }
-                .map(|(r, spread)| (r, Some(spread)))
+                .map(|(r, layout)| (r, Some(layout)))
             }
         };
-        let (result, spread) = match result {
+        let (result, layout) = match result {
             Ok(r) => r,
             Err(e) => {
                 let who = self
@@ -149,7 +149,7 @@ impl Job<'_> {
         let dir = self.out_dir.join(&run.name);
         // The error names the file (and the earlier results in `dir` are as they were).
         let written = self
-            .write(&dir, run, &result, spread.as_ref())
+            .write(&dir, run, &result, layout.as_ref())
             .map_err(|e| Failure::Run(format!("cannot write the results of run {:?}: {e}", run.name)));
         self.agreed("writing the results", written)?;
         let total = started.elapsed().as_secs_f64();
@@ -177,16 +177,16 @@ impl Job<'_> {
         dir: &Path,
         run: &NamedRun,
         r: &RunResult,
-        spread: Option<&cluster::Spread>,
+        layout: Option<&cluster::ShardLayout>,
     ) -> std::io::Result<()> {
         let (scenario, format) = (&self.args.scenario, self.args.format);
-        match (self.cluster, spread) {
-            (Some(c), Some(spread)) if c.is_root() => {
-                let (mut traces, mut agents) = (c.trace_parts(r, spread), c.agent_parts(r, spread));
+        match (self.cluster, layout) {
+            (Some(c), Some(layout)) if c.is_root() => {
+                let (mut traces, mut agents) = (c.trace_parts(r, layout), c.agent_parts(r, layout));
                 let tables = Tables {
-                    traces: (&mut traces, spread.traced.len()),
+                    traces: (&mut traces, layout.traced.len()),
                     agents: &mut agents,
-                    caveats: spread.caveats.as_deref(),
+                    caveats: layout.caveats.as_deref(),
                 };
                 let written = write_run(dir, scenario, self.file, run, r, format, tables);
                 // Every trace and part not written (after a failure) is still taken, in
@@ -195,8 +195,8 @@ impl Job<'_> {
                 agents.for_each(drop);
                 written
             }
-            (Some(c), Some(spread)) => {
-                c.send_parts(r, spread);
+            (Some(c), Some(layout)) => {
+                c.send_parts(r, layout);
                 Ok(())
             }
             _ => {
