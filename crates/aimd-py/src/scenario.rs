@@ -220,7 +220,7 @@ impl PyScenario {
     }
 }
 
-/// The example scenario file (the CLI's `aimd-cli example`), as text.
+/// The example scenario file (what `aimd-cli init -` prints), as text.
 ///
 /// Example:
 ///     >>> "[[resources]]" in aimd.example_scenario()

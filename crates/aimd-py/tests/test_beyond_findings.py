@@ -1,5 +1,5 @@
-"""The findings of docs/beyond/README.md (issue 8: a lossy, late channel, agents that come and
-go), asserted on shorter runs than the page's and on several cost draws, so that a change that
+"""The findings of docs/beyond/README.md (a lossy, late channel, agents that come and go),
+asserted on shorter runs than the page's and on several cost draws, so that a change that
 breaks one fails CI.
 
 The page measures 10,000 steps (channel) and a change at 10,000 of 20,000 steps (population) on

@@ -1,4 +1,4 @@
-"""Per-agent arrays broadcast by numpy's rules (issue 16): a scalar, a per-resource ``(m,)``
+"""Per-agent arrays broadcast by numpy's rules: a scalar, a per-resource ``(m,)``
 array or an ``(n, 1)`` column stands for the full ``(n, m)`` array."""
 
 from __future__ import annotations

@@ -33,9 +33,9 @@ def test_integral_controller_holds_capacity(seed):
 
 @pytest.mark.parametrize("algorithm", ["deterministic", "stochastic"])
 def test_default_controller_holds_capacity_on_hold_out_draws(algorithm):
-    """Issue 17: with the documented settings (gain 0.01, default bounds), on 24 hold-out
-    tourist draws, after 20,000 and 30,000 steps: every sum of averages within 0.1% of
-    capacity, and the distance to x* (mean over resources) below the fixed-threshold run's."""
+    """The documented settings (gain 0.01, default bounds) on 24 hold-out tourist draws,
+    after 20,000 and 30,000 steps: every sum of averages within 0.1% of capacity, and the
+    distance to x* (mean over resources) below the fixed-threshold run's."""
     assert min(CONTROL_HOLD_OUT) > 200, "the hold-out set overlaps the choice set"
     for seed in CONTROL_HOLD_OUT:
         s = aimd.Scenario.paper(seed=seed)

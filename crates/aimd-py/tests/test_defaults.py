@@ -1,4 +1,4 @@
-"""One default seed everywhere (issue 16): the same words give the same agents and runs in
+"""One default seed everywhere: the same words give the same agents and runs in
 Python and in a scenario file. The default is 0."""
 
 from __future__ import annotations

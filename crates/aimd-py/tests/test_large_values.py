@@ -1,4 +1,4 @@
-"""Large values through the Python API (issue 11 section 6): resource names have the run
+"""Large values through the Python API: resource names have the run
 names' length limit (1 to 100 characters), and an error quotes at most a short prefix of a
 value, never the value itself, whichever front end (arguments, dict options, TOML text) it
 came through."""

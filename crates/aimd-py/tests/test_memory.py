@@ -1,4 +1,4 @@
-"""Absurd sizes fail fast (issue 11, section 2): every allocation whose size comes from the
+"""Absurd sizes fail fast: every allocation whose size comes from the
 arguments is estimated and checked against ``max_memory`` first (default: the memory
 available on the machine), raising ``ScenarioError`` that names the key, the bytes needed
 and the limit, instead of killing the interpreter. None of these tests allocates what it

@@ -1,5 +1,5 @@
 """Misuse of the Python API: every bad argument raises a ScenarioError that names the
-argument, quotes the value and says what was expected (issue 11, section 5).
+argument, quotes the value and says what was expected.
 
 A value out of range is a ``ScenarioError`` (a ``ValueError``); a value of the wrong type a
 ``ScenarioTypeError`` (a ``ScenarioError`` that is also a ``TypeError``).

@@ -90,7 +90,7 @@ INVALID = [
     ("population", {"random": {**CHURN, "cap": 70}}, "cap"),
     ("population", {"random": {**CHURN, "lifetime": 3.0}}, "lifetime"),
     ("population", {"rand": {}}, "rand"),
-    # An unknown key in every table of every option (issue 11 section 4).
+    # An unknown key in every table of every option.
     ("channel", {"loss": {"model": "gilbert_elliott", "good_to_bad": 0.1, "bad_to_good": 0.3, "loss_good": 0.0, "loss_bad": 0.5, "p": 0.1}}, "unknown field `p`"),
     ("channel", {"extra_delay": {"model": "uniform", "max": 2, "steps": [1]}}, "unknown field `steps`"),
     ("channel", {"extra_delay": {"model": "per_agent", "steps": [0] * 60, "max": 1}}, "unknown field `max`"),

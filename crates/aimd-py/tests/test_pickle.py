@@ -1,4 +1,4 @@
-"""Scenarios, agents, optima and results pickle (issue 16), so multiprocessing, joblib, Dask
+"""Scenarios, agents, optima and results pickle, so multiprocessing, joblib, Dask
 and Ray can carry them; what comes back runs to the same numbers and stays read-only."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Progress for long Python runs (issue 16): ``progress=True`` (tqdm when installed, else a
+"""Progress for long Python runs: ``progress=True`` (tqdm when installed, else a
 plain line) and ``callback=`` every N steps; the numbers do not change, and the run stays
 interruptible."""
 

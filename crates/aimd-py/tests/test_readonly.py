@@ -1,5 +1,5 @@
 """Arrays handed out by aimd are read-only for good: ``setflags(write=True)`` is refused, so
-results cannot be changed under later readers (issue 11, section 5)."""
+results cannot be changed under later readers."""
 
 from __future__ import annotations
 
