@@ -1,11 +1,12 @@
 //! One run's results directory: its tables and `summary.json`, all written to temporary
 //! files first and then put in place of the earlier results, the summary last.
 
-use crate::Format;
+use crate::format::Format;
 use crate::output::{self, AgentPart};
 #[cfg(feature = "parquet")]
 use crate::parquet_out;
 use crate::staged::{self, Staged};
+use crate::summary;
 use aimd_core::{NamedRun, RunResult, ScenarioFile, Trace};
 use std::borrow::Cow;
 use std::path::Path;
@@ -59,7 +60,7 @@ pub(crate) fn write_run(
             })?);
         }
         #[cfg(not(feature = "parquet"))]
-        Format::Parquet => return Err(crate::not_built(format)),
+        Format::Parquet => return Err(crate::format::not_built(format)),
         #[cfg(feature = "parquet")]
         Format::Parquet => {
             if n_traces > 0 {
@@ -78,7 +79,7 @@ pub(crate) fn write_run(
             })?);
         }
     }
-    let summary = output::Summary::new(scenario_path, &file.agents, &file.scenario, run, r, caveats);
+    let summary = summary::Summary::new(scenario_path, &file.agents, &file.scenario, run, r, caveats);
     let summary = staged::stage(&dir.join("summary.json"), |w| {
         serde_json::to_writer_pretty(&mut *w, &summary)?;
         w.write_all(b"\n")

@@ -296,7 +296,7 @@ pub fn freeze<'py, T>(arr: Bound<'py, T>) -> PyResult<Bound<'py, T>> {
 /// A read-only copy of any numpy array whose `WRITEABLE` flag can never be set again: the
 /// copy's memory belongs to an immutable `bytes` object. For arrays numpy made itself
 /// (string columns, arrays restored by pickle), which own their memory.
-pub fn sealed<'py>(arr: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
+pub fn frozen_copy<'py>(arr: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyAny>> {
     let py = arr.py();
     let np = py.import("numpy")?;
     let arr = np.call_method1("asarray", (arr,))?;
@@ -342,6 +342,17 @@ pub fn to_column_major(row_major: &[f64], rows: usize, cols: usize) -> Vec<f64> 
     for i in 0..rows {
         for j in 0..cols {
             out[j * rows + i] = row_major[i * cols + j];
+        }
+    }
+    out
+}
+
+/// Row-major copy of a column-major `(rows, cols)` array (the core's layout).
+pub fn to_row_major(column_major: &[f64], rows: usize, cols: usize) -> Vec<f64> {
+    let mut out = vec![0.0; rows * cols];
+    for j in 0..cols {
+        for i in 0..rows {
+            out[i * cols + j] = column_major[j * rows + i];
         }
     }
     out

@@ -5,7 +5,7 @@
 
 use super::{Common, net::Net, parse_addr, parse_duration, parse_range, selected};
 use crate::output::AgentPart;
-use crate::{Failure, Format, Tables, progress};
+use crate::{Failure, Format, Tables, signals};
 use aimd_core::{ChangeKind, PopulationChange, PopulationSchedule, RunConfig, RunResult, ScenarioFile, Simulation};
 use aimd_live::frame::Mode;
 use aimd_live::host::{FleetSource, Timing};
@@ -49,7 +49,7 @@ pub(crate) struct AgentsArgs {
 }
 
 pub(crate) fn run(a: &AgentsArgs) -> Result<(), Failure> {
-    progress::install_signal_handler();
+    signals::install_signal_handler();
     let keys = AgentKeys::read(&a.keys).map_err(|e| Failure::Input(e.to_string()))?;
     let file = crate::load(&a.scenario)?;
     let n = file.scenario.n_agents();
@@ -71,7 +71,7 @@ pub(crate) fn run(a: &AgentsArgs) -> Result<(), Failure> {
         rejoin_after: a.rejoin_after,
         join_timeout: a.join_timeout,
     };
-    let stop: Arc<dyn Fn() -> bool + Send + Sync> = Arc::new(progress::interrupted);
+    let stop: Arc<dyn Fn() -> bool + Send + Sync> = Arc::new(signals::interrupted);
     let fleet = Fleet::new(
         transport,
         control,
