@@ -2,9 +2,14 @@
 
 For each n: the paper's resources with capacities scaled to n and n tourist agents, D-AIMD,
 delay 1, no optimum, one record. The engine's time per step is taken in a steady state as
-the difference of two ``aimd.simulate`` calls of ``short`` and ``long`` steps over their
+the difference of ``aimd.simulate`` calls of ``short`` and ``long`` steps over their
 difference (so neither the call's fixed costs nor the scenario's set-up count; ``--steps``
-sets ``short``, ``long`` is twice it); numpy's is `numpy_daimd.py`'s own step over its own
+sets ``short``, ``long`` is twice it). Each length is run three times, alternated, and the
+fastest of each is taken: a busy machine only ever adds time, so the minimum is the estimate
+least moved by it. A round whose difference is not clearly positive (the long runs' spread
+as large as the difference itself) is too noisy to give a time and is left out; a size with
+no such round prints ``too noisy`` instead of a number, never a negative or meaningless
+time. numpy's is `numpy_daimd.py`'s own step over its own
 draw of the population, warmed up by 200 steps, timed over about 3x10^7 updates (at least 10
 steps, at most ``short``). Each
 round times the engine and then numpy; printed are the medians over the rounds (and their
@@ -32,6 +37,7 @@ def scenario(n):
 
 
 def engine_seconds_per_step(s, short):
+    """The engine's seconds per step, or None when the machine was too noisy to tell."""
     def once(steps):
         t = time.perf_counter()
         r = aimd.simulate(s, "deterministic", steps=steps, record_every=steps, optimum=False)
@@ -39,7 +45,14 @@ def engine_seconds_per_step(s, short):
         assert r.complete and r.steps == steps, "the run went to its end"
         return elapsed
 
-    return (once(2 * short) - once(short)) / short
+    shorts, longs = [], []
+    for _ in range(3):
+        shorts.append(once(short))
+        longs.append(once(2 * short))
+    difference = min(longs) - min(shorts)
+    if difference <= max(longs) - min(longs):
+        return None
+    return difference / short
 
 
 def numpy_seconds_per_step(d, steps):
@@ -72,10 +85,13 @@ def main():
         for _ in range(a.rounds):
             eng.append(engine_seconds_per_step(s, short))
             base.append(numpy_seconds_per_step(d, max(10, min(short, int(3e7 / (3 * n))))))
-        ns = [1e9 * e / (3 * n) for e in eng]
+        ns = [1e9 * e / (3 * n) for e in eng if e is not None]
         nb = [1e9 * b / (3 * n) for b in base]
-        ratio = [b / e for e, b in zip(eng, base)]
-        print(f"{n},{spread(ns)},{spread(nb, '{:.2f}')},{spread(ratio, '{:.0f}')}")
+        ratio = [b / e for e, b in zip(eng, base) if e is not None]
+        if ns:
+            print(f"{n},{spread(ns)},{spread(nb, '{:.2f}')},{spread(ratio, '{:.0f}')}")
+        else:
+            print(f"{n},too noisy,{spread(nb, '{:.2f}')},too noisy")
 
 
 if __name__ == "__main__":

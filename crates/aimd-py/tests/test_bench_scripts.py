@@ -4,6 +4,7 @@ medians and ranges over runs and pairs each ratio within its run, and
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -64,6 +65,9 @@ def test_runs_give_medians_ranges_and_ratios_paired_within_a_run(repo):
 
 
 def test_through_python_reports_both_sizes(repo):
+    """The shape of the output, not the machine's speed: every cell a positive number with its
+    range, or, for the engine's time and the ratio, the words ``too noisy`` (which a loaded
+    machine may print); never a negative time."""
     out = subprocess.run(
         [sys.executable, str(repo / "benches" / "python" / "through_python.py"), "--rounds", "2", "--steps", "100",
          "60", "257"],
@@ -71,9 +75,18 @@ def test_through_python_reports_both_sizes(repo):
     assert out[0].startswith("n,engine_ns_per_update,numpy_ns_per_update,numpy_over_engine")
     rows = [line.split(",") for line in out[1:]]
     assert [r[0] for r in rows] == ["60", "257"]
+    cell = re.compile(r"^(\d+(\.\d+)?)( \((\d+(\.\d+)?)-(\d+(\.\d+)?)\))?$")
     for r in rows:
-        engine, numpy, ratio = (float(c.split(" ")[0]) for c in r[1:])
-        assert engine > 0 and numpy > 0 and ratio > 0
+        assert len(r) == 4, r
+        engine, numpy, ratio = r[1:]
+        assert cell.match(numpy) and float(numpy.split(" ")[0]) > 0, r
+        if engine == "too noisy":
+            assert ratio == "too noisy", r
+        else:
+            for c in (engine, ratio):
+                m = cell.match(c)
+                assert m, r
+                assert float(m.group(1)) > 0, r
 
 
 def test_through_python_rejects_bad_arguments(repo):
