@@ -336,6 +336,49 @@ def test_ctrl_c_interrupts_engine_step():
     assert e.step() == k + 1  # still usable
 
 
+def _interrupted_runs(runs: int, seed: int) -> list[str]:
+    """`runs` runs of simulate and of Engine.step, each interrupted by one SIGINT at a
+    seeded random moment between 0 and 0.3 s after the call starts (also before the engine
+    has let go of the GIL); what each run missed, if anything."""
+    rng = np.random.default_rng(seed)
+    s = aimd.Scenario(aimd.Resource.paper(), aimd.Agents.tourist(2_000, seed=1))
+    missed = []
+    for i in range(runs):
+        delay = float(rng.uniform(0.0, 0.3))
+        engine = i % 2 == 1
+        e = aimd.Engine(s) if engine else None
+        # Started inside the inner try, so that an early SIGINT still lands in its except.
+        timer = threading.Timer(delay, lambda: os.kill(os.getpid(), signal.SIGINT))
+        watchdog = _Watchdog(seconds=10.0)
+        try:
+            try:
+                timer.start()
+                if engine:
+                    e.step(10**9)
+                else:
+                    aimd.simulate(s, "stochastic", steps=10**9, optimum=False)
+                missed.append(f"run {i}: returned without KeyboardInterrupt")
+            except KeyboardInterrupt:
+                pass
+        finally:
+            timer.cancel()
+            if timer.ident is not None:
+                timer.join()
+            try:
+                watchdog.check()
+            except AssertionError as err:
+                missed.append(f"run {i} (delay {delay:.3f} s, {'Engine.step' if engine else 'simulate'}): {err}")
+            except KeyboardInterrupt:
+                missed.append(f"run {i}: the watchdog's SIGINT came after the run")
+    return missed
+
+
+def test_ctrl_c_interrupts_every_run_of_a_few():
+    """A few interrupted runs in CI; AIMD_EXPLORE=1 runs 200 of each kind."""
+    runs = 400 if os.environ.get("AIMD_EXPLORE") else 10
+    assert _interrupted_runs(runs, seed=7) == []
+
+
 def test_gil_is_released(paper):
     """Another Python thread keeps running while simulate computes."""
     s = aimd.Scenario(aimd.Resource.paper(), aimd.Agents.tourist(5_000, seed=1))
