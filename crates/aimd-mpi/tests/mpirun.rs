@@ -3,12 +3,22 @@
 //! times; and a rank that fails ends the job non-zero, within a timeout, naming the rank.
 //!
 //! Needs `mpirun` (Open MPI: libopenmpi-dev openmpi-bin); `scripts/test.sh` runs these with
-//! `--features mpi` when it is present. More ranks than cores are allowed
+//! `--features mpi` when it is present, one test at a time. More ranks than cores are allowed
 //! (`OMPI_MCA_rmaps_base_oversubscribe`), and running as root too (CI containers).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
+use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
+
+/// One job at a time: each test starts up to 3 ranks, and the test command runs this file
+/// with the rest of the workspace's tests, on its default test threads.
+static ONE_JOB: Mutex<()> = Mutex::new(());
+
+/// Holds the machine for one test (a test that failed still lets the next one run).
+fn one_job() -> MutexGuard<'static, ()> {
+    ONE_JOB.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
 
 const BIN: &str = env!("CARGO_BIN_EXE_aimd-mpi");
 /// A job that has not ended by then is taken as hung (debug builds, a shared machine).
@@ -187,11 +197,13 @@ fn check_identical(scenario: &Path, extra: &[&str]) {
 
 #[test]
 fn paper_scenario_is_bit_identical_on_1_2_3_ranks() {
+    let _one = one_job();
     check_identical(Path::new(PAPER), &["--steps", "1500", "-q", "-j", "1"]);
 }
 
 #[test]
 fn churn_lossy_window_is_bit_identical_on_1_2_3_ranks() {
+    let _one = one_job();
     let tmp = tempfile::tempdir().unwrap();
     let scenario = tmp.path().join("churn.toml");
     std::fs::write(&scenario, CHURN).unwrap();
@@ -219,6 +231,7 @@ fn three_chunks(dir: &Path) -> PathBuf {
 /// the `optimum` column of `agents.csv` are byte for byte those of `aimd-cli run`.
 #[test]
 fn distributed_optimum_and_gather_are_bit_identical_on_1_2_3_ranks() {
+    let _one = one_job();
     let tmp = tempfile::tempdir().unwrap();
     let s = three_chunks(tmp.path());
     // `optimum = "auto"` on tourist costs: the separable price search (summary.json says
@@ -233,6 +246,7 @@ fn distributed_optimum_and_gather_are_bit_identical_on_1_2_3_ranks() {
 /// still those of `aimd-cli run` byte for byte.
 #[test]
 fn blocked_delayed_feedback_is_bit_identical_on_1_2_3_ranks() {
+    let _one = one_job();
     let tmp = tempfile::tempdir().unwrap();
     let text = std::fs::read_to_string(three_chunks(tmp.path()))
         .unwrap()
@@ -249,6 +263,7 @@ fn blocked_delayed_feedback_is_bit_identical_on_1_2_3_ranks() {
 /// (`read_terms_csv_span`), and the results are those of `aimd-cli`, which reads it whole.
 #[test]
 fn terms_csv_agents_are_bit_identical_on_1_2_3_ranks() {
+    let _one = one_job();
     let tmp = tempfile::tempdir().unwrap();
     let mut terms = String::from("agent,resource,coef,power\n");
     for i in 0..5000usize {
@@ -274,6 +289,7 @@ fn terms_csv_agents_are_bit_identical_on_1_2_3_ranks() {
 /// and traces arrive (batches span parts).
 #[test]
 fn parquet_tables_are_bit_identical_on_1_2_3_ranks() {
+    let _one = one_job();
     let tmp = tempfile::tempdir().unwrap();
     // Traced agents on every rank of 3 (2,048-agent shards): each trace comes from its owner.
     let text = std::fs::read_to_string(three_chunks(tmp.path()))
@@ -290,6 +306,7 @@ fn parquet_tables_are_bit_identical_on_1_2_3_ranks() {
 /// summary beside a partial table.
 #[test]
 fn a_write_failure_on_rank_0_ends_the_job() {
+    let _one = one_job();
     let tmp = tempfile::tempdir().unwrap();
     let s = three_chunks(tmp.path());
     let out = tmp.path().join("out");
@@ -319,6 +336,7 @@ fn a_write_failure_on_rank_0_ends_the_job() {
 /// instead of 9.8) would not fit.
 #[test]
 fn rank_0_holds_one_other_shard_at_a_time() {
+    let _one = one_job();
     let tmp = tempfile::tempdir().unwrap();
     let text = std::fs::read_to_string(PAPER)
         .unwrap()
@@ -381,6 +399,7 @@ fn rank_0_holds_one_other_shard_at_a_time() {
 /// byte that of `aimd-cli run`.
 #[test]
 fn a_reoptimised_churn_run_keeps_each_ranks_part() {
+    let _one = one_job();
     let tmp = tempfile::tempdir().unwrap();
     let text = std::fs::read_to_string(PAPER)
         .unwrap()
@@ -412,6 +431,7 @@ fn a_reoptimised_churn_run_keeps_each_ranks_part() {
 
 #[test]
 fn a_panicking_rank_aborts_the_job_naming_it() {
+    let _one = one_job();
     let tmp = tempfile::tempdir().unwrap();
     let s = three_chunks(tmp.path());
     let out = tmp.path().join("out");
@@ -440,6 +460,7 @@ fn a_panicking_rank_aborts_the_job_naming_it() {
 
 #[test]
 fn bad_input_on_one_rank_ends_the_job_naming_it() {
+    let _one = one_job();
     let tmp = tempfile::tempdir().unwrap();
     let s = three_chunks(tmp.path());
     let out = tmp.path().join("out");
@@ -498,6 +519,7 @@ fn mpirun_mpmd(parts: &[(usize, Vec<&str>)]) -> Output {
 /// longer (docs/scale-out.md); mpirun then waits that long before it exits.
 #[test]
 fn sigterm_writes_partial_results() {
+    let _one = one_job();
     let tmp = tempfile::tempdir().unwrap();
     let text = std::fs::read_to_string(three_chunks(tmp.path()))
         .unwrap()

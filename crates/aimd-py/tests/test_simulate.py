@@ -284,6 +284,20 @@ def test_keyboard_interrupt_in_custom_cost_passes_through(small_resources):
         aimd.simulate(s, steps=2000)
 
 
+@pytest.fixture
+def sigint_raises():
+    """Python's own SIGINT handler (KeyboardInterrupt) for the test, whatever the process
+    inherited. Python installs it only when SIGINT is at its default action at start-up: in
+    a process started with SIGINT ignored (a background job of a non-interactive shell, under
+    nohup, some CI runners) the signal stays ignored, Ctrl-C cannot stop anything, and these
+    tests would wait for ever. A CI run once hung here for that reason."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, before)
+
+
 def _interrupt_after(seconds: float) -> threading.Timer:
     t = threading.Timer(seconds, lambda: os.kill(os.getpid(), signal.SIGINT))
     t.start()
@@ -292,8 +306,8 @@ def _interrupt_after(seconds: float) -> threading.Timer:
 
 class _Watchdog:
     """A second SIGINT well after the first, so that a first one the run missed ends the test
-    with a failure saying so instead of a hang (a CI run once hung here: the run went on
-    stepping after the first SIGINT). Records what Python's SIGINT handler was when it fired."""
+    with a failure saying so instead of a hang. Records what Python's SIGINT handler was when
+    it fired."""
 
     def __init__(self, seconds: float = 20.0):
         self.fired: list[str] = []
@@ -309,7 +323,7 @@ class _Watchdog:
         assert not self.fired, f"the first SIGINT did not stop the run (SIGINT handler then: {self.fired[0]})"
 
 
-def test_ctrl_c_interrupts_simulate():
+def test_ctrl_c_interrupts_simulate(sigint_raises):
     s = aimd.Scenario(aimd.Resource.paper(), aimd.Agents.tourist(20_000, seed=1))
     start = time.monotonic()
     timer, watchdog = _interrupt_after(0.5), _Watchdog()
@@ -322,7 +336,7 @@ def test_ctrl_c_interrupts_simulate():
     assert time.monotonic() - start < 10
 
 
-def test_ctrl_c_interrupts_engine_step():
+def test_ctrl_c_interrupts_engine_step(sigint_raises):
     e = aimd.Engine(aimd.Scenario(aimd.Resource.paper(), aimd.Agents.tourist(20_000, seed=1)))
     timer, watchdog = _interrupt_after(0.5), _Watchdog()
     try:
@@ -373,7 +387,7 @@ def _interrupted_runs(runs: int, seed: int) -> list[str]:
     return missed
 
 
-def test_ctrl_c_interrupts_every_run_of_a_few():
+def test_ctrl_c_interrupts_every_run_of_a_few(sigint_raises):
     """A few interrupted runs in CI; AIMD_EXPLORE=1 runs 200 of each kind."""
     runs = 400 if os.environ.get("AIMD_EXPLORE") else 10
     assert _interrupted_runs(runs, seed=7) == []

@@ -61,7 +61,7 @@ fn run_error(e: aimd_core::AimdError) -> FleetError {
 
 impl Agent {
     /// Agent `to.id` joins the control unit at `to.control`; `make` gives the agents
-    /// holding its cost for the run's parameters (a window of one agent, its id); `stop()`
+    /// holding its cost for the run's parameters (a span of one agent, its id); `stop()`
     /// is polled while it waits (a signal).
     pub fn connect(
         to: Connect<'_>,
