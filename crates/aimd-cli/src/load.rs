@@ -27,7 +27,7 @@ pub(crate) fn load_span(
             })?;
         ScenarioFile::from_toml_str(&text, Path::new("."), "<stdin>")
     } else {
-        ScenarioFile::from_path_window(path, span)
+        ScenarioFile::from_path_span(path, span)
     };
     parsed.map_err(|e| {
         let origin = shown(path);
