@@ -1,12 +1,12 @@
 """One worker of the CPU-sharing example (run.py): an agent of a live run whose allocation is
-its share of one CPU core. After each step's bits it spins, spread over the period, until the
-whole process (every thread: the spinning, the agent's check of the bits and its report) has
-used its allocation of the period, measured on the process's CPU clock
-(``time.process_time``), then waits for the next bits. It stops spinning in time for them whatever it has used: a worker that
-spun past the next step's bits would take them as lost, hear no event and grow without
-bound. So what it uses is what it was allocated, overhead included, and what the
-meter reads in ``/proc`` is its allocation even when other processes compete for the cores.
-Its cost ``w * x^2`` stays in this process; it logs its allocations to a CSV."""
+its share of one CPU core. After each step's bits it spins until the whole process (every
+thread: the spinning, the agent's check of the bits and its report) has used its allocation
+of the period, measured on the process's CPU clock (``time.process_time``), then waits for
+the next bits. It stops spinning in time for them whatever it has used: a worker that spun
+past the next step's bits would take them as lost, hear no event and grow without bound.
+So what it uses is what it was allocated, overhead included, and what the meter reads in
+``/proc`` is its allocation unless other processes take the cores it needs. Its cost
+``w * x^2`` stays in this process; it logs its allocations to a CSV."""
 
 from __future__ import annotations
 
@@ -18,21 +18,14 @@ import aimd
 import aimd.live
 
 
-def burn(budget: float, start: float, end: float, slices: int = 1) -> None:
-    """Uses this process's CPU at an even rate from wall time ``start`` to ``end`` until its
-    CPU clock reaches ``budget``: in each of ``slices`` equal slices it spins until the clock
-    has come its part of the way, then sleeps to the slice's end. Spread like this (as a
-    cgroup's CPU quota would spread it), the workers do not all want a core at the same
-    moment right after the bits, which on two cores would starve the largest of them."""
-    cpu = time.process_time()
-    for j in range(1, slices + 1):
-        target = cpu + (budget - cpu) * j / slices
-        until = start + (end - start) * j / slices
-        while time.process_time() < target and time.monotonic() < until:
-            pass
-        pause = until - time.monotonic()
-        if pause > 0 and j < slices:
-            time.sleep(pause)
+def burn(budget: float, end: float) -> None:
+    """Spins until this process's CPU clock reaches ``budget`` or the wall clock ``end``.
+
+    In one go: spread over the period in slices with sleeps between them, the largest worker
+    got less than its share on this busy machine, each wake-up waiting for a core."""
+    x = 0
+    while time.process_time() < budget and time.monotonic() < end:
+        x += 1
 
 
 def main() -> None:
@@ -67,7 +60,7 @@ def main() -> None:
             # carries over to the next step; the rest is for the report and the next bits.
             t = time.monotonic()
             origin = t - step * a.period if origin is None else min(origin, t - step * a.period)
-            burn(budget, t, origin + (step + 0.85) * a.period)
+            burn(budget, origin + (step + 0.85) * a.period)
             used = time.process_time() - now
             out.writerow([step, repr(share), repr(float(agent.average[0])), f"{used:.6f}", f"{t - origin - step * a.period:.6f}"])
     if not agent.completed:
