@@ -166,3 +166,36 @@ def test_a_file_size_limit_is_a_write_error_naming_the_file_and_the_limit(repo, 
     now = {p.name: p.read_bytes() for p in (tmp_path / "o" / "det").iterdir()}
     assert now == earlier, sorted(now)
     assert json.loads(now["summary.json"])["steps"] == 20
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="key files are POSIX mode 0600")
+def test_keygen_serve_and_agents_are_in_the_console_script(cli, repo, tmp_path):
+    """The package's command line has the live commands: `aimd keygen` writes the key files
+    (secrets mode 0600, one key line per agent), and the control unit of the aimd-cli binary
+    reads them (it then waits for agents that never come: exit 1, not a key error's 2)."""
+    proc = module("--help")
+    assert proc.returncode == 0, proc.stderr
+    for command in ("keygen", "serve", "agents"):
+        assert re.search(rf"^\s+{command}\s", proc.stdout, re.M), proc.stdout
+    assert SCRIPT is not None
+    keys = tmp_path / "keys"
+    proc = subprocess.run([SCRIPT, "keygen", "--out", str(keys), "--agents", "0..3"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "wrote the keys of agents 0..3" in proc.stderr
+    for secret in (keys / "control.key", keys / "master.key", keys / "agents" / "agents.keys"):
+        assert secret.stat().st_mode & 0o777 == 0o600, secret
+    lines = (keys / "agents" / "agents.keys").read_text().split("\n")
+    assert [line.split()[0] for line in lines if line and not line.startswith("#")] == ["0", "1", "2"]
+    assert (keys / "control.pub").read_bytes() == (keys / "agents" / "control.pub").read_bytes()
+    assert not (keys / "agents" / "master.key").exists()
+    proc = subprocess.run(
+        [cli, "serve", str(repo / "tests" / "data" / "small.toml"), "--listen", "127.0.0.1:0", "--keys", str(keys),
+         "--start-timeout", "200ms", "--quiet"],
+        capture_output=True, text=True, cwd=repo,
+    )
+    assert proc.returncode == 1, proc.stderr
+    assert "agents joined within" in proc.stderr, proc.stderr
+    # Keys it does not own are refused: the agents' directory lacks the secrets.
+    proc = subprocess.run([SCRIPT, "serve", "tests/data/small.toml", "--listen", "127.0.0.1:0", "--keys",
+                           str(keys / "agents")], capture_output=True, text=True, cwd=repo)
+    assert proc.returncode == 2, proc.stderr

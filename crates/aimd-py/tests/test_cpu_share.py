@@ -39,8 +39,10 @@ def test_a_short_cpu_share_run_is_metered_from_proc(cli: str, repo: Path, tmp_pa
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
     measured = rows(out / "measured.csv")
-    assert list(measured[0]) == ["step", *(f"worker_{i}" for i in range(WORKERS)), "total"]
+    assert list(measured[0]) == ["step", "seconds", *(f"worker_{i}" for i in range(WORKERS)), "total"]
     assert [int(r["step"]) for r in measured] == list(range(STEPS + 1))
+    # One reading per tick of the control unit's clock, on average.
+    assert float(measured[-1]["seconds"]) == pytest.approx(STEPS * PERIOD, rel=0.25)
     shares = np.array([[float(r[f"worker_{i}"]) for i in range(WORKERS)] for r in measured])
     assert np.all(np.isfinite(shares)) and np.all(shares >= 0)
     assert np.allclose(shares.sum(axis=1), [float(r["total"]) for r in measured], atol=1e-5)

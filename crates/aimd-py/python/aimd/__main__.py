@@ -1,9 +1,11 @@
 """The aimd-cli command line, shipped in the Python package.
 
 ``python -m aimd ...`` and the console script ``aimd ...`` (installed by ``pip``) run the same
-Rust code as the ``aimd-cli`` executable: ``run``, ``optimum``, ``validate`` and ``init``, with
-the same messages and exit statuses (0 success, 1 a failed run, 2 bad input, 130 Ctrl-C and
-143 SIGTERM, which still write the partial results). ``aimd --help`` describes the scenario format.
+Rust code as the ``aimd-cli`` executable: ``run``, ``optimum``, ``validate`` and ``init``, and
+the live protocol's ``keygen``, ``serve`` and ``agents`` over UDP (``--transport mqtt`` needs
+``aimd-cli`` built with ``--features mqtt``), with the same messages and exit statuses (0
+success, 1 a failed run, 2 bad input, 130 Ctrl-C and 143 SIGTERM, which still write the
+partial results). ``aimd --help`` describes the scenario format.
 """
 
 from __future__ import annotations
