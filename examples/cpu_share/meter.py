@@ -2,7 +2,7 @@
 --meter``: for each step number it reads on its standard input, it prints the CPU the workers
 used since the step before, in cores, read from ``/proc/<pid>/task/*/schedstat`` (the
 nanoseconds every thread of a worker spent on a CPU), not from what the workers report.
-Each worker's share of each step goes to a CSV."""
+Each reading's time (seconds since the first) and each worker's share go to a CSV."""
 
 from __future__ import annotations
 
@@ -47,13 +47,15 @@ def main() -> None:
     a = p.parse_args()
     workers: list[int] | None = None
     before: tuple[int, list[int]] | None = None
+    first = 0
     with open(a.log, "w", newline="") as f:
         out = csv.writer(f)
         for line in sys.stdin:
             step = int(line)
             if workers is None:
                 workers = pids(a.pids, 10.0)
-                out.writerow(["step", *(f"worker_{i}" for i in range(len(workers))), "total"])
+                out.writerow(["step", "seconds", *(f"worker_{i}" for i in range(len(workers))), "total"])
+                first = time.monotonic_ns()
             now, used = time.monotonic_ns(), [cpu_ns(w) for w in workers]
             if before is None:
                 shares = [0.0] * len(workers)
@@ -63,7 +65,7 @@ def main() -> None:
             before = (now, used)
             total = sum(shares)
             print(f"{total:.6f}", flush=True)
-            out.writerow([step, *(f"{s:.6f}" for s in shares), f"{total:.6f}"])
+            out.writerow([step, f"{(now - first) * 1e-9:.6f}", *(f"{s:.6f}" for s in shares), f"{total:.6f}"])
 
 
 if __name__ == "__main__":

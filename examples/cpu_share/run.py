@@ -132,7 +132,7 @@ def report(args: argparse.Namespace) -> dict:
     x_star = aimd.optimum(s).x[:, 0]
     measured = np.loadtxt(out / "measured.csv", delimiter=",", skiprows=1)
     # Row k holds the CPU used while x(k) was the allocation; step 0 is before any work.
-    shares = measured[1:, 1:-1]
+    shares = measured[1:, 2:-1]
     total = measured[1:, -1]
     allocated = [np.loadtxt(out / f"worker_{i}.csv", delimiter=",", skiprows=1, ndmin=2) for i in range(args.workers)]
     print(f"{'worker':>6} {'cost':>8} {'x*':>7} {'allocated':>10} {'measured':>9}")

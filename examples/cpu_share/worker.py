@@ -37,7 +37,13 @@ def main() -> None:
     p.add_argument("--period", type=float, required=True, help="the step period in seconds")
     p.add_argument("--log", required=True, help="the CSV of this worker's allocations")
     a = p.parse_args()
-    agent = aimd.live.Agent(aimd.Agents.from_csv(a.terms), a.id, a.connect, a.keys, bind="127.0.0.1:0")
+    costs = aimd.Agents.from_csv(a.terms)
+    # The engine's first run in a process does one-time work (about 0.15 s of CPU here with
+    # a debug build of the module): done now, it is not a burst in the run's first step,
+    # which the meter would see and the spinning would not count.
+    resource = aimd.Resource("cpu", capacity=1.0, alpha=0.01, beta=0.5, gamma_norm=0.1)
+    aimd.simulate(aimd.Scenario([resource], costs), steps=1)
+    agent = aimd.live.Agent(costs, a.id, a.connect, a.keys, bind="127.0.0.1:0")
     # The CPU time the process may have used by the end of the current step; it starts at
     # the first step, so that starting Python and joining are not counted against it.
     budget: float | None = None
