@@ -49,6 +49,10 @@ SKIPPED = {
     "cargo build": "builds the CLI; scripts/test.sh does it before the Python tests",
     "cargo install": "installs into ~/.cargo/bin; the binary it installs is the one these tests run",
     "cargo bench": "benchmarks, minutes",
+    "cargo run --release -p aimd-live": "the broker benchmark (minutes, needs Mosquitto)",
+    "bash scripts/mqtt-deps.sh": "installs Mosquitto (apt-get); scripts/test.sh runs it for the MQTT tests",
+    "python3 examples/cpu_share/run.py": "shares this machine's CPU for a minute and rewrites docs/cpu_share.png; "
+    "test_cpu_share.py runs it briefly",
     "cargo test": "the Rust tests; scripts/test.sh runs them",
     "AIMD_CLI=": "runs the whole Python suite; scripts/test.sh runs it",
     "AIMD_EXPLORE=1": "the exploratory mode of the randomized tests (minutes); cargo test runs their fixed seeds",
