@@ -10,13 +10,14 @@ cd "$(dirname "$0")/.."
 sizes="${*:-60 1000 10000 100000 1000000}"
 rounds="${ROUNDS:-5}"
 [[ "$rounds" =~ ^[1-9][0-9]*$ ]] || { echo "compare.sh: ROUNDS must be a whole number >= 1, got '$rounds'" >&2; exit 2; }
-cargo build --release --quiet --example bench_table
+# The maximum-speed build (Cargo.toml's `dist` profile: fat LTO, one codegen unit).
+cargo build --profile dist --quiet --example bench_table
 [ -x .venv-bench/bin/python ] || python3 -m venv .venv-bench
 .venv-bench/bin/python -m pip install --quiet numpy
 engine="" baseline=""
 for ((r = 1; r <= rounds; r++)); do
     echo "compare.sh: run $r of $rounds" >&2
-    engine+=$(./target/release/examples/bench_table $sizes)$'\n'
+    engine+=$(./target/dist/examples/bench_table $sizes)$'\n'
     baseline+=$(.venv-bench/bin/python benches/python/numpy_daimd.py $sizes)$'\n'
 done
 .venv-bench/bin/python benches/python/table.py "$engine" "$baseline"

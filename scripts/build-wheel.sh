@@ -7,7 +7,7 @@
 # then audits the library and refuses the tag if a newer symbol slipped in. The wheel is
 # installed into a fresh venv and imported, and its console script run, before the script
 # says it is good. Needs only Rust and Python 3; installs maturin and ziglang into
-# .venv-wheel. Takes about 9 minutes on 2 cores (the release profile: fat LTO).
+# .venv-wheel. Takes several minutes on 2 cores (the `dist` profile: fat LTO, one codegen unit).
 #
 #   bash scripts/build-wheel.sh [OUT_DIR]      (default: dist)
 set -euo pipefail
@@ -16,7 +16,7 @@ out="${1:-dist}"
 [ -x .venv-wheel/bin/python ] || python3 -m venv .venv-wheel
 .venv-wheel/bin/python -m pip install --quiet "maturin>=1.9,<2" "ziglang>=0.11"
 rm -f "$out"/aimd_alloc-*manylinux2014*.whl
-PATH="$PWD/.venv-wheel/bin:$PATH" maturin build --release --zig --compatibility manylinux2014 \
+PATH="$PWD/.venv-wheel/bin:$PATH" maturin build --profile dist --zig --compatibility manylinux2014 \
     -m crates/aimd-py/Cargo.toml --out "$out"
 wheel=$(ls "$out"/aimd_alloc-*manylinux2014*.whl)
 
