@@ -2,8 +2,8 @@
 # Every test of the project, Rust then Python, from a clean checkout.
 # Needs only Rust (cargo) and Python 3 (>= 3.9) with venv; everything else is installed here.
 #
-# Everything is built with one profile, `tests` (Cargo.toml: the dev profile with the engine
-# and the dependencies optimised), in three dependency graphs, each compiled once: every
+# Everything is built with one profile, `tests` (Cargo.toml: the dev profile with the engine,
+# the solver and the cryptography optimised), in three dependency graphs, each compiled once: every
 # Rust test of the workspace in one `cargo test` with one feature set (the aimd-cli binary
 # the Python tests call is built there too); the Python module (maturin builds its own
 # package, whose dependencies resolve other features for shared crates, so cargo compiles
