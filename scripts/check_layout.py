@@ -27,7 +27,9 @@ import sys
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 MAX_LINES = 800
-# "issue 12", "issues 11 and 14", "(#12)" style citations of the tracker, in any case.
+# Citations of the tracker by number, in any case: the word issue or issues followed by a
+# number (with or without a hash sign), or issue, a hyphen and a number. A number means
+# nothing to a reader of the repository; a comment says why instead.
 ISSUE = re.compile(r"\bissues? #?\d+\b|\bissue-\d+\b", re.IGNORECASE)
 # Files whose words are not ours or are about this very rule.
 ISSUE_EXEMPT = {"scripts/check_layout.py"}

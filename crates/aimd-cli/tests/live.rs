@@ -4,24 +4,12 @@
 //! the control unit's own timeseries carries the run's totals, events and thresholds; a
 //! host of agents with the wrong keys gets a clear error at start.
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 
 mod cli_common;
 use cli_common::bin;
-
-/// Children killed when the test ends, passing or not.
-struct Reaper(Vec<Child>);
-
-impl Drop for Reaper {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
+use cli_common::live::{Reaper, read, run_ok, same_files, serve, udp};
 
 const SCENARIO: &str = r#"
 [[resources]]
@@ -74,50 +62,6 @@ fn tmp() -> tempfile::TempDir {
     tempfile::tempdir().unwrap()
 }
 
-fn run_ok(args: &[&str]) {
-    let out = Command::new(bin()).args(args).output().unwrap();
-    assert!(
-        out.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
-/// Starts `serve` and waits for its readiness line; returns the child and the address.
-fn serve(args: &[&str]) -> (Child, String) {
-    let mut child = Command::new(bin())
-        .arg("serve")
-        .args(args)
-        .stderr(Stdio::piped())
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
-    let addr = loop {
-        let line = lines.next().expect("serve said it listens").unwrap();
-        if let Some(rest) = line.split("listening on udp ").nth(1) {
-            break rest.split_whitespace().next().unwrap().to_string();
-        }
-    };
-    // Keep reading its stderr so that it never blocks on a full pipe.
-    std::thread::spawn(move || for _ in lines {});
-    (child, addr)
-}
-
-fn read(p: &Path) -> String {
-    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
-}
-
-/// summary.json without the wall times (of the run and of the optimum's solve).
-fn summary(p: &Path) -> serde_json::Value {
-    let mut v: serde_json::Value = serde_json::from_str(&read(p)).unwrap();
-    v.as_object_mut().unwrap().remove("wall_seconds");
-    if let Some(o) = v.get_mut("optimum").and_then(|o| o.as_object_mut()) {
-        o.remove("seconds");
-    }
-    v
-}
-
 struct Dirs {
     _tmp: tempfile::TempDir,
     scenario: PathBuf,
@@ -148,7 +92,7 @@ fn lockstep_live_runs_write_the_files_of_aimd_cli_run() {
     run_ok(&["run", s, "--out", sim.to_str().unwrap(), "--quiet"]);
     let (cu, agents) = (root.join("cu"), root.join("agents"));
     let keys = d.keys.to_str().unwrap();
-    let (server, addr) = serve(&[
+    let served = serve(&[
         s,
         "--listen",
         "127.0.0.1:0",
@@ -158,7 +102,8 @@ fn lockstep_live_runs_write_the_files_of_aimd_cli_run() {
         cu.to_str().unwrap(),
         "--quiet",
     ]);
-    let mut reaper = Reaper(vec![server]);
+    let addr = udp(&served);
+    let mut reaper = Reaper(vec![served.child]);
     let agent_keys = d.keys.join("agents");
     let host = Command::new(bin())
         .args(["agents", s, "--connect", &addr, "--keys", agent_keys.to_str().unwrap()])
@@ -172,19 +117,15 @@ fn lockstep_live_runs_write_the_files_of_aimd_cli_run() {
     );
     let status = reaper.0[0].wait().unwrap();
     assert!(status.success(), "serve exited with {status}");
-    for run in ["d-aimd", "s-aimd", "classic"] {
-        for file in ["agents.csv", "timeseries.csv", "traces.csv"] {
-            let (want, got) = (read(&sim.join(run).join(file)), read(&agents.join(run).join(file)));
-            assert!(
-                want == got,
-                "{run}/{file}: the live run's file differs from aimd-cli run's"
-            );
-        }
-        assert_eq!(
-            summary(&agents.join(run).join("summary.json")),
-            summary(&sim.join(run).join("summary.json")),
-            "{run}/summary.json"
+    let runs = ["d-aimd", "s-aimd", "classic"];
+    for run in runs {
+        assert!(
+            sim.join(run).join("traces.csv").exists(),
+            "{run}: the scenario traces agent 42"
         );
+    }
+    same_files(&sim, &agents, &runs);
+    for run in runs {
         control_columns_match(
             &sim.join(run).join("timeseries.csv"),
             &cu.join(run).join("timeseries.csv"),
@@ -226,7 +167,7 @@ fn agents_with_keys_of_another_control_unit_get_a_clear_error_at_start() {
     let other = d.root.join("other");
     run_ok(&["keygen", "--out", other.to_str().unwrap(), "--agents", "0..60"]);
     let keys = d.keys.to_str().unwrap();
-    let (server, addr) = serve(&[
+    let served = serve(&[
         s,
         "--listen",
         "127.0.0.1:0",
@@ -236,7 +177,8 @@ fn agents_with_keys_of_another_control_unit_get_a_clear_error_at_start() {
         "20s",
         "--quiet",
     ]);
-    let _reaper = Reaper(vec![server]);
+    let addr = udp(&served);
+    let _reaper = Reaper(vec![served.child]);
     let wrong = other.join("agents");
     let out = Command::new(bin())
         .args([

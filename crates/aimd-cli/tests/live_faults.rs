@@ -4,24 +4,17 @@
 //! files are still those of `aimd-cli run`. Progress is read from the metrics endpoint, not
 //! waited for with sleeps.
 
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
 mod cli_common;
 use cli_common::bin;
+use cli_common::live::{Reaper, metric, run_ok, serve, udp, until_within};
 
-struct Reaper(Vec<Child>);
-
-impl Drop for Reaper {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
+/// How long a fault test waits for the run to reach a state.
+const PATIENCE: Duration = Duration::from_secs(60);
 
 const SCENARIO: &str = r#"
 [[resources]]
@@ -57,62 +50,6 @@ optimum = false
 name = "d-aimd"
 algorithm = "deterministic"
 "#;
-
-fn run_ok(args: &[&str]) {
-    let out = Command::new(bin()).args(args).output().unwrap();
-    assert!(
-        out.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
-/// Starts `serve` and waits for its readiness lines: (child, agents' address, metrics address).
-fn serve(args: &[&str]) -> (Child, String, String) {
-    let mut child = Command::new(bin())
-        .arg("serve")
-        .args(args)
-        .stderr(Stdio::piped())
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
-    let (mut udp, mut metrics) = (None, None);
-    while udp.is_none() {
-        let line = lines.next().expect("serve's readiness lines").unwrap();
-        if let Some(rest) = line.split("metrics on http://").nth(1) {
-            metrics = Some(rest.trim_end_matches("/metrics").to_string());
-        }
-        if let Some(rest) = line.split("listening on udp ").nth(1) {
-            udp = Some(rest.split_whitespace().next().unwrap().to_string());
-        }
-    }
-    std::thread::spawn(move || for _ in lines {});
-    (child, udp.unwrap(), metrics.expect("--metrics was given"))
-}
-
-/// One value of the control unit's metrics (`None`: not serving).
-fn metric(addr: &str, name: &str) -> Option<u64> {
-    let mut s = std::net::TcpStream::connect(addr).ok()?;
-    s.write_all(b"GET /metrics HTTP/1.1\r\nHost: x\r\n\r\n").ok()?;
-    let mut text = String::new();
-    s.read_to_string(&mut text).ok()?;
-    text.lines()
-        .find_map(|l| l.strip_prefix(name).and_then(|v| v.strip_prefix(' ')))
-        .and_then(|v| v.trim().parse().ok())
-}
-
-/// Waits until `cond` holds, failing after a minute.
-fn until(what: &str, mut cond: impl FnMut() -> bool) {
-    let start = Instant::now();
-    while !cond() {
-        assert!(
-            start.elapsed() < Duration::from_secs(60),
-            "timed out waiting for {what}"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
 
 fn agents(s: &str, addr: &str, keys: &Path, extra: &[&str]) -> Command {
     let mut c = Command::new(bin());
@@ -159,7 +96,7 @@ fn a_killed_agent_times_out_as_leaving_and_rejoins_when_restarted() {
     let s = d.scenario.to_str().unwrap();
     let cu = d.root.join("cu");
     let keys = d.keys.to_str().unwrap();
-    let (server, addr, m) = serve(&[
+    let served = serve(&[
         s,
         "--listen",
         "127.0.0.1:0",
@@ -175,7 +112,8 @@ fn a_killed_agent_times_out_as_leaving_and_rejoins_when_restarted() {
         cu.to_str().unwrap(),
         "--quiet",
     ]);
-    let mut reaper = Reaper(vec![server]);
+    let (addr, m) = (udp(&served), served.metrics.clone().expect("--metrics was given"));
+    let mut reaper = Reaper(vec![served.child]);
     let ak = d.keys.join("agents");
     let most = agents(s, &addr, &ak, &["--agents", "0..19"])
         .stderr(Stdio::null())
@@ -187,10 +125,14 @@ fn a_killed_agent_times_out_as_leaving_and_rejoins_when_restarted() {
         .unwrap();
     reaper.0.push(most);
     reaper.0.push(one);
-    until("step 300", || metric(&m, "aimd_step").is_some_and(|k| k >= 300));
+    until_within("step 300", PATIENCE, || {
+        metric(&m, "aimd_step").is_some_and(|k| k >= 300)
+    });
     reaper.0[2].kill().unwrap(); // the process of agent 19, mid-run
     reaper.0[2].wait().unwrap();
-    until("the timeout", || metric(&m, "aimd_agent_timeouts_total") == Some(1));
+    until_within("the timeout", PATIENCE, || {
+        metric(&m, "aimd_agent_timeouts_total") == Some(1)
+    });
     assert_eq!(metric(&m, "aimd_agents_alive"), Some(19));
     let at = metric(&m, "aimd_step").unwrap();
     assert!(at < 3000, "the run goes on without agent 19");
@@ -199,7 +141,9 @@ fn a_killed_agent_times_out_as_leaving_and_rejoins_when_restarted() {
         .spawn()
         .unwrap();
     reaper.0.push(again);
-    until("the rejoin", || metric(&m, "aimd_agent_joins_total") == Some(21));
+    until_within("the rejoin", PATIENCE, || {
+        metric(&m, "aimd_agent_joins_total") == Some(21)
+    });
     let status = reaper.0[0].wait().unwrap();
     assert!(status.success(), "serve: {status}");
     for i in [1, 3] {
@@ -224,7 +168,7 @@ fn a_restarted_control_unit_gets_its_agents_back_and_the_run_is_still_the_simula
     let keys = d.keys.to_str().unwrap();
     let sim = d.root.join("sim");
     run_ok(&["run", s, "--out", sim.to_str().unwrap(), "--quiet"]);
-    let (server, addr, m) = serve(&[
+    let served = serve(&[
         s,
         "--listen",
         "127.0.0.1:0",
@@ -234,18 +178,21 @@ fn a_restarted_control_unit_gets_its_agents_back_and_the_run_is_still_the_simula
         "127.0.0.1:0",
         "--quiet",
     ]);
-    let mut reaper = Reaper(vec![server]);
+    let (addr, m) = (udp(&served), served.metrics.clone().expect("--metrics was given"));
+    let mut reaper = Reaper(vec![served.child]);
     let out = d.root.join("agents");
     let host = agents(s, &addr, &d.keys.join("agents"), &["--out", out.to_str().unwrap()])
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     reaper.0.push(host);
-    until("step 500", || metric(&m, "aimd_step").is_some_and(|k| k >= 500));
+    until_within("step 500", PATIENCE, || {
+        metric(&m, "aimd_step").is_some_and(|k| k >= 500)
+    });
     reaper.0[0].kill().unwrap();
     reaper.0[0].wait().unwrap();
     let cu = d.root.join("cu");
-    let (again, _, m2) = serve(&[
+    let again = serve(&[
         s,
         "--listen",
         &addr,
@@ -257,8 +204,11 @@ fn a_restarted_control_unit_gets_its_agents_back_and_the_run_is_still_the_simula
         cu.to_str().unwrap(),
         "--quiet",
     ]);
-    reaper.0[0] = again;
-    until("the agents back", || metric(&m2, "aimd_agents_alive") == Some(20));
+    let m2 = again.metrics.clone().expect("--metrics was given");
+    reaper.0[0] = again.child;
+    until_within("the agents back", PATIENCE, || {
+        metric(&m2, "aimd_agents_alive") == Some(20)
+    });
     assert!(reaper.0[0].wait().unwrap().success());
     let mut host = reaper.0.remove(1);
     let status = host.wait().unwrap();

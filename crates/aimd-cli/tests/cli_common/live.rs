@@ -91,15 +91,23 @@ pub fn metric(addr: &str, name: &str) -> Option<u64> {
 }
 
 /// Waits until `cond` holds, failing after two minutes.
-pub fn until(what: &str, mut cond: impl FnMut() -> bool) {
+pub fn until(what: &str, cond: impl FnMut() -> bool) {
+    until_within(what, Duration::from_secs(120), cond);
+}
+
+/// Waits until `cond` holds, failing after `limit`.
+pub fn until_within(what: &str, limit: Duration, mut cond: impl FnMut() -> bool) {
     let start = Instant::now();
     while !cond() {
-        assert!(
-            start.elapsed() < Duration::from_secs(120),
-            "timed out waiting for {what}"
-        );
+        assert!(start.elapsed() < limit, "timed out waiting for {what}");
         std::thread::sleep(Duration::from_millis(20));
     }
+}
+
+/// The UDP address a started `serve` listens on.
+pub fn udp(served: &Served) -> String {
+    let addr = served.listening.strip_prefix("udp ").expect("serve listens on UDP");
+    addr.split_whitespace().next().unwrap().to_string()
 }
 
 /// A file's text.
