@@ -1,9 +1,7 @@
 //! The CSV tables of a run and of a sweep, numbers in shortest round-trip form (written
 //! whole by [`crate::staged`]), and the parts of a run's final state they are written from.
 
-use aimd_core::{
-    Optimum, RunResult, Scenario, SeriesValues, SweepColumn, SweepTable, TIMESERIES_COLUMNS, Timeseries, Trace,
-};
+use aimd_core::{Optimum, RunResult, Scenario, SeriesValues, SweepColumn, SweepTable, Timeseries, Trace};
 use std::borrow::Cow;
 use std::fmt::Write as _;
 use std::io::{self, Write};
@@ -73,10 +71,12 @@ impl<W: Write> Row<W> {
     }
 }
 
-/// `timeseries.csv`: [`TIMESERIES_COLUMNS`], one row per recorded step and resource.
+/// `timeseries.csv`: [`TIMESERIES_COLUMNS`](aimd_core::TIMESERIES_COLUMNS) (and the [`CAPACITY_COLUMNS`](aimd_core::CAPACITY_COLUMNS)
+/// of moving capacities), one row per recorded step and resource.
 pub fn write_timeseries(w: &mut dyn Write, result: &RunResult) -> io::Result<()> {
     let ts = Timeseries::from_records(&result.records);
-    let mut row = Row::new(w, &TIMESERIES_COLUMNS)?;
+    let names: Vec<&str> = ts.columns().iter().map(|c| c.name).collect();
+    let mut row = Row::new(w, &names)?;
     for r in 0..ts.len() {
         timeseries_cells(&mut row, &ts, &result.resources, r)?;
         row.end()?;
@@ -84,7 +84,7 @@ pub fn write_timeseries(w: &mut dyn Write, result: &RunResult) -> io::Result<()>
     row.finish()
 }
 
-/// The [`TIMESERIES_COLUMNS`] cells of row `r`, written by each column's type.
+/// The [`TIMESERIES_COLUMNS`](aimd_core::TIMESERIES_COLUMNS) cells of row `r`, written by each column's type.
 fn timeseries_cells<W: Write>(row: &mut Row<W>, ts: &Timeseries, resources: &[String], r: usize) -> io::Result<()> {
     for col in ts.columns() {
         match col.values {
@@ -97,12 +97,12 @@ fn timeseries_cells<W: Write>(row: &mut Row<W>, ts: &Timeseries, resources: &[St
     Ok(())
 }
 
-/// `sweep.csv`: `run`, the swept settings, then [`TIMESERIES_COLUMNS`]; one row per run,
+/// `sweep.csv`: `run`, the swept settings, then [`TIMESERIES_COLUMNS`](aimd_core::TIMESERIES_COLUMNS); one row per run,
 /// recorded step and resource.
 pub fn write_sweep(w: &mut dyn Write, t: &SweepTable, resources: &[String]) -> io::Result<()> {
     let mut header = vec!["run"];
     header.extend(t.columns.iter().map(|(n, _)| n.as_str()));
-    header.extend(TIMESERIES_COLUMNS);
+    header.extend(t.series.columns().iter().map(|c| c.name));
     let mut row = Row::new(w, &header)?;
     for r in 0..t.run.len() {
         row.int(t.run[r])?;

@@ -148,6 +148,47 @@ enum SourceSummary {
     Csv(String),
 }
 
+/// How the run followed its moving capacities (absent when they are constant).
+#[derive(Serialize)]
+struct CapacitySummary {
+    /// `C_j(K)`: the capacities in force at the last step.
+    last: Vec<Option<f64>>,
+    band: Option<f64>,
+    mean_distance: Option<f64>,
+    changes: Vec<ChangeSummary>,
+}
+
+#[derive(Serialize)]
+struct ChangeSummary {
+    start: u64,
+    end: u64,
+    settle_steps: Option<u64>,
+    overshoot: Vec<Option<f64>>,
+    demand_overshoot: Vec<Option<f64>>,
+}
+
+impl CapacitySummary {
+    fn new(r: &RunResult) -> Option<Self> {
+        let t = r.tracking.as_ref()?;
+        Some(Self {
+            last: fins(r.last_record().map_or(&[][..], |l| &l.capacity)),
+            band: fin(t.band),
+            mean_distance: t.mean_distance.and_then(fin),
+            changes: t
+                .changes
+                .iter()
+                .map(|c| ChangeSummary {
+                    start: c.start,
+                    end: c.end,
+                    settle_steps: c.settle_steps,
+                    overshoot: fins(&c.overshoot),
+                    demand_overshoot: fins(&c.demand_overshoot),
+                })
+                .collect(),
+        })
+    }
+}
+
 #[derive(Serialize)]
 struct FinalSummary {
     step: Option<u64>,
@@ -171,6 +212,8 @@ pub struct Summary {
     agents: usize,
     resources: Vec<String>,
     capacities: Vec<Option<f64>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    capacity: Option<CapacitySummary>,
     events: Vec<u64>,
     predicted_events: Option<PredictionSummary>,
     lambda_clamped: Vec<u64>,
@@ -209,6 +252,7 @@ impl Summary {
             agents: r.n_agents,
             resources: r.resources.clone(),
             capacities: fins(&scenario.capacities()),
+            capacity: CapacitySummary::new(r),
             events: r.events.clone(),
             predicted_events: match caveats {
                 None => PredictionSummary::new(scenario, c, r.steps, r.optimum.as_deref()),

@@ -49,6 +49,9 @@ pub use error::{AimdError, Result};
 pub use exact::{CHUNK_AGENTS, Combine, ExactSum, Shard, ThreadGroup, shard_ranges};
 pub use limits::memory::MemoryLimit;
 pub use model::averaging::{Averaging, MAX_WINDOW};
+pub use model::capacity::{
+    CapacitySchedule, Change, Cursor, DEFAULT_BAND, Knot, MAX_CAPACITY_KNOTS, MAX_PERIOD, Periodic, RawCapacity,
+};
 pub use model::channel::{Channel, ExtraDelay, Loss, MAX_EXTRA_DELAY};
 pub use model::config::{Algorithm, MAX_DELAY, OptimumMethod, RunConfig};
 pub use model::control::{ControlPolicy, MAX_ADAPTIVE_THRESHOLD};
@@ -65,4 +68,5 @@ pub use run::results::{RunResult, Trace};
 pub use run::simulate::{Observer, Simulation, record, simulate};
 pub use run::sweep::{SWEEP_SETTINGS, Sweep, SweepMonitor};
 pub use run::sweep_result::{ColumnKind, SweepColumn, SweepResult, SweepRun, SweepTable};
-pub use run::timeseries::{SeriesValues, TIMESERIES_COLUMNS, Timeseries, TimeseriesColumn, Varies};
+pub use run::timeseries::{CAPACITY_COLUMNS, SeriesValues, TIMESERIES_COLUMNS, Timeseries, TimeseriesColumn, Varies};
+pub use run::tracking::{Settling, Tracking, tracking};

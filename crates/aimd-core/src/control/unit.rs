@@ -2,13 +2,18 @@
 //! one bit per resource per step; its [`ControlPolicy`] decides the event levels.
 
 use super::policy::Integral;
+use crate::model::capacity::{CapacitySchedule, Cursor};
 use crate::model::control::ControlPolicy;
 use crate::model::resource::Resource;
+use std::sync::Arc;
 
 /// Algorithm 1 of the paper: `S_j = 1` when the total demand exceeds `gamma_j * C_j`.
 ///
 /// The thresholds `gamma_j` are fixed (the paper) or moved by an integral controller after
 /// every observation ([`ControlPolicy::Integral`], see [`with_policy`](Self::with_policy)).
+/// The capacities are the resources' `C_j`, or move with the step: the `k`-th observation
+/// (of `x(k)`) compares with `gamma_j * C_j(k)` ([`with_capacity`](Self::with_capacity),
+/// docs/model.md section 2.3), or with what [`set_capacity`](Self::set_capacity) last set.
 #[derive(Debug, Clone)]
 pub struct ControlUnit {
     levels: Vec<f64>,
@@ -18,6 +23,12 @@ pub struct ControlUnit {
     thresholds: Vec<f64>,
     /// Present only under [`ControlPolicy::Integral`]: the fixed policy pays nothing.
     integral: Option<Integral>,
+    /// The capacities the last observation compared with (`C_j(k)`).
+    capacities: Vec<f64>,
+    /// Present only when the capacities move: constant ones pay nothing per step.
+    schedule: Option<Cursor>,
+    /// Observations so far: the next one is of `x(observed)`.
+    observed: u64,
 }
 
 impl ControlUnit {
@@ -36,6 +47,9 @@ impl ControlUnit {
             bits_sent: vec![0; resources.len()],
             thresholds: resources.iter().map(|r| r.threshold).collect(),
             integral: None,
+            capacities: resources.iter().map(|r| r.capacity).collect(),
+            schedule: None,
+            observed: 0,
         }
     }
 
@@ -55,15 +69,64 @@ impl ControlUnit {
     /// ```
     pub fn with_policy(resources: &[Resource], policy: &ControlPolicy) -> Self {
         let mut unit = Self::new(resources);
-        if let Some(rule) = Integral::new(policy, resources) {
-            rule.start(&mut unit.thresholds, &mut unit.levels);
+        if let Some(rule) = Integral::new(policy) {
+            rule.start(&unit.capacities, &mut unit.thresholds, &mut unit.levels);
             unit.integral = Some(rule);
         }
         unit
     }
 
+    /// The same unit with capacities that move with the step: the observation of `x(k)`
+    /// compares with `gamma_j * C_j(k)` of `schedule`. A constant schedule changes nothing
+    /// (the unit keeps its levels and reads no schedule).
+    ///
+    /// ```
+    /// # use aimd_core::{CapacitySchedule, ControlUnit, Knot, Resource};
+    /// # use std::sync::Arc;
+    /// let r = Resource::new("r", 10.0, 1.0, 0.5, 1.0)?;
+    /// let drop = CapacitySchedule::from_knots(vec![vec![Knot { step: 1, value: 7.0, ramp: false }]], None)?;
+    /// let mut cu = ControlUnit::new(&[r]).with_capacity(Arc::new(drop));
+    /// assert_eq!(cu.observe(&[8.0]), &[false]); // x(0): 8 is not > C(0) = 10
+    /// assert_eq!(cu.observe(&[8.0]), &[true]); // x(1): 8 > C(1) = 7
+    /// # Ok::<(), aimd_core::AimdError>(())
+    /// ```
+    pub fn with_capacity(mut self, schedule: Arc<CapacitySchedule>) -> Self {
+        if !schedule.is_constant() {
+            self.schedule = Some(Cursor::new(schedule, self.capacities.clone()));
+        }
+        self
+    }
+
+    /// Sets the capacities the next observations compare with (a live control unit's
+    /// measured headroom), `capacities` finite and `> 0`, one per resource; it replaces a
+    /// schedule. Returns `false`, changing nothing, for values that are not.
+    pub fn set_capacity(&mut self, capacities: &[f64]) -> bool {
+        if capacities.len() != self.capacities.len() || !capacities.iter().all(|c| c.is_finite() && *c > 0.0) {
+            return false;
+        }
+        self.schedule = None;
+        self.capacities.copy_from_slice(capacities);
+        for ((l, &t), &c) in self.levels.iter_mut().zip(&self.thresholds).zip(&self.capacities) {
+            *l = t * c;
+        }
+        true
+    }
+
+    /// The capacities the last observation compared with (before any: the resources' `C_j`,
+    /// or the last [`set_capacity`](Self::set_capacity)).
+    pub fn capacities(&self) -> &[f64] {
+        &self.capacities
+    }
+
     /// Observes the total demand of every resource and returns the bits it broadcasts.
     pub fn observe(&mut self, total_demand: &[f64]) -> &[bool] {
+        if let Some(cursor) = self.schedule.as_mut() {
+            cursor.fill(self.observed, &mut self.capacities);
+            for ((l, &t), &c) in self.levels.iter_mut().zip(&self.thresholds).zip(&self.capacities) {
+                *l = t * c;
+            }
+        }
+        self.observed += 1;
         for ((bit, sent), (&total, &level)) in self
             .bits
             .iter_mut()
@@ -74,7 +137,7 @@ impl ControlUnit {
             *sent += u64::from(*bit);
         }
         if let Some(ctl) = &self.integral {
-            ctl.update(total_demand, &mut self.thresholds, &mut self.levels);
+            ctl.update(total_demand, &self.capacities, &mut self.thresholds, &mut self.levels);
         }
         &self.bits
     }

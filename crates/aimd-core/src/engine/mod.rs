@@ -184,7 +184,8 @@ impl Engine {
         config.validate(&scenario)?;
         let population = config.population.drawn(n_global, config.steps)?;
         let mut engine = Self {
-            control: ControlUnit::with_policy(scenario.resources(), &config.control),
+            control: ControlUnit::with_policy(scenario.resources(), &config.control)
+                .with_capacity(config.capacity.clone()),
             signal: SignalPath::with_extra_delay(m, config.delay, config.channel.max_extra_delay()),
             algorithm: config.algorithm,
             n,

@@ -3,11 +3,13 @@
 use crate::cost::CostModel;
 use crate::error::{AimdError, Result};
 use crate::model::averaging::Averaging;
+use crate::model::capacity::CapacitySchedule;
 use crate::model::channel::Channel;
 use crate::model::control::ControlPolicy;
 use crate::model::population::PopulationSchedule;
 use crate::model::scenario::Scenario;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// The agents' response to a capacity event.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -146,6 +148,10 @@ pub struct RunConfig {
     /// The agents' running average (default: the paper's full-history mean).
     #[serde(default)]
     pub averaging: Averaging,
+    /// The capacities over the run, `C_j(k)` (default: the scenario's `C_j` throughout;
+    /// docs/model.md section 2.3).
+    #[serde(default)]
+    pub capacity: Arc<CapacitySchedule>,
 }
 
 impl RunConfig {
@@ -171,6 +177,7 @@ impl RunConfig {
             control: ControlPolicy::default(),
             channel: Channel::default(),
             averaging: Averaging::default(),
+            capacity: Arc::default(),
         }
     }
 
@@ -215,6 +222,7 @@ impl RunConfig {
         }
         self.population.validate(n)?;
         self.control.validate()?;
+        self.capacity.validate(m, self.steps)?;
         self.channel.validate(n)?;
         // The window keeps W values per agent and resource.
         self.averaging.validate(n * m)?;

@@ -279,4 +279,36 @@ impl Scenario {
     pub fn capacities(&self) -> Vec<f64> {
         self.resources.iter().map(|r| r.capacity).collect()
     }
+
+    /// The same agents and resources with capacities `capacities` (one per resource,
+    /// each finite and `> 0`): the problem whose optimum a moving capacity's `x*(k)` is.
+    /// The costs are shared, not copied.
+    ///
+    /// ```
+    /// # use aimd_core::Scenario;
+    /// let s = Scenario::paper(1)?.with_capacities(&[16.0, 10.0, 12.5])?;
+    /// assert_eq!(s.capacities(), vec![16.0, 10.0, 12.5]);
+    /// assert!(Scenario::paper(1)?.with_capacities(&[16.0, 10.0]).is_err());
+    /// # Ok::<(), aimd_core::AimdError>(())
+    /// ```
+    pub fn with_capacities(&self, capacities: &[f64]) -> Result<Self> {
+        if capacities.len() != self.resources.len() {
+            return Err(AimdError::input(
+                "capacities",
+                format!(
+                    "{} values given, expected one per resource ({})",
+                    capacities.len(),
+                    self.resources.len()
+                ),
+            ));
+        }
+        let mut resources = self.resources.clone();
+        for (j, (r, &c)) in resources.iter_mut().zip(capacities).enumerate() {
+            r.capacity = check::positive(format!("capacities[{j}]"), c)?;
+        }
+        Ok(Self {
+            resources,
+            agents: self.agents.clone(),
+        })
+    }
 }

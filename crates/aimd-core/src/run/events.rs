@@ -228,7 +228,7 @@ pub fn predict_events_counted(
 fn sawtooth_events(scenario: &Scenario, config: &RunConfig) -> Vec<u64> {
     let resources = scenario.resources();
     let n = scenario.n_agents() as f64;
-    let mut unit = ControlUnit::with_policy(resources, &config.control);
+    let mut unit = ControlUnit::with_policy(resources, &config.control).with_capacity(config.capacity.clone());
     let mut path = SignalPath::new(resources.len(), config.delay);
     let mut totals = vec![0.0; resources.len()];
     for _ in 0..config.steps {

@@ -64,7 +64,13 @@ pub struct Record {
     /// Social cost of the current demands, `sum_i f_i(x_i(k))`.
     pub cost_demand: f64,
     /// Distance to the optimum, when one was computed (`None` at a step without participants).
+    /// With moving capacities it is the distance to `x*(k)`, the optimum for the capacities
+    /// in force at this step.
     pub distance: Option<Distance>,
+    /// Per resource, the capacity in force at this step, `C_j(k)`; empty when the run's
+    /// capacities are constant (the records, and every output, are then as without it).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub capacity: Vec<f64>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -405,6 +411,7 @@ pub(crate) fn record(
         cost_average: cost_avg,
         cost_demand: cost_dem,
         distance,
+        capacity: Vec::new(),
     })
 }
 

@@ -1,6 +1,7 @@
 //! A whole run and what it records: the simulation loop over the engine's steps
 //! ([`simulate`](crate::simulate)), its records and metrics, the timeseries both front ends
-//! write, parameter sweeps, and the predicted event counts.
+//! write, how the averages follow moving capacities, parameter sweeps, and the predicted
+//! event counts.
 
 pub(crate) mod events;
 pub(crate) mod metrics;
@@ -10,3 +11,4 @@ pub(crate) mod simulate;
 pub(crate) mod sweep;
 pub(crate) mod sweep_result;
 pub(crate) mod timeseries;
+pub(crate) mod tracking;

@@ -69,6 +69,9 @@ pub struct RunResult {
     /// Who participated when, as carried out (a random churn as drawn for this run).
     #[serde(default)]
     pub population: crate::model::population::PopulationSchedule,
+    /// How the averages followed the capacities, when they move (`None`: constant).
+    #[serde(default)]
+    pub tracking: Option<crate::run::tracking::Tracking>,
 }
 
 impl RunResult {

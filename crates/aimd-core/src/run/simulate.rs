@@ -133,19 +133,22 @@ impl Simulation {
             .config
             .optimum
             .or(self.optimum.as_ref().map(|_| OptimumMethod::Auto));
+        let capacity = Capacities::new(&config, &self.scenario);
         let tracker = match (method, &self.optimum) {
             (None, _) => None,
-            // A shared optimum is for the whole population: usable while everyone is present.
-            (Some(_), Some(o)) if population.absent_at_start.is_empty() => {
-                Some(OptimumTracker::new(&engine, Some(o.clone()))?)
+            // A shared optimum is for the whole population: usable while everyone is present
+            // (and, with moving capacities, while they are the scenario's).
+            (Some(_), Some(o)) if population.absent_at_start.is_empty() && capacity.at_base(0) => {
+                Some(OptimumTracker::new(&engine, Some(o.clone()), capacity.base.clone())?)
             }
-            (Some(method), _) => Some(OptimumTracker::new(
-                &engine,
-                solve_for_active(&engine, &config, method)?,
-            )?),
+            (Some(method), _) => {
+                let caps = capacity.at(0);
+                let solved = solve_for_active(&engine, &config, method, &*capacity.scenario(&caps)?)?;
+                Some(OptimumTracker::new(&engine, solved, caps)?)
+            }
         };
         let start = Instant::now();
-        let mut recorder = Recorder::new(&config, tracker, method, &engine);
+        let mut recorder = Recorder::new(&config, tracker, method, &engine, capacity);
         recorder.take_traces(&engine)?;
         let complete = step_to_end(&mut engine, &mut recorder, observer)?;
         let k = engine.current_step();
@@ -153,8 +156,10 @@ impl Simulation {
             recorder.record(&engine)?;
         }
         let gradient = engine.in_pool(|| engine.gradient_at_average())?;
+        let tracking = crate::run::tracking::tracking(&recorder.records, &config.capacity, &recorder.capacity.base);
         let wall_seconds = start.elapsed().as_secs_f64();
         let (optimum, optimum_cost) = match recorder.tracker {
+            // The optimum of the run's last capacities (with moving capacities: x*(K)).
             Some(OptimumTracker {
                 optimum: Some(o), cost, ..
             }) => (Some(o), Some(cost)),
@@ -186,6 +191,7 @@ impl Simulation {
             optimum_cost,
             wall_seconds,
             population,
+            tracking,
         })
     }
 
@@ -278,6 +284,7 @@ struct Recorder<'a> {
     config: &'a RunConfig,
     tracker: Option<OptimumTracker>,
     method: Option<OptimumMethod>,
+    capacity: Capacities,
     traces: Vec<Trace>,
     records: Vec<Record>,
     /// One agent's gradient (scratch for the traces).
@@ -290,6 +297,7 @@ impl<'a> Recorder<'a> {
         tracker: Option<OptimumTracker>,
         method: Option<OptimumMethod>,
         engine: &Engine,
+        capacity: Capacities,
     ) -> Self {
         let (steps, m, own) = (config.steps, engine.scenario().n_resources(), engine.agents());
         let traces = config
@@ -310,6 +318,7 @@ impl<'a> Recorder<'a> {
             config,
             tracker,
             method,
+            capacity,
             traces,
             records: Vec::with_capacity((steps / config.record_every) as usize + 2),
             grad: vec![0.0; m],
@@ -334,7 +343,19 @@ impl<'a> Recorder<'a> {
 
     /// Appends the record of the current step.
     fn record(&mut self, engine: &Engine) -> Result<()> {
-        let r = record_tracked(engine, self.config, self.tracker.as_mut(), self.method)?;
+        let k = engine.current_step();
+        let caps = self.capacity.at(k);
+        let mut r = record_tracked(
+            engine,
+            self.config,
+            self.tracker.as_mut(),
+            self.method,
+            &self.capacity,
+            &caps,
+        )?;
+        if self.capacity.moves {
+            r.capacity = caps;
+        }
         self.records.push(r);
         Ok(())
     }
@@ -364,17 +385,75 @@ fn check_belongs(o: &Optimum, scenario: &Scenario, own: Option<usize>) -> Result
     ))
 }
 
-/// The optimum the current participants should approach, re-solved when they change.
+/// The capacities of a run over its steps, `C_j(k)`, as the records and the optimum see
+/// them (the control unit reads the same schedule itself).
+struct Capacities {
+    schedule: Arc<crate::model::capacity::CapacitySchedule>,
+    /// The scenario's `C_j`.
+    base: Vec<f64>,
+    moves: bool,
+    scenario: Arc<Scenario>,
+}
+
+impl Capacities {
+    fn new(config: &RunConfig, scenario: &Arc<Scenario>) -> Self {
+        Self {
+            schedule: config.capacity.clone(),
+            base: scenario.capacities(),
+            moves: !config.capacity.is_constant(),
+            scenario: scenario.clone(),
+        }
+    }
+
+    /// `C_j(k)`.
+    fn at(&self, k: u64) -> Vec<f64> {
+        let mut c = self.base.clone();
+        if self.moves {
+            self.schedule.fill(&self.base, k, &mut c);
+        }
+        c
+    }
+
+    /// Whether the capacities at `k` are the scenario's own (bit for bit).
+    fn at_base(&self, k: u64) -> bool {
+        !self.moves || same(&self.at(k), &self.base)
+    }
+
+    /// The scenario with capacities `caps`: the problem whose optimum is `x*(k)`.
+    fn scenario(&self, caps: &[f64]) -> Result<std::borrow::Cow<'_, Scenario>> {
+        if same(caps, &self.base) {
+            return Ok(std::borrow::Cow::Borrowed(&self.scenario));
+        }
+        Ok(std::borrow::Cow::Owned(self.scenario.with_capacities(caps)?))
+    }
+}
+
+/// Bit-for-bit equality of two capacity vectors (what the optimum cache keys on).
+fn same(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+/// The most bytes of earlier optima a run keeps for capacities that come back (a periodic
+/// profile's, a step that is undone); past it the cache starts again.
+const OPTIMUM_CACHE_BYTES: usize = 64 << 20;
+
+/// The optimum the current participants should approach under the capacities in force,
+/// re-solved when either changes: the optima of capacities seen before (under the same
+/// participants) are kept, up to [`OPTIMUM_CACHE_BYTES`], and not solved again.
 struct OptimumTracker {
     /// `None` while nobody participates: there is no optimum to approach, and the records
     /// of those steps carry no distance.
     optimum: Option<Arc<Optimum>>,
     cost: f64,
     version: u64,
+    /// The capacities `optimum` was solved for.
+    capacities: Vec<f64>,
+    /// Earlier optima of this population, by their capacities' bits.
+    cache: std::collections::HashMap<Vec<u64>, (Option<Arc<Optimum>>, f64)>,
 }
 
 impl OptimumTracker {
-    fn new(engine: &Engine, optimum: Option<Arc<Optimum>>) -> Result<Self> {
+    fn new(engine: &Engine, optimum: Option<Arc<Optimum>>, capacities: Vec<f64>) -> Result<Self> {
         let s = engine.scenario();
         let own = engine.agents();
         let cost = match &optimum {
@@ -396,7 +475,51 @@ impl OptimumTracker {
             optimum,
             cost,
             version: engine.population_version(),
+            capacities,
+            cache: std::collections::HashMap::new(),
         })
+    }
+
+    /// Moves to the optimum for `caps` under the current participants: from the cache when
+    /// these capacities were seen before, else solved (and the one left kept).
+    fn follow(
+        &mut self,
+        engine: &Engine,
+        config: &RunConfig,
+        method: OptimumMethod,
+        capacity: &Capacities,
+        caps: &[f64],
+    ) -> Result<()> {
+        let key = |c: &[f64]| c.iter().map(|x| x.to_bits()).collect::<Vec<u64>>();
+        let population_changed = self.version != engine.population_version();
+        if !population_changed && same(caps, &self.capacities) {
+            return Ok(());
+        }
+        let mut cache = std::mem::take(&mut self.cache);
+        if population_changed {
+            cache.clear();
+        } else {
+            let entry = (self.optimum.take(), self.cost);
+            let bytes = entry.0.as_ref().map_or(0, |o| o.x.len() * 8);
+            if (cache.len() + 1) * bytes > OPTIMUM_CACHE_BYTES {
+                cache.clear();
+            }
+            cache.insert(key(&self.capacities), entry);
+        }
+        match cache.remove(&key(caps)) {
+            Some((optimum, cost)) => {
+                self.optimum = optimum;
+                self.cost = cost;
+                self.version = engine.population_version();
+                self.capacities = caps.to_vec();
+            }
+            None => {
+                let solved = solve_for_active(engine, config, method, &*capacity.scenario(caps)?)?;
+                *self = OptimumTracker::new(engine, solved, caps.to_vec())?;
+            }
+        }
+        self.cache = cache;
+        Ok(())
     }
 }
 
@@ -423,8 +546,12 @@ fn active_at(config: &RunConfig, agents: std::ops::Range<usize>, k: u64) -> Opti
 /// participates. A shard solves the separable price search with the other shards
 /// ([`optimum::solve_shard_participants`]: its own part of `x*`, the same bits as one
 /// process), and every other method whole (an `n x m` matrix, the same bits everywhere).
-fn solve_for_active(engine: &Engine, config: &RunConfig, method: OptimumMethod) -> Result<Option<Arc<Optimum>>> {
-    let scenario = engine.scenario();
+fn solve_for_active(
+    engine: &Engine,
+    config: &RunConfig,
+    method: OptimumMethod,
+    scenario: &Scenario,
+) -> Result<Option<Arc<Optimum>>> {
     let n = scenario.n_agents();
     let k = engine.current_step();
     let distributed = matches!(method, OptimumMethod::Auto | OptimumMethod::Separable)
@@ -458,13 +585,13 @@ fn record_tracked(
     config: &RunConfig,
     tracker: Option<&mut OptimumTracker>,
     method: Option<OptimumMethod>,
+    capacity: &Capacities,
+    caps: &[f64],
 ) -> Result<Record> {
     let Some(t) = tracker else {
         return record(engine, None, None);
     };
-    if t.version != engine.population_version() {
-        *t = OptimumTracker::new(engine, solve_for_active(engine, config, method.unwrap_or_default())?)?;
-    }
+    t.follow(engine, config, method.unwrap_or_default(), capacity, caps)?;
     match &t.optimum {
         Some(o) => record(engine, Some(o), Some(t.cost)),
         None => record(engine, None, None),

@@ -29,6 +29,10 @@ pub const TIMESERIES_COLUMNS: [&str; 17] = [
     "threshold",
 ];
 
+/// The columns a run with moving capacities adds after [`TIMESERIES_COLUMNS`] (a run whose
+/// capacities are constant has none of them, so its files are as they always were).
+pub const CAPACITY_COLUMNS: [&str; 3] = ["capacity", "demand_ratio", "average_ratio"];
+
 /// Whether a column's value differs between the resources of one recorded step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Varies {
@@ -106,6 +110,12 @@ pub struct Timeseries {
     pub cost_demand: Vec<f64>,
     /// The control unit's threshold factor `gamma_j(k)`.
     pub threshold: Vec<f64>,
+    /// `C_j(k)`, the capacity in force (moving capacities only).
+    pub capacity: Option<Vec<f64>>,
+    /// `sum_i x_ij(k) / C_j(k)` (moving capacities only).
+    pub demand_ratio: Option<Vec<f64>>,
+    /// `sum_i xbar_ij(k) / C_j(k)` (moving capacities only).
+    pub average_ratio: Option<Vec<f64>>,
 }
 
 impl Timeseries {
@@ -127,7 +137,9 @@ impl Timeseries {
     pub fn from_records(records: &[Record]) -> Self {
         let mut t = Timeseries::default();
         let with_distance = records.iter().any(|r| r.distance.is_some());
+        let with_capacity = records.first().is_some_and(|r| !r.capacity.is_empty());
         let (mut rel, mut max_abs, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut cap, mut dem, mut avg) = (Vec::new(), Vec::new(), Vec::new());
         for r in records {
             for j in 0..r.total_demand.len() {
                 t.step.push(r.step);
@@ -151,7 +163,18 @@ impl Timeseries {
                 t.cost_average.push(r.cost_average);
                 t.cost_demand.push(r.cost_demand);
                 t.threshold.push(r.threshold[j]);
+                if with_capacity {
+                    let c = r.capacity[j];
+                    cap.push(c);
+                    dem.push(r.total_demand[j] / c);
+                    avg.push(r.sum_average[j] / c);
+                }
             }
+        }
+        if with_capacity {
+            t.capacity = Some(cap);
+            t.demand_ratio = Some(dem);
+            t.average_ratio = Some(avg);
         }
         if with_distance {
             t.mean_rel_distance = Some(rel);
@@ -173,6 +196,9 @@ impl Timeseries {
         keep(&mut self.mean_rel_distance, other.mean_rel_distance);
         keep(&mut self.max_abs_distance, other.max_abs_distance);
         keep(&mut self.cost_ratio, other.cost_ratio);
+        keep(&mut self.capacity, other.capacity);
+        keep(&mut self.demand_ratio, other.demand_ratio);
+        keep(&mut self.average_ratio, other.average_ratio);
         self.step.extend(other.step);
         self.resource.extend(other.resource);
         self.total_demand.extend(other.total_demand);
@@ -189,22 +215,23 @@ impl Timeseries {
         self.threshold.extend(other.threshold);
     }
 
-    /// Every column in [`TIMESERIES_COLUMNS`] order, typed: what the CLI's CSV and Parquet
-    /// writers and the Python result iterate.
+    /// Every column in [`TIMESERIES_COLUMNS`] order, then the [`CAPACITY_COLUMNS`] when the
+    /// table has them, typed: what the CLI's CSV and Parquet writers and the Python result
+    /// iterate.
     ///
     /// ```
     /// # use aimd_core::{SeriesValues, Timeseries, Varies, TIMESERIES_COLUMNS};
     /// let ts = Timeseries::default();
     /// let cols = ts.columns();
-    /// assert_eq!(cols.map(|c| c.name), TIMESERIES_COLUMNS);
+    /// assert_eq!(cols.iter().map(|c| c.name).collect::<Vec<_>>(), TIMESERIES_COLUMNS);
     /// assert_eq!(cols[0].varies, Varies::PerStep); // step
     /// assert!(matches!(cols[1].values, SeriesValues::Resource(_)));
     /// ```
-    pub fn columns(&self) -> [TimeseriesColumn<'_>; 17] {
+    pub fn columns(&self) -> Vec<TimeseriesColumn<'_>> {
         use SeriesValues::{Count, MaybeReal, Real, Resource};
         use Varies::{PerResource as R, PerStep as S};
         let col = |name, varies, values| TimeseriesColumn { name, varies, values };
-        [
+        let mut cols = vec![
             col("step", S, Count(&self.step)),
             col("resource", R, Resource(&self.resource)),
             col("total_demand", R, Real(&self.total_demand)),
@@ -222,7 +249,16 @@ impl Timeseries {
             col("cost_average", S, Real(&self.cost_average)),
             col("cost_demand", S, Real(&self.cost_demand)),
             col("threshold", R, Real(&self.threshold)),
-        ]
+        ];
+        for (name, v) in CAPACITY_COLUMNS
+            .into_iter()
+            .zip([&self.capacity, &self.demand_ratio, &self.average_ratio])
+        {
+            if let Some(v) = v {
+                cols.push(col(name, R, Real(v)));
+            }
+        }
+        cols
     }
 
     /// Number of rows.
@@ -250,9 +286,9 @@ mod tests {
         let r = simulate(&s, &c).unwrap();
         let ts = Timeseries::from_records(&r.records);
         let cols = ts.columns();
-        assert_eq!(cols.map(|c| c.name), TIMESERIES_COLUMNS);
+        assert_eq!(cols.iter().map(|c| c.name).collect::<Vec<_>>(), TIMESERIES_COLUMNS);
         let m = r.resources.len();
-        for col in cols {
+        for &col in &cols {
             let len = match col.values {
                 SeriesValues::Count(v) => v.len(),
                 SeriesValues::Resource(v) => v.len(),

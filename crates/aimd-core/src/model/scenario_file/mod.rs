@@ -44,7 +44,7 @@ mod tests;
 pub use example::example_scenario;
 use raw::*;
 pub use runs::RawPopulation;
-use runs::{RawRun, resolve};
+use runs::{FileWide, RawRun, resolve};
 
 /// One named run of a scenario file.
 #[derive(Debug, Clone, PartialEq)]
@@ -135,8 +135,18 @@ impl ScenarioFile {
         let resources: Vec<Resource> = raw.resources.into_iter().map(RawResource::into_resource).collect();
         let scenario = Arc::new(Scenario::new(resources, agents)?);
         let mut runs = Vec::new();
+        let file = FileWide {
+            capacity: raw.capacity.as_ref(),
+            base_dir,
+        };
         if raw.runs.is_empty() {
-            runs.push(resolve(&RawRun::default(), &raw.defaults, "defaults", &scenario)?);
+            runs.push(resolve(
+                &RawRun::default(),
+                &raw.defaults,
+                "defaults",
+                &scenario,
+                &file,
+            )?);
         } else {
             if raw.defaults.name.is_some() {
                 return Err(AimdError::parameter(
@@ -146,7 +156,7 @@ impl ScenarioFile {
                 ));
             }
             for (i, run) in raw.runs.iter().enumerate() {
-                runs.push(resolve(run, &raw.defaults, &format!("runs[{i}]"), &scenario)?);
+                runs.push(resolve(run, &raw.defaults, &format!("runs[{i}]"), &scenario, &file)?);
             }
         }
         for (i, run) in runs.iter().enumerate() {

@@ -5,6 +5,7 @@ use super::AgentSource;
 use super::runs::{RawRun, rename};
 use crate::cost::{read_terms_csv, read_terms_csv_over, read_terms_csv_span, read_terms_csv_span_over};
 use crate::error::{AimdError, Result};
+use crate::model::capacity::RawCapacity;
 use crate::model::resource::Resource;
 use crate::model::scenario::Agents;
 use crate::model::sweep::{MAX_RUNS, SweepSpec, SweepValue};
@@ -21,6 +22,8 @@ pub(super) struct RawFile {
     #[serde(default)]
     pub(super) runs: Vec<RawRun>,
     pub(super) sweep: Option<RawSweep>,
+    /// `[capacity]`: the capacities over time of every run that sets none of its own.
+    pub(super) capacity: Option<RawCapacity>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -4,6 +4,7 @@
 use super::NamedRun;
 use crate::error::{AimdError, Result};
 use crate::model::averaging::Averaging;
+use crate::model::capacity::RawCapacity;
 use crate::model::channel::Channel;
 use crate::model::config::{Algorithm, OptimumMethod, RunConfig};
 use crate::model::control::ControlPolicy;
@@ -52,6 +53,7 @@ pub(super) struct RawRun {
     pub(super) population: Option<RawPopulation>,
     pub(super) channel: Option<Channel>,
     pub(super) averaging: Option<Averaging>,
+    pub(super) capacity: Option<RawCapacity>,
 }
 
 impl RawRun {
@@ -70,6 +72,7 @@ impl RawRun {
             "population" => self.population.is_some(),
             "channel" => self.channel.is_some(),
             "averaging" => self.averaging.is_some(),
+            "capacity" => self.capacity.is_some(),
             _ => return None,
         })
     }
@@ -77,7 +80,7 @@ impl RawRun {
 
 /// Run keys whose input errors (`channel.extra_delay.steps: 2 values given`) name the key
 /// in their context; other contexts (`scenario subset`) are not keys.
-pub(super) const CONTEXT_KEYS: [&str; 5] = ["trace", "control", "population", "channel", "averaging"];
+pub(super) const CONTEXT_KEYS: [&str; 6] = ["trace", "control", "population", "channel", "averaging", "capacity"];
 
 /// The `population` key as written, before it is drawn into a schedule:
 /// `population = { leave = [{ step, agents }], join = [{ step, agents }] }` or
@@ -148,8 +151,21 @@ impl RawPopulation {
 /// Default number of steps of a run that sets none.
 pub(super) const DEFAULT_STEPS: u64 = 10_000;
 
+/// What every run of a file shares besides its defaults: the file's `[capacity]` table and
+/// the directory a relative trace path is looked up in.
+pub(super) struct FileWide<'a> {
+    pub(super) capacity: Option<&'a RawCapacity>,
+    pub(super) base_dir: &'a std::path::Path,
+}
+
 /// Merges a run with the defaults and validates it; `prefix` is the run's key path.
-pub(super) fn resolve(run: &RawRun, defaults: &RawRun, prefix: &str, scenario: &Scenario) -> Result<NamedRun> {
+pub(super) fn resolve(
+    run: &RawRun,
+    defaults: &RawRun,
+    prefix: &str,
+    scenario: &Scenario,
+    file: &FileWide<'_>,
+) -> Result<NamedRun> {
     let n = scenario.n_agents();
     // The key path of `name` (`trace[3]`, `channel.loss.p`): under the run's own key, else
     // under [defaults] when only the defaults set it.
@@ -209,6 +225,16 @@ pub(super) fn resolve(run: &RawRun, defaults: &RawRun, prefix: &str, scenario: &
         config.population = population
             .schedule(n)
             .map_err(|e| rename_context(rename(e, under), under))?;
+    }
+    // A run's own `capacity`, else [defaults]', else the file's [capacity] (named as such).
+    let own = run.capacity.as_ref().or(defaults.capacity.as_ref());
+    if let Some(raw) = own.or(file.capacity) {
+        let schedule = raw.schedule(scenario.resources(), steps, file.base_dir);
+        let schedule = match own {
+            Some(_) => schedule.map_err(|e| rename_context(rename(e, path), context_path))?,
+            None => schedule?,
+        };
+        config.capacity = std::sync::Arc::new(schedule);
     }
     config
         .validate(scenario)
