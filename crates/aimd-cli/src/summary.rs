@@ -164,7 +164,7 @@ struct ChangeSummary {
     end: u64,
     settle_steps: Option<u64>,
     overshoot: Vec<Option<f64>>,
-    demand_overshoot: Vec<Option<f64>>,
+    overshoot_steps: Vec<Option<u64>>,
 }
 
 impl CapacitySummary {
@@ -182,7 +182,7 @@ impl CapacitySummary {
                     end: c.end,
                     settle_steps: c.settle_steps,
                     overshoot: fins(&c.overshoot),
-                    demand_overshoot: fins(&c.demand_overshoot),
+                    overshoot_steps: c.overshoot_steps.clone(),
                 })
                 .collect(),
         })

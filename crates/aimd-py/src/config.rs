@@ -7,7 +7,7 @@ use crate::errors::{PyRes, scenario_err};
 use crate::options;
 use crate::run::PyRun;
 use crate::scenario::PyScenario;
-use aimd_core::{Algorithm, RunConfig};
+use aimd_core::{Algorithm, RunConfig, Scenario};
 use pyo3::prelude::*;
 
 /// The keyword arguments of `simulate` (and of `Engine`) that make a `RunConfig`.
@@ -23,12 +23,21 @@ pub struct ConfigArgs<'a, 'py> {
     pub control: Option<&'a Bound<'py, PyAny>>,
     pub channel: Option<&'a Bound<'py, PyAny>>,
     pub averaging: Option<&'a Bound<'py, PyAny>>,
+    pub capacity: Option<&'a Bound<'py, PyAny>>,
 }
 
 impl ConfigArgs<'_, '_> {
     /// Starts from `base` (a scenario file's run) or the defaults and applies every argument
-    /// given; `n` is the number of agents (for the population schedule).
-    pub fn build(&self, py: Python<'_>, base: Option<RunConfig>, n: usize) -> PyRes<RunConfig> {
+    /// given over `scenario` (its agents for the population schedule, its resources for the
+    /// capacities); `open_ended`: the run has no last step (an `Engine`).
+    pub fn build(
+        &self,
+        py: Python<'_>,
+        base: Option<RunConfig>,
+        scenario: &Scenario,
+        open_ended: bool,
+    ) -> PyRes<RunConfig> {
+        let n = scenario.n_agents();
         let from_run = base.is_some();
         let mut c = base.unwrap_or_else(|| RunConfig::new(Algorithm::Deterministic, 10_000));
         if let Some(a) = self.algorithm {
@@ -72,6 +81,10 @@ impl ConfigArgs<'_, '_> {
         }
         if let Some(p) = self.control {
             c.control = options::control(py, p)?;
+        }
+        if let Some(v) = self.capacity {
+            let bound = if open_ended { u64::MAX } else { c.steps };
+            c.capacity = std::sync::Arc::new(options::capacity(py, v, scenario.resources(), bound)?);
         }
         // Checked as a whole by `Simulation::new` / `Engine::new` (the core's one validation),
         // once the caller has settled the optimum.

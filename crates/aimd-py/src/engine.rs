@@ -23,7 +23,7 @@ use std::sync::Arc;
 /// Args:
 ///     scenario: the ``aimd.Scenario``.
 ///     algorithm: ``"deterministic"`` (default), ``"stochastic"`` or ``"classic"``.
-///     seed, delay, threads, control, population, channel, averaging, max_memory: as in
+///     seed, delay, threads, control, population, channel, averaging, capacity, max_memory: as in
 ///         ``simulate`` (an engine whose state would not fit ``max_memory`` raises
 ///         ``ScenarioError`` naming the key, the bytes needed and the limit).
 ///
@@ -66,7 +66,7 @@ impl PyEngine {
 #[pymethods]
 impl PyEngine {
     #[new]
-    #[pyo3(signature = (scenario, algorithm = None, *, seed = None, delay = None, threads = None, control = None, population = None, channel = None, averaging = None, max_memory = None))]
+    #[pyo3(signature = (scenario, algorithm = None, *, seed = None, delay = None, threads = None, control = None, population = None, channel = None, averaging = None, capacity = None, max_memory = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -79,6 +79,7 @@ impl PyEngine {
         population: Option<Bound<'_, PyAny>>,
         channel: Option<Bound<'_, PyAny>>,
         averaging: Option<Bound<'_, PyAny>>,
+        capacity: Option<Bound<'_, PyAny>>,
         max_memory: Option<Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let scenario = args::instance::<PyScenario>(py, scenario, "scenario", "aimd.Scenario")?;
@@ -96,8 +97,9 @@ impl PyEngine {
             control: control.as_ref(),
             channel: channel.as_ref(),
             averaging: averaging.as_ref(),
+            capacity: capacity.as_ref(),
         };
-        let mut config = args.build(py, None, s.inner.n_agents())?;
+        let mut config = args.build(py, None, &s.inner, true)?;
         config.optimum = None;
         let inner = s.inner.clone();
         let engine = guard(|| args::with_limit(limit, || Engine::new(inner, &config)).map_err(Failure::from))

@@ -99,7 +99,7 @@ impl PyEventPrediction {
 ///     scenario: the ``aimd.Scenario``.
 ///     algorithm: ``"deterministic"`` (default), ``"stochastic"`` or ``"classic"``.
 ///     steps: the run's number of steps (default 10000).
-///     delay, population, control, channel, averaging: as for ``aimd.simulate``.
+///     delay, population, control, channel, averaging, capacity: as for ``aimd.simulate``.
 ///     optimum: ``None`` or ``True`` (``"auto"``), ``"auto"``, ``"clarabel"``, ``"separable"``, ``"dual"``,
 ///         or an ``aimd.Optimum`` computed earlier for this scenario (its prices are used).
 ///     run: the name of one of ``scenario.runs`` (or an ``aimd.Run``) to start from.
@@ -116,7 +116,7 @@ impl PyEventPrediction {
 ///     True
 #[pyfunction]
 #[pyo3(signature = (scenario, algorithm = None, *, steps = None, delay = None, optimum = None, run = None,
-    population = None, control = None, channel = None, averaging = None))]
+    population = None, control = None, channel = None, averaging = None, capacity = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn predict_events(
     py: Python<'_>,
@@ -130,6 +130,7 @@ pub fn predict_events(
     control: Option<Bound<'_, PyAny>>,
     channel: Option<Bound<'_, PyAny>>,
     averaging: Option<Bound<'_, PyAny>>,
+    capacity: Option<Bound<'_, PyAny>>,
 ) -> PyResult<PyEventPrediction> {
     let n = scenario.inner.n_agents();
     let m = scenario.inner.n_resources();
@@ -149,8 +150,9 @@ pub fn predict_events(
         control: control.as_ref(),
         channel: channel.as_ref(),
         averaging: averaging.as_ref(),
+        capacity: capacity.as_ref(),
     };
-    let config = args.build(py, base, n)?;
+    let config = args.build(py, base, &scenario.inner, false)?;
     // None or True: solve (classic AIMD only when asked for); False is refused, the law
     // needs the prices.
     let arg = optimum_arg(py, optimum.as_ref(), n, m)?;

@@ -36,6 +36,7 @@ mod signals;
 mod simulate;
 mod sweep;
 mod timeseries;
+mod tracking;
 mod unpickle;
 
 use pyo3::prelude::*;
@@ -64,6 +65,7 @@ fn _aimd(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(unpickle::_unpickle, m)?)?;
     m.add_function(wrap_pyfunction!(cli::_cli_main, m)?)?;
     m.add("TIMESERIES_COLUMNS", aimd_core::TIMESERIES_COLUMNS.to_vec())?;
+    m.add("CAPACITY_COLUMNS", aimd_core::CAPACITY_COLUMNS.to_vec())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

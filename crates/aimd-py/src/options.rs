@@ -1,11 +1,14 @@
 //! The dict options of `simulate` and `Engine` (`control=`, `channel=`, `averaging=`,
-//! `population=`), read with `pythonize` straight into the core's serde types: the same
+//! `population=`, `capacity=`), read with `pythonize` straight into the core's serde types: the same
 //! types, and so the same keys, defaults and unknown-key errors, as the scenario file's
 //! `control`, `channel`, `averaging` and `population` keys.
 
 use crate::args;
 use crate::errors::{PyRes, param_err, scenario_err};
-use aimd_core::{Averaging, ChangeKind, Channel, ControlPolicy, PopulationChange, PopulationSchedule, RawPopulation};
+use aimd_core::{
+    Averaging, CapacitySchedule, ChangeKind, Channel, ControlPolicy, PopulationChange, PopulationSchedule, RawCapacity,
+    RawPopulation, Resource,
+};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyString};
 use serde::de::DeserializeOwned;
@@ -145,4 +148,17 @@ pub fn population(py: Python<'_>, v: &Bound<'_, PyAny>, n: usize) -> PyRes<Popul
     }
     // The same rule as the scenario file's lists: absent until a first (in step order) join.
     Ok(PopulationSchedule::from_changes(changes))
+}
+
+/// `capacity=`: `None` (the scenario's constant capacities) or a dict with the keys of the
+/// scenario file's `capacity` table (`change`, `ramp`, `periodic`, `trace`, `band`); a
+/// relative trace path is looked up in the current directory. `steps` bounds the steps of
+/// the changes (`u64::MAX`: an `Engine`, which has no last step).
+pub fn capacity(py: Python<'_>, v: &Bound<'_, PyAny>, resources: &[Resource], steps: u64) -> PyRes<CapacitySchedule> {
+    if v.is_none() {
+        return Ok(CapacitySchedule::default());
+    }
+    let shape = "None or a dict {\"change\": [...], \"ramp\": [...], \"periodic\": {...}, \"trace\": \"file.csv\", \"band\": 0.05}";
+    let spec: RawCapacity = from_dict(py, v, "capacity", shape)?;
+    Ok(spec.schedule(resources, steps, std::path::Path::new("."))?)
 }

@@ -134,6 +134,24 @@ pub struct PySimulationResult {
     /// Wall time of the steps and records in seconds (not of the optimum).
     #[pyo3(get)]
     pub(crate) wall_seconds: f64,
+    /// How the averages followed moving capacities (``capacity=``), or ``None`` when the
+    /// capacities were constant: ``band``, ``mean_distance`` (the mean over the records
+    /// of the largest relative distance to ``x*(k)``) and, one entry per change,
+    /// ``start`` and ``end`` (the steps the capacities moved over), ``settle_steps``
+    /// (steps from ``end`` to the first record from which every resource stays within
+    /// ``band`` until the next change; NaN if never), ``overshoot`` ``(changes, m)``: the
+    /// largest ``sum_average / capacity - 1`` until the next change, and
+    /// ``overshoot_steps`` ``(changes, m)``: steps from ``end`` until ``sum_average`` stays
+    /// at most ``(1 + band) * capacity`` (NaN if it never does). The per-record
+    /// ``capacity``, ``demand_ratio`` and ``average_ratio`` are in ``timeseries``.
+    ///
+    /// Example:
+    ///     >>> r = aimd.simulate(aimd.Scenario.paper(1), steps=4000, record_every=10,
+    ///     ...                   capacity={"change": [{"step": 2000, "scale": 0.7}]})
+    ///     >>> r.tracking["end"].tolist(), r.series["capacity"][-1].tolist()
+    ///     ([2000], [22.4, 14.0, 17.5])
+    #[pyo3(get)]
+    pub(crate) tracking: Option<Py<PyDict>>,
 }
 
 #[pymethods]
@@ -262,6 +280,7 @@ impl Pickled for PySimulationResult {
         d.set_item("timeseries", &self.timeseries)?;
         d.set_item("traces", &self.traces)?;
         d.set_item("wall_seconds", self.wall_seconds)?;
+        d.set_item("tracking", &self.tracking)?;
         Ok(d)
     }
 
@@ -307,6 +326,7 @@ impl Pickled for PySimulationResult {
             timeseries: timeseries.unbind(),
             traces: traces.unbind(),
             wall_seconds: item(d, "wall_seconds")?.extract()?,
+            tracking: crate::tracking::restored(&item(d, "tracking")?)?,
         })
     }
 }
@@ -357,6 +377,11 @@ pub fn convert(
         .as_ref()
         .map(|o| arrays::vector(py, o.prices.clone()))
         .transpose()?;
+    let tracking = r
+        .tracking
+        .as_ref()
+        .map(|t| crate::tracking::tracking_dict(py, t, m).map(Bound::unbind))
+        .transpose()?;
     Ok(PySimulationResult {
         algorithm: r.algorithm.name(),
         steps: r.steps,
@@ -379,6 +404,7 @@ pub fn convert(
         series,
         traces: traces.unbind(),
         wall_seconds: r.wall_seconds,
+        tracking,
         resources: r.resources,
     })
 }

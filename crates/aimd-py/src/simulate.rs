@@ -56,6 +56,15 @@ use pyo3::prelude::*;
 ///         can be missed; ``result.bits_lost`` counts them.
 ///     averaging: the agents' running average: ``"full"`` (default, the paper's),
 ///         ``{"kind": "window", "steps": W}`` or ``{"kind": "exponential", "weight": w}``.
+///     capacity: capacities that move with the step (default: the scenario's, constant),
+///         the keys of the scenario file's ``capacity`` table: ``{"change": [{"step": k,
+///         "scale": 0.7}]}`` (or ``"value": [...]``, one per resource), ``"ramp": [{"from":
+///         a, "to": b, "scale": ...}]``, ``"periodic": {"period": P, "amplitude": a,
+///         "phase": 0}``, ``"trace": "file.csv"`` (header ``step,<resource>,...``, relative to
+///         the current directory) and ``"band"`` (default 0.05, see ``result.tracking``).
+///         The control unit compares ``x(k)`` with ``C_j(k)``; the distances are to the
+///         optimum for ``C(k)``; ``timeseries`` gains ``capacity``, ``demand_ratio`` and
+///         ``average_ratio``.
 ///     progress: ``True`` shows a progress bar (tqdm when it is installed, else a plain
 ///         ``aimd: step k/K (p%)`` line on stderr, at most once a second). Default off.
 ///     callback: ``f(step, steps)``, called every ``callback_every`` steps (default
@@ -85,7 +94,7 @@ use pyo3::prelude::*;
 ///     True
 #[pyfunction]
 #[pyo3(signature = (scenario, algorithm = None, *, steps = None, seed = None, delay = None,
-    record_every = None, trace = None, threads = None, optimum = None, run = None, population = None, control = None, channel = None, averaging = None,
+    record_every = None, trace = None, threads = None, optimum = None, run = None, population = None, control = None, channel = None, averaging = None, capacity = None,
     progress = None, callback = None, callback_every = None, max_memory = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate(
@@ -104,6 +113,7 @@ pub fn simulate(
     control: Option<Bound<'_, PyAny>>,
     channel: Option<Bound<'_, PyAny>>,
     averaging: Option<Bound<'_, PyAny>>,
+    capacity: Option<Bound<'_, PyAny>>,
     progress: Option<Bound<'_, PyAny>>,
     callback: Option<Bound<'_, PyAny>>,
     callback_every: Option<Bound<'_, PyAny>>,
@@ -131,8 +141,9 @@ pub fn simulate(
         control: control.as_ref(),
         channel: channel.as_ref(),
         averaging: averaging.as_ref(),
+        capacity: capacity.as_ref(),
     };
-    let mut config = args.build(py, base, n)?;
+    let mut config = args.build(py, base, &scenario.inner, false)?;
     // A named run keeps its own optimum setting; for custom costs (whose optimum calls the
     // Python cost tens to hundreds of times) it is off unless asked for.
     let default = (!from_run).then(|| scenario.custom.is_none().then_some(OptimumMethod::Auto));

@@ -308,7 +308,7 @@ impl Report {
 ///         settings).
 ///     seeds: an int ``N`` (seeds ``0..N``) or a sequence of seeds, run for every grid
 ///         point (innermost).
-///     algorithm, steps, delay, record_every, population, control, channel, averaging:
+///     algorithm, steps, delay, record_every, population, control, channel, averaging, capacity:
 ///         the base run, as in ``aimd.simulate`` (``record_every=steps`` keeps one record
 ///         per run, at its last step).
 ///     optimum: ``True`` (default; off for custom costs unless asked for), ``False``, a method name or an
@@ -331,7 +331,7 @@ impl Report {
 #[pyfunction]
 #[pyo3(signature = (scenario, grid = None, *, points = None, seeds = None, algorithm = None,
     steps = None, delay = None, record_every = None, population = None, control = None, channel = None,
-    averaging = None, optimum = None, threads = None, progress = None))]
+    averaging = None, capacity = None, optimum = None, threads = None, progress = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn sweep(
     py: Python<'_>,
@@ -347,6 +347,7 @@ pub fn sweep(
     control: Option<Bound<'_, PyAny>>,
     channel: Option<Bound<'_, PyAny>>,
     averaging: Option<Bound<'_, PyAny>>,
+    capacity: Option<Bound<'_, PyAny>>,
     optimum: Option<Bound<'_, PyAny>>,
     threads: Option<Bound<'_, PyAny>>,
     progress: Option<Bound<'_, PyAny>>,
@@ -364,8 +365,9 @@ pub fn sweep(
         control: control.as_ref(),
         channel: channel.as_ref(),
         averaging: averaging.as_ref(),
+        capacity: capacity.as_ref(),
     };
-    let mut base: RunConfig = args.build(py, None, n)?;
+    let mut base: RunConfig = args.build(py, None, &scenario.inner, false)?;
     let m = scenario.inner.n_resources();
     // Custom costs (whose optimum calls the Python cost tens to hundreds of times): off unless
     // asked for.

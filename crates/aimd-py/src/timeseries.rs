@@ -2,7 +2,7 @@
 //! (`series`), for `SimulationResult` and the sweep's table.
 
 use crate::arrays;
-use aimd_core::{SeriesValues, Timeseries, Varies};
+use aimd_core::{CAPACITY_COLUMNS, SeriesValues, Timeseries, Varies};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PySlice};
 
@@ -40,17 +40,26 @@ pub fn wide<'py>(py: Python<'py>, long: &Bound<'py, PyDict>, m: usize) -> PyResu
     if m == 0 {
         return Ok(d);
     }
-    for col in Timeseries::default().columns() {
-        if matches!(col.values, SeriesValues::Resource(_)) {
+    let base = Timeseries::default();
+    let columns = base
+        .columns()
+        .into_iter()
+        .map(|c| (c.name, c.varies, matches!(c.values, SeriesValues::Resource(_))));
+    // The columns of moving capacities, present only in their runs' tables.
+    let capacity = CAPACITY_COLUMNS
+        .into_iter()
+        .map(|name| (name, Varies::PerResource, false));
+    for (name, varies, resource) in columns.chain(capacity) {
+        if resource {
             continue; // the resources are the wide view's second axis
         }
-        let Some(arr) = long.get_item(col.name)? else { continue };
+        let Some(arr) = long.get_item(name)? else { continue };
         let rows: usize = arr.len()?;
-        let view = match col.varies {
+        let view = match varies {
             Varies::PerResource => arr.call_method1("reshape", ((rows / m, m),))?,
             Varies::PerStep => arr.get_item(PySlice::new(py, 0, isize::MAX, m as isize))?,
         };
-        d.set_item(col.name, arrays::freeze(view)?)?;
+        d.set_item(name, arrays::freeze(view)?)?;
     }
     Ok(d)
 }

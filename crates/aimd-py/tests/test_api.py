@@ -10,7 +10,7 @@ import pytest
 import aimd
 import aimd.plot
 
-PUBLIC = [name for name in aimd.__all__ if not name.startswith("_") and name != "TIMESERIES_COLUMNS"]
+PUBLIC = [name for name in aimd.__all__ if not name.startswith("_") and name not in ("TIMESERIES_COLUMNS", "CAPACITY_COLUMNS")]
 
 
 @pytest.mark.parametrize("name", PUBLIC)

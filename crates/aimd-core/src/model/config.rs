@@ -222,7 +222,7 @@ impl RunConfig {
         }
         self.population.validate(n)?;
         self.control.validate()?;
-        self.capacity.validate(m, self.steps)?;
+        self.capacity.validate(m)?;
         self.channel.validate(n)?;
         // The window keeps W values per agent and resource.
         self.averaging.validate(n * m)?;

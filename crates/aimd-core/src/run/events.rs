@@ -257,6 +257,9 @@ fn caveats(scenario: &Scenario, config: &RunConfig, optimum: Option<(&[f64], &[[
     if !config.population.is_fixed() {
         out.push("agents come and go: n and the optimum change during the run".to_string());
     }
+    if !config.capacity.is_constant() {
+        out.push("the capacities move: the prediction is for the scenario's constant C_j and its optimum".to_string());
+    }
     let Some((_, counts)) = optimum.filter(|_| config.algorithm != Algorithm::Classic) else {
         return out;
     };

@@ -1,6 +1,6 @@
 //! How the averages follow moving capacities: for every change of the capacities, the
-//! steps until the averages are back within the band of the optimum in force, and the
-//! largest overshoot of the capacity until the next change. Computed from the records
+//! steps until the averages are back within the band of the optimum in force, and how
+//! much and how long their total overshoots the capacity in force. Computed from the records
 //! alone, after the run, so it costs the run nothing and every front end reports the same.
 //!
 //! Resolution is the record interval: a change settles at a recorded step, and the
@@ -23,11 +23,15 @@ pub struct Settling {
     /// run had no optimum.
     pub settle_steps: Option<u64>,
     /// Per resource, the largest `sum_i xbar_ij(k) / C_j(k) - 1` (0 when never above) at
-    /// the records from `start` to the next change: how far the averages overshoot the
-    /// capacity in force.
+    /// the records from `start` to the next change: how far the averages' total overshoots
+    /// the capacity in force. After a drop it is at least what the drop itself makes of the
+    /// old allocation (`C_old / C_new - 1` for averages that were at capacity);
+    /// `overshoot_steps` says how long it lasts.
     pub overshoot: Vec<f64>,
-    /// Per resource, the same of the total demand, `sum_i x_ij(k) / C_j(k) - 1`.
-    pub demand_overshoot: Vec<f64>,
+    /// Per resource, the steps from `end` to the first record from which the averages'
+    /// total stays at most `(1 + band) C_j(k)` until the next change (0: never above it;
+    /// `None`: still above at the last record).
+    pub overshoot_steps: Vec<Option<u64>>,
 }
 
 /// The tracking measures of a run whose capacities move.
@@ -76,30 +80,38 @@ pub fn tracking(records: &[Record], schedule: &CapacitySchedule, base: &[f64]) -
 
 fn settle(c: &Change, records: &[&Record], band: f64, worst: &dyn Fn(&Record) -> Option<f64>) -> Settling {
     let m = records.first().map_or(0, |r| r.capacity.len());
+    let ratio = |r: &Record, j: usize| r.sum_average[j] / r.capacity[j];
     let mut overshoot = vec![0.0_f64; m];
-    let mut demand_overshoot = vec![0.0_f64; m];
     for r in records {
-        for j in 0..m.min(r.capacity.len()) {
-            overshoot[j] = overshoot[j].max(r.sum_average[j] / r.capacity[j] - 1.0);
-            demand_overshoot[j] = demand_overshoot[j].max(r.total_demand[j] / r.capacity[j] - 1.0);
+        for (j, o) in overshoot.iter_mut().enumerate() {
+            *o = o.max(ratio(r, j) - 1.0);
         }
     }
-    // The first record after the last one outside the band (from `end` on).
-    let after: Vec<&&Record> = records.iter().filter(|r| r.step >= c.end).collect();
-    let mut settled = None;
-    for r in after.iter().rev() {
-        match worst(r) {
-            Some(d) if d <= band => settled = Some(r.step),
-            _ => break,
-        }
-    }
+    let after: Vec<&Record> = records.iter().copied().filter(|r| r.step >= c.end).collect();
+    let settled = first_for_good(&after, |r| worst(r).is_some_and(|d| d <= band));
+    let overshoot_steps = (0..m)
+        .map(|j| first_for_good(&after, |r| ratio(r, j) <= 1.0 + band).map(|s| s - c.end))
+        .collect();
     Settling {
         start: c.start,
         end: c.end,
         settle_steps: settled.map(|s| s - c.end),
         overshoot,
-        demand_overshoot,
+        overshoot_steps,
     }
+}
+
+/// The step of the first record from which `ok` holds at every later one (`None`: it does
+/// not hold at the last).
+fn first_for_good(records: &[&Record], ok: impl Fn(&Record) -> bool) -> Option<u64> {
+    let mut from = None;
+    for r in records.iter().rev() {
+        if !ok(r) {
+            break;
+        }
+        from = Some(r.step);
+    }
+    from
 }
 
 #[cfg(test)]
@@ -155,6 +167,8 @@ mod tests {
         let c = &t.changes[0];
         assert_eq!((c.start, c.end, c.settle_steps), (10, 10, Some(30)));
         assert!((c.overshoot[0] - 0.4).abs() < 1e-12, "{:?}", c.overshoot); // 9.8 / 7 - 1
+        // Above 7 * 1.05 at 10 and 20 (7.7), within from 30 (7.1) on.
+        assert_eq!(c.overshoot_steps, vec![Some(20)]);
         // Never back within the band: no settling step.
         let mut late = records.clone();
         late.last_mut().unwrap().distance.as_mut().unwrap().mean_rel[0] = 0.2;

@@ -20,6 +20,7 @@ console script ``aimd``) is the ``aimd-cli`` command line.
 from typing import TYPE_CHECKING, Any
 
 from ._aimd import (
+    CAPACITY_COLUMNS,
     TIMESERIES_COLUMNS,
     AimdError,
     Agents,
@@ -49,6 +50,7 @@ from ._aimd import (
 )
 
 __all__ = [
+    "CAPACITY_COLUMNS",
     "TIMESERIES_COLUMNS",
     "AimdError",
     "Agents",

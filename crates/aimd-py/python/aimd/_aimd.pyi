@@ -10,6 +10,7 @@ import numpy.typing as npt
 
 __version__: str
 TIMESERIES_COLUMNS: List[str]
+CAPACITY_COLUMNS: List[str]
 
 _FloatArray = npt.NDArray[np.float64]
 _IntArray = npt.NDArray[np.int64]
@@ -285,6 +286,12 @@ class SimulationResult:
     def traces(self) -> Dict[int, Trace]: ...
     @property
     def wall_seconds(self) -> float: ...
+    @property
+    def tracking(self) -> Optional[Dict[str, Any]]:
+        """How the averages followed moving capacities (``capacity=``): ``band``,
+        ``mean_distance`` and per change ``start``, ``end``, ``settle_steps`` (NaN: never
+        settled), ``overshoot`` and ``overshoot_steps`` ``(changes, m)``; ``None`` when
+        the capacities were constant."""
     def to_pandas(self) -> Any: ...
     def recovery_steps(self, changes: Sequence[int], threshold: float = 0.05) -> List[Optional[int]]:
         """Steps each change needed to come back within ``threshold`` of the optimum (every
@@ -306,6 +313,7 @@ class Engine:
         population: Union[None, Sequence[Tuple[int, int, Literal["join", "leave"]]], Dict[str, Any]] = None,
         channel: Optional[Dict[str, Any]] = None,
         averaging: Union[None, Literal["full"], Dict[str, Any]] = None,
+        capacity: Optional[Dict[str, Any]] = None,
         max_memory: _MaxMemory = None,
     ) -> Engine: ...
     def step(self, k: int = 1) -> int: ...
@@ -347,6 +355,7 @@ def simulate(
     control: _Control = None,
     channel: Optional[Dict[str, Any]] = None,
     averaging: Union[None, Literal["full"], Dict[str, Any]] = None,
+    capacity: Optional[Dict[str, Any]] = None,
     progress: Optional[bool] = None,
     callback: Optional[Callable[[int, int], Optional[bool]]] = None,
     callback_every: Optional[int] = None,
@@ -393,6 +402,7 @@ def sweep(
     control: _Control = None,
     channel: Optional[Dict[str, Any]] = None,
     averaging: Union[None, Literal["full"], Dict[str, Any]] = None,
+    capacity: Optional[Dict[str, Any]] = None,
     optimum: Union[None, bool, _MethodName, Optimum] = None,
     threads: Optional[int] = None,
     progress: Union[None, bool, Callable[[int, int], Any]] = None,
@@ -419,6 +429,7 @@ def predict_events(
     control: _Control = None,
     channel: Optional[Dict[str, Any]] = None,
     averaging: Union[None, Literal["full"], Dict[str, Any]] = None,
+    capacity: Optional[Dict[str, Any]] = None,
 ) -> EventPrediction:
     """Predicts the capacity events of a run from the reference prices, without running it.
 
@@ -497,5 +508,6 @@ __all__ = [
     "_unpickle",
     "_cli_main",
     "TIMESERIES_COLUMNS",
+    "CAPACITY_COLUMNS",
     "__version__",
 ]

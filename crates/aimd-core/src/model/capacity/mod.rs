@@ -128,8 +128,10 @@ impl CapacitySchedule {
         self.periodic.as_ref()
     }
 
-    /// Checks the schedule for `m` resources over a run of `steps` steps.
-    pub fn validate(&self, m: usize, steps: u64) -> Result<()> {
+    /// Checks the schedule for `m` resources. Knots past a run's last step are never
+    /// reached and not refused here (an [`Engine`](crate::Engine) has no last step); the
+    /// scenario file and the Python dicts refuse them as the typos they are there.
+    pub fn validate(&self, m: usize) -> Result<()> {
         if self.is_constant() {
             return Ok(());
         }
@@ -147,19 +149,6 @@ impl CapacitySchedule {
                 "capacity.periodic.amplitude",
                 format!("{} values given, expected one per resource ({m})", p.amplitude.len()),
             ));
-        }
-        for (j, ks) in self.knots.iter().enumerate() {
-            if let Some(k) = ks.last()
-                && k.step > steps
-            {
-                return Err(AimdError::input(
-                    "capacity",
-                    format!(
-                        "resource {j} changes at step {}, after the run's last step {steps}",
-                        k.step
-                    ),
-                ));
-            }
         }
         if let Some(b) = self.band
             && !(b > 0.0 && b <= 1.0)

@@ -124,8 +124,9 @@ struct Move {
 }
 
 impl RawCapacity {
-    /// The schedule over `resources`, for a run of `steps` steps; a relative trace path is
-    /// looked up in `base_dir`. Errors name their keys under `capacity.`.
+    /// The schedule over `resources`, for a run of `steps` steps (a change after it is an
+    /// error: `u64::MAX` for a run without a last step); a relative trace path is looked up
+    /// in `base_dir`. Errors name their keys under `capacity.`.
     pub fn schedule(&self, resources: &[Resource], steps: u64, base_dir: &Path) -> Result<CapacitySchedule> {
         let base: Vec<f64> = resources.iter().map(|r| r.capacity).collect();
         let m = base.len();
@@ -156,12 +157,19 @@ impl RawCapacity {
                 phase: p.phase,
             }),
         };
+        // Capacities that never leave the scenario's are the constant schedule: the run and
+        // every output are then exactly those of a run without one.
+        let flat = knots
+            .iter()
+            .zip(&base)
+            .all(|(ks, &c)| ks.iter().all(|k| k.value.to_bits() == c.to_bits()));
+        let still = periodic.as_ref().is_none_or(|p| p.amplitude.iter().all(|&a| a == 0.0));
         let mut s = CapacitySchedule::from_knots(knots, periodic)?;
         if let Some(b) = self.band {
             s = s.with_band(b)?;
         }
-        s.validate(m, steps)?;
-        Ok(s)
+        s.validate(m)?;
+        Ok(if flat && still { CapacitySchedule::default() } else { s })
     }
 
     /// The changes and ramps as knots: checked in the order they take effect, none inside
