@@ -31,7 +31,8 @@ fn same_run(a: &RunResult, b: &RunResult) {
     assert_eq!(a.events, b.events);
     assert_eq!(a.records.len(), b.records.len());
     for (x, y) in a.records.iter().zip(&b.records) {
-        let mut y = y.clone();
+        let (mut x, mut y) = (x.clone(), y.clone());
+        x.capacity.clear();
         y.capacity.clear();
         assert_eq!(
             serde_json::to_string(x).unwrap(),

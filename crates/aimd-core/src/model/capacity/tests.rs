@@ -87,7 +87,7 @@ fn the_raw_keys_compile_into_knots_in_the_order_they_take_effect() {
     let s = schedule(
         r#"
         ramp = [{ from = 300, to = 400, value = [30, 18, 24] }]
-        change = [{ step = 100, scale = 0.5 }, { step = 400, scale = [1, 1, 2] }]
+        change = [{ step = 100, scale = 0.5 }, { step = 401, scale = [1, 1, 2] }]
         band = 0.1
         "#,
         1_000,
@@ -97,7 +97,9 @@ fn the_raw_keys_compile_into_knots_in_the_order_they_take_effect() {
     s.fill(&[32.0, 20.0, 25.0], 350, &mut c);
     assert_eq!(c, [23.0, 14.0, 18.25]); // half way from (16, 10, 12.5) to (30, 18, 24)
     s.fill(&[32.0, 20.0, 25.0], 400, &mut c);
-    assert_eq!(c, [32.0, 20.0, 50.0]); // the change at 400 follows the ramp's end
+    assert_eq!(c, [30.0, 18.0, 24.0]);
+    s.fill(&[32.0, 20.0, 25.0], 401, &mut c);
+    assert_eq!(c, [32.0, 20.0, 50.0]); // a change may follow a ramp's end, not land on it
     assert_eq!(s.band(), 0.1);
     assert_eq!(s.changes(&[32.0, 20.0, 25.0]).len(), 3);
 }
