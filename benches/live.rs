@@ -52,6 +52,7 @@ fn live(n: usize) -> (f64, f64) {
         params: run_params(&s, &c, 0, Mode::Lockstep).unwrap(),
         resources: s.resources().to_vec(),
         policy: c.control.clone(),
+        capacity: c.capacity.clone(),
         record_every: steps,
         expect: n,
         start_timeout: Duration::from_secs(120),

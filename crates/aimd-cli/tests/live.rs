@@ -9,7 +9,7 @@ use std::process::Command;
 
 mod cli_common;
 use cli_common::bin;
-use cli_common::live::{Reaper, read, run_ok, same_files, serve, udp};
+use cli_common::live::{Reaper, columns, read, run_ok, same_files, serve, udp};
 
 const SCENARIO: &str = r#"
 [[resources]]
@@ -142,22 +142,12 @@ fn lockstep_live_runs_write_the_files_of_aimd_cli_run() {
 /// The control unit's step, resource, total_demand, events and threshold are the run's.
 fn control_columns_match(sim: &Path, cu: &Path, run: &str) {
     let (sim, cu) = (read(sim), read(cu));
-    let pick = |text: &str, cols: &[&str]| -> Vec<String> {
-        let mut lines = text.lines();
-        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-        let at: Vec<usize> = cols
-            .iter()
-            .map(|c| header.iter().position(|h| h == c).unwrap())
-            .collect();
-        lines
-            .map(|l| {
-                let cells: Vec<&str> = l.split(',').collect();
-                at.iter().map(|&i| cells[i]).collect::<Vec<_>>().join(",")
-            })
-            .collect()
-    };
     let cols = ["step", "resource", "total_demand", "events", "threshold"];
-    assert_eq!(pick(&cu, &cols), pick(&sim, &cols), "{run}: the control unit's columns");
+    assert_eq!(
+        columns(&cu, &cols),
+        columns(&sim, &cols),
+        "{run}: the control unit's columns"
+    );
 }
 
 #[test]

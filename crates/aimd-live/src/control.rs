@@ -1,6 +1,7 @@
 //! The control unit as a service: the engine's own [`ControlUnit`] deciding each step's
 //! bits from the total demand its [`Meter`] senses (by default the agents' reports, added
-//! exactly as the engine adds them, [`aimd_core::total_demand`]); welcomes, signed bits and
+//! exactly as the engine adds them, [`aimd_core::total_demand`]) against the capacities of
+//! the run's schedule (or those a [`CapacityMeter`] senses); welcomes, signed bits and
 //! ends out; hellos, reports and goodbyes in; every bad frame dropped and counted
 //! (docs/protocol.md, "Control unit").
 //!
@@ -10,9 +11,9 @@ use crate::auth::{Tagger, report_key};
 use crate::counters::{Counters, Reject};
 use crate::frame::{Frame, Kind, Mode, RunParams, Writer};
 use crate::keyfiles::ControlKeys;
-use crate::meter::{Meter, MeterError, Reports};
+use crate::meter::{CapacityMeter, Meter, MeterError, Reports};
 use crate::transport::{Batch, Peer, Transport};
-use aimd_core::{ControlPolicy, ControlUnit, Resource};
+use aimd_core::{CapacitySchedule, ControlPolicy, ControlUnit, Resource};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -28,6 +29,10 @@ pub struct ServiceConfig {
     pub resources: Vec<Resource>,
     /// Fixed thresholds or the integral controller.
     pub policy: ControlPolicy,
+    /// The run's capacities `C_j(k)` (the engine's `RunConfig::capacity`): the observation
+    /// of `x(k)` compares with `gamma_j * C_j(k)`, as in the simulated run. A capacity
+    /// meter ([`ControlService::with_capacity_meter`]) takes precedence over it.
+    pub capacity: Arc<CapacitySchedule>,
     /// Record the totals every this many steps (and at the last step).
     pub record_every: u64,
     /// Agents that must have joined before step 0.
@@ -51,6 +56,9 @@ pub struct Record {
     pub events: Vec<u64>,
     /// `gamma_j(k)`.
     pub threshold: Vec<f64>,
+    /// `C_j(k)`, the capacities the observation of `x(k)` compares with; empty when they
+    /// are the resources' own throughout (a constant schedule and no capacity meter).
+    pub capacity: Vec<f64>,
     /// Agents in the run at this step.
     pub agents_alive: u64,
     /// Reports late so far.
@@ -132,6 +140,12 @@ pub struct ControlService {
     meter: Box<dyn Meter>,
     /// `S_j(k)` as the meter sensed it, for the step being decided.
     totals: Vec<f64>,
+    /// Senses `C_j(k)` in place of the schedule, when given.
+    capacity_meter: Option<Box<dyn CapacityMeter>>,
+    /// `C_j(k)` of the step being decided (kept only when the capacities move).
+    capacity: Vec<f64>,
+    /// The resources' own `C_j` (what a schedule holds before its first change).
+    base_capacity: Vec<f64>,
     unit: ControlUnit,
     writer: Writer,
     out: Batch,
@@ -172,7 +186,7 @@ impl ControlService {
             }
         };
         Ok(Self {
-            unit: ControlUnit::with_policy(&cfg.resources, &cfg.policy),
+            unit: ControlUnit::with_policy(&cfg.resources, &cfg.policy).with_capacity(cfg.capacity.clone()),
             keys,
             transport,
             counters,
@@ -184,6 +198,9 @@ impl ControlService {
             column: vec![0.0; n * m],
             meter: Box::new(Reports),
             totals: vec![0.0; m],
+            capacity_meter: None,
+            capacity: cfg.resources.iter().map(|r| r.capacity).collect(),
+            base_capacity: cfg.resources.iter().map(|r| r.capacity).collect(),
             writer: Writer::new(),
             out: Batch::new(),
             inbox: Batch::new(),
@@ -199,6 +216,39 @@ impl ControlService {
     pub fn with_meter(mut self, meter: Box<dyn Meter>) -> Self {
         self.meter = meter;
         self
+    }
+
+    /// Senses the capacities of each step with `meter` instead of reading the schedule:
+    /// before the observation of `x(k)` the meter is asked for `C_j(k)` and the control
+    /// unit compares with those ([`ControlUnit::set_capacity`]).
+    pub fn with_capacity_meter(mut self, meter: Box<dyn CapacityMeter>) -> Self {
+        self.capacity_meter = Some(meter);
+        self
+    }
+
+    /// Whether the capacities may move: a schedule that does, or a capacity meter (the
+    /// records then carry them).
+    fn capacities_move(&self) -> bool {
+        self.capacity_meter.is_some() || !self.cfg.capacity.is_constant()
+    }
+
+    /// `C_j(k)` of step `k` into `self.capacity`: the capacity meter's, set on the control
+    /// unit, or the schedule's (which the unit reads itself).
+    fn sense_capacity(&mut self, k: u64) -> Result<(), ServiceError> {
+        if let Some(meter) = self.capacity_meter.as_mut() {
+            meter.capacities(k, &mut self.capacity)?;
+            if !self.unit.set_capacity(&self.capacity) {
+                return Err(ServiceError::Meter(MeterError(format!(
+                    "the capacity meter {}, asked for step {k}: {:?} are not {} finite capacities > 0",
+                    meter.describe(),
+                    self.capacity,
+                    self.m
+                ))));
+            }
+        } else if !self.cfg.capacity.is_constant() {
+            self.cfg.capacity.fill(&self.base_capacity, k, &mut self.capacity);
+        }
+        Ok(())
     }
 
     /// The session id of this run.
@@ -223,6 +273,9 @@ impl ControlService {
             let k = self.step;
             self.meter.totals(k, &self.column, self.n, &mut self.totals)?;
             let due = (k > 0 && k.is_multiple_of(self.cfg.record_every)) || k == steps || (!closed && k > 0);
+            if self.capacity_meter.is_some() || due {
+                self.sense_capacity(k)?;
+            }
             if due {
                 records.push(self.record());
             }
@@ -249,6 +302,11 @@ impl ControlService {
             total_demand: self.totals.clone(),
             events: self.unit.bits_sent().to_vec(),
             threshold: self.unit.thresholds().to_vec(),
+            capacity: if self.capacities_move() {
+                self.capacity.clone()
+            } else {
+                Vec::new()
+            },
             agents_alive: self.alive as u64,
             reports_late: Counters::get(&self.counters.reports_late),
             reports_missing: Counters::get(&self.counters.reports_missing),

@@ -27,6 +27,7 @@ fn service(s: &Scenario, c: &RunConfig, loss: f64) -> (ControlService, std::net:
         params: run_params(s, c, 0, Mode::Lockstep).unwrap(),
         resources: s.resources().to_vec(),
         policy: c.control.clone(),
+        capacity: c.capacity.clone(),
         record_every: c.record_every,
         expect: s.n_agents(),
         start_timeout: Duration::from_secs(20),

@@ -80,6 +80,7 @@ fn a_lossy_periodic_run_completes_within_the_band_of_the_simulators_per_step_los
         params: run_params(&s, &c, 0, Mode::Periodic { period_us: PERIOD_US }).unwrap(),
         resources: s.resources().to_vec(),
         policy: c.control.clone(),
+        capacity: c.capacity.clone(),
         record_every: 100,
         expect: N,
         start_timeout: Duration::from_secs(30),

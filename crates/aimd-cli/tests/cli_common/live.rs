@@ -130,6 +130,27 @@ pub fn summary(p: &std::path::Path) -> serde_json::Value {
     v
 }
 
+/// The columns `cols` of a CSV's rows (by header name), each row's cells joined by commas.
+pub fn columns(text: &str, cols: &[&str]) -> Vec<String> {
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let at: Vec<usize> = cols
+        .iter()
+        .map(|c| {
+            header
+                .iter()
+                .position(|h| h == c)
+                .unwrap_or_else(|| panic!("no column {c} in {header:?}"))
+        })
+        .collect();
+    lines
+        .map(|l| {
+            let cells: Vec<&str> = l.split(',').collect();
+            at.iter().map(|&i| cells[i]).collect::<Vec<_>>().join(",")
+        })
+        .collect()
+}
+
 /// The live run's files in `got` are those of `aimd-cli run` in `want`, for each run.
 pub fn same_files(want: &std::path::Path, got: &std::path::Path, runs: &[&str]) {
     for run in runs {

@@ -1,20 +1,10 @@
-//! A meter that is an external command: started once, asked for each step's totals on its
-//! standard input, answering one line of numbers on its standard output.
+//! A meter of the totals that is an external command: started once, asked for each step's
+//! totals on its standard input, answering one line of numbers on its standard output
+//! (the line protocol of `lines.rs`, which the capacity meter speaks too).
 
-use super::Meter;
-use std::io::{BufRead, BufReader, Read, Write};
-use std::process::{Child, ChildStdin, Stdio};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, sync_channel};
+use super::lines::{Bound, Lines};
+use super::{Meter, MeterError};
 use std::time::Duration;
-
-/// Longest line read from a meter.
-pub const MAX_LINE: usize = 64 << 10;
-
-/// A meter that could not give a step's totals: the message names the meter, the step and
-/// what was wrong.
-#[derive(Debug, Clone, thiserror::Error)]
-#[error("{0}")]
-pub struct MeterError(pub String);
 
 /// An external command (run by `sh -c`) that senses the totals. For each step `k` the
 /// control unit writes the line `k` to its standard input and reads one line of `m`
@@ -22,19 +12,12 @@ pub struct MeterError(pub String);
 /// totals of the resources in the scenario's order. Its standard error is the control
 /// unit's. A line that is not `m` such numbers, a meter that ends, or one that does not
 /// answer within the timeout stops the run with a message naming the step and the line.
-pub struct Command {
-    command: String,
-    resources: Vec<String>,
-    child: Child,
-    stdin: Option<ChildStdin>,
-    lines: Receiver<std::io::Result<String>>,
-    timeout: Duration,
-}
+pub struct Command(Lines);
 
 impl std::fmt::Debug for Command {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Command")
-            .field("command", &self.command)
+            .field("command", &self.0.command())
             .finish_non_exhaustive()
     }
 }
@@ -43,133 +26,17 @@ impl Command {
     /// Starts `command` for the resources named `resources`; each answer may take up to
     /// `timeout`.
     pub fn spawn(command: &str, resources: Vec<String>, timeout: Duration) -> Result<Self, MeterError> {
-        let mut child = std::process::Command::new("sh")
-            .arg("-c")
-            .arg(command)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .spawn()
-            .map_err(|e| MeterError(format!("cannot start the meter {command:?} (sh -c): {e}")))?;
-        let stdout = child.stdout.take().expect("piped");
-        let stdin = child.stdin.take();
-        // One line at a time, read on a thread of its own so that an answer can time out.
-        let (tx, lines) = sync_channel(1);
-        std::thread::spawn(move || {
-            let mut r = BufReader::new(stdout);
-            loop {
-                let mut line = String::new();
-                let got = (&mut r).take(MAX_LINE as u64 + 1).read_line(&mut line);
-                let end = matches!(got, Ok(0) | Err(_));
-                if tx.send(got.map(|_| line)).is_err() || end {
-                    return;
-                }
-            }
-        });
-        Ok(Self {
-            command: command.to_string(),
-            resources,
-            child,
-            stdin,
-            lines,
-            timeout,
-        })
-    }
-
-    fn fail(&self, step: u64, what: impl std::fmt::Display) -> MeterError {
-        MeterError(format!("the meter {:?}, asked for step {step}: {what}", self.command))
-    }
-
-    /// How the meter ended, for the message when it stopped answering.
-    fn ended(&mut self) -> String {
-        match self.child.try_wait() {
-            Ok(Some(status)) => format!("it ended ({status}) without answering"),
-            _ => "it closed its standard output without answering".into(),
-        }
-    }
-
-    /// Parses an answer into `totals`.
-    fn parse(&self, step: u64, line: &str, totals: &mut [f64]) -> Result<(), MeterError> {
-        let fields: Vec<&str> = line.split([' ', '\t', ',']).filter(|f| !f.is_empty()).collect();
-        let m = totals.len();
-        let want = || format!("expected {m} non-negative numbers ({})", self.resources.join(", "));
-        if fields.len() != totals.len() {
-            return Err(self.fail(
-                step,
-                format!("it answered {line:?}: {} fields, {}", fields.len(), want()),
-            ));
-        }
-        for (j, (t, f)) in totals.iter_mut().zip(&fields).enumerate() {
-            match f.parse::<f64>() {
-                Ok(v) if v.is_finite() && v >= 0.0 => *t = v,
-                _ => {
-                    return Err(self.fail(
-                        step,
-                        format!(
-                            "it answered {line:?}: {f:?} for {} is not a finite number >= 0; {}",
-                            self.resources[j],
-                            want()
-                        ),
-                    ));
-                }
-            }
-        }
-        Ok(())
+        Lines::spawn("meter", command, resources, Bound::NonNegative, timeout).map(Self)
     }
 }
 
 impl Meter for Command {
     fn totals(&mut self, step: u64, _reported: &[f64], _n: usize, totals: &mut [f64]) -> Result<(), MeterError> {
-        let asked = match self.stdin.as_mut() {
-            Some(w) => writeln!(w, "{step}").and_then(|()| w.flush()),
-            None => Err(std::io::ErrorKind::BrokenPipe.into()),
-        };
-        if asked.is_err() {
-            let why = self.ended();
-            return Err(self.fail(step, why));
-        }
-        let line = match self.lines.recv_timeout(self.timeout) {
-            Ok(Ok(line)) if line.is_empty() => {
-                let why = self.ended();
-                return Err(self.fail(step, why));
-            }
-            Ok(Ok(line)) => line,
-            Ok(Err(e)) => return Err(self.fail(step, format!("cannot read its answer: {e}"))),
-            Err(RecvTimeoutError::Timeout) => {
-                return Err(self.fail(step, format!("no answer within {} s", self.timeout.as_secs_f64())));
-            }
-            Err(RecvTimeoutError::Disconnected) => {
-                let why = self.ended();
-                return Err(self.fail(step, why));
-            }
-        };
-        if line.len() > MAX_LINE {
-            return Err(self.fail(step, format!("its answer is longer than {MAX_LINE} bytes")));
-        }
-        if !line.ends_with('\n') {
-            let why = self.ended();
-            return Err(self.fail(step, format!("{line:?} without an end of line: {why}")));
-        }
-        self.parse(step, line.trim_end(), totals)
+        self.0.ask(step, totals)
     }
 
     fn describe(&self) -> String {
-        format!("command {:?}", self.command)
-    }
-}
-
-impl Drop for Command {
-    fn drop(&mut self) {
-        // Closing its input tells a well-behaved meter to stop (a second to finish what it
-        // writes); then it is stopped anyway.
-        drop(self.stdin.take());
-        for _ in 0..100 {
-            if matches!(self.child.try_wait(), Ok(Some(_))) {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(10));
-        }
-        let _ = self.child.kill();
-        let _ = self.child.wait();
+        format!("command {:?}", self.0.command())
     }
 }
 
