@@ -35,7 +35,7 @@ fn same_run(a: &RunResult, b: &RunResult) {
         x.capacity.clear();
         y.capacity.clear();
         assert_eq!(
-            serde_json::to_string(x).unwrap(),
+            serde_json::to_string(&x).unwrap(),
             serde_json::to_string(&y).unwrap(),
             "step {}",
             x.step

@@ -187,11 +187,9 @@ fn bad_keys_are_named_with_their_values() {
 
 /// A trace file in a fresh directory, read for a run of `steps` steps.
 fn trace(body: &str, steps: u64) -> Result<CapacitySchedule> {
-    let dir = std::env::temp_dir().join(format!(
-        "aimd-capacity-{}-{:x}",
-        std::process::id(),
-        body.len() as u64 * 2654435761 ^ steps
-    ));
+    static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("aimd-capacity-{}-{n}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(dir.join("trace.csv"), body).unwrap();
     let r = raw("trace = \"trace.csv\"").schedule(&resources(), steps, &dir);
@@ -280,4 +278,18 @@ fn a_trace_longer_than_the_bound_is_refused_before_it_is_held() {
     }
     let e = trace(&body, u64::MAX).unwrap_err().to_string();
     assert!(e.contains("too long: more than 3333333 rows"), "{e:.200}");
+}
+
+#[test]
+fn a_trace_file_larger_than_the_input_bound_is_refused_by_its_size() {
+    // Under a 16 kB memory limit the input bound is 1 kB.
+    let body = format!(
+        "step,RAM,CPU,disk\n{}",
+        (0..200).map(|k| format!("{k},1,1,1\n")).collect::<String>()
+    );
+    let e = crate::MemoryLimit::bytes(16 << 10)
+        .scope(|| trace(&body, 1_000))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("too long: the file is longer than 1024 bytes"), "{e}");
 }
