@@ -9,6 +9,8 @@ use aimd_core::{
 use std::path::Path;
 use std::sync::Arc;
 
+mod common;
+
 fn schedule(s: &Scenario, toml_text: &str, steps: u64) -> Arc<CapacitySchedule> {
     let raw: RawCapacity = toml::from_str(toml_text).unwrap();
     Arc::new(raw.schedule(s.resources(), steps, Path::new(".")).unwrap())
@@ -173,10 +175,11 @@ fn distances_are_to_the_optimum_for_the_capacities_in_force() {
 
 /// The settings below were chosen on tourist draws 1, 2 and 3 (D-AIMD, exponential
 /// averages of weight 0.005, band 0.1: settled 500, 500 and 450 steps after the drop);
-/// this test holds them to twice that on draws 101 to 104, never seen while choosing.
+/// this test holds them to twice that on the hold-out draws `hold_out_seeds(1720, 4)`,
+/// never seen while choosing.
 #[test]
 fn a_thirty_percent_drop_re_converges_within_the_band_on_held_out_draws() {
-    for draw in 101..=104 {
+    for draw in common::hold_out_seeds(1720, 4) {
         let s = Arc::new(Scenario::paper(draw).unwrap());
         let mut c = config(Algorithm::Deterministic, 30_000);
         c.capacity = schedule(&s, "change = [{ step = 15000, scale = 0.7 }]\nband = 0.1", 30_000);
