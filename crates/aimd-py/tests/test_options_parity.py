@@ -65,6 +65,9 @@ VALID = [
     ("population", {"leave": [{"step": 5, "agents": [0, 1]}], "join": [{"step": 8, "agents": [2]}]}),
     ("population", {"leave": []}),
     ("population", {"random": CHURN}),
+    ("capacity", {"change": [{"step": 10, "scale": 0.5}], "band": 0.2}),
+    ("capacity", {"ramp": [{"from": 5, "to": 25, "value": [20, 15, 30]}], "periodic": {"period": 7, "amplitude": [0.1, 0, 0.3], "phase": 3}}),
+    ("capacity", {"change": [{"step": 3, "scale": 1}]}),
 ]
 
 # (option, dict, a key or value the message must name in both front ends)
@@ -90,6 +93,17 @@ INVALID = [
     ("population", {"random": {**CHURN, "cap": 70}}, "cap"),
     ("population", {"random": {**CHURN, "lifetime": 3.0}}, "lifetime"),
     ("population", {"rand": {}}, "rand"),
+    ("capacity", {"chnage": []}, "chnage"),
+    ("capacity", {"change": [{"step": 10}]}, "give exactly one of `value`"),
+    ("capacity", {"change": [{"step": 40, "scale": 0.5}]}, "capacity.change[0].step = 40"),
+    ("capacity", {"change": [{"step": 10, "value": [1, 2]}]}, "capacity.change[0].value: 2 values given"),
+    ("capacity", {"change": [{"step": 10, "scale": -0.5}]}, "capacity.change[0].scale[0] = -0.5"),
+    ("capacity", {"change": [{"step": 10, "scale": float("nan")}]}, "capacity.change[0].scale[0] = NaN"),
+    ("capacity", {"ramp": [{"from": 10, "to": 5, "scale": 0.5}]}, "capacity.ramp[0].to = 5"),
+    ("capacity", {"periodic": {"period": 1, "amplitude": 0.1}}, "capacity.periodic.period = 1"),
+    ("capacity", {"periodic": {"period": 10, "amplitude": 1.5}}, "capacity.periodic.amplitude[0] = 1.5"),
+    ("capacity", {"band": 2.0}, "capacity.band = 2"),
+    ("capacity", {"change": [{"step": 5, "scale": 0.5, "when": 1}]}, "unknown field `when`"),
     # An unknown key in every table of every option.
     ("channel", {"loss": {"model": "gilbert_elliott", "good_to_bad": 0.1, "bad_to_good": 0.3, "loss_good": 0.0, "loss_bad": 0.5, "p": 0.1}}, "unknown field `p`"),
     ("channel", {"extra_delay": {"model": "uniform", "max": 2, "steps": [1]}}, "unknown field `steps`"),
