@@ -120,8 +120,11 @@ impl ControlUnit {
 
     /// Observes the total demand of every resource and returns the bits it broadcasts.
     pub fn observe(&mut self, total_demand: &[f64]) -> &[bool] {
-        if let Some(cursor) = self.schedule.as_mut() {
-            cursor.fill(self.observed, &mut self.capacities);
+        // Levels are `gamma_j * C_j`: they change with the capacities, or with gamma_j,
+        // which only the integral rule moves (and then sets the level itself).
+        if let Some(cursor) = self.schedule.as_mut()
+            && cursor.fill(self.observed, &mut self.capacities)
+        {
             for ((l, &t), &c) in self.levels.iter_mut().zip(&self.thresholds).zip(&self.capacities) {
                 *l = t * c;
             }

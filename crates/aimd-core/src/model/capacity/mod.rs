@@ -285,6 +285,9 @@ pub struct Cursor {
     base: Vec<f64>,
     next: Vec<usize>,
     last: u64,
+    /// The capacities last filled hold for every step before this one (no profile, no
+    /// ramp in progress): reads until then change nothing.
+    holds_until: u64,
 }
 
 impl Cursor {
@@ -296,17 +299,24 @@ impl Cursor {
             base,
             next,
             last: 0,
+            holds_until: 0,
         }
     }
 
-    /// `C_j(k)` into `out`. Steps are read in increasing order; an earlier step is found by
-    /// a search (still correct).
-    pub fn fill(&mut self, k: u64, out: &mut [f64]) {
+    /// `C_j(k)` into `out`, returning whether it may differ from what the last call wrote
+    /// there (`false`: `out` already holds `C_j(k)`, untouched). Steps are read in
+    /// increasing order; an earlier step is found by a search (still correct).
+    pub fn fill(&mut self, k: u64, out: &mut [f64]) -> bool {
+        if k >= self.last && k < self.holds_until {
+            self.last = k;
+            return false;
+        }
         if k < self.last {
             self.next.iter_mut().for_each(|n| *n = 0);
         }
         self.last = k;
         let s = &*self.schedule;
+        let mut holds_until = if s.periodic.is_some() { k + 1 } else { u64::MAX };
         for (j, o) in out.iter_mut().enumerate() {
             let ks = s.knots.get(j).map_or(&[][..], Vec::as_slice);
             let n = &mut self.next[j];
@@ -314,7 +324,13 @@ impl Cursor {
                 *n += 1;
             }
             *o = s.value(j, self.base[j], ks, *n, k);
+            if let Some(next) = ks.get(*n) {
+                // A ramp moves every step; a jump holds until its knot.
+                holds_until = holds_until.min(if next.ramp && *n > 0 { k + 1 } else { next.step });
+            }
         }
+        self.holds_until = holds_until;
+        true
     }
 
     /// The schedule read.

@@ -293,3 +293,30 @@ fn a_trace_file_larger_than_the_input_bound_is_refused_by_its_size() {
         .to_string();
     assert!(e.contains("too long: the file is longer than 1024 bytes"), "{e}");
 }
+
+#[test]
+fn the_cursor_says_when_the_capacities_hold() {
+    let s = Arc::new(
+        CapacitySchedule::from_knots(
+            vec![vec![jump(3, 4.0), jump(5, 4.0), ramp(8, 1.0)], vec![jump(6, 9.0)]],
+            None,
+        )
+        .unwrap(),
+    );
+    let mut cursor = Cursor::new(s.clone(), vec![10.0, 3.0]);
+    let (mut a, mut b) = ([0.0; 2], [0.0; 2]);
+    let mut moved = Vec::new();
+    for k in 0..12 {
+        moved.push(cursor.fill(k, &mut a));
+        s.fill(&[10.0, 3.0], k, &mut b);
+        assert_eq!(a, b, "step {k}");
+    }
+    // Read at 0; then a jump at 3; the knot at 5 starts the ramp to 8 (every step moves);
+    // the jump of resource 1 at 6 falls inside it; from 8 on nothing moves.
+    assert_eq!(
+        moved,
+        [
+            true, false, false, true, false, true, true, true, true, false, false, false
+        ]
+    );
+}
