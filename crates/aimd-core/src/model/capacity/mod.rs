@@ -225,16 +225,31 @@ impl CapacitySchedule {
     /// before a resource's first knot). A search per resource; the control unit reads
     /// through a [`Cursor`] instead.
     pub fn fill(&self, base: &[f64], k: u64, out: &mut [f64]) {
+        let wave = self.wave(k);
         for (j, o) in out.iter_mut().enumerate() {
             let ks = self.knots.get(j).map_or(&[][..], Vec::as_slice);
             let next = ks.partition_point(|x| x.step <= k);
-            *o = self.value(j, base[j], ks, next, k);
+            *o = self.value(j, base[j], ks, next, k, wave);
         }
     }
 
-    /// Resource `j`'s capacity at `k`, `next` being the index of its first knot after `k`.
+    /// The profile's `sin(2 pi ((k + phase) mod period) / period)` at `k`, the same for
+    /// every resource (0 without a profile).
     #[inline]
-    fn value(&self, j: usize, base: f64, ks: &[Knot], next: usize, k: u64) -> f64 {
+    fn wave(&self, k: u64) -> f64 {
+        match &self.periodic {
+            None => 0.0,
+            Some(p) => {
+                let phase = ((k % p.period + p.phase) % p.period) as f64 / p.period as f64;
+                (std::f64::consts::TAU * phase).sin()
+            }
+        }
+    }
+
+    /// Resource `j`'s capacity at `k`, `next` being the index of its first knot after `k`
+    /// and `wave` the profile's [`wave`](Self::wave) at `k`.
+    #[inline]
+    fn value(&self, j: usize, base: f64, ks: &[Knot], next: usize, k: u64, wave: f64) -> f64 {
         let held = if next == 0 { base } else { ks[next - 1].value };
         let c = match ks.get(next) {
             Some(to) if to.ramp && next > 0 => {
@@ -246,10 +261,7 @@ impl CapacitySchedule {
         };
         match &self.periodic {
             None => c,
-            Some(p) => {
-                let phase = ((k % p.period + p.phase) % p.period) as f64 / p.period as f64;
-                c * (1.0 + p.amplitude[j] * (std::f64::consts::TAU * phase).sin())
-            }
+            Some(p) => c * (1.0 + p.amplitude[j] * wave),
         }
     }
 
@@ -317,13 +329,14 @@ impl Cursor {
         self.last = k;
         let s = &*self.schedule;
         let mut holds_until = if s.periodic.is_some() { k + 1 } else { u64::MAX };
+        let wave = s.wave(k);
         for (j, o) in out.iter_mut().enumerate() {
             let ks = s.knots.get(j).map_or(&[][..], Vec::as_slice);
             let n = &mut self.next[j];
             while *n < ks.len() && ks[*n].step <= k {
                 *n += 1;
             }
-            *o = s.value(j, self.base[j], ks, *n, k);
+            *o = s.value(j, self.base[j], ks, *n, k, wave);
             if let Some(next) = ks.get(*n) {
                 // A ramp moves every step; a jump holds until its knot.
                 holds_until = holds_until.min(if next.ramp && *n > 0 { k + 1 } else { next.step });
