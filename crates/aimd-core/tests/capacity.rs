@@ -207,3 +207,49 @@ fn a_thirty_percent_drop_re_converges_within_the_band_on_held_out_draws() {
         assert_eq!(full.tracking.unwrap().changes[0].settle_steps, None, "draw {draw}");
     }
 }
+
+/// Shards (each its own engine, as MPI ranks run them) give the records of the whole run,
+/// x*(k) solved distributed at every change of the capacities, bit for bit; and the same
+/// tracking.
+#[test]
+fn shards_follow_moving_capacities_as_one_process_does() {
+    let s = Arc::new(Scenario::paper_scaled(9_000, 4).unwrap());
+    let n = s.n_agents();
+    for (algorithm, control) in [
+        (Algorithm::Deterministic, ControlPolicy::Fixed),
+        (Algorithm::Stochastic, ControlPolicy::integral(0.05)),
+    ] {
+        let mut c = config(algorithm, 60);
+        c.record_every = 5;
+        c.seed = 3;
+        c.control = control;
+        c.capacity = schedule(
+            &s,
+            "change = [{ step = 20, scale = 0.6 }]\nramp = [{ from = 30, to = 45, scale = [1, 1.2, 0.9] }]\n\
+             periodic = { period = 11, amplitude = [0.1, 0, 0.2] }",
+            60,
+        );
+        let whole = simulate(&s, &c).unwrap();
+        let parts: Vec<RunResult> = common::in_shards(n, 3, |_, shard| {
+            aimd_core::Simulation::new_shard(s.clone(), c.clone(), shard)
+                .unwrap()
+                .run(&mut ())
+                .unwrap()
+        });
+        for p in &parts {
+            assert_eq!(
+                format!("{:?}", p.records),
+                format!("{:?}", whole.records),
+                "{algorithm}"
+            );
+            assert_eq!(p.tracking, whole.tracking);
+            assert_eq!(p.events, whole.events);
+        }
+        assert!(
+            whole
+                .records
+                .iter()
+                .all(|r| r.distance.is_some() && r.capacity.len() == 3)
+        );
+    }
+}

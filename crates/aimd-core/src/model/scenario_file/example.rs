@@ -53,6 +53,7 @@ optimum = true        # true (= "auto"), false, "auto", "clarabel", "separable" 
 # channel = { loss = { model = "independent", p = 0.1 }, extra_delay = { model = "uniform", max = 3 } }
 #                       # a lossy, late channel (loss models: independent, gilbert_elliott)
 # averaging = { kind = "exponential", weight = 0.001 }  # or { kind = "window", steps = 500 }; default full
+# capacity = { change = [{ step = 2500, scale = 0.7 }] }  # capacities that move: change, ramp, periodic, trace
 
 # One [[runs]] table per run; each writes its own output directory named after it.
 [[runs]]
