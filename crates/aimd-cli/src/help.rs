@@ -40,12 +40,16 @@ OUTPUT, per run, in DIR/<run name>/ (DIR defaults to out/<scenario file stem>); 
                    kkt, objective, method, prices, ...} or null (status \"inaccurate\": x* only
                    good to its KKT residuals, also marked under the run's table row), final
                    {step, mean_rel_distance[], max_abs_distance[], cost_ratio,
-                   derivative_spread[], sum_average[], total_demand[], cost_average}
+                   derivative_spread[], sum_average[], total_demand[], cost_average};
+                   with moving capacities also capacity {last[], band, mean_distance,
+                   changes [{start, end, settle_steps, overshoot[], overshoot_steps[]}]}
   timeseries.csv   one row per recorded step and resource: step,resource,total_demand,events,
                    sum_average,grad_min,grad_max,grad_mean,grad_std,grad_spread,
                    mean_rel_distance,max_abs_distance,cost_ratio,lambda_clamped,cost_average,
                    cost_demand,threshold (distance columns empty without an optimum; costs repeat
-                   per resource; threshold is gamma_j(k), moving under the integral controller)
+                   per resource; threshold is gamma_j(k), moving under the integral controller),
+                   then capacity,demand_ratio,average_ratio when the capacities move (the
+                   scenario's capacity key; distances are then to x*(k) of C(k))
   agents.csv       agent,resource,demand,average,gradient,optimum at the last step
   traces.csv       step,agent,resource,demand,average,gradient (only when agents are traced)
   A sweep writes DIR/sweep.csv (run, the swept settings, then the timeseries columns; one row
