@@ -9,33 +9,14 @@ use std::process::Command;
 
 mod cli_common;
 use cli_common::bin;
-use cli_common::live::{Reaper, columns, read, run_ok, same_files, serve, udp};
+use cli_common::live::{Reaper, columns, paper_head, read, run_ok, same_files, serve, udp};
 
-const SCENARIO: &str = r#"
-[[resources]]
-name = "RAM"
-capacity = 32
-alpha = 0.025
-beta = 0.7
-gamma_norm = 0.011111111111111112
+/// The scenario of these tests: scenario runs over the paper's resources.
+fn scenario_text() -> String {
+    format!("{}{}", paper_head([32.0, 20.0, 25.0], 60, 1), SCENARIO_RUNS)
+}
 
-[[resources]]
-name = "CPU"
-capacity = 20
-alpha = 0.02
-beta = 0.85
-gamma_norm = 0.011111111111111112
-
-[[resources]]
-name = "disk"
-capacity = 25
-alpha = 0.0225
-beta = 0.75
-gamma_norm = 0.011111111111111112
-
-[agents]
-tourist = { count = 60, seed = 1 }
-
+const SCENARIO_RUNS: &str = r#"
 [defaults]
 steps = 400
 record_every = 25
@@ -73,7 +54,7 @@ fn setup() -> Dirs {
     let tmp = tmp();
     let root = tmp.path().to_path_buf();
     let scenario = root.join("live.toml");
-    std::fs::write(&scenario, SCENARIO).unwrap();
+    std::fs::write(&scenario, scenario_text()).unwrap();
     let keys = root.join("keys");
     run_ok(&["keygen", "--out", keys.to_str().unwrap(), "--agents", "0..60"]);
     Dirs {

@@ -11,33 +11,12 @@ use std::process::{Command, Output, Stdio};
 
 mod cli_common;
 use cli_common::bin;
-use cli_common::live::{Reaper, columns, json, read, run_ok, same_files, serve, udp};
+use cli_common::live::{Reaper, columns, json, paper_head, read, run_ok, same_files, serve, udp};
 
-const RESOURCES: &str = r#"
-[[resources]]
-name = "RAM"
-capacity = 32
-alpha = 0.025
-beta = 0.7
-gamma_norm = 0.011111111111111112
-
-[[resources]]
-name = "CPU"
-capacity = 20
-alpha = 0.02
-beta = 0.85
-gamma_norm = 0.011111111111111112
-
-[[resources]]
-name = "disk"
-capacity = 25
-alpha = 0.0225
-beta = 0.75
-gamma_norm = 0.011111111111111112
-
-[agents]
-tourist = { count = 30, seed = 1 }
-"#;
+/// The paper's resources and agents of these tests.
+fn resources() -> String {
+    paper_head([32.0, 20.0, 25.0], 30, 1)
+}
 
 const RUNS: &str = r#"
 [defaults]
@@ -131,7 +110,7 @@ const CONTROL: [&str; 6] = ["step", "resource", "total_demand", "events", "thres
 #[test]
 fn a_lockstep_run_under_a_moving_schedule_writes_the_files_of_aimd_cli_run() {
     let d = Dirs::new();
-    let scenario = d.scenario("moving.toml", &format!("{RESOURCES}{RUNS}"));
+    let scenario = d.scenario("moving.toml", &format!("{}{RUNS}", resources()));
     let sim = d.path("sim");
     run_ok(&[
         "run",
@@ -182,7 +161,10 @@ const DROP: &str = "while read k; do if [ \"$k\" -lt 150 ]; then echo '32 20 25'
 #[test]
 fn a_capacity_meter_sets_each_steps_capacities_and_the_bits_follow_them() {
     let d = Dirs::new();
-    let plain = format!("{RESOURCES}[[runs]]\nname = \"d-aimd\"\nsteps = 300\noptimum = false\nrecord_every = 10\n");
+    let plain = format!(
+        "{}[[runs]]\nname = \"d-aimd\"\nsteps = 300\noptimum = false\nrecord_every = 10\n",
+        resources()
+    );
     let scenario = d.scenario("plain.toml", &plain);
     // What the meter reads, as a schedule of the simulated run.
     let dropped = plain.replace(
@@ -239,31 +221,12 @@ fn a_capacity_meter_sets_each_steps_capacities_and_the_bits_follow_them() {
     );
 }
 
-const SMALL: &str = r#"
-[[resources]]
-name = "RAM"
-capacity = 4
-alpha = 0.025
-beta = 0.7
-gamma_norm = 0.011111111111111112
+/// The scenario of these tests: small runs over the paper's resources.
+fn small() -> String {
+    format!("{}{}", paper_head([4.0, 3.0, 3.5], 2, 1), SMALL_RUNS)
+}
 
-[[resources]]
-name = "CPU"
-capacity = 3
-alpha = 0.02
-beta = 0.85
-gamma_norm = 0.011111111111111112
-
-[[resources]]
-name = "disk"
-capacity = 3.5
-alpha = 0.0225
-beta = 0.75
-gamma_norm = 0.011111111111111112
-
-[agents]
-tourist = { count = 2, seed = 1 }
-
+const SMALL_RUNS: &str = r#"
 [[runs]]
 name = "r"
 steps = 120
@@ -275,7 +238,7 @@ capacity = { change = [{ step = 10, scale = 0.01 }] }
 #[test]
 fn a_capacity_meter_and_a_meter_together_sense_headroom_and_use() {
     let d = Dirs::new();
-    let scenario = d.scenario("small.toml", SMALL);
+    let scenario = d.scenario("small.toml", &small());
     let cu = d.path("cu");
     // Use 3 on RAM and 1 on CPU and disk throughout; RAM's headroom 4 until step 50, then
     // 2.5 (the meter takes precedence over the scenario's drop to 1% at step 10).
@@ -305,7 +268,7 @@ fn a_capacity_meter_and_a_meter_together_sense_headroom_and_use() {
 #[test]
 fn bad_capacity_meter_answers_stop_the_run_naming_the_step_and_write_nothing() {
     let d = Dirs::new();
-    let scenario = d.scenario("small.toml", SMALL);
+    let scenario = d.scenario("small.toml", &small());
     let good = "echo 4 3 3.5";
     let cases = [
         ("echo 4 0 3.5", "\"0\" for CPU is not a finite number > 0"),

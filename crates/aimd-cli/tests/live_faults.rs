@@ -11,36 +11,17 @@ use std::time::Duration;
 
 mod cli_common;
 use cli_common::bin;
-use cli_common::live::{Reaper, metric, run_ok, serve, udp, until_within};
+use cli_common::live::{Reaper, metric, paper_head, run_ok, serve, udp, until_within};
 
 /// How long a fault test waits for the run to reach a state.
 const PATIENCE: Duration = Duration::from_secs(60);
 
-const SCENARIO: &str = r#"
-[[resources]]
-name = "RAM"
-capacity = 32
-alpha = 0.025
-beta = 0.7
-gamma_norm = 0.011111111111111112
+/// The scenario of these tests: scenario runs over the paper's resources.
+fn scenario_text() -> String {
+    format!("{}{}", paper_head([32.0, 20.0, 25.0], 20, 2), SCENARIO_RUNS)
+}
 
-[[resources]]
-name = "CPU"
-capacity = 20
-alpha = 0.02
-beta = 0.85
-gamma_norm = 0.011111111111111112
-
-[[resources]]
-name = "disk"
-capacity = 25
-alpha = 0.0225
-beta = 0.75
-gamma_norm = 0.011111111111111112
-
-[agents]
-tourist = { count = 20, seed = 2 }
-
+const SCENARIO_RUNS: &str = r#"
 [defaults]
 steps = 3000
 record_every = 100
@@ -79,7 +60,7 @@ fn setup() -> Dirs {
     let tmp = tempfile::tempdir().unwrap();
     let root = tmp.path().to_path_buf();
     let scenario = root.join("faults.toml");
-    std::fs::write(&scenario, SCENARIO).unwrap();
+    std::fs::write(&scenario, scenario_text()).unwrap();
     let keys = root.join("keys");
     run_ok(&["keygen", "--out", keys.to_str().unwrap(), "--agents", "0..20"]);
     Dirs {

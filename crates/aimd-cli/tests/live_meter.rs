@@ -9,33 +9,14 @@ use std::process::{Command, Stdio};
 
 mod cli_common;
 use cli_common::bin;
-use cli_common::live::{Reaper, json, read, run_ok, serve};
+use cli_common::live::{Reaper, json, paper_head, read, run_ok, serve};
 
-const SCENARIO: &str = r#"
-[[resources]]
-name = "RAM"
-capacity = 4
-alpha = 0.025
-beta = 0.7
-gamma_norm = 0.011111111111111112
+/// The scenario of these tests: scenario runs over the paper's resources.
+fn scenario_text() -> String {
+    format!("{}{}", paper_head([4.0, 3.0, 3.5], 6, 1), SCENARIO_RUNS)
+}
 
-[[resources]]
-name = "CPU"
-capacity = 3
-alpha = 0.02
-beta = 0.85
-gamma_norm = 0.011111111111111112
-
-[[resources]]
-name = "disk"
-capacity = 3.5
-alpha = 0.0225
-beta = 0.75
-gamma_norm = 0.011111111111111112
-
-[agents]
-tourist = { count = 6, seed = 1 }
-
+const SCENARIO_RUNS: &str = r#"
 [[runs]]
 name = "d-aimd"
 algorithm = "deterministic"
@@ -57,7 +38,7 @@ fn agents(scenario: &Path, addr: &str, keys: &Path, out: &Path) -> Command {
 fn setup() -> (tempfile::TempDir, std::path::PathBuf, std::path::PathBuf) {
     let tmp = tempfile::tempdir().unwrap();
     let scenario = tmp.path().join("meter.toml");
-    std::fs::write(&scenario, SCENARIO).unwrap();
+    std::fs::write(&scenario, scenario_text()).unwrap();
     let keys = tmp.path().join("keys");
     run_ok(&["keygen", "--out", keys.to_str().unwrap(), "--agents", "0..6"]);
     (tmp, scenario, keys)

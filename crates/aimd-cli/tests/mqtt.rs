@@ -25,33 +25,14 @@ use std::time::{Duration, Instant};
 
 mod cli_common;
 use cli_common::bin;
-use cli_common::live::{Reaper, json, metric, read, run_ok, same_files, serve, until};
+use cli_common::live::{Reaper, json, metric, paper_head, read, run_ok, same_files, serve, until};
 
-const SCENARIO: &str = r#"
-[[resources]]
-name = "RAM"
-capacity = 32
-alpha = 0.025
-beta = 0.7
-gamma_norm = 0.011111111111111112
+/// The scenario of these tests: scenario runs over the paper's resources.
+fn scenario_text() -> String {
+    format!("{}{}", paper_head([32.0, 20.0, 25.0], 30, 1), SCENARIO_RUNS)
+}
 
-[[resources]]
-name = "CPU"
-capacity = 20
-alpha = 0.02
-beta = 0.85
-gamma_norm = 0.011111111111111112
-
-[[resources]]
-name = "disk"
-capacity = 25
-alpha = 0.0225
-beta = 0.75
-gamma_norm = 0.011111111111111112
-
-[agents]
-tourist = { count = 30, seed = 1 }
-
+const SCENARIO_RUNS: &str = r#"
 [defaults]
 steps = 400
 record_every = 25
@@ -81,13 +62,17 @@ struct Dirs {
     root: PathBuf,
 }
 
-/// A scenario (`SCENARIO` with `steps` steps), its keys and its `aimd-cli run` results in
+/// A scenario (`scenario_text()` with `steps` steps), its keys and its `aimd-cli run` results in
 /// `root/sim`.
 fn setup(steps: u64) -> Dirs {
     let tmp = tempfile::tempdir().unwrap();
     let root = tmp.path().to_path_buf();
     let scenario = root.join("mqtt.toml");
-    std::fs::write(&scenario, SCENARIO.replace("steps = 400", &format!("steps = {steps}"))).unwrap();
+    std::fs::write(
+        &scenario,
+        scenario_text().replace("steps = 400", &format!("steps = {steps}")),
+    )
+    .unwrap();
     let keys = root.join("keys");
     run_ok(&["keygen", "--out", keys.to_str().unwrap(), "--agents", "0..30"]);
     run_ok(&[

@@ -168,3 +168,19 @@ pub fn same_files(want: &std::path::Path, got: &std::path::Path, runs: &[&str]) 
         );
     }
 }
+
+/// The paper's three resources (RAM, CPU, disk: its alpha, beta and Gamma) with capacities
+/// `caps`, and `count` tourist agents of draw `seed`: the scenario every live test starts
+/// from, its runs appended.
+pub fn paper_head(caps: [f64; 3], count: usize, seed: u64) -> String {
+    let params = [("RAM", 0.025, 0.7), ("CPU", 0.02, 0.85), ("disk", 0.0225, 0.75)];
+    let mut text = String::new();
+    for ((name, alpha, beta), c) in params.into_iter().zip(caps) {
+        text.push_str(&format!(
+            "[[resources]]\nname = \"{name}\"\ncapacity = {c:?}\nalpha = {alpha:?}\nbeta = {beta:?}\n\
+             gamma_norm = 0.011111111111111112\n\n"
+        ));
+    }
+    text.push_str(&format!("[agents]\ntourist = {{ count = {count}, seed = {seed} }}\n"));
+    text
+}
