@@ -8,7 +8,8 @@ installs the module from this checkout), or with any environment that has ``aimd
     python scripts/beyond.py [--out docs/beyond] [--seeds 1,2,3,4,5,6,7,8]
 
 It takes about 25 s. The controller study (``docs/beyond/controller.md``) is made by
-``scripts/beyond_controller.py``; this page links to it and quotes its takeaway.
+``scripts/beyond_controller.py``; this page links to it and quotes its takeaway. The
+moving-capacity study (``docs/beyond/capacity.md``) is made by ``scripts/beyond_capacity.py``.
 
 What is measured (every number on the page is computed here):
 
@@ -285,12 +286,15 @@ def write_page(out: pathlib.Path, seeds: list[int], c: dict[str, Any], p: dict[s
         "happens without them, on the paper's scenario (60 tourist agents, [model.md](../model.md) section 5), for D-AIMD",
         f"and S-AIMD, over the cost draws (seeds) {seeds_txt} (S-AIMD's draws and the channel's draws",
         "use the same seed). The third part, a control unit that holds capacity, is",
-        "[controller.md](controller.md). The statements marked **Finding** are asserted, on shorter runs",
+        "[controller.md](controller.md); capacities that move (a 30% drop, a daily profile), how fast each",
+        "averaging follows them, and whether the integral controller keeps S-AIMD ergodic are",
+        "[capacity.md](capacity.md). The statements marked **Finding** are asserted, on shorter runs",
         "and several seeds, in `crates/aimd-py/tests/test_beyond_findings.py`.",
         "",
-        "Regenerate this page, its figures and `numbers.json` (every number, per seed), and the",
-        "controller page, with one command (it makes its own `.venv-beyond`; about 25 s for this page",
-        "after the build, plus about a minute for the controller page; `--no-controller` skips that):",
+        "Regenerate this page, its figures and `numbers.json` (every number, per seed), the",
+        "controller page and the capacity page, with one command (it makes its own `.venv-beyond`; about",
+        "25 s for this page after the build, plus about a minute for the controller page,",
+        "`--no-controller` skips that, and about a minute and a half for the capacity page, `--no-capacity`):",
         "",
         "    bash scripts/beyond.sh",
         "",

@@ -46,7 +46,15 @@ def test_stubs_and_py_typed_are_installed():
     assert (pkg / "py.typed").exists()
     stub = (pkg / "_aimd.pyi").read_text()
     for name in PUBLIC:
-        assert f"class {name}" in stub or f"def {name}" in stub, name
+        obj = getattr(aimd, name)
+        if inspect.isfunction(obj):
+            # Written in Python (aimd.spread): typed where it is defined, which py.typed ships.
+            sig = inspect.signature(obj)
+            assert sig.return_annotation is not inspect.Signature.empty, name
+            untyped = [p for p, v in sig.parameters.items() if v.annotation is inspect.Parameter.empty]
+            assert untyped == [], (name, untyped)
+        else:
+            assert f"class {name}" in stub or f"def {name}" in stub, name
 
 
 def test_exception_hierarchy():

@@ -12,7 +12,7 @@ import pytest
 
 import aimd
 
-MODULES = ["aimd", "aimd._aimd", "aimd.plot", "aimd.__main__"]
+MODULES = ["aimd", "aimd._aimd", "aimd.plot", "aimd.spread", "aimd.__main__"]
 
 
 def test_stubtest_passes(tmp_path):
@@ -39,7 +39,7 @@ EXAMPLES = examples()
 def test_examples_are_found():
     # Every public function and class documents an example (test_api); they must be found here.
     names = {t.name.rsplit(".", 1)[-1] for t in EXAMPLES}
-    assert {"simulate", "optimum", "Scenario", "Agents", "cost_ratio"} <= names, sorted(names)
+    assert {"simulate", "optimum", "Scenario", "Agents", "cost_ratio", "seed_spread", "SeedSpread"} <= names, sorted(names)
 
 
 @pytest.mark.parametrize("test", EXAMPLES, ids=[t.name for t in EXAMPLES])

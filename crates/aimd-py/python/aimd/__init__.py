@@ -48,6 +48,7 @@ from ._aimd import (
     simulate,
     sweep,
 )
+from .spread import seed_spread
 
 __all__ = [
     "CAPACITY_COLUMNS",
@@ -75,6 +76,7 @@ __all__ = [
     "example_scenario",
     "optimum",
     "predict_events",
+    "seed_spread",
     "simulate",
     "sweep",
 ]
