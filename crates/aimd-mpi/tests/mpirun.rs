@@ -259,6 +259,24 @@ fn blocked_delayed_feedback_is_bit_identical_on_1_2_3_ranks() {
     check_identical(&s, &["--steps", "203", "--no-optimum", "-q", "-j", "1"]);
 }
 
+/// Moving capacities (a drop, a ramp and a daily profile on top): every rank reads the same
+/// schedule, `x*(k)` is solved distributed at every record whose capacities changed, and the
+/// outputs (with the capacity columns and summary object) are those of `aimd-cli run` byte for
+/// byte.
+#[test]
+fn moving_capacities_are_bit_identical_on_1_2_3_ranks() {
+    let _one = one_job();
+    let tmp = tempfile::tempdir().unwrap();
+    let mut text = std::fs::read_to_string(three_chunks(tmp.path())).unwrap();
+    text.push_str(
+        "\n[capacity]\nchange = [{ step = 100, scale = 0.7 }]\nramp = [{ from = 150, to = 250, scale = 1.1 }]\n\
+         periodic = { period = 60, amplitude = 0.1 }\nband = 0.2\n",
+    );
+    let s = tmp.path().join("capacity.toml");
+    std::fs::write(&s, text).unwrap();
+    check_identical(&s, &["--steps", "300", "-q", "-j", "1"]);
+}
+
 /// Agents from a terms CSV: every rank streams the file and keeps its own agents' terms
 /// (`read_terms_csv_span`), and the results are those of `aimd-cli`, which reads it whole.
 #[test]
