@@ -42,6 +42,42 @@ pub struct JsonRow {
     dir: String,
 }
 
+/// Most capacity changes the table lists per run (summary.json has all of them).
+const MAX_CHANGES_SHOWN: usize = 4;
+
+/// One line per change of the capacities (moving capacities only): when it settled within
+/// the band of `x*(k)`.
+fn tracking_lines(r: &RunResult) -> Vec<String> {
+    let Some(t) = r.tracking.as_ref() else {
+        return Vec::new();
+    };
+    let mut out: Vec<String> = t
+        .changes
+        .iter()
+        .take(MAX_CHANGES_SHOWN)
+        .map(|c| {
+            let what = if c.start == c.end {
+                format!("capacity change at {}", c.end)
+            } else {
+                format!("capacity ramp {}..{}", c.start, c.end)
+            };
+            let how = match (c.settle_steps, r.optimum.is_some()) {
+                (Some(k), _) => format!("settled within {} of x* after {k} steps", t.band),
+                (None, true) => format!("not settled within {} of x* by the end", t.band),
+                (None, false) => "no optimum to settle to".to_string(),
+            };
+            format!("  {what}: {how}")
+        })
+        .collect();
+    if t.changes.len() > MAX_CHANGES_SHOWN {
+        out.push(format!(
+            "  ... and {} more capacity changes (summary.json)",
+            t.changes.len() - MAX_CHANGES_SHOWN
+        ));
+    }
+    out
+}
+
 /// `D-AIMD`, `S-AIMD`, `classic`: the paper's names, short enough for the table.
 fn short_name(algorithm: aimd_core::Algorithm) -> &'static str {
     match algorithm {
@@ -136,6 +172,7 @@ impl Table {
             ];
             out.push(layout(&cells));
         }
+        out.extend(tracking_lines(r));
         // Distances measured against an x* that failed the strict certificate are marked,
         // so they are never read as exact.
         if let Some(o) = r.optimum.as_ref().filter(|o| !o.success()) {
@@ -222,6 +259,41 @@ mod tests {
         assert!(lines[1].starts_with("s-aimd         S-AIMD"), "{}", lines[1]);
         assert!(lines[2].contains("a-very-~"), "{}", lines[2]);
         assert_eq!(lines[4], "a-run-name-that-is-far-too-long-for-its-column");
+    }
+
+    #[test]
+    fn moving_capacities_get_a_line_per_change_within_80_columns() {
+        let s = Arc::new(Scenario::paper(1).unwrap());
+        let mut c = RunConfig::new(Algorithm::Deterministic, 2_000);
+        c.record_every = 10;
+        c.averaging = aimd_core::Averaging::Exponential { weight: 0.05 };
+        let raw: aimd_core::RawCapacity =
+            toml::from_str("change = [{ step = 500, scale = 0.7 }, { step = 1990, scale = 0.5 }]\nband = 0.2").unwrap();
+        c.capacity = Arc::new(raw.schedule(s.resources(), 2_000, std::path::Path::new(".")).unwrap());
+        let r = simulate(&s, &c).unwrap();
+        let run = aimd_core::NamedRun {
+            name: "d".into(),
+            config: c,
+        };
+        let lines = Table::new(false).lines(&run, &r, 1.0);
+        let settle = r.tracking.as_ref().unwrap().changes[0].settle_steps.unwrap();
+        assert_eq!(
+            lines[4],
+            format!("  capacity change at 500: settled within 0.2 of x* after {settle} steps")
+        );
+        assert_eq!(
+            lines[5],
+            "  capacity change at 1990: not settled within 0.2 of x* by the end"
+        );
+        assert!(lines.iter().all(|l| l.chars().count() <= MAX_WIDTH), "{lines:#?}");
+        // A run whose capacities hold prints no such line.
+        let plain = simulate(&s, &RunConfig::new(Algorithm::Deterministic, 200)).unwrap();
+        assert!(
+            !Table::new(false)
+                .lines(&run, &plain, 1.0)
+                .iter()
+                .any(|l| l.contains("capacity"))
+        );
     }
 
     #[test]
