@@ -86,6 +86,16 @@ def test_total_demand_and_sum_of_averages(pair):
         aimd.plot.total_demand(d, last=0)
 
 
+def test_a_moving_capacity_is_drawn_as_it_moved(paper):
+    r = aimd.simulate(paper, steps=400, record_every=1, capacity={"change": [{"step": 200, "scale": 0.5}]})
+    demand, cap = lines(aimd.plot.total_demand(r, last=300).axes[0])
+    np.testing.assert_array_equal(cap.get_xdata(), demand.get_xdata())
+    assert cap.get_ydata()[0] == 32.0 and cap.get_ydata()[-1] == 16.0
+    soa, cap = lines(aimd.plot.sum_of_averages(r).axes[1])
+    np.testing.assert_array_equal(cap.get_ydata(), r.series["capacity"][:, 1])
+    assert "C_j(k)" in cap.get_label()
+
+
 def test_comparisons(pair):
     d, st = pair
     fig = aimd.plot.compare_resources(d, st)

@@ -167,6 +167,18 @@ def _column(r: SimulationResult, name: str, j: int | None = None) -> tuple[np.nd
     return w["step"], (v if v.ndim == 1 else v[:, 0 if j is None else j])
 
 
+def _capacity_line(a: Axes, r: SimulationResult, j: int, keep: np.ndarray | None = None) -> None:
+    """Resource ``j``'s capacity on ``a``: the constant ``C_j``, or ``C_j(k)`` at the recorded
+    steps when the run's capacities moved (``capacity=``)."""
+    if "capacity" not in r.series:
+        a.axhline(r.capacities[j], color="k", ls="--", lw=0.8, label="capacity $C_j$")
+        return
+    k, c = _column(r, "capacity", j)
+    if keep is not None:
+        k, c = k[keep], c[keep]
+    a.plot(k, c, color="k", ls="--", lw=0.8, drawstyle="steps-post", label="capacity $C_j(k)$")
+
+
 def _need_optimum(r: SimulationResult, what: str) -> None:
     if r.optimum is None:
         raise ValueError(f"{what} needs a run with the reference optimum (simulate(..., optimum=True))")
@@ -313,7 +325,7 @@ def total_demand(
     units: Mapping[str, str] | None = None,
 ) -> Figure:
     """Total instantaneous demand ``sum_i x_ij(k)`` over the last ``last`` steps against the
-    capacity ``C_j`` (and the event level ``gamma_j C_j`` when below it): the overshoot.
+    capacity ``C_j`` (``C_j(k)`` at the recorded steps when the capacities move) (and the event level ``gamma_j C_j`` when below it): the overshoot.
     Reads the recorded steps, so run with ``record_every=1`` to see every step; warns
     (``UserWarning``) when the recorded steps leave some of the last ``last`` steps out.
     One axes per resource.
@@ -341,7 +353,7 @@ def total_demand(
         k, v = _column(result, "total_demand", j)
         keep = k > result.steps - last
         a.plot(k[keep], v[keep], marker=".", color=_color(result), label=f"{_label(result)}: total demand")
-        a.axhline(result.capacities[j], color="k", ls="--", lw=0.8, label="capacity $C_j$")
+        _capacity_line(a, result, j, keep)
         if result.thresholds[j] < 1.0:
             a.axhline(result.capacities[j] * result.thresholds[j], color="r", ls=":", lw=0.8, label=r"$\gamma_j C_j$")
         name = result.resources[j]
@@ -359,7 +371,8 @@ def sum_of_averages(
     ax: AxesArg = None,
     units: Mapping[str, str] | None = None,
 ) -> Figure:
-    """``sum_i xbar_ij(k)`` against ``C_j`` over time, one axes per resource.
+    """``sum_i xbar_ij(k)`` against ``C_j`` over time (``C_j(k)`` when the capacities move),
+    one axes per resource.
 
     Example:
         >>> fig = aimd.plot.sum_of_averages(aimd.simulate(s, steps=5000))
@@ -369,7 +382,7 @@ def sum_of_averages(
     for j, a in zip(idx, axes):
         k, v = _column(result, "sum_average", j)
         a.plot(k, v, color=_color(result), label=f"{_label(result)}: " + r"$\sum_i \bar x_{ij}(k)$")
-        a.axhline(result.capacities[j], color="k", ls="--", lw=0.8, label="capacity $C_j$")
+        _capacity_line(a, result, j)
         name = result.resources[j]
         a.set_title(name)
         a.set_xlabel("step k")
