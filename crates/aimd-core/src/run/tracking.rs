@@ -39,8 +39,8 @@ pub struct Settling {
 pub struct Tracking {
     /// The band a change settles into.
     pub band: f64,
-    /// One entry per change of the capacities, in order (none for a periodic profile
-    /// alone: it never holds still).
+    /// One entry per change of the capacities the run reached, in order (none for a
+    /// periodic profile alone: it never holds still).
     pub changes: Vec<Settling>,
     /// The mean over the records of the largest relative distance to `x*(k)` across
     /// resources (`None` without an optimum).
@@ -54,7 +54,13 @@ pub fn tracking(records: &[Record], schedule: &CapacitySchedule, base: &[f64]) -
         return None;
     }
     let band = schedule.band();
-    let changes = schedule.changes(base);
+    // Changes the run did not reach (a run cut short: `--steps`, an interruption) are none.
+    let reached = records.last().map_or(0, |r| r.step);
+    let changes: Vec<Change> = schedule
+        .changes(base)
+        .into_iter()
+        .filter(|c| c.start <= reached)
+        .collect();
     let worst = |r: &Record| {
         r.distance
             .as_ref()
@@ -173,6 +179,9 @@ mod tests {
         let mut late = records.clone();
         late.last_mut().unwrap().distance.as_mut().unwrap().mean_rel[0] = 0.2;
         assert_eq!(tracking(&late, &s, &[10.0]).unwrap().changes[0].settle_steps, None);
+        // A run that ends before a change does not report it.
+        assert!(tracking(&records[..2], &s, &[10.0]).unwrap().changes.len() == 1);
+        assert!(tracking(&records[..1], &s, &[10.0]).unwrap().changes.is_empty());
         // A constant schedule has no tracking at all.
         assert!(tracking(&records, &CapacitySchedule::default(), &[10.0]).is_none());
     }
