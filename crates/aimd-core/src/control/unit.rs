@@ -106,10 +106,15 @@ impl ControlUnit {
         }
         self.schedule = None;
         self.capacities.copy_from_slice(capacities);
+        self.rescale_levels();
+        true
+    }
+
+    /// The event levels `gamma_j * C_j` of the current thresholds and capacities.
+    fn rescale_levels(&mut self) {
         for ((l, &t), &c) in self.levels.iter_mut().zip(&self.thresholds).zip(&self.capacities) {
             *l = t * c;
         }
-        true
     }
 
     /// The capacities the last observation compared with (before any: the resources' `C_j`,
@@ -125,9 +130,7 @@ impl ControlUnit {
         if let Some(cursor) = self.schedule.as_mut()
             && cursor.fill(self.observed, &mut self.capacities)
         {
-            for ((l, &t), &c) in self.levels.iter_mut().zip(&self.thresholds).zip(&self.capacities) {
-                *l = t * c;
-            }
+            self.rescale_levels();
         }
         self.observed += 1;
         for ((bit, sent), (&total, &level)) in self

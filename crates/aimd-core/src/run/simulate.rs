@@ -353,7 +353,7 @@ impl<'a> Recorder<'a> {
             &self.capacity,
             &caps,
         )?;
-        if self.capacity.moves {
+        if self.capacity.moves() {
             r.capacity = caps;
         }
         self.records.push(r);
@@ -391,7 +391,6 @@ struct Capacities {
     schedule: Arc<crate::model::capacity::CapacitySchedule>,
     /// The scenario's `C_j`.
     base: Vec<f64>,
-    moves: bool,
     scenario: Arc<Scenario>,
 }
 
@@ -400,15 +399,19 @@ impl Capacities {
         Self {
             schedule: config.capacity.clone(),
             base: scenario.capacities(),
-            moves: !config.capacity.is_constant(),
             scenario: scenario.clone(),
         }
+    }
+
+    /// Whether the capacities move (else every `C_j(k)` is `C_j`).
+    fn moves(&self) -> bool {
+        !self.schedule.is_constant()
     }
 
     /// `C_j(k)`.
     fn at(&self, k: u64) -> Vec<f64> {
         let mut c = self.base.clone();
-        if self.moves {
+        if self.moves() {
             self.schedule.fill(&self.base, k, &mut c);
         }
         c
@@ -416,7 +419,7 @@ impl Capacities {
 
     /// Whether the capacities at `k` are the scenario's own (bit for bit).
     fn at_base(&self, k: u64) -> bool {
-        !self.moves || same(&self.at(k), &self.base)
+        !self.moves() || same(&self.at(k), &self.base)
     }
 
     /// The scenario with capacities `caps`: the problem whose optimum is `x*(k)`.

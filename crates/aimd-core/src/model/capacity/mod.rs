@@ -15,7 +15,7 @@ mod trace;
 
 pub use raw::RawCapacity;
 
-use crate::error::{AimdError, Result};
+use crate::error::{AimdError, Result, check};
 use serde::{Deserialize, Serialize};
 
 /// Most knots a schedule holds over all resources (a trace's rows times its resources).
@@ -101,10 +101,7 @@ impl CapacitySchedule {
 
     /// The same schedule with the settling band `band` in `(0, 1]`.
     pub fn with_band(mut self, band: f64) -> Result<Self> {
-        if !(band > 0.0 && band <= 1.0) {
-            return Err(AimdError::parameter("capacity.band", band, "a number in (0, 1]"));
-        }
-        self.band = Some(band);
+        self.band = Some(check::threshold("capacity.band", band)?);
         Ok(self)
     }
 
@@ -150,10 +147,8 @@ impl CapacitySchedule {
                 format!("{} values given, expected one per resource ({m})", p.amplitude.len()),
             ));
         }
-        if let Some(b) = self.band
-            && !(b > 0.0 && b <= 1.0)
-        {
-            return Err(AimdError::parameter("capacity.band", b, "a number in (0, 1]"));
+        if let Some(b) = self.band {
+            check::threshold("capacity.band", b)?;
         }
         Ok(())
     }
@@ -209,13 +204,7 @@ impl CapacitySchedule {
                 ));
             }
             for (j, &a) in p.amplitude.iter().enumerate() {
-                if !(0.0..1.0).contains(&a) {
-                    return Err(AimdError::parameter(
-                        format!("capacity.periodic.amplitude[{j}]"),
-                        a,
-                        "a number in [0, 1)",
-                    ));
-                }
+                check::beta(format!("capacity.periodic.amplitude[{j}]"), a)?;
             }
         }
         Ok(())
@@ -344,11 +333,6 @@ impl Cursor {
         }
         self.holds_until = holds_until;
         true
-    }
-
-    /// The schedule read.
-    pub fn schedule(&self) -> &CapacitySchedule {
-        &self.schedule
     }
 }
 
