@@ -4,12 +4,12 @@
 //! the control unit's own timeseries carries the run's totals, events and thresholds; a
 //! host of agents with the wrong keys gets a clear error at start.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
 mod cli_common;
 use cli_common::bin;
-use cli_common::live::{Reaper, columns, paper_head, read, run_ok, same_files, serve, udp};
+use cli_common::live::{Reaper, agents_to_the_end, paper_head, read, run_ok, same_columns, same_files, serve, udp};
 
 /// The scenario of these tests: scenario runs over the paper's resources.
 fn scenario_text() -> String {
@@ -85,19 +85,7 @@ fn lockstep_live_runs_write_the_files_of_aimd_cli_run() {
     ]);
     let addr = udp(&served);
     let mut reaper = Reaper(vec![served.child]);
-    let agent_keys = d.keys.join("agents");
-    let host = Command::new(bin())
-        .args(["agents", s, "--connect", &addr, "--keys", agent_keys.to_str().unwrap()])
-        .args(["--out", agents.to_str().unwrap(), "--quiet", "--bind", "127.0.0.1"])
-        .output()
-        .unwrap();
-    assert!(
-        host.status.success(),
-        "agents: {}",
-        String::from_utf8_lossy(&host.stderr)
-    );
-    let status = reaper.0[0].wait().unwrap();
-    assert!(status.success(), "serve exited with {status}");
+    agents_to_the_end(s, &addr, &d.keys.join("agents"), &agents, &mut reaper);
     let runs = ["d-aimd", "s-aimd", "classic"];
     for run in runs {
         assert!(
@@ -106,10 +94,13 @@ fn lockstep_live_runs_write_the_files_of_aimd_cli_run() {
         );
     }
     same_files(&sim, &agents, &runs);
+    // The control unit's step, resource, total_demand, events and threshold are the run's.
+    let cols = ["step", "resource", "total_demand", "events", "threshold"];
     for run in runs {
-        control_columns_match(
+        same_columns(
             &sim.join(run).join("timeseries.csv"),
             &cu.join(run).join("timeseries.csv"),
+            &cols,
             run,
         );
     }
@@ -117,17 +108,6 @@ fn lockstep_live_runs_write_the_files_of_aimd_cli_run() {
     assert_ne!(
         read(&sim.join("d-aimd/agents.csv")),
         read(&agents.join("s-aimd/agents.csv"))
-    );
-}
-
-/// The control unit's step, resource, total_demand, events and threshold are the run's.
-fn control_columns_match(sim: &Path, cu: &Path, run: &str) {
-    let (sim, cu) = (read(sim), read(cu));
-    let cols = ["step", "resource", "total_demand", "events", "threshold"];
-    assert_eq!(
-        columns(&cu, &cols),
-        columns(&sim, &cols),
-        "{run}: the control unit's columns"
     );
 }
 

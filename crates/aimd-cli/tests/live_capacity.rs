@@ -7,11 +7,13 @@
 //! stops the run naming the step and the line, writing nothing.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Output};
 
 mod cli_common;
 use cli_common::bin;
-use cli_common::live::{Reaper, columns, json, paper_head, read, run_ok, same_files, serve, udp};
+use cli_common::live::{
+    Reaper, agents_to_the_end, columns, json, paper_head, read, run_ok, same_columns, same_files, serve, udp,
+};
 
 /// The paper's resources and agents of these tests.
 fn resources() -> String {
@@ -75,20 +77,7 @@ impl Dirs {
         let served = serve(&args);
         let addr = udp(&served);
         let mut reaper = Reaper(vec![served.child]);
-        let host = Command::new(bin())
-            .args(["agents", s, "--connect", &addr, "--keys"])
-            .arg(self.keys.join("agents"))
-            .args(["--bind", "127.0.0.1", "--quiet", "--out", agents.to_str().unwrap()])
-            .stdout(Stdio::null())
-            .output()
-            .unwrap();
-        assert!(
-            host.status.success(),
-            "agents: {}",
-            String::from_utf8_lossy(&host.stderr)
-        );
-        let status = reaper.0[0].wait().unwrap();
-        assert!(status.success(), "serve exited with {status}");
+        agents_to_the_end(s, &addr, &self.keys.join("agents"), agents, &mut reaper);
     }
 
     /// `serve` of `scenario` waiting for no agent (a meter senses the totals, or nobody
@@ -127,11 +116,11 @@ fn a_lockstep_run_under_a_moving_schedule_writes_the_files_of_aimd_cli_run() {
         let want = read(&sim.join(run).join("timeseries.csv"));
         let caps: std::collections::BTreeSet<String> = columns(&want, &["capacity"]).into_iter().collect();
         assert!(caps.len() >= 6, "{run}: the capacities move: {caps:?}");
-        let got = read(&cu.join(run).join("timeseries.csv"));
-        assert_eq!(
-            columns(&got, &CONTROL),
-            columns(&want, &CONTROL),
-            "{run}: the control unit's columns"
+        same_columns(
+            &sim.join(run).join("timeseries.csv"),
+            &cu.join(run).join("timeseries.csv"),
+            &CONTROL,
+            run,
         );
         let summary = json(&cu.join(run).join("summary.json"));
         assert_eq!(summary["capacity"]["from"], "schedule", "{summary}");
@@ -204,8 +193,12 @@ fn a_capacity_meter_sets_each_steps_capacities_and_the_bits_follow_them() {
     assert_eq!(summary["capacity"]["from"], format!("command {DROP:?}"), "{summary}");
     assert_eq!(summary["capacity"]["last"], serde_json::json!([14.0, 20.0, 25.0]));
     // The bits are those of the simulated run under the same capacities, step by step.
-    let want = read(&sim.join("d-aimd/timeseries.csv"));
-    assert_eq!(columns(&got, &CONTROL), columns(&want, &CONTROL));
+    same_columns(
+        &sim.join("d-aimd/timeseries.csv"),
+        &cu.join("d-aimd/timeseries.csv"),
+        &CONTROL,
+        "d-aimd",
+    );
     assert_eq!(summary["events"], json(&sim.join("d-aimd/summary.json"))["events"]);
     assert_eq!(
         read(&agents.join("d-aimd/agents.csv")),

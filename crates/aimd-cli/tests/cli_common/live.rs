@@ -184,3 +184,39 @@ pub fn paper_head(caps: [f64; 3], count: usize, seed: u64) -> String {
     text.push_str(&format!("[agents]\ntourist = {{ count = {count}, seed = {seed} }}\n"));
     text
 }
+
+/// Every agent of `scenario` (`aimd-cli agents`, keys in `keys`, results in `out`) against
+/// the control unit at `addr`, to the end; then the control unit, the first child of
+/// `reaper`, to its end. Both must succeed.
+pub fn agents_to_the_end(
+    scenario: &str,
+    addr: &str,
+    keys: &std::path::Path,
+    out: &std::path::Path,
+    reaper: &mut Reaper,
+) {
+    let host = Command::new(bin())
+        .args(["agents", scenario, "--connect", addr, "--keys", keys.to_str().unwrap()])
+        .args(["--out", out.to_str().unwrap(), "--quiet", "--bind", "127.0.0.1"])
+        .stdout(Stdio::null())
+        .output()
+        .unwrap();
+    assert!(
+        host.status.success(),
+        "agents: {}",
+        String::from_utf8_lossy(&host.stderr)
+    );
+    let status = reaper.0[0].wait().unwrap();
+    assert!(status.success(), "serve exited with {status}");
+}
+
+/// The columns `cols` of the control unit's `timeseries.csv` at `cu` are those of `aimd-cli
+/// run`'s at `sim`, row for row.
+pub fn same_columns(sim: &std::path::Path, cu: &std::path::Path, cols: &[&str], run: &str) {
+    let (sim, cu) = (read(sim), read(cu));
+    assert_eq!(
+        columns(&cu, cols),
+        columns(&sim, cols),
+        "{run}: the control unit's columns"
+    );
+}
